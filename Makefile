@@ -1,0 +1,45 @@
+# The two commands of the README:
+#   make demo   set up, build, render the built-in default scene, run nadir on it
+#   make test   set up, then every test
+# Both install what is missing themselves (Debian 12; apt needs root or sudo).
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+
+APT_PACKAGES := pkg-config clang libclang-dev mesa-vulkan-drivers libvulkan1 \
+	libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libavdevice-dev libavfilter-dev
+# The demo scene and its outputs.
+SCENE_DIR ?= $(CURDIR)/demo-scene
+# lavapipe and the Vulkan loader warn without a private runtime folder.
+export XDG_RUNTIME_DIR ?= /tmp/nadir-runtime-$(shell id -u)
+NADIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)/release/nadir
+
+.PHONY: setup demo test build fmt-check
+
+setup:
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then sudo=""; else sudo="sudo"; fi; \
+	  $$sudo apt-get update -qq; \
+	  DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+	@command -v cargo >/dev/null || { echo "cargo not found: install Rust from rustup.rs"; exit 1; }
+	@cargo nextest --version >/dev/null 2>&1 || cargo install --locked cargo-nextest
+	@mkdir -p -m 0700 "$$XDG_RUNTIME_DIR"
+
+build: setup
+	cargo build --release --locked --bin nadir
+
+demo: build
+	$(NADIR) sim --default "$(SCENE_DIR)"
+	$(NADIR) calibrate "$(SCENE_DIR)/rig.json"
+
+test: setup
+	cargo nextest run --workspace --locked --no-fail-fast
+	cargo test --workspace --locked --doc
+
+fmt-check:
+	cargo fmt --all --check

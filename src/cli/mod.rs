@@ -1,0 +1,59 @@
+//! Subcommands of the `nadir` binary. Each module owns one subcommand: its
+//! clap `Args` and its `run`.
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+pub mod calibrate;
+pub mod sim;
+
+/// nadir: where every robot is, from cameras on the ceiling.
+///
+/// Overhead cameras look straight down at the floor; nadir finds the colour
+/// markers on the robots, maps them to floor metres through each camera's
+/// calibrated homography, and reports every robot's id, x, y and heading.
+///
+/// A first session:
+///
+///   nadir sim --default /tmp/scene        # render the built-in 4-camera scene
+///   nadir calibrate /tmp/scene/rig.json   # fit every camera once, print residuals
+#[derive(Debug, Parser)]
+#[command(name = "nadir", version, about, long_about, verbatim_doc_comment)]
+pub struct Cli {
+    /// Log filter, as RUST_LOG (e.g. `info`, `nadir=debug`).
+    #[arg(long, global = true, default_value = "info", env = "NADIR_LOG")]
+    pub log: String,
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Render a scene description into camera videos, camera files, a rig and its ground truth.
+    Sim(sim::Args),
+    /// Fit each camera of a rig to its floor points once and cache the result beside the rig.
+    Calibrate(calibrate::Args),
+}
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    init_logging(&cli.log);
+    match cli.command {
+        Command::Sim(args) => sim::run(args),
+        Command::Calibrate(args) => calibrate::run(args),
+    }
+}
+
+fn init_logging(filter: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_new(filter)
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // Logs go to stderr so that stdout stays clean for poses and tables.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}

@@ -1,0 +1,501 @@
+//! The camera model: pinhole with OpenCV/ROS `plumb_bob` distortion, and the
+//! camera's pose above the floor.
+//!
+//! Conventions (markers.md):
+//! - camera frame: OpenCV, x right, y down, z along the optical axis;
+//! - world frame: metres, z up, floor at z = 0; a ceiling camera looking
+//!   straight down has its optical axis along world -z;
+//! - pixels: the centre of the top-left pixel is (0, 0).
+//!
+//! Directions are in the method names: `pixel_to_normalized`,
+//! `world_to_pixel`, `pixel_to_plane`.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Matrix2, Matrix3, Point2, Point3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::points::{FloorPoint, NormalizedPoint, PixelPoint, UndistortedPixel, WorldPoint};
+use crate::Error;
+
+/// `plumb_bob` distortion coefficients (k1, k2, p1, p2, k3), OpenCV order.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlumbBob {
+    /// Radial r^2 coefficient.
+    pub k1: f64,
+    /// Radial r^4 coefficient.
+    pub k2: f64,
+    /// Tangential coefficient p1.
+    pub p1: f64,
+    /// Tangential coefficient p2.
+    pub p2: f64,
+    /// Radial r^6 coefficient.
+    pub k3: f64,
+}
+
+impl PlumbBob {
+    /// No distortion.
+    pub const NONE: PlumbBob = PlumbBob { k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 };
+
+    /// Whether every coefficient is zero.
+    pub fn is_none(&self) -> bool {
+        *self == Self::NONE
+    }
+
+    /// Applies the distortion to a normalised point.
+    pub fn distort(&self, p: Point2<f64>) -> Point2<f64> {
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        Point2::new(
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        )
+    }
+
+    /// Jacobian of [`PlumbBob::distort`] at `p`.
+    fn distort_jacobian(&self, p: Point2<f64>) -> Matrix2<f64> {
+        let (x, y) = (p.x, p.y);
+        let r2 = x * x + y * y;
+        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        // d(radial)/d(r2)
+        let dradial = self.k1 + r2 * (2.0 * self.k2 + 3.0 * r2 * self.k3);
+        let dxd_dx = radial + 2.0 * x * x * dradial + 2.0 * self.p1 * y + 6.0 * self.p2 * x;
+        let dxd_dy = 2.0 * x * y * dradial + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
+        let dyd_dx = 2.0 * x * y * dradial + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
+        let dyd_dy = radial + 2.0 * y * y * dradial + 6.0 * self.p1 * y + 2.0 * self.p2 * x;
+        Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy)
+    }
+
+    /// Inverts [`PlumbBob::distort`] by Newton's method, which converges to
+    /// machine precision in a few steps where OpenCV's fixed-point iteration
+    /// leaves hundredths of a pixel at strong distortion.
+    pub fn undistort(&self, distorted: Point2<f64>) -> Point2<f64> {
+        if self.is_none() {
+            return distorted;
+        }
+        let mut p = distorted;
+        for _ in 0..50 {
+            let residual = self.distort(p) - distorted;
+            if residual.norm_squared() < 1e-26 {
+                break;
+            }
+            let Some(inverse) = self.distort_jacobian(p).try_inverse() else {
+                break;
+            };
+            let step = inverse * residual;
+            p -= step;
+        }
+        p
+    }
+}
+
+/// Intrinsics of one camera: image size, camera matrix and distortion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Focal length along u, pixels.
+    pub fx: f64,
+    /// Focal length along v, pixels.
+    pub fy: f64,
+    /// Principal point u, pixels.
+    pub cx: f64,
+    /// Principal point v, pixels.
+    pub cy: f64,
+    /// Skew (K[0][1]); zero for every real camera but kept for round trips.
+    pub skew: f64,
+    /// Lens distortion.
+    pub distortion: PlumbBob,
+}
+
+impl Intrinsics {
+    /// The camera matrix K.
+    pub fn k(&self) -> Matrix3<f64> {
+        Matrix3::new(self.fx, self.skew, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
+    }
+
+    /// A distortion-free camera of this size with camera matrix `k`.
+    pub fn from_k(width: u32, height: u32, k: &Matrix3<f64>) -> Self {
+        Self {
+            width,
+            height,
+            fx: k[(0, 0)],
+            fy: k[(1, 1)],
+            cx: k[(0, 2)],
+            cy: k[(1, 2)],
+            skew: k[(0, 1)],
+            distortion: PlumbBob::NONE,
+        }
+    }
+
+    /// Raw pixel to the normalised image plane (undistorts).
+    pub fn pixel_to_normalized(&self, pixel: PixelPoint) -> NormalizedPoint {
+        let distorted = self.apply_k_inverse(pixel.0);
+        NormalizedPoint(self.distortion.undistort(distorted))
+    }
+
+    /// Normalised image point to raw pixel (distorts).
+    pub fn normalized_to_pixel(&self, point: NormalizedPoint) -> PixelPoint {
+        PixelPoint(self.apply_k(self.distortion.distort(point.0)))
+    }
+
+    /// Raw pixel to undistorted pixel (same K).
+    pub fn undistort_pixel(&self, pixel: PixelPoint) -> UndistortedPixel {
+        UndistortedPixel(self.apply_k(self.pixel_to_normalized(pixel).0))
+    }
+
+    /// Undistorted pixel to raw pixel.
+    pub fn distort_pixel(&self, pixel: UndistortedPixel) -> PixelPoint {
+        self.normalized_to_pixel(NormalizedPoint(self.apply_k_inverse(pixel.0)))
+    }
+
+    /// Whether a raw pixel lies inside the image (pixel centres 0..w-1).
+    pub fn contains(&self, pixel: PixelPoint) -> bool {
+        let p = pixel.0;
+        p.x >= -0.5
+            && p.y >= -0.5
+            && p.x <= self.width as f64 - 0.5
+            && p.y <= self.height as f64 - 0.5
+    }
+
+    fn apply_k(&self, p: Point2<f64>) -> Point2<f64> {
+        Point2::new(self.fx * p.x + self.skew * p.y + self.cx, self.fy * p.y + self.cy)
+    }
+
+    fn apply_k_inverse(&self, p: Point2<f64>) -> Point2<f64> {
+        let y = (p.y - self.cy) / self.fy;
+        Point2::new((p.x - self.cx - self.skew * y) / self.fx, y)
+    }
+
+    /// Reads a ROS `camera_info` YAML file. Errors name the file and field.
+    pub fn from_camera_info_file(path: &Path) -> Result<Self, Error> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        Self::from_camera_info_str(&text).map_err(|reason| Error::CameraInfo {
+            path: path.to_path_buf(),
+            reason,
+        })
+    }
+
+    /// Parses ROS `camera_info` YAML text; the error says which field is wrong.
+    pub fn from_camera_info_str(text: &str) -> Result<Self, String> {
+        let info: CameraInfoYaml = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+        let k = &info.camera_matrix.data;
+        if k.len() != 9 {
+            return Err(format!("camera_matrix.data has {} values, need 9", k.len()));
+        }
+        let model = info.distortion_model.as_deref().unwrap_or("plumb_bob");
+        if model != "plumb_bob" {
+            return Err(format!(
+                "distortion_model {model:?} is not supported (plumb_bob only)"
+            ));
+        }
+        let d = info.distortion_coefficients.map(|m| m.data).unwrap_or_default();
+        if d.len() > 5 {
+            return Err(format!("distortion_coefficients.data has {} values, need at most 5", d.len()));
+        }
+        let coeff = |i: usize| d.get(i).copied().unwrap_or(0.0);
+        let intrinsics = Self {
+            width: info.image_width,
+            height: info.image_height,
+            fx: k[0],
+            fy: k[4],
+            cx: k[2],
+            cy: k[5],
+            skew: k[1],
+            distortion: PlumbBob { k1: coeff(0), k2: coeff(1), p1: coeff(2), p2: coeff(3), k3: coeff(4) },
+        };
+        if !(intrinsics.fx > 0.0 && intrinsics.fy > 0.0) || !intrinsics.is_finite() {
+            return Err(format!(
+                "camera_matrix has focal lengths fx = {}, fy = {}: need finite positive values",
+                intrinsics.fx, intrinsics.fy
+            ));
+        }
+        if intrinsics.width == 0 || intrinsics.height == 0 {
+            return Err("image_width and image_height must be positive".into());
+        }
+        Ok(intrinsics)
+    }
+
+    /// Writes ROS `camera_info` YAML, the layout OpenCV and ROS tools write.
+    pub fn to_camera_info_string(&self, camera_name: &str) -> String {
+        let d = &self.distortion;
+        let g = |x: f64| format_number(x);
+        format!(
+            "image_width: {w}\nimage_height: {h}\ncamera_name: {camera_name}\n\
+             camera_matrix:\n  rows: 3\n  cols: 3\n  data: [{fx}, {s}, {cx}, 0, {fy}, {cy}, 0, 0, 1]\n\
+             distortion_model: plumb_bob\n\
+             distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{k1}, {k2}, {p1}, {p2}, {k3}]\n\
+             rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n\
+             projection_matrix:\n  rows: 3\n  cols: 4\n  data: [{fx}, {s}, {cx}, 0, 0, {fy}, {cy}, 0, 0, 0, 1, 0]\n",
+            w = self.width,
+            h = self.height,
+            fx = g(self.fx),
+            fy = g(self.fy),
+            cx = g(self.cx),
+            cy = g(self.cy),
+            s = g(self.skew),
+            k1 = g(d.k1),
+            k2 = g(d.k2),
+            p1 = g(d.p1),
+            p2 = g(d.p2),
+            k3 = g(d.k3),
+        )
+    }
+
+    fn is_finite(&self) -> bool {
+        let d = &self.distortion;
+        [self.fx, self.fy, self.cx, self.cy, self.skew, d.k1, d.k2, d.p1, d.p2, d.k3]
+            .iter()
+            .all(|x| x.is_finite())
+    }
+}
+
+/// Shortest decimal that round-trips the f64 exactly (Rust's `Display`).
+fn format_number(x: f64) -> String {
+    if x == x.trunc() && x.abs() < 1e15 {
+        format!("{}", x as i64)
+    } else {
+        format!("{x}")
+    }
+}
+
+#[derive(Deserialize)]
+struct CameraInfoYaml {
+    image_width: u32,
+    image_height: u32,
+    camera_matrix: YamlMatrix,
+    distortion_model: Option<String>,
+    distortion_coefficients: Option<YamlMatrix>,
+}
+
+#[derive(Deserialize)]
+struct YamlMatrix {
+    data: Vec<f64>,
+}
+
+/// Where a camera is: the rigid transform from world to camera frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CameraPose {
+    /// Maps world points (metres) into the camera frame (metres).
+    pub camera_from_world: Isometry3<f64>,
+}
+
+impl CameraPose {
+    /// A camera whose optical centre is at `centre_in_world`, looking
+    /// straight down (optical axis along world -z), with image +u along
+    /// world direction `yaw_rad` (counter-clockwise from +x).
+    ///
+    /// With yaw 0, image u runs along world +x and image v along world -y,
+    /// so the image shows the floor as a map with +y up.
+    pub fn looking_down(centre_in_world: WorldPoint, yaw_rad: f64) -> Self {
+        Self::looking_down_tilted(centre_in_world, yaw_rad, 0.0, 0.0)
+    }
+
+    /// Like [`CameraPose::looking_down`], then tilted: `tilt_x_rad` about
+    /// the camera's own x axis and `tilt_y_rad` about its y axis (small
+    /// mounting errors of a ceiling camera).
+    pub fn looking_down_tilted(
+        centre_in_world: WorldPoint,
+        yaw_rad: f64,
+        tilt_x_rad: f64,
+        tilt_y_rad: f64,
+    ) -> Self {
+        let (s, c) = yaw_rad.sin_cos();
+        // Columns: camera x, y, z axes expressed in world.
+        let x_axis = Vector3::new(c, s, 0.0);
+        let y_axis = Vector3::new(s, -c, 0.0);
+        let z_axis = Vector3::new(0.0, 0.0, -1.0);
+        let world_from_camera_rot = Matrix3::from_columns(&[x_axis, y_axis, z_axis]);
+        let tilt = nalgebra::Rotation3::from_euler_angles(tilt_x_rad, tilt_y_rad, 0.0);
+        let rotation = nalgebra::Rotation3::from_matrix_unchecked(
+            world_from_camera_rot * tilt.matrix(),
+        );
+        let world_from_camera = Isometry3::from_parts(
+            nalgebra::Translation3::from(centre_in_world.0.coords),
+            nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+        );
+        Self { camera_from_world: world_from_camera.inverse() }
+    }
+
+    /// The optical centre in the world frame.
+    pub fn centre_in_world(&self) -> WorldPoint {
+        WorldPoint(self.camera_from_world.inverse_transform_point(&Point3::origin()))
+    }
+}
+
+/// A calibrated camera: intrinsics and pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Camera {
+    /// Image size, K and distortion.
+    pub intrinsics: Intrinsics,
+    /// World to camera transform.
+    pub pose: CameraPose,
+}
+
+impl Camera {
+    /// A world point to its raw pixel, or `None` when it is behind the camera.
+    pub fn world_to_pixel(&self, point: WorldPoint) -> Option<PixelPoint> {
+        let in_camera = self.pose.camera_from_world * point.0;
+        if in_camera.z <= 1e-9 {
+            return None;
+        }
+        let normalized = NormalizedPoint::new(in_camera.x / in_camera.z, in_camera.y / in_camera.z);
+        Some(self.intrinsics.normalized_to_pixel(normalized))
+    }
+
+    /// The unit ray through a raw pixel, in world coordinates.
+    pub fn ray_in_world(&self, pixel: PixelPoint) -> Vector3<f64> {
+        let n = self.intrinsics.pixel_to_normalized(pixel).0;
+        let ray_in_camera = Vector3::new(n.x, n.y, 1.0);
+        self.pose.camera_from_world.rotation.inverse_transform_vector(&ray_in_camera).normalize()
+    }
+
+    /// Where the ray through a raw pixel meets the horizontal plane
+    /// z = `height_m` (markers ride at height h: project there, not onto
+    /// the floor). `None` when the plane is behind the camera or parallel
+    /// to the ray.
+    pub fn pixel_to_plane(&self, pixel: PixelPoint, height_m: f64) -> Option<FloorPoint> {
+        let centre = self.pose.centre_in_world().0;
+        let ray = self.ray_in_world(pixel);
+        if ray.z.abs() < 1e-12 {
+            return None;
+        }
+        let distance = (height_m - centre.z) / ray.z;
+        if distance <= 0.0 {
+            return None;
+        }
+        let hit = centre + ray * distance;
+        Some(FloorPoint(Point2::new(hit.x, hit.y)))
+    }
+
+    /// A floor point at height `height_m` to its raw pixel.
+    pub fn plane_to_pixel(&self, point: FloorPoint, height_m: f64) -> Option<PixelPoint> {
+        self.world_to_pixel(point.at_height(height_m))
+    }
+
+    /// Ground sampling distance at the image centre on plane z = `height_m`:
+    /// metres per pixel, for sizing expected blobs.
+    pub fn metres_per_pixel_at(&self, pixel: PixelPoint, height_m: f64) -> Option<f64> {
+        let a = self.pixel_to_plane(pixel, height_m)?;
+        let b = self.pixel_to_plane(PixelPoint(pixel.0 + Vector2::new(1.0, 0.0)), height_m)?;
+        let c = self.pixel_to_plane(PixelPoint(pixel.0 + Vector2::new(0.0, 1.0)), height_m)?;
+        Some(0.5 * (a.distance_m(b) + a.distance_m(c)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn strong_lens() -> Intrinsics {
+        Intrinsics {
+            width: 1280,
+            height: 720,
+            fx: 700.0,
+            fy: 702.0,
+            cx: 641.3,
+            cy: 358.2,
+            skew: 0.0,
+            distortion: PlumbBob { k1: -0.3, k2: 0.09, p1: 0.001, p2: -0.0007, k3: -0.01 },
+        }
+    }
+
+    #[test]
+    fn camera_info_round_trip() {
+        let intrinsics = strong_lens();
+        let text = intrinsics.to_camera_info_string("cam7");
+        let back = Intrinsics::from_camera_info_str(&text).unwrap();
+        assert_eq!(back, intrinsics);
+    }
+
+    #[test]
+    fn reads_the_example_camera_info() {
+        let text = "image_width: 320\nimage_height: 240\ncamera_name: cam0\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [210, 0, 162.6, 0, 210, 117.1, 0, 0, 1]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.06, 0.01, 0.0005, -0.0003, 0]\n";
+        let intrinsics = Intrinsics::from_camera_info_str(text).unwrap();
+        assert_eq!((intrinsics.width, intrinsics.height), (320, 240));
+        assert_eq!(intrinsics.cx, 162.6);
+        assert_eq!(intrinsics.distortion.k1, -0.06);
+        assert_eq!(intrinsics.distortion.p1, 0.0005);
+    }
+
+    #[test]
+    fn camera_info_errors_name_the_field() {
+        let err = Intrinsics::from_camera_info_str("image_width: 3\nimage_height: 2\ncamera_matrix: {data: [1, 2]}\n")
+            .unwrap_err();
+        assert!(err.contains("camera_matrix"), "{err}");
+        let err = Intrinsics::from_camera_info_str(
+            "image_width: 3\nimage_height: 2\ncamera_matrix: {data: [0,0,1,0,1,1,0,0,1]}\n",
+        )
+        .unwrap_err();
+        assert!(err.contains("focal"), "{err}");
+        let err = Intrinsics::from_camera_info_str(
+            "image_width: 3\nimage_height: 2\ncamera_matrix: {data: [1,0,1,0,1,1,0,0,1]}\ndistortion_model: equidistant\n",
+        )
+        .unwrap_err();
+        assert!(err.contains("equidistant"), "{err}");
+    }
+
+    #[test]
+    fn distort_undistort_round_trip_over_the_whole_image() {
+        for intrinsics in [strong_lens(), Intrinsics { distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 }, ..strong_lens() }] {
+            let mut worst = 0.0f64;
+            for v in (0..intrinsics.height).step_by(8) {
+                for u in (0..intrinsics.width).step_by(8) {
+                    let raw = PixelPoint::new(u as f64, v as f64);
+                    let back = intrinsics.distort_pixel(intrinsics.undistort_pixel(raw));
+                    worst = worst.max((back.0 - raw.0).norm());
+                }
+            }
+            // Corners included (the loop reaches u = 1272, v = 712; add the last pixel).
+            let corner = PixelPoint::new(1279.0, 719.0);
+            let back = intrinsics.distort_pixel(intrinsics.undistort_pixel(corner));
+            worst = worst.max((back.0 - corner.0).norm());
+            assert!(worst < 0.01, "worst round trip error {worst} px");
+        }
+    }
+
+    #[test]
+    fn projection_at_height_matches_an_independent_ray_plane_intersection() {
+        let camera = Camera {
+            intrinsics: strong_lens(),
+            pose: CameraPose::looking_down_tilted(WorldPoint::new(2.0, 1.5, 3.0), 0.4, 0.03, -0.02),
+        };
+        let centre = camera.pose.centre_in_world().0;
+        for (u, v) in [(10.0, 15.0), (640.0, 360.0), (1200.0, 700.0), (300.0, 650.0)] {
+            let pixel = PixelPoint::new(u, v);
+            for h in [0.0, 0.2, 0.75] {
+                let hit = camera.pixel_to_plane(pixel, h).unwrap();
+                // Independent: the ray through centre and the world point that
+                // projects to `pixel` at depth 1 in the camera frame.
+                let n = camera.intrinsics.pixel_to_normalized(pixel).0;
+                let p_cam = Point3::new(n.x, n.y, 1.0);
+                let p_world = camera.pose.camera_from_world.inverse_transform_point(&p_cam);
+                let direction = p_world - centre;
+                let t = (h - centre.z) / direction.z;
+                let expected = centre + direction * t;
+                assert!((hit.0.x - expected.x).abs() < 1e-9 && (hit.0.y - expected.y).abs() < 1e-9);
+                // And back to the same pixel.
+                let again = camera.plane_to_pixel(hit, h).unwrap();
+                assert!((again.0 - pixel.0).norm() < 1e-6, "{again:?} vs {pixel:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn looking_down_maps_world_axes_as_documented() {
+        let camera = Camera {
+            intrinsics: Intrinsics { distortion: PlumbBob::NONE, ..strong_lens() },
+            pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 3.0), 0.0),
+        };
+        let origin = camera.world_to_pixel(WorldPoint::new(0.0, 0.0, 0.0)).unwrap();
+        let plus_x = camera.world_to_pixel(WorldPoint::new(0.1, 0.0, 0.0)).unwrap();
+        let plus_y = camera.world_to_pixel(WorldPoint::new(0.0, 0.1, 0.0)).unwrap();
+        assert!(plus_x.0.x > origin.0.x && (plus_x.0.y - origin.0.y).abs() < 1e-9);
+        assert!(plus_y.0.y < origin.0.y && (plus_y.0.x - origin.0.x).abs() < 1e-9);
+        assert!((camera.pose.centre_in_world().0 - Point3::new(0.0, 0.0, 3.0)).norm() < 1e-12);
+    }
+}
