@@ -1,0 +1,325 @@
+//! The CPU backend: classification, 8-connected components and blob
+//! statistics in one pass over each frame, run by run.
+//!
+//! Each cell row is classified through the [`ColourTable`], cut into runs
+//! of equal class, and each run is joined (union-find) with the runs of the
+//! same class touching it in the row above, diagonals included. Moments of a
+//! run have closed forms, so statistics cost per run, not per cell: the work
+//! beyond classification scales with the foreground, a few percent of a
+//! floor.
+
+use super::lut::ColourTable;
+use super::{Blob, CellBox};
+use crate::frame::YuvFrame;
+
+/// A horizontal run of cells of one class.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    x_first: u32,
+    x_last: u32,
+    row: u32,
+    class: u8,
+}
+
+/// Reusable buffers of the CPU backend for one camera: allocated once,
+/// grown as needed, never per frame once warm.
+#[derive(Debug, Default)]
+pub struct CpuLabeller {
+    row_classes: Vec<u8>,
+    runs: Vec<Run>,
+    parent: Vec<u32>,
+    blob_of_root: Vec<u32>,
+}
+
+impl CpuLabeller {
+    /// A labeller with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Finds every blob of `frame` into `blobs` (cleared first), ordered by
+    /// each blob's first cell in raster order.
+    pub fn label(&mut self, table: &ColourTable, frame: &YuvFrame<'_>, blobs: &mut Vec<Blob>) {
+        blobs.clear();
+        self.runs.clear();
+        self.parent.clear();
+        let cell_width = frame.cell_width();
+        self.row_classes.resize(cell_width, 0);
+
+        let mut previous_row = 0..0;
+        for row in 0..frame.cell_height() {
+            classify_row(table, frame, row, &mut self.row_classes);
+            let current_start = self.runs.len();
+            push_runs(&self.row_classes, row as u32, &mut self.runs);
+            for index in current_start..self.runs.len() {
+                self.parent.push(index as u32);
+            }
+            self.join_with_previous(previous_row.clone(), current_start..self.runs.len());
+            previous_row = current_start..self.runs.len();
+        }
+        self.collect(blobs);
+    }
+
+    /// Unions each run of the current row with the touching runs of the
+    /// same class in the previous row (8-connectivity: runs touch when
+    /// their column spans overlap or meet diagonally).
+    fn join_with_previous(&mut self, previous: std::ops::Range<usize>, current: std::ops::Range<usize>) {
+        let mut first_candidate = previous.start;
+        for index in current {
+            let run = self.runs[index];
+            // Previous-row runs are sorted by column; skip those entirely left.
+            while first_candidate < previous.end && self.runs[first_candidate].x_last + 1 < run.x_first {
+                first_candidate += 1;
+            }
+            let mut above = first_candidate;
+            while above < previous.end && self.runs[above].x_first <= run.x_last + 1 {
+                if self.runs[above].class == run.class {
+                    union(&mut self.parent, above as u32, index as u32);
+                }
+                above += 1;
+            }
+        }
+    }
+
+    fn collect(&mut self, blobs: &mut Vec<Blob>) {
+        const UNASSIGNED: u32 = u32::MAX;
+        self.blob_of_root.clear();
+        self.blob_of_root.resize(self.runs.len(), UNASSIGNED);
+        for index in 0..self.runs.len() {
+            let root = find(&mut self.parent, index as u32) as usize;
+            let run = self.runs[index];
+            if self.blob_of_root[root] == UNASSIGNED {
+                self.blob_of_root[root] = blobs.len() as u32;
+                blobs.push(Blob::empty(run.class, run.x_first, run.row));
+            }
+            blobs[self.blob_of_root[root] as usize].add_run(run.x_first, run.x_last, run.row);
+        }
+    }
+}
+
+fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut [u8]) {
+    let luma_top = &frame.y[2 * row * frame.y_stride..][..frame.width as usize];
+    let luma_bottom = &frame.y[(2 * row + 1) * frame.y_stride..][..frame.width as usize];
+    let u = &frame.u[row * frame.uv_stride..][..out.len()];
+    let v = &frame.v[row * frame.uv_stride..][..out.len()];
+    for (cell, class) in out.iter_mut().enumerate() {
+        *class = table.classify(cell_luma(luma_top, luma_bottom, cell), u[cell], v[cell]);
+    }
+}
+
+/// The mean luma of a cell's 2x2 block, rounded half up: the one rule every
+/// backend uses.
+#[inline]
+pub fn cell_luma(luma_top: &[u8], luma_bottom: &[u8], cell: usize) -> u8 {
+    let sum = luma_top[2 * cell] as u32
+        + luma_top[2 * cell + 1] as u32
+        + luma_bottom[2 * cell] as u32
+        + luma_bottom[2 * cell + 1] as u32;
+    ((sum + 2) >> 2) as u8
+}
+
+fn push_runs(classes: &[u8], row: u32, runs: &mut Vec<Run>) {
+    let mut x = 0;
+    while x < classes.len() {
+        // Most cells are floor: skip zeros eight at a time.
+        while x + 8 <= classes.len() && u64::from_ne_bytes(classes[x..x + 8].try_into().unwrap()) == 0 {
+            x += 8;
+        }
+        while x < classes.len() && classes[x] == 0 {
+            x += 1;
+        }
+        if x == classes.len() {
+            break;
+        }
+        let class = classes[x];
+        let start = x;
+        while x < classes.len() && classes[x] == class {
+            x += 1;
+        }
+        runs.push(Run { x_first: start as u32, x_last: x as u32 - 1, row, class });
+    }
+}
+
+fn find(parent: &mut [u32], mut node: u32) -> u32 {
+    while parent[node as usize] != node {
+        // Path halving keeps trees flat without recursion.
+        let grandparent = parent[parent[node as usize] as usize];
+        parent[node as usize] = grandparent;
+        node = grandparent;
+    }
+    node
+}
+
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let root_a = find(parent, a);
+    let root_b = find(parent, b);
+    // The smaller index becomes the root, so a blob's root is its first run
+    // in raster order.
+    if root_a < root_b {
+        parent[root_b as usize] = root_a;
+    } else if root_b < root_a {
+        parent[root_a as usize] = root_b;
+    }
+}
+
+impl Blob {
+    fn empty(class: u8, x: u32, row: u32) -> Self {
+        Blob {
+            class,
+            m00: 0,
+            m10: 0,
+            m01: 0,
+            m20: 0,
+            m11: 0,
+            m02: 0,
+            bbox: CellBox { x_min: x, y_min: row, x_max: x, y_max: row },
+        }
+    }
+
+    fn add_run(&mut self, x_first: u32, x_last: u32, row: u32) {
+        let n = (x_last - x_first + 1) as u64;
+        let (a, b, y) = (x_first as u64, x_last as u64, row as u64);
+        let sum_x = n * (a + b) / 2;
+        // Sum of squares a^2 + ... + b^2 from the prefix formula k(k+1)(2k+1)/6.
+        let prefix = |k: u64| k * (k + 1) * (2 * k + 1) / 6;
+        let sum_xx = prefix(b) - if a == 0 { 0 } else { prefix(a - 1) };
+        self.m00 += n;
+        self.m10 += sum_x;
+        self.m01 += n * y;
+        self.m20 += sum_xx;
+        self.m11 += y * sum_x;
+        self.m02 += n * y * y;
+        self.bbox.x_min = self.bbox.x_min.min(x_first);
+        self.bbox.x_max = self.bbox.x_max.max(x_last);
+        self.bbox.y_min = self.bbox.y_min.min(row);
+        self.bbox.y_max = self.bbox.y_max.max(row);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::detect::oracle::{flood_fill_blobs, frame_from_classes};
+
+    fn label_classes(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
+        let table = ColourTable::default();
+        let frame = frame_from_classes(&table, classes, width, height);
+        let mut blobs = Vec::new();
+        CpuLabeller::new().label(&table, &frame.as_frame(), &mut blobs);
+        blobs
+    }
+
+    fn assert_matches_flood_fill(classes: &[u8], width: usize, height: usize) {
+        let fast = label_classes(classes, width, height);
+        let oracle = flood_fill_blobs(classes, width, height);
+        // Both list blobs in raster order of their first cell: no sorting.
+        assert_eq!(fast, oracle, "{width}x{height}");
+    }
+
+    /// Adversarial class images, drawn in the source.
+    fn spiral(size: usize) -> Vec<u8> {
+        let mut cells = vec![0u8; size * size];
+        let (mut x0, mut y0, mut x1, mut y1) = (0i64, 0i64, size as i64 - 1, size as i64 - 1);
+        while x0 <= x1 && y0 <= y1 {
+            for x in x0..=x1 {
+                cells[y0 as usize * size + x as usize] = 1;
+            }
+            for y in y0..=y1 {
+                cells[y as usize * size + x1 as usize] = 1;
+            }
+            for x in x0..=x1 {
+                cells[y1 as usize * size + x as usize] = 1;
+            }
+            for y in (y0 + 2)..=y1 {
+                cells[y as usize * size + x0 as usize] = 1;
+            }
+            if x0 + 2 <= x1 {
+                cells[(y0 + 2) as usize * size + (x0 + 1) as usize] = 1;
+            }
+            x0 += 2;
+            y0 += 2;
+            x1 -= 2;
+            y1 -= 2;
+        }
+        cells
+    }
+
+    #[test]
+    fn adversarial_shapes_match_the_flood_fill() {
+        let (w, h) = (37, 23);
+        let comb: Vec<u8> = (0..w * h).map(|i| ((i % w) % 2 == 0 || i / w == h - 1) as u8 * 3).collect();
+        let checker: Vec<u8> = (0..w * h).map(|i| (((i % w) + (i / w)) % 2) as u8 * 2).collect();
+        let checker_two: Vec<u8> = (0..w * h).map(|i| 1 + (((i % w) + (i / w)) % 2) as u8).collect();
+        let full = vec![5u8; w * h];
+        let diagonal: Vec<u8> = (0..w * h).map(|i| ((i % w) == (i / w)) as u8 * 4).collect();
+        let anti_diagonal: Vec<u8> = (0..w * h).map(|i| ((i % w) + (i / w) == w - 1) as u8 * 6).collect();
+        for cells in [&comb, &checker, &checker_two, &full, &diagonal, &anti_diagonal] {
+            assert_matches_flood_fill(cells, w, h);
+        }
+        assert_matches_flood_fill(&spiral(41), 41, 41);
+        // A comb whose teeth join only at the bottom: one blob.
+        assert_eq!(label_classes(&comb, w, h).len(), 1);
+        // A checkerboard is one blob through its diagonals.
+        assert_eq!(label_classes(&checker, w, h).len(), 1);
+        assert_eq!(label_classes(&full, w, h)[0].m00, (w * h) as u64);
+    }
+
+    #[test]
+    fn a_u_shape_merges_late() {
+        #[rustfmt::skip]
+        let cells = [
+            1, 0, 0, 0, 1,
+            1, 0, 2, 0, 1,
+            1, 0, 2, 0, 1,
+            1, 1, 1, 1, 1,
+        ];
+        let blobs = label_classes(&cells, 5, 4);
+        assert_eq!(blobs.len(), 2);
+        assert_eq!(blobs[0].m00, 11);
+        assert_eq!(blobs[0].bbox, CellBox { x_min: 0, y_min: 0, x_max: 4, y_max: 3 });
+        assert_eq!(blobs[1].class, 2);
+        assert_eq!((blobs[1].m00, blobs[1].m10, blobs[1].m01), (2, 4, 3));
+        assert_matches_flood_fill(&cells, 5, 4);
+    }
+
+    #[test]
+    fn reused_labeller_gives_the_same_table() {
+        let table = ColourTable::default();
+        let cells = spiral(17);
+        let frame = frame_from_classes(&table, &cells, 17, 17);
+        let mut labeller = CpuLabeller::new();
+        let (mut first, mut second) = (Vec::new(), Vec::new());
+        labeller.label(&table, &frame.as_frame(), &mut first);
+        labeller.label(&table, &frame.as_frame(), &mut second);
+        assert_eq!(first, second);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+
+        #[test]
+        fn random_class_images_match_the_flood_fill(
+            width in 1usize..48,
+            height in 1usize..40,
+            density in 0.0f64..1.0,
+            classes in 1u8..=6,
+            seed in any::<u64>(),
+        ) {
+            let mut state = seed | 1;
+            let cells: Vec<u8> = (0..width * height)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    let r = (state >> 11) as f64 / (1u64 << 53) as f64;
+                    if r < density { 1 + (state % classes as u64) as u8 } else { 0 }
+                })
+                .collect();
+            let fast = label_classes(&cells, width, height);
+            let oracle = flood_fill_blobs(&cells, width, height);
+            prop_assert_eq!(fast, oracle);
+        }
+    }
+}

@@ -1,0 +1,58 @@
+//! The detection stage: YUV 4:2:0 frames in, blob tables out.
+//!
+//! Contract, identical for every backend:
+//! - one cell per 2x2 luma block and its U, V sample; the cell's luma is the
+//!   block mean rounded half up ([`cpu::cell_luma`]);
+//! - the cell's class is [`lut::ColourTable::classify`] of (luma, U, V);
+//! - blobs are the 8-connected components of equal non-zero class;
+//! - each blob carries its class, exact integer raw moments over cell
+//!   coordinates (cell (i, j) at column i, row j; its centre is luma pixel
+//!   (2i + 0.5, 2j + 0.5)) and its inclusive cell bounding box;
+//! - the CPU backend lists blobs in raster order of their first cell;
+//!   compare other backends' tables after [`normalize`].
+
+pub mod cpu;
+pub mod lut;
+pub mod oracle;
+
+pub use cpu::CpuLabeller;
+pub use lut::ColourTable;
+
+/// Inclusive bounding box in cell coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct CellBox {
+    /// Leftmost cell column.
+    pub x_min: u32,
+    /// Top cell row.
+    pub y_min: u32,
+    /// Rightmost cell column.
+    pub x_max: u32,
+    /// Bottom cell row.
+    pub y_max: u32,
+}
+
+/// One connected component of one colour class, in cell coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Blob {
+    /// Colour class (1..=6, see [`lut::colour_of`]).
+    pub class: u8,
+    /// Cell count.
+    pub m00: u64,
+    /// Sum of cell columns.
+    pub m10: u64,
+    /// Sum of cell rows.
+    pub m01: u64,
+    /// Sum of squared columns.
+    pub m20: u64,
+    /// Sum of column x row.
+    pub m11: u64,
+    /// Sum of squared rows.
+    pub m02: u64,
+    /// Bounding box.
+    pub bbox: CellBox,
+}
+
+/// Sorts a blob table into a canonical order, for comparing backends.
+pub fn normalize(blobs: &mut [Blob]) {
+    blobs.sort_unstable();
+}

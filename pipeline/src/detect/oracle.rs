@@ -1,0 +1,112 @@
+//! Scalar oracles the fast backends are held equal to, and frames made
+//! from class images for their tests.
+
+use std::collections::VecDeque;
+
+use super::lut::{table_index, ColourTable, TABLE_LEN};
+use super::{Blob, CellBox};
+use crate::frame::OwnedYuvFrame;
+
+/// Connected components of a class image (`width * height` cells, 0 =
+/// background) by breadth-first flood fill, 8-connected, with the same
+/// statistics as the backends; raster order of first cells.
+pub fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
+    assert_eq!(classes.len(), width * height, "class image size");
+    let mut seen = vec![false; classes.len()];
+    let mut blobs = Vec::new();
+    let mut queue = VecDeque::new();
+    for start in 0..classes.len() {
+        if seen[start] || classes[start] == 0 {
+            continue;
+        }
+        let class = classes[start];
+        let (x0, y0) = ((start % width) as u32, (start / width) as u32);
+        let mut blob = Blob {
+            class,
+            m00: 0,
+            m10: 0,
+            m01: 0,
+            m20: 0,
+            m11: 0,
+            m02: 0,
+            bbox: CellBox { x_min: x0, y_min: y0, x_max: x0, y_max: y0 },
+        };
+        seen[start] = true;
+        queue.push_back(start);
+        while let Some(cell) = queue.pop_front() {
+            let (x, y) = ((cell % width) as u64, (cell / width) as u64);
+            blob.m00 += 1;
+            blob.m10 += x;
+            blob.m01 += y;
+            blob.m20 += x * x;
+            blob.m11 += x * y;
+            blob.m02 += y * y;
+            blob.bbox.x_min = blob.bbox.x_min.min(x as u32);
+            blob.bbox.x_max = blob.bbox.x_max.max(x as u32);
+            blob.bbox.y_min = blob.bbox.y_min.min(y as u32);
+            blob.bbox.y_max = blob.bbox.y_max.max(y as u32);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx < 0 || ny < 0 || nx >= width as i64 || ny >= height as i64 {
+                        continue;
+                    }
+                    let next = ny as usize * width + nx as usize;
+                    if !seen[next] && classes[next] == class {
+                        seen[next] = true;
+                        queue.push_back(next);
+                    }
+                }
+            }
+        }
+        blobs.push(blob);
+    }
+    blobs
+}
+
+/// A (Y, U, V) sample that `table` classifies as `class`, for each class
+/// 0..=6 the table produces; `None` where no bin has that class.
+pub fn representative_samples(table: &ColourTable) -> [Option<[u8; 3]>; 7] {
+    let mut samples = [None; 7];
+    // Prefer mid-bin, mid-brightness samples: scan from bright to dark.
+    for y in (0..=255u8).rev().step_by(8) {
+        for u in (2..=255u8).step_by(4) {
+            for v in (2..=255u8).step_by(4) {
+                let class = table.classify(y, u, v) as usize;
+                debug_assert!(table_index(y, u, v) < TABLE_LEN);
+                if class < samples.len() && samples[class].is_none() {
+                    samples[class] = Some([y, u, v]);
+                }
+            }
+        }
+    }
+    samples
+}
+
+/// A yuv420p frame of `2 * width` x `2 * height` pixels whose cell classes
+/// under `table` are exactly `classes`; luma varies inside each 2x2 block
+/// (the block mean stays the sample's) to exercise the averaging rule.
+pub fn frame_from_classes(
+    table: &ColourTable,
+    classes: &[u8],
+    width: usize,
+    height: usize,
+) -> OwnedYuvFrame {
+    let samples = representative_samples(table);
+    let mut frame = OwnedYuvFrame::filled(2 * width as u32, 2 * height as u32, [0, 128, 128]);
+    let luma_width = 2 * width;
+    for (cell, &class) in classes.iter().enumerate() {
+        let [y, u, v] = samples[class as usize].expect("table has a sample for every class used");
+        let (cx, cy) = (cell % width, cell / width);
+        // +1, -1, +1, -1 around the mean keeps the rounded mean at y.
+        let (hi, lo) = (y.saturating_add(1), y.saturating_sub(1));
+        let (hi, lo) = if hi as u16 + lo as u16 == 2 * y as u16 { (hi, lo) } else { (y, y) };
+        frame.y[2 * cy * luma_width + 2 * cx] = hi;
+        frame.y[2 * cy * luma_width + 2 * cx + 1] = lo;
+        frame.y[(2 * cy + 1) * luma_width + 2 * cx] = lo;
+        frame.y[(2 * cy + 1) * luma_width + 2 * cx + 1] = hi;
+        frame.u[cell] = u;
+        frame.v[cell] = v;
+    }
+    frame
+}

@@ -1,0 +1,125 @@
+//! Frames as the decoder hands them over: YUV 4:2:0 planes, borrowed.
+
+/// One camera frame in planar YUV 4:2:0 (yuv420p), borrowed from its owner
+/// (the decoder, or an embedding host). Width and height are even; the
+/// chroma planes are `width / 2` x `height / 2` samples.
+#[derive(Debug, Clone, Copy)]
+pub struct YuvFrame<'a> {
+    /// Luma width, pixels.
+    pub width: u32,
+    /// Luma height, pixels.
+    pub height: u32,
+    /// Luma plane, `y_stride` bytes per row, at least `height` rows.
+    pub y: &'a [u8],
+    /// Bytes per luma row (>= width).
+    pub y_stride: usize,
+    /// Cb plane, `uv_stride` bytes per row.
+    pub u: &'a [u8],
+    /// Cr plane, `uv_stride` bytes per row.
+    pub v: &'a [u8],
+    /// Bytes per chroma row (>= width / 2).
+    pub uv_stride: usize,
+}
+
+/// Why a frame's planes do not fit its declared size.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// Odd or zero sizes cannot be 4:2:0 cells.
+    #[error("frame size {width}x{height}: width and height must be even and non-zero")]
+    OddSize {
+        /// Declared width.
+        width: u32,
+        /// Declared height.
+        height: u32,
+    },
+    /// A plane is shorter than its stride and rows require.
+    #[error("{plane} plane has {got} bytes, {need} needed for {width}x{height}")]
+    ShortPlane {
+        /// "Y", "U" or "V".
+        plane: &'static str,
+        /// Bytes given.
+        got: usize,
+        /// Bytes required.
+        need: usize,
+        /// Declared width.
+        width: u32,
+        /// Declared height.
+        height: u32,
+    },
+}
+
+impl<'a> YuvFrame<'a> {
+    /// Chroma (cell) width: one cell per 2x2 luma block.
+    pub fn cell_width(&self) -> usize {
+        self.width as usize / 2
+    }
+
+    /// Chroma (cell) height.
+    pub fn cell_height(&self) -> usize {
+        self.height as usize / 2
+    }
+
+    /// Checks sizes and strides against the planes' lengths.
+    pub fn validate(&self) -> Result<(), FrameError> {
+        let (width, height) = (self.width, self.height);
+        if width == 0 || height == 0 || width % 2 == 1 || height % 2 == 1 {
+            return Err(FrameError::OddSize { width, height });
+        }
+        let need = |stride: usize, row: usize, rows: usize| stride * (rows - 1) + row;
+        let checks = [
+            ("Y", self.y.len(), self.y_stride, width as usize, height as usize),
+            ("U", self.u.len(), self.uv_stride, self.cell_width(), self.cell_height()),
+            ("V", self.v.len(), self.uv_stride, self.cell_width(), self.cell_height()),
+        ];
+        for (plane, got, stride, row, rows) in checks {
+            let need = if stride < row { usize::MAX } else { need(stride, row, rows) };
+            if got < need {
+                return Err(FrameError::ShortPlane { plane, got, need, width, height });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// An owned yuv420p frame with tight strides, for tests, benches and the
+/// simulator.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OwnedYuvFrame {
+    /// Luma width.
+    pub width: u32,
+    /// Luma height.
+    pub height: u32,
+    /// `width * height` bytes.
+    pub y: Vec<u8>,
+    /// `width / 2 * height / 2` bytes.
+    pub u: Vec<u8>,
+    /// `width / 2 * height / 2` bytes.
+    pub v: Vec<u8>,
+}
+
+impl OwnedYuvFrame {
+    /// A frame filled with one colour.
+    pub fn filled(width: u32, height: u32, yuv: [u8; 3]) -> Self {
+        let luma = width as usize * height as usize;
+        Self {
+            width,
+            height,
+            y: vec![yuv[0]; luma],
+            u: vec![yuv[1]; luma / 4],
+            v: vec![yuv[2]; luma / 4],
+        }
+    }
+
+    /// Borrows it as a [`YuvFrame`].
+    pub fn as_frame(&self) -> YuvFrame<'_> {
+        YuvFrame {
+            width: self.width,
+            height: self.height,
+            y: &self.y,
+            y_stride: self.width as usize,
+            u: &self.u,
+            v: &self.v,
+            uv_stride: self.width as usize / 2,
+        }
+    }
+}

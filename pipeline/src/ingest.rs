@@ -1,0 +1,412 @@
+//! Video in: one camera's source through FFmpeg, frames handed on as the
+//! decoder's own yuv420p planes.
+//!
+//! Files, `rtsp://` URLs (TCP transport, socket timeout) and anything else
+//! FFmpeg opens by name. Timestamps come from each frame's PTS in seconds
+//! of stream time. Streams in another pixel format (a webcam's YUYV or
+//! MJPEG's yuvj420p) are converted once per frame with swscale; yuv420p
+//! frames pass through untouched.
+
+use std::time::Duration;
+
+use ffmpeg_next as ffmpeg;
+use ffmpeg::{codec, decoder, format, frame, media, software::scaling, Dictionary, Rational};
+
+use crate::frame::YuvFrame;
+use crate::video::encode::init_ffmpeg;
+
+/// Errors of a camera's source; each names the camera and its source.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IngestError {
+    /// The source could not be opened (missing file, refused connection).
+    #[error("camera {camera:?}: cannot open {source_name}: {reason}")]
+    Open {
+        /// Camera name.
+        camera: String,
+        /// File, URL or device.
+        source_name: String,
+        /// FFmpeg's reason.
+        reason: String,
+    },
+    /// The source has no video stream, or no decoder for it.
+    #[error("camera {camera:?}: {source_name}: {reason}")]
+    Stream {
+        /// Camera name.
+        camera: String,
+        /// File, URL or device.
+        source_name: String,
+        /// What is missing.
+        reason: String,
+    },
+    /// Reading or decoding failed mid-stream (corrupt data, lost connection).
+    #[error("camera {camera:?}: {source_name}: frame {frame}: {reason}")]
+    Decode {
+        /// Camera name.
+        camera: String,
+        /// File, URL or device.
+        source_name: String,
+        /// Frames delivered before the failure.
+        frame: u64,
+        /// FFmpeg's reason.
+        reason: String,
+    },
+}
+
+/// How to open and decode a source.
+#[derive(Debug, Clone)]
+pub struct SourceOptions {
+    /// Decoder threads (0 = FFmpeg's choice). One per camera keeps many
+    /// cameras from oversubscribing the cores.
+    pub decoder_threads: usize,
+    /// Skip H.264's deblocking filter: faster decoding; blockier edges.
+    pub skip_loop_filter: bool,
+    /// Socket timeout for network sources.
+    pub network_timeout: Duration,
+}
+
+impl Default for SourceOptions {
+    fn default() -> Self {
+        Self { decoder_threads: 1, skip_loop_filter: false, network_timeout: Duration::from_secs(5) }
+    }
+}
+
+/// A decoded frame, owned (FFmpeg's buffer), in yuv420p.
+pub struct DecodedFrame {
+    /// Stream time, seconds from the stream's start.
+    pub t_s: f64,
+    /// Index of the frame in its stream, from 0.
+    pub index: u64,
+    frame: frame::Video,
+}
+
+impl std::fmt::Debug for DecodedFrame {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DecodedFrame")
+            .field("t_s", &self.t_s)
+            .field("index", &self.index)
+            .field("width", &self.frame.width())
+            .field("height", &self.frame.height())
+            .finish()
+    }
+}
+
+impl DecodedFrame {
+    /// The planes as a borrowed [`YuvFrame`], without copying.
+    pub fn as_yuv(&self) -> YuvFrame<'_> {
+        YuvFrame {
+            width: self.frame.width() & !1,
+            height: self.frame.height() & !1,
+            y: self.frame.data(0),
+            y_stride: self.frame.stride(0),
+            u: self.frame.data(1),
+            v: self.frame.data(2),
+            uv_stride: self.frame.stride(1),
+        }
+    }
+}
+
+/// One camera's open source.
+pub struct VideoSource {
+    camera: String,
+    source_name: String,
+    input: format::context::Input,
+    decoder: decoder::Video,
+    stream_index: usize,
+    time_base: Rational,
+    start_pts: Option<i64>,
+    scaler: Option<(scaling::Context, format::Pixel, u32, u32)>,
+    decoded: frame::Video,
+    delivered: u64,
+    draining: bool,
+    finished: bool,
+}
+
+impl std::fmt::Debug for VideoSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VideoSource")
+            .field("camera", &self.camera)
+            .field("source", &self.source_name)
+            .field("delivered", &self.delivered)
+            .finish()
+    }
+}
+
+// SAFETY: the FFmpeg contexts are owned exclusively by this value and used
+// from one thread at a time; FFmpeg allows a context to move between threads.
+unsafe impl Send for VideoSource {}
+
+impl VideoSource {
+    /// Opens `source_name` (file, URL, device) for camera `camera`.
+    pub fn open(camera: &str, source_name: &str, options: &SourceOptions) -> Result<Self, IngestError> {
+        init_ffmpeg();
+        let open_error = |reason: String| IngestError::Open {
+            camera: camera.to_string(),
+            source_name: source_name.to_string(),
+            reason,
+        };
+        let stream_error = |reason: String| IngestError::Stream {
+            camera: camera.to_string(),
+            source_name: source_name.to_string(),
+            reason,
+        };
+        let mut dictionary = Dictionary::new();
+        if source_name.starts_with("rtsp://") {
+            dictionary.set("rtsp_transport", "tcp");
+            dictionary.set("timeout", &options.network_timeout.as_micros().to_string());
+        } else if source_name.contains("://") {
+            dictionary.set("rw_timeout", &options.network_timeout.as_micros().to_string());
+        }
+        if !source_name.contains("://") && !std::path::Path::new(source_name).exists() {
+            return Err(open_error("no such file".into()));
+        }
+        let input = format::input_with_dictionary(&source_name, dictionary)
+            .map_err(|e| open_error(e.to_string()))?;
+        let stream = input
+            .streams()
+            .best(media::Type::Video)
+            .ok_or_else(|| stream_error("no video stream".into()))?;
+        let stream_index = stream.index();
+        let time_base = stream.time_base();
+        let mut context = codec::context::Context::from_parameters(stream.parameters())
+            .map_err(|e| stream_error(format!("unsupported codec parameters: {e}")))?;
+        context.set_threading(codec::threading::Config {
+            kind: codec::threading::Type::Frame,
+            count: options.decoder_threads,
+            safe: false,
+        });
+        let mut decoder = context.decoder();
+        if options.skip_loop_filter {
+            decoder.skip_loop_filter(codec::discard::Discard::All);
+        }
+        let decoder = decoder.video().map_err(|e| stream_error(format!("no decoder: {e}")))?;
+        Ok(Self {
+            camera: camera.to_string(),
+            source_name: source_name.to_string(),
+            input,
+            decoder,
+            stream_index,
+            time_base,
+            start_pts: None,
+            scaler: None,
+            decoded: frame::Video::empty(),
+            delivered: 0,
+            draining: false,
+            finished: false,
+        })
+    }
+
+    /// The camera's name.
+    pub fn camera(&self) -> &str {
+        &self.camera
+    }
+
+    /// Frames per second the container declares, if it does.
+    pub fn declared_fps(&self) -> Option<f64> {
+        let stream = self.input.stream(self.stream_index)?;
+        let rate = stream.avg_frame_rate();
+        (rate.numerator() > 0 && rate.denominator() > 0).then(|| f64::from(rate))
+    }
+
+    /// Frames delivered so far.
+    pub fn frames_delivered(&self) -> u64 {
+        self.delivered
+    }
+
+    /// The next frame, `Ok(None)` at the end of the stream. A stream that
+    /// breaks off mid-way (a truncated file) ends with `Ok(None)` after the
+    /// last whole frame; FFmpeg logs what it skipped.
+    pub fn next_frame(&mut self) -> Result<Option<DecodedFrame>, IngestError> {
+        loop {
+            if self.finished {
+                return Ok(None);
+            }
+            match self.decoder.receive_frame(&mut self.decoded) {
+                Ok(()) => return self.deliver().map(Some),
+                Err(ffmpeg::Error::Eof) => {
+                    self.finished = true;
+                    return Ok(None);
+                }
+                Err(ffmpeg::Error::Other { errno }) if errno == ffmpeg::error::EAGAIN => {}
+                Err(e) => return Err(self.decode_error(e.to_string())),
+            }
+            if self.draining {
+                // The decoder wants nothing more but has not said EOF yet.
+                continue;
+            }
+            self.feed()?;
+        }
+    }
+
+    fn feed(&mut self) -> Result<(), IngestError> {
+        loop {
+            let mut packet = ffmpeg::Packet::empty();
+            match packet.read(&mut self.input) {
+                Ok(()) => {
+                    if packet.stream() != self.stream_index {
+                        continue;
+                    }
+                    // Corrupt packets are skipped: the decoder conceals what
+                    // it can and the next keyframe recovers.
+                    if let Err(e) = self.decoder.send_packet(&packet) {
+                        tracing::warn!(camera = %self.camera, "skipping a corrupt packet: {e}");
+                    }
+                    return Ok(());
+                }
+                Err(ffmpeg::Error::Eof) => break,
+                Err(e) => {
+                    // A read error mid-file (truncation) ends the stream cleanly.
+                    tracing::warn!(camera = %self.camera, source = %self.source_name,
+                        "stream ended early after {} frames: {e}", self.delivered);
+                    break;
+                }
+            }
+        }
+        self.draining = true;
+        self.decoder.send_eof().map_err(|e| self.decode_error(e.to_string()))
+    }
+
+    fn deliver(&mut self) -> Result<DecodedFrame, IngestError> {
+        let pts = self.decoded.pts().or(self.decoded.timestamp()).unwrap_or(self.delivered as i64);
+        let start = *self.start_pts.get_or_insert(pts);
+        let t_s = (pts - start) as f64 * f64::from(self.time_base);
+        let index = self.delivered;
+        self.delivered += 1;
+        let frame = self.to_yuv420p()?;
+        Ok(DecodedFrame { t_s, index, frame })
+    }
+
+    fn to_yuv420p(&mut self) -> Result<frame::Video, IngestError> {
+        let (format, width, height) =
+            (self.decoded.format(), self.decoded.width(), self.decoded.height());
+        if format == format::Pixel::YUV420P {
+            let mut out = frame::Video::empty();
+            // Moves FFmpeg's reference: no pixel is copied.
+            std::mem::swap(&mut out, &mut self.decoded);
+            return Ok(out);
+        }
+        let stale = !matches!(&self.scaler, Some((_, f, w, h)) if *f == format && *w == width && *h == height);
+        if stale {
+            let context = scaling::Context::get(
+                format,
+                width,
+                height,
+                format::Pixel::YUV420P,
+                width & !1,
+                height & !1,
+                scaling::Flags::FAST_BILINEAR,
+            )
+            .map_err(|e| self.decode_error(format!("no conversion from {format:?}: {e}")))?;
+            self.scaler = Some((context, format, width, height));
+        }
+        let mut out = frame::Video::empty();
+        let (scaler, ..) = self.scaler.as_mut().expect("scaler set above");
+        scaler.run(&self.decoded, &mut out).map_err(|e| IngestError::Decode {
+            camera: self.camera.clone(),
+            source_name: self.source_name.clone(),
+            frame: self.delivered,
+            reason: format!("pixel format conversion: {e}"),
+        })?;
+        Ok(out)
+    }
+
+    fn decode_error(&self, reason: String) -> IngestError {
+        IngestError::Decode {
+            camera: self.camera.clone(),
+            source_name: self.source_name.clone(),
+            frame: self.delivered,
+            reason,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn example(name: &str) -> String {
+        format!("{}/../../shared/spec/example/{name}", env!("CARGO_MANIFEST_DIR"))
+    }
+
+    #[test]
+    fn decodes_the_example_camera_with_timestamps() {
+        let mut source = VideoSource::open("cam0", &example("cam0.mp4"), &SourceOptions::default()).unwrap();
+        let mut count = 0;
+        while let Some(frame) = source.next_frame().unwrap() {
+            let yuv = frame.as_yuv();
+            yuv.validate().unwrap();
+            assert_eq!((yuv.width, yuv.height), (320, 240));
+            assert!((frame.t_s - frame.index as f64 / 15.0).abs() < 1e-6, "{frame:?}");
+            count += 1;
+        }
+        assert_eq!(count, 30);
+        assert_eq!(source.next_frame().unwrap().map(|f| f.index), None);
+    }
+
+    #[test]
+    fn a_missing_file_names_the_camera_and_file() {
+        let err = VideoSource::open("cam9", "/nonexistent/cam9.mp4", &SourceOptions::default()).unwrap_err();
+        let message = err.to_string();
+        assert!(message.contains("cam9") && message.contains("/nonexistent/cam9.mp4"), "{message}");
+    }
+
+    #[test]
+    fn a_truncated_file_ends_cleanly_and_a_corrupt_one_is_an_error_or_ends() {
+        let bytes = std::fs::read(example("cam1.mp4")).unwrap();
+        let dir = std::env::temp_dir().join(format!("nadir-ingest-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Truncated: the first 60 % of the file.
+        let truncated = dir.join("truncated.mp4");
+        std::fs::write(&truncated, &bytes[..bytes.len() * 6 / 10]).unwrap();
+        match VideoSource::open("camT", truncated.to_str().unwrap(), &SourceOptions::default()) {
+            Ok(mut source) => {
+                let mut frames = 0;
+                loop {
+                    match source.next_frame() {
+                        Ok(Some(_)) => frames += 1,
+                        Ok(None) => break,
+                        Err(e) => {
+                            assert!(e.to_string().contains("camT"), "{e}");
+                            break;
+                        }
+                    }
+                }
+                assert!(frames <= 30);
+            }
+            // A truncated MP4 may lose its index (moov) entirely: then open fails, naming it.
+            Err(e) => assert!(e.to_string().contains("camT") && e.to_string().contains("truncated.mp4")),
+        }
+        // Garbage: not a video at all.
+        let garbage = dir.join("garbage.mp4");
+        std::fs::write(&garbage, vec![0x5au8; 4096]).unwrap();
+        let err = VideoSource::open("camG", garbage.to_str().unwrap(), &SourceOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("camG") && err.to_string().contains("garbage.mp4"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+#[cfg(test)]
+mod detection_on_decoded_frames {
+    use crate::detect::{lut::colour_of, ColourTable, CpuLabeller};
+    use nadir_stitching::rig::Colour;
+
+    /// The example's first frame of cam0 shows amr-01's RGM strip and a
+    /// yellow tape lane: the decoded planes must yield exactly those blobs.
+    #[test]
+    fn the_example_frame_yields_its_tags_and_the_tape() {
+        let path = format!("{}/../../shared/spec/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
+        let mut source = super::VideoSource::open("cam0", &path, &Default::default()).unwrap();
+        let frame = source.next_frame().unwrap().unwrap();
+        let mut blobs = Vec::new();
+        CpuLabeller::new().label(&ColourTable::default(), &frame.as_yuv(), &mut blobs);
+        blobs.retain(|b| b.m00 >= 4);
+        let tags: Vec<_> = blobs.iter().filter(|b| (20..80).contains(&b.m00)).collect();
+        let colours: Vec<_> = tags.iter().map(|b| colour_of(b.class).unwrap()).collect();
+        assert_eq!(colours.len(), 3, "{blobs:?}");
+        for colour in [Colour::Red, Colour::Green, Colour::Magenta] {
+            assert!(colours.contains(&colour), "{colours:?}");
+        }
+        let lane = blobs.iter().find(|b| b.m00 > 200).expect("the tape lane");
+        assert_eq!(colour_of(lane.class), Some(Colour::Yellow));
+        assert!(lane.bbox.x_max - lane.bbox.x_min > 100, "a lane is long: {lane:?}");
+    }
+}
