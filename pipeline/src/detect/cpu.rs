@@ -196,6 +196,80 @@ impl Blob {
     }
 }
 
+/// The CPU backend for a whole frame set: one [`CpuLabeller`] per camera,
+/// cameras spread over up to `threads` scoped threads (1 = all on the
+/// caller's thread, which embedding hosts may prefer).
+#[derive(Debug)]
+pub struct CpuBackend {
+    table: ColourTable,
+    labellers: Vec<CpuLabeller>,
+    threads: usize,
+}
+
+impl CpuBackend {
+    /// A backend classifying through `table`, using at most `threads`
+    /// threads (0 = the machine's available parallelism).
+    pub fn new(table: ColourTable, threads: usize) -> Self {
+        let threads = if threads == 0 {
+            std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        } else {
+            threads
+        };
+        Self { table, labellers: Vec::new(), threads }
+    }
+
+    /// The colour table in use.
+    pub fn table(&self) -> &ColourTable {
+        &self.table
+    }
+
+    /// Labels every present frame of a frame set; `tables[i]` receives
+    /// camera i's blobs (cleared first; left empty for a missing frame).
+    pub fn detect(&mut self, frames: &[Option<YuvFrame<'_>>], tables: &mut Vec<Vec<Blob>>) {
+        tables.resize_with(frames.len(), Vec::new);
+        if self.labellers.len() < frames.len() {
+            self.labellers.resize_with(frames.len(), CpuLabeller::new);
+        }
+        let table = &self.table;
+        let mut work: Vec<_> = frames
+            .iter()
+            .zip(self.labellers.iter_mut())
+            .zip(tables.iter_mut())
+            .map(|((frame, labeller), blobs)| (frame, labeller, blobs))
+            .collect();
+        let threads = self.threads.min(work.len()).max(1);
+        if threads == 1 {
+            for (frame, labeller, blobs) in work {
+                label_or_clear(table, frame.as_ref(), labeller, blobs);
+            }
+            return;
+        }
+        // Interleaved chunks balance cameras of different sizes well enough.
+        let per_thread = work.len().div_ceil(threads);
+        std::thread::scope(|scope| {
+            for chunk in work.chunks_mut(per_thread) {
+                scope.spawn(move || {
+                    for (frame, labeller, blobs) in chunk.iter_mut() {
+                        label_or_clear(table, frame.as_ref(), labeller, blobs);
+                    }
+                });
+            }
+        });
+    }
+}
+
+fn label_or_clear(
+    table: &ColourTable,
+    frame: Option<&YuvFrame<'_>>,
+    labeller: &mut CpuLabeller,
+    blobs: &mut Vec<Blob>,
+) {
+    match frame {
+        Some(frame) => labeller.label(table, frame, blobs),
+        None => blobs.clear(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use proptest::prelude::*;
@@ -282,6 +356,28 @@ mod tests {
         assert_eq!(blobs[1].class, 2);
         assert_eq!((blobs[1].m00, blobs[1].m10, blobs[1].m01), (2, 4, 3));
         assert_matches_flood_fill(&cells, 5, 4);
+    }
+
+    #[test]
+    fn the_backend_labels_cameras_of_different_sizes_on_any_thread_count() {
+        let table = ColourTable::default();
+        let small = frame_from_classes(&table, &spiral(9), 9, 9);
+        let large = frame_from_classes(&table, &spiral(31), 31, 31);
+        let frames = [Some(small.as_frame()), None, Some(large.as_frame()), Some(small.as_frame())];
+        let mut expected = Vec::new();
+        for threads in [1, 2, 3] {
+            let mut backend = CpuBackend::new(table.clone(), threads);
+            let mut tables = vec![vec![Blob::empty(1, 0, 0)]; 1];
+            backend.detect(&frames, &mut tables);
+            assert_eq!(tables.len(), 4);
+            assert!(tables[1].is_empty());
+            assert_eq!(tables[0], flood_fill_blobs(&spiral(9), 9, 9));
+            assert_eq!(tables[2], flood_fill_blobs(&spiral(31), 31, 31));
+            if threads == 1 {
+                expected = tables.clone();
+            }
+            assert_eq!(tables, expected);
+        }
     }
 
     #[test]

@@ -15,7 +15,7 @@ pub mod cpu;
 pub mod lut;
 pub mod oracle;
 
-pub use cpu::CpuLabeller;
+pub use cpu::{CpuBackend, CpuLabeller};
 pub use lut::ColourTable;
 
 /// Inclusive bounding box in cell coordinates.
