@@ -105,7 +105,7 @@ pub struct Intrinsics {
     pub cx: f64,
     /// Principal point v, pixels.
     pub cy: f64,
-    /// Skew (K[0][1]); zero for every real camera but kept for round trips.
+    /// Skew (`K[0][1]`); zero for every real camera but kept for round trips.
     pub skew: f64,
     /// Lens distortion.
     pub distortion: PlumbBob,
@@ -173,7 +173,7 @@ impl Intrinsics {
     /// Reads a ROS `camera_info` YAML file. Errors name the file and field.
     pub fn from_camera_info_file(path: &Path) -> Result<Self, Error> {
         let text = std::fs::read_to_string(path)
-            .map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+            .map_err(|io_error| Error::Io { path: path.to_path_buf(), io_error })?;
         Self::from_camera_info_str(&text).map_err(|reason| Error::CameraInfo {
             path: path.to_path_buf(),
             reason,
