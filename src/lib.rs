@@ -17,4 +17,5 @@ pub use nadir_pipeline as pipeline;
 pub use nadir_stitching as stitching;
 pub use nadir_tracking as tracking;
 
+pub mod score;
 pub mod sim;

@@ -6,6 +6,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 pub mod calibrate;
+pub mod demo;
+pub mod run;
 pub mod sim;
 
 /// nadir: where every robot is, from cameras on the ceiling.
@@ -18,6 +20,8 @@ pub mod sim;
 ///
 ///   nadir sim --default /tmp/scene        # render the built-in 4-camera scene
 ///   nadir calibrate /tmp/scene/rig.json   # fit every camera once, print residuals
+///   nadir run /tmp/scene/rig.json --out poses.jsonl
+///   nadir demo                            # all of it on the default scene, scored
 #[derive(Debug, Parser)]
 #[command(name = "nadir", version, about, long_about, verbatim_doc_comment)]
 pub struct Cli {
@@ -36,6 +40,12 @@ pub enum Command {
     Sim(sim::Args),
     /// Fit each camera of a rig to its floor points once and cache the result beside the rig.
     Calibrate(calibrate::Args),
+    /// Track the robots of a rig's cameras and write their poses.
+    Run(run::Args),
+    /// Render the built-in scene, calibrate, track and score it against its truth.
+    Demo(demo::Args),
+    /// Score pose lines against a rendered scene's truth.
+    Score(demo::ScoreArgs),
 }
 
 /// Runs one parsed command line.
@@ -44,6 +54,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Demo(args) => demo::run(args),
+        Command::Score(args) => demo::score_command(args),
     }
 }
 

@@ -187,7 +187,8 @@ impl MosaicLayout {
         metres_per_px: f64,
         margin_m: f64,
     ) -> Result<Self, Error> {
-        let footprints = cameras.iter().map(MosaicCamera::footprint).collect::<Result<Vec<_>, _>>()?;
+        let footprints =
+            cameras.iter().map(MosaicCamera::footprint).collect::<Result<Vec<_>, _>>()?;
         Self::around_footprints(&footprints, metres_per_px, margin_m)
     }
 
@@ -266,7 +267,8 @@ impl MosaicCamera {
         // Camera-frame point of floor (x, y, 0) = x r1 + y r2 + t; its third
         // component is the depth, so w > 0 means in front of the camera.
         let m = r.matrix();
-        let normalized_from_floor = Matrix3::from_columns(&[m.column(0).clone_owned(), m.column(1).clone_owned(), t]);
+        let normalized_from_floor =
+            Matrix3::from_columns(&[m.column(0).clone_owned(), m.column(1).clone_owned(), t]);
         Self::build(camera_name, normalized_from_floor, camera.intrinsics.clone(), true)
     }
 
@@ -515,8 +517,7 @@ mod tests {
     }
 
     fn camera(x: f64, y: f64, z: f64, yaw: f64, tilt: [f64; 2], intrinsics: Intrinsics) -> Camera {
-        let pose =
-            CameraPose::looking_down_tilted(WorldPoint::new(x, y, z), yaw, tilt[0], tilt[1]);
+        let pose = CameraPose::looking_down_tilted(WorldPoint::new(x, y, z), yaw, tilt[0], tilt[1]);
         Camera { intrinsics, pose }
     }
 
@@ -550,7 +551,10 @@ mod tests {
         assert_eq!(field(MosaicLayout::new(o, f64::NAN, 10, 10)), "metres_per_px");
         assert_eq!(field(MosaicLayout::new(o, 0.01, 0, 10)), "width_px");
         assert_eq!(field(MosaicLayout::new(o, 0.01, 10, 20000)), "height_px");
-        assert_eq!(field(MosaicLayout::new(FloorPoint::new(f64::INFINITY, 0.0), 0.01, 1, 1)), "origin");
+        assert_eq!(
+            field(MosaicLayout::new(FloorPoint::new(f64::INFINITY, 0.0), 0.01, 1, 1)),
+            "origin"
+        );
         let area = FloorBox { min: o, max: FloorPoint::new(1000.0, 1.0) };
         assert_eq!(field(MosaicLayout::covering(area, 0.01)), "width_px");
         assert_eq!(field(MosaicLayout::around_footprints(&[], 0.01, 0.1)), "footprints");
@@ -605,7 +609,8 @@ mod tests {
         // polynomial; here it is refused.
         let far = FloorPoint::new(2.6, 2.6);
         let in_camera = Vector3::new(2.6, -2.6, 2.0) / 2.0;
-        let folded = cam.intrinsics().normalized_to_pixel(NormalizedPoint::new(in_camera.x, in_camera.y));
+        let folded =
+            cam.intrinsics().normalized_to_pixel(NormalizedPoint::new(in_camera.x, in_camera.y));
         assert!(cam.intrinsics().contains(folded), "test premise: {folded:?}");
         assert_eq!(cam.floor_to_pixel(far), None);
         assert_eq!(cam.floor_to_pixel(FloorPoint::new(0.0, 0.0)).is_some(), true);
@@ -627,7 +632,10 @@ mod tests {
     #[test]
     fn homography_only_camera_maps_like_its_homography() {
         let cam = camera(1.0, 2.0, 2.5, 0.4, [0.05, -0.03], lens(320, 240, 210.0, PlumbBob::NONE));
-        let h = Homography::from_matrix(MosaicCamera::from_camera("p", &cam).unwrap().homography.undist_from_floor().matrix() * 3.0);
+        let h = Homography::from_matrix(
+            MosaicCamera::from_camera("p", &cam).unwrap().homography.undist_from_floor().matrix()
+                * 3.0,
+        );
         let fh = FloorHomography::new(h, None).unwrap();
         let mosaic_cam = MosaicCamera::from_floor_homography("h", &fh, 320, 240).unwrap();
         for (x, y) in [(1.0, 2.0), (0.5, 1.7), (1.6, 2.4)] {
@@ -645,6 +653,54 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn calibrated_cameras_feed_the_mosaic_with_or_without_camera_info() {
+        use crate::calibration::{calibrate_camera, FitOptions};
+        use crate::rig::FloorReference;
+        let truth = camera(1.5, 1.0, 2.6, 0.2, [0.02, -0.01], lens(320, 240, 220.0, barrel()));
+        let mut points = Vec::new();
+        for (du, dv) in [(0.1, 0.1), (0.5, 0.12), (0.9, 0.1), (0.12, 0.5), (0.55, 0.45)]
+            .into_iter()
+            .chain([(0.9, 0.55), (0.1, 0.9), (0.45, 0.88), (0.88, 0.9)])
+        {
+            let pixel = PixelPoint::new(du * 319.0, dv * 239.0);
+            let world = truth.pixel_to_plane(pixel, 0.0).unwrap();
+            points.push(FloorReference { world, pixel });
+        }
+        let options = FitOptions::default();
+        let posed = calibrate_camera("cam0", Some(&truth.intrinsics), &points, &options).unwrap();
+        let posed = MosaicCamera::from_calibration(&posed, 320, 240).unwrap();
+        // Without camera_info the fit is a plain pixel homography, which
+        // the barrel lens bends away from: check only where it was fitted.
+        let plain_truth =
+            Camera { intrinsics: lens(320, 240, 220.0, PlumbBob::NONE), pose: truth.pose };
+        let plain_points: Vec<FloorReference> = points
+            .iter()
+            .map(|p| FloorReference {
+                world: p.world,
+                pixel: plain_truth.world_to_pixel(p.world.at_height(0.0)).unwrap(),
+            })
+            .collect();
+        let plain = calibrate_camera("cam1", None, &plain_points, &options).unwrap();
+        let plain_mosaic = MosaicCamera::from_calibration(&plain, 320, 240).unwrap();
+        for p in &points {
+            let got = posed.floor_to_pixel(p.world).unwrap();
+            assert!((got.0 - p.pixel.0).norm() < 0.05, "posed: {got:?} vs {:?}", p.pixel);
+            let want = plain_truth.world_to_pixel(p.world.at_height(0.0)).unwrap();
+            let got = plain_mosaic.floor_to_pixel(p.world).unwrap();
+            assert!((got.0 - want.0).norm() < 0.05, "plain: {got:?} vs {want:?}");
+        }
+        assert_eq!(plain_mosaic.max_normalized_radius2(), f64::INFINITY);
+        match MosaicCamera::from_calibration(&plain, 640, 480) {
+            Ok(_) => {}
+            Err(e) => panic!("a homography-only camera takes the video's size: {e}"),
+        }
+        let posed_fit =
+            calibrate_camera("cam0", Some(&truth.intrinsics), &points, &options).unwrap();
+        let err = MosaicCamera::from_calibration(&posed_fit, 640, 480).unwrap_err();
+        assert!(err.to_string().contains("cam0") && err.to_string().contains("320x240"), "{err}");
     }
 
     proptest! {

@@ -12,6 +12,7 @@
 //!   compare other backends' tables after [`normalize`].
 
 pub mod cpu;
+pub mod gpu;
 pub mod lut;
 pub mod oracle;
 

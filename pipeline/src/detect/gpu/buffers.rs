@@ -1,0 +1,213 @@
+//! The detector's buffers: work buffers shared by every frame set (the GPU
+//! queue runs frame sets one after another), and a pool of slots, one per
+//! frame set in flight, each with its own planes, camera table and
+//! read-back buffer. Everything grows when a larger frame set arrives and
+//! is never freed per frame.
+
+use std::sync::{Arc, Mutex};
+
+use super::kernels::{KernelBindGroups, KernelBuffers, Kernels};
+use super::layout::{FrameSetLayout, GpuCamera, RECORD_BYTES};
+use super::GpuDetectError;
+
+/// Bytes at the start of a read-back buffer holding the record count;
+/// records follow (16 keeps them aligned for any copy).
+pub(crate) const COUNT_BYTES: u64 = 16;
+
+fn buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        // Bindings cannot be empty; copies need multiples of 4.
+        size: size.max(16).next_multiple_of(4),
+        usage,
+        mapped_at_creation: false,
+    })
+}
+
+/// Refuses a buffer larger than the device can bind.
+fn check_size(what: &'static str, bytes: u64, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
+    let limit = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+    if bytes > limit {
+        return Err(GpuDetectError::FrameSetTooLarge { what, bytes, limit });
+    }
+    Ok(())
+}
+
+/// Work buffers every frame set reuses.
+#[derive(Debug)]
+pub(crate) struct SharedBuffers {
+    pub table: wgpu::Buffer,
+    pub runs: wgpu::Buffer,
+    pub parent: wgpu::Buffer,
+    pub row_runs: wgpu::Buffer,
+    pub blob_of_slot: wgpu::Buffer,
+    pub blobs: wgpu::Buffer,
+    pub blob_count: wgpu::Buffer,
+    cells: u64,
+    rows: u64,
+    /// Records the blob table holds.
+    pub blob_capacity: u64,
+    /// Bumped whenever a buffer above is replaced, so slots rebind.
+    pub generation: u64,
+}
+
+const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE;
+
+impl SharedBuffers {
+    /// `table_words`: the colour table, uploaded once.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, table_words: &[u32], blob_capacity: u64) -> Self {
+        let table = buffer(device, "detect colour table", table_words.len() as u64 * 4, STORAGE | wgpu::BufferUsages::COPY_DST);
+        queue.write_buffer(&table, 0, bytemuck::cast_slice(table_words));
+        let copy_src = wgpu::BufferUsages::COPY_SRC;
+        Self {
+            table,
+            runs: buffer(device, "detect runs", 0, STORAGE),
+            parent: buffer(device, "detect run parents", 0, STORAGE),
+            row_runs: buffer(device, "detect runs per row", 0, STORAGE),
+            blob_of_slot: buffer(device, "detect blob of root run", 0, STORAGE),
+            blobs: buffer(device, "detect blob records", blob_capacity * RECORD_BYTES, STORAGE | copy_src),
+            blob_count: buffer(device, "detect blob count", 16, STORAGE | copy_src | wgpu::BufferUsages::COPY_DST),
+            cells: 0,
+            rows: 0,
+            blob_capacity,
+            generation: 0,
+        }
+    }
+
+    /// Grows the run and row buffers to hold `layout`.
+    pub fn fit(&mut self, device: &wgpu::Device, layout: &FrameSetLayout, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
+        if layout.cells > self.cells {
+            check_size("runs", layout.cells * 8, limits)?;
+            self.runs = buffer(device, "detect runs", layout.cells * 8, STORAGE);
+            self.parent = buffer(device, "detect run parents", layout.cells * 4, STORAGE);
+            self.blob_of_slot = buffer(device, "detect blob of root run", layout.cells * 4, STORAGE);
+            self.cells = layout.cells;
+            self.generation += 1;
+        }
+        if layout.rows > self.rows {
+            check_size("runs per row", layout.rows * 4, limits)?;
+            self.row_runs = buffer(device, "detect runs per row", layout.rows * 4, STORAGE);
+            self.rows = layout.rows;
+            self.generation += 1;
+        }
+        Ok(())
+    }
+
+    /// Grows the blob table to at least `records`.
+    pub fn fit_blobs(&mut self, device: &wgpu::Device, records: u64, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
+        if records > self.blob_capacity {
+            let capacity = records.next_power_of_two();
+            check_size("blob records", capacity * RECORD_BYTES, limits)?;
+            self.blobs = buffer(
+                device,
+                "detect blob records",
+                capacity * RECORD_BYTES,
+                STORAGE | wgpu::BufferUsages::COPY_SRC,
+            );
+            self.blob_capacity = capacity;
+            self.generation += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Whether a slot's read-back buffer has been mapped, set by wgpu's callback.
+pub(crate) type MapState = Arc<Mutex<Option<Result<(), wgpu::BufferAsyncError>>>>;
+
+/// A frame set in flight in a slot.
+#[derive(Debug)]
+pub(crate) struct Job {
+    pub serial: u64,
+    pub layout: FrameSetLayout,
+    pub submission: wgpu::SubmissionIndex,
+    /// Records the blob table held when the job ran.
+    pub blob_capacity: u64,
+    pub mapped: MapState,
+}
+
+/// The buffers of one frame set in flight.
+#[derive(Debug)]
+pub(crate) struct Slot {
+    pub planes: wgpu::Buffer,
+    pub cameras: wgpu::Buffer,
+    pub readback: wgpu::Buffer,
+    bind_groups: Option<(u64, KernelBindGroups)>,
+    pub job: Option<Job>,
+}
+
+impl Slot {
+    pub fn new(device: &wgpu::Device) -> Self {
+        Self {
+            planes: buffer(device, "detect planes", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
+            cameras: buffer(device, "detect cameras", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
+            readback: buffer(device, "detect blob read-back", 0, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            bind_groups: None,
+            job: None,
+        }
+    }
+
+    /// Grows the slot's buffers for `layout` and a blob table of
+    /// `blob_capacity` records.
+    pub fn fit(
+        &mut self,
+        device: &wgpu::Device,
+        layout: &FrameSetLayout,
+        blob_capacity: u64,
+        limits: &wgpu::Limits,
+    ) -> Result<(), GpuDetectError> {
+        if layout.plane_bytes > self.planes.size() {
+            check_size("planes", layout.plane_bytes, limits)?;
+            self.planes = buffer(device, "detect planes", layout.plane_bytes, STORAGE | wgpu::BufferUsages::COPY_DST);
+            self.bind_groups = None;
+        }
+        let camera_bytes = std::mem::size_of_val(layout.cameras.as_slice()) as u64;
+        if camera_bytes > self.cameras.size() {
+            check_size("cameras", camera_bytes, limits)?;
+            self.cameras = buffer(device, "detect cameras", camera_bytes, STORAGE | wgpu::BufferUsages::COPY_DST);
+            self.bind_groups = None;
+        }
+        let readback_bytes = COUNT_BYTES + blob_capacity * RECORD_BYTES;
+        if readback_bytes > self.readback.size() {
+            self.readback = buffer(
+                device,
+                "detect blob read-back",
+                readback_bytes,
+                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            );
+        }
+        Ok(())
+    }
+
+    /// The kernels' bind groups over this slot's and the shared buffers,
+    /// rebuilt when any of them was replaced.
+    pub fn bind_groups(&mut self, device: &wgpu::Device, kernels: &Kernels, shared: &SharedBuffers) -> &KernelBindGroups {
+        if self.bind_groups.as_ref().is_none_or(|(generation, _)| *generation != shared.generation) {
+            let buffers = KernelBuffers {
+                cameras: &self.cameras,
+                planes: &self.planes,
+                table: &shared.table,
+                runs: &shared.runs,
+                parent: &shared.parent,
+                row_runs: &shared.row_runs,
+                blob_of_slot: &shared.blob_of_slot,
+                blobs: &shared.blobs,
+                blob_count: &shared.blob_count,
+            };
+            self.bind_groups = Some((shared.generation, kernels.bind_groups(device, &buffers)));
+        }
+        &self.bind_groups.as_ref().expect("bind groups were just built").1
+    }
+
+    /// Writes `layout`'s planes and camera table for the next submission.
+    pub fn upload(&self, queue: &wgpu::Queue, layout: &FrameSetLayout, frames: &[crate::frame::YuvFrame<'_>]) -> bool {
+        queue.write_buffer(&self.cameras, 0, bytemuck::cast_slice::<GpuCamera, u8>(&layout.cameras));
+        let Some(size) = wgpu::BufferSize::new(layout.plane_bytes) else {
+            return true;
+        };
+        let Some(mut view) = queue.write_buffer_with(&self.planes, 0, size) else {
+            return false;
+        };
+        layout.write_planes(frames, view.slice(..));
+        true
+    }
+}

@@ -1,0 +1,301 @@
+//! The four detection kernels, one struct each owning its pipeline and
+//! bind group layout, built once per device.
+
+use std::borrow::Cow;
+
+/// Declarations every kernel shares, prepended to each.
+pub(crate) const COMMON_WGSL: &str = include_str!("../../../../shaders/detect_common.wgsl");
+/// Kernel 1: classification and run extraction.
+pub(crate) const CLASSIFY_RUNS_WGSL: &str =
+    include_str!("../../../../shaders/detect_classify_runs.wgsl");
+/// Kernel 2: union of touching runs.
+pub(crate) const MERGE_RUNS_WGSL: &str = include_str!("../../../../shaders/detect_merge_runs.wgsl");
+/// Kernel 3: path flattening and blob record allocation.
+pub(crate) const ROOTS_WGSL: &str = include_str!("../../../../shaders/detect_roots.wgsl");
+/// Kernel 4: moments and bounding boxes.
+pub(crate) const ACCUMULATE_WGSL: &str = include_str!("../../../../shaders/detect_accumulate.wgsl");
+
+/// The compiled source of a kernel: the shared declarations, then its own.
+pub(crate) fn kernel_source(kernel: &str) -> String {
+    format!("{COMMON_WGSL}\n{kernel}")
+}
+
+/// Pipeline and layout; what every kernel struct holds.
+#[derive(Debug)]
+struct Compiled {
+    label: &'static str,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+impl Compiled {
+    /// `bindings[i]` is binding i: whether it is read-only storage.
+    fn new(
+        device: &wgpu::Device,
+        label: &'static str,
+        source: &str,
+        entry_point: &str,
+        read_only: &[bool],
+    ) -> Self {
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = read_only
+            .iter()
+            .enumerate()
+            .map(|(binding, &read_only)| wgpu::BindGroupLayoutEntry {
+                binding: binding as u32,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some(label),
+            entries: &entries,
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(Cow::Owned(kernel_source(source))),
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(label),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some(entry_point),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        Self { label, pipeline, layout }
+    }
+
+    fn bind_group(&self, device: &wgpu::Device, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(binding, buffer)| wgpu::BindGroupEntry {
+                binding: binding as u32,
+                resource: buffer.as_entire_binding(),
+            })
+            .collect();
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(self.label),
+            layout: &self.layout,
+            entries: &entries,
+        })
+    }
+
+    fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, bind_group: &wgpu::BindGroup, x: u32, y: u32) {
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, bind_group, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+}
+
+/// The buffers the kernels read and write, by role.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct KernelBuffers<'a> {
+    /// `array<Camera>`, per frame set.
+    pub cameras: &'a wgpu::Buffer,
+    /// Packed planes, per frame set.
+    pub planes: &'a wgpu::Buffer,
+    /// The colour table's bytes.
+    pub table: &'a wgpu::Buffer,
+    /// Runs, one slot per cell.
+    pub runs: &'a wgpu::Buffer,
+    /// Union-find parents, one per run slot.
+    pub parent: &'a wgpu::Buffer,
+    /// Runs per cell row.
+    pub row_runs: &'a wgpu::Buffer,
+    /// Blob record of each root slot.
+    pub blob_of_slot: &'a wgpu::Buffer,
+    /// The compacted blob table.
+    pub blobs: &'a wgpu::Buffer,
+    /// Records taken (may exceed the table's capacity).
+    pub blob_count: &'a wgpu::Buffer,
+}
+
+/// Kernel 1: classifies cells and cuts rows into runs.
+#[derive(Debug)]
+pub(crate) struct ClassifyRunsKernel(Compiled);
+
+impl ClassifyRunsKernel {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let read_only = [true, true, true, false, false, false];
+        Self(Compiled::new(device, "detect classify_runs", CLASSIFY_RUNS_WGSL, "classify_runs", &read_only))
+    }
+
+    pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
+        self.0.bind_group(device, &[b.cameras, b.planes, b.table, b.runs, b.parent, b.row_runs])
+    }
+}
+
+/// Kernel 2: unions runs with the touching runs above.
+#[derive(Debug)]
+pub(crate) struct MergeRunsKernel(Compiled);
+
+impl MergeRunsKernel {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let read_only = [true, true, true, false];
+        Self(Compiled::new(device, "detect merge_runs", MERGE_RUNS_WGSL, "merge_runs", &read_only))
+    }
+
+    pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
+        self.0.bind_group(device, &[b.cameras, b.runs, b.row_runs, b.parent])
+    }
+}
+
+/// Kernel 3: flattens paths and allocates a record per blob.
+#[derive(Debug)]
+pub(crate) struct RootsKernel(Compiled);
+
+impl RootsKernel {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let read_only = [true, true, true, false, false, false, false];
+        Self(Compiled::new(device, "detect roots", ROOTS_WGSL, "roots", &read_only))
+    }
+
+    pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
+        let buffers = [b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs, b.blob_count];
+        self.0.bind_group(device, &buffers)
+    }
+}
+
+/// Kernel 4: adds run moments and extents into the records.
+#[derive(Debug)]
+pub(crate) struct AccumulateKernel(Compiled);
+
+impl AccumulateKernel {
+    pub fn new(device: &wgpu::Device) -> Self {
+        let read_only = [true, true, true, true, true, false];
+        Self(Compiled::new(device, "detect accumulate", ACCUMULATE_WGSL, "accumulate", &read_only))
+    }
+
+    pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
+        self.0.bind_group(device, &[b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs])
+    }
+}
+
+/// All four kernels, and their bind groups for one set of buffers.
+#[derive(Debug)]
+pub(crate) struct Kernels {
+    classify_runs: ClassifyRunsKernel,
+    merge_runs: MergeRunsKernel,
+    roots: RootsKernel,
+    accumulate: AccumulateKernel,
+}
+
+/// Bind groups of the four kernels over one set of buffers.
+#[derive(Debug)]
+pub(crate) struct KernelBindGroups([wgpu::BindGroup; 4]);
+
+impl Kernels {
+    pub fn new(device: &wgpu::Device) -> Self {
+        Self {
+            classify_runs: ClassifyRunsKernel::new(device),
+            merge_runs: MergeRunsKernel::new(device),
+            roots: RootsKernel::new(device),
+            accumulate: AccumulateKernel::new(device),
+        }
+    }
+
+    pub fn bind_groups(&self, device: &wgpu::Device, buffers: &KernelBuffers<'_>) -> KernelBindGroups {
+        KernelBindGroups([
+            self.classify_runs.bind_group(device, buffers),
+            self.merge_runs.bind_group(device, buffers),
+            self.roots.bind_group(device, buffers),
+            self.accumulate.bind_group(device, buffers),
+        ])
+    }
+
+    /// Records the four dispatches, `x` workgroups of rows by `cameras`.
+    pub fn encode(&self, pass: &mut wgpu::ComputePass<'_>, groups: &KernelBindGroups, x: u32, cameras: u32) {
+        let [classify, merge, roots, accumulate] = &groups.0;
+        self.classify_runs.0.dispatch(pass, classify, x, cameras);
+        self.merge_runs.0.dispatch(pass, merge, x, cameras);
+        self.roots.0.dispatch(pass, roots, x, cameras);
+        self.accumulate.0.dispatch(pass, accumulate, x, cameras);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::gpu::layout::{RECORD_WORDS, ROWS_PER_WORKGROUP};
+    use crate::detect::lut;
+
+    fn parse_and_validate(name: &str, kernel: &str) -> naga::Module {
+        let source = kernel_source(kernel);
+        let module = naga::front::wgsl::parse_str(&source)
+            .unwrap_or_else(|error| panic!("{name}: {}", error.emit_to_string(&source)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+            .validate(&module)
+            .unwrap_or_else(|error| panic!("{name}: {}", error.emit_to_string(&source)));
+        module
+    }
+
+    /// The value of a `const NAME: u32` of a module.
+    fn u32_constant(module: &naga::Module, name: &str) -> u32 {
+        let (_, constant) = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("no constant {name}"));
+        match module.global_expressions[constant.init] {
+            naga::Expression::Literal(naga::Literal::U32(value)) => value,
+            ref other => panic!("{name} is {other:?}"),
+        }
+    }
+
+    #[test]
+    fn every_kernel_parses_and_validates() {
+        for (name, kernel, entry) in [
+            ("classify_runs", CLASSIFY_RUNS_WGSL, "classify_runs"),
+            ("merge_runs", MERGE_RUNS_WGSL, "merge_runs"),
+            ("roots", ROOTS_WGSL, "roots"),
+            ("accumulate", ACCUMULATE_WGSL, "accumulate"),
+        ] {
+            let module = parse_and_validate(name, kernel);
+            let entry_point = module.entry_points.iter().find(|e| e.name == entry).expect(name);
+            assert_eq!(entry_point.workgroup_size, [ROWS_PER_WORKGROUP, 1, 1], "{name}");
+        }
+    }
+
+    #[test]
+    fn shared_constants_match_the_host() {
+        let module = parse_and_validate("classify_runs", CLASSIFY_RUNS_WGSL);
+        assert_eq!(u32_constant(&module, "RECORD_WORDS"), RECORD_WORDS as u32);
+        assert_eq!(u32_constant(&module, "ROWS_PER_WORKGROUP"), ROWS_PER_WORKGROUP);
+        assert_eq!(u32_constant(&module, "TABLE_Y_SHIFT"), 8 - lut::Y_BITS);
+        assert_eq!(u32_constant(&module, "TABLE_UV_SHIFT"), 8 - lut::UV_BITS);
+        assert_eq!(u32_constant(&module, "TABLE_UV_BITS"), lut::UV_BITS);
+    }
+
+    #[test]
+    fn the_camera_struct_matches_the_host() {
+        let module = parse_and_validate("merge_runs", MERGE_RUNS_WGSL);
+        let (_, camera) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Camera")).unwrap();
+        let naga::TypeInner::Struct { ref members, span } = camera.inner else { panic!("Camera is a struct") };
+        assert_eq!(span as usize, std::mem::size_of::<super::super::layout::GpuCamera>());
+        let names: Vec<_> = members.iter().map(|m| m.name.as_deref().unwrap()).collect();
+        assert_eq!(
+            names,
+            [
+                "cell_width",
+                "cell_height",
+                "chunks_per_row",
+                "y_offset",
+                "u_offset",
+                "v_offset",
+                "slot_offset",
+                "row_offset"
+            ]
+        );
+    }
+}

@@ -1,0 +1,331 @@
+//! The GPU backend of the detection stage (wgpu, WGSL): the same blob
+//! tables as [`CpuLabeller`](crate::detect::CpuLabeller), bit for bit and in
+//! the same order.
+//!
+//! Frames are uploaded as the decoder's own YUV 4:2:0 planes (rows padded
+//! to 16-cell chunks, no conversion) and classified at chroma resolution
+//! through the same [`ColourTable`] bytes and the same cell-luma rule. Four
+//! kernels run per frame set, every camera in the same dispatches
+//! (`workgroup_id.y` is the camera), one invocation per cell row:
+//!
+//! 1. `classify_runs` cuts each row into runs of equal class;
+//! 2. `merge_runs` unions touching runs of the row above (atomicMin
+//!    union-find over run slots, Playne and Hawick);
+//! 3. `roots` flattens every run to its root and gives each root a record
+//!    of the compacted blob table;
+//! 4. `accumulate` adds run moments (exact 64-bit sums of 32-bit words).
+//!
+//! Work after classification scales with the runs, not the cells, and the
+//! per-invocation overhead of a CPU driver (lavapipe) is paid per row. Only
+//! the record count and the compacted records are read back; the host
+//! sorts each camera's records by their root's run slot, which is raster
+//! order of first cells, the CPU backend's order.
+//!
+//! [`GpuDetector::submit`] queues a frame set and returns a [`Ticket`];
+//! [`GpuDetector::try_collect`] and [`GpuDetector::collect`] read results
+//! back through `map_async`, so several frame sets can be in flight.
+//! [`GpuDetector::detect`] does both, blocking.
+
+mod buffers;
+pub mod fixtures;
+mod kernels;
+mod layout;
+
+use std::sync::{Arc, Mutex};
+
+use buffers::{Job, SharedBuffers, Slot, COUNT_BYTES};
+use kernels::Kernels;
+use layout::{FrameSetLayout, RECORD_BYTES, RECORD_WORDS};
+
+use super::{Blob, ColourTable};
+use crate::frame::{FrameError, YuvFrame};
+use crate::gpu::{GpuContext, GpuError};
+
+/// Frame sets that may be in flight at once, each holding one slot.
+pub const MAX_IN_FLIGHT: usize = 8;
+
+/// Blob records the read-back holds per camera before it first grows.
+const INITIAL_BLOBS_PER_CAMERA: u64 = 1024;
+
+/// Errors of the GPU detection backend.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GpuDetectError {
+    /// The device failed (no adapter, lost, validation).
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    /// A frame's planes do not fit its declared size.
+    #[error("camera {camera}: {source}")]
+    Frame {
+        /// Index of the camera in the frame set.
+        camera: usize,
+        /// What is wrong with the frame.
+        source: FrameError,
+    },
+    /// A frame too large for the kernels' 16-bit cell coordinates.
+    #[error("camera {camera}: frame {width}x{height} is larger than {max_side} pixels on a side")]
+    FrameTooLarge {
+        /// Index of the camera in the frame set.
+        camera: usize,
+        /// Frame width, pixels.
+        width: u32,
+        /// Frame height, pixels.
+        height: u32,
+        /// Largest side accepted, pixels.
+        max_side: u32,
+    },
+    /// A frame set needing a buffer larger than the device can bind.
+    #[error("frame set needs {bytes} bytes of {what}; the device binds at most {limit}")]
+    FrameSetTooLarge {
+        /// Which buffer.
+        what: &'static str,
+        /// Bytes it would need.
+        bytes: u64,
+        /// The device's limit.
+        limit: u64,
+    },
+    /// The colour table holds a class the kernels cannot pack.
+    #[error("colour table entry {index} has class {class}; the GPU backend packs classes below 16")]
+    TableClass {
+        /// Table index.
+        index: usize,
+        /// Its class.
+        class: u8,
+    },
+    /// More frame sets submitted than collected.
+    #[error("{limit} frame sets already in flight: collect one before submitting another")]
+    TooManyInFlight {
+        /// [`MAX_IN_FLIGHT`].
+        limit: usize,
+    },
+    /// A ticket this detector did not issue, or one already collected.
+    #[error("ticket {serial} is not in flight on this detector")]
+    UnknownTicket {
+        /// The ticket's serial number.
+        serial: u64,
+    },
+    /// The device returned records that cannot be blobs (a driver fault).
+    #[error("adapter {adapter}: bad blob records read back: {reason}")]
+    BadReadback {
+        /// Adapter name.
+        adapter: String,
+        /// What was wrong.
+        reason: String,
+    },
+}
+
+/// A frame set in flight; redeem it with [`GpuDetector::collect`] or
+/// [`GpuDetector::try_collect`].
+#[derive(Debug, PartialEq, Eq)]
+#[must_use = "a ticket's slot stays busy until it is collected"]
+pub struct Ticket {
+    detector: u64,
+    slot: usize,
+    serial: u64,
+}
+
+static NEXT_DETECTOR_ID: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// The GPU detection backend: kernels and pooled buffers on one device.
+#[derive(Debug)]
+pub struct GpuDetector {
+    context: GpuContext,
+    detector_id: u64,
+    kernels: Kernels,
+    shared: SharedBuffers,
+    slots: Vec<Slot>,
+    next_serial: u64,
+}
+
+impl GpuDetector {
+    /// Builds the kernels on `context`'s device and uploads `table` once.
+    pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, GpuDetectError> {
+        let bytes = table.as_bytes();
+        if let Some((index, &class)) = bytes.iter().enumerate().find(|(_, &class)| class > 15) {
+            return Err(GpuDetectError::TableClass { index, class });
+        }
+        // Little-endian words: byte i is bits 8 (i % 4) of word i / 4, as
+        // WGSL reads storage buffers.
+        let words: Vec<u32> = bytes
+            .chunks(4)
+            .map(|chunk| {
+                let mut word = [0u8; 4];
+                word[..chunk.len()].copy_from_slice(chunk);
+                u32::from_le_bytes(word)
+            })
+            .collect();
+        let device = context.device();
+        let kernels = Kernels::new(device);
+        let shared = SharedBuffers::new(device, context.queue(), &words, INITIAL_BLOBS_PER_CAMERA);
+        context.check()?;
+        Ok(Self {
+            detector_id: NEXT_DETECTOR_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+            context,
+            kernels,
+            shared,
+            slots: Vec::new(),
+            next_serial: 0,
+        })
+    }
+
+    /// The device this detector runs on.
+    pub fn context(&self) -> &GpuContext {
+        &self.context
+    }
+
+    /// Finds every blob of every frame, blocking: one table per frame, in
+    /// the CPU backend's order.
+    pub fn detect(&mut self, frames: &[YuvFrame<'_>]) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
+        let ticket = self.submit(frames)?;
+        self.collect(ticket)
+    }
+
+    /// Uploads a frame set (one frame per camera, any sizes) and queues its
+    /// detection; returns at once.
+    pub fn submit(&mut self, frames: &[YuvFrame<'_>]) -> Result<Ticket, GpuDetectError> {
+        self.context.check()?;
+        let layout = FrameSetLayout::new(frames)?;
+        let limits = self.context.limits();
+        let device = self.context.device();
+        self.shared.fit(device, &layout, &limits)?;
+        let wanted_blobs = INITIAL_BLOBS_PER_CAMERA * layout.cameras.len().max(1) as u64;
+        self.shared.fit_blobs(device, wanted_blobs, &limits)?;
+        let slot_index = match self.slots.iter().position(|slot| slot.job.is_none()) {
+            Some(index) => index,
+            None if self.slots.len() < MAX_IN_FLIGHT => {
+                self.slots.push(Slot::new(device));
+                self.slots.len() - 1
+            }
+            None => return Err(GpuDetectError::TooManyInFlight { limit: MAX_IN_FLIGHT }),
+        };
+        let slot = &mut self.slots[slot_index];
+        slot.fit(device, &layout, self.shared.blob_capacity, &limits)?;
+        if !slot.upload(self.context.queue(), &layout, frames) {
+            self.context.check()?;
+        }
+        let serial = self.next_serial;
+        self.next_serial += 1;
+        let job = self.run(slot_index, layout, serial);
+        self.slots[slot_index].job = Some(job);
+        self.context.check()?;
+        Ok(Ticket { detector: self.detector_id, slot: slot_index, serial })
+    }
+
+    /// Encodes and submits the kernels for the planes in slot `slot_index`,
+    /// and asks for its read-back to be mapped.
+    fn run(&mut self, slot_index: usize, layout: FrameSetLayout, serial: u64) -> Job {
+        let device = self.context.device();
+        let slot = &mut self.slots[slot_index];
+        let groups = slot.bind_groups(device, &self.kernels, &self.shared);
+        let blob_capacity = self.shared.blob_capacity;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("detect frame set") });
+        encoder.clear_buffer(&self.shared.blob_count, 0, None);
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("detect frame set"),
+                timestamp_writes: None,
+            });
+            self.kernels.encode(&mut pass, groups, layout.workgroups_x(), layout.cameras.len() as u32);
+        }
+        encoder.copy_buffer_to_buffer(&self.shared.blob_count, 0, &slot.readback, 0, 4);
+        encoder.copy_buffer_to_buffer(&self.shared.blobs, 0, &slot.readback, COUNT_BYTES, blob_capacity * RECORD_BYTES);
+        let submission = self.context.queue().submit([encoder.finish()]);
+        let mapped = Arc::new(Mutex::new(None));
+        let done = Arc::clone(&mapped);
+        slot.readback.map_async(wgpu::MapMode::Read, .., move |result| {
+            *done.lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
+        });
+        Job { serial, layout, submission, blob_capacity, mapped }
+    }
+
+    fn job_slot(&self, ticket: &Ticket) -> Result<usize, GpuDetectError> {
+        let in_flight = ticket.detector == self.detector_id
+            && self.slots.get(ticket.slot).and_then(|slot| slot.job.as_ref()).is_some_and(|job| job.serial == ticket.serial);
+        if in_flight {
+            Ok(ticket.slot)
+        } else {
+            Err(GpuDetectError::UnknownTicket { serial: ticket.serial })
+        }
+    }
+
+    /// The blob tables of `ticket`'s frame set if the device has finished
+    /// it, without blocking; after `Some`, the ticket is spent.
+    pub fn try_collect(&mut self, ticket: &Ticket) -> Result<Option<Vec<Vec<Blob>>>, GpuDetectError> {
+        let slot = self.job_slot(ticket)?;
+        self.context.poll()?;
+        if self.map_state(slot)?.is_none() {
+            return Ok(None);
+        }
+        self.finish(slot).map(Some)
+    }
+
+    /// The blob tables of `ticket`'s frame set, waiting for the device.
+    pub fn collect(&mut self, ticket: Ticket) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
+        let slot = self.job_slot(&ticket)?;
+        let submission = self.slots[slot].job.as_ref().map(|job| job.submission.clone());
+        self.context.wait(submission)?;
+        if self.map_state(slot)?.is_none() {
+            // The submission is done, so its map callback has run by now
+            // unless the device failed.
+            self.context.check()?;
+            return Err(self.map_error("the map callback never ran".to_string()));
+        }
+        self.finish(slot)
+    }
+
+    /// `Some(())` once the slot's read-back is mapped.
+    fn map_state(&self, slot: usize) -> Result<Option<()>, GpuDetectError> {
+        let job = self.slots[slot].job.as_ref().expect("slot holds a job");
+        let state = job.mapped.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        match state {
+            None => Ok(None),
+            Some(Ok(())) => Ok(Some(())),
+            Some(Err(error)) => {
+                self.context.check()?;
+                Err(self.map_error(error.to_string()))
+            }
+        }
+    }
+
+    fn map_error(&self, reason: String) -> GpuDetectError {
+        let buffer = "detect blob read-back".to_string();
+        GpuError::Map { adapter: self.context.adapter_name().to_string(), buffer, reason }.into()
+    }
+
+    /// Reads a mapped slot's records and frees the slot; runs the frame
+    /// set again, blocking, if the blob table overflowed.
+    fn finish(&mut self, slot_index: usize) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
+        let (count, words) = {
+            let slot = &self.slots[slot_index];
+            let job = slot.job.as_ref().expect("slot holds a job");
+            let view = slot.readback.get_mapped_range(..).map_err(|e| self.map_error(e.to_string()))?;
+            let count = u32::from_le_bytes(view[..4].try_into().expect("4 bytes")) as u64;
+            let records = count.min(job.blob_capacity) as usize;
+            let bytes = &view[COUNT_BYTES as usize..COUNT_BYTES as usize + records * RECORD_WORDS * 4];
+            let words: Vec<u32> = bytes.chunks_exact(4).map(|w| u32::from_le_bytes(w.try_into().expect("4 bytes"))).collect();
+            (count, words)
+        };
+        self.slots[slot_index].readback.unmap();
+        let job = self.slots[slot_index].job.take().expect("slot holds a job");
+        if count > job.blob_capacity {
+            // More blobs than records: grow the table and run this frame
+            // set again from the planes still in its slot.
+            let limits = self.context.limits();
+            let device = self.context.device();
+            self.shared.fit_blobs(device, count, &limits)?;
+            self.slots[slot_index].fit(device, &job.layout, self.shared.blob_capacity, &limits)?;
+            let rerun = self.run(slot_index, job.layout, job.serial);
+            self.slots[slot_index].job = Some(rerun);
+            let submission = self.slots[slot_index].job.as_ref().map(|job| job.submission.clone());
+            self.context.wait(submission)?;
+            if self.map_state(slot_index)?.is_none() {
+                return Err(self.map_error("the map callback never ran".to_string()));
+            }
+            return self.finish(slot_index);
+        }
+        job.layout.blobs_from_records(&words).map_err(|reason| GpuDetectError::BadReadback {
+            adapter: self.context.adapter_name().to_string(),
+            reason,
+        })
+    }
+}

@@ -1,0 +1,303 @@
+//! The embedding API: a synchronous [`Pipeline`] from YUV frames to pose
+//! lines. No thread, no async runtime: the host pushes frames when it has
+//! them and pulls poses when it wants them. The `nadir run` binary's
+//! threaded runner is built on the same pieces.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use nadir_stitching::{load_or_fit, FitOptions, Rig, RigCalibration};
+use nadir_tracking::{BlobTable, FrameSet, PoseLine, RigView, Tracker, TrackerConfig};
+
+use crate::detect::{self, ColourTable, CpuLabeller};
+use crate::frame::{FrameError, YuvFrame};
+
+/// Errors of building or driving a pipeline; each names what is at fault.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PipelineError {
+    /// The rig or its calibration could not be had.
+    #[error(transparent)]
+    Rig(#[from] nadir_stitching::Error),
+    /// A ceiling camera has no camera model (no camera_info): the tracker
+    /// needs one to place markers riding at height h.
+    #[error("camera {camera:?}: no camera_info, so no camera model to map markers at their height; add camera_info to the rig")]
+    NoCameraModel {
+        /// The camera.
+        camera: String,
+    },
+    /// The tracker refused its configuration or input.
+    #[error(transparent)]
+    Tracking(#[from] nadir_tracking::Error),
+    /// A frame pushed for a camera index the rig does not have.
+    #[error("camera index {index} is not in the rig (it has {cameras} cameras)")]
+    UnknownCamera {
+        /// The index given.
+        index: usize,
+        /// How many cameras the rig has.
+        cameras: usize,
+    },
+    /// A frame's planes do not match its size.
+    #[error("camera {camera:?}: {source}")]
+    Frame {
+        /// The camera.
+        camera: String,
+        /// What is wrong with the frame.
+        source: FrameError,
+    },
+}
+
+/// Settings of a [`Pipeline`].
+#[derive(Debug, Clone, Default)]
+pub struct PipelineOptions {
+    /// The tracker's settings.
+    pub tracker: TrackerConfig,
+    /// How the cameras were (or are to be) fitted to their floor points.
+    pub fit: FitOptions,
+    /// The colour classification table (markers.md's defaults unless set).
+    pub colours: Option<ColourTable>,
+}
+
+/// Turns one camera's frames into its blob tables: the per-camera half of
+/// the pipeline, which the threaded runner runs next to each decoder (and
+/// an edge node will run next to its cameras).
+#[derive(Debug)]
+pub struct CameraDetector {
+    camera: usize,
+    labeller: CpuLabeller,
+    blobs: Vec<detect::Blob>,
+}
+
+impl CameraDetector {
+    /// A detector for camera `camera` (its index in the rig).
+    pub fn new(camera: usize) -> Self {
+        Self { camera, labeller: CpuLabeller::new(), blobs: Vec::new() }
+    }
+
+    /// The blob table of one frame.
+    pub fn detect(&mut self, table: &ColourTable, frame: &YuvFrame<'_>) -> Result<BlobTable, FrameError> {
+        frame.validate()?;
+        self.labeller.label(table, frame, &mut self.blobs);
+        Ok(to_blob_table(self.camera, frame, &self.blobs))
+    }
+}
+
+/// Converts the detection stage's raw blobs into the tracker's table.
+pub fn to_blob_table(camera: usize, frame: &YuvFrame<'_>, blobs: &[detect::Blob]) -> BlobTable {
+    BlobTable {
+        camera,
+        cell_size_px: 2,
+        width_cells: frame.cell_width() as u32,
+        height_cells: frame.cell_height() as u32,
+        blobs: blobs.iter().filter_map(|b| b.to_tracking()).collect(),
+    }
+}
+
+/// The whole pipeline for one rig, synchronous.
+///
+/// Push each camera's frame of a timestamp with [`Pipeline::push`]
+/// (detection runs at once on the borrowed planes, nothing is copied);
+/// a frame set is complete when every camera has pushed for it, or when a
+/// camera pushes a later timestamp (then the set goes on without the
+/// missing cameras). Completed sets are tracked and their pose lines
+/// queue up for [`Pipeline::pull`]. [`Pipeline::finish`] completes the
+/// last set. [`Pipeline::process`] does all of it for a whole frame set.
+#[derive(Debug)]
+pub struct Pipeline {
+    camera_names: Vec<String>,
+    colours: ColourTable,
+    detectors: Vec<CameraDetector>,
+    tracker: Tracker,
+    pending: Option<PendingSet>,
+    next_frame: u64,
+    poses: VecDeque<PoseLine>,
+    frame_period_s: f64,
+}
+
+#[derive(Debug)]
+struct PendingSet {
+    t_s: f64,
+    tables: Vec<Option<BlobTable>>,
+}
+
+impl Pipeline {
+    /// Loads the rig at `rig_path`, its calibration cache beside it (fitting
+    /// and caching cameras whose entry is missing or stale), and builds the
+    /// pipeline.
+    pub fn open(rig_path: &Path, options: PipelineOptions) -> Result<Self, PipelineError> {
+        let rig = Rig::load(rig_path)?;
+        let calibration = load_or_fit(&rig, &options.fit)?;
+        if let Some(e) = &calibration.cache_write_error {
+            tracing::warn!("calibration cache not written, the next run fits again: {e}");
+        }
+        Self::new(&rig, &calibration, options)
+    }
+
+    /// A pipeline for a validated rig and its calibration.
+    pub fn new(rig: &Rig, calibration: &RigCalibration, options: PipelineOptions) -> Result<Self, PipelineError> {
+        let mut calibrated = Vec::new();
+        for camera in &rig.cameras {
+            if let nadir_stitching::rig::Mount::Ceiling { .. } = camera.mount {
+                let model = calibration
+                    .calibration(&camera.name)
+                    .and_then(|c| c.camera())
+                    .ok_or_else(|| PipelineError::NoCameraModel { camera: camera.name.clone() })?;
+                calibrated.push((camera.name.clone(), model.clone()));
+            }
+        }
+        let view = RigView::from_rig(rig, &calibrated)?;
+        let tracker = Tracker::new(view, options.tracker)?;
+        let camera_names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
+        Ok(Self {
+            detectors: (0..camera_names.len()).map(CameraDetector::new).collect(),
+            camera_names,
+            colours: options.colours.unwrap_or_default(),
+            tracker,
+            pending: None,
+            next_frame: 0,
+            poses: VecDeque::new(),
+            frame_period_s: 1.0 / 30.0,
+        })
+    }
+
+    /// The cameras, in rig order: `push`'s camera index points into this.
+    pub fn camera_names(&self) -> &[String] {
+        &self.camera_names
+    }
+
+    /// The colour table every backend classifies with.
+    pub fn colours(&self) -> &ColourTable {
+        &self.colours
+    }
+
+    /// Sets the nominal frame period, used to tell timestamps of one frame
+    /// set (within half a period) from the next. Default 1/30 s.
+    pub fn set_frame_period(&mut self, period_s: f64) {
+        if period_s.is_finite() && period_s > 0.0 {
+            self.frame_period_s = period_s;
+        }
+    }
+
+    /// Pushes camera `camera`'s frame taken at stream time `t_s`.
+    pub fn push(&mut self, camera: usize, t_s: f64, frame: &YuvFrame<'_>) -> Result<(), PipelineError> {
+        let cameras = self.camera_names.len();
+        let detector =
+            self.detectors.get_mut(camera).ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
+        let table = detector.detect(&self.colours, frame).map_err(|source| PipelineError::Frame {
+            camera: self.camera_names[camera].clone(),
+            source,
+        })?;
+        self.push_table(table, t_s)
+    }
+
+    /// Pushes a blob table made elsewhere (an edge node, a GPU batch).
+    pub fn push_table(&mut self, table: BlobTable, t_s: f64) -> Result<(), PipelineError> {
+        let cameras = self.camera_names.len();
+        if table.camera >= cameras {
+            return Err(PipelineError::UnknownCamera { index: table.camera, cameras });
+        }
+        let same_set = |pending: &PendingSet| {
+            (pending.t_s - t_s).abs() < 0.5 * self.frame_period_s && pending.tables[table.camera].is_none()
+        };
+        if self.pending.as_ref().is_some_and(|p| !same_set(p)) {
+            self.complete_pending()?;
+        }
+        let pending = self.pending.get_or_insert_with(|| PendingSet { t_s, tables: vec![None; cameras] });
+        let camera = table.camera;
+        pending.tables[camera] = Some(table);
+        if pending.tables.iter().all(Option::is_some) {
+            self.complete_pending()?;
+        }
+        Ok(())
+    }
+
+    /// Processes a whole frame set at once: `frames[i]` is camera i's frame
+    /// or `None`; returns its pose lines (and any queued before).
+    pub fn process(&mut self, t_s: f64, frames: &[Option<YuvFrame<'_>>]) -> Result<Vec<PoseLine>, PipelineError> {
+        self.complete_pending()?;
+        let mut tables = vec![None; self.camera_names.len()];
+        for (camera, frame) in frames.iter().enumerate() {
+            if let Some(frame) = frame {
+                let cameras = self.camera_names.len();
+                let detector = self
+                    .detectors
+                    .get_mut(camera)
+                    .ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
+                let table = detector.detect(&self.colours, frame).map_err(|source| PipelineError::Frame {
+                    camera: self.camera_names[camera].clone(),
+                    source,
+                })?;
+                tables[camera] = Some(table);
+            }
+        }
+        self.pending = Some(PendingSet { t_s, tables });
+        self.complete_pending()?;
+        Ok(self.poses.drain(..).collect())
+    }
+
+    /// Tracks a frame set whose blob tables were made elsewhere (the
+    /// threaded runner's camera threads, an edge node): `tables[i]` is
+    /// camera i's table or `None`. Returns its pose lines (and any queued).
+    pub fn process_tables(&mut self, t_s: f64, tables: Vec<Option<BlobTable>>) -> Result<Vec<PoseLine>, PipelineError> {
+        self.complete_pending()?;
+        if let Some(index) = tables.iter().flatten().map(|t| t.camera).find(|&c| c >= self.camera_names.len()) {
+            return Err(PipelineError::UnknownCamera { index, cameras: self.camera_names.len() });
+        }
+        self.pending = Some(PendingSet { t_s, tables });
+        self.complete_pending()?;
+        Ok(self.poses.drain(..).collect())
+    }
+
+    /// The next queued pose line.
+    pub fn pull(&mut self) -> Option<PoseLine> {
+        self.poses.pop_front()
+    }
+
+    /// Completes the frame set in progress (end of input) and returns every
+    /// queued line.
+    pub fn finish(&mut self) -> Result<Vec<PoseLine>, PipelineError> {
+        self.complete_pending()?;
+        Ok(self.poses.drain(..).collect())
+    }
+
+    /// Frame sets completed so far.
+    pub fn frame_sets(&self) -> u64 {
+        self.next_frame
+    }
+
+    fn complete_pending(&mut self) -> Result<(), PipelineError> {
+        let Some(pending) = self.pending.take() else { return Ok(()) };
+        let frame_set = FrameSet {
+            t_s: pending.t_s,
+            frame: self.next_frame,
+            tables: pending.tables.into_iter().flatten().collect(),
+        };
+        self.next_frame += 1;
+        let lines = self.tracker.process(&frame_set)?;
+        self.poses.extend(lines);
+        Ok(())
+    }
+}
+
+impl detect::Blob {
+    /// The tracker's view of this blob; `None` for a class outside the
+    /// palette or an area beyond `u32` pixels.
+    pub fn to_tracking(&self) -> Option<nadir_tracking::Blob> {
+        Some(nadir_tracking::Blob {
+            class: detect::lut::colour_of(self.class)?,
+            area_px: u32::try_from(self.m00 * 4).ok()?,
+            m00: self.m00,
+            m10: self.m10,
+            m01: self.m01,
+            m20: self.m20,
+            m11: self.m11,
+            m02: self.m02,
+            bbox: nadir_tracking::CellBox {
+                min_i: self.bbox.x_min,
+                min_j: self.bbox.y_min,
+                max_i: self.bbox.x_max,
+                max_j: self.bbox.y_max,
+            },
+        })
+    }
+}

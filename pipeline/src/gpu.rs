@@ -1,0 +1,289 @@
+//! The wgpu device every GPU stage shares: adapter choice, device creation
+//! and health.
+//!
+//! wgpu's default handlers panic on a validation error and ignore a lost
+//! device; [`GpuContext`] installs handlers that record both instead, and
+//! [`GpuContext::check`] turns a recorded failure into a [`GpuError`], so a
+//! GPU fault ends a run with an error naming the adapter, never a panic.
+//!
+//! Machines without a GPU run on lavapipe, Mesa's Vulkan driver on the CPU
+//! (`apt-get install mesa-vulkan-drivers`); [`GpuContext::adapter_kind`]
+//! says which kind was found, so callers can prefer a CPU backend there.
+
+use std::sync::{Arc, Mutex};
+
+/// What the found adapter is, from the driver's own report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AdapterKind {
+    /// A software rasteriser on the CPU (lavapipe, llvmpipe, SwiftShader).
+    Cpu,
+    /// A GPU sharing memory with the CPU.
+    IntegratedGpu,
+    /// A GPU with its own memory.
+    DiscreteGpu,
+    /// A GPU behind a hypervisor.
+    VirtualGpu,
+    /// The driver did not say.
+    Other,
+}
+
+impl AdapterKind {
+    /// Whether the "GPU" is really the CPU, where a CPU backend may win.
+    pub fn is_cpu(self) -> bool {
+        self == AdapterKind::Cpu
+    }
+
+    fn from_device_type(device_type: wgpu::DeviceType) -> Self {
+        match device_type {
+            wgpu::DeviceType::Cpu => AdapterKind::Cpu,
+            wgpu::DeviceType::IntegratedGpu => AdapterKind::IntegratedGpu,
+            wgpu::DeviceType::DiscreteGpu => AdapterKind::DiscreteGpu,
+            wgpu::DeviceType::VirtualGpu => AdapterKind::VirtualGpu,
+            wgpu::DeviceType::Other => AdapterKind::Other,
+        }
+    }
+}
+
+/// Errors of the GPU device, each naming the adapter (or the backends
+/// asked for, when there is none).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum GpuError {
+    /// No adapter on the requested backends.
+    #[error(
+        "no GPU adapter for backends {backends}: {reason}; without a GPU, install lavapipe \
+         (Mesa's Vulkan driver on the CPU): apt-get install mesa-vulkan-drivers"
+    )]
+    NoAdapter {
+        /// The backends asked for, e.g. "VULKAN".
+        backends: String,
+        /// wgpu's own explanation.
+        reason: String,
+    },
+    /// The adapter refused to open a device.
+    #[error("adapter {adapter}: cannot open a device: {reason}")]
+    RequestDevice {
+        /// Adapter name and backend.
+        adapter: String,
+        /// wgpu's explanation.
+        reason: String,
+    },
+    /// The device was lost (driver reset, crash, out of memory).
+    #[error("adapter {adapter}: device lost: {reason}")]
+    DeviceLost {
+        /// Adapter name and backend.
+        adapter: String,
+        /// The driver's message.
+        reason: String,
+    },
+    /// wgpu reported an error it could not return from the call that made
+    /// it (validation, out of memory, internal).
+    #[error("adapter {adapter}: {message}")]
+    Device {
+        /// Adapter name and backend.
+        adapter: String,
+        /// wgpu's message.
+        message: String,
+    },
+    /// Waiting for the device failed.
+    #[error("adapter {adapter}: waiting for the device failed: {reason}")]
+    Poll {
+        /// Adapter name and backend.
+        adapter: String,
+        /// wgpu's explanation.
+        reason: String,
+    },
+    /// Mapping a read-back buffer failed.
+    #[error("adapter {adapter}: mapping {buffer} for reading failed: {reason}")]
+    Map {
+        /// Adapter name and backend.
+        adapter: String,
+        /// The buffer's label.
+        buffer: String,
+        /// wgpu's explanation.
+        reason: String,
+    },
+}
+
+/// Failures the device handlers recorded, first one kept.
+#[derive(Debug, Default)]
+struct DeviceHealth {
+    lost: Mutex<Option<String>>,
+    error: Mutex<Option<String>>,
+}
+
+/// An adapter with its device and queue, and the recorded device health.
+#[derive(Debug, Clone)]
+pub struct GpuContext {
+    adapter: wgpu::Adapter,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    health: Arc<DeviceHealth>,
+    adapter_name: String,
+}
+
+impl GpuContext {
+    /// Opens a device on the best Vulkan adapter (the one backend nadir is
+    /// built with), preferring a real GPU over lavapipe.
+    pub fn new() -> Result<Self, GpuError> {
+        Self::with_backends(wgpu::Backends::VULKAN)
+    }
+
+    /// Opens a device on the best adapter of `backends`.
+    pub fn with_backends(backends: wgpu::Backends) -> Result<Self, GpuError> {
+        let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
+        descriptor.backends = backends;
+        let instance = wgpu::Instance::new(descriptor);
+        let options = wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        };
+        let adapter = pollster::block_on(instance.request_adapter(&options)).map_err(|error| {
+            GpuError::NoAdapter { backends: format!("{backends:?}"), reason: error.to_string() }
+        })?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        let descriptor = wgpu::DeviceDescriptor {
+            label: Some("nadir device"),
+            // The adapter's own limits: lavapipe and desktop GPUs allow far
+            // larger storage buffers than WebGPU's defaults.
+            required_limits: adapter.limits(),
+            ..Default::default()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&descriptor)).map_err(
+            |error| GpuError::RequestDevice {
+                adapter: adapter_name.clone(),
+                reason: error.to_string(),
+            },
+        )?;
+        let health = Arc::new(DeviceHealth::default());
+        let lost = Arc::clone(&health);
+        device.set_device_lost_callback(move |reason, message| {
+            // `Destroyed` also comes when the last handle drops, when no one
+            // is left to read it; recording it is harmless then.
+            let mut slot = lost.lost.lock().unwrap_or_else(|e| e.into_inner());
+            slot.get_or_insert_with(|| format!("{reason:?}: {message}"));
+        });
+        let errors = Arc::clone(&health);
+        device.on_uncaptured_error(Arc::new(move |error: wgpu::Error| {
+            tracing::error!("wgpu: {error}");
+            let mut slot = errors.error.lock().unwrap_or_else(|e| e.into_inner());
+            slot.get_or_insert_with(|| error.to_string());
+        }));
+        Ok(Self { adapter, device, queue, health, adapter_name })
+    }
+
+    /// The device.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    /// The device's queue.
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    /// The driver's description of the adapter.
+    pub fn adapter_info(&self) -> wgpu::AdapterInfo {
+        self.adapter.get_info()
+    }
+
+    /// Adapter name, backend and type, for messages.
+    pub fn adapter_name(&self) -> &str {
+        &self.adapter_name
+    }
+
+    /// Whether the adapter is a real GPU or the CPU (lavapipe).
+    pub fn adapter_kind(&self) -> AdapterKind {
+        AdapterKind::from_device_type(self.adapter.get_info().device_type)
+    }
+
+    /// The device's limits.
+    pub fn limits(&self) -> wgpu::Limits {
+        self.device.limits()
+    }
+
+    /// The first failure the device handlers recorded since creation, if
+    /// any: a lost device or an error wgpu could not return.
+    pub fn check(&self) -> Result<(), GpuError> {
+        let lost = || self.health.lost.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        let adapter = self.adapter_name.clone();
+        if let Some(reason) = lost() {
+            return Err(GpuError::DeviceLost { adapter, reason });
+        }
+        let error = self.health.error.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        if let Some(message) = error {
+            // Errors usually follow from a loss that wgpu reports only on
+            // its next poll (a destroyed device): report the cause.
+            let _ = self.device.poll(wgpu::PollType::Poll);
+            if let Some(reason) = lost() {
+                return Err(GpuError::DeviceLost { adapter, reason });
+            }
+            return Err(GpuError::Device { adapter, message });
+        }
+        Ok(())
+    }
+
+    /// Waits for `submission` (or everything submitted) to finish and runs
+    /// the map callbacks that became ready.
+    pub fn wait(&self, submission: Option<wgpu::SubmissionIndex>) -> Result<(), GpuError> {
+        let poll = wgpu::PollType::Wait { submission_index: submission, timeout: None };
+        self.device.poll(poll).map_err(|error| GpuError::Poll {
+            adapter: self.adapter_name.clone(),
+            reason: error.to_string(),
+        })?;
+        self.check()
+    }
+
+    /// Runs the map callbacks that are ready, without blocking.
+    pub fn poll(&self) -> Result<(), GpuError> {
+        self.device.poll(wgpu::PollType::Poll).map_err(|error| GpuError::Poll {
+            adapter: self.adapter_name.clone(),
+            reason: error.to_string(),
+        })?;
+        self.check()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_backend_without_adapters_says_how_to_install_lavapipe() {
+        // nadir builds wgpu with Vulkan only: asking for Metal finds nothing.
+        let error = GpuContext::with_backends(wgpu::Backends::METAL).unwrap_err();
+        let message = error.to_string();
+        assert!(matches!(error, GpuError::NoAdapter { .. }), "{message}");
+        assert!(message.contains("METAL"), "{message}");
+        assert!(message.contains("apt-get install mesa-vulkan-drivers"), "{message}");
+    }
+
+    #[test]
+    fn adapter_kinds_follow_the_driver_report() {
+        assert!(AdapterKind::from_device_type(wgpu::DeviceType::Cpu).is_cpu());
+        assert!(!AdapterKind::from_device_type(wgpu::DeviceType::DiscreteGpu).is_cpu());
+        assert_eq!(
+            AdapterKind::from_device_type(wgpu::DeviceType::IntegratedGpu),
+            AdapterKind::IntegratedGpu
+        );
+    }
+
+    #[test]
+    fn the_installed_adapter_opens_and_reports_its_kind() {
+        let context = match GpuContext::new() {
+            Ok(context) => context,
+            Err(error) => panic!("GPU tests need an adapter (make test installs lavapipe): {error}"),
+        };
+        let limits = context.limits();
+        eprintln!(
+            "{}: kind {:?}, max storage binding {} B, max uniform binding {} B",
+            context.adapter_name(),
+            context.adapter_kind(),
+            limits.max_storage_buffer_binding_size,
+            limits.max_uniform_buffer_binding_size
+        );
+        assert!(context.check().is_ok());
+        context.wait(None).unwrap();
+    }
+}

@@ -1,0 +1,359 @@
+//! The threaded runner of `nadir run`: one thread per camera decodes and
+//! detects, bounded channels carry blob tables to the caller's thread,
+//! which assembles frame sets by timestamp, tracks and writes poses.
+//!
+//! - Files: backpressure, nothing dropped; as fast as possible, or at
+//!   recorded speed with `realtime`.
+//! - Live sources (URLs, devices): when the tracker falls behind, a camera
+//!   drops its oldest queued table (counted), so latency stays bounded.
+//! - A camera that stalls is waited for at most `stall_timeout`; sets go on
+//!   without it (counted) until it delivers again. One that ends or fails
+//!   is reported and the others carry on.
+//! - A stop request (Ctrl-C) ends the cameras; every table already
+//!   received is tracked and written before `run` returns.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
+use nadir_tracking::BlobTable;
+
+use crate::detect::ColourTable;
+use crate::engine::{CameraDetector, Pipeline, PipelineError};
+use crate::ingest::{IngestError, SourceOptions, VideoSource};
+use crate::sink::{PoseWriter, SinkError};
+
+/// Settings of a run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Pace file sources at their recorded speed.
+    pub realtime: bool,
+    /// Decoder settings.
+    pub source: SourceOptions,
+    /// Longest wait for a camera's frame before a set goes on without it.
+    pub stall_timeout: Duration,
+    /// Tables queued per camera.
+    pub queue_depth: usize,
+    /// Stop after this many frame sets.
+    pub max_frame_sets: Option<u64>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            realtime: false,
+            source: SourceOptions::default(),
+            stall_timeout: Duration::from_millis(500),
+            queue_depth: 4,
+            max_frame_sets: None,
+        }
+    }
+}
+
+/// Errors that end a run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RunError {
+    /// No camera could be opened at all.
+    #[error("no camera could be opened: {0}")]
+    NoCamera(IngestError),
+    /// The pipeline failed.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    /// Poses could not be written.
+    #[error(transparent)]
+    Sink(#[from] SinkError),
+}
+
+/// Per-camera counters of a run.
+#[derive(Debug, Clone, Default)]
+pub struct CameraStats {
+    /// The camera's name.
+    pub name: String,
+    /// Frames decoded.
+    pub frames: u64,
+    /// Frames dropped under overload (live sources only).
+    pub dropped: u64,
+    /// Frame sets that went on without this camera.
+    pub missed_sets: u64,
+    /// Seconds spent decoding.
+    pub decode_s: f64,
+    /// Seconds spent detecting.
+    pub detect_s: f64,
+    /// Why the camera ended early, if it did.
+    pub error: Option<String>,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunStats {
+    /// Per camera, rig order.
+    pub cameras: Vec<CameraStats>,
+    /// Frame sets tracked.
+    pub frame_sets: u64,
+    /// Pose lines written.
+    pub pose_lines: u64,
+    /// Seconds spent tracking (fusion, decoding markers, filters).
+    pub track_s: f64,
+    /// Wall-clock seconds of the run.
+    pub wall_s: f64,
+    /// Decode-to-pose latency of each frame set, seconds (the oldest frame
+    /// of the set, from its decoder's delivery to its lines' flush).
+    pub latencies_s: Vec<f64>,
+    /// Distinct tracks that wrote lines.
+    pub tracks: u64,
+    /// Whether a stop request ended the run.
+    pub stopped: bool,
+}
+
+impl RunStats {
+    /// The p-th percentile (0..=100) of the latencies, seconds.
+    pub fn latency_percentile_s(&self, p: f64) -> Option<f64> {
+        let mut sorted = self.latencies_s.clone();
+        if sorted.is_empty() {
+            return None;
+        }
+        sorted.sort_by(f64::total_cmp);
+        let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
+        Some(sorted[rank.min(sorted.len() - 1)])
+    }
+}
+
+/// What a camera thread sends.
+enum CameraMessage {
+    Table { t_s: f64, table: BlobTable, delivered: Instant, decode_s: f64, detect_s: f64 },
+    End { error: Option<String> },
+}
+
+/// A progress report after each frame set.
+#[derive(Debug, Clone, Copy)]
+pub struct Progress {
+    /// Frame sets done.
+    pub frame_sets: u64,
+    /// Stream time of the last set, seconds.
+    pub t_s: f64,
+}
+
+/// Runs `pipeline` over `sources` (rig order: name, video) into `sink`.
+pub fn run(
+    pipeline: &mut Pipeline,
+    sources: &[(String, String)],
+    sink: &mut PoseWriter,
+    options: &RunOptions,
+    stop: Arc<AtomicBool>,
+    mut progress: impl FnMut(Progress),
+) -> Result<RunStats, RunError> {
+    let started = Instant::now();
+    let colours = Arc::new(pipeline.colours().clone());
+    let mut stats = RunStats {
+        cameras: sources.iter().map(|(name, _)| CameraStats { name: name.clone(), ..Default::default() }).collect(),
+        ..Default::default()
+    };
+    let mut receivers = Vec::new();
+    let mut handles = Vec::new();
+    let mut first_error = None;
+    let mut fps = None;
+    for (camera, (name, video)) in sources.iter().enumerate() {
+        let (sender, receiver) = bounded(options.queue_depth.max(1));
+        match VideoSource::open(name, video, &options.source) {
+            Ok(source) => {
+                fps = fps.or(source.declared_fps());
+                let live = video.contains("://") || video.starts_with("/dev/");
+                let thread_stop = stop.clone();
+                let colours = colours.clone();
+                let oldest = receiver.clone();
+                let realtime = options.realtime;
+                let handle = std::thread::Builder::new()
+                    .name(format!("camera-{name}"))
+                    .spawn(move || {
+                        camera_thread(camera, source, &colours, sender, oldest, live, realtime, &thread_stop)
+                    })
+                    .expect("spawning a camera thread");
+                handles.push(handle);
+                receivers.push(Some(receiver));
+            }
+            Err(e) => {
+                tracing::error!("{e}");
+                stats.cameras[camera].error = Some(e.to_string());
+                first_error.get_or_insert(e);
+                receivers.push(None);
+            }
+        }
+    }
+    if receivers.iter().all(Option::is_none) {
+        return Err(RunError::NoCamera(first_error.expect("at least one camera failed")));
+    }
+    let period_s = 1.0 / fps.unwrap_or(30.0);
+    pipeline.set_frame_period(period_s);
+
+    let cameras = sources.len();
+    let mut heads: Vec<Option<(f64, BlobTable, Instant)>> = vec![None; cameras];
+    let mut stalled = vec![false; cameras];
+    let mut tracks_seen = std::collections::HashSet::new();
+    let result = loop {
+        if options.max_frame_sets.is_some_and(|max| stats.frame_sets >= max) {
+            stop.store(true, Ordering::Relaxed);
+        }
+        // Fill every live camera's head, waiting a bounded time for each.
+        for camera in 0..cameras {
+            if heads[camera].is_some() {
+                continue;
+            }
+            let Some(receiver) = &receivers[camera] else { continue };
+            let message = if stalled[camera] {
+                receiver.try_recv().map_err(|e| match e {
+                    crossbeam_channel::TryRecvError::Empty => RecvTimeoutError::Timeout,
+                    crossbeam_channel::TryRecvError::Disconnected => RecvTimeoutError::Disconnected,
+                })
+            } else {
+                receiver.recv_timeout(options.stall_timeout)
+            };
+            match message {
+                Ok(CameraMessage::Table { t_s, table, delivered, decode_s, detect_s }) => {
+                    let camera_stats = &mut stats.cameras[camera];
+                    camera_stats.frames += 1;
+                    camera_stats.decode_s += decode_s;
+                    camera_stats.detect_s += detect_s;
+                    stalled[camera] = false;
+                    heads[camera] = Some((t_s, table, delivered));
+                }
+                Ok(CameraMessage::End { error }) => {
+                    if let Some(e) = &error {
+                        tracing::error!("camera {:?} ended: {e}", sources[camera].0);
+                    }
+                    stats.cameras[camera].error = error;
+                    receivers[camera] = None;
+                }
+                Err(RecvTimeoutError::Timeout) => {
+                    if !stalled[camera] && !stop.load(Ordering::Relaxed) {
+                        tracing::warn!("camera {:?} stalled: frame sets go on without it", sources[camera].0);
+                    }
+                    stalled[camera] = true;
+                }
+                Err(RecvTimeoutError::Disconnected) => receivers[camera] = None,
+            }
+        }
+        let Some(t_min) = heads.iter().flatten().map(|(t, ..)| *t).min_by(f64::total_cmp) else {
+            if receivers.iter().all(Option::is_none) {
+                break Ok(());
+            }
+            continue;
+        };
+        let mut tables = vec![None; cameras];
+        let mut oldest_delivery: Option<Instant> = None;
+        for camera in 0..cameras {
+            if heads[camera].as_ref().is_some_and(|(t, ..)| *t < t_min + 0.5 * period_s) {
+                let (_, table, delivered) = heads[camera].take().expect("checked above");
+                oldest_delivery = Some(oldest_delivery.map_or(delivered, |o| o.min(delivered)));
+                tables[camera] = Some(table);
+            } else if receivers[camera].is_some() || heads[camera].is_some() {
+                stats.cameras[camera].missed_sets += 1;
+            }
+        }
+        let tracking_started = Instant::now();
+        let lines = match pipeline.process_tables(t_min, tables) {
+            Ok(lines) => lines,
+            Err(e) => break Err(RunError::from(e)),
+        };
+        stats.track_s += tracking_started.elapsed().as_secs_f64();
+        if let Err(e) = sink.write_frame_set(&lines) {
+            break Err(RunError::from(e));
+        }
+        if let Some(delivered) = oldest_delivery {
+            stats.latencies_s.push(delivered.elapsed().as_secs_f64());
+        }
+        tracks_seen.extend(lines.iter().map(|l| l.track));
+        stats.tracks = tracks_seen.len() as u64;
+        stats.pose_lines += lines.len() as u64;
+        stats.frame_sets += 1;
+        progress(Progress { frame_sets: stats.frame_sets, t_s: t_min });
+    };
+    stats.stopped = stop.load(Ordering::Relaxed);
+    stop.store(true, Ordering::Relaxed);
+    // Unblock camera threads waiting on a full queue, then join them.
+    drop(receivers);
+    for handle in handles {
+        if let Ok(dropped) = handle.join() {
+            for (camera, count) in dropped {
+                stats.cameras[camera].dropped += count;
+            }
+        }
+    }
+    stats.wall_s = started.elapsed().as_secs_f64();
+    result.map(|()| stats)
+}
+
+/// Decodes and detects one camera until its stream ends or a stop; returns
+/// (camera, frames dropped).
+#[allow(clippy::too_many_arguments)]
+fn camera_thread(
+    camera: usize,
+    mut source: VideoSource,
+    colours: &ColourTable,
+    sender: Sender<CameraMessage>,
+    oldest: Receiver<CameraMessage>,
+    live: bool,
+    realtime: bool,
+    stop: &AtomicBool,
+) -> Vec<(usize, u64)> {
+    let mut detector = CameraDetector::new(camera);
+    let mut dropped = 0;
+    let started = Instant::now();
+    let error = loop {
+        if stop.load(Ordering::Relaxed) {
+            break None;
+        }
+        let decode_started = Instant::now();
+        let frame = match source.next_frame() {
+            Ok(Some(frame)) => frame,
+            Ok(None) => break None,
+            Err(e) => break Some(e.to_string()),
+        };
+        if realtime && !live {
+            let due = Duration::from_secs_f64(frame.t_s.max(0.0));
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let delivered = Instant::now();
+        let decode_s = (delivered - decode_started).as_secs_f64();
+        let table = match detector.detect(colours, &frame.as_yuv()) {
+            Ok(table) => table,
+            Err(e) => break Some(format!("frame {}: {e}", frame.index)),
+        };
+        let detect_s = delivered.elapsed().as_secs_f64();
+        let mut message = CameraMessage::Table { t_s: frame.t_s, table, delivered, decode_s, detect_s };
+        if live {
+            // Overload: make room by dropping the oldest queued table.
+            loop {
+                match sender.try_send(message) {
+                    Ok(()) => break,
+                    Err(TrySendError::Full(back)) => {
+                        if oldest.try_recv().is_ok() {
+                            dropped += 1;
+                        }
+                        message = back;
+                    }
+                    Err(TrySendError::Disconnected(_)) => return vec![(camera, dropped)],
+                }
+            }
+        } else {
+            // Files: backpressure, but wake up now and then to see a stop.
+            loop {
+                match sender.send_timeout(message, Duration::from_millis(100)) {
+                    Ok(()) => break,
+                    Err(crossbeam_channel::SendTimeoutError::Timeout(back)) => {
+                        if stop.load(Ordering::Relaxed) {
+                            return vec![(camera, dropped)];
+                        }
+                        message = back;
+                    }
+                    Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => return vec![(camera, dropped)],
+                }
+            }
+        }
+    };
+    let _ = sender.send_timeout(CameraMessage::End { error }, Duration::from_millis(500));
+    vec![(camera, dropped)]
+}

@@ -1,0 +1,324 @@
+//! The GPU detection backend equals the CPU backend, blob for blob and in
+//! the same order, on drawn, adversarial, random and rendered frames.
+//!
+//! These tests need a Vulkan adapter; `make test` installs lavapipe
+//! (Mesa's Vulkan driver on the CPU).
+
+use nadir_pipeline::detect::gpu::fixtures::FloorScene;
+use nadir_pipeline::detect::gpu::{GpuDetectError, GpuDetector};
+use nadir_pipeline::detect::oracle::frame_from_classes;
+use nadir_pipeline::detect::{normalize, Blob, ColourTable, CpuLabeller};
+use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
+use nadir_pipeline::gpu::GpuContext;
+use proptest::prelude::*;
+
+fn detector() -> GpuDetector {
+    let context = GpuContext::new().unwrap_or_else(|error| {
+        panic!("the GPU tests need a Vulkan adapter; `make test` installs lavapipe: {error}")
+    });
+    GpuDetector::new(context, &ColourTable::default()).expect("detector builds")
+}
+
+fn cpu_blobs(table: &ColourTable, frame: &YuvFrame<'_>) -> Vec<Blob> {
+    let mut blobs = Vec::new();
+    CpuLabeller::new().label(table, frame, &mut blobs);
+    blobs
+}
+
+/// A class image: `width * height` cells.
+#[derive(Debug, Clone)]
+struct Classes {
+    cells: Vec<u8>,
+    width: usize,
+    height: usize,
+}
+
+impl Classes {
+    fn new(width: usize, height: usize, mut class: impl FnMut(usize, usize) -> u8) -> Self {
+        let cells = (0..width * height).map(|i| class(i % width, i / width)).collect();
+        Self { cells, width, height }
+    }
+
+    fn frame(&self, table: &ColourTable) -> OwnedYuvFrame {
+        frame_from_classes(table, &self.cells, self.width, self.height)
+    }
+}
+
+/// Runs all `images` as one frame set on the GPU and each on the CPU, and
+/// requires identical tables.
+fn assert_gpu_equals_cpu(detector: &mut GpuDetector, images: &[Classes]) {
+    let table = ColourTable::default();
+    let frames: Vec<OwnedYuvFrame> = images.iter().map(|image| image.frame(&table)).collect();
+    assert_frames_equal(detector, &table, &frames);
+}
+
+fn assert_frames_equal(detector: &mut GpuDetector, table: &ColourTable, frames: &[OwnedYuvFrame]) {
+    let views: Vec<YuvFrame<'_>> = frames.iter().map(|f| f.as_frame()).collect();
+    let gpu = detector.detect(&views).expect("GPU detection");
+    assert_eq!(gpu.len(), frames.len());
+    for (camera, (frame, gpu_blobs)) in views.iter().zip(gpu).enumerate() {
+        let cpu = cpu_blobs(table, frame);
+        // The contract's comparison, after normalising ...
+        let (mut sorted_gpu, mut sorted_cpu) = (gpu_blobs.clone(), cpu.clone());
+        normalize(&mut sorted_gpu);
+        normalize(&mut sorted_cpu);
+        assert_eq!(sorted_gpu, sorted_cpu, "camera {camera}: {}x{}", frame.width, frame.height);
+        // ... and the stronger one this backend keeps: the same order.
+        assert_eq!(gpu_blobs, cpu, "camera {camera}: blob order");
+    }
+}
+
+fn spiral(size: usize) -> Classes {
+    let mut cells = vec![0u8; size * size];
+    let (mut x0, mut y0, mut x1, mut y1) = (0i64, 0i64, size as i64 - 1, size as i64 - 1);
+    while x0 <= x1 && y0 <= y1 {
+        for x in x0..=x1 {
+            cells[y0 as usize * size + x as usize] = 1;
+            cells[y1 as usize * size + x as usize] = 1;
+        }
+        for y in y0..=y1 {
+            cells[y as usize * size + x1 as usize] = 1;
+        }
+        for y in (y0 + 2)..=y1 {
+            cells[y as usize * size + x0 as usize] = 1;
+        }
+        if x0 + 2 <= x1 {
+            cells[(y0 + 2) as usize * size + (x0 + 1) as usize] = 1;
+        }
+        (x0, y0, x1, y1) = (x0 + 2, y0 + 2, x1 - 2, y1 - 2);
+    }
+    Classes { cells, width: size, height: size }
+}
+
+fn noise(width: usize, height: usize, density: f64, classes: u8, seed: u64) -> Classes {
+    let mut state = seed | 1;
+    Classes::new(width, height, |_, _| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let r = (state >> 11) as f64 / (1u64 << 53) as f64;
+        if r < density {
+            1 + (state % classes as u64) as u8
+        } else {
+            0
+        }
+    })
+}
+
+#[test]
+fn drawn_shapes_match() {
+    #[rustfmt::skip]
+    let u_shape = [
+        1, 0, 0, 0, 1,
+        1, 0, 2, 0, 1,
+        1, 0, 2, 0, 1,
+        1, 1, 1, 1, 1,
+    ];
+    let u_shape = Classes { cells: u_shape.to_vec(), width: 5, height: 4 };
+    let mut detector = detector();
+    assert_gpu_equals_cpu(&mut detector, &[u_shape]);
+    let single = Classes { cells: vec![3], width: 1, height: 1 };
+    let empty = Classes { cells: vec![0; 6], width: 3, height: 2 };
+    assert_gpu_equals_cpu(&mut detector, &[single, empty]);
+}
+
+#[test]
+fn adversarial_shapes_match() {
+    let (w, h) = (77, 53);
+    let mut detector = detector();
+    let shapes = [
+        // Teeth joined only at the bottom row: one blob, merged last.
+        Classes::new(w, h, |x, y| ((x % 2 == 0 || y == h - 1) as u8) * 3),
+        // One blob through its diagonals.
+        Classes::new(w, h, |x, y| ((x + y) % 2) as u8 * 2),
+        // Two classes, each one blob through diagonals, every cell a run.
+        Classes::new(w, h, |x, y| 1 + ((x + y) % 2) as u8),
+        // Four classes, no two 8-neighbours alike: every cell its own blob.
+        Classes::new(w, h, |x, y| 1 + (x % 2 + 2 * (y % 2)) as u8),
+        Classes::new(w, h, |_, _| 5),
+        Classes::new(w, h, |x, y| (x == y) as u8 * 4),
+        Classes::new(w, h, |x, y| (x + y == w - 1) as u8 * 6),
+        // Frame edges only.
+        Classes::new(w, h, |x, y| (x == 0 || y == 0 || x == w - 1 || y == h - 1) as u8),
+        noise(w, h, 0.03, 6, 7),
+    ];
+    assert_gpu_equals_cpu(&mut detector, &shapes);
+    assert_gpu_equals_cpu(&mut detector, &[spiral(41), spiral(64), spiral(3)]);
+}
+
+#[test]
+fn blobs_on_chunk_and_workgroup_borders_match() {
+    // Chunks are 16 cells wide, workgroups 16 rows tall: draw across both.
+    let mut detector = detector();
+    let shapes = [
+        Classes::new(48, 48, |x, y| (x == 15 || x == 16 || y == 15 || y == 16) as u8 * 2),
+        Classes::new(48, 48, |x, y| ((x / 16 + y / 16) % 2 == 0) as u8 * (1 + (x / 16) as u8)),
+        Classes::new(33, 35, |x, y| ((x == 16 && y % 2 == 0) || (x == 31 && y == 31)) as u8 * 3),
+        Classes::new(31, 17, |x, _| (x % 16 == 15) as u8 + (x % 16 == 0) as u8 * 2),
+        // Widths just below and above a chunk.
+        Classes::new(15, 3, |x, _| (x % 3) as u8),
+        Classes::new(17, 3, |x, y| ((x + y) % 3) as u8),
+    ];
+    assert_gpu_equals_cpu(&mut detector, &shapes);
+}
+
+#[test]
+fn more_blobs_than_the_first_read_back_holds_match() {
+    // 240 x 200 cells, every cell its own blob: 48,000 blobs, far past the
+    // first blob table, so the detector grows it and runs the set again.
+    let mut detector = detector();
+    let every_cell = Classes::new(240, 200, |x, y| 1 + (x % 2 + 2 * (y % 2)) as u8);
+    assert_gpu_equals_cpu(&mut detector, &[every_cell.clone(), spiral(20)]);
+    // And the grown table serves the next frame set directly.
+    assert_gpu_equals_cpu(&mut detector, &[every_cell]);
+}
+
+#[test]
+fn frame_sets_in_flight_come_back_in_any_order() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let sets: Vec<Vec<OwnedYuvFrame>> = (0..4)
+        .map(|seed| vec![noise(90, 60, 0.2, 3, seed).frame(&table), spiral(9 + seed as usize).frame(&table)])
+        .collect();
+    let mut tickets = Vec::new();
+    for set in &sets {
+        let views: Vec<_> = set.iter().map(|f| f.as_frame()).collect();
+        tickets.push(detector.submit(&views).expect("submit"));
+    }
+    // Collect the last first; poll the others until they are ready.
+    let last = tickets.pop().unwrap();
+    let last_tables = detector.collect(last).expect("collect");
+    assert_eq!(last_tables[0], cpu_blobs(&table, &sets[3][0].as_frame()));
+    for (set, ticket) in sets.iter().zip(&tickets) {
+        let tables = loop {
+            if let Some(tables) = detector.try_collect(ticket).expect("try_collect") {
+                break tables;
+            }
+            std::thread::yield_now();
+        };
+        for (frame, blobs) in set.iter().zip(&tables) {
+            assert_eq!(blobs, &cpu_blobs(&table, &frame.as_frame()));
+        }
+        // A spent ticket is refused, not answered twice.
+        let error = detector.try_collect(ticket).unwrap_err();
+        assert!(matches!(error, GpuDetectError::UnknownTicket { .. }), "{error}");
+    }
+}
+
+#[test]
+fn too_many_frame_sets_in_flight_is_an_error() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let frame = spiral(8).frame(&table);
+    let tickets: Vec<_> = (0..nadir_pipeline::detect::gpu::MAX_IN_FLIGHT)
+        .map(|_| detector.submit(&[frame.as_frame()]).expect("submit"))
+        .collect();
+    let error = detector.submit(&[frame.as_frame()]).unwrap_err();
+    assert!(matches!(error, GpuDetectError::TooManyInFlight { .. }), "{error}");
+    for ticket in tickets {
+        assert_eq!(detector.collect(ticket).unwrap()[0], cpu_blobs(&table, &frame.as_frame()));
+    }
+}
+
+#[test]
+fn bad_frames_are_errors_naming_the_camera() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let good = spiral(8).frame(&table);
+    let mut short = good.clone();
+    short.v.truncate(3);
+    let error = detector.detect(&[good.as_frame(), short.as_frame()]).unwrap_err();
+    assert!(matches!(error, GpuDetectError::Frame { camera: 1, .. }), "{error}");
+    assert!(error.to_string().starts_with("camera 1:"), "{error}");
+    // The detector is still usable.
+    assert_eq!(detector.detect(&[good.as_frame()]).unwrap()[0], cpu_blobs(&table, &good.as_frame()));
+}
+
+#[test]
+fn strided_frames_match() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let image = noise(45, 21, 0.3, 4, 3).frame(&table);
+    // Copy into planes with row padding, as decoders hand them over.
+    let (y_stride, uv_stride) = (image.width as usize + 24, image.width as usize / 2 + 9);
+    let mut y = vec![0xAB; y_stride * image.height as usize];
+    let mut u = vec![0xCD; uv_stride * image.height as usize / 2];
+    let mut v = u.clone();
+    for row in 0..image.height as usize {
+        let w = image.width as usize;
+        y[row * y_stride..row * y_stride + w].copy_from_slice(&image.y[row * w..(row + 1) * w]);
+    }
+    for row in 0..image.height as usize / 2 {
+        let w = image.width as usize / 2;
+        u[row * uv_stride..row * uv_stride + w].copy_from_slice(&image.u[row * w..(row + 1) * w]);
+        v[row * uv_stride..row * uv_stride + w].copy_from_slice(&image.v[row * w..(row + 1) * w]);
+    }
+    let strided = YuvFrame { width: image.width, height: image.height, y: &y, y_stride, u: &u, v: &v, uv_stride };
+    let gpu = detector.detect(&[strided]).unwrap();
+    assert_eq!(gpu[0], cpu_blobs(&table, &image.as_frame()));
+}
+
+#[test]
+fn hd_floor_scenes_match() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let frames: Vec<OwnedYuvFrame> = (0..2).map(|seed| FloorScene::hd(seed).render()).collect();
+    let blobs = cpu_blobs(&table, &frames[0].as_frame());
+    // 12 strips of 3 tags and the lane, give or take noise specks.
+    assert!(blobs.len() >= 37, "{} blobs", blobs.len());
+    assert_frames_equal(&mut detector, &table, &frames);
+    let tags = FloorScene { tag_cells: 20, lane_cells: 6, ..FloorScene::hd(9) }.render();
+    let dense = noise(640, 360, 0.5, 6, 11).frame(&table);
+    assert_frames_equal(&mut detector, &table, &[tags, dense]);
+}
+
+#[test]
+fn a_lost_device_is_an_error_not_a_panic() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let frame = spiral(8).frame(&table);
+    detector.context().device().destroy();
+    let error = detector.detect(&[frame.as_frame()]).unwrap_err();
+    assert!(error.to_string().contains("device lost"), "{error}");
+}
+
+/// Random class images: rectangles of random classes over sparse noise.
+fn random_image() -> impl Strategy<Value = Classes> {
+    (1usize..=200, 1usize..=120, 0.0f64..0.6, 1u8..=6, any::<u64>(), 0usize..12).prop_map(
+        |(width, height, density, classes, seed, rectangles)| {
+            let mut image = noise(width, height, density * density, classes, seed);
+            let mut state = seed.rotate_left(17) | 1;
+            let mut next = |bound: usize| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state % bound as u64) as usize
+            };
+            for _ in 0..rectangles {
+                let (x0, y0) = (next(width), next(height));
+                let (x1, y1) = ((x0 + next(40)).min(width), (y0 + next(40)).min(height));
+                let class = 1 + next(6) as u8;
+                for y in y0..y1 {
+                    image.cells[y * width + x0..y * width + x1].fill(class);
+                }
+            }
+            image
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    #[test]
+    fn random_frame_sets_match(images in proptest::collection::vec(random_image(), 1..=3)) {
+        // One detector for all cases, never dropped: building pipelines on
+        // lavapipe is slow.
+        static DETECTOR: std::sync::OnceLock<std::sync::Mutex<GpuDetector>> = std::sync::OnceLock::new();
+        let mut detector = DETECTOR
+            .get_or_init(|| std::sync::Mutex::new(detector()))
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        assert_gpu_equals_cpu(&mut detector, &images);
+    }
+}

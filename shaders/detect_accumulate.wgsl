@@ -1,0 +1,98 @@
+// Kernel 4 of 4: add each run's moments and extent to its blob's record.
+//
+// A run's moments have closed forms (as cpu.rs's Blob::add_run), computed
+// exactly in 64 bits from 32-bit words: cell coordinates are below 2^16,
+// so every product of two of them fits 32 bits and each moment of a run
+// fits 64. Records accumulate with 32-bit atomics: each addition to a low
+// word detects its own wrap and carries into the high word, which keeps
+// the 64-bit sum exact under any interleaving.
+
+@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
+@group(0) @binding(1) var<storage, read> runs: array<vec2<u32>>;
+@group(0) @binding(2) var<storage, read> row_runs: array<u32>;
+@group(0) @binding(3) var<storage, read> parent: array<u32>;
+@group(0) @binding(4) var<storage, read> blob_of_slot: array<u32>;
+@group(0) @binding(5) var<storage, read_write> blobs: array<atomic<u32>>;
+
+// a * b as (low, high) words.
+fn mul_wide(a: u32, b: u32) -> vec2<u32> {
+    let a_lo = a & 0xFFFFu;
+    let a_hi = a >> 16u;
+    let b_lo = b & 0xFFFFu;
+    let b_hi = b >> 16u;
+    let ll = a_lo * b_lo;
+    let lh = a_lo * b_hi;
+    let hl = a_hi * b_lo;
+    let middle = (ll >> 16u) + (lh & 0xFFFFu) + (hl & 0xFFFFu);
+    let low = (ll & 0xFFFFu) | (middle << 16u);
+    let high = a_hi * b_hi + (lh >> 16u) + (hl >> 16u) + (middle >> 16u);
+    return vec2<u32>(low, high);
+}
+
+// x * b modulo 2^64, x as (low, high).
+fn mul_64_32(x: vec2<u32>, b: u32) -> vec2<u32> {
+    let low = mul_wide(x.x, b);
+    return vec2<u32>(low.x, low.y + x.y * b);
+}
+
+fn add_64(x: vec2<u32>, y: vec2<u32>) -> vec2<u32> {
+    let low = x.x + y.x;
+    return vec2<u32>(low, x.y + y.y + select(0u, 1u, low < x.x));
+}
+
+fn atomic_add_64(word: u32, value: vec2<u32>) {
+    let old = atomicAdd(&blobs[word], value.x);
+    let carry = select(0u, 1u, old + value.x < old);
+    atomicAdd(&blobs[word + 1u], value.y + carry);
+}
+
+@compute @workgroup_size(ROWS_PER_WORKGROUP)
+fn accumulate(
+    @builtin(workgroup_id) group: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let camera = cameras[group.y];
+    let row = group.x * ROWS_PER_WORKGROUP + lane;
+    if row >= camera.cell_height {
+        return;
+    }
+    let slot_base = camera.slot_offset + row * camera.cell_width;
+    let count = row_runs[camera.row_offset + row];
+    let capacity = arrayLength(&blobs) / RECORD_WORDS;
+    for (var k = 0u; k < count; k += 1u) {
+        let slot = slot_base + k;
+        // Kernel 3 left every run pointing at its root.
+        let blob = blob_of_slot[parent[slot]];
+        if blob >= capacity {
+            continue;
+        }
+        let run = runs[slot];
+        let a = run_x_first(run);
+        let b = run_x_last(run);
+        let n = b - a + 1u;
+        let y = row;
+        // n (a + b) is even: n is odd only when a + b is.
+        let sum_x = mul_wide(n, a + b);
+        let sum_x_half = vec2<u32>((sum_x.x >> 1u) | (sum_x.y << 31u), sum_x.y >> 1u);
+        // Sum of (a + i)^2, i < n: n a^2 + a n (n - 1) + (n - 1) n (2n - 1) / 6,
+        // the last with its factors 2 and 3 divided out before multiplying.
+        var f0 = n - 1u;
+        var f1 = n;
+        var f2 = 2u * n - 1u;
+        if (f0 & 1u) == 0u { f0 = f0 >> 1u; } else { f1 = f1 >> 1u; }
+        if f0 % 3u == 0u { f0 = f0 / 3u; } else if f1 % 3u == 0u { f1 = f1 / 3u; } else { f2 = f2 / 3u; }
+        let sum_i2 = mul_64_32(mul_wide(f0, f1), f2);
+        let sum_xx = add_64(add_64(mul_wide(n, a * a), mul_wide(a, n * (n - 1u))), sum_i2);
+
+        let record = blob * RECORD_WORDS;
+        atomicMin(&blobs[record + RECORD_X_MIN], a);
+        atomicMax(&blobs[record + RECORD_X_MAX], b);
+        atomicMax(&blobs[record + RECORD_Y_MAX], y);
+        atomic_add_64(record + RECORD_MOMENTS, vec2<u32>(n, 0u));
+        atomic_add_64(record + RECORD_MOMENTS + 2u, sum_x_half);
+        atomic_add_64(record + RECORD_MOMENTS + 4u, mul_wide(n, y));
+        atomic_add_64(record + RECORD_MOMENTS + 6u, sum_xx);
+        atomic_add_64(record + RECORD_MOMENTS + 8u, mul_64_32(sum_x_half, y));
+        atomic_add_64(record + RECORD_MOMENTS + 10u, mul_wide(n, y * y));
+    }
+}

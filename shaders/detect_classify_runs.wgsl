@@ -1,0 +1,127 @@
+// Kernel 1 of 4: classify each cell of a row through the colour table and
+// cut the row into runs of equal non-zero class.
+//
+// A row is read 16 cells at a time: one vec4<u32> of U, one of V and two
+// of each of its two luma rows. The 16 classes are packed as nibbles into
+// two words, and a cell starts or ends a run where its nibble differs from
+// the one before it: the inner loop visits only those boundaries, so a
+// chunk of floor costs one trip of a few operations.
+
+@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
+@group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
+// The ColourTable's bytes, four per word, little-endian.
+@group(0) @binding(2) var<storage, read> table: array<u32>;
+@group(0) @binding(3) var<storage, read_write> runs: array<vec2<u32>>;
+@group(0) @binding(4) var<storage, read_write> parent: array<u32>;
+@group(0) @binding(5) var<storage, read_write> row_runs: array<u32>;
+
+// lut::table_index: (Y >> 3) << 12 | (U >> 2) << 6 | V >> 2.
+const TABLE_Y_SHIFT: u32 = 3u;
+const TABLE_UV_SHIFT: u32 = 2u;
+const TABLE_UV_BITS: u32 = 6u;
+
+const CELLS_PER_CHUNK: u32 = 16u;
+
+fn cell_class(luma: u32, u: u32, v: u32) -> u32 {
+    let index = ((luma >> TABLE_Y_SHIFT) << (2u * TABLE_UV_BITS))
+        | ((u >> TABLE_UV_SHIFT) << TABLE_UV_BITS)
+        | (v >> TABLE_UV_SHIFT);
+    return (table[index >> 2u] >> ((index & 3u) * 8u)) & 0xFFu;
+}
+
+// Cell lumas (cpu::cell_luma: 2x2 mean, rounded half up) of the two cells
+// covered by one word of the top and one of the bottom luma row, in bytes
+// 0 and 2 of the result.
+fn pair_luma(top: u32, bottom: u32) -> u32 {
+    let sum = (top & 0x00FF00FFu) + ((top >> 8u) & 0x00FF00FFu)
+        + (bottom & 0x00FF00FFu) + ((bottom >> 8u) & 0x00FF00FFu);
+    return ((sum + 0x00020002u) >> 2u) & 0x00FF00FFu;
+}
+
+// Classes of four cells as four nibbles: chroma words `u`, `v`, luma words
+// `top_a`/`bottom_a` for the first two cells, `top_b`/`bottom_b` for the rest.
+fn quad_classes(u: u32, v: u32, top_a: u32, bottom_a: u32, top_b: u32, bottom_b: u32) -> u32 {
+    let luma_a = pair_luma(top_a, bottom_a);
+    let luma_b = pair_luma(top_b, bottom_b);
+    let c0 = cell_class(luma_a & 0xFFu, u & 0xFFu, v & 0xFFu);
+    let c1 = cell_class(luma_a >> 16u, (u >> 8u) & 0xFFu, (v >> 8u) & 0xFFu);
+    let c2 = cell_class(luma_b & 0xFFu, (u >> 16u) & 0xFFu, (v >> 16u) & 0xFFu);
+    let c3 = cell_class(luma_b >> 16u, u >> 24u, v >> 24u);
+    return c0 | (c1 << 4u) | (c2 << 8u) | (c3 << 12u);
+}
+
+// The low `cells` nibbles set, 0 <= cells <= 8.
+fn nibble_mask(cells: u32) -> u32 {
+    return select((1u << (4u * cells)) - 1u, 0xFFFFFFFFu, cells >= 8u);
+}
+
+// Bit 4k set where nibble k of `x` is non-zero.
+fn nonzero_nibbles(x: u32) -> u32 {
+    return (x | (x >> 1u) | (x >> 2u) | (x >> 3u)) & 0x11111111u;
+}
+
+@compute @workgroup_size(ROWS_PER_WORKGROUP)
+fn classify_runs(
+    @builtin(workgroup_id) group: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let camera = cameras[group.y];
+    let row = group.x * ROWS_PER_WORKGROUP + lane;
+    if row >= camera.cell_height {
+        return;
+    }
+    let chroma_row = row * camera.chunks_per_row;
+    let top_row = camera.y_offset + 4u * row * camera.chunks_per_row;
+    let bottom_row = top_row + 2u * camera.chunks_per_row;
+    let slot_base = camera.slot_offset + row * camera.cell_width;
+
+    var count = 0u;
+    // The open run: its class (0: none, the previous cell is floor) and start.
+    var run_class = 0u;
+    var run_start = 0u;
+    for (var chunk = 0u; chunk < camera.chunks_per_row; chunk += 1u) {
+        let u = planes[camera.u_offset + chroma_row + chunk];
+        let v = planes[camera.v_offset + chroma_row + chunk];
+        let top_lo = planes[top_row + 2u * chunk];
+        let top_hi = planes[top_row + 2u * chunk + 1u];
+        let bottom_lo = planes[bottom_row + 2u * chunk];
+        let bottom_hi = planes[bottom_row + 2u * chunk + 1u];
+        // Cells past the row's end (row padding) are no cells: class 0.
+        let valid = min(camera.cell_width - chunk * CELLS_PER_CHUNK, CELLS_PER_CHUNK);
+        let lo = (quad_classes(u.x, v.x, top_lo.x, bottom_lo.x, top_lo.y, bottom_lo.y)
+            | (quad_classes(u.y, v.y, top_lo.z, bottom_lo.z, top_lo.w, bottom_lo.w) << 16u))
+            & nibble_mask(min(valid, 8u));
+        let hi = (quad_classes(u.z, v.z, top_hi.x, bottom_hi.x, top_hi.y, bottom_hi.y)
+            | (quad_classes(u.w, v.w, top_hi.z, bottom_hi.z, top_hi.w, bottom_hi.w) << 16u))
+            & nibble_mask(max(valid, 8u) - 8u);
+        // Nibble k differs from nibble k - 1 (the previous chunk's last cell
+        // is the open run's class).
+        var edges_lo = nonzero_nibbles(lo ^ ((lo << 4u) | run_class));
+        var edges_hi = nonzero_nibbles(hi ^ ((hi << 4u) | (lo >> 28u)));
+        loop {
+            if (edges_lo | edges_hi) == 0u {
+                break;
+            }
+            let in_lo = edges_lo != 0u;
+            let nibble = countTrailingZeros(select(edges_hi, edges_lo, in_lo)) >> 2u;
+            let x = chunk * CELLS_PER_CHUNK + nibble + select(8u, 0u, in_lo);
+            edges_lo = select(edges_lo, edges_lo & (edges_lo - 1u), in_lo);
+            edges_hi = select(edges_hi & (edges_hi - 1u), edges_hi, in_lo);
+            if run_class != 0u {
+                let slot = slot_base + count;
+                runs[slot] = vec2<u32>(run_start | ((x - 1u) << 16u), run_class);
+                parent[slot] = slot;
+                count += 1u;
+            }
+            run_class = (select(hi, lo, in_lo) >> (4u * nibble)) & 0xFu;
+            run_start = x;
+        }
+    }
+    if run_class != 0u {
+        let slot = slot_base + count;
+        runs[slot] = vec2<u32>(run_start | ((camera.cell_width - 1u) << 16u), run_class);
+        parent[slot] = slot;
+        count += 1u;
+    }
+    row_runs[camera.row_offset + row] = count;
+}

@@ -1,0 +1,69 @@
+// Kernel 3 of 4: point every run straight at its root, and give each root
+// (one per blob) a record in the compacted blob table.
+//
+// Runs whose parent is themselves are roots: each takes the next record
+// from `blob_count` and initialises it. The record's index is kept in
+// `blob_of_slot` for kernel 4. Records past the table's capacity are
+// counted but not written; the host sees the count, grows the table and
+// runs the frame set again.
+
+@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
+@group(0) @binding(1) var<storage, read> runs: array<vec2<u32>>;
+@group(0) @binding(2) var<storage, read> row_runs: array<u32>;
+@group(0) @binding(3) var<storage, read_write> parent: array<atomic<u32>>;
+@group(0) @binding(4) var<storage, read_write> blob_of_slot: array<u32>;
+@group(0) @binding(5) var<storage, read_write> blobs: array<u32>;
+@group(0) @binding(6) var<storage, read_write> blob_count: atomic<u32>;
+
+fn find_root(slot: u32) -> u32 {
+    var node = slot;
+    loop {
+        let up = atomicLoad(&parent[node]);
+        if up == node {
+            break;
+        }
+        node = up;
+    }
+    return node;
+}
+
+@compute @workgroup_size(ROWS_PER_WORKGROUP)
+fn roots(
+    @builtin(workgroup_id) group: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let camera = cameras[group.y];
+    let row = group.x * ROWS_PER_WORKGROUP + lane;
+    if row >= camera.cell_height {
+        return;
+    }
+    let slot_base = camera.slot_offset + row * camera.cell_width;
+    let count = row_runs[camera.row_offset + row];
+    let capacity = arrayLength(&blobs) / RECORD_WORDS;
+    for (var k = 0u; k < count; k += 1u) {
+        let slot = slot_base + k;
+        let root = find_root(slot);
+        if root != slot {
+            // Other invocations may walk through `slot` meanwhile: they
+            // see either its old parent or its root, both on their path.
+            atomicStore(&parent[slot], root);
+            continue;
+        }
+        let blob = atomicAdd(&blob_count, 1u);
+        blob_of_slot[slot] = blob;
+        if blob >= capacity {
+            continue;
+        }
+        let run = runs[slot];
+        let record = blob * RECORD_WORDS;
+        blobs[record + RECORD_FIRST_SLOT] = slot;
+        blobs[record + RECORD_CLASS] = run.y;
+        blobs[record + RECORD_X_MIN] = 0xFFFFFFFFu;
+        blobs[record + RECORD_X_MAX] = 0u;
+        blobs[record + RECORD_Y_MIN] = row;
+        blobs[record + RECORD_Y_MAX] = row;
+        for (var word = RECORD_MOMENTS; word < RECORD_WORDS; word += 1u) {
+            blobs[record + word] = 0u;
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! `nadir run`: cameras in, poses out.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use indicatif::{ProgressBar, ProgressStyle};
+use nadir::pipeline::engine::{Pipeline, PipelineOptions};
+use nadir::pipeline::ingest::SourceOptions;
+use nadir::pipeline::runner::{self, RunOptions, RunStats};
+use nadir::pipeline::sink::PoseWriter;
+use nadir::stitching::Rig;
+
+/// Track every robot of a rig's cameras; write one pose line per robot per frame set.
+///
+///   nadir run rig.json                    poses to stdout (JSON lines)
+///   nadir run rig.json --out poses.jsonl  to a file (.csv: CSV)
+///
+/// Each camera's `video` may be a file, an rtsp:// or http:// URL, or
+/// anything else FFmpeg opens. Cameras are calibrated once from their floor
+/// points and cached beside the rig (rig.calib.json); `nadir calibrate`
+/// shows the residuals. Files run as fast as they decode (nothing is
+/// dropped); --realtime paces them at recorded speed. Live sources drop
+/// their oldest frames when nadir falls behind, counted in the summary.
+/// Ctrl-C stops: every frame set already decoded is tracked and written.
+///
+/// Pose lines (markers.md): {"t", "frame", "track", "id", "code", "x", "y",
+/// "heading", "cameras"}; x, y in floor metres of the marker centre; a
+/// track that no camera sees coasts for up to 2 s with "cameras": [].
+/// The summary (stderr) gives frames, frame sets/s, time per stage, drops,
+/// tracks and latency.
+#[derive(Debug, clap::Args)]
+#[command(verbatim_doc_comment)]
+pub struct Args {
+    /// The rig file (JSON or TOML, see shared/spec/rig.md).
+    pub rig: PathBuf,
+    /// Where pose lines go: a file (.csv for CSV, else JSON lines) or '-' for stdout.
+    #[arg(long, short, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Detection backend. Only the CPU backend is wired into `run` so far.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    pub backend: Backend,
+    /// Pace file sources at their recorded speed.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Decoder threads per camera (0: FFmpeg decides).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub decoder_threads: usize,
+    /// Skip H.264's deblocking filter (faster decoding, slightly blockier edges).
+    #[arg(long)]
+    pub skip_loop_filter: bool,
+    /// Longest wait for a stalled camera before frame sets go on without it, ms.
+    #[arg(long, default_value_t = 500, value_name = "MS")]
+    pub stall_timeout_ms: u64,
+    /// Stop after this many frame sets.
+    #[arg(long, value_name = "N")]
+    pub max_frame_sets: Option<u64>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Detection backends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// The multi-threaded Rust backend.
+    Cpu,
+}
+
+/// Runs `nadir run`.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let (stats, _) = run_rig(&args)?;
+    Ok(if stats.cameras.iter().all(|c| c.error.is_none()) { ExitCode::SUCCESS } else { ExitCode::from(3) })
+}
+
+/// Runs a rig as `nadir run` does; returns the stats and the output path.
+pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
+    let rig = Rig::load(&args.rig)?;
+    let mut pipeline = Pipeline::open(&args.rig, PipelineOptions::default())?;
+    let sources: Vec<(String, String)> = rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
+    let format = PoseWriter::format_for(args.out.as_ref());
+    let mut sink = PoseWriter::create(args.out.as_deref(), format)?;
+    let options = RunOptions {
+        realtime: args.realtime,
+        source: SourceOptions {
+            decoder_threads: args.decoder_threads,
+            skip_loop_filter: args.skip_loop_filter,
+            ..SourceOptions::default()
+        },
+        stall_timeout: Duration::from_millis(args.stall_timeout_ms),
+        max_frame_sets: args.max_frame_sets,
+        ..RunOptions::default()
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let handler_stop = stop.clone();
+    // A second Ctrl-C while draining is ignored: the drain is short.
+    let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
+
+    let bar = if args.quiet || args.out.is_none() {
+        ProgressBar::hidden()
+    } else {
+        let bar = ProgressBar::new_spinner();
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} {pos} frame sets, {per_sec}, t = {msg} s, {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        );
+        bar
+    };
+    let stats = runner::run(&mut pipeline, &sources, &mut sink, &options, stop, |p| {
+        bar.set_position(p.frame_sets);
+        if p.frame_sets % 16 == 0 {
+            bar.set_message(format!("{:.1}", p.t_s));
+        }
+    })
+    .with_context(|| format!("running {}", args.rig.display()))?;
+    bar.finish_and_clear();
+    print_summary(&stats);
+    Ok((stats, args.out.clone()))
+}
+
+fn print_summary(stats: &RunStats) {
+    let sets_per_s = stats.frame_sets as f64 / stats.wall_s.max(1e-9);
+    let frames: u64 = stats.cameras.iter().map(|c| c.frames).sum();
+    eprintln!(
+        "nadir run: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} tracks{}",
+        stats.frame_sets,
+        stats.wall_s,
+        sets_per_s,
+        frames as f64 / stats.wall_s.max(1e-9),
+        stats.pose_lines,
+        stats.tracks,
+        if stats.stopped { ", stopped early" } else { "" },
+    );
+    eprintln!("  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended");
+    for camera in &stats.cameras {
+        let per = |s: f64| 1e3 * s / camera.frames.max(1) as f64;
+        eprintln!(
+            "  {:<10} {:>7} {:>8} {:>12} {:>16.3} {:>16.3}  {}",
+            camera.name,
+            camera.frames,
+            camera.dropped,
+            camera.missed_sets,
+            per(camera.decode_s),
+            per(camera.detect_s),
+            camera.error.as_deref().unwrap_or("at end of stream"),
+        );
+    }
+    let latency = |p: f64| stats.latency_percentile_s(p).map_or("-".to_string(), |s| format!("{:.1}", 1e3 * s));
+    eprintln!(
+        "  tracking {:.3} ms per frame set; decode-to-pose latency p50 {} ms, p99 {} ms",
+        1e3 * stats.track_s / stats.frame_sets.max(1) as f64,
+        latency(50.0),
+        latency(99.0),
+    );
+}

@@ -1,0 +1,279 @@
+//! A scene turned into the simulator's world model: the true camera models,
+//! each camera's gain and white balance, the robots' looks and
+//! trajectories, and the floor, all fixed by the seed.
+
+use std::path::Path;
+
+use crate::sim::floor::FloorLook;
+use crate::sim::motion::{Pose, Trajectory};
+use crate::sim::noise::{stream_seed, Rng};
+use crate::sim::robot::RobotLook;
+use crate::sim::scene::{RobotSpec, Scene};
+use crate::sim::SimError;
+use crate::stitching::rig::{Colour, MarkerFamily};
+use crate::stitching::{Camera, CameraPose, Intrinsics, PixelPoint, PlumbBob, WorldPoint};
+
+/// Stream labels of [`stream_seed`], one per use of randomness.
+pub(crate) mod stream {
+    /// Per-camera gain and white balance.
+    pub const GAIN: u64 = 1;
+    /// Per-frame sensor noise.
+    pub const NOISE: u64 = 2;
+    /// Calibration noise of the written files.
+    pub const CALIBRATION: u64 = 3;
+    /// The floor's texture.
+    pub const FLOOR: u64 = 4;
+    /// Flicker phase.
+    pub const FLICKER: u64 = 5;
+}
+
+/// One camera of the model.
+#[derive(Debug, Clone)]
+pub struct SimCamera {
+    /// Its name.
+    pub name: String,
+    /// The true model the images are rendered with.
+    pub camera: Camera,
+    /// Normalised radius up to which the lens distortion is monotonic;
+    /// projections beyond it fold back and are not trusted.
+    pub fold_radius: f64,
+    /// Overall gain.
+    pub gain: f64,
+    /// R, G, B gains.
+    pub white_balance: [f64; 3],
+}
+
+impl SimCamera {
+    /// The raw pixel of a world point when the camera sees it: in front,
+    /// within the monotonic part of the lens, inside the image.
+    pub fn pixel_if_visible(&self, point: WorldPoint) -> Option<PixelPoint> {
+        let in_camera = self.camera.pose.camera_from_world * point.0;
+        if in_camera.z <= 1e-9 {
+            return None;
+        }
+        let radius = (in_camera.x / in_camera.z).hypot(in_camera.y / in_camera.z);
+        if radius >= self.fold_radius {
+            return None;
+        }
+        let pixel = self.camera.world_to_pixel(point)?;
+        self.camera.intrinsics.contains(pixel).then_some(pixel)
+    }
+
+    /// The raw pixel of a world point, with points beyond the fold radius
+    /// pulled in to it along their direction (they land outside the image):
+    /// for bounding boxes, never for measurement.
+    pub fn pixel_clamped(&self, point: WorldPoint) -> Option<[f64; 2]> {
+        let in_camera = self.camera.pose.camera_from_world * point.0;
+        if in_camera.z <= 1e-9 {
+            return None;
+        }
+        let (x, y) = (in_camera.x / in_camera.z, in_camera.y / in_camera.z);
+        let radius = x.hypot(y);
+        let scale = if radius > 0.98 * self.fold_radius { 0.98 * self.fold_radius / radius } else { 1.0 };
+        let pixel = self
+            .camera
+            .intrinsics
+            .normalized_to_pixel(crate::stitching::NormalizedPoint::new(x * scale, y * scale));
+        Some([pixel.0.x, pixel.0.y])
+    }
+}
+
+/// One robot of the model.
+#[derive(Debug, Clone)]
+pub struct SimRobot {
+    /// The robot as the scene describes it.
+    pub spec: RobotSpec,
+    /// Geometry and colours for tracing.
+    pub look: RobotLook,
+    /// Pose over time.
+    pub trajectory: Trajectory,
+}
+
+impl SimRobot {
+    /// World points that must all be inside an image for the marker to
+    /// count as seen: every tag corner of a strip, 16 points on a rings
+    /// marker's outer circle; at the marker height.
+    pub fn marker_outline(&self, pose: &Pose) -> Vec<WorldPoint> {
+        let marker = &self.spec.marker;
+        let h = marker.height_m();
+        let (sin, cos) = pose.heading_rad.sin_cos();
+        let to_world = |x: f64, y: f64| {
+            WorldPoint::new(
+                pose.position_m.x + cos * x - sin * y,
+                pose.position_m.y + sin * x + cos * y,
+                h,
+            )
+        };
+        match marker.family {
+            MarkerFamily::Strip => {
+                let n = marker.code.chars().count();
+                let (s, p) = (marker.side_m(), marker.pitch_m());
+                let mut points = Vec::with_capacity(4 * n);
+                for i in 0..n {
+                    let cx = ((n as f64 - 1.0) / 2.0 - i as f64) * p;
+                    for (dx, dy) in [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)] {
+                        points.push(to_world(cx + dx * s, dy * s));
+                    }
+                }
+                points
+            }
+            MarkerFamily::Rings => {
+                let r = marker.radius_m();
+                (0..16)
+                    .map(|k| {
+                        let a = k as f64 * std::f64::consts::PI / 8.0;
+                        to_world(r * a.cos(), r * a.sin())
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// Tag (strip) or ring (rings: the ring's mid radius, on the +x side)
+    /// centres at the marker height with their colours: where a renderer
+    /// test expects each colour.
+    pub fn tag_centres(&self, pose: &Pose) -> Vec<(WorldPoint, Colour)> {
+        let marker = &self.spec.marker;
+        let colours = marker.colours().unwrap_or_default();
+        let h = marker.height_m();
+        let (sin, cos) = pose.heading_rad.sin_cos();
+        let at = |x: f64| WorldPoint::new(pose.position_m.x + cos * x, pose.position_m.y + sin * x, h);
+        match marker.family {
+            MarkerFamily::Strip => {
+                let n = colours.len();
+                let p = marker.pitch_m();
+                colours.iter().enumerate().map(|(i, c)| (at(((n as f64 - 1.0) / 2.0 - i as f64) * p), *c)).collect()
+            }
+            MarkerFamily::Rings => {
+                let r = marker.radius_m();
+                colours.iter().enumerate().map(|(i, c)| (at(r * (5.0 - 2.0 * i as f64) / 6.0), *c)).collect()
+            }
+        }
+    }
+}
+
+/// The world model of a scene for one seed.
+#[derive(Debug, Clone)]
+pub struct SimModel {
+    /// The scene.
+    pub scene: Scene,
+    /// The seed everything random derives from.
+    pub seed: u64,
+    /// Cameras in scene order.
+    pub cameras: Vec<SimCamera>,
+    /// Robots in scene order.
+    pub robots: Vec<SimRobot>,
+    /// The floor.
+    pub floor: FloorLook,
+}
+
+impl SimModel {
+    /// Builds the model of a validated scene. `origin` names the scene in errors.
+    pub fn new(scene: &Scene, seed: u64, origin: &Path) -> Result<Self, SimError> {
+        let spread = scene.lighting.gain_spread;
+        let mut cameras = Vec::with_capacity(scene.cameras.len());
+        for (i, spec) in scene.cameras.iter().enumerate() {
+            let [k1, k2, p1, p2, k3] = spec.distortion;
+            let intrinsics = Intrinsics {
+                width: spec.size_px[0],
+                height: spec.size_px[1],
+                fx: spec.focal_px[0],
+                fy: spec.focal_px[1],
+                cx: spec.principal_px[0],
+                cy: spec.principal_px[1],
+                skew: 0.0,
+                distortion: PlumbBob { k1, k2, p1, p2, k3 },
+            };
+            let [x, y, z] = spec.position_m;
+            let pose = CameraPose::looking_down_tilted(
+                WorldPoint::new(x, y, z),
+                spec.yaw_deg.to_radians(),
+                spec.tilt_deg[0].to_radians(),
+                spec.tilt_deg[1].to_radians(),
+            );
+            let fold_radius = fold_radius(&intrinsics.distortion);
+            let image_radius = image_radius(&intrinsics);
+            if !(image_radius < fold_radius) {
+                return Err(SimError::SceneField {
+                    path: origin.to_path_buf(),
+                    field: format!("cameras[{i}] ({}).distortion", spec.name),
+                    reason: format!(
+                        "the lens folds back at normalised radius {fold_radius:.3}, inside the image (radius {image_radius:.3})"
+                    ),
+                });
+            }
+            let mut rng = Rng::new(stream_seed(seed, &[stream::GAIN, i as u64]));
+            let drawn_gain = 1.0 + rng.range(-spread, spread);
+            let drawn_wb = [1.0 + rng.range(-spread, spread), 1.0, 1.0 + rng.range(-spread, spread)];
+            cameras.push(SimCamera {
+                name: spec.name.clone(),
+                camera: Camera { intrinsics, pose },
+                fold_radius,
+                gain: spec.gain.unwrap_or(drawn_gain),
+                white_balance: spec.white_balance.unwrap_or(drawn_wb),
+            });
+        }
+        let robots = scene
+            .robots
+            .iter()
+            .map(|spec| SimRobot {
+                spec: spec.clone(),
+                look: RobotLook::new(spec),
+                trajectory: Trajectory::new(&spec.path),
+            })
+            .collect();
+        let floor = FloorLook::new(&scene.floor, stream_seed(seed, &[stream::FLOOR]));
+        Ok(Self { scene: scene.clone(), seed, cameras, robots, floor })
+    }
+
+    /// Time of frame k, seconds.
+    pub fn frame_time_s(&self, frame: u64) -> f64 {
+        frame as f64 / self.scene.fps as f64
+    }
+}
+
+/// The normalised radius where `r * (1 + k1 r^2 + k2 r^4 + k3 r^6)` stops
+/// growing (searched to r = 4; tangential terms are small and ignored).
+fn fold_radius(d: &PlumbBob) -> f64 {
+    let distorted = |r: f64| {
+        let r2 = r * r;
+        r * (1.0 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))
+    };
+    let step = 1e-3;
+    let mut r = step;
+    while r < 4.0 {
+        if distorted(r + step) <= distorted(r) {
+            return r;
+        }
+        r += step;
+    }
+    4.0
+}
+
+/// Largest normalised (undistorted) radius of the image border.
+fn image_radius(intrinsics: &Intrinsics) -> f64 {
+    let (w, h) = (intrinsics.width as f64, intrinsics.height as f64);
+    let mut worst: f64 = 0.0;
+    let n = 64;
+    for k in 0..=n {
+        let f = k as f64 / n as f64;
+        for (u, v) in [(f * w - 0.5, -0.5), (f * w - 0.5, h - 0.5), (-0.5, f * h - 0.5), (w - 0.5, f * h - 0.5)] {
+            let p = intrinsics.pixel_to_normalized(PixelPoint::new(u, v)).0;
+            worst = worst.max(p.coords.norm());
+        }
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fold_radius_of_barrel_distortion() {
+        // r (1 + k1 r^2) peaks at r = 1 / sqrt(-3 k1).
+        let d = PlumbBob { k1: -0.08, ..PlumbBob::NONE };
+        assert!((fold_radius(&d) - 1.0 / (0.24f64).sqrt()).abs() < 2e-3);
+        assert_eq!(fold_radius(&PlumbBob::NONE), 4.0);
+    }
+}

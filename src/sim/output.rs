@@ -1,0 +1,266 @@
+//! Writing a simulated recording in the layout of `shared/spec/example/`:
+//! `<cam>.mp4`, `<cam>.yaml`, `rig.json`, `truth.csv`.
+//!
+//! With calibration noise on, the written calibration is perturbed the way
+//! a real measurement is (floor points ~1 px and ~3 mm, focal ~0.5 %, k1
+//! ~0.01); the videos are always rendered with the true model.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use crate::pipeline::video::{H264Settings, H264Writer, RgbImage, Yuv420Image};
+use crate::sim::model::{stream, SimModel};
+use crate::sim::noise::{stream_seed, Rng};
+use crate::sim::render::CameraRenderer;
+use crate::sim::truth::{truth_csv, truth_rows};
+use crate::sim::SimError;
+use crate::stitching::rig::{CameraEntry, FleetEntry, FloorPointEntry, RigFile};
+use crate::stitching::{Intrinsics, PixelPoint};
+
+/// Floor reference points: a 3 x 3 grid at these fractions of the image.
+const FLOOR_POINT_FRACTIONS: [f64; 3] = [0.12, 0.5, 0.88];
+/// Standard deviations of the calibration noise.
+const PIXEL_NOISE_PX: f64 = 1.0;
+const WORLD_NOISE_M: f64 = 0.003;
+const FOCAL_NOISE_REL: f64 = 0.005;
+const K1_NOISE: f64 = 0.01;
+
+/// How to write a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct SimOptions {
+    /// Perturb the written calibration (not the rendering) like a real measurement.
+    pub calib_noise: bool,
+}
+
+/// What [`simulate`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSummary {
+    /// Frames per camera.
+    pub frames_per_camera: u64,
+    /// Per camera: name and size of its video file, bytes.
+    pub videos: Vec<(String, u64)>,
+    /// Wall time of rendering and encoding.
+    pub elapsed: Duration,
+    /// Seconds of video per camera.
+    pub duration_s: f64,
+}
+
+impl SimSummary {
+    /// Frames rendered over all cameras.
+    pub fn frames_total(&self) -> u64 {
+        self.frames_per_camera * self.videos.len() as u64
+    }
+
+    /// Frames rendered (and encoded) per second of wall time.
+    pub fn frames_per_second(&self) -> f64 {
+        self.frames_total() as f64 / self.elapsed.as_secs_f64().max(1e-9)
+    }
+
+    /// Mean bitrate of the videos, bits per second.
+    pub fn mean_bitrate_bps(&self) -> f64 {
+        let bytes: u64 = self.videos.iter().map(|(_, b)| b).sum();
+        8.0 * bytes as f64 / self.videos.len().max(1) as f64 / self.duration_s.max(1e-9)
+    }
+}
+
+/// The intrinsics written to `<cam>.yaml`: the true ones, or perturbed.
+pub fn written_intrinsics(model: &SimModel, camera: usize, options: &SimOptions) -> Intrinsics {
+    let mut intrinsics = model.cameras[camera].camera.intrinsics.clone();
+    if options.calib_noise {
+        let mut rng = Rng::new(stream_seed(model.seed, &[stream::CALIBRATION, camera as u64, 0]));
+        let focal = 1.0 + FOCAL_NOISE_REL * rng.gaussian();
+        // A calibration's fx and fy err together, with a little aspect error.
+        intrinsics.fx = round_to(intrinsics.fx * focal, 2);
+        intrinsics.fy = round_to(intrinsics.fy * focal * (1.0 + 0.1 * FOCAL_NOISE_REL * rng.gaussian()), 2);
+        intrinsics.distortion.k1 = round_to(intrinsics.distortion.k1 + K1_NOISE * rng.gaussian(), 5);
+    }
+    intrinsics
+}
+
+/// The rig file: per camera its files and a 3 x 3 grid of floor points
+/// (world rounded to the centimetre, pixel through the true model;
+/// perturbed with calibration noise), the fleet, and the scene's fps.
+pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
+    let cameras = model
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(index, cam)| {
+            let mut rng = Rng::new(stream_seed(model.seed, &[stream::CALIBRATION, index as u64, 1]));
+            let intrinsics = &cam.camera.intrinsics;
+            let mut floor_points = Vec::with_capacity(9);
+            for fu in FLOOR_POINT_FRACTIONS {
+                for fv in FLOOR_POINT_FRACTIONS {
+                    let aim = PixelPoint::new(fu * intrinsics.width as f64, fv * intrinsics.height as f64);
+                    let Some(floor) = cam.camera.pixel_to_plane(aim, 0.0) else { continue };
+                    let world = [round_to(floor.0.x, 2), round_to(floor.0.y, 2)];
+                    let Some(pixel) = cam.pixel_if_visible(crate::stitching::WorldPoint::new(world[0], world[1], 0.0)) else {
+                        continue;
+                    };
+                    let mut entry = FloorPointEntry { world, pixel: [pixel.0.x, pixel.0.y] };
+                    if options.calib_noise {
+                        for w in &mut entry.world {
+                            *w += WORLD_NOISE_M * rng.gaussian();
+                        }
+                        for p in &mut entry.pixel {
+                            *p += PIXEL_NOISE_PX * rng.gaussian();
+                        }
+                    }
+                    entry.world = entry.world.map(|w| round_to(w, 4));
+                    entry.pixel = entry.pixel.map(|p| round_to(p, 3));
+                    floor_points.push(entry);
+                }
+            }
+            CameraEntry {
+                name: cam.name.clone(),
+                video: format!("{}.mp4", cam.name),
+                camera_info: Some(PathBuf::from(format!("{}.yaml", cam.name))),
+                floor_points,
+                mount: None,
+            }
+        })
+        .collect();
+    let fleet = model
+        .robots
+        .iter()
+        .map(|robot| {
+            let marker = &robot.spec.marker;
+            let strip = marker.family == crate::stitching::rig::MarkerFamily::Strip;
+            FleetEntry {
+                id: robot.spec.id.clone(),
+                family: marker.family,
+                code: marker.code.clone(),
+                s: strip.then(|| marker.side_m()),
+                p: strip.then(|| marker.pitch_m()),
+                h: Some(marker.height_m()),
+                r: (!strip).then(|| marker.radius_m()),
+            }
+        })
+        .collect();
+    RigFile { cameras, fleet, beacons: Vec::new(), fps: Some(model.scene.fps as f64) }
+}
+
+fn round_to(x: f64, decimals: i32) -> f64 {
+    let scale = 10f64.powi(decimals);
+    (x * scale).round() / scale
+}
+
+fn write(path: PathBuf, text: &str) -> Result<(), SimError> {
+    std::fs::write(&path, text).map_err(|source| SimError::Io { path, source })
+}
+
+/// Writes `<cam>.yaml`, `rig.json` and `truth.csv` into `out_dir` (created if needed).
+pub fn write_metadata(model: &SimModel, options: &SimOptions, out_dir: &Path) -> Result<(), SimError> {
+    std::fs::create_dir_all(out_dir).map_err(|source| SimError::Io { path: out_dir.to_path_buf(), source })?;
+    for (index, cam) in model.cameras.iter().enumerate() {
+        let text = written_intrinsics(model, index, options).to_camera_info_string(&cam.name);
+        write(out_dir.join(format!("{}.yaml", cam.name)), &text)?;
+    }
+    let rig = rig_file(model, options);
+    let rig_path = out_dir.join("rig.json");
+    // One-space indent, as the example rig.
+    let mut json = Vec::new();
+    let formatter = serde_json::ser::PrettyFormatter::with_indent(b" ");
+    let mut serializer = serde_json::Serializer::with_formatter(&mut json, formatter);
+    serde::Serialize::serialize(&rig, &mut serializer)
+        .map_err(|source| SimError::Json { path: rig_path.clone(), source })?;
+    json.push(b'\n');
+    std::fs::write(&rig_path, json).map_err(|source| SimError::Io { path: rig_path, source })?;
+    write(out_dir.join("truth.csv"), &truth_csv(&truth_rows(model)))
+}
+
+/// Renders and encodes every camera's video into `out_dir/<cam>.mp4`,
+/// cameras in parallel on the available cores. `progress` is called with
+/// the number of frames just finished (from worker threads).
+pub fn write_videos(model: &SimModel, out_dir: &Path, progress: &(dyn Fn(u64) + Sync)) -> Result<(), SimError> {
+    let cameras = model.cameras.len();
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(cameras).max(1);
+    let next = AtomicUsize::new(0);
+    let failed = AtomicBool::new(false);
+    let results: Vec<Result<(), SimError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    loop {
+                        let camera = next.fetch_add(1, Ordering::SeqCst);
+                        if camera >= cameras || failed.load(Ordering::SeqCst) {
+                            return Ok(());
+                        }
+                        if let Err(err) = write_video(model, camera, out_dir, progress, &failed) {
+                            failed.store(true, Ordering::SeqCst);
+                            return Err(err);
+                        }
+                    }
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect()
+    });
+    results.into_iter().collect()
+}
+
+fn write_video(
+    model: &SimModel,
+    camera: usize,
+    out_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+    failed: &AtomicBool,
+) -> Result<(), SimError> {
+    let name = &model.cameras[camera].name;
+    let video = &model.scene.video;
+    let settings = H264Settings {
+        fps: model.scene.fps,
+        crf: video.crf,
+        preset: video.preset.clone(),
+        threads: 1,
+        gop: video.gop,
+    };
+    let mut renderer = CameraRenderer::new(model, camera);
+    let (width, height) = renderer.size();
+    let video_err = |source| SimError::Video { camera: name.clone(), source };
+    let mut writer = H264Writer::create(&out_dir.join(format!("{name}.mp4")), width, height, &settings).map_err(video_err)?;
+    let mut rgb = RgbImage::new(width, height);
+    let mut yuv = Yuv420Image::new(width, height);
+    for frame in 0..model.scene.frame_count() {
+        if failed.load(Ordering::Relaxed) {
+            break;
+        }
+        renderer.render_frame(frame, &mut rgb);
+        // Sizes are even (validated) and fixed per camera.
+        yuv.set_from_rgb_bt601(&rgb);
+        writer.write(&yuv).map_err(video_err)?;
+        progress(1);
+    }
+    writer.finish().map_err(video_err)?;
+    Ok(())
+}
+
+/// Writes the whole recording: metadata first (cheap, and usable even if
+/// rendering is interrupted), then the videos.
+pub fn simulate(
+    model: &SimModel,
+    options: &SimOptions,
+    out_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<SimSummary, SimError> {
+    write_metadata(model, options, out_dir)?;
+    let start = Instant::now();
+    write_videos(model, out_dir, progress)?;
+    let elapsed = start.elapsed();
+    let videos = model
+        .cameras
+        .iter()
+        .map(|cam| {
+            let path = out_dir.join(format!("{}.mp4", cam.name));
+            let bytes = std::fs::metadata(&path).map(|m| m.len()).map_err(|source| SimError::Io { path, source })?;
+            Ok((cam.name.clone(), bytes))
+        })
+        .collect::<Result<_, SimError>>()?;
+    Ok(SimSummary {
+        frames_per_camera: model.scene.frame_count(),
+        videos,
+        elapsed,
+        duration_s: model.scene.frame_count() as f64 / model.scene.fps as f64,
+    })
+}

@@ -1,0 +1,135 @@
+//! Ground truth: `truth.csv`, one row per robot per frame, in the layout
+//! of `shared/spec/example/truth.csv`:
+//!
+//! `frame,t,id,code,x,y,heading,visible_cams`
+//!
+//! - `t`: k / fps, 6 decimals; `x`, `y`: the marker centre (strip
+//!   midpoint; the robot's reference point) projected to the floor,
+//!   metres, 5 decimals; `heading`: from the last tag to the first, in
+//!   (-pi, pi], 5 decimals, empty for rings (no heading).
+//! - `visible_cams`: the cameras whose image fully contains every tag
+//!   corner (rings: the outer circle) through the true camera model,
+//!   joined by `;`, empty when none.
+
+use std::fmt::Write as _;
+
+use crate::sim::model::SimModel;
+use crate::stitching::rig::MarkerFamily;
+
+/// The header line of `truth.csv`.
+pub const TRUTH_HEADER: &str = "frame,t,id,code,x,y,heading,visible_cams";
+
+/// One row of `truth.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthRow {
+    /// Frame index from 0.
+    pub frame: u64,
+    /// Stream time, seconds (frame / fps).
+    pub t_s: f64,
+    /// Robot id.
+    pub id: String,
+    /// Marker code.
+    pub code: String,
+    /// Marker centre on the floor, world x, metres.
+    pub x_m: f64,
+    /// Marker centre on the floor, world y, metres.
+    pub y_m: f64,
+    /// Heading, radians in (-pi, pi]; `None` for rings.
+    pub heading_rad: Option<f64>,
+    /// Names of the cameras that see the whole marker.
+    pub visible_cams: Vec<String>,
+}
+
+impl TruthRow {
+    /// The CSV line, without the newline.
+    pub fn csv_line(&self) -> String {
+        let heading = self.heading_rad.map(fixed5).unwrap_or_default();
+        format!(
+            "{},{:.6},{},{},{},{},{},{}",
+            self.frame,
+            self.t_s,
+            self.id,
+            self.code,
+            fixed5(self.x_m),
+            fixed5(self.y_m),
+            heading,
+            self.visible_cams.join(";")
+        )
+    }
+}
+
+/// Five decimals, without a "-0.00000".
+fn fixed5(x: f64) -> String {
+    let text = format!("{x:.5}");
+    if text == "-0.00000" {
+        "0.00000".into()
+    } else {
+        text
+    }
+}
+
+/// The truth of every frame, frame by frame, robots in scene order.
+pub fn truth_rows(model: &SimModel) -> Vec<TruthRow> {
+    let frames = model.scene.frame_count();
+    let mut rows = Vec::with_capacity(frames as usize * model.robots.len());
+    for frame in 0..frames {
+        let t_s = model.frame_time_s(frame);
+        for robot in &model.robots {
+            let pose = robot.trajectory.pose_at(t_s);
+            let outline = robot.marker_outline(&pose);
+            let visible_cams = model
+                .cameras
+                .iter()
+                .filter(|cam| outline.iter().all(|&p| cam.pixel_if_visible(p).is_some()))
+                .map(|cam| cam.name.clone())
+                .collect();
+            rows.push(TruthRow {
+                frame,
+                t_s,
+                id: robot.spec.id.clone(),
+                code: robot.spec.marker.code.clone(),
+                x_m: pose.position_m.x,
+                y_m: pose.position_m.y,
+                heading_rad: (robot.spec.marker.family == MarkerFamily::Strip).then_some(pose.heading_rad),
+                visible_cams,
+            });
+        }
+    }
+    rows
+}
+
+/// The whole `truth.csv` text, header included.
+pub fn truth_csv(rows: &[TruthRow]) -> String {
+    let mut text = String::with_capacity(64 * (rows.len() + 1));
+    text.push_str(TRUTH_HEADER);
+    text.push('\n');
+    for row in rows {
+        // Writing to a String cannot fail.
+        let _ = writeln!(text, "{}", row.csv_line());
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_line_matches_the_example_layout() {
+        let row = TruthRow {
+            frame: 1,
+            t_s: 1.0 / 15.0,
+            id: "amr-01".into(),
+            code: "RGM".into(),
+            x_m: 1.421_864,
+            y_m: 0.712_47,
+            heading_rad: Some(-2.381_254),
+            visible_cams: vec!["cam0".into()],
+        };
+        assert_eq!(row.csv_line(), "1,0.066667,amr-01,RGM,1.42186,0.71247,-2.38125,cam0");
+        let row = TruthRow { visible_cams: vec![], heading_rad: None, x_m: -0.000001, ..row.clone() };
+        assert_eq!(row.csv_line(), "1,0.066667,amr-01,RGM,0.00000,0.71247,,");
+        let row = TruthRow { visible_cams: vec!["cam0".into(), "cam1".into()], ..row };
+        assert!(row.csv_line().ends_with(",cam0;cam1"));
+    }
+}

@@ -1,0 +1,293 @@
+//! Integration tests of `nadir sim`: the written layout, the encoded
+//! video against the truth, determinism, and the default scene's rig.
+
+use std::path::{Path, PathBuf};
+
+use ffmpeg_next as ffmpeg;
+use nadir::pipeline::video::yuv::ycbcr_to_rgb_bt601;
+use nadir::sim::scene::default_scene_origin;
+use nadir::sim::{simulate, write_metadata, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
+use nadir::stitching::{Intrinsics, Rig, WorldPoint};
+
+/// A small, fast scene: one distorted, tilted 320x240 camera close over
+/// three robots with 12 cm tags.
+const SMALL_SCENE: &str = r#"
+duration_s = 0.8
+fps = 10
+[floor]
+size_m = [3.0, 2.0]
+tapes = [{ from_m = [0.1, 0.35], to_m = [2.9, 0.35] }]
+[lighting]
+gain_spread = 0.08
+vignetting = 0.1
+[render]
+noise_sigma = 2.0
+[video]
+crf = 20.0
+[[cameras]]
+name = "cam0"
+size_px = [320, 240]
+focal_px = [220.0, 221.0]
+principal_px = [161.3, 118.2]
+distortion = [-0.06, 0.01, 0.0005, -0.0003, 0.0]
+position_m = [1.5, 1.0, 1.8]
+yaw_deg = 8.0
+tilt_deg = [1.5, -1.0]
+[[robots]]
+id = "amr-01"
+marker = { family = "strip", code = "RGB", s = 0.12 }
+body = { shape = "cylinder", radius_m = 0.26 }
+path = { kind = "still", at_m = [0.9, 1.2], heading_deg = 30.0 }
+[[robots]]
+id = "amr-02"
+marker = { family = "strip", code = "CMY", s = 0.12 }
+body = { shape = "box", length_m = 0.5, width_m = 0.3 }
+path = { kind = "waypoints", points_m = [[1.4, 0.75], [2.3, 0.75]], mode = "pingpong", speed_mps = 1.5 }
+"#;
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nadir-sim-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn small_model(seed: u64) -> SimModel {
+    let scene = Scene::from_toml_str(SMALL_SCENE, Path::new("small.toml")).unwrap();
+    SimModel::new(&scene, seed, Path::new("small.toml")).unwrap()
+}
+
+/// A decoded frame: stream time, and its planes without padding.
+struct Decoded {
+    t_s: f64,
+    format: ffmpeg::format::Pixel,
+    width: usize,
+    height: usize,
+    y: Vec<u8>,
+    u: Vec<u8>,
+    v: Vec<u8>,
+}
+
+impl Decoded {
+    fn rgb(&self, u: usize, v: usize) -> [u8; 3] {
+        let c = (v / 2) * (self.width / 2) + u / 2;
+        ycbcr_to_rgb_bt601(self.y[v * self.width + u], self.u[c], self.v[c])
+    }
+}
+
+fn decode(path: &Path) -> Vec<Decoded> {
+    ffmpeg::init().unwrap();
+    let mut input = ffmpeg::format::input(&path).unwrap();
+    let stream = input.streams().best(ffmpeg::media::Type::Video).unwrap();
+    let index = stream.index();
+    let time_base = f64::from(stream.time_base());
+    let context = ffmpeg::codec::context::Context::from_parameters(stream.parameters()).unwrap();
+    let mut decoder = context.decoder().video().unwrap();
+    let mut frames = Vec::new();
+    let mut frame = ffmpeg::frame::Video::empty();
+    let mut drain = |decoder: &mut ffmpeg::decoder::Video, frames: &mut Vec<Decoded>| {
+        while decoder.receive_frame(&mut frame).is_ok() {
+            let (w, h) = (frame.width() as usize, frame.height() as usize);
+            let plane = |i: usize, pw: usize, ph: usize| {
+                let stride = frame.stride(i);
+                (0..ph).flat_map(|r| frame.data(i)[r * stride..r * stride + pw].to_vec()).collect::<Vec<u8>>()
+            };
+            frames.push(Decoded {
+                t_s: frame.pts().unwrap() as f64 * time_base,
+                format: frame.format(),
+                width: w,
+                height: h,
+                y: plane(0, w, h),
+                u: plane(1, w / 2, h / 2),
+                v: plane(2, w / 2, h / 2),
+            });
+        }
+    };
+    for (stream, packet) in input.packets() {
+        if stream.index() == index {
+            decoder.send_packet(&packet).unwrap();
+            drain(&mut decoder, &mut frames);
+        }
+    }
+    decoder.send_eof().unwrap();
+    drain(&mut decoder, &mut frames);
+    frames
+}
+
+fn hue_saturation(rgb: [u8; 3]) -> (f64, f64) {
+    let [r, g, b] = rgb.map(|c| c as f64);
+    let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+    let chroma = max - min;
+    if chroma == 0.0 {
+        return (0.0, 0.0);
+    }
+    let hue = if max == r {
+        60.0 * ((g - b) / chroma).rem_euclid(6.0)
+    } else if max == g {
+        60.0 * ((b - r) / chroma + 2.0)
+    } else {
+        60.0 * ((r - g) / chroma + 4.0)
+    };
+    (hue, chroma / max)
+}
+
+fn hue_distance(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+#[test]
+fn encoded_frames_keep_the_tag_colours_where_the_truth_puts_them() {
+    let dir = temp_dir("encoded");
+    let model = small_model(2);
+    let summary = simulate(&model, &SimOptions::default(), &dir, &|_| {}).unwrap();
+    assert_eq!(summary.frames_total(), 8);
+    for file in ["cam0.mp4", "cam0.yaml", "rig.json", "truth.csv"] {
+        assert!(dir.join(file).is_file(), "{file} missing");
+    }
+    let frames = decode(&dir.join("cam0.mp4"));
+    assert_eq!(frames.len(), 8);
+    let truth = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+    let camera = &model.cameras[0];
+    let mut checked = 0;
+    let (mut worst_hue, mut lowest_saturation) = (0.0f64, 1.0f64);
+    for (k, frame) in frames.iter().enumerate() {
+        assert_eq!(frame.format, ffmpeg::format::Pixel::YUV420P);
+        assert_eq!((frame.width, frame.height), (320, 240));
+        assert!((frame.t_s - k as f64 / 10.0).abs() < 1e-9, "frame {k} at {}", frame.t_s);
+        for robot in &model.robots {
+            // The truth row of this robot and frame: x, y and heading.
+            let row = truth
+                .lines()
+                .find(|line| line.starts_with(&format!("{k},")) && line.contains(&format!(",{},", robot.spec.id)))
+                .unwrap();
+            let fields: Vec<&str> = row.split(',').collect();
+            assert_eq!(fields[7], "cam0", "{row}");
+            let (x, y, heading): (f64, f64, f64) =
+                (fields[4].parse().unwrap(), fields[5].parse().unwrap(), fields[6].parse().unwrap());
+            let marker = &robot.spec.marker;
+            let colours = marker.colours().unwrap();
+            let n = colours.len() as f64;
+            for (i, colour) in colours.iter().enumerate() {
+                let along = ((n - 1.0) / 2.0 - i as f64) * marker.pitch_m();
+                let centre = WorldPoint::new(x + along * heading.cos(), y + along * heading.sin(), marker.height_m());
+                let pixel = camera.camera.world_to_pixel(centre).unwrap();
+                let rgb = frame.rgb(pixel.0.x.round() as usize, pixel.0.y.round() as usize);
+                let (hue, saturation) = hue_saturation(rgb);
+                worst_hue = worst_hue.max(hue_distance(hue, colour.hue_deg()));
+                lowest_saturation = lowest_saturation.min(saturation);
+                // Measured after crf 20 and 4:2:0: worst 3.1 degrees, s >= 0.79.
+                assert!(
+                    hue_distance(hue, colour.hue_deg()) <= 15.0 && saturation >= 0.6,
+                    "frame {k} {} {colour:?}: {rgb:?} hue {hue:.0} s {saturation:.2}",
+                    robot.spec.id
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert_eq!(checked, 8 * 6);
+    eprintln!("worst hue error {worst_hue:.1} deg, lowest saturation {lowest_saturation:.2}");
+    // A flat stretch of floor keeps its luma through the encoder: compare
+    // with the renderer's own frame at a floor pixel away from everything.
+    let mut renderer = nadir::sim::CameraRenderer::new(&model, 0);
+    let mut image = nadir::pipeline::video::RgbImage::new(1, 1);
+    renderer.render_frame(0, &mut image);
+    let pixel = camera.pixel_if_visible(WorldPoint::new(0.4, 1.7, 0.0)).unwrap();
+    let (u0, v0) = (pixel.0.x as usize, pixel.0.y as usize);
+    let mut rendered = 0.0;
+    let mut decoded = 0.0;
+    for v in v0 - 4..v0 + 4 {
+        for u in u0 - 4..u0 + 4 {
+            let [r, g, b] = image.get(u as u32, v as u32).unwrap().map(f64::from);
+            rendered += 16.0 + (65.481 * r + 128.553 * g + 24.966 * b) / 255.0;
+            decoded += frames[0].y[v * 320 + u] as f64;
+        }
+    }
+    assert!((rendered - decoded).abs() / 64.0 < 3.0, "mean luma {} vs {}", rendered / 64.0, decoded / 64.0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn same_seed_same_truth_and_frames_other_seed_other_noise() {
+    let run = |seed: u64, name: &str| {
+        let dir = temp_dir(name);
+        simulate(&small_model(seed), &SimOptions::default(), &dir, &|_| {}).unwrap();
+        let truth = std::fs::read(dir.join("truth.csv")).unwrap();
+        let rig = std::fs::read(dir.join("rig.json")).unwrap();
+        let first = decode(&dir.join("cam0.mp4")).swap_remove(0).y;
+        std::fs::remove_dir_all(&dir).unwrap();
+        (truth, rig, first)
+    };
+    let (a, b, c) = (run(7, "seed7a"), run(7, "seed7b"), run(8, "seed8"));
+    assert_eq!(a.0, b.0, "truth.csv differs for the same seed");
+    assert_eq!(a.1, b.1, "rig.json differs for the same seed");
+    assert_eq!(a.2, b.2, "first frame differs for the same seed");
+    // The truth is geometry only; the noise follows the seed.
+    assert_eq!(a.0, c.0);
+    let differing = a.2.iter().zip(&c.2).filter(|(x, y)| x != y).count();
+    assert!(differing > a.2.len() / 4, "only {differing} luma values differ between seeds");
+}
+
+#[test]
+fn default_scene_rig_validates_and_calibration_noise_is_realistic() {
+    let scene = Scene::default_scene();
+    let model = SimModel::new(&scene, 1, &default_scene_origin()).unwrap();
+    let clean_dir = temp_dir("rig-clean");
+    write_metadata(&model, &SimOptions::default(), &clean_dir).unwrap();
+    let rig = Rig::load(&clean_dir.join("rig.json")).unwrap();
+    assert_eq!(rig.cameras.len(), 4);
+    assert_eq!(rig.fleet.len(), 12);
+    for (cam, sim_cam) in rig.cameras.iter().zip(&model.cameras) {
+        assert_eq!(cam.intrinsics.as_ref().unwrap(), &sim_cam.camera.intrinsics, "{}", cam.name);
+    }
+    let noisy_dir = temp_dir("rig-noisy");
+    write_metadata(&model, &SimOptions { calib_noise: true }, &noisy_dir).unwrap();
+    Rig::load(&noisy_dir.join("rig.json")).unwrap();
+    let clean = nadir::stitching::RigFile::load(&clean_dir.join("rig.json")).unwrap();
+    let noisy = nadir::stitching::RigFile::load(&noisy_dir.join("rig.json")).unwrap();
+    let (mut pixel_sq, mut world_sq, mut n) = (0.0, 0.0, 0.0);
+    for (a, b) in clean.cameras.iter().zip(&noisy.cameras) {
+        assert_eq!(a.floor_points.len(), 9);
+        for (p, q) in a.floor_points.iter().zip(&b.floor_points) {
+            pixel_sq += (p.pixel[0] - q.pixel[0]).powi(2) + (p.pixel[1] - q.pixel[1]).powi(2);
+            world_sq += (p.world[0] - q.world[0]).powi(2) + (p.world[1] - q.world[1]).powi(2);
+            n += 2.0;
+        }
+    }
+    let (pixel_rms, world_rms) = ((pixel_sq / n).sqrt(), (world_sq / n).sqrt());
+    assert!((0.6..1.5).contains(&pixel_rms), "pixel noise RMS {pixel_rms}");
+    assert!((0.0018..0.0045).contains(&world_rms), "world noise RMS {world_rms}");
+    for cam in &scene.cameras {
+        let path = noisy_dir.join(format!("{}.yaml", cam.name));
+        let written = Intrinsics::from_camera_info_file(&path).unwrap();
+        let focal = written.fx / cam.focal_px[0] - 1.0;
+        let dk1 = written.distortion.k1 - cam.distortion[0];
+        assert!(focal.abs() < 0.02 && focal != 0.0, "{}: focal {focal}", cam.name);
+        assert!(dk1.abs() < 0.04 && dk1 != 0.0, "{}: k1 {dk1}", cam.name);
+    }
+    // The uncovered strip leaves rows without any camera in truth.csv.
+    let truth = std::fs::read_to_string(clean_dir.join("truth.csv")).unwrap();
+    assert_eq!(truth.lines().count(), 1 + 600 * 12);
+    assert!(truth.lines().any(|l| l.contains(",amr-02,") && l.ends_with(',')), "amr-02 never unseen");
+    assert!(truth.lines().any(|l| l.contains(';')), "no robot seen by two cameras");
+    std::fs::remove_dir_all(&clean_dir).unwrap();
+    std::fs::remove_dir_all(&noisy_dir).unwrap();
+}
+
+#[test]
+fn cli_writes_the_default_scene_and_names_bad_fields() {
+    let dir = temp_dir("cli");
+    let exe = env!("CARGO_BIN_EXE_nadir");
+    let file = dir.join("scene.toml");
+    let status = std::process::Command::new(exe).args(["sim", "--write-default"]).arg(&file).status().unwrap();
+    assert!(status.success());
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), DEFAULT_SCENE_TOML);
+    let bad = DEFAULT_SCENE_TOML.replace("noise_sigma = 2.0", "noise_sigma = 2.0\nnoise_sigme = 1.0");
+    std::fs::write(&file, bad).unwrap();
+    let output = std::process::Command::new(exe).args(["sim"]).arg(&file).arg(dir.join("out")).output().unwrap();
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("scene.toml") && stderr.contains("noise_sigme"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

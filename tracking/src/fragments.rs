@@ -1,0 +1,221 @@
+//! Blobs that did not decode (a strip cut by the image border, a tag
+//! occluded, a strip half in each of two cameras) still tell where a
+//! tracked robot is.
+//!
+//! Every live strip track lays out *slots*: where each of its tags should
+//! be, from its current estimate (position and heading), with the tag's
+//! colour. Per camera, loose blobs and slots of the same colour within the
+//! association gate are matched one to one by a global minimum-cost
+//! assignment (the Hungarian method; a camera sees each tag at most once),
+//! so two robots passing close each get their own blobs. Each matched blob
+//! then says where the robot's centre is: its position minus its slot's
+//! offset along the heading. A whole tag (one that passes the tag tests of
+//! strip.rs) is trusted to its centroid's precision; a cut one to a third
+//! of a tag side. Two whole tags of different slots also give a heading.
+
+use nadir_stitching::rig::Colour;
+use nadir_stitching::FloorPoint;
+use nalgebra::Vector2;
+
+use crate::assign::assign;
+
+/// Cost standing for "not allowed" in the assignment.
+const FORBIDDEN: f64 = 1e9;
+
+/// A blob of a fleet colour, tag-sized or smaller, that no marker claimed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LooseBlob {
+    pub camera: usize,
+    /// Strip group whose plane `centre` lies on.
+    pub group: usize,
+    pub class: Colour,
+    pub centre: FloorPoint,
+    pub sigma_m: f64,
+    /// Passes the whole-tag tests.
+    pub whole: bool,
+}
+
+/// A track's tag layout.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Layout {
+    pub group: usize,
+    /// Colours front to back.
+    pub code: Vec<Colour>,
+    pub centre: FloorPoint,
+    pub heading_rad: f64,
+    pub side_m: f64,
+    pub pitch_m: f64,
+    /// Largest blob to slot distance, metres.
+    pub gate_m: f64,
+}
+
+impl Layout {
+    /// Offset of tag k from the centre along the heading, metres (front > 0).
+    fn offset_m(&self, tag: usize) -> f64 {
+        ((self.code.len() as f64 - 1.0) / 2.0 - tag as f64) * self.pitch_m
+    }
+
+    fn forward(&self) -> Vector2<f64> {
+        Vector2::new(self.heading_rad.cos(), self.heading_rad.sin())
+    }
+
+    fn slot(&self, tag: usize) -> Vector2<f64> {
+        self.centre.0.coords + self.forward() * self.offset_m(tag)
+    }
+}
+
+/// Matches loose blobs to the layouts' slots (each within its layout's
+/// gate); returns per layout its
+/// `(loose blob index, tag index)` pairs.
+pub(crate) fn associate(loose: &[LooseBlob], layouts: &[Layout]) -> Vec<Vec<(usize, usize)>> {
+    let mut matched = vec![Vec::new(); layouts.len()];
+    let mut cameras: Vec<usize> = loose.iter().map(|b| b.camera).collect();
+    cameras.sort_unstable();
+    cameras.dedup();
+    for camera in cameras {
+        // Gated pairs first; only blobs and slots that have one enter the matrix.
+        let mut pairs: Vec<(usize, (usize, usize), f64)> = Vec::new();
+        for (b, blob) in loose.iter().enumerate().filter(|(_, b)| b.camera == camera) {
+            for (l, layout) in layouts.iter().enumerate().filter(|(_, l)| l.group == blob.group) {
+                if (layout.centre.0 - blob.centre.0).norm() > layout.pitch_m * 2.0 + layout.gate_m {
+                    continue;
+                }
+                for (tag, colour) in layout.code.iter().enumerate() {
+                    let d = (layout.slot(tag) - blob.centre.0.coords).norm();
+                    if *colour == blob.class && d <= layout.gate_m {
+                        pairs.push((b, (l, tag), d));
+                    }
+                }
+            }
+        }
+        if pairs.is_empty() {
+            continue;
+        }
+        let mut rows: Vec<usize> = pairs.iter().map(|p| p.0).collect();
+        rows.sort_unstable();
+        rows.dedup();
+        let mut cols: Vec<(usize, usize)> = pairs.iter().map(|p| p.1).collect();
+        cols.sort_unstable();
+        cols.dedup();
+        let mut costs = vec![FORBIDDEN; rows.len() * cols.len()];
+        for (b, slot, d) in &pairs {
+            let r = rows.binary_search(b).expect("row listed");
+            let c = cols.binary_search(slot).expect("column listed");
+            costs[r * cols.len() + c] = *d;
+        }
+        for (r, c) in assign(&costs, rows.len(), cols.len()).into_iter().enumerate() {
+            let Some(c) = c else { continue };
+            if costs[r * cols.len() + c] < FORBIDDEN {
+                let (layout, tag) = cols[c];
+                matched[layout].push((rows[r], tag));
+            }
+        }
+    }
+    matched
+}
+
+/// A measurement of a robot from its matched loose blobs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct FragmentFix {
+    pub centre: FloorPoint,
+    pub sigma_m: f64,
+    pub heading: Option<(f64, f64)>,
+}
+
+/// The robot's centre (and heading, from two whole tags) that the matched
+/// blobs imply.
+pub(crate) fn fragment_fix(layout: &Layout, loose: &[LooseBlob], matches: &[(usize, usize)]) -> Option<FragmentFix> {
+    // Heading first, from whole tags: it then places the offsets of all.
+    let whole: Vec<(f64, Vector2<f64>, f64)> = matches
+        .iter()
+        .filter(|(b, _)| loose[*b].whole)
+        .map(|&(b, tag)| (layout.offset_m(tag), loose[b].centre.0.coords, loose[b].sigma_m))
+        .collect();
+    let mut heading = None;
+    let mean_offset = whole.iter().map(|w| w.0).sum::<f64>() / whole.len().max(1) as f64;
+    let spread: f64 = whole.iter().map(|w| (w.0 - mean_offset).powi(2)).sum();
+    if whole.len() >= 2 && spread > 0.0 {
+        let mean_position = whole.iter().map(|w| w.1).sum::<Vector2<f64>>() / whole.len() as f64;
+        let direction: Vector2<f64> =
+            whole.iter().map(|w| (w.1 - mean_position) * (w.0 - mean_offset)).sum();
+        let sigma_tag = whole.iter().map(|w| w.2).sum::<f64>() / whole.len() as f64;
+        heading = Some((direction.y.atan2(direction.x), sigma_tag / spread.sqrt()));
+    }
+    let forward = match heading {
+        Some((h, _)) => Vector2::new(h.cos(), h.sin()),
+        None => layout.forward(),
+    };
+    // A cut tag's centroid sits in its visible part, up to half a side off:
+    // it only counts when no whole tag does, and then weakly.
+    let partial_sigma_m = layout.side_m / 2.0;
+    let any_whole = !whole.is_empty();
+    let (mut weight_sum, mut centre) = (0.0, Vector2::zeros());
+    for &(b, tag) in matches {
+        let blob = &loose[b];
+        if any_whole && !blob.whole {
+            continue;
+        }
+        let sigma = if blob.whole { blob.sigma_m } else { blob.sigma_m.hypot(partial_sigma_m) };
+        let w = 1.0 / (sigma * sigma);
+        weight_sum += w;
+        centre += (blob.centre.0.coords - forward * layout.offset_m(tag)) * w;
+    }
+    if weight_sum <= 0.0 {
+        return None;
+    }
+    Some(FragmentFix { centre: FloorPoint((centre / weight_sum).into()), sigma_m: 1.0 / weight_sum.sqrt(), heading })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn layout(x: f64, heading_rad: f64) -> Layout {
+        Layout {
+            group: 0,
+            code: vec![Colour::Red, Colour::Green, Colour::Blue],
+            centre: FloorPoint::new(x, 0.0),
+            heading_rad,
+            side_m: 0.08,
+            pitch_m: 0.08,
+            gate_m: 0.1,
+        }
+    }
+
+    fn blob(camera: usize, class: Colour, x: f64, y: f64, whole: bool) -> LooseBlob {
+        LooseBlob { camera, group: 0, class, centre: FloorPoint::new(x, y), sigma_m: 0.002, whole }
+    }
+
+    #[test]
+    fn two_close_robots_each_get_their_own_blobs() {
+        // Robot 0 at x = 0 heading +x (R at 0.08), robot 1 at x = 0.3 heading -x
+        // (R at 0.22): the red blob at 0.1 is robot 0's, the one at 0.2 robot 1's.
+        let layouts = [layout(0.0, 0.0), layout(0.3, std::f64::consts::PI)];
+        let loose = [blob(0, Colour::Red, 0.2, 0.0, true), blob(0, Colour::Red, 0.1, 0.0, true)];
+        let matched = associate(&loose, &layouts);
+        assert_eq!(matched[0], vec![(1, 0)]);
+        assert_eq!(matched[1], vec![(0, 0)]);
+    }
+
+    #[test]
+    fn half_a_strip_gives_the_centre_and_heading() {
+        let truth = layout(1.0, 0.5);
+        let forward = Vector2::new(0.5f64.cos(), 0.5f64.sin());
+        let at = |k: f64| truth.centre.0.coords + forward * (0.08 * (1.0 - k));
+        // Tags 1 and 2 whole in camera 0; tag 0 cut in camera 1.
+        let loose = [
+            blob(0, Colour::Green, at(1.0).x, at(1.0).y, true),
+            blob(0, Colour::Blue, at(2.0).x, at(2.0).y, true),
+            blob(1, Colour::Red, at(0.0).x - 0.01, at(0.0).y, false),
+        ];
+        // The prediction is 3 cm and 0.1 rad off.
+        let predicted = Layout { centre: FloorPoint::new(1.03, 0.0), heading_rad: 0.6, ..truth.clone() };
+        let matched = associate(&loose, &[predicted.clone()]);
+        assert_eq!(matched[0].len(), 3);
+        let fix = fragment_fix(&predicted, &loose, &matched[0]).unwrap();
+        let (heading, _) = fix.heading.unwrap();
+        assert!((heading - 0.5).abs() < 1e-9);
+        // The cut tag is left out: whole ones were matched.
+        assert!(fix.centre.distance_m(truth.centre) < 0.002, "{:?}", fix.centre);
+    }
+}

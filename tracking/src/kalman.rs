@@ -1,0 +1,173 @@
+//! Constant-velocity Kalman filter on floor x, y and heading.
+//!
+//! State `[x, y, heading, vx, vy, omega]` (metres, radians, per second).
+//! Process noise is white acceleration (continuous model) on each axis.
+//! Measurements have independent errors, so they are applied one scalar at
+//! a time, which is exact for a diagonal R. The heading innovation is
+//! wrapped to (-pi, pi] and the state's heading is wrapped after each
+//! update, so a robot turning through +-pi never sees a 2 pi jump.
+
+use nadir_stitching::FloorPoint;
+use nalgebra::{SMatrix, SVector};
+
+type State = SVector<f64, 6>;
+type Covariance = SMatrix<f64, 6, 6>;
+
+const HEADING: usize = 2;
+/// Initial velocity uncertainty: about a walking robot, m/s.
+const INITIAL_SPEED_SIGMA_MPS: f64 = 1.0;
+/// Initial turn-rate uncertainty, rad/s.
+const INITIAL_TURN_SIGMA_RADPS: f64 = 2.0;
+
+/// Wraps an angle to (-pi, pi].
+pub(crate) fn wrap_angle(angle_rad: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let wrapped = (angle_rad + PI).rem_euclid(TAU) - PI;
+    if wrapped <= -PI {
+        wrapped + TAU
+    } else {
+        wrapped
+    }
+}
+
+/// The filter of one track.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PoseFilter {
+    state: State,
+    covariance: Covariance,
+}
+
+impl PoseFilter {
+    /// A filter at rest at a first measurement; without a heading the
+    /// heading starts at 0 with a variance of pi^2.
+    pub fn new(centre: FloorPoint, sigma_m: f64, heading: Option<(f64, f64)>) -> Self {
+        let (heading_rad, heading_sigma) = heading.unwrap_or((0.0, std::f64::consts::PI));
+        let state = State::from([centre.0.x, centre.0.y, wrap_angle(heading_rad), 0.0, 0.0, 0.0]);
+        let variances = [
+            sigma_m * sigma_m,
+            sigma_m * sigma_m,
+            heading_sigma * heading_sigma,
+            INITIAL_SPEED_SIGMA_MPS.powi(2),
+            INITIAL_SPEED_SIGMA_MPS.powi(2),
+            INITIAL_TURN_SIGMA_RADPS.powi(2),
+        ];
+        Self { state, covariance: Covariance::from_diagonal(&SVector::from(variances)) }
+    }
+
+    /// Moves the state `dt_s` ahead.
+    pub fn predict(&mut self, dt_s: f64, acceleration_sigma_mps2: f64, angular_sigma_radps2: f64) {
+        if dt_s <= 0.0 {
+            return;
+        }
+        let mut transition = Covariance::identity();
+        for axis in 0..3 {
+            transition[(axis, axis + 3)] = dt_s;
+        }
+        self.state = transition * self.state;
+        self.state[HEADING] = wrap_angle(self.state[HEADING]);
+        let mut noise = Covariance::zeros();
+        for (axis, sigma) in
+            [(0, acceleration_sigma_mps2), (1, acceleration_sigma_mps2), (2, angular_sigma_radps2)]
+        {
+            let q = sigma * sigma;
+            noise[(axis, axis)] = q * dt_s.powi(3) / 3.0;
+            noise[(axis, axis + 3)] = q * dt_s.powi(2) / 2.0;
+            noise[(axis + 3, axis)] = q * dt_s.powi(2) / 2.0;
+            noise[(axis + 3, axis + 3)] = q * dt_s;
+        }
+        self.covariance = transition * self.covariance * transition.transpose() + noise;
+    }
+
+    /// Applies a position measurement.
+    pub fn update_position(&mut self, centre: FloorPoint, sigma_m: f64) {
+        self.update_scalar(0, centre.0.x, sigma_m * sigma_m);
+        self.update_scalar(1, centre.0.y, sigma_m * sigma_m);
+    }
+
+    /// Applies a heading measurement.
+    pub fn update_heading(&mut self, heading_rad: f64, sigma_rad: f64) {
+        self.update_scalar(HEADING, heading_rad, sigma_rad * sigma_rad);
+    }
+
+    fn update_scalar(&mut self, index: usize, measured: f64, variance: f64) {
+        let mut innovation = measured - self.state[index];
+        if index == HEADING {
+            innovation = wrap_angle(innovation);
+        }
+        let s = self.covariance[(index, index)] + variance;
+        if !(s > 0.0 && s.is_finite() && innovation.is_finite()) {
+            return;
+        }
+        let gain: State = self.covariance.column(index) / s;
+        self.state += gain * innovation;
+        self.state[HEADING] = wrap_angle(self.state[HEADING]);
+        let row = self.covariance.row(index).into_owned();
+        self.covariance -= gain * row;
+        // Keep it symmetric against rounding.
+        self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
+    }
+
+    /// Estimated position.
+    pub fn position(&self) -> FloorPoint {
+        FloorPoint::new(self.state[0], self.state[1])
+    }
+
+    /// Estimated heading in (-pi, pi].
+    pub fn heading_rad(&self) -> f64 {
+        wrap_angle(self.state[HEADING])
+    }
+
+    /// Standard deviation of the position, metres (the larger axis' bound).
+    pub fn position_sigma_m(&self) -> f64 {
+        self.covariance[(0, 0)].max(self.covariance[(1, 1)]).sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_angle_lands_in_the_half_open_interval() {
+        assert_eq!(wrap_angle(PI), PI);
+        assert_eq!(wrap_angle(-PI), PI);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((wrap_angle(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-12);
+        assert_eq!(wrap_angle(0.25), 0.25);
+    }
+
+    #[test]
+    fn a_heading_at_pi_measured_on_both_sides_stays_at_pi() {
+        let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((PI, 0.05)));
+        for k in 0..100 {
+            filter.predict(1.0 / 30.0, 1.0, 3.0);
+            let measured = if k % 2 == 0 { PI - 0.02 } else { -PI + 0.02 };
+            filter.update_heading(measured, 0.05);
+            assert!(wrap_angle(filter.heading_rad() - PI).abs() < 0.03, "{k}: {}", filter.heading_rad());
+        }
+    }
+
+    #[test]
+    fn learns_a_constant_velocity_and_turn_through_pi() {
+        let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((3.0, 0.01)));
+        let dt = 1.0 / 30.0;
+        for k in 1..=90 {
+            let t = k as f64 * dt;
+            filter.predict(dt, 1.0, 3.0);
+            filter.update_position(FloorPoint::new(0.5 * t, -0.2 * t), 0.002);
+            // A noisy heading (the gain stays well below 1, so an unwrapped
+            // innovation of -2 pi would show).
+            filter.update_heading(wrap_angle(3.0 + 0.4 * t), 0.05);
+            let heading = filter.heading_rad();
+            assert!(heading > -PI && heading <= PI);
+            // The heading passes pi at t = 0.35 s; it must stay near the truth.
+            assert!(wrap_angle(heading - (3.0 + 0.4 * t)).abs() < 0.03, "t = {t}: {heading}");
+        }
+        // After 3 s, one more second of coasting follows the learnt velocity.
+        filter.predict(1.0, 1.0, 3.0);
+        let p = filter.position();
+        assert!((p.0.x - 2.0).abs() < 0.01 && (p.0.y + 0.8).abs() < 0.01, "{p:?}");
+        assert!(filter.position_sigma_m() > 0.002);
+    }
+}

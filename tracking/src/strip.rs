@@ -1,0 +1,378 @@
+//! Colour-code strip decoding (markers.md, `strip`) from one camera's
+//! blob table, for one geometry group of the fleet.
+//!
+//! 1. Candidate tags: blobs of a colour the group uses whose area, carried
+//!    onto the plane z = h, is near s^2, whose second moments are those of
+//!    a square (aspect near 1, `squareness` near 1), that fill at least
+//!    [`MIN_FILL`] of their bounding box and that do not touch the image
+//!    border (a cut tag has a wrong centroid). Tape lanes fail on aspect
+//!    and area; clutter on shape.
+//! 2. Neighbours: candidate pairs of different colours whose centres are
+//!    the pitch p apart, within [`PITCH_TOLERANCE`].
+//! 3. Chains of N collinear neighbours at an even pitch, for each N the
+//!    group's codes have, looked up in the fleet in both directions.
+//! 4. A chain is accepted only when nothing makes it ambiguous:
+//!    - no tag-shaped blob of any colour continues the line one pitch
+//!      beyond either end (it would be part of a longer run);
+//!    - when a longer code of the group holds the chain's colours, the
+//!      positions one pitch beyond both ends must be inside the image and
+//!      free of any blob, so a strip cut by the border or partly occluded
+//!      never reads as a shorter code;
+//!    - no tag belongs to two accepted chains (two strips side by side
+//!      that chain across each other give up both rather than guess).
+//!
+//! Position: the mean of the tag centres (the midpoint of the first and
+//! last, for an even pitch); heading: the least-squares direction from the
+//! last tag to the first.
+
+use nadir_stitching::rig::Colour;
+use nadir_stitching::{Camera, FloorPoint};
+use nalgebra::Vector2;
+
+use crate::blob::BlobTable;
+use crate::fleet::StripGroup;
+use crate::observe::FloorBlob;
+
+/// Accepted tag area on the plane, relative to s^2 (quantisation of small
+/// tags at chroma resolution is coarse).
+pub(crate) const AREA_RATIO: (f64, f64) = (0.5, 1.7);
+/// Largest accepted sqrt(eigenvalue ratio) of a tag.
+pub(crate) const MAX_ASPECT: f64 = 1.6;
+/// Accepted squareness of a tag (1 for a square).
+pub(crate) const SQUARENESS: (f64, f64) = (0.75, 1.3);
+/// Least fraction of its bounding box a tag fills (0.5 for a square at 45 degrees).
+pub(crate) const MIN_FILL: f64 = 0.4;
+/// Accepted relative error of the pitch between neighbours.
+pub(crate) const PITCH_TOLERANCE: f64 = 0.25;
+/// Largest bend between successive steps of a chain, radians.
+const MAX_BEND_RAD: f64 = 0.35;
+/// A candidate this close (fraction of p) to a chain's extension continues it.
+const EXTENSION_RADIUS: f64 = 0.4;
+/// Any blob this close (fraction of p) to the extension makes a chain that a
+/// longer code contains ambiguous.
+const AMBIGUITY_RADIUS: f64 = 0.6;
+
+/// A decoded strip in one camera.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct StripObservation {
+    /// Fleet index of the robot.
+    pub robot: usize,
+    /// Midpoint of the strip on its plane, world metres.
+    pub centre: FloorPoint,
+    /// From the last tag to the first.
+    pub heading_rad: f64,
+    /// Expected error of `centre`, metres.
+    pub sigma_m: f64,
+    /// Expected error of `heading_rad`.
+    pub sigma_heading_rad: f64,
+    /// Blob indices of its tags, front first.
+    pub blobs: Vec<usize>,
+}
+
+/// Whether a blob (already carried onto the group's plane) looks like one
+/// whole tag of the group.
+pub(crate) fn is_tag(table: &BlobTable, index: usize, floor: &FloorBlob, group: &StripGroup) -> bool {
+    group.uses(table.blobs[index].class) && is_tag_shaped(table, index, floor, group)
+}
+
+/// Whether a blob has a whole tag's size and shape, whatever its colour.
+fn is_tag_shaped(table: &BlobTable, index: usize, floor: &FloorBlob, group: &StripGroup) -> bool {
+    let blob = &table.blobs[index];
+    let area_ratio = floor.area_m2 / (group.side_m * group.side_m);
+    let squareness = floor.squareness();
+    (AREA_RATIO.0..=AREA_RATIO.1).contains(&area_ratio)
+        && floor.aspect() <= MAX_ASPECT
+        && (SQUARENESS.0..=SQUARENESS.1).contains(&squareness)
+        && blob.fill_ratio() >= MIN_FILL
+        && !blob.touches_border(table.width_cells, table.height_cells)
+}
+
+struct Candidate {
+    blob: usize,
+    class: Colour,
+    centre: Vector2<f64>,
+    sigma_m: f64,
+    area_m2: f64,
+}
+
+/// Decodes the strips of one geometry group. `floor[k]` is blob k carried
+/// onto the group's plane; blobs with `taken[k]` belong to other markers.
+pub(crate) fn decode_strips(
+    table: &BlobTable,
+    camera: &Camera,
+    group: &StripGroup,
+    floor: &[Option<FloorBlob>],
+    taken: &[bool],
+) -> Vec<StripObservation> {
+    let mut candidates: Vec<Candidate> = Vec::new();
+    // Tag-shaped blobs of any colour: one that continues a chain's line
+    // makes it ambiguous even when no code uses its colour.
+    let mut tag_shaped: Vec<(usize, Vector2<f64>)> = Vec::new();
+    for (index, seen) in floor.iter().enumerate() {
+        let Some(seen) = seen else { continue };
+        if taken[index] || !is_tag_shaped(table, index, seen, group) {
+            continue;
+        }
+        tag_shaped.push((index, seen.centre.0.coords));
+        if group.uses(table.blobs[index].class) {
+            candidates.push(Candidate {
+                blob: index,
+                class: table.blobs[index].class,
+                centre: seen.centre.0.coords,
+                sigma_m: seen.sigma_m,
+                area_m2: seen.area_m2,
+            });
+        }
+    }
+    // Neighbour lists by a sweep along x: candidates sorted by x.
+    candidates.sort_by(|a, b| a.centre.x.total_cmp(&b.centre.x));
+    let p = group.pitch_m;
+    let (near, far) = (p * (1.0 - PITCH_TOLERANCE), p * (1.0 + PITCH_TOLERANCE));
+    let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); candidates.len()];
+    for a in 0..candidates.len() {
+        for b in a + 1..candidates.len() {
+            if candidates[b].centre.x - candidates[a].centre.x > far {
+                break;
+            }
+            let d = (candidates[b].centre - candidates[a].centre).norm();
+            if (near..=far).contains(&d) && candidates[a].class != candidates[b].class {
+                neighbours[a].push(b);
+                neighbours[b].push(a);
+            }
+        }
+    }
+
+    let mut accepted: Vec<(Vec<usize>, StripObservation)> = Vec::new();
+    for &length in &group.lengths {
+        let mut chains = Vec::new();
+        for start in 0..candidates.len() {
+            extend_chains(&candidates, &neighbours, &mut vec![start], length, &mut chains);
+        }
+        for chain in chains {
+            // Each chain is found from both ends; keep one.
+            if chain[0] > chain[length - 1] {
+                continue;
+            }
+            if let Some(observation) = judge_chain(camera, group, floor, &candidates, &tag_shaped, &chain) {
+                accepted.push((chain, observation));
+            }
+        }
+    }
+    let mut claims = vec![0usize; candidates.len()];
+    for (chain, _) in &accepted {
+        for &c in chain {
+            claims[c] += 1;
+        }
+    }
+    accepted
+        .into_iter()
+        .filter(|(chain, _)| chain.iter().all(|&c| claims[c] == 1))
+        .map(|(_, observation)| observation)
+        .collect()
+}
+
+/// Depth-first: every straight, evenly pitched chain of `length` candidates
+/// that starts with `chain`.
+fn extend_chains(
+    candidates: &[Candidate],
+    neighbours: &[Vec<usize>],
+    chain: &mut Vec<usize>,
+    length: usize,
+    out: &mut Vec<Vec<usize>>,
+) {
+    if chain.len() == length {
+        out.push(chain.clone());
+        return;
+    }
+    let last = *chain.last().expect("chains start with one candidate");
+    for &next in &neighbours[last] {
+        if chain.contains(&next) {
+            continue;
+        }
+        if chain.len() >= 2 {
+            let first_step = candidates[chain[1]].centre - candidates[chain[0]].centre;
+            let step = candidates[next].centre - candidates[last].centre;
+            let bend = first_step.angle(&step);
+            let ratio = step.norm() / first_step.norm();
+            if bend > MAX_BEND_RAD || !(0.8..=1.25).contains(&ratio) {
+                continue;
+            }
+        }
+        chain.push(next);
+        extend_chains(candidates, neighbours, chain, length, out);
+        chain.pop();
+    }
+}
+
+fn judge_chain(
+    camera: &Camera,
+    group: &StripGroup,
+    floor: &[Option<FloorBlob>],
+    candidates: &[Candidate],
+    tag_shaped: &[(usize, Vector2<f64>)],
+    chain: &[usize],
+) -> Option<StripObservation> {
+    let colours: Vec<Colour> = chain.iter().map(|&c| candidates[c].class).collect();
+    let found = group.lookup(&colours)?;
+    let areas = chain.iter().map(|&c| candidates[c].area_m2);
+    let (small, large) = areas.fold((f64::MAX, 0.0f64), |(lo, hi), a| (lo.min(a), hi.max(a)));
+    if large > 2.0 * small {
+        return None;
+    }
+    let first = candidates[chain[0]].centre;
+    let last = candidates[chain[chain.len() - 1]].centre;
+    let step = (last - first) / (chain.len() - 1) as f64;
+    let beyond = [first - step, last + step];
+    let p = group.pitch_m;
+    let in_chain = |index: usize| chain.iter().any(|&c| candidates[c].blob == index);
+    for point in beyond {
+        let continued = tag_shaped.iter().any(|&(index, centre)| {
+            !in_chain(index) && (centre - point).norm() < EXTENSION_RADIUS * p
+        });
+        if continued {
+            return None;
+        }
+    }
+    if group.longer_code_contains(&colours) {
+        for point in beyond {
+            if !tag_fully_in_image(camera, group, FloorPoint(point.into())) {
+                return None;
+            }
+            let occupied = floor.iter().enumerate().any(|(index, seen)| {
+                seen.is_some_and(|s| (s.centre.0.coords - point).norm() < AMBIGUITY_RADIUS * p)
+                    && !in_chain(index)
+            });
+            if occupied {
+                return None;
+            }
+        }
+    }
+    // Front first.
+    let mut ordered: Vec<&Candidate> = chain.iter().map(|&c| &candidates[c]).collect();
+    if found.reversed {
+        ordered.reverse();
+    }
+    let n = ordered.len() as f64;
+    let centre = ordered.iter().map(|c| c.centre).sum::<Vector2<f64>>() / n;
+    // Least-squares direction: sum of offset_k * position_k, offset > 0 at the front.
+    let offsets: Vec<f64> = (0..ordered.len()).map(|k| (n - 1.0) / 2.0 - k as f64).collect();
+    let direction: Vector2<f64> = ordered.iter().zip(&offsets).map(|(c, o)| c.centre * *o).sum();
+    let sigma_tag = ordered.iter().map(|c| c.sigma_m).sum::<f64>() / n;
+    let spread = offsets.iter().map(|o| o * o).sum::<f64>().sqrt() * p;
+    Some(StripObservation {
+        robot: found.robot,
+        centre: FloorPoint(centre.into()),
+        heading_rad: direction.y.atan2(direction.x),
+        sigma_m: sigma_tag / n.sqrt(),
+        sigma_heading_rad: sigma_tag / spread,
+        blobs: ordered.iter().map(|c| c.blob).collect(),
+    })
+}
+
+/// Whether a whole tag centred at `centre` (on the group's plane) lies
+/// inside the image, so that a tag there would have been seen.
+fn tag_fully_in_image(camera: &Camera, group: &StripGroup, centre: FloorPoint) -> bool {
+    let half = group.side_m / 2.0;
+    [(-half, -half), (half, -half), (half, half), (-half, half)].iter().all(|(dx, dy)| {
+        let corner = FloorPoint::new(centre.0.x + dx, centre.0.y + dy);
+        camera.plane_to_pixel(corner, group.height_m).is_some_and(|pixel| {
+            let k = &camera.intrinsics;
+            pixel.0.x >= 0.5
+                && pixel.0.y >= 0.5
+                && pixel.0.x <= f64::from(k.width) - 1.5
+                && pixel.0.y <= f64::from(k.height) - 1.5
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fleet::FleetIndex;
+    use crate::observe::{floor_blob, Precision};
+    use crate::synth::{paint_marker, paint_plane_polygon, rectangle, CellCanvas};
+    use nadir_stitching::rig::{Marker, Robot};
+    use nadir_stitching::{CameraPose, Intrinsics, PlumbBob, WorldPoint};
+
+    fn camera() -> Camera {
+        Camera {
+            intrinsics: Intrinsics {
+                width: 640,
+                height: 480,
+                fx: 420.0,
+                fy: 420.0,
+                cx: 319.5,
+                cy: 239.5,
+                skew: 0.0,
+                distortion: PlumbBob::NONE,
+            },
+            pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.8), 0.0),
+        }
+    }
+
+    fn marker(code: &[Colour]) -> Marker {
+        Marker::Strip { code: code.to_vec(), side_m: 0.08, pitch_m: 0.08, height_m: 0.2 }
+    }
+
+    /// Decodes one painted scene; returns (robot, centre, heading) per strip.
+    fn decode(paint: impl Fn(&mut CellCanvas, &Camera)) -> Vec<(usize, FloorPoint, f64)> {
+        let camera = camera();
+        let robots = [Robot { id: "a".into(), marker: marker(&[Colour::Red, Colour::Green, Colour::Blue]) }];
+        let fleet = FleetIndex::new(&robots).unwrap();
+        let mut canvas = CellCanvas::for_camera(&camera, 2);
+        paint(&mut canvas, &camera);
+        let table = canvas.blob_table(0);
+        let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
+        let floor: Vec<_> = table.blobs.iter().map(|b| floor_blob(b, 2, &camera, 0.2, &precision)).collect();
+        let taken = vec![false; table.blobs.len()];
+        decode_strips(&table, &camera, &fleet.strips[0], &floor, &taken)
+            .into_iter()
+            .map(|o| (o.robot, o.centre, o.heading_rad))
+            .collect()
+    }
+
+    #[test]
+    fn decodes_position_and_heading_from_the_last_tag_to_the_first() {
+        let rgb = marker(&[Colour::Red, Colour::Green, Colour::Blue]);
+        for heading in [0.3, 2.0, -2.8] {
+            let found = decode(|canvas, camera| {
+                paint_marker(canvas, camera, &rgb, FloorPoint::new(0.4, -0.3), heading);
+            });
+            assert_eq!(found.len(), 1);
+            let (robot, centre, heading_rad) = found[0];
+            assert_eq!(robot, 0);
+            assert!(centre.distance_m(FloorPoint::new(0.4, -0.3)) < 0.003, "{centre:?}");
+            assert!((heading_rad - heading).abs() < 0.05, "{heading_rad} vs {heading}");
+        }
+    }
+
+    #[test]
+    fn a_tag_that_continues_the_line_makes_the_chain_ambiguous() {
+        let rgb = marker(&[Colour::Red, Colour::Green, Colour::Blue]);
+        let stray = |distance_m: f64| {
+            let rgb = rgb.clone();
+            decode(move |canvas, camera| {
+                paint_marker(canvas, camera, &rgb, FloorPoint::new(0.0, 0.0), 0.0);
+                // A lone cyan tag on the strip's line behind the blue tag.
+                let tag = rectangle(FloorPoint::new(-0.08 - distance_m, 0.0), 0.0, 0.08, 0.08);
+                paint_plane_polygon(canvas, camera, &tag, 0.2, Some(Colour::Cyan));
+            })
+        };
+        assert!(stray(0.08).is_empty(), "one pitch behind: part of a longer run");
+        assert_eq!(stray(0.2).len(), 1, "well apart: the strip decodes");
+    }
+
+    #[test]
+    fn a_tape_lane_is_no_tag_even_where_it_is_tag_wide() {
+        let camera = camera();
+        let robots = [Robot { id: "a".into(), marker: marker(&[Colour::Yellow, Colour::Green]) }];
+        let fleet = FleetIndex::new(&robots).unwrap();
+        let mut canvas = CellCanvas::for_camera(&camera, 2);
+        let lane = rectangle(FloorPoint::new(0.0, 0.3), 0.4, 2.0, 0.08);
+        paint_plane_polygon(&mut canvas, &camera, &lane, 0.0, Some(Colour::Yellow));
+        let table = canvas.blob_table(0);
+        let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
+        let lane_blob = floor_blob(&table.blobs[0], 2, &camera, 0.2, &precision).unwrap();
+        assert!(!is_tag(&table, 0, &lane_blob, &fleet.strips[0]));
+    }
+}

@@ -1,0 +1,508 @@
+//! The tracker: frame sets of blob tables in, one pose line per track out.
+//!
+//! Per frame set: every track is predicted to the frame set's time; each
+//! ceiling camera's table is decoded (rings, then strips); each carried
+//! camera's table locates its robot from the beacons; the observations of
+//! one robot are fused; loose blobs are matched to the remaining tag slots
+//! of every strip track (fragments.rs); then lines are written.
+//!
+//! Track lifecycle (what markers.md leaves open):
+//! - A track is created only by a decoded marker or an inside-out fix,
+//!   never by undecoded blobs: tape, clutter and cut tags cannot start one.
+//!   So every track has its robot's `id`; `code` is the marker code once
+//!   the track has decoded the robot's marker, null while it has only been
+//!   seen by the camera the robot carries.
+//! - There is at most one track per robot: a decoded id always updates
+//!   that robot's track, whichever camera saw it, so moving from one camera
+//!   to another never starts a new track. A decode far from the prediction
+//!   (farther than `reacquire_jump_m`) restarts the filter there but keeps
+//!   the track number.
+//! - Loose blobs (undecodable: cut by the border, partly occluded, half a
+//!   strip in each of two cameras) keep a track alive and measured and add
+//!   their camera to `cameras`.
+//! - A track that nothing sees coasts on its constant-velocity prediction,
+//!   with `cameras` empty, for up to `coast_s`; seen again within that time
+//!   it keeps its number; past it the track is dropped and no more lines
+//!   are written for it. A later decode of that robot starts a new track
+//!   with a new number (numbers are never reused within a run).
+//! - Lines come in ascending track number; one per live track per frame set.
+
+use std::collections::BTreeMap;
+
+use nadir_stitching::rig::Marker;
+use nadir_stitching::Camera;
+use serde::{Deserialize, Serialize};
+
+use crate::blob::BlobTable;
+use crate::fleet::FleetIndex;
+use crate::fragments::{associate, fragment_fix, Layout, LooseBlob};
+use crate::fusion::{fuse, Observation};
+use crate::inside_out::BeaconIndex;
+use crate::kalman::PoseFilter;
+use crate::observe::{eigenvalues, floor_blob, FloorBlob, Precision};
+use crate::pose::PoseLine;
+use crate::rig_view::{CameraMount, CameraView, RigView};
+use crate::rings::find_rings;
+use crate::strip::{decode_strips, is_tag};
+use crate::Error;
+
+/// Accepted ratio of a rings sighting's inner radius to the marker's r/3.
+const RINGS_SIZE_RATIO: (f64, f64) = (0.6, 1.5);
+/// Loose blobs: area on the marker plane relative to s^2 (cut tags are small).
+const LOOSE_AREA_RATIO: (f64, f64) = (0.05, 1.7);
+/// Loose blobs: largest sqrt(eigenvalue) relative to s (a whole tag has 0.29).
+const LOOSE_MAX_EXTENT: f64 = 0.45;
+
+/// One timestamp's blob tables, one per camera that delivered a frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSet {
+    /// Stream time, seconds (markers.md: frame k of a 30 fps file has t = k / 30).
+    pub t_s: f64,
+    /// Index of the frame set, from 0.
+    pub frame: u64,
+    /// At most one table per camera; a camera without a table saw nothing.
+    pub tables: Vec<BlobTable>,
+}
+
+/// Tracker settings; every field has a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerConfig {
+    /// How long a track coasts unseen before it is dropped, seconds.
+    pub coast_s: f64,
+    /// Expected centroid error of a whole blob, pixels.
+    pub centroid_sigma_px: f64,
+    /// Growth of that error towards the image corners: the factor is
+    /// 1 + gain * r^2, r = 1 at the corners.
+    pub edge_sigma_gain: f64,
+    /// White-noise acceleration of the motion model, m/s^2.
+    pub acceleration_sigma_mps2: f64,
+    /// White-noise angular acceleration, rad/s^2.
+    pub angular_acceleration_sigma_radps2: f64,
+    /// Observations of one robot farther apart than this are not fused, metres.
+    pub fusion_gate_m: f64,
+    /// Largest distance between a loose blob and a track's tag slot,
+    /// metres; widened by twice the track's position error, up to double.
+    pub association_gate_m: f64,
+    /// A decode farther than this from the prediction restarts the filter, metres.
+    pub reacquire_jump_m: f64,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        Self {
+            coast_s: 2.0,
+            centroid_sigma_px: 0.5,
+            edge_sigma_gain: 1.0,
+            acceleration_sigma_mps2: 0.5,
+            angular_acceleration_sigma_radps2: 3.0,
+            fusion_gate_m: 0.25,
+            association_gate_m: 0.1,
+            reacquire_jump_m: 0.5,
+        }
+    }
+}
+
+impl TrackerConfig {
+    fn check(&self) -> Result<(), Error> {
+        let fields = [
+            ("coast_s", self.coast_s, true),
+            ("centroid_sigma_px", self.centroid_sigma_px, false),
+            ("edge_sigma_gain", self.edge_sigma_gain, true),
+            ("acceleration_sigma_mps2", self.acceleration_sigma_mps2, false),
+            ("angular_acceleration_sigma_radps2", self.angular_acceleration_sigma_radps2, false),
+            ("fusion_gate_m", self.fusion_gate_m, false),
+            ("association_gate_m", self.association_gate_m, true),
+            ("reacquire_jump_m", self.reacquire_jump_m, false),
+        ];
+        for (field, value, zero_ok) in fields {
+            if !value.is_finite() || value < 0.0 || (value == 0.0 && !zero_ok) {
+                let need = if zero_ok { ">= 0" } else { "> 0" };
+                return Err(Error::Config { field, reason: format!("{value} is not a finite value {need}") });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Track {
+    number: u64,
+    robot: usize,
+    filter: PoseFilter,
+    last_seen_t_s: f64,
+    marker_decoded: bool,
+    has_heading: bool,
+}
+
+/// Turns frame sets of blob tables into pose lines (module doc).
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    cameras: Vec<CameraView>,
+    /// Per camera: the carrying robot's fleet index, for carried cameras.
+    carried_by: Vec<Option<usize>>,
+    fleet: FleetIndex,
+    beacons: BeaconIndex,
+    config: TrackerConfig,
+    precision: Precision,
+    tracks: Vec<Track>,
+    next_track: u64,
+    last_t_s: Option<f64>,
+}
+
+impl Tracker {
+    /// A tracker for this rig. Errors name the camera, robot, beacon or
+    /// setting at fault.
+    pub fn new(rig: RigView, config: TrackerConfig) -> Result<Self, Error> {
+        config.check()?;
+        let fleet = FleetIndex::new(&rig.fleet)?;
+        let mut carried_by = Vec::with_capacity(rig.cameras.len());
+        for (index, camera) in rig.cameras.iter().enumerate() {
+            if rig.cameras[..index].iter().any(|c| c.name == camera.name) {
+                return Err(Error::DuplicateCamera { camera: camera.name.clone() });
+            }
+            carried_by.push(match &camera.mount {
+                CameraMount::Ceiling(_) => None,
+                CameraMount::Carried { robot_id, .. } => {
+                    Some(fleet.robot_index(robot_id).ok_or_else(|| Error::UnknownMountRobot {
+                        camera: camera.name.clone(),
+                        robot: robot_id.clone(),
+                    })?)
+                }
+            });
+        }
+        for (second, beacon) in rig.beacons.iter().enumerate() {
+            if let Some(first) = rig.beacons[..second].iter().position(|b| b.code == beacon.code) {
+                let code = beacon.code.iter().map(|c| c.letter()).collect();
+                return Err(Error::BeaconCodeClash { first, second, code });
+            }
+        }
+        let precision = Precision {
+            centroid_sigma_px: config.centroid_sigma_px,
+            edge_sigma_gain: config.edge_sigma_gain,
+        };
+        Ok(Self {
+            cameras: rig.cameras,
+            carried_by,
+            fleet,
+            beacons: BeaconIndex::new(&rig.beacons),
+            config,
+            precision,
+            tracks: Vec::new(),
+            next_track: 0,
+            last_t_s: None,
+        })
+    }
+
+    /// Processes one frame set: one line per live track, ascending track
+    /// number. Errors (a table for an unknown camera, twice the same camera,
+    /// an inconsistent table, time going backwards) leave the tracker as it was.
+    pub fn process(&mut self, frame_set: &FrameSet) -> Result<Vec<PoseLine>, Error> {
+        self.check(frame_set)?;
+        let t_s = frame_set.t_s;
+        let dt_s = self.last_t_s.map_or(0.0, |previous| t_s - previous);
+        self.last_t_s = Some(t_s);
+        for track in &mut self.tracks {
+            track.filter.predict(
+                dt_s,
+                self.config.acceleration_sigma_mps2,
+                self.config.angular_acceleration_sigma_radps2,
+            );
+        }
+
+        let mut observations = Vec::new();
+        let mut loose = Vec::new();
+        for table in &frame_set.tables {
+            match &self.cameras[table.camera].mount {
+                CameraMount::Ceiling(camera) => {
+                    self.observe_ceiling(table, camera, &mut observations, &mut loose);
+                }
+                CameraMount::Carried { height_m, intrinsics, .. } => {
+                    let robot = self.carried_by[table.camera].expect("checked in new");
+                    let fix =
+                        self.beacons.locate(table, intrinsics, *height_m, self.config.centroid_sigma_px);
+                    observations.extend(fix.map(|fix| Observation {
+                        robot,
+                        camera: table.camera,
+                        centre: fix.position,
+                        sigma_m: fix.sigma_m,
+                        heading: fix.heading,
+                        from_marker: false,
+                    }));
+                }
+            }
+        }
+
+        // Decoded observations: one fused measurement per robot.
+        let mut by_robot: BTreeMap<usize, Vec<&Observation>> = BTreeMap::new();
+        for observation in &observations {
+            by_robot.entry(observation.robot).or_default().push(observation);
+        }
+        let mut seen_by: Vec<Vec<usize>> = vec![Vec::new(); self.tracks.len()];
+        let mut decoded = vec![false; self.tracks.len()];
+        for (robot, robot_observations) in by_robot {
+            let index = self.tracks.iter().position(|t| t.robot == robot);
+            let anchor = index.map(|i| self.tracks[i].filter.position());
+            let Some(fused) = fuse(&robot_observations, anchor, self.config.fusion_gate_m) else {
+                continue;
+            };
+            let index = match index {
+                Some(i) => {
+                    let track = &mut self.tracks[i];
+                    if fused.centre.distance_m(track.filter.position()) > self.config.reacquire_jump_m {
+                        track.filter = PoseFilter::new(fused.centre, fused.sigma_m, fused.heading);
+                    } else {
+                        track.filter.update_position(fused.centre, fused.sigma_m);
+                        if let Some((heading_rad, sigma_rad)) = fused.heading {
+                            track.filter.update_heading(heading_rad, sigma_rad);
+                        }
+                    }
+                    i
+                }
+                None => {
+                    self.tracks.push(Track {
+                        number: self.next_track,
+                        robot,
+                        filter: PoseFilter::new(fused.centre, fused.sigma_m, fused.heading),
+                        last_seen_t_s: t_s,
+                        marker_decoded: false,
+                        has_heading: false,
+                    });
+                    self.next_track += 1;
+                    seen_by.push(Vec::new());
+                    decoded.push(false);
+                    self.tracks.len() - 1
+                }
+            };
+            let track = &mut self.tracks[index];
+            track.last_seen_t_s = t_s;
+            track.marker_decoded |= fused.from_marker;
+            track.has_heading |= fused.heading.is_some();
+            seen_by[index] = fused.cameras;
+            decoded[index] = true;
+        }
+
+        self.associate_loose(&loose, t_s, &decoded, &mut seen_by);
+
+        let coast_s = self.config.coast_s;
+        let mut lines = Vec::with_capacity(self.tracks.len());
+        let mut kept = Vec::with_capacity(self.tracks.len());
+        for (track, mut cameras) in std::mem::take(&mut self.tracks).into_iter().zip(seen_by) {
+            if t_s - track.last_seen_t_s > coast_s {
+                continue;
+            }
+            cameras.sort_unstable();
+            cameras.dedup();
+            let robot = &self.fleet.robots[track.robot];
+            let position = track.filter.position();
+            lines.push(PoseLine {
+                t_s,
+                frame: frame_set.frame,
+                track: track.number,
+                id: Some(robot.id.clone()),
+                code: track.marker_decoded.then(|| robot.marker.code_string()),
+                x_m: position.0.x,
+                y_m: position.0.y,
+                heading_rad: track.has_heading.then(|| track.filter.heading_rad()),
+                cameras: cameras.iter().map(|&c| self.cameras[c].name.clone()).collect(),
+            });
+            kept.push(track);
+        }
+        self.tracks = kept;
+        lines.sort_by_key(|line| line.track);
+        Ok(lines)
+    }
+
+    fn check(&self, frame_set: &FrameSet) -> Result<(), Error> {
+        let frame = frame_set.frame;
+        if !frame_set.t_s.is_finite() {
+            return Err(Error::BadTime { frame, t_s: frame_set.t_s });
+        }
+        if let Some(previous_t_s) = self.last_t_s {
+            if frame_set.t_s < previous_t_s {
+                return Err(Error::TimeWentBackwards { frame, t_s: frame_set.t_s, previous_t_s });
+            }
+        }
+        let mut seen = vec![false; self.cameras.len()];
+        for table in &frame_set.tables {
+            let cameras = self.cameras.len();
+            let Some(view) = self.cameras.get(table.camera) else {
+                return Err(Error::UnknownCamera { frame, camera: table.camera, cameras });
+            };
+            if std::mem::replace(&mut seen[table.camera], true) {
+                return Err(Error::DuplicateTable { frame, camera: view.name.clone() });
+            }
+            let bad = |reason: String| Error::BadTable { frame, camera: view.name.clone(), reason };
+            table.check().map_err(bad)?;
+            let intrinsics = match &view.mount {
+                CameraMount::Ceiling(camera) => &camera.intrinsics,
+                CameraMount::Carried { intrinsics, .. } => intrinsics,
+            };
+            let expected = (
+                intrinsics.width.div_ceil(table.cell_size_px),
+                intrinsics.height.div_ceil(table.cell_size_px),
+            );
+            if (table.width_cells, table.height_cells) != expected {
+                return Err(bad(format!(
+                    "grid {}x{} cells of {} px does not cover the {}x{} image (want {}x{})",
+                    table.width_cells,
+                    table.height_cells,
+                    table.cell_size_px,
+                    intrinsics.width,
+                    intrinsics.height,
+                    expected.0,
+                    expected.1
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Decodes one ceiling camera's table: rings, then strips group by
+    /// group; what no marker claimed becomes loose blobs.
+    fn observe_ceiling(
+        &self,
+        table: &BlobTable,
+        camera: &Camera,
+        observations: &mut Vec<Observation>,
+        loose: &mut Vec<LooseBlob>,
+    ) {
+        let mut taken = vec![false; table.blobs.len()];
+        if !self.fleet.rings.is_empty() {
+            for sighting in find_rings(table, &taken) {
+                for group in &self.fleet.rings {
+                    let Some(&robot) = group.codes.get(&sighting.code[..]) else { continue };
+                    let h = group.height_m;
+                    let Some(centre) = camera.pixel_to_plane(sighting.centre_px, h) else { continue };
+                    let Some(mpp) = camera.metres_per_pixel_at(sighting.centre_px, h) else { continue };
+                    let ratio = sighting.inner_radius_px * mpp / (group.radius_m / 3.0);
+                    if !(RINGS_SIZE_RATIO.0..=RINGS_SIZE_RATIO.1).contains(&ratio) {
+                        continue;
+                    }
+                    observations.push(Observation {
+                        robot,
+                        camera: table.camera,
+                        centre,
+                        // Three concentric centroids.
+                        sigma_m: self.precision.sigma_m(camera, sighting.centre_px, mpp) / 3f64.sqrt(),
+                        heading: None,
+                        from_marker: true,
+                    });
+                    for blob in sighting.blobs {
+                        taken[blob] = true;
+                    }
+                    break;
+                }
+            }
+        }
+        // Blobs on each group's plane; groups of one height share them.
+        let mut planes: Vec<(f64, Vec<Option<FloorBlob>>)> = Vec::new();
+        let mut plane_of_group = Vec::with_capacity(self.fleet.strips.len());
+        for group in &self.fleet.strips {
+            let plane = match planes.iter().position(|(h, _)| *h == group.height_m) {
+                Some(plane) => plane,
+                None => {
+                    let floor = table
+                        .blobs
+                        .iter()
+                        .map(|b| floor_blob(b, table.cell_size_px, camera, group.height_m, &self.precision))
+                        .collect();
+                    planes.push((group.height_m, floor));
+                    planes.len() - 1
+                }
+            };
+            plane_of_group.push(plane);
+            for strip in decode_strips(table, camera, group, &planes[plane].1, &taken) {
+                for &blob in &strip.blobs {
+                    taken[blob] = true;
+                }
+                observations.push(Observation {
+                    robot: strip.robot,
+                    camera: table.camera,
+                    centre: strip.centre,
+                    sigma_m: strip.sigma_m,
+                    heading: Some((strip.heading_rad, strip.sigma_heading_rad)),
+                    from_marker: true,
+                });
+            }
+        }
+        for (g, group) in self.fleet.strips.iter().enumerate() {
+            let floor = &planes[plane_of_group[g]].1;
+            for (index, seen) in floor.iter().enumerate() {
+                let Some(seen) = seen else { continue };
+                let blob = &table.blobs[index];
+                if taken[index] || !group.uses(blob.class) {
+                    continue;
+                }
+                let s2 = group.side_m * group.side_m;
+                let area_ratio = seen.area_m2 / s2;
+                let extent = eigenvalues(&seen.covariance_m2).1.max(0.0).sqrt() / group.side_m;
+                if (LOOSE_AREA_RATIO.0..=LOOSE_AREA_RATIO.1).contains(&area_ratio)
+                    && extent <= LOOSE_MAX_EXTENT
+                {
+                    loose.push(LooseBlob {
+                        camera: table.camera,
+                        group: g,
+                        class: blob.class,
+                        centre: seen.centre,
+                        sigma_m: seen.sigma_m,
+                        whole: is_tag(table, index, seen, group),
+                    });
+                }
+            }
+        }
+    }
+
+    /// Matches loose blobs to the tag slots of every strip track with a
+    /// heading; measures the tracks that no decode measured.
+    fn associate_loose(&mut self, loose: &[LooseBlob], t_s: f64, decoded: &[bool], seen_by: &mut [Vec<usize>]) {
+        if loose.is_empty() {
+            return;
+        }
+        let gate_m = self.config.association_gate_m;
+        let mut layouts = Vec::new();
+        let mut layout_track = Vec::new();
+        for (index, track) in self.tracks.iter().enumerate() {
+            let Marker::Strip { code, side_m, pitch_m, height_m } = &self.fleet.robots[track.robot].marker
+            else {
+                continue;
+            };
+            if !track.has_heading {
+                continue;
+            }
+            let Some(group) = self.fleet.strips.iter().position(|g| {
+                g.side_m == *side_m && g.pitch_m == *pitch_m && g.height_m == *height_m
+            }) else {
+                continue;
+            };
+            layouts.push(Layout {
+                group,
+                code: code.clone(),
+                centre: track.filter.position(),
+                heading_rad: track.filter.heading_rad(),
+                side_m: *side_m,
+                pitch_m: *pitch_m,
+                // Wider while the estimate is uncertain (coasting), at most twice.
+                gate_m: gate_m + (2.0 * track.filter.position_sigma_m()).min(gate_m),
+            });
+            layout_track.push(index);
+        }
+        let matched = associate(loose, &layouts);
+        for ((layout, matches), &index) in layouts.iter().zip(&matched).zip(&layout_track) {
+            if matches.is_empty() {
+                continue;
+            }
+            seen_by[index].extend(matches.iter().map(|&(b, _)| loose[b].camera));
+            if decoded[index] {
+                continue;
+            }
+            let Some(fix) = fragment_fix(layout, loose, matches) else { continue };
+            let track = &mut self.tracks[index];
+            track.filter.update_position(fix.centre, fix.sigma_m);
+            if let Some((heading_rad, sigma_rad)) = fix.heading {
+                track.filter.update_heading(heading_rad, sigma_rad);
+            }
+            track.last_seen_t_s = t_s;
+        }
+    }
+}

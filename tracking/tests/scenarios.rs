@@ -1,0 +1,556 @@
+//! Synthetic observation streams through the real decoding path: robots
+//! are painted through `CameraPose::looking_down` cameras into blob
+//! tables (`synth`), and the tracker's lines are checked against truth.
+
+use std::f64::consts::PI;
+
+use nadir_stitching::rig::{Beacon, Colour, Marker, Robot};
+use nadir_stitching::{Camera, CameraPose, FloorPoint, Intrinsics, PlumbBob, WorldPoint};
+use nadir_tracking::inside_out::carried_camera_pose;
+use nadir_tracking::synth::{paint_beacon, paint_marker, paint_plane_polygon, rectangle, CellCanvas};
+use nadir_tracking::{
+    CameraMount, CameraView, Error, FrameSet, PoseLine, RigView, Tracker, TrackerConfig,
+};
+
+const FPS: f64 = 30.0;
+const CAMERA_HEIGHT_M: f64 = 2.8;
+
+fn colours(code: &str) -> Vec<Colour> {
+    code.chars().map(|c| Colour::from_letter(c).unwrap()).collect()
+}
+
+fn strip(id: &str, code: &str) -> Robot {
+    Robot {
+        id: id.into(),
+        marker: Marker::Strip { code: colours(code), side_m: 0.08, pitch_m: 0.08, height_m: 0.2 },
+    }
+}
+
+/// A 640x480 ceiling camera 2.8 m up with f = 420 px and mild barrel
+/// distortion: 6.2 mm per pixel on the marker plane, a tag is 6.5 chroma cells.
+fn ceiling(x_m: f64, y_m: f64, yaw_rad: f64) -> Camera {
+    Camera {
+        intrinsics: Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 420.0,
+            fy: 420.0,
+            cx: 319.5,
+            cy: 239.5,
+            skew: 0.0,
+            distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 },
+        },
+        pose: CameraPose::looking_down(WorldPoint::new(x_m, y_m, CAMERA_HEIGHT_M), yaw_rad),
+    }
+}
+
+/// A robot's truth in one frame.
+#[derive(Debug, Clone, Copy)]
+struct Truth {
+    robot: usize,
+    x: f64,
+    y: f64,
+    heading: f64,
+}
+
+struct Scene {
+    cameras: Vec<(String, Camera)>,
+    fleet: Vec<Robot>,
+    /// Painted into every camera before the robots (the floor's clutter).
+    floor: Vec<(Vec<FloorPoint>, Colour)>,
+    /// Black polygons painted over the robots at z = 0.25 m (occluders).
+    occluders: Vec<Vec<FloorPoint>>,
+}
+
+impl Scene {
+    fn new(cameras: Vec<Camera>, fleet: Vec<Robot>) -> Self {
+        let cameras = cameras.into_iter().enumerate().map(|(k, c)| (format!("cam{k}"), c)).collect();
+        Self { cameras, fleet, floor: Vec::new(), occluders: Vec::new() }
+    }
+
+    fn rig(&self) -> RigView {
+        RigView {
+            cameras: self
+                .cameras
+                .iter()
+                .map(|(name, c)| CameraView { name: name.clone(), mount: CameraMount::Ceiling(c.clone()) })
+                .collect(),
+            fleet: self.fleet.clone(),
+            beacons: Vec::new(),
+        }
+    }
+
+    fn tracker(&self) -> Tracker {
+        Tracker::new(self.rig(), TrackerConfig::default()).unwrap()
+    }
+
+    fn frame_set(&self, frame: u64, robots: &[Truth]) -> FrameSet {
+        let tables = self
+            .cameras
+            .iter()
+            .enumerate()
+            .map(|(index, (_, camera))| {
+                let mut canvas = CellCanvas::for_camera(camera, 2);
+                for (polygon, colour) in &self.floor {
+                    paint_plane_polygon(&mut canvas, camera, polygon, 0.0, Some(*colour));
+                }
+                for truth in robots {
+                    let centre = FloorPoint::new(truth.x, truth.y);
+                    let marker = &self.fleet[truth.robot].marker;
+                    paint_marker(&mut canvas, camera, marker, centre, truth.heading);
+                }
+                for polygon in &self.occluders {
+                    paint_plane_polygon(&mut canvas, camera, polygon, 0.25, None);
+                }
+                canvas.blob_table(index)
+            })
+            .collect();
+        FrameSet { t_s: frame as f64 / FPS, frame, tables }
+    }
+
+    /// Runs a stream; `truth(k)` gives frame k's robots.
+    fn run(&self, frames: u64, truth: impl Fn(u64) -> Vec<Truth>) -> Vec<(Vec<Truth>, Vec<PoseLine>)> {
+        let mut tracker = self.tracker();
+        (0..frames)
+            .map(|k| {
+                let robots = truth(k);
+                let lines = tracker.process(&self.frame_set(k, &robots)).unwrap();
+                (robots, lines)
+            })
+            .collect()
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
+fn line_for<'a>(lines: &'a [PoseLine], id: &str) -> Option<&'a PoseLine> {
+    lines.iter().find(|l| l.id.as_deref() == Some(id))
+}
+
+fn position_error(line: &PoseLine, truth: &Truth) -> f64 {
+    (line.x_m - truth.x).hypot(line.y_m - truth.y)
+}
+
+/// Every robot of every frame has exactly one line, with its id, within
+/// `tolerance_m`, and every robot keeps one track number all along.
+fn assert_tracked(scene: &Scene, run: &[(Vec<Truth>, Vec<PoseLine>)], tolerance_m: f64) {
+    let mut numbers: Vec<Option<u64>> = vec![None; scene.fleet.len()];
+    for (frame, (robots, lines)) in run.iter().enumerate() {
+        assert_eq!(lines.len(), robots.len(), "frame {frame}: {lines:?}");
+        for truth in robots {
+            let id = &scene.fleet[truth.robot].id;
+            let line = line_for(lines, id).unwrap_or_else(|| panic!("frame {frame}: no line for {id}"));
+            let error = position_error(line, truth);
+            assert!(error < tolerance_m, "frame {frame}: {id} is {error:.4} m off: {line:?} vs {truth:?}");
+            let heading_error = wrap(line.heading_rad.unwrap() - truth.heading).abs();
+            assert!(heading_error < 0.1, "frame {frame}: {id} heading off by {heading_error}");
+            let number = numbers[truth.robot].get_or_insert(line.track);
+            assert_eq!(*number, line.track, "frame {frame}: {id} changed track");
+        }
+    }
+}
+
+#[test]
+fn robots_crossing_keep_their_tracks() {
+    let fleet = vec![strip("amr-01", "RGB"), strip("amr-02", "CMY"), strip("amr-03", "BYG")];
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet);
+    // Two lanes 0.5 m apart in opposite directions, and a third robot that
+    // crosses both lanes at right angles, behind one robot and ahead of the
+    // other (no two bodies ever overlap).
+    let run = scene.run(90, |k| {
+        let t = k as f64 / FPS;
+        vec![
+            Truth { robot: 0, x: -1.2 + 0.8 * t, y: 0.25, heading: 0.0 },
+            Truth { robot: 1, x: 1.2 - 0.8 * t, y: -0.25, heading: PI },
+            Truth { robot: 2, x: -0.6, y: -1.0 + 0.7 * t, heading: PI / 2.0 },
+        ]
+    });
+    assert_tracked(&scene, &run, 0.01);
+}
+
+#[test]
+fn two_robots_passing_within_0_3_m_do_not_swap() {
+    let fleet = vec![strip("amr-01", "RGB"), strip("amr-02", "RBG")];
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.3)], fleet);
+    let run = scene.run(75, |k| {
+        let t = k as f64 / FPS;
+        vec![
+            Truth { robot: 0, x: -1.0 + t, y: 0.15, heading: 0.0 },
+            Truth { robot: 1, x: 1.0 - t, y: -0.15, heading: PI },
+        ]
+    });
+    assert_tracked(&scene, &run, 0.01);
+    // They really came within 0.3 m.
+    let closest = run
+        .iter()
+        .map(|(r, _)| (r[0].x - r[1].x).hypot(r[0].y - r[1].y))
+        .fold(f64::MAX, f64::min);
+    assert!(closest <= 0.3 + 1e-9, "{closest}");
+}
+
+#[test]
+fn crossing_a_seam_where_neither_camera_sees_the_whole_strip_keeps_one_track() {
+    // Footprints on the marker plane are 3.96 m wide; centres 3.88 m apart
+    // overlap by 8 cm, shorter than the 24 cm strip: for a while each
+    // camera sees only part of it.
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0), ceiling(3.88, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let truth = |k: u64| vec![Truth { robot: 0, x: 1.2 + 0.6 * k as f64 / FPS, y: 0.3, heading: 0.05 }];
+    let run = scene.run(90, truth);
+    assert_tracked(&scene, &run, 0.015);
+    let both = run.iter().filter(|(_, lines)| lines[0].cameras == ["cam0", "cam1"]).count();
+    assert!(both >= 3, "no frame listed both cameras");
+    // Frames where no camera decoded the strip, yet the track was measured:
+    // check that such frames exist by decoding each camera alone.
+    let mut undecoded_but_seen = 0;
+    for (k, (_, lines)) in run.iter().enumerate() {
+        let set = scene.frame_set(k as u64, &truth(k as u64));
+        let decodable = (0..2).any(|c| {
+            let mut alone = Tracker::new(scene.rig(), TrackerConfig::default()).unwrap();
+            let only = FrameSet { tables: vec![set.tables[c].clone()], ..set.clone() };
+            !alone.process(&only).unwrap().is_empty()
+        });
+        if !decodable && !lines[0].cameras.is_empty() {
+            undecoded_but_seen += 1;
+        }
+    }
+    assert!(undecoded_but_seen >= 2, "the fragment path was never exercised");
+}
+
+#[test]
+fn an_uncovered_gap_is_coasted_through_on_the_same_track() {
+    // Floor footprints are 4.27 m wide; centres 4.47 m apart leave 0.2 m of
+    // floor uncovered (0.5 m on the marker plane, 0.2 m up).
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0), ceiling(4.467, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let speed = 1.5;
+    let truth = |k: u64| vec![Truth { robot: 0, x: 1.0 + speed * k as f64 / FPS, y: -0.2, heading: 0.0 }];
+    let run = scene.run(60, truth);
+    let coasted: Vec<usize> =
+        run.iter().enumerate().filter(|(_, (_, l))| l[0].cameras.is_empty()).map(|(k, _)| k).collect();
+    assert!(coasted.len() >= 3, "{coasted:?}");
+    // Constant velocity: the coasted lines stay near the truth too.
+    assert_tracked(&scene, &run, 0.03);
+    let after = &run.last().unwrap().1[0];
+    assert_eq!(after.cameras, ["cam1"]);
+}
+
+#[test]
+fn a_track_left_unseen_longer_than_coast_s_is_dropped_and_a_new_one_starts() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let mut tracker = scene.tracker();
+    let here = [Truth { robot: 0, x: 0.3, y: 0.1, heading: 1.0 }];
+    let first = tracker.process(&scene.frame_set(0, &here)).unwrap();
+    let mut coasting = 0;
+    for k in 1..=90 {
+        let lines = tracker.process(&scene.frame_set(k, &[])).unwrap();
+        if k <= 60 {
+            assert_eq!(lines.len(), 1, "frame {k}: still coasting (2 s)");
+            assert!(lines[0].cameras.is_empty());
+            assert_eq!(lines[0].x_m, first[0].x_m, "a robot at rest coasts at rest");
+            coasting += 1;
+        } else {
+            assert!(lines.is_empty(), "frame {k}: dropped after 2 s");
+        }
+    }
+    assert_eq!(coasting, 60);
+    let again = tracker.process(&scene.frame_set(91, &here)).unwrap();
+    assert_eq!(again.len(), 1);
+    assert!(again[0].track > first[0].track);
+}
+
+#[test]
+fn a_robot_standing_still_for_minutes_does_not_drift() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "GMC")]);
+    let mut tracker = scene.tracker();
+    // Three minutes at 30 fps; the truth trembles by a tenth of a pixel so
+    // the blob tables are not all identical.
+    let mut state = 7u64;
+    let mut jitter = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((state >> 40) as f64 / (1u64 << 24) as f64 - 0.5) * 0.0012
+    };
+    let (x, y, heading) = (0.61, -0.43, -2.2);
+    let mut errors = Vec::new();
+    for k in 0..(180.0 * FPS) as u64 {
+        let truth = [Truth { robot: 0, x: x + jitter(), y: y + jitter(), heading }];
+        let lines = tracker.process(&scene.frame_set(k, &truth)).unwrap();
+        assert_eq!(lines.len(), 1);
+        assert_eq!(lines[0].track, 0, "frame {k}: a new track");
+        let line = &lines[0];
+        errors.push((line.x_m - x, line.y_m - y, wrap(line.heading_rad.unwrap() - heading)));
+    }
+    let minute = (60.0 * FPS) as usize;
+    let mean = |part: &[(f64, f64, f64)]| {
+        let n = part.len() as f64;
+        part.iter().fold((0.0, 0.0, 0.0), |a, e| (a.0 + e.0 / n, a.1 + e.1 / n, a.2 + e.2 / n))
+    };
+    let (first, last) = (mean(&errors[30..minute]), mean(&errors[errors.len() - minute..]));
+    // No drift: the first and the last minute agree to a tenth of a millimetre.
+    assert!((first.0 - last.0).hypot(first.1 - last.1) < 1e-4, "{first:?} vs {last:?}");
+    assert!((first.2 - last.2).abs() < 1e-3);
+    // And stay near the truth (the residual is the quantisation bias).
+    for (dx, dy, dh) in &errors[30..] {
+        assert!(dx.hypot(*dy) < 0.003 && dh.abs() < 0.03, "{dx} {dy} {dh}");
+    }
+}
+
+#[test]
+fn heading_wraps_at_plus_minus_pi() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGBC")]);
+    // Turning at 1.2 rad/s through pi twice (ccw, then cw) while driving.
+    let run = scene.run(150, |k| {
+        let t = k as f64 / FPS;
+        let turn = if t < 2.5 { 2.4 + 1.2 * t } else { 2.4 + 1.2 * 2.5 - 1.2 * (t - 2.5) };
+        vec![Truth { robot: 0, x: -0.5 + 0.2 * t, y: 0.2, heading: wrap(turn) }]
+    });
+    assert_tracked(&scene, &run, 0.01);
+    for (robots, lines) in &run {
+        let heading = lines[0].heading_rad.unwrap();
+        assert!(heading > -PI && heading <= PI);
+        assert!(wrap(heading - robots[0].heading).abs() < 0.03, "{heading} vs {}", robots[0].heading);
+    }
+}
+
+#[test]
+fn a_code_read_backwards_gives_the_right_id_and_heading() {
+    // The same strip seen from every direction: half the time the image
+    // order of the tags is the reverse of the code.
+    let fleet = vec![strip("amr-01", "RGY"), strip("amr-02", "YBR")];
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet);
+    for step in 0..16 {
+        let heading = wrap(-PI + 0.01 + step as f64 * PI / 8.0);
+        let mut tracker = scene.tracker();
+        let robots = [
+            Truth { robot: 0, x: -0.4, y: 0.3, heading },
+            Truth { robot: 1, x: 0.5, y: -0.2, heading: wrap(heading + PI) },
+        ];
+        let lines = tracker.process(&scene.frame_set(0, &robots)).unwrap();
+        assert_eq!(lines.len(), 2, "heading {heading}");
+        for truth in &robots {
+            let line = line_for(&lines, &scene.fleet[truth.robot].id).unwrap();
+            let heading_error = wrap(line.heading_rad.unwrap() - truth.heading).abs();
+            assert!(position_error(line, truth) < 0.005, "{line:?} vs {truth:?}");
+            // One frame, no filtering: tags of 6.5 chroma cells along the grid
+            // quantise their centroids by up to half a cell.
+            assert!(heading_error < 0.05, "{line:?} vs {truth:?}");
+        }
+    }
+}
+
+#[test]
+fn a_yellow_tape_lane_beside_a_yellow_tag_does_not_break_decoding() {
+    let fleet = vec![strip("amr-01", "YGB")];
+    let mut scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet);
+    // A 5 cm yellow lane on the floor along y = 0.2, and scattered clutter:
+    // half-size yellow squares, a long green sliver, an L of blue.
+    scene.floor.push((rectangle(FloorPoint::new(0.0, 0.2), 0.0, 3.5, 0.05).to_vec(), Colour::Yellow));
+    scene.floor.push((rectangle(FloorPoint::new(-0.8, -0.6), 0.3, 0.04, 0.04).to_vec(), Colour::Yellow));
+    scene.floor.push((rectangle(FloorPoint::new(0.9, -0.5), 1.0, 0.3, 0.02).to_vec(), Colour::Green));
+    scene.floor.push((rectangle(FloorPoint::new(-0.5, 0.7), 0.0, 0.12, 0.03).to_vec(), Colour::Blue));
+    scene.floor.push((rectangle(FloorPoint::new(-0.455, 0.745), 0.0, 0.03, 0.12).to_vec(), Colour::Blue));
+    // The robot drives along the lane, its yellow front tag beside it (the
+    // lane runs 9 cm beside the strip's edge, past the black margin), then
+    // turns across it.
+    let run = scene.run(90, |k| {
+        let t = k as f64 / FPS;
+        let heading = if t < 1.5 { 0.0 } else { (t - 1.5) * 1.0 };
+        vec![Truth { robot: 0, x: -1.0 + 0.5 * t, y: 0.0 + 0.055, heading }]
+    });
+    assert_tracked(&scene, &run, 0.01);
+    // Every frame was decoded by its marker (not only kept alive).
+    assert!(run.iter().all(|(_, lines)| lines[0].cameras == ["cam0"]));
+}
+
+#[test]
+fn two_strips_side_by_side_never_decode_into_a_wrong_id() {
+    // Two 2-tag strips laid side by side one pitch apart (tags touching
+    // across): the cross pairs R-B and G-Y are fleet codes too.
+    let fleet = vec![strip("rg", "RG"), strip("by", "BY"), strip("rb", "RB"), strip("gy", "GY")];
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet.clone());
+    let (s, c) = (0.7f64.sin(), 0.7f64.cos());
+    let across = |d: f64| (0.2 - s * d, 0.1 + c * d);
+    let (x0, y0) = across(0.0);
+    let (x1, y1) = across(0.08);
+    let robots = [Truth { robot: 0, x: x0, y: y0, heading: 0.7 }, Truth { robot: 1, x: x1, y: y1, heading: 0.7 }];
+    let lines = scene.tracker().process(&scene.frame_set(0, &robots)).unwrap();
+    for line in &lines {
+        let id = line.id.as_deref().unwrap();
+        let truth = robots.iter().find(|r| fleet[r.robot].id == id);
+        let truth = truth.unwrap_or_else(|| panic!("wrong id {id}: {lines:?}"));
+        assert!(position_error(line, truth) < 0.01);
+    }
+    // Side by side with their black margins touching (centres 12 cm apart),
+    // both 3-tag strips decode.
+    let fleet3 = vec![strip("a", "RGB"), strip("b", "GBR")];
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet3);
+    let (x1, y1) = across(0.12);
+    let robots = [Truth { robot: 0, x: x0, y: y0, heading: 0.7 }, Truth { robot: 1, x: x1, y: y1, heading: 0.7 }];
+    let lines = scene.tracker().process(&scene.frame_set(0, &robots)).unwrap();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    for (line, truth) in lines.iter().zip(&robots) {
+        assert!(position_error(line, truth) < 0.005, "{line:?}");
+    }
+}
+
+#[test]
+fn a_strip_cut_by_the_image_border_never_decodes_into_a_wrong_id() {
+    // GBY and RGB are runs of RGBY: a cut RGBY must read as neither.
+    let fleet = vec![strip("long", "RGBY"), strip("tail", "GBY"), strip("head", "RGB")];
+    let camera = ceiling(0.0, 0.0, 0.0);
+    let scene = Scene::new(vec![camera], fleet);
+    // The marker-plane footprint ends at x = 1.98; drive the strip out
+    // through the border, front first and then back first.
+    for heading in [0.0, PI] {
+        let mut tracker = scene.tracker();
+        let mut decoded = 0;
+        for k in 0..40u64 {
+            let x = 1.7 + 0.01 * k as f64;
+            let robots = [Truth { robot: 0, x, y: 0.1, heading }];
+            for line in tracker.process(&scene.frame_set(k, &robots)).unwrap() {
+                assert_eq!(line.id.as_deref(), Some("long"), "x = {x}, heading {heading}: {line:?}");
+                decoded += usize::from(!line.cameras.is_empty());
+            }
+        }
+        // Seen while inside; each cut frame either kept the track alive or coasted.
+        assert!(decoded >= 10, "heading {heading}: seen in {decoded} frames");
+    }
+    // An end tag half occluded likewise (a fresh tracker each time: no
+    // track helps). A wholly hidden end tag cannot be told from a shorter
+    // code: RGBY with R under a black cover looks exactly like GBY.
+    let mut occluded = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], scene.fleet.clone());
+    let (x, y, heading) = (0.2, -0.3, 2.0);
+    let robots = [Truth { robot: 0, x, y, heading }];
+    for offset_m in [0.16, -0.16] {
+        let at = FloorPoint::new(x + offset_m * heading.cos(), y + offset_m * heading.sin());
+        occluded.occluders = vec![rectangle(at, heading, 0.08, 0.12).to_vec()];
+        let lines = occluded.tracker().process(&occluded.frame_set(0, &robots)).unwrap();
+        assert!(lines.is_empty(), "cover at {offset_m}: {lines:?}");
+    }
+    // Without the cover it decodes.
+    occluded.occluders.clear();
+    let lines = occluded.tracker().process(&occluded.frame_set(0, &robots)).unwrap();
+    assert_eq!(lines[0].id.as_deref(), Some("long"));
+}
+
+#[test]
+fn a_rings_robot_has_a_code_and_no_heading() {
+    let rings = Robot {
+        id: "cart-1".into(),
+        marker: Marker::Rings { code: colours("RGB"), radius_m: 0.1, height_m: 0.5 },
+    };
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![rings, strip("amr-01", "CYM")]);
+    let robots = [Truth { robot: 0, x: 0.5, y: 0.4, heading: 0.0 }, Truth { robot: 1, x: -0.5, y: 0.0, heading: 1.0 }];
+    let lines = scene.tracker().process(&scene.frame_set(0, &robots)).unwrap();
+    let line = line_for(&lines, "cart-1").unwrap();
+    assert_eq!(line.code.as_deref(), Some("RGB"));
+    assert_eq!(line.heading_rad, None);
+    assert!(position_error(line, &robots[0]) < 0.005);
+    assert!(line_for(&lines, "amr-01").is_some());
+}
+
+#[test]
+fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
+    let intrinsics = Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 300.0,
+        fy: 300.0,
+        cx: 319.5,
+        cy: 239.5,
+        skew: 0.0,
+        distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 },
+    };
+    let beacons: Vec<Beacon> = [("RGB", 0.0, 0.0), ("CMY", 1.2, 0.0), ("BYR", 0.0, 1.2), ("GCM", 1.2, 1.2)]
+        .iter()
+        .map(|(code, x, y)| Beacon { code: colours(code), centre: WorldPoint::new(*x, *y, 3.0), radius_m: 0.1 })
+        .collect();
+    let height_m = 0.35;
+    let rig = RigView {
+        cameras: vec![CameraView {
+            name: "up0".into(),
+            mount: CameraMount::Carried { robot_id: "amr-09".into(), height_m, intrinsics: intrinsics.clone() },
+        }],
+        fleet: vec![strip("amr-09", "RGB")],
+        beacons: beacons.clone(),
+    };
+    let mut tracker = Tracker::new(rig, TrackerConfig::default()).unwrap();
+    for k in 0..60u64 {
+        let t = k as f64 / FPS;
+        let (x, y, heading) = (0.6 + 0.3 * t.cos(), 0.6 + 0.3 * t.sin(), wrap(t + PI / 2.0 + 2.0));
+        let camera = Camera { intrinsics: intrinsics.clone(), pose: carried_camera_pose(FloorPoint::new(x, y), heading, height_m) };
+        let mut canvas = CellCanvas::for_camera(&camera, 2);
+        for beacon in &beacons {
+            paint_beacon(&mut canvas, &camera, beacon);
+        }
+        let set = FrameSet { t_s: t, frame: k, tables: vec![canvas.blob_table(0)] };
+        let lines = tracker.process(&set).unwrap();
+        assert_eq!(lines.len(), 1);
+        let line = &lines[0];
+        assert_eq!((line.id.as_deref(), line.code.as_deref(), line.track), (Some("amr-09"), None, 0));
+        assert_eq!(line.cameras, ["up0"]);
+        assert!((line.x_m - x).hypot(line.y_m - y) < 0.01, "frame {k}: {line:?}");
+        assert!(wrap(line.heading_rad.unwrap() - heading).abs() < 0.02);
+    }
+}
+
+#[test]
+fn small_tags_as_in_the_example_scene_are_tracked() {
+    // shared/spec/example: 320x240, f = 210 px, about 128 px per metre on
+    // the floor (camera 1.64 m up): a tag is 11.7 px, under 6 chroma cells.
+    let small = |x_m: f64| Camera {
+        intrinsics: Intrinsics {
+            width: 320,
+            height: 240,
+            fx: 210.0,
+            fy: 210.0,
+            cx: 162.6,
+            cy: 117.1,
+            skew: 0.0,
+            distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 },
+        },
+        pose: CameraPose::looking_down(WorldPoint::new(x_m, 1.25, 1.64), 0.0),
+    };
+    let fleet = vec![strip("amr-01", "RGM"), strip("amr-02", "CBG")];
+    let scene = Scene::new(vec![small(1.3), small(2.6)], fleet);
+    let run = scene.run(60, |k| {
+        let t = k as f64 / FPS;
+        vec![
+            Truth { robot: 0, x: 1.42, y: 0.71 + 0.3 * t, heading: wrap(-2.55 + 2.5 * t) },
+            Truth { robot: 1, x: 1.6 + 0.5 * t, y: 1.5, heading: wrap(-0.76 - 2.5 * t) },
+        ]
+    });
+    assert_tracked(&scene, &run, 0.015);
+}
+
+#[test]
+fn bad_frame_sets_are_errors_that_name_what_is_wrong() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let mut tracker = scene.tracker();
+    let good = scene.frame_set(5, &[Truth { robot: 0, x: 0.0, y: 0.0, heading: 0.0 }]);
+    assert_eq!(tracker.process(&good).unwrap().len(), 1);
+    let earlier = FrameSet { t_s: 0.1, ..good.clone() };
+    assert!(matches!(tracker.process(&earlier), Err(Error::TimeWentBackwards { frame: 5, .. })));
+    let mut unknown = good.clone();
+    unknown.tables[0].camera = 3;
+    assert!(matches!(tracker.process(&unknown), Err(Error::UnknownCamera { camera: 3, cameras: 1, .. })));
+    let twice = FrameSet { tables: vec![good.tables[0].clone(), good.tables[0].clone()], ..good.clone() };
+    assert!(matches!(tracker.process(&twice), Err(Error::DuplicateTable { .. })));
+    let mut bad = good.clone();
+    bad.tables[0].blobs[0].m00 += 1;
+    let message = tracker.process(&bad).unwrap_err().to_string();
+    assert!(message.contains("cam0") && message.contains("blob 0"), "{message}");
+    let mut small = good.clone();
+    small.tables[0].width_cells = 100;
+    assert!(tracker.process(&small).unwrap_err().to_string().contains("grid"));
+    // Errors left the tracker as it was: the same track goes on.
+    let next = FrameSet { t_s: good.t_s + 0.1, frame: 6, ..good };
+    assert_eq!(tracker.process(&next).unwrap()[0].track, 0);
+
+    let config = TrackerConfig { coast_s: -1.0, ..TrackerConfig::default() };
+    let error = Tracker::new(scene.rig(), config).unwrap_err();
+    assert!(error.to_string().contains("coast_s"), "{error}");
+    let mut rig = scene.rig();
+    rig.cameras.push(rig.cameras[0].clone());
+    assert!(matches!(Tracker::new(rig, TrackerConfig::default()), Err(Error::DuplicateCamera { .. })));
+}
