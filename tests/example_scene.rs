@@ -1,0 +1,58 @@
+//! `nadir run` on shared/spec/example, scored against its truth.
+
+use nadir::score::{read_poses, read_truth, score};
+
+use crate::util::{copy_dir, example_dir, nadir, temp_dir};
+
+#[test]
+fn run_on_the_example_finds_both_robots_within_a_centimetre() {
+    let dir = temp_dir("example");
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    let poses = dir.join("poses.jsonl");
+    let output = nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let summary = String::from_utf8_lossy(&output.stderr);
+    assert!(summary.contains("30 frame sets"), "{summary}");
+    // The calibration was cached beside the rig on the way.
+    assert!(dir.join("rig.calib.json").exists());
+
+    let lines = read_poses(&poses).unwrap();
+    let truth = read_truth(&dir.join("truth.csv")).unwrap();
+    let result = score(&truth, &lines);
+    assert_eq!(result.visible_robot_frames, 60);
+    assert_eq!(result.hits, 60, "{result}");
+    assert!(result.mean_error_m < 0.01, "{result}");
+    assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
+    // One line per robot per frame set, frames in order, t = k / 15.
+    assert_eq!(lines.len(), 60);
+    let text = std::fs::read_to_string(&poses).unwrap();
+    let first: serde_json::Value = serde_json::from_str(text.lines().nth(2).unwrap()).unwrap();
+    assert_eq!(first["frame"], 1);
+    assert!((first["t"].as_f64().unwrap() - 1.0 / 15.0).abs() < 1e-6);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn csv_output_and_a_missing_video_named_in_the_error() {
+    let dir = temp_dir("example-csv");
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    let poses = dir.join("poses.csv");
+    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let text = std::fs::read_to_string(&poses).unwrap();
+    assert!(text.starts_with("t,frame,track,id,code,x,y,heading,cameras\n"), "{text}");
+    assert_eq!(text.lines().count(), 61);
+
+    // cam1's video vanishes: cam0 carries on, the summary names cam1 and its file.
+    std::fs::remove_file(dir.join("cam1.mp4")).unwrap();
+    let output = crate::util::nadir_unchecked(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(3), "{stderr}");
+    assert!(stderr.contains("cam1") && stderr.contains("cam1.mp4"), "{stderr}");
+    let text = std::fs::read_to_string(&poses).unwrap();
+    // amr-01 lives in cam0 and is still tracked in every frame set; amr-02
+    // is seen only where it enters cam0's view.
+    assert_eq!(text.lines().filter(|l| l.contains("amr-01")).count(), 30, "{text}");
+    assert!(text.lines().skip(1).all(|l| l.ends_with(",cam0")), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}

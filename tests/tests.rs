@@ -1,0 +1,5 @@
+//! End-to-end tests of the `nadir` binary: one test binary, a module per area.
+
+mod util;
+
+mod example_scene;

@@ -1,0 +1,58 @@
+//! Helpers shared by the end-to-end tests.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// A fresh, empty folder under the system's temp folder, unique per test.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nadir-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// shared/spec/example, beside the checkout.
+pub fn example_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/spec/example")
+}
+
+/// A writable copy of a folder's files (the example is read-only).
+pub fn copy_dir(from: &Path, to: &Path) {
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        if entry.file_type().unwrap().is_file() {
+            std::fs::copy(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    }
+    for entry in std::fs::read_dir(to).unwrap() {
+        let path = entry.unwrap().path();
+        let mut permissions = std::fs::metadata(&path).unwrap().permissions();
+        #[allow(clippy::permissions_set_readonly_false)]
+        permissions.set_readonly(false);
+        std::fs::set_permissions(&path, permissions).unwrap();
+    }
+}
+
+/// Runs the nadir binary with `args`; panics with its output if it fails.
+pub fn nadir(args: &[&str]) -> Output {
+    let output = nadir_unchecked(args);
+    assert!(
+        output.status.success(),
+        "nadir {args:?} failed ({}):\n{}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
+}
+
+/// Runs the nadir binary with `args`, whatever its exit status.
+pub fn nadir_unchecked(args: &[&str]) -> Output {
+    let runtime = std::env::temp_dir().join("nadir-e2e-xdg");
+    let _ = std::fs::create_dir_all(&runtime);
+    Command::new(env!("CARGO_BIN_EXE_nadir"))
+        .args(args)
+        .env("XDG_RUNTIME_DIR", runtime)
+        .output()
+        .expect("the nadir binary runs")
+}
