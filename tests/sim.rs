@@ -90,7 +90,9 @@ fn decode(path: &Path) -> Vec<Decoded> {
             let (w, h) = (frame.width() as usize, frame.height() as usize);
             let plane = |i: usize, pw: usize, ph: usize| {
                 let stride = frame.stride(i);
-                (0..ph).flat_map(|r| frame.data(i)[r * stride..r * stride + pw].to_vec()).collect::<Vec<u8>>()
+                (0..ph)
+                    .flat_map(|r| frame.data(i)[r * stride..r * stride + pw].to_vec())
+                    .collect::<Vec<u8>>()
             };
             frames.push(Decoded {
                 t_s: frame.pts().unwrap() as f64 * time_base,
@@ -159,18 +161,28 @@ fn encoded_frames_keep_the_tag_colours_where_the_truth_puts_them() {
             // The truth row of this robot and frame: x, y and heading.
             let row = truth
                 .lines()
-                .find(|line| line.starts_with(&format!("{k},")) && line.contains(&format!(",{},", robot.spec.id)))
+                .find(|line| {
+                    line.starts_with(&format!("{k},"))
+                        && line.contains(&format!(",{},", robot.spec.id))
+                })
                 .unwrap();
             let fields: Vec<&str> = row.split(',').collect();
             assert_eq!(fields[7], "cam0", "{row}");
-            let (x, y, heading): (f64, f64, f64) =
-                (fields[4].parse().unwrap(), fields[5].parse().unwrap(), fields[6].parse().unwrap());
+            let (x, y, heading): (f64, f64, f64) = (
+                fields[4].parse().unwrap(),
+                fields[5].parse().unwrap(),
+                fields[6].parse().unwrap(),
+            );
             let marker = &robot.spec.marker;
             let colours = marker.colours().unwrap();
             let n = colours.len() as f64;
             for (i, colour) in colours.iter().enumerate() {
                 let along = ((n - 1.0) / 2.0 - i as f64) * marker.pitch_m();
-                let centre = WorldPoint::new(x + along * heading.cos(), y + along * heading.sin(), marker.height_m());
+                let centre = WorldPoint::new(
+                    x + along * heading.cos(),
+                    y + along * heading.sin(),
+                    marker.height_m(),
+                );
                 let pixel = camera.camera.world_to_pixel(centre).unwrap();
                 let rgb = frame.rgb(pixel.0.x.round() as usize, pixel.0.y.round() as usize);
                 let (hue, saturation) = hue_saturation(rgb);
@@ -204,7 +216,12 @@ fn encoded_frames_keep_the_tag_colours_where_the_truth_puts_them() {
             decoded += frames[0].y[v * 320 + u] as f64;
         }
     }
-    assert!((rendered - decoded).abs() / 64.0 < 3.0, "mean luma {} vs {}", rendered / 64.0, decoded / 64.0);
+    assert!(
+        (rendered - decoded).abs() / 64.0 < 3.0,
+        "mean luma {} vs {}",
+        rendered / 64.0,
+        decoded / 64.0
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -269,7 +286,10 @@ fn default_scene_rig_validates_and_calibration_noise_is_realistic() {
     // The uncovered strip leaves rows without any camera in truth.csv.
     let truth = std::fs::read_to_string(clean_dir.join("truth.csv")).unwrap();
     assert_eq!(truth.lines().count(), 1 + 600 * 12);
-    assert!(truth.lines().any(|l| l.contains(",amr-02,") && l.ends_with(',')), "amr-02 never unseen");
+    assert!(
+        truth.lines().any(|l| l.contains(",amr-02,") && l.ends_with(',')),
+        "amr-02 never unseen"
+    );
     assert!(truth.lines().any(|l| l.contains(';')), "no robot seen by two cameras");
     std::fs::remove_dir_all(&clean_dir).unwrap();
     std::fs::remove_dir_all(&noisy_dir).unwrap();
@@ -280,12 +300,22 @@ fn cli_writes_the_default_scene_and_names_bad_fields() {
     let dir = temp_dir("cli");
     let exe = env!("CARGO_BIN_EXE_nadir");
     let file = dir.join("scene.toml");
-    let status = std::process::Command::new(exe).args(["sim", "--write-default"]).arg(&file).status().unwrap();
+    let status = std::process::Command::new(exe)
+        .args(["sim", "--write-default"])
+        .arg(&file)
+        .status()
+        .unwrap();
     assert!(status.success());
     assert_eq!(std::fs::read_to_string(&file).unwrap(), DEFAULT_SCENE_TOML);
-    let bad = DEFAULT_SCENE_TOML.replace("noise_sigma = 2.0", "noise_sigma = 2.0\nnoise_sigme = 1.0");
+    let bad =
+        DEFAULT_SCENE_TOML.replace("noise_sigma = 2.0", "noise_sigma = 2.0\nnoise_sigme = 1.0");
     std::fs::write(&file, bad).unwrap();
-    let output = std::process::Command::new(exe).args(["sim"]).arg(&file).arg(dir.join("out")).output().unwrap();
+    let output = std::process::Command::new(exe)
+        .args(["sim"])
+        .arg(&file)
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("scene.toml") && stderr.contains("noise_sigme"), "{stderr}");

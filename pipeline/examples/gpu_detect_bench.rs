@@ -1,14 +1,18 @@
 //! Times the GPU and CPU detection backends on rendered 720p floor frames
-//! and prints medians:
+//! (`FloorScene`: noisy grey floor, 12 strips of 3 tags, a yellow lane)
+//! and prints medians and minima, in ms per frame set:
 //!
 //! ```text
 //! cargo run --release -p nadir-pipeline --example gpu_detect_bench [repetitions]
 //! ```
 //!
-//! GPU "blocking" is submit + collect per frame set (upload, four kernels,
-//! read-back, one wait); "pipelined" keeps two frame sets in flight, as
-//! the pipeline will. CPU is one `CpuLabeller` running the cameras one
-//! after another on one thread.
+//! - GPU blocking: `detect` (upload, four kernels, read-back, one wait);
+//! - GPU pipelined: two frame sets in flight, submit k + 1 then collect k;
+//! - CPU: one `CpuLabeller` running the cameras one after another, one
+//!   thread;
+//! - CPU time: what the GPU backend costs the process's CPUs (lavapipe's
+//!   threads included) per frame set, Linux only; on a shared machine it
+//!   is steadier than wall time.
 
 use std::time::{Duration, Instant};
 
@@ -18,29 +22,36 @@ use nadir_pipeline::detect::{Blob, ColourTable, CpuLabeller};
 use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
 use nadir_pipeline::gpu::GpuContext;
 
-fn median_ms(mut samples: Vec<Duration>) -> f64 {
-    samples.sort_unstable();
-    samples[samples.len() / 2].as_secs_f64() * 1e3
-}
-
-fn time<F: FnMut()>(repetitions: usize, mut run: F) -> f64 {
+/// Median and minimum of `repetitions` timed runs, after one warm-up.
+fn time<F: FnMut()>(repetitions: usize, mut run: F) -> (f64, f64) {
     run();
-    median_ms(
-        (0..repetitions)
-            .map(|_| {
-                let start = Instant::now();
-                run();
-                start.elapsed()
-            })
-            .collect(),
-    )
+    let mut samples: Vec<Duration> = (0..repetitions)
+        .map(|_| {
+            let start = Instant::now();
+            run();
+            start.elapsed()
+        })
+        .collect();
+    samples.sort_unstable();
+    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    (ms(samples[samples.len() / 2]), ms(samples[0]))
 }
 
-fn main() -> anyhow_free::Result {
-    let repetitions: usize = std::env::args().nth(1).and_then(|n| n.parse().ok()).unwrap_or(60);
+/// CPU time of every thread of this process, nanoseconds.
+fn process_cpu_ns() -> Option<u64> {
+    let mut total = 0;
+    for task in std::fs::read_dir("/proc/self/task").ok()? {
+        let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        total += stat.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(total)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let repetitions: usize = std::env::args().nth(1).and_then(|n| n.parse().ok()).unwrap_or(100).max(1);
     let table = ColourTable::default();
     let context = GpuContext::new()?;
-    println!("adapter: {} ({:?})", context.adapter_name(), context.adapter_kind());
+    println!("adapter: {} ({:?}), {repetitions} repetitions", context.adapter_name(), context.adapter_kind());
     let mut detector = GpuDetector::new(context, &table)?;
     let mut labeller = CpuLabeller::new();
     let mut blobs: Vec<Blob> = Vec::new();
@@ -52,25 +63,30 @@ fn main() -> anyhow_free::Result {
         let frames: Vec<OwnedYuvFrame> =
             (0..4).map(|seed| FloorScene { seed: scene.seed + seed, ..scene }.render()).collect();
         let views: Vec<YuvFrame<'_>> = frames.iter().map(|f| f.as_frame()).collect();
-        let coloured = {
-            labeller.label(&table, &views[0], &mut blobs);
-            blobs.iter().map(|b| b.m00).sum::<u64>() as f64 / (640.0 * 360.0)
-        };
+        labeller.label(&table, &views[0], &mut blobs);
+        let coloured = blobs.iter().map(|b| b.m00).sum::<u64>() as f64 / (640.0 * 360.0);
         println!("\n{name}: {:.1} % of cells coloured, {} blobs in camera 0", 100.0 * coloured, blobs.len());
         for cameras in [1, 4] {
             let set = &views[..cameras];
             let blocking = time(repetitions, || {
                 detector.detect(set).expect("GPU detection");
             });
+            let cpu_time = {
+                let before = process_cpu_ns();
+                for _ in 0..repetitions {
+                    detector.detect(set).expect("GPU detection");
+                }
+                before.zip(process_cpu_ns()).map(|(b, a)| (a - b) as f64 / 1e6 / repetitions as f64)
+            };
             let pipelined = {
-                let mut in_flight = detector.submit(set).expect("submit");
+                let mut in_flight = detector.submit(set)?;
                 let start = Instant::now();
                 for _ in 0..repetitions {
-                    let next = detector.submit(set).expect("submit");
-                    detector.collect(in_flight).expect("collect");
+                    let next = detector.submit(set)?;
+                    detector.collect(in_flight)?;
                     in_flight = next;
                 }
-                detector.collect(in_flight).expect("collect");
+                detector.collect(in_flight)?;
                 start.elapsed().as_secs_f64() * 1e3 / repetitions as f64
             };
             let cpu = time(repetitions, || {
@@ -79,19 +95,15 @@ fn main() -> anyhow_free::Result {
                 }
             });
             println!(
-                "{cameras} camera(s): GPU blocking {blocking:.2} ms, GPU pipelined {pipelined:.2} ms, \
-                 CPU {cpu:.2} ms per frame set ({:.2} / {:.2} / {:.2} ms per camera)",
-                blocking / cameras as f64,
-                pipelined / cameras as f64,
-                cpu / cameras as f64,
+                "{cameras} camera(s): GPU blocking {:.2} (min {:.2}), GPU pipelined {pipelined:.2}, \
+                 GPU CPU time {}, CPU backend {:.2} (min {:.2}) ms per frame set",
+                blocking.0,
+                blocking.1,
+                cpu_time.map_or("n/a".to_string(), |ms| format!("{ms:.2}")),
+                cpu.0,
+                cpu.1,
             );
         }
     }
     Ok(())
-}
-
-/// `main`'s error type without a dependency on anyhow.
-mod anyhow_free {
-    /// Any error, printed by the runtime.
-    pub type Result = std::result::Result<(), Box<dyn std::error::Error>>;
 }

@@ -42,13 +42,35 @@ impl Classes {
     fn frame(&self, table: &ColourTable) -> OwnedYuvFrame {
         frame_from_classes(table, &self.cells, self.width, self.height)
     }
+
+    /// As [`Classes::frame`], with class 0 drawn as a noisy grey floor:
+    /// chroma inside the table's grey box, which the GPU classifier skips
+    /// (`frame_from_classes` draws class 0 with saturated chroma).
+    fn frame_on_grey_floor(&self, table: &ColourTable) -> OwnedYuvFrame {
+        let mut frame = self.frame(table);
+        let width = self.width;
+        for (cell, _) in self.cells.iter().enumerate().filter(|(_, &class)| class == 0) {
+            let hash = (cell as u32 ^ 0x5bd1_e995).wrapping_mul(0x9E37_79B9);
+            let wobble = |shift: u32, spread: u32| (hash >> shift) % (2 * spread + 1);
+            frame.u[cell] = 125 + wobble(8, 3) as u8;
+            frame.v[cell] = 125 + wobble(16, 3) as u8;
+            let (x, y) = (cell % width, cell / width);
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                frame.y[(2 * y + dy) * 2 * width + 2 * x + dx] = 90 + wobble(20 + dx as u32 + 2 * dy as u32, 10) as u8;
+            }
+            debug_assert_eq!(table.classify(100, frame.u[cell], frame.v[cell]), 0);
+        }
+        frame
+    }
 }
 
 /// Runs all `images` as one frame set on the GPU and each on the CPU, and
-/// requires identical tables.
+/// requires identical tables; twice, on a saturated and on a grey floor.
 fn assert_gpu_equals_cpu(detector: &mut GpuDetector, images: &[Classes]) {
     let table = ColourTable::default();
     let frames: Vec<OwnedYuvFrame> = images.iter().map(|image| image.frame(&table)).collect();
+    assert_frames_equal(detector, &table, &frames);
+    let frames: Vec<OwnedYuvFrame> = images.iter().map(|image| image.frame_on_grey_floor(&table)).collect();
     assert_frames_equal(detector, &table, &frames);
 }
 
@@ -177,9 +199,12 @@ fn more_blobs_than_the_first_read_back_holds_match() {
 fn frame_sets_in_flight_come_back_in_any_order() {
     let table = ColourTable::default();
     let mut detector = detector();
-    let sets: Vec<Vec<OwnedYuvFrame>> = (0..4)
+    let mut sets: Vec<Vec<OwnedYuvFrame>> = (0..4)
         .map(|seed| vec![noise(90, 60, 0.2, 3, seed).frame(&table), spiral(9 + seed as usize).frame(&table)])
         .collect();
+    // The second set overflows the first blob table while the others are
+    // in flight: it is run again from its own slot when collected.
+    sets[1].push(Classes::new(150, 100, |x, y| 1 + (x % 2 + 2 * (y % 2)) as u8).frame(&table));
     let mut tickets = Vec::new();
     for set in &sets {
         let views: Vec<_> = set.iter().map(|f| f.as_frame()).collect();

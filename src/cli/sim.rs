@@ -25,7 +25,10 @@ use nadir::sim::{simulate, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
 /// ~0.5 %, k1 ~0.01), as a real calibration would be; the videos are always
 /// rendered with the true camera models.
 #[derive(Debug, clap::Args)]
-#[command(verbatim_doc_comment, override_usage = "nadir sim [OPTIONS] SCENE OUTDIR\n       nadir sim [OPTIONS] --default OUTDIR\n       nadir sim --write-default FILE")]
+#[command(
+    verbatim_doc_comment,
+    override_usage = "nadir sim [OPTIONS] SCENE OUTDIR\n       nadir sim [OPTIONS] --default OUTDIR\n       nadir sim --write-default FILE"
+)]
 pub struct Args {
     /// SCENE and OUTDIR; OUTDIR alone with --default.
     #[arg(value_name = "PATHS", num_args = 0..=2)]
@@ -59,7 +62,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if file.as_os_str() == "-" {
             print!("{DEFAULT_SCENE_TOML}");
         } else {
-            std::fs::write(file, DEFAULT_SCENE_TOML).with_context(|| format!("{}", file.display()))?;
+            std::fs::write(file, DEFAULT_SCENE_TOML)
+                .with_context(|| format!("{}", file.display()))?;
             eprintln!("nadir sim: wrote the default scene to {}", file.display());
         }
         return Ok(ExitCode::SUCCESS);

@@ -59,7 +59,10 @@ mod tests {
         }
         // Codes (validated on parsing): 3 tags each, all distinct.
         assert!(scene.robots.iter().all(|r| r.marker.code.len() == 3));
-        assert!(scene.robots.iter().any(|r| matches!(r.path, crate::sim::scene::PathSpec::Still { .. })));
+        assert!(scene
+            .robots
+            .iter()
+            .any(|r| matches!(r.path, crate::sim::scene::PathSpec::Still { .. })));
         assert!(!scene.floor.tapes.is_empty());
     }
 
@@ -105,25 +108,36 @@ mod tests {
         let frames = model.scene.frame_count();
         let mut seen_by_two = std::collections::BTreeSet::new();
         let mut fast_in_gap = false;
-        let radii: Vec<f64> = model.robots.iter().map(|r| r.spec.body.bounding_radius_m()).collect();
+        let radii: Vec<f64> =
+            model.robots.iter().map(|r| r.spec.body.bounding_radius_m()).collect();
         for frame in 0..frames {
             let t = model.frame_time_s(frame);
             let poses: Vec<_> = model.robots.iter().map(|r| r.trajectory.pose_at(t)).collect();
             for i in 0..poses.len() {
                 for j in i + 1..poses.len() {
                     let d = (poses[i].position_m - poses[j].position_m).norm();
-                    assert!(d > radii[i] + radii[j] + 0.05, "frame {frame}: robots {i} and {j} {d:.3} m apart");
+                    assert!(
+                        d > radii[i] + radii[j] + 0.05,
+                        "frame {frame}: robots {i} and {j} {d:.3} m apart"
+                    );
                 }
             }
             for (robot, pose) in model.robots.iter().zip(&poses) {
-                let centre = WorldPoint::new(pose.position_m.x, pose.position_m.y, robot.spec.marker.height_m());
-                let seen = model.cameras.iter().filter(|c| c.pixel_if_visible(centre).is_some()).count();
+                let centre = WorldPoint::new(
+                    pose.position_m.x,
+                    pose.position_m.y,
+                    robot.spec.marker.height_m(),
+                );
+                let seen =
+                    model.cameras.iter().filter(|c| c.pixel_if_visible(centre).is_some()).count();
                 if seen >= 2 {
                     seen_by_two.insert(robot.spec.id.clone());
                 }
                 let moving_fast = model.robots.iter().any(|r| {
                     r.spec.id == robot.spec.id
-                        && (r.trajectory.pose_at(t + 0.01).position_m - pose.position_m).norm() / 0.01 > 1.4
+                        && (r.trajectory.pose_at(t + 0.01).position_m - pose.position_m).norm()
+                            / 0.01
+                            > 1.4
                 });
                 if seen == 0 && moving_fast && (5.0..5.45).contains(&pose.position_m.x) {
                     fast_in_gap = true;
@@ -132,79 +146,5 @@ mod tests {
         }
         assert!(seen_by_two.len() >= 4, "robots crossing seams: {seen_by_two:?}");
         assert!(fast_in_gap, "no robot crosses the uncovered strip at speed");
-    }
-}
-#[cfg(test)]
-mod layout_probe {
-    use super::*;
-    use crate::sim::model::SimModel;
-    use crate::stitching::WorldPoint;
-    #[test]
-    fn probe() {
-        let model = SimModel::new(&Scene::default_scene(), 0, &default_scene_origin()).unwrap();
-        for h in [0.0, 0.2] {
-            for cam in &model.cameras {
-                let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-                // along the row through the camera centre and the column
-                let c = cam.camera.pose.centre_in_world().0;
-                for i in 0..2000 {
-                    let x = i as f64 * 0.01 - 5.0 + c.x;
-                    if cam.pixel_if_visible(WorldPoint::new(x, c.y, h)).is_some() { x0 = x0.min(x); x1 = x1.max(x); }
-                    let y = i as f64 * 0.01 - 5.0 + c.y;
-                    if cam.pixel_if_visible(WorldPoint::new(c.x, y, h)).is_some() { y0 = y0.min(y); y1 = y1.max(y); }
-                }
-                // bottom row edge at y = 1.0 and top at 4.5
-                let mut e = vec![];
-                for y in [0.5, 1.0, 2.0, 3.0, 4.5] {
-                    let (mut a, mut b) = (f64::MAX, f64::MIN);
-                    for i in 0..2000 { let x = i as f64 * 0.01 - 5.0 + c.x; if cam.pixel_if_visible(WorldPoint::new(x, y, h)).is_some() { a = a.min(x); b = b.max(x);} }
-                    e.push(format!("y{y}:[{a:.2},{b:.2}]"));
-                }
-                eprintln!("h={h} {}: x [{x0:.2},{x1:.2}] y [{y0:.2},{y1:.2}] {}", cam.name, e.join(" "));
-            }
-        }
-    }
-}
-#[cfg(test)]
-mod dump_probe {
-    use super::*;
-    use crate::sim::model::SimModel;
-    #[test]
-    fn dump() {
-        let model = SimModel::new(&Scene::default_scene(), 1, &default_scene_origin()).unwrap();
-        for cam in 0..4 {
-            let t0 = std::time::Instant::now();
-            let mut r = crate::sim::CameraRenderer::new(&model, cam);
-            let build = t0.elapsed();
-            let mut img = crate::pipeline::video::RgbImage::new(1, 1);
-            let t1 = std::time::Instant::now();
-            for k in 0..30 { r.render_frame(k, &mut img); }
-            eprintln!("cam{cam}: build {:?}, 30 frames {:?}", build, t1.elapsed());
-            let mut out = format!("P6\n{} {}\n255\n", img.width, img.height).into_bytes();
-            out.extend_from_slice(&img.data);
-            std::fs::write(format!("/tmp/nadir-cam{cam}.ppm"), out).unwrap();
-        }
-    }
-}
-#[cfg(test)]
-mod time_probe {
-    use super::*;
-    use crate::sim::model::SimModel;
-    #[test]
-    fn timing() {
-        let model = SimModel::new(&Scene::default_scene(), 1, &default_scene_origin()).unwrap();
-        let mut r = crate::sim::CameraRenderer::new(&model, 1);
-        let mut img = crate::pipeline::video::RgbImage::new(1, 1);
-        let mut yuv = crate::pipeline::video::Yuv420Image::new(1280, 720);
-        r.render_frame(0, &mut img);
-        let t = std::time::Instant::now();
-        for k in 0..30 { r.render_frame(k, &mut img); }
-        let render = t.elapsed() / 30;
-        let t = std::time::Instant::now();
-        for _ in 0..30 { yuv.set_from_rgb_bt601(&img); }
-        let conv = t.elapsed() / 30;
-        let t = std::time::Instant::now();
-        for _ in 0..30 { let mut v = vec![0u8; 1280*720*3]; v.copy_from_slice(&img.data); std::hint::black_box(&v); }
-        eprintln!("render {render:?} yuv {conv:?} copy {:?}", t.elapsed() / 30);
     }
 }

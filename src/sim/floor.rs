@@ -83,15 +83,19 @@ impl FloorLook {
         }
         // Octaves of value noise: metre-scale stains down to coarse grain.
         let mut shade = 0.0;
-        for (wavelength, amplitude, salt) in [(3.1f32, 0.5f32, 1u32), (0.97, 0.3, 2), (0.29, 0.14, 3), (0.07, 0.06, 4)] {
-            shade += amplitude * value_noise(x / wavelength, y / wavelength, self.seed.wrapping_add(salt));
+        for (wavelength, amplitude, salt) in
+            [(3.1f32, 0.5f32, 1u32), (0.97, 0.3, 2), (0.29, 0.14, 3), (0.07, 0.06, 4)]
+        {
+            shade += amplitude
+                * value_noise(x / wavelength, y / wavelength, self.seed.wrapping_add(salt));
         }
         let mut factor = 1.0 + self.variation * shade;
         let mut label = 0;
         if self.tile > 0.0 {
             let (tx, ty) = ((x / self.tile).floor(), (y / self.tile).floor());
             // Each tile a shade of its own, a third of the stain amplitude.
-            factor *= 1.0 + self.variation / 3.0 * hash(tx as i32, ty as i32, self.seed.wrapping_add(9));
+            factor *=
+                1.0 + self.variation / 3.0 * hash(tx as i32, ty as i32, self.seed.wrapping_add(9));
             let (fx, fy) = (x - tx * self.tile, y - ty * self.tile);
             let distance = fx.min(self.tile - fx).min(fy).min(self.tile - fy);
             if distance <= self.joint_half_width {
@@ -109,7 +113,9 @@ impl FloorLook {
 
 /// Hash of a lattice point to [-1, 1].
 fn hash(ix: i32, iy: i32, seed: u32) -> f32 {
-    let mut h = (ix as u32).wrapping_mul(0x8da6_b343) ^ (iy as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
+    let mut h = (ix as u32).wrapping_mul(0x8da6_b343)
+        ^ (iy as u32).wrapping_mul(0xd816_3841)
+        ^ seed.wrapping_mul(0xcb1a_b31f);
     h ^= h >> 15;
     h = h.wrapping_mul(0x2c1b_3c6d);
     h ^= h >> 12;
@@ -125,7 +131,8 @@ fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
     let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
     let (ix, iy) = (x0 as i32, y0 as i32);
     let top = hash(ix, iy, seed) + sx * (hash(ix + 1, iy, seed) - hash(ix, iy, seed));
-    let bottom = hash(ix, iy + 1, seed) + sx * (hash(ix + 1, iy + 1, seed) - hash(ix, iy + 1, seed));
+    let bottom =
+        hash(ix, iy + 1, seed) + sx * (hash(ix + 1, iy + 1, seed) - hash(ix, iy + 1, seed));
     top + sy * (bottom - top)
 }
 
@@ -136,7 +143,12 @@ mod tests {
 
     fn floor() -> FloorLook {
         let spec = FloorSpec {
-            tapes: vec![TapeSpec { from_m: [0.0, 1.0], to_m: [4.0, 1.0], width_m: 0.05, colour: 'Y' }],
+            tapes: vec![TapeSpec {
+                from_m: [0.0, 1.0],
+                to_m: [4.0, 1.0],
+                width_m: 0.05,
+                colour: 'Y',
+            }],
             ..FloorSpec::default()
         };
         FloorLook::new(&spec, 1)

@@ -69,7 +69,8 @@ impl SimCamera {
         }
         let (x, y) = (in_camera.x / in_camera.z, in_camera.y / in_camera.z);
         let radius = x.hypot(y);
-        let scale = if radius > 0.98 * self.fold_radius { 0.98 * self.fold_radius / radius } else { 1.0 };
+        let scale =
+            if radius > 0.98 * self.fold_radius { 0.98 * self.fold_radius / radius } else { 1.0 };
         let pixel = self
             .camera
             .intrinsics
@@ -137,16 +138,25 @@ impl SimRobot {
         let colours = marker.colours().unwrap_or_default();
         let h = marker.height_m();
         let (sin, cos) = pose.heading_rad.sin_cos();
-        let at = |x: f64| WorldPoint::new(pose.position_m.x + cos * x, pose.position_m.y + sin * x, h);
+        let at =
+            |x: f64| WorldPoint::new(pose.position_m.x + cos * x, pose.position_m.y + sin * x, h);
         match marker.family {
             MarkerFamily::Strip => {
                 let n = colours.len();
                 let p = marker.pitch_m();
-                colours.iter().enumerate().map(|(i, c)| (at(((n as f64 - 1.0) / 2.0 - i as f64) * p), *c)).collect()
+                colours
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| (at(((n as f64 - 1.0) / 2.0 - i as f64) * p), *c))
+                    .collect()
             }
             MarkerFamily::Rings => {
                 let r = marker.radius_m();
-                colours.iter().enumerate().map(|(i, c)| (at(r * (5.0 - 2.0 * i as f64) / 6.0), *c)).collect()
+                colours
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| (at(r * (5.0 - 2.0 * i as f64) / 6.0), *c))
+                    .collect()
             }
         }
     }
@@ -193,7 +203,7 @@ impl SimModel {
             );
             let fold_radius = fold_radius(&intrinsics.distortion);
             let image_radius = image_radius(&intrinsics);
-            if !(image_radius < fold_radius) {
+            if !image_radius.is_finite() || image_radius >= fold_radius {
                 return Err(SimError::SceneField {
                     path: origin.to_path_buf(),
                     field: format!("cameras[{i}] ({}).distortion", spec.name),
@@ -204,7 +214,8 @@ impl SimModel {
             }
             let mut rng = Rng::new(stream_seed(seed, &[stream::GAIN, i as u64]));
             let drawn_gain = 1.0 + rng.range(-spread, spread);
-            let drawn_wb = [1.0 + rng.range(-spread, spread), 1.0, 1.0 + rng.range(-spread, spread)];
+            let drawn_wb =
+                [1.0 + rng.range(-spread, spread), 1.0, 1.0 + rng.range(-spread, spread)];
             cameras.push(SimCamera {
                 name: spec.name.clone(),
                 camera: Camera { intrinsics, pose },
@@ -257,7 +268,12 @@ fn image_radius(intrinsics: &Intrinsics) -> f64 {
     let n = 64;
     for k in 0..=n {
         let f = k as f64 / n as f64;
-        for (u, v) in [(f * w - 0.5, -0.5), (f * w - 0.5, h - 0.5), (-0.5, f * h - 0.5), (w - 0.5, f * h - 0.5)] {
+        for (u, v) in [
+            (f * w - 0.5, -0.5),
+            (f * w - 0.5, h - 0.5),
+            (-0.5, f * h - 0.5),
+            (w - 0.5, f * h - 0.5),
+        ] {
             let p = intrinsics.pixel_to_normalized(PixelPoint::new(u, v)).0;
             worst = worst.max(p.coords.norm());
         }

@@ -37,9 +37,18 @@ pub struct Trajectory(Kind);
 enum Kind {
     Still(Pose),
     /// Constant speed on a circle; `rate` signed, + is counter-clockwise.
-    Circle { centre_m: Point2<f64>, radius_m: f64, rate_rad_s: f64, start_rad: f64 },
+    Circle {
+        centre_m: Point2<f64>,
+        radius_m: f64,
+        rate_rad_s: f64,
+        start_rad: f64,
+    },
     /// A repeating sequence of pieces with their durations.
-    Pieces { pieces: Vec<(Piece, f64)>, period_s: f64, offset_s: f64 },
+    Pieces {
+        pieces: Vec<(Piece, f64)>,
+        period_s: f64,
+        offset_s: f64,
+    },
 }
 
 /// Wraps an angle into (-pi, pi].
@@ -69,9 +78,21 @@ impl Trajectory {
                     start_rad: start_deg.to_radians(),
                 })
             }
-            PathSpec::Waypoints { ref points_m, speed_mps, mode, turn_radius_m, turn_rate_dps, start_m } => {
-                waypoints(points_m, speed_mps, mode, turn_radius_m, turn_rate_dps.to_radians(), start_m)
-            }
+            PathSpec::Waypoints {
+                ref points_m,
+                speed_mps,
+                mode,
+                turn_radius_m,
+                turn_rate_dps,
+                start_m,
+            } => waypoints(
+                points_m,
+                speed_mps,
+                mode,
+                turn_radius_m,
+                turn_rate_dps.to_radians(),
+                start_m,
+            ),
         }
     }
 
@@ -97,7 +118,11 @@ impl Trajectory {
                 }
                 // Rounding can leave tau a hair past the last piece; a
                 // Pieces trajectory always has at least one line.
-                pieces.last().map_or(Pose { position_m: Point2::origin(), heading_rad: 0.0 }, |(last, _)| last.pose_at(1.0))
+                pieces
+                    .last()
+                    .map_or(Pose { position_m: Point2::origin(), heading_rad: 0.0 }, |(last, _)| {
+                        last.pose_at(1.0)
+                    })
             }
         }
     }
@@ -136,9 +161,10 @@ impl Piece {
                     heading_rad: wrap_angle_rad(angle + along),
                 }
             }
-            Piece::Turn { at, from_heading_rad, sweep_rad } => {
-                Pose { position_m: at, heading_rad: wrap_angle_rad(from_heading_rad + sweep_rad * f) }
-            }
+            Piece::Turn { at, from_heading_rad, sweep_rad } => Pose {
+                position_m: at,
+                heading_rad: wrap_angle_rad(from_heading_rad + sweep_rad * f),
+            },
         }
     }
 }
@@ -158,7 +184,10 @@ fn waypoints(
             vertices.push(p);
         }
     }
-    if mode == WaypointMode::Loop && vertices.len() > 2 && (vertices[0] - vertices[vertices.len() - 1]).norm() <= 1e-6 {
+    if mode == WaypointMode::Loop
+        && vertices.len() > 2
+        && (vertices[0] - vertices[vertices.len() - 1]).norm() <= 1e-6
+    {
         vertices.pop();
     }
     if mode == WaypointMode::Pingpong {
@@ -171,7 +200,10 @@ fn waypoints(
         d.y.atan2(d.x)
     };
     if speed_mps <= 0.0 {
-        return Trajectory(Kind::Still(Pose { position_m: vertices[0], heading_rad: wrap_angle_rad(first_heading) }));
+        return Trajectory(Kind::Still(Pose {
+            position_m: vertices[0],
+            heading_rad: wrap_angle_rad(first_heading),
+        }));
     }
     let n = vertices.len();
     // Per vertex: the corner's tangent length (how much it cuts off each
@@ -191,7 +223,8 @@ fn waypoints(
         if turn.abs() > 179f64.to_radians() || turn_radius_m <= 0.0 {
             // Reversal or sharp corner: stop and turn on the spot.
             let sweep = if turn.abs() > 179f64.to_radians() { PI } else { turn };
-            corners[i] = Some(Piece::Turn { at: here, from_heading_rad: heading_in, sweep_rad: sweep });
+            corners[i] =
+                Some(Piece::Turn { at: here, from_heading_rad: heading_in, sweep_rad: sweep });
             continue;
         }
         let half_tan = (turn.abs() / 2.0).tan();
@@ -200,11 +233,17 @@ fn waypoints(
         let radius = tangent / half_tan;
         let start = here - d_in * tangent;
         // The centre lies on the inside of the turn.
-        let normal = if turn > 0.0 { Vector2::new(-d_in.y, d_in.x) } else { Vector2::new(d_in.y, -d_in.x) };
+        let normal =
+            if turn > 0.0 { Vector2::new(-d_in.y, d_in.x) } else { Vector2::new(d_in.y, -d_in.x) };
         let centre = start + normal * radius;
         let start_angle = (start - centre).y.atan2((start - centre).x);
         cut[i] = tangent;
-        corners[i] = Some(Piece::Arc { centre, radius_m: radius, start_angle_rad: start_angle, sweep_rad: turn });
+        corners[i] = Some(Piece::Arc {
+            centre,
+            radius_m: radius,
+            start_angle_rad: start_angle,
+            sweep_rad: turn,
+        });
     }
     let mut pieces = Vec::new();
     for i in 0..n {
@@ -212,7 +251,10 @@ fn waypoints(
         let d = (b - a).normalize();
         let (from, to) = (a + d * cut[i], b - d * cut[(i + 1) % n]);
         let length = (to - from).norm();
-        pieces.push((Piece::Line { from, to, heading_rad: wrap_angle_rad(d.y.atan2(d.x)) }, length / speed_mps));
+        pieces.push((
+            Piece::Line { from, to, heading_rad: wrap_angle_rad(d.y.atan2(d.x)) },
+            length / speed_mps,
+        ));
         if let Some(corner) = corners[(i + 1) % n].clone() {
             let duration = match corner {
                 Piece::Arc { radius_m, sweep_rad, .. } => radius_m * sweep_rad.abs() / speed_mps,
@@ -223,7 +265,11 @@ fn waypoints(
         }
     }
     let period_s: f64 = pieces.iter().map(|(_, d)| d).sum();
-    Trajectory(Kind::Pieces { pieces, period_s, offset_s: (start_m / speed_mps).rem_euclid(period_s) })
+    Trajectory(Kind::Pieces {
+        pieces,
+        period_s,
+        offset_s: (start_m / speed_mps).rem_euclid(period_s),
+    })
 }
 
 #[cfg(test)]
@@ -243,7 +289,9 @@ mod tests {
 
     #[test]
     fn wrap_angle_lands_in_the_half_open_interval() {
-        for (angle, want) in [(PI, PI), (-PI, PI), (3.0 * PI, PI), (0.5, 0.5), (-0.5 - 2.0 * PI, -0.5)] {
+        for (angle, want) in
+            [(PI, PI), (-PI, PI), (3.0 * PI, PI), (0.5, 0.5), (-0.5 - 2.0 * PI, -0.5)]
+        {
             assert!((wrap_angle_rad(angle) - want).abs() < 1e-12, "{angle}");
         }
     }
@@ -263,7 +311,8 @@ mod tests {
         }
         // Rounded corners: the path never reaches the square's corner.
         let corner = Point2::new(2.0, 0.0);
-        let closest = (0..10_000).map(|k| (trajectory.pose_at(k as f64 * 0.001).position_m - corner).norm());
+        let closest =
+            (0..10_000).map(|k| (trajectory.pose_at(k as f64 * 0.001).position_m - corner).norm());
         assert!(closest.fold(f64::MAX, f64::min) > 0.1);
     }
 
@@ -339,7 +388,11 @@ mod tests {
             let trajectory = Trajectory::new(&path);
             for k in -100..1000 {
                 let pose = trajectory.pose_at(k as f64 * 0.037);
-                assert!(pose.position_m.x.is_finite() && pose.position_m.y.is_finite() && pose.heading_rad.is_finite());
+                assert!(
+                    pose.position_m.x.is_finite()
+                        && pose.position_m.y.is_finite()
+                        && pose.heading_rad.is_finite()
+                );
             }
         }
     }

@@ -72,8 +72,10 @@ pub fn written_intrinsics(model: &SimModel, camera: usize, options: &SimOptions)
         let focal = 1.0 + FOCAL_NOISE_REL * rng.gaussian();
         // A calibration's fx and fy err together, with a little aspect error.
         intrinsics.fx = round_to(intrinsics.fx * focal, 2);
-        intrinsics.fy = round_to(intrinsics.fy * focal * (1.0 + 0.1 * FOCAL_NOISE_REL * rng.gaussian()), 2);
-        intrinsics.distortion.k1 = round_to(intrinsics.distortion.k1 + K1_NOISE * rng.gaussian(), 5);
+        intrinsics.fy =
+            round_to(intrinsics.fy * focal * (1.0 + 0.1 * FOCAL_NOISE_REL * rng.gaussian()), 2);
+        intrinsics.distortion.k1 =
+            round_to(intrinsics.distortion.k1 + K1_NOISE * rng.gaussian(), 5);
     }
     intrinsics
 }
@@ -87,15 +89,21 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
         .iter()
         .enumerate()
         .map(|(index, cam)| {
-            let mut rng = Rng::new(stream_seed(model.seed, &[stream::CALIBRATION, index as u64, 1]));
+            let mut rng =
+                Rng::new(stream_seed(model.seed, &[stream::CALIBRATION, index as u64, 1]));
             let intrinsics = &cam.camera.intrinsics;
             let mut floor_points = Vec::with_capacity(9);
             for fu in FLOOR_POINT_FRACTIONS {
                 for fv in FLOOR_POINT_FRACTIONS {
-                    let aim = PixelPoint::new(fu * intrinsics.width as f64, fv * intrinsics.height as f64);
+                    let aim = PixelPoint::new(
+                        fu * intrinsics.width as f64,
+                        fv * intrinsics.height as f64,
+                    );
                     let Some(floor) = cam.camera.pixel_to_plane(aim, 0.0) else { continue };
                     let world = [round_to(floor.0.x, 2), round_to(floor.0.y, 2)];
-                    let Some(pixel) = cam.pixel_if_visible(crate::stitching::WorldPoint::new(world[0], world[1], 0.0)) else {
+                    let Some(pixel) = cam.pixel_if_visible(crate::stitching::WorldPoint::new(
+                        world[0], world[1], 0.0,
+                    )) else {
                         continue;
                     };
                     let mut entry = FloorPointEntry { world, pixel: [pixel.0.x, pixel.0.y] };
@@ -151,8 +159,13 @@ fn write(path: PathBuf, text: &str) -> Result<(), SimError> {
 }
 
 /// Writes `<cam>.yaml`, `rig.json` and `truth.csv` into `out_dir` (created if needed).
-pub fn write_metadata(model: &SimModel, options: &SimOptions, out_dir: &Path) -> Result<(), SimError> {
-    std::fs::create_dir_all(out_dir).map_err(|source| SimError::Io { path: out_dir.to_path_buf(), source })?;
+pub fn write_metadata(
+    model: &SimModel,
+    options: &SimOptions,
+    out_dir: &Path,
+) -> Result<(), SimError> {
+    std::fs::create_dir_all(out_dir)
+        .map_err(|source| SimError::Io { path: out_dir.to_path_buf(), source })?;
     for (index, cam) in model.cameras.iter().enumerate() {
         let text = written_intrinsics(model, index, options).to_camera_info_string(&cam.name);
         write(out_dir.join(format!("{}.yaml", cam.name)), &text)?;
@@ -173,7 +186,11 @@ pub fn write_metadata(model: &SimModel, options: &SimOptions, out_dir: &Path) ->
 /// Renders and encodes every camera's video into `out_dir/<cam>.mp4`,
 /// cameras in parallel on the available cores. `progress` is called with
 /// the number of frames just finished (from worker threads).
-pub fn write_videos(model: &SimModel, out_dir: &Path, progress: &(dyn Fn(u64) + Sync)) -> Result<(), SimError> {
+pub fn write_videos(
+    model: &SimModel,
+    out_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(), SimError> {
     let cameras = model.cameras.len();
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(cameras).max(1);
     let next = AtomicUsize::new(0);
@@ -181,21 +198,22 @@ pub fn write_videos(model: &SimModel, out_dir: &Path, progress: &(dyn Fn(u64) + 
     let results: Vec<Result<(), SimError>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..workers)
             .map(|_| {
-                scope.spawn(|| {
-                    loop {
-                        let camera = next.fetch_add(1, Ordering::SeqCst);
-                        if camera >= cameras || failed.load(Ordering::SeqCst) {
-                            return Ok(());
-                        }
-                        if let Err(err) = write_video(model, camera, out_dir, progress, &failed) {
-                            failed.store(true, Ordering::SeqCst);
-                            return Err(err);
-                        }
+                scope.spawn(|| loop {
+                    let camera = next.fetch_add(1, Ordering::SeqCst);
+                    if camera >= cameras || failed.load(Ordering::SeqCst) {
+                        return Ok(());
+                    }
+                    if let Err(err) = write_video(model, camera, out_dir, progress, &failed) {
+                        failed.store(true, Ordering::SeqCst);
+                        return Err(err);
                     }
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+            .collect()
     });
     results.into_iter().collect()
 }
@@ -219,7 +237,9 @@ fn write_video(
     let mut renderer = CameraRenderer::new(model, camera);
     let (width, height) = renderer.size();
     let video_err = |source| SimError::Video { camera: name.clone(), source };
-    let mut writer = H264Writer::create(&out_dir.join(format!("{name}.mp4")), width, height, &settings).map_err(video_err)?;
+    let mut writer =
+        H264Writer::create(&out_dir.join(format!("{name}.mp4")), width, height, &settings)
+            .map_err(video_err)?;
     let mut rgb = RgbImage::new(width, height);
     let mut yuv = Yuv420Image::new(width, height);
     for frame in 0..model.scene.frame_count() {
@@ -253,7 +273,9 @@ pub fn simulate(
         .iter()
         .map(|cam| {
             let path = out_dir.join(format!("{}.mp4", cam.name));
-            let bytes = std::fs::metadata(&path).map(|m| m.len()).map_err(|source| SimError::Io { path, source })?;
+            let bytes = std::fs::metadata(&path)
+                .map(|m| m.len())
+                .map_err(|source| SimError::Io { path, source })?;
             Ok((cam.name.clone(), bytes))
         })
         .collect::<Result<_, SimError>>()?;

@@ -108,10 +108,14 @@ impl<'m> CameraRenderer<'m> {
             for u in 0..width {
                 let r = ((u as f32 - cx).hypot(v as f32 - cy) / half_diagonal).min(1.5);
                 // Smooth falloff reaching `vignetting` at the corners.
-                gain.push(sim_camera.gain as f32 * (1.0 - lighting.vignetting as f32 * r * r * (0.6 + 0.4 * r * r)));
+                gain.push(
+                    sim_camera.gain as f32
+                        * (1.0 - lighting.vignetting as f32 * r * r * (0.6 + 0.4 * r * r)),
+                );
             }
         }
-        let flicker_phase = Rng::new(stream_seed(model.seed, &[stream::FLICKER, camera as u64])).range(0.0, std::f64::consts::TAU);
+        let flicker_phase = Rng::new(stream_seed(model.seed, &[stream::FLICKER, camera as u64]))
+            .range(0.0, std::f64::consts::TAU);
         let mut renderer = Self {
             model,
             camera,
@@ -164,7 +168,11 @@ impl<'m> CameraRenderer<'m> {
         let sim_camera = &self.model.cameras[self.camera];
         let mut out = Vec::new();
         for (index, robot) in self.model.robots.iter().enumerate() {
-            let samples = if robot.trajectory.is_still() || render.exposure_s == 0.0 { 1 } else { render.time_samples as usize };
+            let samples = if robot.trajectory.is_still() || render.exposure_s == 0.0 {
+                1
+            } else {
+                render.time_samples as usize
+            };
             let times: Vec<f64> = (0..samples)
                 .map(|j| t + render.exposure_s * ((j as f64 + 0.5) / samples as f64 - 0.5))
                 .collect();
@@ -187,7 +195,12 @@ impl<'m> CameraRenderer<'m> {
                         );
                         match sim_camera.pixel_clamped(world) {
                             Some([u, v]) => {
-                                bbox = [bbox[0].min(u), bbox[1].min(v), bbox[2].max(u), bbox[3].max(v)];
+                                bbox = [
+                                    bbox[0].min(u),
+                                    bbox[1].min(v),
+                                    bbox[2].max(u),
+                                    bbox[3].max(v),
+                                ];
                             }
                             None => behind = true,
                         }
@@ -214,12 +227,16 @@ impl<'m> CameraRenderer<'m> {
                 .iter()
                 .map(|pose| {
                     let (sin, cos) = (pose.heading_rad.sin() as f32, pose.heading_rad.cos() as f32);
-                    let (dx, dy) = (c[0] - pose.position_m.x as f32, c[1] - pose.position_m.y as f32);
+                    let (dx, dy) =
+                        (c[0] - pose.position_m.x as f32, c[1] - pose.position_m.y as f32);
                     RobotAt {
                         origin: [dx * cos + dy * sin, -dx * sin + dy * cos, c[2]],
                         cos,
                         sin,
-                        light: [LIGHT_XY[0] * cos + LIGHT_XY[1] * sin, -LIGHT_XY[0] * sin + LIGHT_XY[1] * cos],
+                        light: [
+                            LIGHT_XY[0] * cos + LIGHT_XY[1] * sin,
+                            -LIGHT_XY[0] * sin + LIGHT_XY[1] * cos,
+                        ],
                     }
                 })
                 .collect();
@@ -239,7 +256,8 @@ impl<'m> CameraRenderer<'m> {
         let [u0, v0, u1, v1] = bbox;
         let (bw, bh) = (u1 - u0, v1 - v0);
         let time_samples = candidates.iter().map(|&k| robots[k].samples.len()).max().unwrap_or(1);
-        let check_times: Vec<usize> = if time_samples > 1 { vec![0, time_samples - 1] } else { vec![0] };
+        let check_times: Vec<usize> =
+            if time_samples > 1 { vec![0, time_samples - 1] } else { vec![0] };
         let corners = (bw + 1) * (bh + 1);
         let mut labels = std::mem::take(&mut self.labels);
         labels.clear();
@@ -249,7 +267,8 @@ impl<'m> CameraRenderer<'m> {
             for j in 0..=bh {
                 for i in 0..=bw {
                     let ray = self.corner_rays[(v0 + j) * (self.width + 1) + u0 + i];
-                    labels[slot * corners + j * (bw + 1) + i] = self.trace(robots, candidates, ray, time, floor_zero).1;
+                    labels[slot * corners + j * (bw + 1) + i] =
+                        self.trace(robots, candidates, ray, time, floor_zero).1;
                 }
             }
         }
@@ -260,7 +279,9 @@ impl<'m> CameraRenderer<'m> {
                 let corner = |di: usize, dj: usize| (j + dj) * (bw + 1) + i + di;
                 let first = labels[corner(0, 0)];
                 let uniform = (0..check_times.len()).all(|slot| {
-                    [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)].iter().all(|&c| labels[slot * corners + c] == first)
+                    [corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1)]
+                        .iter()
+                        .all(|&c| labels[slot * corners + c] == first)
                 });
                 let (u, v) = (u0 + i, v0 + j);
                 let pixel = (v * self.width + u) * 3;
@@ -277,7 +298,11 @@ impl<'m> CameraRenderer<'m> {
                     let mut sum = [0.0f32; 3];
                     for sy in 0..n {
                         for sx in 0..n {
-                            let ray = bilinear(&rays, (sx as f32 + 0.5) / n as f32, (sy as f32 + 0.5) / n as f32);
+                            let ray = bilinear(
+                                &rays,
+                                (sx as f32 + 0.5) / n as f32,
+                                (sy as f32 + 0.5) / n as f32,
+                            );
                             // Spread the time samples over the sub-pixel grid.
                             let time = (sx + sy * n + sy) % time_samples;
                             let (c, _) = self.trace(robots, candidates, ray, time, floor_rgb);
@@ -288,8 +313,8 @@ impl<'m> CameraRenderer<'m> {
                     }
                     sum.map(|s| s / (n * n) as f32)
                 };
-                for k in 0..3 {
-                    self.scene_buffer[pixel + k] = to_u8(colour[k]);
+                for (out, value) in self.scene_buffer[pixel..pixel + 3].iter_mut().zip(colour) {
+                    *out = to_u8(value);
                 }
             }
         }
@@ -300,13 +325,21 @@ impl<'m> CameraRenderer<'m> {
     /// the nearest robot hit, else the floor (`floor_rgb`) in the robots'
     /// contact shadows. Label 0 is the floor.
     #[inline]
-    fn trace(&self, robots: &[RobotInFrame], candidates: &[usize], ray: [f32; 3], time: usize, floor_rgb: [f32; 3]) -> ([f32; 3], u32) {
+    fn trace(
+        &self,
+        robots: &[RobotInFrame],
+        candidates: &[usize],
+        ray: [f32; 3],
+        time: usize,
+        floor_rgb: [f32; 3],
+    ) -> ([f32; 3], u32) {
         let mut best: Option<(f32, [f32; 3], u32)> = None;
         let mut shadow = 1.0;
         for &k in candidates {
             let robot = &robots[k];
             let at = &robot.samples[time.min(robot.samples.len() - 1)];
-            let dir = [ray[0] * at.cos + ray[1] * at.sin, -ray[0] * at.sin + ray[1] * at.cos, ray[2]];
+            let dir =
+                [ray[0] * at.cos + ray[1] * at.sin, -ray[0] * at.sin + ray[1] * at.cos, ray[2]];
             let look = &self.model.robots[robot.robot].look;
             match look.trace(at.origin, dir, at.light) {
                 Some(hit) => {
@@ -318,7 +351,8 @@ impl<'m> CameraRenderer<'m> {
                 None => {
                     // Rays are scaled to dz = -1: the floor is at t = origin z.
                     let t = at.origin[2];
-                    shadow *= look.shadow_factor(at.origin[0] + dir[0] * t, at.origin[1] + dir[1] * t);
+                    shadow *=
+                        look.shadow_factor(at.origin[0] + dir[0] * t, at.origin[1] + dir[1] * t);
                 }
             }
         }
@@ -334,15 +368,24 @@ impl<'m> CameraRenderer<'m> {
         let floor = &self.model.floor;
         let c = self.centre;
         let hit = |ray: [f32; 3]| (c[0] + ray[0] * c[2], c[1] + ray[1] * c[2]);
-        let corner_labels: Vec<u8> = self.corner_rays.iter().map(|&ray| {
-            let (x, y) = hit(ray);
-            floor.sample(x, y).1
-        }).collect();
+        let corner_labels: Vec<u8> = self
+            .corner_rays
+            .iter()
+            .map(|&ray| {
+                let (x, y) = hit(ray);
+                floor.sample(x, y).1
+            })
+            .collect();
         let n = self.model.scene.render.supersample.max(1) as usize;
         let mut image = vec![0u8; w * h * 3];
         for v in 0..h {
             for u in 0..w {
-                let idx = [v * (w + 1) + u, v * (w + 1) + u + 1, (v + 1) * (w + 1) + u, (v + 1) * (w + 1) + u + 1];
+                let idx = [
+                    v * (w + 1) + u,
+                    v * (w + 1) + u + 1,
+                    (v + 1) * (w + 1) + u,
+                    (v + 1) * (w + 1) + u + 1,
+                ];
                 let rays = idx.map(|i| self.corner_rays[i]);
                 let (cx, cy) = hit(bilinear(&rays, 0.5, 0.5));
                 let (centre_colour, label) = floor.sample(cx, cy);
@@ -353,7 +396,11 @@ impl<'m> CameraRenderer<'m> {
                     let mut sum = [0.0f32; 3];
                     for sy in 0..n {
                         for sx in 0..n {
-                            let (x, y) = hit(bilinear(&rays, (sx as f32 + 0.5) / n as f32, (sy as f32 + 0.5) / n as f32));
+                            let (x, y) = hit(bilinear(
+                                &rays,
+                                (sx as f32 + 0.5) / n as f32,
+                                (sy as f32 + 0.5) / n as f32,
+                            ));
                             let (colour, _) = floor.sample(x, y);
                             for k in 0..3 {
                                 sum[k] += colour[k];
@@ -387,12 +434,14 @@ impl<'m> CameraRenderer<'m> {
     fn apply_camera_response(&mut self, frame: u64, t: f64, out: &mut RgbImage) {
         let lighting = &self.model.scene.lighting;
         let flicker = 1.0
-            + lighting.flicker * (std::f64::consts::TAU * lighting.flicker_hz * t + self.flicker_phase).sin();
+            + lighting.flicker
+                * (std::f64::consts::TAU * lighting.flicker_hz * t + self.flicker_phase).sin();
         let channel_gain = self.white_balance.map(|wb| wb * flicker as f32);
         out.width = self.width as u32;
         out.height = self.height as u32;
         out.data.resize(self.width * self.height * 3, 0);
-        let mut rng = Rng::new(stream_seed(self.model.seed, &[stream::NOISE, self.camera as u64, frame]));
+        let mut rng =
+            Rng::new(stream_seed(self.model.seed, &[stream::NOISE, self.camera as u64, frame]));
         let with_noise = self.model.scene.render.noise_sigma > 0.0;
         let row_len = self.width * 3;
         for v in 0..self.height {
@@ -402,8 +451,11 @@ impl<'m> CameraRenderer<'m> {
             let src = &self.scene_buffer[v * row_len..(v + 1) * row_len];
             let dst = &mut out.data[v * row_len..(v + 1) * row_len];
             let gains = &self.gain[v * self.width..(v + 1) * self.width];
-            for (((src, dst), noise), gain) in
-                src.chunks_exact(3).zip(dst.chunks_exact_mut(3)).zip(self.noise_row.chunks_exact(3)).zip(gains)
+            for (((src, dst), noise), gain) in src
+                .chunks_exact(3)
+                .zip(dst.chunks_exact_mut(3))
+                .zip(self.noise_row.chunks_exact(3))
+                .zip(gains)
             {
                 for k in 0..3 {
                     let value = src[k] as f32 * gain * channel_gain[k] + noise[k];
@@ -563,7 +615,8 @@ path = { kind = "still", at_m = [0.6, 0.7] }
                     continue;
                 }
                 let n = marker.code.len() as f64;
-                let end = ((n - 1.0) * marker.pitch_m() + marker.side_m()) / 2.0 + marker.side_m() / 8.0;
+                let end =
+                    ((n - 1.0) * marker.pitch_m() + marker.side_m()) / 2.0 + marker.side_m() / 8.0;
                 let (sin, cos) = pose.heading_rad.sin_cos();
                 for sign in [-1.0, 1.0] {
                     let p = WorldPoint::new(
@@ -572,7 +625,11 @@ path = { kind = "still", at_m = [0.6, 0.7] }
                         marker.height_m(),
                     );
                     let rgb = pixel_at(&image, camera.pixel_if_visible(p).unwrap());
-                    assert!(rgb.iter().all(|&c| c < 50), "frame {frame} {} margin: {rgb:?}", robot.spec.id);
+                    assert!(
+                        rgb.iter().all(|&c| c < 50),
+                        "frame {frame} {} margin: {rgb:?}",
+                        robot.spec.id
+                    );
                     checked_margins += 1;
                 }
             }
@@ -589,10 +646,15 @@ path = { kind = "still", at_m = [0.6, 0.7] }
         let mut renderer = CameraRenderer::new(&model, 0);
         let mut image = RgbImage::new(1, 1);
         renderer.render_frame(0, &mut image);
-        let tape = pixel_at(&image, camera.pixel_if_visible(WorldPoint::new(1.0, 0.35, 0.0)).unwrap());
+        let tape =
+            pixel_at(&image, camera.pixel_if_visible(WorldPoint::new(1.0, 0.35, 0.0)).unwrap());
         let (hue, saturation) = hue_saturation(tape);
-        assert!(hue_distance(hue, Colour::Yellow.hue_deg()) <= 20.0 && saturation > 0.6, "{tape:?}");
-        let floor = pixel_at(&image, camera.pixel_if_visible(WorldPoint::new(0.5, 1.8, 0.0)).unwrap());
+        assert!(
+            hue_distance(hue, Colour::Yellow.hue_deg()) <= 20.0 && saturation > 0.6,
+            "{tape:?}"
+        );
+        let floor =
+            pixel_at(&image, camera.pixel_if_visible(WorldPoint::new(0.5, 1.8, 0.0)).unwrap());
         let (_, saturation) = hue_saturation(floor);
         assert!(saturation < 0.2 && floor.iter().all(|&c| (80..180).contains(&c)), "{floor:?}");
     }
@@ -631,12 +693,15 @@ path = { kind = "still", at_m = [0.6, 0.7] }
         let robot_pixels: Vec<[f64; 2]> = [0.0, 0.3]
             .iter()
             .flat_map(|&t| model.robots.iter().map(move |r| r.trajectory.pose_at(t)))
-            .filter_map(|pose| camera.pixel_clamped(WorldPoint::new(pose.position_m.x, pose.position_m.y, 0.0)))
+            .filter_map(|pose| {
+                camera.pixel_clamped(WorldPoint::new(pose.position_m.x, pose.position_m.y, 0.0))
+            })
             .collect();
         let mut changed = 0;
         for v in 0..240u32 {
             for u in 0..320u32 {
-                let near = robot_pixels.iter().any(|p| (p[0] - u as f64).hypot(p[1] - v as f64) < 60.0);
+                let near =
+                    robot_pixels.iter().any(|p| (p[0] - u as f64).hypot(p[1] - v as f64) < 60.0);
                 if a.get(u, v) != b.get(u, v) {
                     assert!(near, "pixel ({u}, {v}) changed far from every robot");
                     changed += 1;
@@ -658,7 +723,8 @@ path = { kind = "still", at_m = [0.6, 0.7] }
             // Pixels around the fast robot's centre that are neither tag-pure
             // nor floor: blends of cyan and black, say.
             let centre = model.robots[1].trajectory.pose_at(0.2).position_m;
-            let p = model.cameras[0].pixel_clamped(WorldPoint::new(centre.x, centre.y, 0.2)).unwrap();
+            let p =
+                model.cameras[0].pixel_clamped(WorldPoint::new(centre.x, centre.y, 0.2)).unwrap();
             let mut mixed = 0;
             for v in (p[1] as u32 - 25)..(p[1] as u32 + 25) {
                 for u in (p[0] as u32 - 40)..(p[0] as u32 + 40) {

@@ -89,13 +89,20 @@ impl RobotLook {
                 let r = marker.radius_m() as f32;
                 let get = |i: usize| colours.get(i).copied().unwrap_or(MARGIN_BLACK);
                 Pattern::Rings {
-                    radii_sq: [(1.25 * r).powi(2), r * r, (2.0 * r / 3.0).powi(2), (r / 3.0).powi(2)],
+                    radii_sq: [
+                        (1.25 * r).powi(2),
+                        r * r,
+                        (2.0 * r / 3.0).powi(2),
+                        (r / 3.0).powi(2),
+                    ],
                     colours: [get(0), get(1), get(2)],
                 }
             }
         };
         let (body, colour) = match robot.body {
-            BodySpec::Cylinder { radius_m, colour } => (Body::Cylinder { radius: radius_m as f32 }, colour),
+            BodySpec::Cylinder { radius_m, colour } => {
+                (Body::Cylinder { radius: radius_m as f32 }, colour)
+            }
             BodySpec::Box { length_m, width_m, colour } => (
                 Body::Box { half_length: length_m as f32 / 2.0, half_width: width_m as f32 / 2.0 },
                 colour,
@@ -156,7 +163,8 @@ impl RobotLook {
                         }
                         continue;
                     }
-                    let (t0, t1) = ((-half - origin[axis]) / dir[axis], (half - origin[axis]) / dir[axis]);
+                    let (t0, t1) =
+                        ((-half - origin[axis]) / dir[axis], (half - origin[axis]) / dir[axis]);
                     let (near, far) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
                     if near > enter {
                         enter = near;
@@ -202,7 +210,9 @@ impl RobotLook {
     fn footprint_contains(&self, x: f32, y: f32) -> bool {
         match self.body {
             Body::Cylinder { radius } => x * x + y * y <= radius * radius,
-            Body::Box { half_length, half_width } => x.abs() <= half_length && y.abs() <= half_width,
+            Body::Box { half_length, half_width } => {
+                x.abs() <= half_length && y.abs() <= half_width
+            }
         }
     }
 
@@ -247,7 +257,14 @@ mod tests {
     fn robot(code: &str, body: BodySpec) -> RobotLook {
         RobotLook::new(&RobotSpec {
             id: "r".into(),
-            marker: MarkerSpec { family: MarkerFamily::Strip, code: code.into(), s: None, p: None, h: None, r: None },
+            marker: MarkerSpec {
+                family: MarkerFamily::Strip,
+                code: code.into(),
+                s: None,
+                p: None,
+                h: None,
+                r: None,
+            },
             body,
             path: PathSpec::Still { at_m: [0.0, 0.0], heading_deg: 0.0 },
         })
@@ -278,7 +295,10 @@ mod tests {
 
     #[test]
     fn oblique_rays_hit_the_side_below_the_top() {
-        for body in [BodySpec::default(), BodySpec::Box { length_m: 0.4, width_m: 0.4, colour: [62, 62, 65] }] {
+        for body in [
+            BodySpec::default(),
+            BodySpec::Box { length_m: 0.4, width_m: 0.4, colour: [62, 62, 65] },
+        ] {
             let look = robot("RG", body);
             // From above x = 1, heading for the body's foot at x = 0.2: it
             // passes beside the top and meets the side at z = 0.1.

@@ -120,7 +120,13 @@ pub struct LightingSpec {
 
 impl Default for LightingSpec {
     fn default() -> Self {
-        Self { gain_spread: 0.0, vignetting: 0.0, flicker: 0.0, flicker_hz: 10.0, patches: Vec::new() }
+        Self {
+            gain_spread: 0.0,
+            vignetting: 0.0,
+            flicker: 0.0,
+            flicker_hz: 10.0,
+            patches: Vec::new(),
+        }
     }
 }
 
@@ -442,7 +448,10 @@ impl Scene {
             reason,
         };
         if !(self.duration_s.is_finite() && self.duration_s >= 0.0 && self.duration_s <= 86_400.0) {
-            return Err(bad("duration_s".into(), format!("{} is not in 0..=86400", self.duration_s)));
+            return Err(bad(
+                "duration_s".into(),
+                format!("{} is not in 0..=86400", self.duration_s),
+            ));
         }
         if self.fps == 0 || self.fps > 1000 {
             return Err(bad("fps".into(), format!("{} is not in 1..=1000", self.fps)));
@@ -464,21 +473,33 @@ impl Scene {
             }
             let [w, h] = cam.size_px;
             if w < 16 || h < 16 || w % 2 != 0 || h % 2 != 0 || w > 8192 || h > 8192 {
-                return Err(bad(field("size_px"), format!("{w}x{h}: need even sides in 16..=8192")));
+                return Err(bad(
+                    field("size_px"),
+                    format!("{w}x{h}: need even sides in 16..=8192"),
+                ));
             }
             if !cam.focal_px.iter().all(|f| f.is_finite() && *f > 1.0) {
                 return Err(bad(field("focal_px"), "need finite values > 1".into()));
             }
             let finite = cam.principal_px.iter().chain(&cam.distortion).chain(&cam.position_m);
             if !finite.chain(&cam.tilt_deg).chain([&cam.yaw_deg]).all(|x| x.is_finite()) {
-                return Err(bad(field("principal_px/distortion/position_m/yaw/tilt"), "not finite".into()));
+                return Err(bad(
+                    field("principal_px/distortion/position_m/yaw/tilt"),
+                    "not finite".into(),
+                ));
             }
             if cam.tilt_deg.iter().any(|t| t.abs() > 30.0) {
-                return Err(bad(field("tilt_deg"), "more than 30 degrees: not a ceiling camera".into()));
+                return Err(bad(
+                    field("tilt_deg"),
+                    "more than 30 degrees: not a ceiling camera".into(),
+                ));
             }
             let lowest = cam.position_m[2];
             if lowest <= 0.5 {
-                return Err(bad(field("position_m"), format!("z = {lowest} m: must be above 0.5 m")));
+                return Err(bad(
+                    field("position_m"),
+                    format!("z = {lowest} m: must be above 0.5 m"),
+                ));
             }
             let gains = cam.gain.into_iter().chain(cam.white_balance.into_iter().flatten());
             if gains.into_iter().any(|g| !(g.is_finite() && (0.2..=5.0).contains(&g))) {
@@ -499,7 +520,10 @@ impl Scene {
             let code = robot.marker.code.clone();
             let reverse: String = code.chars().rev().collect();
             if codes.contains(&code) || codes.contains(&reverse) {
-                return Err(bad(field("marker.code"), format!("{code} or its reverse is used by another robot")));
+                return Err(bad(
+                    field("marker.code"),
+                    format!("{code} or its reverse is used by another robot"),
+                ));
             }
             codes.insert(code);
             check_body(robot).map_err(|reason| bad(field("body"), reason))?;
@@ -528,10 +552,14 @@ impl Scene {
         if !(f.variation.is_finite() && (0.0..=0.5).contains(&f.variation)) {
             return Err(bad("floor.variation".into(), "need 0..=0.5".into()));
         }
-        if !(f.tile_m.is_finite() && f.tile_m >= 0.0)
-            || !(f.joint_width_m.is_finite() && f.joint_width_m >= 0.0 && f.joint_width_m < f.tile_m.max(1e-3))
-            || !(f.joint_darkening.is_finite() && (0.0..=1.0).contains(&f.joint_darkening))
-        {
+        let tiles_ok = f.tile_m.is_finite()
+            && f.tile_m >= 0.0
+            && f.joint_width_m.is_finite()
+            && f.joint_width_m >= 0.0
+            && f.joint_width_m < f.tile_m.max(1e-3)
+            && f.joint_darkening.is_finite()
+            && (0.0..=1.0).contains(&f.joint_darkening);
+        if !tiles_ok {
             return Err(bad(
                 "floor.tile_m/joint_width_m/joint_darkening".into(),
                 "need tile_m >= 0, 0 <= joint_width_m < tile_m, joint_darkening in 0..=1".into(),
@@ -539,16 +567,25 @@ impl Scene {
         }
         for (i, tape) in f.tapes.iter().enumerate() {
             let finite = tape.from_m.iter().chain(&tape.to_m).all(|x| x.is_finite());
-            if !finite || !(tape.width_m.is_finite() && tape.width_m > 0.0) {
-                return Err(bad(format!("floor.tapes[{i}]"), "need finite ends and a positive width".into()));
+            if !(finite && tape.width_m.is_finite() && tape.width_m > 0.0) {
+                return Err(bad(
+                    format!("floor.tapes[{i}]"),
+                    "need finite ends and a positive width".into(),
+                ));
             }
             if Colour::from_letter(tape.colour).is_none() {
-                return Err(bad(format!("floor.tapes[{i}].colour"), format!("{:?} is not R, Y, G, C, B or M", tape.colour)));
+                return Err(bad(
+                    format!("floor.tapes[{i}].colour"),
+                    format!("{:?} is not R, Y, G, C, B or M", tape.colour),
+                ));
             }
         }
         let l = &self.lighting;
         let in_range = |x: f64, hi: f64| x.is_finite() && (0.0..=hi).contains(&x);
-        if !in_range(l.gain_spread, 0.5) || !in_range(l.vignetting, 0.9) || !in_range(l.flicker, 0.5) {
+        if !in_range(l.gain_spread, 0.5)
+            || !in_range(l.vignetting, 0.9)
+            || !in_range(l.flicker, 0.5)
+        {
             return Err(bad(
                 "lighting".into(),
                 "need gain_spread in 0..=0.5, vignetting in 0..=0.9, flicker in 0..=0.5".into(),
@@ -563,7 +600,10 @@ impl Scene {
                 && patch.radius_m > 0.0
                 && in_range(patch.strength, 1.0);
             if !ok {
-                return Err(bad(format!("lighting.patches[{i}]"), "need radius_m > 0 and strength in 0..=1".into()));
+                return Err(bad(
+                    format!("lighting.patches[{i}]"),
+                    "need radius_m > 0 and strength in 0..=1".into(),
+                ));
             }
         }
         let r = &self.render;
@@ -574,9 +614,14 @@ impl Scene {
             return Err(bad("render.exposure_s".into(), "need 0..=1/fps".into()));
         }
         if !(1..=16).contains(&r.time_samples) || !(1..=8).contains(&r.supersample) {
-            return Err(bad("render".into(), "need time_samples in 1..=16 and supersample in 1..=8".into()));
+            return Err(bad(
+                "render".into(),
+                "need time_samples in 1..=16 and supersample in 1..=8".into(),
+            ));
         }
-        if !(self.video.crf.is_finite() && (0.0..=51.0).contains(&self.video.crf)) || self.video.gop == 0 {
+        if !(self.video.crf.is_finite() && (0.0..=51.0).contains(&self.video.crf))
+            || self.video.gop == 0
+        {
             return Err(bad("video".into(), "need crf in 0..=51 and gop >= 1".into()));
         }
         Ok(())
@@ -586,9 +631,13 @@ impl Scene {
 /// The markers.md rules for one marker.
 fn check_marker(marker: &MarkerSpec) -> Result<(), String> {
     let code = &marker.code;
-    let colours = marker.colours().ok_or_else(|| format!("code {code:?}: letters must be R, Y, G, C, B or M"))?;
+    let colours = marker
+        .colours()
+        .ok_or_else(|| format!("code {code:?}: letters must be R, Y, G, C, B or M"))?;
     let positive = |name: &str, x: Option<f64>| match x {
-        Some(v) if !(v.is_finite() && v > 0.0 && v < 2.0) => Err(format!("{name} = {v}: need (0, 2) m")),
+        Some(v) if !(v.is_finite() && v > 0.0 && v < 2.0) => {
+            Err(format!("{name} = {v}: need (0, 2) m"))
+        }
         _ => Ok(()),
     };
     positive("s", marker.s)?;
@@ -608,7 +657,11 @@ fn check_marker(marker: &MarkerSpec) -> Result<(), String> {
                 return Err(format!("strip code {code:?} is a palindrome"));
             }
             if marker.pitch_m() < marker.side_m() {
-                return Err(format!("p = {} is below s = {}: tags would overlap", marker.pitch_m(), marker.side_m()));
+                return Err(format!(
+                    "p = {} is below s = {}: tags would overlap",
+                    marker.pitch_m(),
+                    marker.side_m()
+                ));
             }
         }
         MarkerFamily::Rings => {
@@ -631,7 +684,11 @@ fn check_body(robot: &RobotSpec) -> Result<(), String> {
             if !(radius_m.is_finite() && radius_m > 0.0 && radius_m < 5.0) {
                 return Err(format!("radius_m = {radius_m}: need (0, 5) m"));
             }
-            hx.hypot(hy) <= radius_m
+            match robot.marker.family {
+                // A rings marker with its margin is a disc, a strip a rectangle.
+                MarkerFamily::Rings => hx <= radius_m,
+                MarkerFamily::Strip => hx.hypot(hy) <= radius_m,
+            }
         }
         BodySpec::Box { length_m, width_m, .. } => {
             if ![length_m, width_m].iter().all(|x| x.is_finite() && *x > 0.0 && *x < 10.0) {
@@ -659,26 +716,37 @@ fn check_path(path: &PathSpec) -> Result<(), String> {
                 return Err("still: at_m and heading_deg must be finite".into());
             }
         }
-        PathSpec::Waypoints { points_m, speed_mps, turn_radius_m, turn_rate_dps, start_m, .. } => {
+        PathSpec::Waypoints {
+            points_m, speed_mps, turn_radius_m, turn_rate_dps, start_m, ..
+        } => {
             if points_m.len() < 2 || !points_m.iter().all(finite2) {
                 return Err("waypoints: need two or more finite points".into());
             }
-            let distinct = points_m.windows(2).any(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]) > 1e-6);
+            let distinct =
+                points_m.windows(2).any(|w| (w[0][0] - w[1][0]).hypot(w[0][1] - w[1][1]) > 1e-6);
             if !distinct {
                 return Err("waypoints: all points are the same".into());
             }
             if !(speed_mps.is_finite() && (0.0..=20.0).contains(speed_mps)) {
                 return Err(format!("waypoints: speed_mps = {speed_mps}: need 0..=20"));
             }
-            if !(turn_radius_m.is_finite() && *turn_radius_m >= 0.0)
-                || !(turn_rate_dps.is_finite() && *turn_rate_dps > 0.0)
-                || !start_m.is_finite()
-            {
-                return Err("waypoints: need turn_radius_m >= 0, turn_rate_dps > 0, finite start_m".into());
+            let ok = turn_radius_m.is_finite()
+                && *turn_radius_m >= 0.0
+                && turn_rate_dps.is_finite()
+                && *turn_rate_dps > 0.0
+                && start_m.is_finite();
+            if !ok {
+                return Err(
+                    "waypoints: need turn_radius_m >= 0, turn_rate_dps > 0, finite start_m".into(),
+                );
             }
         }
         PathSpec::Circle { centre_m, radius_m, speed_mps, start_deg, .. } => {
-            if !finite2(centre_m) || !start_deg.is_finite() || !(radius_m.is_finite() && *radius_m > 0.0) {
+            let ok = finite2(centre_m)
+                && start_deg.is_finite()
+                && radius_m.is_finite()
+                && *radius_m > 0.0;
+            if !ok {
                 return Err("circle: need a finite centre and start and radius_m > 0".into());
             }
             if !(speed_mps.is_finite() && (0.0..=20.0).contains(speed_mps)) {
@@ -732,7 +800,10 @@ path = { kind = "still", at_m = [1.0, 1.0] }
     fn unknown_fields_name_the_file_the_field_and_the_line() {
         let text = MINIMAL.replace("fps = 10", "fps = 10\nfsp = 3");
         let err = parse(&text).unwrap_err().to_string();
-        assert!(err.contains("scene.toml") && err.contains("fsp") && err.contains("line 4"), "{err}");
+        assert!(
+            err.contains("scene.toml") && err.contains("fsp") && err.contains("line 4"),
+            "{err}"
+        );
         let text = MINIMAL.replace("kind = \"still\"", "kind = \"still\", speed_mps = 1.0");
         let err = parse(&text).unwrap_err().to_string();
         assert!(err.contains("speed_mps"), "{err}");

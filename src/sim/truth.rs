@@ -90,7 +90,8 @@ pub fn truth_rows(model: &SimModel) -> Vec<TruthRow> {
                 code: robot.spec.marker.code.clone(),
                 x_m: pose.position_m.x,
                 y_m: pose.position_m.y,
-                heading_rad: (robot.spec.marker.family == MarkerFamily::Strip).then_some(pose.heading_rad),
+                heading_rad: (robot.spec.marker.family == MarkerFamily::Strip)
+                    .then_some(pose.heading_rad),
                 visible_cams,
             });
         }
@@ -127,7 +128,8 @@ mod tests {
             visible_cams: vec!["cam0".into()],
         };
         assert_eq!(row.csv_line(), "1,0.066667,amr-01,RGM,1.42186,0.71247,-2.38125,cam0");
-        let row = TruthRow { visible_cams: vec![], heading_rad: None, x_m: -0.000001, ..row.clone() };
+        let row =
+            TruthRow { visible_cams: vec![], heading_rad: None, x_m: -0.000001, ..row.clone() };
         assert_eq!(row.csv_line(), "1,0.066667,amr-01,RGM,0.00000,0.71247,,");
         let row = TruthRow { visible_cams: vec!["cam0".into(), "cam1".into()], ..row };
         assert!(row.csv_line().ends_with(",cam0;cam1"));

@@ -430,7 +430,8 @@ impl MosaicCamera {
             return None;
         }
         let n = Point2::new(homogeneous.x / homogeneous.z, homogeneous.y / homogeneous.z);
-        if !(n.coords.norm_squared() <= self.max_normalized_radius2) {
+        let radius2 = n.coords.norm_squared();
+        if radius2.is_nan() || radius2 > self.max_normalized_radius2 {
             return None;
         }
         Some(self.intrinsics.normalized_to_pixel(NormalizedPoint(n)))
@@ -613,7 +614,7 @@ mod tests {
             cam.intrinsics().normalized_to_pixel(NormalizedPoint::new(in_camera.x, in_camera.y));
         assert!(cam.intrinsics().contains(folded), "test premise: {folded:?}");
         assert_eq!(cam.floor_to_pixel(far), None);
-        assert_eq!(cam.floor_to_pixel(FloorPoint::new(0.0, 0.0)).is_some(), true);
+        assert!(cam.floor_to_pixel(FloorPoint::new(0.0, 0.0)).is_some());
     }
 
     #[test]
@@ -670,10 +671,11 @@ mod tests {
             points.push(FloorReference { world, pixel });
         }
         let options = FitOptions::default();
-        let posed = calibrate_camera("cam0", Some(&truth.intrinsics), &points, &options).unwrap();
-        let posed = MosaicCamera::from_calibration(&posed, 320, 240).unwrap();
-        // Without camera_info the fit is a plain pixel homography, which
-        // the barrel lens bends away from: check only where it was fitted.
+        let posed_fit =
+            calibrate_camera("cam0", Some(&truth.intrinsics), &points, &options).unwrap();
+        let posed = MosaicCamera::from_calibration(&posed_fit, 320, 240).unwrap();
+        // Without camera_info the fit is a plain pixel homography: points
+        // from a distortion-free twin of the camera, so it is exact.
         let plain_truth =
             Camera { intrinsics: lens(320, 240, 220.0, PlumbBob::NONE), pose: truth.pose };
         let plain_points: Vec<FloorReference> = points
@@ -693,12 +695,10 @@ mod tests {
             assert!((got.0 - want.0).norm() < 0.05, "plain: {got:?} vs {want:?}");
         }
         assert_eq!(plain_mosaic.max_normalized_radius2(), f64::INFINITY);
-        match MosaicCamera::from_calibration(&plain, 640, 480) {
-            Ok(_) => {}
-            Err(e) => panic!("a homography-only camera takes the video's size: {e}"),
-        }
-        let posed_fit =
-            calibrate_camera("cam0", Some(&truth.intrinsics), &points, &options).unwrap();
+        // A homography-only camera takes the video's size; a posed one
+        // must match its camera_info.
+        let resized = MosaicCamera::from_calibration(&plain, 640, 480).unwrap();
+        assert_eq!((resized.width_px(), resized.height_px()), (640, 480));
         let err = MosaicCamera::from_calibration(&posed_fit, 640, 480).unwrap_err();
         assert!(err.to_string().contains("cam0") && err.to_string().contains("320x240"), "{err}");
     }

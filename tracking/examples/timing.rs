@@ -15,7 +15,7 @@ use nadir_tracking::synth::{paint_marker, paint_plane_polygon, rectangle, CellCa
 use nadir_tracking::{CameraMount, CameraView, FrameSet, RigView, Tracker, TrackerConfig};
 
 const FPS: f64 = 30.0;
-const FRAMES: u64 = 300;
+const FRAMES: u64 = 150;
 const SPACING_M: f64 = 1.5;
 
 /// Codes of `n` tags, adjacent colours different, no palindromes, no reverses.
@@ -114,6 +114,11 @@ fn frame_sets(scene: &Scene) -> Vec<FrameSet> {
                             j as f64 * SPACING_M + 0.4 * phase.sin(),
                         );
                         let heading = phase + std::f64::consts::FRAC_PI_2;
+                        // Far outside this camera's view: skip the projection work.
+                        let seen_from = camera.pose.centre_in_world().floor();
+                        if centre.distance_m(seen_from) > 4.5 {
+                            continue;
+                        }
                         paint_marker(&mut canvas, camera, &robot.marker, centre, heading);
                     }
                     canvas.blob_table(index)
@@ -133,7 +138,10 @@ fn main() -> Result<(), nadir_tracking::Error> {
                 .cameras
                 .iter()
                 .enumerate()
-                .map(|(k, c)| CameraView { name: format!("cam{k}"), mount: CameraMount::Ceiling(c.clone()) })
+                .map(|(k, c)| CameraView {
+                    name: format!("cam{k}"),
+                    mount: CameraMount::Ceiling(c.clone()),
+                })
                 .collect(),
             fleet: scene.fleet.clone(),
             beacons: Vec::new(),
@@ -149,7 +157,8 @@ fn main() -> Result<(), nadir_tracking::Error> {
             lines_total += lines.len();
             seen_total += lines.iter().filter(|l| !l.cameras.is_empty()).count();
         }
-        let blobs: usize = sets.iter().map(|s| s.tables.iter().map(|t| t.blobs.len()).sum::<usize>()).sum();
+        let blobs: usize =
+            sets.iter().map(|s| s.tables.iter().map(|t| t.blobs.len()).sum::<usize>()).sum();
         micros.sort_by(f64::total_cmp);
         let at = |q: f64| micros[((micros.len() - 1) as f64 * q).round() as usize];
         println!(

@@ -134,8 +134,10 @@ mod tests {
                 let expected = if rows <= cols {
                     brute_force(&costs, rows, cols)
                 } else {
-                    let t: Vec<f64> =
-                        (0..cols).flat_map(|c| (0..rows).map(move |r| (c, r))).map(|(c, r)| costs[r * cols + c]).collect();
+                    let t: Vec<f64> = (0..cols)
+                        .flat_map(|c| (0..rows).map(move |r| (c, r)))
+                        .map(|(c, r)| costs[r * cols + c])
+                        .collect();
                     brute_force(&t, cols, rows)
                 };
                 assert!((total(&costs, cols, &assignment) - expected).abs() < 1e-9);

@@ -167,9 +167,14 @@ impl Blob {
         if self.m00 == 0 {
             return Err("m00 is 0".into());
         }
-        if b.min_i > b.max_i || b.min_j > b.max_j || b.max_i >= width_cells || b.max_j >= height_cells
+        if b.min_i > b.max_i
+            || b.min_j > b.max_j
+            || b.max_i >= width_cells
+            || b.max_j >= height_cells
         {
-            return Err(format!("bbox {b:?} is empty or outside the {width_cells}x{height_cells} grid"));
+            return Err(format!(
+                "bbox {b:?} is empty or outside the {width_cells}x{height_cells} grid"
+            ));
         }
         if self.m00 > b.cells() {
             return Err(format!("m00 = {} exceeds the {} cells of its bbox", self.m00, b.cells()));
@@ -182,9 +187,8 @@ impl Blob {
             ));
         }
         let n = self.m00;
-        let inside = |sum: u64, lo: u32, hi: u32| {
-            sum >= n * u64::from(lo) && sum <= n * u64::from(hi)
-        };
+        let inside =
+            |sum: u64, lo: u32, hi: u32| sum >= n * u64::from(lo) && sum <= n * u64::from(hi);
         if !inside(self.m10, b.min_i, b.max_i) || !inside(self.m01, b.min_j, b.max_j) {
             return Err("centroid (m10, m01) lies outside the bbox".into());
         }
@@ -193,7 +197,9 @@ impl Blob {
         let var_j = n * i128::from(self.m02) - i128::from(self.m01).pow(2);
         let cov = n * i128::from(self.m11) - i128::from(self.m10) * i128::from(self.m01);
         // Cauchy-Schwarz in integers; f64 for the product, which may exceed i128.
-        if var_i < 0 || var_j < 0 || (cov as f64).powi(2) > var_i as f64 * var_j as f64 * (1.0 + 1e-9)
+        if var_i < 0
+            || var_j < 0
+            || (cov as f64).powi(2) > var_i as f64 * var_j as f64 * (1.0 + 1e-9)
         {
             return Err("second moments (m20, m11, m02) are not a covariance".into());
         }
@@ -254,8 +260,13 @@ mod tests {
     #[test]
     fn check_names_the_bad_field() {
         let good = Blob::from_cells(Colour::Blue, 2, &square(1, 1, 3)).unwrap();
-        let mut table =
-            BlobTable { camera: 0, cell_size_px: 2, width_cells: 10, height_cells: 10, blobs: vec![good] };
+        let mut table = BlobTable {
+            camera: 0,
+            cell_size_px: 2,
+            width_cells: 10,
+            height_cells: 10,
+            blobs: vec![good],
+        };
         assert_eq!(table.check(), Ok(()));
         table.blobs[0].area_px = 5;
         assert!(table.check().unwrap_err().contains("area_px"));

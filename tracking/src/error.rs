@@ -58,7 +58,9 @@ pub enum Error {
         reason: String,
     },
     /// A frame set's time is earlier than the previous one's.
-    #[error("frame set {frame}: t = {t_s} s is earlier than the previous frame set's {previous_t_s} s")]
+    #[error(
+        "frame set {frame}: t = {t_s} s is earlier than the previous frame set's {previous_t_s} s"
+    )]
     TimeWentBackwards {
         /// The frame set index.
         frame: u64,

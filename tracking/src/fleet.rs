@@ -85,23 +85,37 @@ impl FleetIndex {
             }
             let code = robot.marker.code();
             if code.windows(2).any(|w| w[0] == w[1]) {
-                return Err(fail(format!("code {}: adjacent colours must differ", robot.marker.code_string())));
+                return Err(fail(format!(
+                    "code {}: adjacent colours must differ",
+                    robot.marker.code_string()
+                )));
             }
             match &robot.marker {
                 Marker::Strip { code, side_m, pitch_m, height_m } => {
                     if !(2..=4).contains(&code.len()) {
-                        return Err(fail(format!("strip code has {} tags, need 2 to 4", code.len())));
+                        return Err(fail(format!(
+                            "strip code has {} tags, need 2 to 4",
+                            code.len()
+                        )));
                     }
-                    if !(side_m.is_finite() && *side_m > 0.0 && pitch_m.is_finite() && pitch_m >= side_m)
+                    if !(side_m.is_finite()
+                        && *side_m > 0.0
+                        && pitch_m.is_finite()
+                        && pitch_m >= side_m)
                     {
-                        return Err(fail(format!("strip s = {side_m}, p = {pitch_m}: need 0 < s <= p")));
+                        return Err(fail(format!(
+                            "strip s = {side_m}, p = {pitch_m}: need 0 < s <= p"
+                        )));
                     }
                     if !(height_m.is_finite() && *height_m >= 0.0) {
                         return Err(fail(format!("strip h = {height_m}: need a finite h >= 0")));
                     }
                     let reversed: Vec<Colour> = code.iter().rev().copied().collect();
                     if reversed == *code {
-                        return Err(fail(format!("code {} is a palindrome", robot.marker.code_string())));
+                        return Err(fail(format!(
+                            "code {} is a palindrome",
+                            robot.marker.code_string()
+                        )));
                     }
                     for key in [code.clone(), reversed] {
                         if let Some(&other) = strip_codes.get(&key) {
@@ -138,9 +152,14 @@ impl FleetIndex {
                     if code.len() != 3 {
                         return Err(fail(format!("rings code has {} colours, need 3", code.len())));
                     }
-                    if !(radius_m.is_finite() && *radius_m > 0.0 && height_m.is_finite() && *height_m >= 0.0)
+                    if !(radius_m.is_finite()
+                        && *radius_m > 0.0
+                        && height_m.is_finite()
+                        && *height_m >= 0.0)
                     {
-                        return Err(fail(format!("rings r = {radius_m}, h = {height_m}: need r > 0, h >= 0")));
+                        return Err(fail(format!(
+                            "rings r = {radius_m}, h = {height_m}: need r > 0, h >= 0"
+                        )));
                     }
                     if let Some(other) = rings.iter().find_map(|g| g.codes.get(code)) {
                         return Err(fail(format!(
@@ -149,7 +168,10 @@ impl FleetIndex {
                             robots[*other].id
                         )));
                     }
-                    match rings.iter_mut().find(|g| g.radius_m == *radius_m && g.height_m == *height_m) {
+                    match rings
+                        .iter_mut()
+                        .find(|g| g.radius_m == *radius_m && g.height_m == *height_m)
+                    {
                         Some(group) => {
                             group.codes.insert(code.clone(), index);
                         }

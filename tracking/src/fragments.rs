@@ -124,7 +124,11 @@ pub(crate) struct FragmentFix {
 
 /// The robot's centre (and heading, from two whole tags) that the matched
 /// blobs imply.
-pub(crate) fn fragment_fix(layout: &Layout, loose: &[LooseBlob], matches: &[(usize, usize)]) -> Option<FragmentFix> {
+pub(crate) fn fragment_fix(
+    layout: &Layout,
+    loose: &[LooseBlob],
+    matches: &[(usize, usize)],
+) -> Option<FragmentFix> {
     // Heading first, from whole tags: it then places the offsets of all.
     let whole: Vec<(f64, Vector2<f64>, f64)> = matches
         .iter()
@@ -163,7 +167,11 @@ pub(crate) fn fragment_fix(layout: &Layout, loose: &[LooseBlob], matches: &[(usi
     if weight_sum <= 0.0 {
         return None;
     }
-    Some(FragmentFix { centre: FloorPoint((centre / weight_sum).into()), sigma_m: 1.0 / weight_sum.sqrt(), heading })
+    Some(FragmentFix {
+        centre: FloorPoint((centre / weight_sum).into()),
+        sigma_m: 1.0 / weight_sum.sqrt(),
+        heading,
+    })
 }
 
 #[cfg(test)]
@@ -209,7 +217,8 @@ mod tests {
             blob(1, Colour::Red, at(0.0).x - 0.01, at(0.0).y, false),
         ];
         // The prediction is 3 cm and 0.1 rad off.
-        let predicted = Layout { centre: FloorPoint::new(1.03, 0.0), heading_rad: 0.6, ..truth.clone() };
+        let predicted =
+            Layout { centre: FloorPoint::new(1.03, 0.0), heading_rad: 0.6, ..truth.clone() };
         let matched = associate(&loose, &[predicted.clone()]);
         assert_eq!(matched[0].len(), 3);
         let fix = fragment_fix(&predicted, &loose, &matched[0]).unwrap();

@@ -41,7 +41,11 @@ pub(crate) struct Fused {
 
 /// Fuses observations of one robot (at least one). `anchor`: the track's
 /// predicted position, if there is a track.
-pub(crate) fn fuse(observations: &[&Observation], anchor: Option<FloorPoint>, gate_m: f64) -> Option<Fused> {
+pub(crate) fn fuse(
+    observations: &[&Observation],
+    anchor: Option<FloorPoint>,
+    gate_m: f64,
+) -> Option<Fused> {
     let seed = match anchor {
         Some(anchor) => observations
             .iter()

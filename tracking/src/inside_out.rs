@@ -23,7 +23,9 @@ use std::collections::HashMap;
 
 use nadir_stitching::rig::{Beacon, Colour};
 use nadir_stitching::{CameraPose, FloorPoint, Intrinsics};
-use nalgebra::{Isometry3, Matrix2, Matrix3, Point2, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    Isometry3, Matrix2, Matrix3, Point2, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
+};
 
 use crate::blob::BlobTable;
 use crate::rings::find_rings;
@@ -201,7 +203,8 @@ impl BeaconIndex {
         let sigma_beacon = sigma_sum / count;
         let fit = fit_rigid_2d(&pairs)?;
         if fit.rms_m <= (4.0 * sigma_beacon).max(0.05) {
-            let robot_mean: Vector2<f64> = pairs.iter().map(|(_, r)| *r).sum::<Vector2<f64>>() / count;
+            let robot_mean: Vector2<f64> =
+                pairs.iter().map(|(_, r)| *r).sum::<Vector2<f64>>() / count;
             let spread: f64 = pairs.iter().map(|(_, r)| (r - robot_mean).norm_squared()).sum();
             return Some(InsideOutFix {
                 position: fit.position,
@@ -211,10 +214,8 @@ impl BeaconIndex {
         }
         let ranges: Vec<(FloorPoint, f64)> = pairs.iter().map(|(w, r)| (*w, r.norm())).collect();
         let position = trilaterate(&ranges)?;
-        let worst = ranges
-            .iter()
-            .map(|(w, d)| (w.distance_m(position) - d).abs())
-            .fold(0.0, f64::max);
+        let worst =
+            ranges.iter().map(|(w, d)| (w.distance_m(position) - d).abs()).fold(0.0, f64::max);
         (worst <= (4.0 * sigma_beacon).max(0.05)).then_some(InsideOutFix {
             position,
             sigma_m: sigma_beacon,
@@ -268,11 +269,10 @@ mod tests {
     fn rigid_fit_recovers_a_known_transform_and_trilateration_its_position() {
         let truth = nalgebra::Rotation2::new(2.5);
         let position = Vector2::new(0.7, -1.2);
-        let robot_points = [Vector2::new(1.0, 0.5), Vector2::new(-0.3, 2.0), Vector2::new(0.2, -1.0)];
-        let pairs: Vec<(FloorPoint, Vector2<f64>)> = robot_points
-            .iter()
-            .map(|r| (FloorPoint((position + truth * r).into()), *r))
-            .collect();
+        let robot_points =
+            [Vector2::new(1.0, 0.5), Vector2::new(-0.3, 2.0), Vector2::new(0.2, -1.0)];
+        let pairs: Vec<(FloorPoint, Vector2<f64>)> =
+            robot_points.iter().map(|r| (FloorPoint((position + truth * r).into()), *r)).collect();
         let fit = fit_rigid_2d(&pairs).unwrap();
         assert!((fit.heading_rad - 2.5).abs() < 1e-12 && fit.rms_m < 1e-12);
         assert!((fit.position.0.coords - position).norm() < 1e-12);
@@ -301,7 +301,10 @@ mod tests {
             let fix = index.locate(&table, &camera.intrinsics, 0.3, 0.5).unwrap();
             assert!(fix.position.distance_m(FloorPoint::new(x, y)) < 0.01, "{fix:?}");
             let (found, _) = fix.heading.unwrap();
-            assert!(crate::kalman::wrap_angle(found - heading).abs() < 0.01, "{found} vs {heading}");
+            assert!(
+                crate::kalman::wrap_angle(found - heading).abs() < 0.01,
+                "{found} vs {heading}"
+            );
         }
     }
 
@@ -313,7 +316,10 @@ mod tests {
         // distances unchanged.
         let mut intrinsics = intrinsics();
         intrinsics.fy = -intrinsics.fy;
-        let camera = Camera { intrinsics: intrinsics.clone(), pose: carried_camera_pose(FloorPoint::new(x, y), 0.8, 0.3) };
+        let camera = Camera {
+            intrinsics: intrinsics.clone(),
+            pose: carried_camera_pose(FloorPoint::new(x, y), 0.8, 0.3),
+        };
         let mut canvas = CellCanvas::for_camera(&camera, 2);
         for beacon in beacons() {
             paint_beacon(&mut canvas, &camera, &beacon);

@@ -144,7 +144,11 @@ mod tests {
             filter.predict(1.0 / 30.0, 1.0, 3.0);
             let measured = if k % 2 == 0 { PI - 0.02 } else { -PI + 0.02 };
             filter.update_heading(measured, 0.05);
-            assert!(wrap_angle(filter.heading_rad() - PI).abs() < 0.03, "{k}: {}", filter.heading_rad());
+            assert!(
+                wrap_angle(filter.heading_rad() - PI).abs() < 0.03,
+                "{k}: {}",
+                filter.heading_rad()
+            );
         }
     }
 

@@ -11,7 +11,7 @@
 //! tracks with a global assignment (fragments.rs, assign.rs), coasts
 //! through gaps, and localises robots that carry an upward camera from the
 //! rig's beacons ([`inside_out`]). The lifecycle of tracks is written down
-//! in tracker.rs's module doc, reproduced at [`Tracker`].
+//! at [`Tracker`].
 //!
 //! No threads, no GPU, no video: a frame set in, lines out. [`synth`]
 //! makes blob tables from rendered geometry for tests and benches.

@@ -104,8 +104,11 @@ mod tests {
     #[test]
     fn rounding_keeps_the_heading_inside_minus_pi_to_pi() {
         use std::f64::consts::PI;
-        for (heading, written) in [(PI, "3.1415"), (-PI + 1e-9, "3.1415"), (-3.14154, "-3.1415"), (0.0, "0.0")] {
-            let json = serde_json::to_string(&PoseLine { heading_rad: Some(heading), ..line() }).unwrap();
+        for (heading, written) in
+            [(PI, "3.1415"), (-PI + 1e-9, "3.1415"), (-3.14154, "-3.1415"), (0.0, "0.0")]
+        {
+            let json =
+                serde_json::to_string(&PoseLine { heading_rad: Some(heading), ..line() }).unwrap();
             assert!(json.contains(&format!("\"heading\":{written},")), "{heading}: {json}");
         }
     }

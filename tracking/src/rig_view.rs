@@ -60,16 +60,17 @@ impl RigView {
                         .iter()
                         .find(|(name, _)| *name == rig_camera.name)
                         .map(|(_, camera)| camera.clone())
-                        .ok_or_else(|| Error::MissingCalibration { camera: rig_camera.name.clone() })?;
+                        .ok_or_else(|| Error::MissingCalibration {
+                            camera: rig_camera.name.clone(),
+                        })?;
                     CameraMount::Ceiling(camera)
                 }
                 Mount::Robot { robot_id, height_m } => CameraMount::Carried {
                     robot_id: robot_id.clone(),
                     height_m: *height_m,
-                    intrinsics: rig_camera
-                        .intrinsics
-                        .clone()
-                        .ok_or_else(|| Error::MissingIntrinsics { camera: rig_camera.name.clone() })?,
+                    intrinsics: rig_camera.intrinsics.clone().ok_or_else(|| {
+                        Error::MissingIntrinsics { camera: rig_camera.name.clone() }
+                    })?,
                 },
             };
             cameras.push(CameraView { name: rig_camera.name.clone(), mount });
@@ -109,7 +110,11 @@ mod tests {
             path: "/rigs/rig.json".into(),
             cameras: vec![
                 camera("cam0", Mount::Ceiling { floor_points: vec![] }, Some(intrinsics())),
-                camera("up", Mount::Robot { robot_id: "amr-01".into(), height_m: 0.3 }, carried_intrinsics),
+                camera(
+                    "up",
+                    Mount::Robot { robot_id: "amr-01".into(), height_m: 0.3 },
+                    carried_intrinsics,
+                ),
             ],
             fleet: vec![],
             beacons: vec![],
@@ -122,8 +127,13 @@ mod tests {
             intrinsics: intrinsics(),
             pose: CameraPose::looking_down(WorldPoint::new(1.0, 1.0, 2.0), 0.0),
         };
-        let view = RigView::from_rig(&rig(Some(intrinsics())), &[("cam0".into(), calibrated.clone())]).unwrap();
-        assert_eq!(view.cameras[0], CameraView { name: "cam0".into(), mount: CameraMount::Ceiling(calibrated) });
+        let view =
+            RigView::from_rig(&rig(Some(intrinsics())), &[("cam0".into(), calibrated.clone())])
+                .unwrap();
+        assert_eq!(
+            view.cameras[0],
+            CameraView { name: "cam0".into(), mount: CameraMount::Ceiling(calibrated) }
+        );
         assert!(matches!(&view.cameras[1].mount, CameraMount::Carried { robot_id, height_m, .. }
             if robot_id == "amr-01" && *height_m == 0.3));
     }

@@ -100,15 +100,17 @@ pub(crate) fn find_rings(table: &BlobTable, taken: &[bool]) -> Vec<RingsSighting
         let concentric = |other: &Round| (other.centre - inner.centre).norm() <= 0.3 * r1 + 1.0;
         let mut best: Option<(f64, &Round, &Round)> = None;
         for middle in annuli.iter().filter(|m| m.class != inner.class && concentric(m)) {
-            let middle_error = (middle.inner_radius - r1).abs() + (middle.outer_radius - 2.0 * r1).abs();
+            let middle_error =
+                (middle.inner_radius - r1).abs() + (middle.outer_radius - 2.0 * r1).abs();
             if (middle.inner_radius - r1).abs() > tolerance
                 || (middle.outer_radius - 2.0 * r1).abs() > tolerance
             {
                 continue;
             }
-            for outer in annuli.iter().filter(|o| {
-                o.class != middle.class && o.blob != middle.blob && concentric(o)
-            }) {
+            for outer in annuli
+                .iter()
+                .filter(|o| o.class != middle.class && o.blob != middle.blob && concentric(o))
+            {
                 let inner_gap = (outer.inner_radius - middle.outer_radius).abs();
                 let outer_gap = (outer.outer_radius - 3.0 * r1).abs();
                 if inner_gap > tolerance || outer_gap > tolerance {

@@ -71,7 +71,12 @@ pub(crate) struct StripObservation {
 
 /// Whether a blob (already carried onto the group's plane) looks like one
 /// whole tag of the group.
-pub(crate) fn is_tag(table: &BlobTable, index: usize, floor: &FloorBlob, group: &StripGroup) -> bool {
+pub(crate) fn is_tag(
+    table: &BlobTable,
+    index: usize,
+    floor: &FloorBlob,
+    group: &StripGroup,
+) -> bool {
     group.uses(table.blobs[index].class) && is_tag_shaped(table, index, floor, group)
 }
 
@@ -153,7 +158,9 @@ pub(crate) fn decode_strips(
             if chain[0] > chain[length - 1] {
                 continue;
             }
-            if let Some(observation) = judge_chain(camera, group, floor, &candidates, &tag_shaped, &chain) {
+            if let Some(observation) =
+                judge_chain(camera, group, floor, &candidates, &tag_shaped, &chain)
+            {
                 accepted.push((chain, observation));
             }
         }
@@ -317,13 +324,15 @@ mod tests {
     /// Decodes one painted scene; returns (robot, centre, heading) per strip.
     fn decode(paint: impl Fn(&mut CellCanvas, &Camera)) -> Vec<(usize, FloorPoint, f64)> {
         let camera = camera();
-        let robots = [Robot { id: "a".into(), marker: marker(&[Colour::Red, Colour::Green, Colour::Blue]) }];
+        let robots =
+            [Robot { id: "a".into(), marker: marker(&[Colour::Red, Colour::Green, Colour::Blue]) }];
         let fleet = FleetIndex::new(&robots).unwrap();
         let mut canvas = CellCanvas::for_camera(&camera, 2);
         paint(&mut canvas, &camera);
         let table = canvas.blob_table(0);
         let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
-        let floor: Vec<_> = table.blobs.iter().map(|b| floor_blob(b, 2, &camera, 0.2, &precision)).collect();
+        let floor: Vec<_> =
+            table.blobs.iter().map(|b| floor_blob(b, 2, &camera, 0.2, &precision)).collect();
         let taken = vec![false; table.blobs.len()];
         decode_strips(&table, &camera, &fleet.strips[0], &floor, &taken)
             .into_iter()

@@ -83,12 +83,27 @@ impl CellCanvas {
         else {
             return;
         };
+        // Scanline even-odd fill: a cell centre is inside when it lies in
+        // [x_2k, x_2k+1) of its row's sorted edge crossings.
+        let mut crossings = Vec::new();
         for j in j0..=j1 {
             let v = c * f64::from(j) + offset;
-            for i in i0..=i1 {
-                let u = c * f64::from(i) + offset;
-                if contains(corners, u, v) {
-                    self.cells[(j * self.width_cells + i) as usize] = class;
+            crossings.clear();
+            let mut previous = corners[corners.len() - 1].0;
+            for corner in corners {
+                let p = corner.0;
+                if (p.y > v) != (previous.y > v) {
+                    crossings.push(p.x + (v - p.y) * (previous.x - p.x) / (previous.y - p.y));
+                }
+                previous = p;
+            }
+            crossings.sort_by(f64::total_cmp);
+            for pair in crossings.chunks_exact(2) {
+                let first = ((pair[0] - offset) / c).ceil().max(f64::from(i0));
+                let end = ((pair[1] - offset) / c).ceil().min(f64::from(i1) + 1.0);
+                let row = (j * self.width_cells) as usize;
+                for i in (first as u32)..(end.max(first) as u32) {
+                    self.cells[row + i as usize] = class;
                 }
             }
         }
@@ -138,23 +153,6 @@ impl CellCanvas {
     }
 }
 
-/// Even-odd point in polygon test.
-fn contains(corners: &[PixelPoint], u: f64, v: f64) -> bool {
-    let mut inside = false;
-    let mut previous = corners[corners.len() - 1].0;
-    for corner in corners {
-        let p = corner.0;
-        if (p.y > v) != (previous.y > v) {
-            let u_cross = p.x + (v - p.y) * (previous.x - p.x) / (previous.y - p.y);
-            if u < u_cross {
-                inside = !inside;
-            }
-        }
-        previous = p;
-    }
-    inside
-}
-
 /// Paints a polygon lying in the world plane z = `height_m` (corners in
 /// order). Returns false, painting nothing, when a corner does not project
 /// (behind the camera).
@@ -192,7 +190,12 @@ fn paint_world_polygon(
 
 /// A rectangle centred at `centre`, `length_m` along `heading_rad` and
 /// `width_m` across, corners counter-clockwise.
-pub fn rectangle(centre: FloorPoint, heading_rad: f64, length_m: f64, width_m: f64) -> [FloorPoint; 4] {
+pub fn rectangle(
+    centre: FloorPoint,
+    heading_rad: f64,
+    length_m: f64,
+    width_m: f64,
+) -> [FloorPoint; 4] {
     let (s, c) = heading_rad.sin_cos();
     let along = nalgebra::Vector2::new(c, s) * (length_m / 2.0);
     let across = nalgebra::Vector2::new(-s, c) * (width_m / 2.0);
@@ -307,7 +310,10 @@ mod tests {
         assert_eq!((table.width_cells, table.height_cells), (20, 15));
         assert_eq!(table.blobs.len(), 1);
         let blob = table.blobs[0];
-        assert_eq!((blob.bbox.min_i, blob.bbox.max_i, blob.bbox.min_j, blob.bbox.max_j), (5, 9, 3, 6));
+        assert_eq!(
+            (blob.bbox.min_i, blob.bbox.max_i, blob.bbox.min_j, blob.bbox.max_j),
+            (5, 9, 3, 6)
+        );
         let c = blob.centroid_px(2);
         assert_eq!((c.0.x, c.0.y), (14.5, 9.5));
         assert_eq!(table.check(), Ok(()));
@@ -316,7 +322,9 @@ mod tests {
     #[test]
     fn equal_classes_that_touch_merge_and_different_ones_do_not() {
         let mut canvas = CellCanvas::new(40, 20, 2);
-        let rect = |u0: f64, u1: f64| [(u0, 2.0), (u1, 2.0), (u1, 12.0), (u0, 12.0)].map(|(u, v)| PixelPoint::new(u, v));
+        let rect = |u0: f64, u1: f64| {
+            [(u0, 2.0), (u1, 2.0), (u1, 12.0), (u0, 12.0)].map(|(u, v)| PixelPoint::new(u, v))
+        };
         canvas.fill_polygon(&rect(2.0, 10.0), Some(Colour::Red));
         canvas.fill_polygon(&rect(10.0, 18.0), Some(Colour::Red));
         canvas.fill_polygon(&rect(18.0, 26.0), Some(Colour::Blue));

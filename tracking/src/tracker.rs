@@ -6,26 +6,7 @@
 //! one robot are fused; loose blobs are matched to the remaining tag slots
 //! of every strip track (fragments.rs); then lines are written.
 //!
-//! Track lifecycle (what markers.md leaves open):
-//! - A track is created only by a decoded marker or an inside-out fix,
-//!   never by undecoded blobs: tape, clutter and cut tags cannot start one.
-//!   So every track has its robot's `id`; `code` is the marker code once
-//!   the track has decoded the robot's marker, null while it has only been
-//!   seen by the camera the robot carries.
-//! - There is at most one track per robot: a decoded id always updates
-//!   that robot's track, whichever camera saw it, so moving from one camera
-//!   to another never starts a new track. A decode far from the prediction
-//!   (farther than `reacquire_jump_m`) restarts the filter there but keeps
-//!   the track number.
-//! - Loose blobs (undecodable: cut by the border, partly occluded, half a
-//!   strip in each of two cameras) keep a track alive and measured and add
-//!   their camera to `cameras`.
-//! - A track that nothing sees coasts on its constant-velocity prediction,
-//!   with `cameras` empty, for up to `coast_s`; seen again within that time
-//!   it keeps its number; past it the track is dropped and no more lines
-//!   are written for it. A later decode of that robot starts a new track
-//!   with a new number (numbers are never reused within a run).
-//! - Lines come in ascending track number; one per live track per frame set.
+//! The track lifecycle is documented on [`Tracker`].
 
 use std::collections::BTreeMap;
 
@@ -118,7 +99,10 @@ impl TrackerConfig {
         for (field, value, zero_ok) in fields {
             if !value.is_finite() || value < 0.0 || (value == 0.0 && !zero_ok) {
                 let need = if zero_ok { ">= 0" } else { "> 0" };
-                return Err(Error::Config { field, reason: format!("{value} is not a finite value {need}") });
+                return Err(Error::Config {
+                    field,
+                    reason: format!("{value} is not a finite value {need}"),
+                });
             }
         }
         Ok(())
@@ -135,7 +119,31 @@ struct Track {
     has_heading: bool,
 }
 
-/// Turns frame sets of blob tables into pose lines (module doc).
+/// Turns frame sets of blob tables into pose lines.
+///
+/// Track lifecycle (what markers.md leaves open):
+/// - A track is created only by a decoded marker or an inside-out fix,
+///   never by undecoded blobs: tape, clutter and cut tags cannot start one.
+///   So every track has its robot's `id`; `code` is the marker code once
+///   the track has decoded the robot's marker, null while it has only been
+///   seen by the camera the robot carries.
+/// - There is at most one track per robot: a decoded id always updates
+///   that robot's track, whichever camera saw it, so moving from one camera
+///   to another never starts a new track. A decode far from the prediction
+///   (farther than `reacquire_jump_m`) restarts the filter there but keeps
+///   the track number.
+/// - Loose blobs (undecodable: cut by the border, partly occluded, half a
+///   strip in each of two cameras) keep a track alive and measured and add
+///   their camera to `cameras`.
+/// - A track that nothing sees coasts on its constant-velocity prediction,
+///   with `cameras` empty, for up to `coast_s`; seen again within that time
+///   it keeps its number; past it the track is dropped and no more lines
+///   are written for it. A later decode of that robot starts a new track
+///   with a new number (numbers are never reused within a run).
+/// - Lines come in ascending track number; one per live track per frame set.
+/// - A robot seen both by the ceiling and by the camera it carries gets one
+///   track: the marker centre is taken to sit over the robot's reference
+///   point, and both measurements are fused.
 #[derive(Debug, Clone)]
 pub struct Tracker {
     cameras: Vec<CameraView>,
@@ -219,8 +227,12 @@ impl Tracker {
                 }
                 CameraMount::Carried { height_m, intrinsics, .. } => {
                     let robot = self.carried_by[table.camera].expect("checked in new");
-                    let fix =
-                        self.beacons.locate(table, intrinsics, *height_m, self.config.centroid_sigma_px);
+                    let fix = self.beacons.locate(
+                        table,
+                        intrinsics,
+                        *height_m,
+                        self.config.centroid_sigma_px,
+                    );
                     observations.extend(fix.map(|fix| Observation {
                         robot,
                         camera: table.camera,
@@ -249,7 +261,9 @@ impl Tracker {
             let index = match index {
                 Some(i) => {
                     let track = &mut self.tracks[i];
-                    if fused.centre.distance_m(track.filter.position()) > self.config.reacquire_jump_m {
+                    if fused.centre.distance_m(track.filter.position())
+                        > self.config.reacquire_jump_m
+                    {
                         track.filter = PoseFilter::new(fused.centre, fused.sigma_m, fused.heading);
                     } else {
                         track.filter.update_position(fused.centre, fused.sigma_m);
@@ -373,8 +387,12 @@ impl Tracker {
                 for group in &self.fleet.rings {
                     let Some(&robot) = group.codes.get(&sighting.code[..]) else { continue };
                     let h = group.height_m;
-                    let Some(centre) = camera.pixel_to_plane(sighting.centre_px, h) else { continue };
-                    let Some(mpp) = camera.metres_per_pixel_at(sighting.centre_px, h) else { continue };
+                    let Some(centre) = camera.pixel_to_plane(sighting.centre_px, h) else {
+                        continue;
+                    };
+                    let Some(mpp) = camera.metres_per_pixel_at(sighting.centre_px, h) else {
+                        continue;
+                    };
                     let ratio = sighting.inner_radius_px * mpp / (group.radius_m / 3.0);
                     if !(RINGS_SIZE_RATIO.0..=RINGS_SIZE_RATIO.1).contains(&ratio) {
                         continue;
@@ -384,7 +402,8 @@ impl Tracker {
                         camera: table.camera,
                         centre,
                         // Three concentric centroids.
-                        sigma_m: self.precision.sigma_m(camera, sighting.centre_px, mpp) / 3f64.sqrt(),
+                        sigma_m: self.precision.sigma_m(camera, sighting.centre_px, mpp)
+                            / 3f64.sqrt(),
                         heading: None,
                         from_marker: true,
                     });
@@ -405,7 +424,15 @@ impl Tracker {
                     let floor = table
                         .blobs
                         .iter()
-                        .map(|b| floor_blob(b, table.cell_size_px, camera, group.height_m, &self.precision))
+                        .map(|b| {
+                            floor_blob(
+                                b,
+                                table.cell_size_px,
+                                camera,
+                                group.height_m,
+                                &self.precision,
+                            )
+                        })
                         .collect();
                     planes.push((group.height_m, floor));
                     planes.len() - 1
@@ -455,7 +482,13 @@ impl Tracker {
 
     /// Matches loose blobs to the tag slots of every strip track with a
     /// heading; measures the tracks that no decode measured.
-    fn associate_loose(&mut self, loose: &[LooseBlob], t_s: f64, decoded: &[bool], seen_by: &mut [Vec<usize>]) {
+    fn associate_loose(
+        &mut self,
+        loose: &[LooseBlob],
+        t_s: f64,
+        decoded: &[bool],
+        seen_by: &mut [Vec<usize>],
+    ) {
         if loose.is_empty() {
             return;
         }
@@ -463,7 +496,8 @@ impl Tracker {
         let mut layouts = Vec::new();
         let mut layout_track = Vec::new();
         for (index, track) in self.tracks.iter().enumerate() {
-            let Marker::Strip { code, side_m, pitch_m, height_m } = &self.fleet.robots[track.robot].marker
+            let Marker::Strip { code, side_m, pitch_m, height_m } =
+                &self.fleet.robots[track.robot].marker
             else {
                 continue;
             };

@@ -7,7 +7,9 @@ use std::f64::consts::PI;
 use nadir_stitching::rig::{Beacon, Colour, Marker, Robot};
 use nadir_stitching::{Camera, CameraPose, FloorPoint, Intrinsics, PlumbBob, WorldPoint};
 use nadir_tracking::inside_out::carried_camera_pose;
-use nadir_tracking::synth::{paint_beacon, paint_marker, paint_plane_polygon, rectangle, CellCanvas};
+use nadir_tracking::synth::{
+    paint_beacon, paint_marker, paint_plane_polygon, rectangle, CellCanvas,
+};
 use nadir_tracking::{
     CameraMount, CameraView, Error, FrameSet, PoseLine, RigView, Tracker, TrackerConfig,
 };
@@ -64,7 +66,8 @@ struct Scene {
 
 impl Scene {
     fn new(cameras: Vec<Camera>, fleet: Vec<Robot>) -> Self {
-        let cameras = cameras.into_iter().enumerate().map(|(k, c)| (format!("cam{k}"), c)).collect();
+        let cameras =
+            cameras.into_iter().enumerate().map(|(k, c)| (format!("cam{k}"), c)).collect();
         Self { cameras, fleet, floor: Vec::new(), occluders: Vec::new() }
     }
 
@@ -73,7 +76,10 @@ impl Scene {
             cameras: self
                 .cameras
                 .iter()
-                .map(|(name, c)| CameraView { name: name.clone(), mount: CameraMount::Ceiling(c.clone()) })
+                .map(|(name, c)| CameraView {
+                    name: name.clone(),
+                    mount: CameraMount::Ceiling(c.clone()),
+                })
                 .collect(),
             fleet: self.fleet.clone(),
             beacons: Vec::new(),
@@ -109,7 +115,11 @@ impl Scene {
     }
 
     /// Runs a stream; `truth(k)` gives frame k's robots.
-    fn run(&self, frames: u64, truth: impl Fn(u64) -> Vec<Truth>) -> Vec<(Vec<Truth>, Vec<PoseLine>)> {
+    fn run(
+        &self,
+        frames: u64,
+        truth: impl Fn(u64) -> Vec<Truth>,
+    ) -> Vec<(Vec<Truth>, Vec<PoseLine>)> {
         let mut tracker = self.tracker();
         (0..frames)
             .map(|k| {
@@ -141,9 +151,13 @@ fn assert_tracked(scene: &Scene, run: &[(Vec<Truth>, Vec<PoseLine>)], tolerance_
         assert_eq!(lines.len(), robots.len(), "frame {frame}: {lines:?}");
         for truth in robots {
             let id = &scene.fleet[truth.robot].id;
-            let line = line_for(lines, id).unwrap_or_else(|| panic!("frame {frame}: no line for {id}"));
+            let line =
+                line_for(lines, id).unwrap_or_else(|| panic!("frame {frame}: no line for {id}"));
             let error = position_error(line, truth);
-            assert!(error < tolerance_m, "frame {frame}: {id} is {error:.4} m off: {line:?} vs {truth:?}");
+            assert!(
+                error < tolerance_m,
+                "frame {frame}: {id} is {error:.4} m off: {line:?} vs {truth:?}"
+            );
             let heading_error = wrap(line.heading_rad.unwrap() - truth.heading).abs();
             assert!(heading_error < 0.1, "frame {frame}: {id} heading off by {heading_error}");
             let number = numbers[truth.robot].get_or_insert(line.track);
@@ -183,10 +197,8 @@ fn two_robots_passing_within_0_3_m_do_not_swap() {
     });
     assert_tracked(&scene, &run, 0.01);
     // They really came within 0.3 m.
-    let closest = run
-        .iter()
-        .map(|(r, _)| (r[0].x - r[1].x).hypot(r[0].y - r[1].y))
-        .fold(f64::MAX, f64::min);
+    let closest =
+        run.iter().map(|(r, _)| (r[0].x - r[1].x).hypot(r[0].y - r[1].y)).fold(f64::MAX, f64::min);
     assert!(closest <= 0.3 + 1e-9, "{closest}");
 }
 
@@ -195,8 +207,12 @@ fn crossing_a_seam_where_neither_camera_sees_the_whole_strip_keeps_one_track() {
     // Footprints on the marker plane are 3.96 m wide; centres 3.88 m apart
     // overlap by 8 cm, shorter than the 24 cm strip: for a while each
     // camera sees only part of it.
-    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0), ceiling(3.88, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
-    let truth = |k: u64| vec![Truth { robot: 0, x: 1.2 + 0.6 * k as f64 / FPS, y: 0.3, heading: 0.05 }];
+    let scene = Scene::new(
+        vec![ceiling(0.0, 0.0, 0.0), ceiling(3.88, 0.0, 0.0)],
+        vec![strip("amr-01", "RGB")],
+    );
+    let truth =
+        |k: u64| vec![Truth { robot: 0, x: 1.2 + 0.6 * k as f64 / FPS, y: 0.3, heading: 0.05 }];
     let run = scene.run(90, truth);
     assert_tracked(&scene, &run, 0.015);
     let both = run.iter().filter(|(_, lines)| lines[0].cameras == ["cam0", "cam1"]).count();
@@ -222,12 +238,20 @@ fn crossing_a_seam_where_neither_camera_sees_the_whole_strip_keeps_one_track() {
 fn an_uncovered_gap_is_coasted_through_on_the_same_track() {
     // Floor footprints are 4.27 m wide; centres 4.47 m apart leave 0.2 m of
     // floor uncovered (0.5 m on the marker plane, 0.2 m up).
-    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0), ceiling(4.467, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let scene = Scene::new(
+        vec![ceiling(0.0, 0.0, 0.0), ceiling(4.467, 0.0, 0.0)],
+        vec![strip("amr-01", "RGB")],
+    );
     let speed = 1.5;
-    let truth = |k: u64| vec![Truth { robot: 0, x: 1.0 + speed * k as f64 / FPS, y: -0.2, heading: 0.0 }];
+    let truth =
+        |k: u64| vec![Truth { robot: 0, x: 1.0 + speed * k as f64 / FPS, y: -0.2, heading: 0.0 }];
     let run = scene.run(60, truth);
-    let coasted: Vec<usize> =
-        run.iter().enumerate().filter(|(_, (_, l))| l[0].cameras.is_empty()).map(|(k, _)| k).collect();
+    let coasted: Vec<usize> = run
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, l))| l[0].cameras.is_empty())
+        .map(|(k, _)| k)
+        .collect();
     assert!(coasted.len() >= 3, "{coasted:?}");
     // Constant velocity: the coasted lines stay near the truth too.
     assert_tracked(&scene, &run, 0.03);
@@ -308,7 +332,11 @@ fn heading_wraps_at_plus_minus_pi() {
     for (robots, lines) in &run {
         let heading = lines[0].heading_rad.unwrap();
         assert!(heading > -PI && heading <= PI);
-        assert!(wrap(heading - robots[0].heading).abs() < 0.03, "{heading} vs {}", robots[0].heading);
+        assert!(
+            wrap(heading - robots[0].heading).abs() < 0.03,
+            "{heading} vs {}",
+            robots[0].heading
+        );
     }
 }
 
@@ -344,11 +372,21 @@ fn a_yellow_tape_lane_beside_a_yellow_tag_does_not_break_decoding() {
     let mut scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet);
     // A 5 cm yellow lane on the floor along y = 0.2, and scattered clutter:
     // half-size yellow squares, a long green sliver, an L of blue.
-    scene.floor.push((rectangle(FloorPoint::new(0.0, 0.2), 0.0, 3.5, 0.05).to_vec(), Colour::Yellow));
-    scene.floor.push((rectangle(FloorPoint::new(-0.8, -0.6), 0.3, 0.04, 0.04).to_vec(), Colour::Yellow));
-    scene.floor.push((rectangle(FloorPoint::new(0.9, -0.5), 1.0, 0.3, 0.02).to_vec(), Colour::Green));
-    scene.floor.push((rectangle(FloorPoint::new(-0.5, 0.7), 0.0, 0.12, 0.03).to_vec(), Colour::Blue));
-    scene.floor.push((rectangle(FloorPoint::new(-0.455, 0.745), 0.0, 0.03, 0.12).to_vec(), Colour::Blue));
+    scene
+        .floor
+        .push((rectangle(FloorPoint::new(0.0, 0.2), 0.0, 3.5, 0.05).to_vec(), Colour::Yellow));
+    scene
+        .floor
+        .push((rectangle(FloorPoint::new(-0.8, -0.6), 0.3, 0.04, 0.04).to_vec(), Colour::Yellow));
+    scene
+        .floor
+        .push((rectangle(FloorPoint::new(0.9, -0.5), 1.0, 0.3, 0.02).to_vec(), Colour::Green));
+    scene
+        .floor
+        .push((rectangle(FloorPoint::new(-0.5, 0.7), 0.0, 0.12, 0.03).to_vec(), Colour::Blue));
+    scene
+        .floor
+        .push((rectangle(FloorPoint::new(-0.455, 0.745), 0.0, 0.03, 0.12).to_vec(), Colour::Blue));
     // The robot drives along the lane, its yellow front tag beside it (the
     // lane runs 9 cm beside the strip's edge, past the black margin), then
     // turns across it.
@@ -372,7 +410,10 @@ fn two_strips_side_by_side_never_decode_into_a_wrong_id() {
     let across = |d: f64| (0.2 - s * d, 0.1 + c * d);
     let (x0, y0) = across(0.0);
     let (x1, y1) = across(0.08);
-    let robots = [Truth { robot: 0, x: x0, y: y0, heading: 0.7 }, Truth { robot: 1, x: x1, y: y1, heading: 0.7 }];
+    let robots = [
+        Truth { robot: 0, x: x0, y: y0, heading: 0.7 },
+        Truth { robot: 1, x: x1, y: y1, heading: 0.7 },
+    ];
     let lines = scene.tracker().process(&scene.frame_set(0, &robots)).unwrap();
     for line in &lines {
         let id = line.id.as_deref().unwrap();
@@ -385,7 +426,10 @@ fn two_strips_side_by_side_never_decode_into_a_wrong_id() {
     let fleet3 = vec![strip("a", "RGB"), strip("b", "GBR")];
     let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], fleet3);
     let (x1, y1) = across(0.12);
-    let robots = [Truth { robot: 0, x: x0, y: y0, heading: 0.7 }, Truth { robot: 1, x: x1, y: y1, heading: 0.7 }];
+    let robots = [
+        Truth { robot: 0, x: x0, y: y0, heading: 0.7 },
+        Truth { robot: 1, x: x1, y: y1, heading: 0.7 },
+    ];
     let lines = scene.tracker().process(&scene.frame_set(0, &robots)).unwrap();
     assert_eq!(lines.len(), 2, "{lines:?}");
     for (line, truth) in lines.iter().zip(&robots) {
@@ -408,7 +452,11 @@ fn a_strip_cut_by_the_image_border_never_decodes_into_a_wrong_id() {
             let x = 1.7 + 0.01 * k as f64;
             let robots = [Truth { robot: 0, x, y: 0.1, heading }];
             for line in tracker.process(&scene.frame_set(k, &robots)).unwrap() {
-                assert_eq!(line.id.as_deref(), Some("long"), "x = {x}, heading {heading}: {line:?}");
+                assert_eq!(
+                    line.id.as_deref(),
+                    Some("long"),
+                    "x = {x}, heading {heading}: {line:?}"
+                );
                 decoded += usize::from(!line.cameras.is_empty());
             }
         }
@@ -440,7 +488,10 @@ fn a_rings_robot_has_a_code_and_no_heading() {
         marker: Marker::Rings { code: colours("RGB"), radius_m: 0.1, height_m: 0.5 },
     };
     let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![rings, strip("amr-01", "CYM")]);
-    let robots = [Truth { robot: 0, x: 0.5, y: 0.4, heading: 0.0 }, Truth { robot: 1, x: -0.5, y: 0.0, heading: 1.0 }];
+    let robots = [
+        Truth { robot: 0, x: 0.5, y: 0.4, heading: 0.0 },
+        Truth { robot: 1, x: -0.5, y: 0.0, heading: 1.0 },
+    ];
     let lines = scene.tracker().process(&scene.frame_set(0, &robots)).unwrap();
     let line = line_for(&lines, "cart-1").unwrap();
     assert_eq!(line.code.as_deref(), Some("RGB"));
@@ -461,15 +512,24 @@ fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
         skew: 0.0,
         distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 },
     };
-    let beacons: Vec<Beacon> = [("RGB", 0.0, 0.0), ("CMY", 1.2, 0.0), ("BYR", 0.0, 1.2), ("GCM", 1.2, 1.2)]
-        .iter()
-        .map(|(code, x, y)| Beacon { code: colours(code), centre: WorldPoint::new(*x, *y, 3.0), radius_m: 0.1 })
-        .collect();
+    let beacons: Vec<Beacon> =
+        [("RGB", 0.0, 0.0), ("CMY", 1.2, 0.0), ("BYR", 0.0, 1.2), ("GCM", 1.2, 1.2)]
+            .iter()
+            .map(|(code, x, y)| Beacon {
+                code: colours(code),
+                centre: WorldPoint::new(*x, *y, 3.0),
+                radius_m: 0.1,
+            })
+            .collect();
     let height_m = 0.35;
     let rig = RigView {
         cameras: vec![CameraView {
             name: "up0".into(),
-            mount: CameraMount::Carried { robot_id: "amr-09".into(), height_m, intrinsics: intrinsics.clone() },
+            mount: CameraMount::Carried {
+                robot_id: "amr-09".into(),
+                height_m,
+                intrinsics: intrinsics.clone(),
+            },
         }],
         fleet: vec![strip("amr-09", "RGB")],
         beacons: beacons.clone(),
@@ -478,7 +538,10 @@ fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
     for k in 0..60u64 {
         let t = k as f64 / FPS;
         let (x, y, heading) = (0.6 + 0.3 * t.cos(), 0.6 + 0.3 * t.sin(), wrap(t + PI / 2.0 + 2.0));
-        let camera = Camera { intrinsics: intrinsics.clone(), pose: carried_camera_pose(FloorPoint::new(x, y), heading, height_m) };
+        let camera = Camera {
+            intrinsics: intrinsics.clone(),
+            pose: carried_camera_pose(FloorPoint::new(x, y), heading, height_m),
+        };
         let mut canvas = CellCanvas::for_camera(&camera, 2);
         for beacon in &beacons {
             paint_beacon(&mut canvas, &camera, beacon);
@@ -487,7 +550,10 @@ fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
         let lines = tracker.process(&set).unwrap();
         assert_eq!(lines.len(), 1);
         let line = &lines[0];
-        assert_eq!((line.id.as_deref(), line.code.as_deref(), line.track), (Some("amr-09"), None, 0));
+        assert_eq!(
+            (line.id.as_deref(), line.code.as_deref(), line.track),
+            (Some("amr-09"), None, 0)
+        );
         assert_eq!(line.cameras, ["up0"]);
         assert!((line.x_m - x).hypot(line.y_m - y) < 0.01, "frame {k}: {line:?}");
         assert!(wrap(line.heading_rad.unwrap() - heading).abs() < 0.02);
@@ -533,8 +599,12 @@ fn bad_frame_sets_are_errors_that_name_what_is_wrong() {
     assert!(matches!(tracker.process(&earlier), Err(Error::TimeWentBackwards { frame: 5, .. })));
     let mut unknown = good.clone();
     unknown.tables[0].camera = 3;
-    assert!(matches!(tracker.process(&unknown), Err(Error::UnknownCamera { camera: 3, cameras: 1, .. })));
-    let twice = FrameSet { tables: vec![good.tables[0].clone(), good.tables[0].clone()], ..good.clone() };
+    assert!(matches!(
+        tracker.process(&unknown),
+        Err(Error::UnknownCamera { camera: 3, cameras: 1, .. })
+    ));
+    let twice =
+        FrameSet { tables: vec![good.tables[0].clone(), good.tables[0].clone()], ..good.clone() };
     assert!(matches!(tracker.process(&twice), Err(Error::DuplicateTable { .. })));
     let mut bad = good.clone();
     bad.tables[0].blobs[0].m00 += 1;
@@ -552,5 +622,8 @@ fn bad_frame_sets_are_errors_that_name_what_is_wrong() {
     assert!(error.to_string().contains("coast_s"), "{error}");
     let mut rig = scene.rig();
     rig.cameras.push(rig.cameras[0].clone());
-    assert!(matches!(Tracker::new(rig, TrackerConfig::default()), Err(Error::DuplicateCamera { .. })));
+    assert!(matches!(
+        Tracker::new(rig, TrackerConfig::default()),
+        Err(Error::DuplicateCamera { .. })
+    ));
 }

@@ -43,7 +43,7 @@ fn mosaic_pixel(
             continue;
         };
         let weight = cam.border_distance_px(raw);
-        if !(weight > 0.0) {
+        if weight.is_nan() || weight <= 0.0 {
             continue;
         }
         let yuv = sample_yuv(frame, raw);
@@ -52,7 +52,7 @@ fn mosaic_pixel(
             *sum += weight * value;
         }
     }
-    if !(weight_sum > 0.0) {
+    if weight_sum <= 0.0 {
         return super::BACKGROUND_RGBA;
     }
     let [y, cb, cr] = yuv_sum.map(|s| s / weight_sum);

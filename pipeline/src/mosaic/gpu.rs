@@ -7,6 +7,13 @@
 //! Each [`MosaicKernel::render`] packs the frames into a reused host
 //! buffer, writes it, dispatches, copies to the readback buffer and
 //! waits for the map, so no allocation happens per frame set.
+//!
+//! wgpu reports validation and out-of-memory errors through the device's
+//! uncaptured-error handler, not from these calls; with a
+//! [`crate::gpu::GpuContext`] call its `check` after rendering. (Error
+//! scopes would return them here, but without wgpu's `std` feature their
+//! stack is global to all threads, so two stages pushing scopes at once
+//! would pop each other's.)
 
 use std::sync::mpsc;
 
@@ -267,15 +274,16 @@ impl MosaicKernel {
             .map_err(|e| MosaicError::Readback { reason: e.to_string() })?
             .map_err(|e| MosaicError::Readback { reason: e.to_string() })?;
         out.resize(self.layout.width_px, self.layout.height_px);
-        {
-            let mapped = self
-                .readback_buffer
-                .get_mapped_range(..)
-                .map_err(|e| MosaicError::Readback { reason: e.to_string() })?;
-            out.rgba.copy_from_slice(&mapped);
-        }
+        let copied = match self.readback_buffer.get_mapped_range(..) {
+            Ok(mapped) => {
+                out.rgba.copy_from_slice(&mapped);
+                Ok(())
+            }
+            Err(e) => Err(MosaicError::Readback { reason: e.to_string() }),
+        };
+        // Unmapped on failure too, so that the next frame set can map it.
         self.readback_buffer.unmap();
-        Ok(())
+        copied
     }
 
     fn check(&self, frames: &[YuvFrame<'_>]) -> Result<(), MosaicError> {

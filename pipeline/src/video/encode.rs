@@ -9,8 +9,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use ffmpeg_next as ffmpeg;
 use ffmpeg::{codec, color, encoder, format, frame, Dictionary, Packet, Rational};
+use ffmpeg_next as ffmpeg;
 
 use super::{VideoError, Yuv420Image};
 
@@ -104,9 +104,10 @@ impl H264Writer {
         let global_header = output.format().flags().contains(format::Flags::GLOBAL_HEADER);
         let encoder_time_base = Rational(1, settings.fps as i32);
 
-        let mut context = codec::context::Context::new_with_codec(codec).encoder().video().map_err(
-            ffmpeg_err("creating the encoder"),
-        )?;
+        let mut context = codec::context::Context::new_with_codec(codec)
+            .encoder()
+            .video()
+            .map_err(ffmpeg_err("creating the encoder"))?;
         context.set_width(width);
         context.set_height(height);
         context.set_format(format::Pixel::YUV420P);
@@ -135,10 +136,8 @@ impl H264Writer {
         };
         output.write_header().map_err(ffmpeg_err("writing the header"))?;
         // The muxer may pick its own time base (MP4: a multiple of fps).
-        let stream_time_base = output
-            .stream(stream_index)
-            .map(|s| s.time_base())
-            .unwrap_or(encoder_time_base);
+        let stream_time_base =
+            output.stream(stream_index).map(|s| s.time_base()).unwrap_or(encoder_time_base);
         Ok(Self {
             path: path_buf,
             output,
@@ -260,7 +259,8 @@ mod tests {
                 let (w, h) = (decoded.width() as usize, decoded.height() as usize);
                 let stride = decoded.stride(0);
                 let y = decoded.data(0);
-                let sum: u64 = (0..h).flat_map(|r| &y[r * stride..r * stride + w]).map(|&v| v as u64).sum();
+                let sum: u64 =
+                    (0..h).flat_map(|r| &y[r * stride..r * stride + w]).map(|&v| v as u64).sum();
                 frames.push((
                     decoded.pts().unwrap() as f64 * time_base,
                     sum as f64 / (w * h) as f64,
@@ -301,7 +301,10 @@ mod tests {
         assert_eq!(frames.len(), 10);
         for (k, (t, luma, pixel, w, h, range, space)) in frames.iter().enumerate() {
             assert!((t - k as f64 / 15.0).abs() < 1e-9, "frame {k} at t = {t}");
-            assert!((luma - expected_luma).abs() < 2.0, "frame {k}: luma {luma} vs {expected_luma}");
+            assert!(
+                (luma - expected_luma).abs() < 2.0,
+                "frame {k}: luma {luma} vs {expected_luma}"
+            );
             assert_eq!((*pixel, *w, *h), (format::Pixel::YUV420P, 64, 48));
             assert_eq!(*range, color::Range::MPEG);
             assert_eq!(*space, color::Space::SMPTE170M);

@@ -40,33 +40,15 @@ impl RgbImage {
     }
 }
 
-/// A YUV 4:2:0 planar image (yuv420p), planes without padding: Y is
-/// `width x height`, U and V are `width/2 x height/2`.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Yuv420Image {
-    /// Width, pixels (even).
-    pub width: u32,
-    /// Height, pixels (even).
-    pub height: u32,
-    /// Luma plane.
-    pub y: Vec<u8>,
-    /// Cb plane.
-    pub u: Vec<u8>,
-    /// Cr plane.
-    pub v: Vec<u8>,
-}
+/// A YUV 4:2:0 planar image (yuv420p), planes without padding: the
+/// pipeline's owned frame, [`crate::frame::OwnedYuvFrame`].
+pub use crate::frame::OwnedYuvFrame as Yuv420Image;
 
 impl Yuv420Image {
     /// An image of the given even size, mid grey.
     pub fn new(width: u32, height: u32) -> Self {
         let luma = width as usize * height as usize;
-        Self {
-            width,
-            height,
-            y: vec![126; luma],
-            u: vec![128; luma / 4],
-            v: vec![128; luma / 4],
-        }
+        Self { width, height, y: vec![126; luma], u: vec![128; luma / 4], v: vec![128; luma / 4] }
     }
 
     /// Converts RGB to BT.601 limited-range 4:2:0. `None` when a side is
@@ -185,7 +167,8 @@ mod tests {
     #[test]
     fn round_trip_keeps_palette_colours_within_a_few_levels() {
         for rgb in [[220, 35, 35], [35, 180, 35], [35, 35, 220], [220, 220, 35], [90, 90, 88]] {
-            let back = Yuv420Image::from_rgb_bt601(&RgbImage::filled(2, 2, rgb)).unwrap().to_rgb_bt601();
+            let back =
+                Yuv420Image::from_rgb_bt601(&RgbImage::filled(2, 2, rgb)).unwrap().to_rgb_bt601();
             let px = back.get(1, 1).unwrap();
             for (a, b) in px.iter().zip(rgb) {
                 assert!((*a as i32 - b as i32).abs() <= 3, "{rgb:?} -> {px:?}");

@@ -7,7 +7,7 @@
 use std::sync::{Arc, Mutex};
 
 use super::kernels::{KernelBindGroups, KernelBuffers, Kernels};
-use super::layout::{FrameSetLayout, GpuCamera, RECORD_BYTES};
+use super::layout::{FrameSetLayout, GpuCamera, TableParams, RECORD_BYTES};
 use super::GpuDetectError;
 
 /// Bytes at the start of a read-back buffer holding the record count;
@@ -37,6 +37,7 @@ fn check_size(what: &'static str, bytes: u64, limits: &wgpu::Limits) -> Result<(
 #[derive(Debug)]
 pub(crate) struct SharedBuffers {
     pub table: wgpu::Buffer,
+    pub params: wgpu::Buffer,
     pub runs: wgpu::Buffer,
     pub parent: wgpu::Buffer,
     pub row_runs: wgpu::Buffer,
@@ -54,13 +55,24 @@ pub(crate) struct SharedBuffers {
 const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE;
 
 impl SharedBuffers {
-    /// `table_words`: the colour table, uploaded once.
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, table_words: &[u32], blob_capacity: u64) -> Self {
-        let table = buffer(device, "detect colour table", table_words.len() as u64 * 4, STORAGE | wgpu::BufferUsages::COPY_DST);
+    /// `table_words`: the colour table, uploaded once with its `params`.
+    pub fn new(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        table_words: &[u32],
+        params: &TableParams,
+        blob_capacity: u64,
+    ) -> Self {
+        let copy_dst = wgpu::BufferUsages::COPY_DST;
+        let table = buffer(device, "detect colour table", table_words.len() as u64 * 4, STORAGE | copy_dst);
         queue.write_buffer(&table, 0, bytemuck::cast_slice(table_words));
+        let size = std::mem::size_of::<TableParams>() as u64;
+        let params_buffer = buffer(device, "detect table params", size, wgpu::BufferUsages::UNIFORM | copy_dst);
+        queue.write_buffer(&params_buffer, 0, bytemuck::bytes_of(params));
         let copy_src = wgpu::BufferUsages::COPY_SRC;
         Self {
             table,
+            params: params_buffer,
             runs: buffer(device, "detect runs", 0, STORAGE),
             parent: buffer(device, "detect run parents", 0, STORAGE),
             row_runs: buffer(device, "detect runs per row", 0, STORAGE),
@@ -186,6 +198,7 @@ impl Slot {
                 cameras: &self.cameras,
                 planes: &self.planes,
                 table: &shared.table,
+                params: &shared.params,
                 runs: &shared.runs,
                 parent: &shared.parent,
                 row_runs: &shared.row_runs,

@@ -20,6 +20,19 @@ pub(crate) fn kernel_source(kernel: &str) -> String {
     format!("{COMMON_WGSL}\n{kernel}")
 }
 
+/// How a kernel binds one buffer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Binding {
+    /// `var<storage, read>`.
+    Read,
+    /// `var<storage, read_write>`.
+    ReadWrite,
+    /// `var<uniform>`.
+    Uniform,
+}
+
+use Binding::{Read, ReadWrite, Uniform};
+
 /// Pipeline and layout; what every kernel struct holds.
 #[derive(Debug)]
 struct Compiled {
@@ -29,22 +42,26 @@ struct Compiled {
 }
 
 impl Compiled {
-    /// `bindings[i]` is binding i: whether it is read-only storage.
+    /// `bindings[i]` is how the kernel binds binding i.
     fn new(
         device: &wgpu::Device,
         label: &'static str,
         source: &str,
         entry_point: &str,
-        read_only: &[bool],
+        bindings: &[Binding],
     ) -> Self {
-        let entries: Vec<wgpu::BindGroupLayoutEntry> = read_only
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
             .iter()
             .enumerate()
-            .map(|(binding, &read_only)| wgpu::BindGroupLayoutEntry {
-                binding: binding as u32,
+            .map(|(index, &binding)| wgpu::BindGroupLayoutEntry {
+                binding: index as u32,
                 visibility: wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only },
+                    ty: match binding {
+                        Read => wgpu::BufferBindingType::Storage { read_only: true },
+                        ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                        Uniform => wgpu::BufferBindingType::Uniform,
+                    },
                     has_dynamic_offset: false,
                     min_binding_size: None,
                 },
@@ -107,6 +124,8 @@ pub(crate) struct KernelBuffers<'a> {
     pub planes: &'a wgpu::Buffer,
     /// The colour table's bytes.
     pub table: &'a wgpu::Buffer,
+    /// The table's grey box, a uniform [`TableParams`](super::layout::TableParams).
+    pub params: &'a wgpu::Buffer,
     /// Runs, one slot per cell.
     pub runs: &'a wgpu::Buffer,
     /// Union-find parents, one per run slot.
@@ -127,12 +146,12 @@ pub(crate) struct ClassifyRunsKernel(Compiled);
 
 impl ClassifyRunsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let read_only = [true, true, true, false, false, false];
-        Self(Compiled::new(device, "detect classify_runs", CLASSIFY_RUNS_WGSL, "classify_runs", &read_only))
+        let bindings = [Read, Read, Read, ReadWrite, ReadWrite, ReadWrite, Uniform];
+        Self(Compiled::new(device, "detect classify_runs", CLASSIFY_RUNS_WGSL, "classify_runs", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        self.0.bind_group(device, &[b.cameras, b.planes, b.table, b.runs, b.parent, b.row_runs])
+        self.0.bind_group(device, &[b.cameras, b.planes, b.table, b.runs, b.parent, b.row_runs, b.params])
     }
 }
 
@@ -142,8 +161,8 @@ pub(crate) struct MergeRunsKernel(Compiled);
 
 impl MergeRunsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let read_only = [true, true, true, false];
-        Self(Compiled::new(device, "detect merge_runs", MERGE_RUNS_WGSL, "merge_runs", &read_only))
+        let bindings = [Read, Read, Read, ReadWrite];
+        Self(Compiled::new(device, "detect merge_runs", MERGE_RUNS_WGSL, "merge_runs", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
@@ -157,8 +176,8 @@ pub(crate) struct RootsKernel(Compiled);
 
 impl RootsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let read_only = [true, true, true, false, false, false, false];
-        Self(Compiled::new(device, "detect roots", ROOTS_WGSL, "roots", &read_only))
+        let bindings = [Read, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite];
+        Self(Compiled::new(device, "detect roots", ROOTS_WGSL, "roots", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
@@ -173,8 +192,8 @@ pub(crate) struct AccumulateKernel(Compiled);
 
 impl AccumulateKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let read_only = [true, true, true, true, true, false];
-        Self(Compiled::new(device, "detect accumulate", ACCUMULATE_WGSL, "accumulate", &read_only))
+        let bindings = [Read, Read, Read, Read, Read, ReadWrite];
+        Self(Compiled::new(device, "detect accumulate", ACCUMULATE_WGSL, "accumulate", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
@@ -277,13 +296,26 @@ mod tests {
         assert_eq!(u32_constant(&module, "TABLE_UV_BITS"), lut::UV_BITS);
     }
 
+    /// Size and member names of a struct of a module.
+    fn struct_layout(module: &naga::Module, name: &str) -> (usize, Vec<String>) {
+        let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).expect(name);
+        let naga::TypeInner::Struct { ref members, span } = ty.inner else { panic!("{name} is a struct") };
+        (span as usize, members.iter().map(|m| m.name.clone().unwrap_or_default()).collect())
+    }
+
+    #[test]
+    fn the_table_params_struct_matches_the_host() {
+        let module = parse_and_validate("classify_runs", CLASSIFY_RUNS_WGSL);
+        let (size, names) = struct_layout(&module, "Params");
+        assert_eq!(size, std::mem::size_of::<super::super::layout::TableParams>());
+        assert_eq!(names[..5], ["u_low", "u_span", "v_low", "v_span", "grey_box"]);
+    }
+
     #[test]
     fn the_camera_struct_matches_the_host() {
         let module = parse_and_validate("merge_runs", MERGE_RUNS_WGSL);
-        let (_, camera) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Camera")).unwrap();
-        let naga::TypeInner::Struct { ref members, span } = camera.inner else { panic!("Camera is a struct") };
-        assert_eq!(span as usize, std::mem::size_of::<super::super::layout::GpuCamera>());
-        let names: Vec<_> = members.iter().map(|m| m.name.as_deref().unwrap()).collect();
+        let (size, names) = struct_layout(&module, "Camera");
+        assert_eq!(size, std::mem::size_of::<super::super::layout::GpuCamera>());
         assert_eq!(
             names,
             [

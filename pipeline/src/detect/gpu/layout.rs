@@ -5,7 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::GpuDetectError;
-use crate::detect::{Blob, CellBox};
+use crate::detect::{lut, Blob, CellBox};
 use crate::frame::YuvFrame;
 
 /// Invocations (cell rows) per workgroup; `ROWS_PER_WORKGROUP` in
@@ -43,6 +43,76 @@ pub(crate) struct GpuCamera {
     pub slot_offset: u32,
     /// First row in the row-count buffer.
     pub row_offset: u32,
+}
+
+/// The colour table's grey box: chroma where every luma classifies as 0,
+/// so the classifier can skip chunks inside it. `Params` in
+/// detect_classify_runs.wgsl.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+pub(crate) struct TableParams {
+    /// Lowest U of the box.
+    pub u_low: u32,
+    /// U range above `u_low`, below 128.
+    pub u_span: u32,
+    /// Lowest V of the box.
+    pub v_low: u32,
+    /// V range above `v_low`, below 128.
+    pub v_span: u32,
+    /// 0 when the table has no box around (128, 128).
+    pub grey_box: u32,
+    _padding: [u32; 3],
+}
+
+impl TableParams {
+    /// The largest box of chroma bins around U = V = 128, grown one side
+    /// at a time, whose bins classify as 0 at every luma.
+    pub fn from_table(table: &[u8]) -> Self {
+        let (y_bins, uv_bins) = (1usize << lut::Y_BITS, 1usize << lut::UV_BITS);
+        let clear = |u_bin: usize, v_bin: usize| {
+            (0..y_bins).all(|y_bin| table[(y_bin * uv_bins + u_bin) * uv_bins + v_bin] == 0)
+        };
+        let centre = 128 >> (8 - lut::UV_BITS);
+        let mut params = Self { u_low: 0, u_span: 0, v_low: 0, v_span: 0, grey_box: 0, _padding: [0; 3] };
+        if !clear(centre, centre) {
+            return params;
+        }
+        let (mut u0, mut u1, mut v0, mut v1) = (centre, centre, centre, centre);
+        // A span of 32 bins is 128 values, one too many for the kernel's test.
+        let max_bins = 128 >> (8 - lut::UV_BITS);
+        loop {
+            let grown = (u0, u1, v0, v1);
+            if u1 - u0 + 1 < max_bins && u0 > 0 && (v0..=v1).all(|v| clear(u0 - 1, v)) {
+                u0 -= 1;
+            }
+            if u1 - u0 + 1 < max_bins && u1 + 1 < uv_bins && (v0..=v1).all(|v| clear(u1 + 1, v)) {
+                u1 += 1;
+            }
+            if v1 - v0 + 1 < max_bins && v0 > 0 && (u0..=u1).all(|u| clear(u, v0 - 1)) {
+                v0 -= 1;
+            }
+            if v1 - v0 + 1 < max_bins && v1 + 1 < uv_bins && (u0..=u1).all(|u| clear(u, v1 + 1)) {
+                v1 += 1;
+            }
+            if grown == (u0, u1, v0, v1) {
+                break;
+            }
+        }
+        let bin = 1u32 << (8 - lut::UV_BITS);
+        params.u_low = u0 as u32 * bin;
+        params.u_span = (u1 - u0 + 1) as u32 * bin - 1;
+        params.v_low = v0 as u32 * bin;
+        params.v_span = (v1 - v0 + 1) as u32 * bin - 1;
+        params.grey_box = 1;
+        params
+    }
+
+    /// Whether (U, V) lies in the box.
+    #[cfg(test)]
+    fn contains(&self, u: u8, v: u8) -> bool {
+        let within = |x: u8, low: u32, span: u32| (x as u32).wrapping_sub(low) <= span;
+        self.grey_box != 0 && within(u, self.u_low, self.u_span) && within(v, self.v_low, self.v_span)
+    }
 }
 
 impl GpuCamera {
@@ -118,8 +188,7 @@ impl FrameSetLayout {
     }
 
     /// Copies the frames' planes into `out` (`plane_bytes` long: the
-    /// upload buffer's staging memory), each row padded with zeros to whole
-    /// chunks.
+    /// upload buffer's staging memory), each row padded to whole chunks.
     pub fn write_planes(&self, frames: &[YuvFrame<'_>], mut out: wgpu::WriteOnly<'_, [u8]>) {
         debug_assert_eq!(out.len() as u64, self.plane_bytes);
         for (camera, frame) in self.cameras.iter().zip(frames) {
@@ -127,18 +196,20 @@ impl FrameSetLayout {
             let luma_row_bytes = 2 * chroma_row_bytes;
             let (width, cell_width) = (frame.width as usize, camera.cell_width as usize);
             let rows = camera.cell_height as usize;
+            // Chroma is padded grey, so padding never makes a chunk look
+            // coloured (the kernel masks padding cells out regardless).
             let planes = [
-                (camera.y_offset, frame.y, frame.y_stride, width, luma_row_bytes, 2 * rows),
-                (camera.u_offset, frame.u, frame.uv_stride, cell_width, chroma_row_bytes, rows),
-                (camera.v_offset, frame.v, frame.uv_stride, cell_width, chroma_row_bytes, rows),
+                (camera.y_offset, frame.y, frame.y_stride, width, luma_row_bytes, 2 * rows, 0),
+                (camera.u_offset, frame.u, frame.uv_stride, cell_width, chroma_row_bytes, rows, 128),
+                (camera.v_offset, frame.v, frame.uv_stride, cell_width, chroma_row_bytes, rows, 128),
             ];
-            for (offset, plane, stride, row_bytes, padded, row_count) in planes {
+            for (offset, plane, stride, row_bytes, padded, row_count, padding) in planes {
                 let plane_start = offset as usize * CHUNK_BYTES;
                 for row in 0..row_count {
                     let start = plane_start + row * padded;
                     let source = &plane[row * stride..row * stride + row_bytes];
                     out.slice(start..start + row_bytes).copy_from_slice(source);
-                    out.slice(start + row_bytes..start + padded).fill(0);
+                    out.slice(start + row_bytes..start + padded).fill(padding);
                 }
             }
         }
@@ -201,6 +272,29 @@ mod tests {
     use crate::frame::OwnedYuvFrame;
 
     #[test]
+    fn the_grey_box_holds_only_colourless_chroma() {
+        let table = crate::detect::ColourTable::default();
+        let params = TableParams::from_table(table.as_bytes());
+        assert_eq!(params.grey_box, 1);
+        assert!(params.u_span < 128 && params.v_span < 128);
+        // Wide enough for a noisy grey floor.
+        assert!(params.contains(124, 132) && params.contains(132, 124), "{params:?}");
+        for u in 0..=255u8 {
+            for v in 0..=255u8 {
+                if params.contains(u, v) {
+                    for y in 0..=255u8 {
+                        assert_eq!(table.classify(y, u, v), 0, "({y}, {u}, {v}) in {params:?}");
+                    }
+                }
+            }
+        }
+        // A table colouring grey has no box.
+        let mut grey = vec![0u8; lut::TABLE_LEN];
+        grey[lut::table_index(100, 128, 128)] = 1;
+        assert_eq!(TableParams::from_table(&grey).grey_box, 0);
+    }
+
+    #[test]
     fn cameras_follow_each_other_in_whole_chunks() {
         let small = OwnedYuvFrame::filled(34, 6, [1, 2, 3]);
         let large = OwnedYuvFrame::filled(64, 4, [4, 5, 6]);
@@ -216,7 +310,7 @@ mod tests {
     }
 
     #[test]
-    fn planes_are_copied_row_by_row_with_zero_padding() {
+    fn planes_are_copied_row_by_row_with_padding() {
         let mut frame = OwnedYuvFrame::filled(2, 2, [9, 7, 5]);
         frame.y = vec![1, 2, 3, 4];
         let layout = FrameSetLayout::new(&[frame.as_frame()]).unwrap();
@@ -226,7 +320,7 @@ mod tests {
         assert!(out[2..32].iter().all(|&b| b == 0));
         assert_eq!(&out[32..34], &[3, 4]);
         assert_eq!((out[64], out[80]), (7, 5));
-        assert!(out[65..80].iter().all(|&b| b == 0));
+        assert!(out[65..80].iter().all(|&b| b == 128));
     }
 
     #[test]

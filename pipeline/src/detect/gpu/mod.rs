@@ -35,7 +35,7 @@ use std::sync::{Arc, Mutex};
 
 use buffers::{Job, SharedBuffers, Slot, COUNT_BYTES};
 use kernels::Kernels;
-use layout::{FrameSetLayout, RECORD_BYTES, RECORD_WORDS};
+use layout::{FrameSetLayout, TableParams, RECORD_BYTES, RECORD_WORDS};
 
 use super::{Blob, ColourTable};
 use crate::frame::{FrameError, YuvFrame};
@@ -156,7 +156,8 @@ impl GpuDetector {
             .collect();
         let device = context.device();
         let kernels = Kernels::new(device);
-        let shared = SharedBuffers::new(device, context.queue(), &words, INITIAL_BLOBS_PER_CAMERA);
+        let params = TableParams::from_table(bytes);
+        let shared = SharedBuffers::new(device, context.queue(), &words, &params, INITIAL_BLOBS_PER_CAMERA);
         context.check()?;
         Ok(Self {
             detector_id: NEXT_DETECTOR_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
@@ -202,10 +203,13 @@ impl GpuDetector {
         slot.fit(device, &layout, self.shared.blob_capacity, &limits)?;
         if !slot.upload(self.context.queue(), &layout, frames) {
             self.context.check()?;
+            let adapter = self.context.adapter_name().to_string();
+            let message = "the queue refused to stage the planes".to_string();
+            return Err(GpuError::Device { adapter, message }.into());
         }
         let serial = self.next_serial;
         self.next_serial += 1;
-        let job = self.run(slot_index, layout, serial);
+        let job = self.encode_and_submit(slot_index, layout, serial);
         self.slots[slot_index].job = Some(job);
         self.context.check()?;
         Ok(Ticket { detector: self.detector_id, slot: slot_index, serial })
@@ -213,7 +217,7 @@ impl GpuDetector {
 
     /// Encodes and submits the kernels for the planes in slot `slot_index`,
     /// and asks for its read-back to be mapped.
-    fn run(&mut self, slot_index: usize, layout: FrameSetLayout, serial: u64) -> Job {
+    fn encode_and_submit(&mut self, slot_index: usize, layout: FrameSetLayout, serial: u64) -> Job {
         let device = self.context.device();
         let slot = &mut self.slots[slot_index];
         let groups = slot.bind_groups(device, &self.kernels, &self.shared);
@@ -314,7 +318,7 @@ impl GpuDetector {
             let device = self.context.device();
             self.shared.fit_blobs(device, count, &limits)?;
             self.slots[slot_index].fit(device, &job.layout, self.shared.blob_capacity, &limits)?;
-            let rerun = self.run(slot_index, job.layout, job.serial);
+            let rerun = self.encode_and_submit(slot_index, job.layout, job.serial);
             self.slots[slot_index].job = Some(rerun);
             let submission = self.slots[slot_index].job.as_ref().map(|job| job.submission.clone());
             self.context.wait(submission)?;
