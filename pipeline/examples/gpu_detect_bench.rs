@@ -48,24 +48,36 @@ fn process_cpu_ns() -> Option<u64> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let repetitions: usize = std::env::args().nth(1).and_then(|n| n.parse().ok()).unwrap_or(100).max(1);
+    let repetitions: usize =
+        std::env::args().nth(1).and_then(|n| n.parse().ok()).unwrap_or(100).max(1);
     let table = ColourTable::default();
     let context = GpuContext::new()?;
-    println!("adapter: {} ({:?}), {repetitions} repetitions", context.adapter_name(), context.adapter_kind());
+    println!(
+        "adapter: {} ({:?}), {repetitions} repetitions",
+        context.adapter_name(),
+        context.adapter_kind()
+    );
     let mut detector = GpuDetector::new(context, &table)?;
     let mut labeller = CpuLabeller::new();
     let mut blobs: Vec<Blob> = Vec::new();
 
     for (name, scene) in [
         ("14-cell tags, 2-cell lane", FloorScene::hd(0)),
-        ("20-cell tags, 6-cell lane", FloorScene { tag_cells: 20, lane_cells: 6, ..FloorScene::hd(0) }),
+        (
+            "20-cell tags, 6-cell lane",
+            FloorScene { tag_cells: 20, lane_cells: 6, ..FloorScene::hd(0) },
+        ),
     ] {
         let frames: Vec<OwnedYuvFrame> =
             (0..4).map(|seed| FloorScene { seed: scene.seed + seed, ..scene }.render()).collect();
         let views: Vec<YuvFrame<'_>> = frames.iter().map(|f| f.as_frame()).collect();
         labeller.label(&table, &views[0], &mut blobs);
         let coloured = blobs.iter().map(|b| b.m00).sum::<u64>() as f64 / (640.0 * 360.0);
-        println!("\n{name}: {:.1} % of cells coloured, {} blobs in camera 0", 100.0 * coloured, blobs.len());
+        println!(
+            "\n{name}: {:.1} % of cells coloured, {} blobs in camera 0",
+            100.0 * coloured,
+            blobs.len()
+        );
         for cameras in [1, 4] {
             let set = &views[..cameras];
             let blocking = time(repetitions, || {

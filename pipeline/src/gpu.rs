@@ -150,12 +150,10 @@ impl GpuContext {
             required_limits: adapter.limits(),
             ..Default::default()
         };
-        let (device, queue) = pollster::block_on(adapter.request_device(&descriptor)).map_err(
-            |error| GpuError::RequestDevice {
-                adapter: adapter_name.clone(),
-                reason: error.to_string(),
-            },
-        )?;
+        let (device, queue) =
+            pollster::block_on(adapter.request_device(&descriptor)).map_err(|error| {
+                GpuError::RequestDevice { adapter: adapter_name.clone(), reason: error.to_string() }
+            })?;
         let health = Arc::new(DeviceHealth::default());
         let lost = Arc::clone(&health);
         device.set_device_lost_callback(move |reason, message| {
@@ -273,7 +271,9 @@ mod tests {
     fn the_installed_adapter_opens_and_reports_its_kind() {
         let context = match GpuContext::new() {
             Ok(context) => context,
-            Err(error) => panic!("GPU tests need an adapter (make test installs lavapipe): {error}"),
+            Err(error) => {
+                panic!("GPU tests need an adapter (make test installs lavapipe): {error}")
+            }
         };
         let limits = context.limits();
         eprintln!(

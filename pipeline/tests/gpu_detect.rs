@@ -56,7 +56,8 @@ impl Classes {
             frame.v[cell] = 125 + wobble(16, 3) as u8;
             let (x, y) = (cell % width, cell / width);
             for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                frame.y[(2 * y + dy) * 2 * width + 2 * x + dx] = 90 + wobble(20 + dx as u32 + 2 * dy as u32, 10) as u8;
+                frame.y[(2 * y + dy) * 2 * width + 2 * x + dx] =
+                    90 + wobble(20 + dx as u32 + 2 * dy as u32, 10) as u8;
             }
             debug_assert_eq!(table.classify(100, frame.u[cell], frame.v[cell]), 0);
         }
@@ -70,7 +71,8 @@ fn assert_gpu_equals_cpu(detector: &mut GpuDetector, images: &[Classes]) {
     let table = ColourTable::default();
     let frames: Vec<OwnedYuvFrame> = images.iter().map(|image| image.frame(&table)).collect();
     assert_frames_equal(detector, &table, &frames);
-    let frames: Vec<OwnedYuvFrame> = images.iter().map(|image| image.frame_on_grey_floor(&table)).collect();
+    let frames: Vec<OwnedYuvFrame> =
+        images.iter().map(|image| image.frame_on_grey_floor(&table)).collect();
     assert_frames_equal(detector, &table, &frames);
 }
 
@@ -200,7 +202,9 @@ fn frame_sets_in_flight_come_back_in_any_order() {
     let table = ColourTable::default();
     let mut detector = detector();
     let mut sets: Vec<Vec<OwnedYuvFrame>> = (0..4)
-        .map(|seed| vec![noise(90, 60, 0.2, 3, seed).frame(&table), spiral(9 + seed as usize).frame(&table)])
+        .map(|seed| {
+            vec![noise(90, 60, 0.2, 3, seed).frame(&table), spiral(9 + seed as usize).frame(&table)]
+        })
         .collect();
     // The second set overflows the first blob table while the others are
     // in flight: it is run again from its own slot when collected.
@@ -256,7 +260,10 @@ fn bad_frames_are_errors_naming_the_camera() {
     assert!(matches!(error, GpuDetectError::Frame { camera: 1, .. }), "{error}");
     assert!(error.to_string().starts_with("camera 1:"), "{error}");
     // The detector is still usable.
-    assert_eq!(detector.detect(&[good.as_frame()]).unwrap()[0], cpu_blobs(&table, &good.as_frame()));
+    assert_eq!(
+        detector.detect(&[good.as_frame()]).unwrap()[0],
+        cpu_blobs(&table, &good.as_frame())
+    );
 }
 
 #[test]
@@ -278,7 +285,15 @@ fn strided_frames_match() {
         u[row * uv_stride..row * uv_stride + w].copy_from_slice(&image.u[row * w..(row + 1) * w]);
         v[row * uv_stride..row * uv_stride + w].copy_from_slice(&image.v[row * w..(row + 1) * w]);
     }
-    let strided = YuvFrame { width: image.width, height: image.height, y: &y, y_stride, u: &u, v: &v, uv_stride };
+    let strided = YuvFrame {
+        width: image.width,
+        height: image.height,
+        y: &y,
+        y_stride,
+        u: &u,
+        v: &v,
+        uv_stride,
+    };
     let gpu = detector.detect(&[strided]).unwrap();
     assert_eq!(gpu[0], cpu_blobs(&table, &image.as_frame()));
 }

@@ -14,7 +14,12 @@ use super::GpuDetectError;
 /// records follow (16 keeps them aligned for any copy).
 pub(crate) const COUNT_BYTES: u64 = 16;
 
-fn buffer(device: &wgpu::Device, label: &str, size: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
+fn buffer(
+    device: &wgpu::Device,
+    label: &str,
+    size: u64,
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
         // Bindings cannot be empty; copies need multiples of 4.
@@ -64,10 +69,12 @@ impl SharedBuffers {
         blob_capacity: u64,
     ) -> Self {
         let copy_dst = wgpu::BufferUsages::COPY_DST;
-        let table = buffer(device, "detect colour table", table_words.len() as u64 * 4, STORAGE | copy_dst);
+        let table =
+            buffer(device, "detect colour table", table_words.len() as u64 * 4, STORAGE | copy_dst);
         queue.write_buffer(&table, 0, bytemuck::cast_slice(table_words));
         let size = std::mem::size_of::<TableParams>() as u64;
-        let params_buffer = buffer(device, "detect table params", size, wgpu::BufferUsages::UNIFORM | copy_dst);
+        let params_buffer =
+            buffer(device, "detect table params", size, wgpu::BufferUsages::UNIFORM | copy_dst);
         queue.write_buffer(&params_buffer, 0, bytemuck::bytes_of(params));
         let copy_src = wgpu::BufferUsages::COPY_SRC;
         Self {
@@ -77,8 +84,18 @@ impl SharedBuffers {
             parent: buffer(device, "detect run parents", 0, STORAGE),
             row_runs: buffer(device, "detect runs per row", 0, STORAGE),
             blob_of_slot: buffer(device, "detect blob of root run", 0, STORAGE),
-            blobs: buffer(device, "detect blob records", blob_capacity * RECORD_BYTES, STORAGE | copy_src),
-            blob_count: buffer(device, "detect blob count", 16, STORAGE | copy_src | wgpu::BufferUsages::COPY_DST),
+            blobs: buffer(
+                device,
+                "detect blob records",
+                blob_capacity * RECORD_BYTES,
+                STORAGE | copy_src,
+            ),
+            blob_count: buffer(
+                device,
+                "detect blob count",
+                16,
+                STORAGE | copy_src | wgpu::BufferUsages::COPY_DST,
+            ),
             cells: 0,
             rows: 0,
             blob_capacity,
@@ -87,12 +104,18 @@ impl SharedBuffers {
     }
 
     /// Grows the run and row buffers to hold `layout`.
-    pub fn fit(&mut self, device: &wgpu::Device, layout: &FrameSetLayout, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
+    pub fn fit(
+        &mut self,
+        device: &wgpu::Device,
+        layout: &FrameSetLayout,
+        limits: &wgpu::Limits,
+    ) -> Result<(), GpuDetectError> {
         if layout.cells > self.cells {
             check_size("runs", layout.cells * 8, limits)?;
             self.runs = buffer(device, "detect runs", layout.cells * 8, STORAGE);
             self.parent = buffer(device, "detect run parents", layout.cells * 4, STORAGE);
-            self.blob_of_slot = buffer(device, "detect blob of root run", layout.cells * 4, STORAGE);
+            self.blob_of_slot =
+                buffer(device, "detect blob of root run", layout.cells * 4, STORAGE);
             self.cells = layout.cells;
             self.generation += 1;
         }
@@ -106,7 +129,12 @@ impl SharedBuffers {
     }
 
     /// Grows the blob table to at least `records`.
-    pub fn fit_blobs(&mut self, device: &wgpu::Device, records: u64, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
+    pub fn fit_blobs(
+        &mut self,
+        device: &wgpu::Device,
+        records: u64,
+        limits: &wgpu::Limits,
+    ) -> Result<(), GpuDetectError> {
         if records > self.blob_capacity {
             let capacity = records.next_power_of_two();
             check_size("blob records", capacity * RECORD_BYTES, limits)?;
@@ -152,7 +180,12 @@ impl Slot {
         Self {
             planes: buffer(device, "detect planes", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
             cameras: buffer(device, "detect cameras", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
-            readback: buffer(device, "detect blob read-back", 0, wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST),
+            readback: buffer(
+                device,
+                "detect blob read-back",
+                0,
+                wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            ),
             bind_groups: None,
             job: None,
         }
@@ -169,13 +202,23 @@ impl Slot {
     ) -> Result<(), GpuDetectError> {
         if layout.plane_bytes > self.planes.size() {
             check_size("planes", layout.plane_bytes, limits)?;
-            self.planes = buffer(device, "detect planes", layout.plane_bytes, STORAGE | wgpu::BufferUsages::COPY_DST);
+            self.planes = buffer(
+                device,
+                "detect planes",
+                layout.plane_bytes,
+                STORAGE | wgpu::BufferUsages::COPY_DST,
+            );
             self.bind_groups = None;
         }
         let camera_bytes = std::mem::size_of_val(layout.cameras.as_slice()) as u64;
         if camera_bytes > self.cameras.size() {
             check_size("cameras", camera_bytes, limits)?;
-            self.cameras = buffer(device, "detect cameras", camera_bytes, STORAGE | wgpu::BufferUsages::COPY_DST);
+            self.cameras = buffer(
+                device,
+                "detect cameras",
+                camera_bytes,
+                STORAGE | wgpu::BufferUsages::COPY_DST,
+            );
             self.bind_groups = None;
         }
         let readback_bytes = COUNT_BYTES + blob_capacity * RECORD_BYTES;
@@ -192,8 +235,14 @@ impl Slot {
 
     /// The kernels' bind groups over this slot's and the shared buffers,
     /// rebuilt when any of them was replaced.
-    pub fn bind_groups(&mut self, device: &wgpu::Device, kernels: &Kernels, shared: &SharedBuffers) -> &KernelBindGroups {
-        if self.bind_groups.as_ref().is_none_or(|(generation, _)| *generation != shared.generation) {
+    pub fn bind_groups(
+        &mut self,
+        device: &wgpu::Device,
+        kernels: &Kernels,
+        shared: &SharedBuffers,
+    ) -> &KernelBindGroups {
+        if self.bind_groups.as_ref().is_none_or(|(generation, _)| *generation != shared.generation)
+        {
             let buffers = KernelBuffers {
                 cameras: &self.cameras,
                 planes: &self.planes,
@@ -212,8 +261,17 @@ impl Slot {
     }
 
     /// Writes `layout`'s planes and camera table for the next submission.
-    pub fn upload(&self, queue: &wgpu::Queue, layout: &FrameSetLayout, frames: &[crate::frame::YuvFrame<'_>]) -> bool {
-        queue.write_buffer(&self.cameras, 0, bytemuck::cast_slice::<GpuCamera, u8>(&layout.cameras));
+    pub fn upload(
+        &self,
+        queue: &wgpu::Queue,
+        layout: &FrameSetLayout,
+        frames: &[crate::frame::YuvFrame<'_>],
+    ) -> bool {
+        queue.write_buffer(
+            &self.cameras,
+            0,
+            bytemuck::cast_slice::<GpuCamera, u8>(&layout.cameras),
+        );
         let Some(size) = wgpu::BufferSize::new(layout.plane_bytes) else {
             return true;
         };

@@ -45,14 +45,21 @@ impl FloorScene {
             *u = (128 + random.below(7) as i32 - 3) as u8;
             *v = (128 + random.below(7) as i32 - 3) as u8;
         }
-        let paint = |frame: &mut OwnedYuvFrame, cx: usize, cy: usize, colour: Colour, random: &mut XorShift| {
+        let paint = |frame: &mut OwnedYuvFrame,
+                     cx: usize,
+                     cy: usize,
+                     colour: Colour,
+                     random: &mut XorShift| {
             let [y, u, v] = rgb_to_yuv(colour.print_srgb().map(f64::from));
             for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                 let noisy = y + random.below(5) as f64 - 2.0;
-                frame.y[(2 * cy + dy) * width + 2 * cx + dx] = noisy.round().clamp(0.0, 255.0) as u8;
+                frame.y[(2 * cy + dy) * width + 2 * cx + dx] =
+                    noisy.round().clamp(0.0, 255.0) as u8;
             }
-            frame.u[cy * cell_width + cx] = (u + random.below(3) as f64 - 1.0).round().clamp(0.0, 255.0) as u8;
-            frame.v[cy * cell_width + cx] = (v + random.below(3) as f64 - 1.0).round().clamp(0.0, 255.0) as u8;
+            frame.u[cy * cell_width + cx] =
+                (u + random.below(3) as f64 - 1.0).round().clamp(0.0, 255.0) as u8;
+            frame.v[cy * cell_width + cx] =
+                (v + random.below(3) as f64 - 1.0).round().clamp(0.0, 255.0) as u8;
         };
         // Strips on a grid of columns x rows, alternately horizontal and
         // vertical, away from the lane.
@@ -71,7 +78,11 @@ impl FloorScene {
                 *colour = Colour::ALL[palette_index];
                 palette_index = (palette_index + 1 + random.below(5) as usize) % 6;
             }
-            let (span_x, span_y) = if horizontal { (strip_long, self.tag_cells) } else { (self.tag_cells, strip_long) };
+            let (span_x, span_y) = if horizontal {
+                (strip_long, self.tag_cells)
+            } else {
+                (self.tag_cells, strip_long)
+            };
             for cy in y0..(y0 + span_y).min(cell_height) {
                 for cx in x0..(x0 + span_x).min(cell_width) {
                     let along = if horizontal { cx - x0 } else { cy - y0 };

@@ -108,7 +108,13 @@ impl Compiled {
         })
     }
 
-    fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, bind_group: &wgpu::BindGroup, x: u32, y: u32) {
+    fn dispatch(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        bind_group: &wgpu::BindGroup,
+        x: u32,
+        y: u32,
+    ) {
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, bind_group, &[]);
         pass.dispatch_workgroups(x, y, 1);
@@ -147,11 +153,20 @@ pub(crate) struct ClassifyRunsKernel(Compiled);
 impl ClassifyRunsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
         let bindings = [Read, Read, Read, ReadWrite, ReadWrite, ReadWrite, Uniform];
-        Self(Compiled::new(device, "detect classify_runs", CLASSIFY_RUNS_WGSL, "classify_runs", &bindings))
+        Self(Compiled::new(
+            device,
+            "detect classify_runs",
+            CLASSIFY_RUNS_WGSL,
+            "classify_runs",
+            &bindings,
+        ))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        self.0.bind_group(device, &[b.cameras, b.planes, b.table, b.runs, b.parent, b.row_runs, b.params])
+        self.0.bind_group(
+            device,
+            &[b.cameras, b.planes, b.table, b.runs, b.parent, b.row_runs, b.params],
+        )
     }
 }
 
@@ -181,7 +196,8 @@ impl RootsKernel {
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        let buffers = [b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs, b.blob_count];
+        let buffers =
+            [b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs, b.blob_count];
         self.0.bind_group(device, &buffers)
     }
 }
@@ -197,7 +213,8 @@ impl AccumulateKernel {
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        self.0.bind_group(device, &[b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs])
+        self.0
+            .bind_group(device, &[b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs])
     }
 }
 
@@ -224,7 +241,11 @@ impl Kernels {
         }
     }
 
-    pub fn bind_groups(&self, device: &wgpu::Device, buffers: &KernelBuffers<'_>) -> KernelBindGroups {
+    pub fn bind_groups(
+        &self,
+        device: &wgpu::Device,
+        buffers: &KernelBuffers<'_>,
+    ) -> KernelBindGroups {
         KernelBindGroups([
             self.classify_runs.bind_group(device, buffers),
             self.merge_runs.bind_group(device, buffers),
@@ -234,7 +255,13 @@ impl Kernels {
     }
 
     /// Records the four dispatches, `x` workgroups of rows by `cameras`.
-    pub fn encode(&self, pass: &mut wgpu::ComputePass<'_>, groups: &KernelBindGroups, x: u32, cameras: u32) {
+    pub fn encode(
+        &self,
+        pass: &mut wgpu::ComputePass<'_>,
+        groups: &KernelBindGroups,
+        x: u32,
+        cameras: u32,
+    ) {
         let [classify, merge, roots, accumulate] = &groups.0;
         self.classify_runs.0.dispatch(pass, classify, x, cameras);
         self.merge_runs.0.dispatch(pass, merge, x, cameras);
@@ -253,9 +280,12 @@ mod tests {
         let source = kernel_source(kernel);
         let module = naga::front::wgsl::parse_str(&source)
             .unwrap_or_else(|error| panic!("{name}: {}", error.emit_to_string(&source)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-            .validate(&module)
-            .unwrap_or_else(|error| panic!("{name}: {}", error.emit_to_string(&source)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|error| panic!("{name}: {}", error.emit_to_string(&source)));
         module
     }
 
@@ -298,8 +328,11 @@ mod tests {
 
     /// Size and member names of a struct of a module.
     fn struct_layout(module: &naga::Module, name: &str) -> (usize, Vec<String>) {
-        let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).expect(name);
-        let naga::TypeInner::Struct { ref members, span } = ty.inner else { panic!("{name} is a struct") };
+        let (_, ty) =
+            module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).expect(name);
+        let naga::TypeInner::Struct { ref members, span } = ty.inner else {
+            panic!("{name} is a struct")
+        };
         (span as usize, members.iter().map(|m| m.name.clone().unwrap_or_default()).collect())
     }
 

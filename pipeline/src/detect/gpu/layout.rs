@@ -73,7 +73,8 @@ impl TableParams {
             (0..y_bins).all(|y_bin| table[(y_bin * uv_bins + u_bin) * uv_bins + v_bin] == 0)
         };
         let centre = 128 >> (8 - lut::UV_BITS);
-        let mut params = Self { u_low: 0, u_span: 0, v_low: 0, v_span: 0, grey_box: 0, _padding: [0; 3] };
+        let mut params =
+            Self { u_low: 0, u_span: 0, v_low: 0, v_span: 0, grey_box: 0, _padding: [0; 3] };
         if !clear(centre, centre) {
             return params;
         }
@@ -111,7 +112,9 @@ impl TableParams {
     #[cfg(test)]
     fn contains(&self, u: u8, v: u8) -> bool {
         let within = |x: u8, low: u32, span: u32| (x as u32).wrapping_sub(low) <= span;
-        self.grey_box != 0 && within(u, self.u_low, self.u_span) && within(v, self.v_low, self.v_span)
+        self.grey_box != 0
+            && within(u, self.u_low, self.u_span)
+            && within(v, self.v_low, self.v_span)
     }
 }
 
@@ -200,8 +203,24 @@ impl FrameSetLayout {
             // coloured (the kernel masks padding cells out regardless).
             let planes = [
                 (camera.y_offset, frame.y, frame.y_stride, width, luma_row_bytes, 2 * rows, 0),
-                (camera.u_offset, frame.u, frame.uv_stride, cell_width, chroma_row_bytes, rows, 128),
-                (camera.v_offset, frame.v, frame.uv_stride, cell_width, chroma_row_bytes, rows, 128),
+                (
+                    camera.u_offset,
+                    frame.u,
+                    frame.uv_stride,
+                    cell_width,
+                    chroma_row_bytes,
+                    rows,
+                    128,
+                ),
+                (
+                    camera.v_offset,
+                    frame.v,
+                    frame.uv_stride,
+                    cell_width,
+                    chroma_row_bytes,
+                    rows,
+                    128,
+                ),
             ];
             for (offset, plane, stride, row_bytes, padded, row_count, padding) in planes {
                 let plane_start = offset as usize * CHUNK_BYTES;
@@ -230,10 +249,11 @@ impl FrameSetLayout {
         let mut keyed: Vec<Vec<(u32, Blob)>> = vec![Vec::new(); self.cameras.len()];
         for record in records.chunks_exact(RECORD_WORDS) {
             let first_slot = record[0];
-            let camera = self
-                .camera_of_slot(first_slot)
-                .ok_or_else(|| format!("blob record names run slot {first_slot}, past every camera"))?;
-            let moment = |index: usize| record[6 + 2 * index] as u64 | (record[7 + 2 * index] as u64) << 32;
+            let camera = self.camera_of_slot(first_slot).ok_or_else(|| {
+                format!("blob record names run slot {first_slot}, past every camera")
+            })?;
+            let moment =
+                |index: usize| record[6 + 2 * index] as u64 | (record[7 + 2 * index] as u64) << 32;
             let blob = Blob {
                 class: u8::try_from(record[1]).map_err(|_| format!("blob class {}", record[1]))?,
                 m00: moment(0),
@@ -242,7 +262,12 @@ impl FrameSetLayout {
                 m20: moment(3),
                 m11: moment(4),
                 m02: moment(5),
-                bbox: CellBox { x_min: record[2], x_max: record[3], y_min: record[4], y_max: record[5] },
+                bbox: CellBox {
+                    x_min: record[2],
+                    x_max: record[3],
+                    y_min: record[4],
+                    y_max: record[5],
+                },
             };
             keyed[camera].push((first_slot, blob));
         }
@@ -327,7 +352,8 @@ mod tests {
     fn strided_planes_lose_their_stride() {
         let y: Vec<u8> = (0..40).collect();
         let uv = [8u8, 9, 0, 0, 10, 11];
-        let frame = YuvFrame { width: 4, height: 4, y: &y, y_stride: 10, u: &uv, v: &uv, uv_stride: 4 };
+        let frame =
+            YuvFrame { width: 4, height: 4, y: &y, y_stride: 10, u: &uv, v: &uv, uv_stride: 4 };
         let layout = FrameSetLayout::new(&[frame]).unwrap();
         let mut out = vec![0u8; layout.plane_bytes as usize];
         layout.write_planes(&[frame], (&mut out[..]).into());

@@ -85,7 +85,9 @@ pub enum GpuDetectError {
         limit: u64,
     },
     /// The colour table holds a class the kernels cannot pack.
-    #[error("colour table entry {index} has class {class}; the GPU backend packs classes below 16")]
+    #[error(
+        "colour table entry {index} has class {class}; the GPU backend packs classes below 16"
+    )]
     TableClass {
         /// Table index.
         index: usize,
@@ -157,7 +159,8 @@ impl GpuDetector {
         let device = context.device();
         let kernels = Kernels::new(device);
         let params = TableParams::from_table(bytes);
-        let shared = SharedBuffers::new(device, context.queue(), &words, &params, INITIAL_BLOBS_PER_CAMERA);
+        let shared =
+            SharedBuffers::new(device, context.queue(), &words, &params, INITIAL_BLOBS_PER_CAMERA);
         context.check()?;
         Ok(Self {
             detector_id: NEXT_DETECTOR_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
@@ -222,17 +225,30 @@ impl GpuDetector {
         let slot = &mut self.slots[slot_index];
         let groups = slot.bind_groups(device, &self.kernels, &self.shared);
         let blob_capacity = self.shared.blob_capacity;
-        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("detect frame set") });
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("detect frame set"),
+        });
         encoder.clear_buffer(&self.shared.blob_count, 0, None);
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("detect frame set"),
                 timestamp_writes: None,
             });
-            self.kernels.encode(&mut pass, groups, layout.workgroups_x(), layout.cameras.len() as u32);
+            self.kernels.encode(
+                &mut pass,
+                groups,
+                layout.workgroups_x(),
+                layout.cameras.len() as u32,
+            );
         }
         encoder.copy_buffer_to_buffer(&self.shared.blob_count, 0, &slot.readback, 0, 4);
-        encoder.copy_buffer_to_buffer(&self.shared.blobs, 0, &slot.readback, COUNT_BYTES, blob_capacity * RECORD_BYTES);
+        encoder.copy_buffer_to_buffer(
+            &self.shared.blobs,
+            0,
+            &slot.readback,
+            COUNT_BYTES,
+            blob_capacity * RECORD_BYTES,
+        );
         let submission = self.context.queue().submit([encoder.finish()]);
         let mapped = Arc::new(Mutex::new(None));
         let done = Arc::clone(&mapped);
@@ -244,7 +260,11 @@ impl GpuDetector {
 
     fn job_slot(&self, ticket: &Ticket) -> Result<usize, GpuDetectError> {
         let in_flight = ticket.detector == self.detector_id
-            && self.slots.get(ticket.slot).and_then(|slot| slot.job.as_ref()).is_some_and(|job| job.serial == ticket.serial);
+            && self
+                .slots
+                .get(ticket.slot)
+                .and_then(|slot| slot.job.as_ref())
+                .is_some_and(|job| job.serial == ticket.serial);
         if in_flight {
             Ok(ticket.slot)
         } else {
@@ -254,7 +274,10 @@ impl GpuDetector {
 
     /// The blob tables of `ticket`'s frame set if the device has finished
     /// it, without blocking; after `Some`, the ticket is spent.
-    pub fn try_collect(&mut self, ticket: &Ticket) -> Result<Option<Vec<Vec<Blob>>>, GpuDetectError> {
+    pub fn try_collect(
+        &mut self,
+        ticket: &Ticket,
+    ) -> Result<Option<Vec<Vec<Blob>>>, GpuDetectError> {
         let slot = self.job_slot(ticket)?;
         self.context.poll()?;
         if self.map_state(slot)?.is_none() {
@@ -302,11 +325,16 @@ impl GpuDetector {
         let (count, words) = {
             let slot = &self.slots[slot_index];
             let job = slot.job.as_ref().expect("slot holds a job");
-            let view = slot.readback.get_mapped_range(..).map_err(|e| self.map_error(e.to_string()))?;
+            let view =
+                slot.readback.get_mapped_range(..).map_err(|e| self.map_error(e.to_string()))?;
             let count = u32::from_le_bytes(view[..4].try_into().expect("4 bytes")) as u64;
             let records = count.min(job.blob_capacity) as usize;
-            let bytes = &view[COUNT_BYTES as usize..COUNT_BYTES as usize + records * RECORD_WORDS * 4];
-            let words: Vec<u32> = bytes.chunks_exact(4).map(|w| u32::from_le_bytes(w.try_into().expect("4 bytes"))).collect();
+            let bytes =
+                &view[COUNT_BYTES as usize..COUNT_BYTES as usize + records * RECORD_WORDS * 4];
+            let words: Vec<u32> = bytes
+                .chunks_exact(4)
+                .map(|w| u32::from_le_bytes(w.try_into().expect("4 bytes")))
+                .collect();
             (count, words)
         };
         self.slots[slot_index].readback.unmap();
