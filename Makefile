@@ -33,9 +33,10 @@ setup:
 build: setup
 	cargo build --release --locked --bin nadir
 
+# Renders the default scene (once; `nadir demo --render` redoes it),
+# calibrates it, tracks it and scores the poses against its truth.
 demo: build
-	$(NADIR) sim --default "$(SCENE_DIR)"
-	$(NADIR) calibrate "$(SCENE_DIR)/rig.json"
+	$(NADIR) demo --dir "$(SCENE_DIR)"
 
 test: setup
 	cargo nextest run --workspace --locked --no-fail-fast

@@ -67,27 +67,27 @@ pub enum SimError {
         reason: String,
     },
     /// A file could not be read or written.
-    #[error("{}: {source}", .path.display())]
+    #[error("{}: {io_error}", .path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The operating system's reason.
-        source: std::io::Error,
+        io_error: std::io::Error,
     },
     /// The rig file could not be serialised.
-    #[error("{}: {source}", .path.display())]
+    #[error("{}: {json_error}", .path.display())]
     Json {
         /// The rig file.
         path: PathBuf,
         /// serde_json's reason.
-        source: serde_json::Error,
+        json_error: serde_json::Error,
     },
     /// Encoding a camera's video failed.
-    #[error("camera {camera}: {source}")]
+    #[error("camera {camera}: {video_error}")]
     Video {
         /// The camera.
         camera: String,
         /// The writer's error (names the file).
-        source: crate::pipeline::video::VideoError,
+        video_error: crate::pipeline::video::VideoError,
     },
 }

@@ -155,7 +155,7 @@ fn round_to(x: f64, decimals: i32) -> f64 {
 }
 
 fn write(path: PathBuf, text: &str) -> Result<(), SimError> {
-    std::fs::write(&path, text).map_err(|source| SimError::Io { path, source })
+    std::fs::write(&path, text).map_err(|io_error| SimError::Io { path, io_error })
 }
 
 /// Writes `<cam>.yaml`, `rig.json` and `truth.csv` into `out_dir` (created if needed).
@@ -165,7 +165,7 @@ pub fn write_metadata(
     out_dir: &Path,
 ) -> Result<(), SimError> {
     std::fs::create_dir_all(out_dir)
-        .map_err(|source| SimError::Io { path: out_dir.to_path_buf(), source })?;
+        .map_err(|io_error| SimError::Io { path: out_dir.to_path_buf(), io_error })?;
     for (index, cam) in model.cameras.iter().enumerate() {
         let text = written_intrinsics(model, index, options).to_camera_info_string(&cam.name);
         write(out_dir.join(format!("{}.yaml", cam.name)), &text)?;
@@ -177,9 +177,10 @@ pub fn write_metadata(
     let formatter = serde_json::ser::PrettyFormatter::with_indent(b" ");
     let mut serializer = serde_json::Serializer::with_formatter(&mut json, formatter);
     serde::Serialize::serialize(&rig, &mut serializer)
-        .map_err(|source| SimError::Json { path: rig_path.clone(), source })?;
+        .map_err(|json_error| SimError::Json { path: rig_path.clone(), json_error })?;
     json.push(b'\n');
-    std::fs::write(&rig_path, json).map_err(|source| SimError::Io { path: rig_path, source })?;
+    std::fs::write(&rig_path, json)
+        .map_err(|io_error| SimError::Io { path: rig_path, io_error })?;
     write(out_dir.join("truth.csv"), &truth_csv(&truth_rows(model)))
 }
 
@@ -236,7 +237,7 @@ fn write_video(
     };
     let mut renderer = CameraRenderer::new(model, camera);
     let (width, height) = renderer.size();
-    let video_err = |source| SimError::Video { camera: name.clone(), source };
+    let video_err = |video_error| SimError::Video { camera: name.clone(), video_error };
     let mut writer =
         H264Writer::create(&out_dir.join(format!("{name}.mp4")), width, height, &settings)
             .map_err(video_err)?;
@@ -275,7 +276,7 @@ pub fn simulate(
             let path = out_dir.join(format!("{}.mp4", cam.name));
             let bytes = std::fs::metadata(&path)
                 .map(|m| m.len())
-                .map_err(|source| SimError::Io { path, source })?;
+                .map_err(|io_error| SimError::Io { path, io_error })?;
             Ok((cam.name.clone(), bytes))
         })
         .collect::<Result<_, SimError>>()?;

@@ -430,7 +430,7 @@ impl Scene {
     /// Reads and validates a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SimError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|source| SimError::Io { path: path.to_path_buf(), source })?;
+            .map_err(|io_error| SimError::Io { path: path.to_path_buf(), io_error })?;
         Self::from_toml_str(&text, path)
     }
 
@@ -611,7 +611,10 @@ impl Scene {
             return Err(bad("render.noise_sigma".into(), "need 0..=64 levels".into()));
         }
         if !in_range(r.exposure_s, 1.0 / self.fps as f64) {
-            return Err(bad("render.exposure_s".into(), "need 0..=1/fps".into()));
+            return Err(bad(
+                "render.exposure_s".into(),
+                format!("{} s: need 0 up to a frame period (1/{} s)", r.exposure_s, self.fps),
+            ));
         }
         if !(1..=16).contains(&r.time_samples) || !(1..=8).contains(&r.supersample) {
             return Err(bad(

@@ -219,7 +219,7 @@ mod tests {
         // The prediction is 3 cm and 0.1 rad off.
         let predicted =
             Layout { centre: FloorPoint::new(1.03, 0.0), heading_rad: 0.6, ..truth.clone() };
-        let matched = associate(&loose, &[predicted.clone()]);
+        let matched = associate(&loose, std::slice::from_ref(&predicted));
         assert_eq!(matched[0].len(), 3);
         let fix = fragment_fix(&predicted, &loose, &matched[0]).unwrap();
         let (heading, _) = fix.heading.unwrap();

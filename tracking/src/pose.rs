@@ -51,6 +51,9 @@ fn tenth_mm<S: Serializer>(value: &f64, serializer: S) -> Result<S::Ok, S::Error
     serializer.serialize_f64(round_to(*value, 1e4))
 }
 
+/// pi rounded down to the line's 1e-4 rad: the largest heading written.
+const LARGEST_INSIDE_PI: f64 = 31415.0 / 1e4;
+
 fn heading<S: Serializer>(value: &Option<f64>, serializer: S) -> Result<S::Ok, S::Error> {
     use std::f64::consts::PI;
     match value {
@@ -59,7 +62,7 @@ fn heading<S: Serializer>(value: &Option<f64>, serializer: S) -> Result<S::Ok, S
             let rounded = round_to(*h, 1e4);
             // Rounding must not push pi or -pi out of (-pi, pi]: both are
             // the direction of pi, written as the largest value inside.
-            let inside = if rounded > PI || rounded <= -PI { 3.1415 } else { rounded };
+            let inside = if rounded > PI || rounded <= -PI { LARGEST_INSIDE_PI } else { rounded };
             serializer.serialize_f64(inside)
         }
     }

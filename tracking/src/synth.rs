@@ -13,7 +13,7 @@
 
 use nadir_stitching::rig::{Beacon, Colour, Marker};
 use nadir_stitching::{Camera, FloorPoint, PixelPoint, WorldPoint};
-use nalgebra::{Point3, Vector3};
+use nalgebra::Vector3;
 
 use crate::blob::{Blob, BlobTable};
 
@@ -271,12 +271,6 @@ fn paint_rings(
     }
 }
 
-/// A world point's image in `camera`, if in front (for tests that place
-/// markers relative to the image border).
-pub fn project(camera: &Camera, x_m: f64, y_m: f64, z_m: f64) -> Option<PixelPoint> {
-    camera.world_to_pixel(WorldPoint(Point3::new(x_m, y_m, z_m)))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -348,7 +342,7 @@ mod tests {
         let table = canvas.blob_table(0);
         assert_eq!(table.blobs.len(), 3);
         let green = table.blobs.iter().find(|b| b.class == Colour::Green).unwrap();
-        let expected = project(&camera, 0.1, -0.2, 0.2).unwrap();
+        let expected = camera.world_to_pixel(WorldPoint::new(0.1, -0.2, 0.2)).unwrap();
         assert!((green.centroid_px(2).0 - expected.0).norm() < 0.5);
         // A tag of 8 cm at 2 m distance and f = 210 px: 8.4 px, about 70 px^2.
         let area = green.area_px2(2);

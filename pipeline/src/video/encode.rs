@@ -86,7 +86,7 @@ impl H264Writer {
         let path_buf = path.to_path_buf();
         let ffmpeg_err = |what: &'static str| {
             let path = path_buf.clone();
-            move |source| VideoError::Ffmpeg { path, what, source }
+            move |ffmpeg_error| VideoError::Ffmpeg { path, what, ffmpeg_error }
         };
         if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 {
             return Err(VideoError::OddSize { path: path_buf, width, height });
@@ -183,10 +183,10 @@ impl H264Writer {
         frame.set_color_transfer_characteristic(color::TransferCharacteristic::SMPTE170M);
         frame.set_pts(Some(self.frames_written as i64));
         let frame_index = self.frames_written;
-        self.encoder.send_frame(&frame).map_err(|source| VideoError::Encode {
+        self.encoder.send_frame(&frame).map_err(|ffmpeg_error| VideoError::Encode {
             path: self.path.clone(),
             frame: frame_index,
-            source,
+            ffmpeg_error,
         })?;
         self.frames_written += 1;
         self.drain()
@@ -196,17 +196,17 @@ impl H264Writer {
     /// number of frames written.
     pub fn finish(mut self) -> Result<u64, VideoError> {
         let frame = self.frames_written;
-        self.encoder.send_eof().map_err(|source| VideoError::Encode {
+        self.encoder.send_eof().map_err(|ffmpeg_error| VideoError::Encode {
             path: self.path.clone(),
             frame,
-            source,
+            ffmpeg_error,
         })?;
         self.drain()?;
         let path = self.path.clone();
-        self.output.write_trailer().map_err(|source| VideoError::Ffmpeg {
+        self.output.write_trailer().map_err(|ffmpeg_error| VideoError::Ffmpeg {
             path,
             what: "writing the trailer",
-            source,
+            ffmpeg_error,
         })?;
         Ok(self.frames_written)
     }
@@ -216,10 +216,12 @@ impl H264Writer {
         while self.encoder.receive_packet(&mut packet).is_ok() {
             packet.set_stream(self.stream_index);
             packet.rescale_ts(self.encoder_time_base, self.stream_time_base);
-            packet.write_interleaved(&mut self.output).map_err(|source| VideoError::Ffmpeg {
-                path: self.path.clone(),
-                what: "writing a packet",
-                source,
+            packet.write_interleaved(&mut self.output).map_err(|ffmpeg_error| {
+                VideoError::Ffmpeg {
+                    path: self.path.clone(),
+                    what: "writing a packet",
+                    ffmpeg_error,
+                }
             })?;
         }
         Ok(())

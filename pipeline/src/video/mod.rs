@@ -48,23 +48,23 @@ pub enum VideoError {
         got: (u32, u32),
     },
     /// The encoder refused a frame.
-    #[error("{}: encoding frame {frame}: {source}", .path.display())]
+    #[error("{}: encoding frame {frame}: {ffmpeg_error}", .path.display())]
     Encode {
         /// The video file.
         path: PathBuf,
         /// Index of the frame.
         frame: u64,
         /// FFmpeg's reason.
-        source: ffmpeg_next::Error,
+        ffmpeg_error: ffmpeg_next::Error,
     },
     /// Another FFmpeg call failed.
-    #[error("{}: {what}: {source}", .path.display())]
+    #[error("{}: {what}: {ffmpeg_error}", .path.display())]
     Ffmpeg {
         /// The video file.
         path: PathBuf,
         /// The step that failed.
         what: &'static str,
         /// FFmpeg's reason.
-        source: ffmpeg_next::Error,
+        ffmpeg_error: ffmpeg_next::Error,
     },
 }
