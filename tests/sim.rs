@@ -1,13 +1,15 @@
-//! Integration tests of `nadir sim`: the written layout, the encoded
+//! `nadir sim`: the written layout, the encoded
 //! video against the truth, determinism, and the default scene's rig.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use ffmpeg_next as ffmpeg;
 use nadir::pipeline::video::yuv::ycbcr_to_rgb_bt601;
 use nadir::sim::scene::default_scene_origin;
 use nadir::sim::{simulate, write_metadata, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
 use nadir::stitching::{Intrinsics, Rig, WorldPoint};
+
+use crate::util::{nadir, nadir_unchecked, temp_dir};
 
 /// A small, fast scene: one distorted, tilted 320x240 camera close over
 /// three robots with 12 cm tags.
@@ -44,13 +46,6 @@ marker = { family = "strip", code = "CMY", s = 0.12 }
 body = { shape = "box", length_m = 0.5, width_m = 0.3 }
 path = { kind = "waypoints", points_m = [[1.4, 0.75], [2.3, 0.75]], mode = "pingpong", speed_mps = 1.5 }
 "#;
-
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nadir-sim-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn small_model(seed: u64) -> SimModel {
     let scene = Scene::from_toml_str(SMALL_SCENE, Path::new("small.toml")).unwrap();
@@ -140,7 +135,7 @@ fn hue_distance(a: f64, b: f64) -> f64 {
 
 #[test]
 fn encoded_frames_keep_the_tag_colours_where_the_truth_puts_them() {
-    let dir = temp_dir("encoded");
+    let dir = temp_dir("sim-encoded");
     let model = small_model(2);
     let summary = simulate(&model, &SimOptions::default(), &dir, &|_| {}).unwrap();
     assert_eq!(summary.frames_total(), 8);
@@ -228,7 +223,7 @@ fn encoded_frames_keep_the_tag_colours_where_the_truth_puts_them() {
 #[test]
 fn same_seed_same_truth_and_frames_other_seed_other_noise() {
     let run = |seed: u64, name: &str| {
-        let dir = temp_dir(name);
+        let dir = temp_dir(&format!("sim-{name}"));
         simulate(&small_model(seed), &SimOptions::default(), &dir, &|_| {}).unwrap();
         let truth = std::fs::read(dir.join("truth.csv")).unwrap();
         let rig = std::fs::read(dir.join("rig.json")).unwrap();
@@ -250,7 +245,7 @@ fn same_seed_same_truth_and_frames_other_seed_other_noise() {
 fn default_scene_rig_validates_and_calibration_noise_is_realistic() {
     let scene = Scene::default_scene();
     let model = SimModel::new(&scene, 1, &default_scene_origin()).unwrap();
-    let clean_dir = temp_dir("rig-clean");
+    let clean_dir = temp_dir("sim-rig-clean");
     write_metadata(&model, &SimOptions::default(), &clean_dir).unwrap();
     let rig = Rig::load(&clean_dir.join("rig.json")).unwrap();
     assert_eq!(rig.cameras.len(), 4);
@@ -258,7 +253,7 @@ fn default_scene_rig_validates_and_calibration_noise_is_realistic() {
     for (cam, sim_cam) in rig.cameras.iter().zip(&model.cameras) {
         assert_eq!(cam.intrinsics.as_ref().unwrap(), &sim_cam.camera.intrinsics, "{}", cam.name);
     }
-    let noisy_dir = temp_dir("rig-noisy");
+    let noisy_dir = temp_dir("sim-rig-noisy");
     write_metadata(&model, &SimOptions { calib_noise: true }, &noisy_dir).unwrap();
     Rig::load(&noisy_dir.join("rig.json")).unwrap();
     let clean = nadir::stitching::RigFile::load(&clean_dir.join("rig.json")).unwrap();
@@ -297,25 +292,16 @@ fn default_scene_rig_validates_and_calibration_noise_is_realistic() {
 
 #[test]
 fn cli_writes_the_default_scene_and_names_bad_fields() {
-    let dir = temp_dir("cli");
-    let exe = env!("CARGO_BIN_EXE_nadir");
+    let dir = temp_dir("sim-cli");
     let file = dir.join("scene.toml");
-    let status = std::process::Command::new(exe)
-        .args(["sim", "--write-default"])
-        .arg(&file)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let file_arg = file.to_str().unwrap();
+    nadir(&["sim", "--write-default", file_arg]);
     assert_eq!(std::fs::read_to_string(&file).unwrap(), DEFAULT_SCENE_TOML);
     let bad =
         DEFAULT_SCENE_TOML.replace("noise_sigma = 2.0", "noise_sigma = 2.0\nnoise_sigme = 1.0");
     std::fs::write(&file, bad).unwrap();
-    let output = std::process::Command::new(exe)
-        .args(["sim"])
-        .arg(&file)
-        .arg(dir.join("out"))
-        .output()
-        .unwrap();
+    let out = dir.join("out");
+    let output = nadir_unchecked(&["sim", file_arg, out.to_str().unwrap()]);
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("scene.toml") && stderr.contains("noise_sigme"), "{stderr}");

@@ -3,3 +3,4 @@
 mod util;
 
 mod example_scene;
+mod sim;

@@ -139,7 +139,8 @@ impl GpuContext {
             ..Default::default()
         };
         let adapter = pollster::block_on(instance.request_adapter(&options)).map_err(|error| {
-            GpuError::NoAdapter { backends: format!("{backends:?}"), reason: error.to_string() }
+            let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
+            GpuError::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
         })?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);

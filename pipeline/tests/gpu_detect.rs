@@ -144,6 +144,8 @@ fn drawn_shapes_match() {
     let single = Classes { cells: vec![3], width: 1, height: 1 };
     let empty = Classes { cells: vec![0; 6], width: 3, height: 2 };
     assert_gpu_equals_cpu(&mut detector, &[single, empty]);
+    // No cameras at all: no tables.
+    assert_eq!(detector.detect(&[]).unwrap(), Vec::<Vec<Blob>>::new());
 }
 
 #[test]
@@ -322,10 +324,25 @@ fn a_lost_device_is_an_error_not_a_panic() {
     assert!(error.to_string().contains("device lost"), "{error}");
 }
 
-/// Random class images: rectangles of random classes over sparse noise.
+/// Random class images of random sizes: the adversarial shapes, or
+/// rectangles of random classes over sparse noise.
 fn random_image() -> impl Strategy<Value = Classes> {
-    (1usize..=200, 1usize..=120, 0.0f64..0.6, 1u8..=6, any::<u64>(), 0usize..12).prop_map(
-        |(width, height, density, classes, seed, rectangles)| {
+    let shape = (0usize..7, 1usize..=200, 1usize..=120, 1u8..=6, 2usize..5);
+    let drawn = shape.prop_map(|(kind, width, height, class, period)| match kind {
+        0 => spiral(width.min(height)),
+        1 => {
+            Classes::new(width, height, |x, y| ((x % period == 0 || y == height - 1) as u8) * class)
+        }
+        2 => Classes::new(width, height, |x, y| ((x + y) % 2) as u8 * class),
+        3 => Classes::new(width, height, |x, y| 1 + ((x / period + y / period) % 6) as u8),
+        4 => Classes::new(width, height, |_, _| class),
+        5 => Classes::new(width, height, |x, y| (x % 16 == 15 || y % 16 == 0) as u8 * class),
+        _ => Classes::new(width, height, |x, y| {
+            (x == 0 || y == 0 || x == width - 1 || y == height - 1) as u8
+        }),
+    });
+    let scattered = (1usize..=200, 1usize..=120, 0.0f64..0.6, 1u8..=6, any::<u64>(), 0usize..12)
+        .prop_map(|(width, height, density, classes, seed, rectangles)| {
             let mut image = noise(width, height, density * density, classes, seed);
             let mut state = seed.rotate_left(17) | 1;
             let mut next = |bound: usize| {
@@ -343,8 +360,8 @@ fn random_image() -> impl Strategy<Value = Classes> {
                 }
             }
             image
-        },
-    )
+        });
+    prop_oneof![1 => drawn, 2 => scattered]
 }
 
 proptest! {

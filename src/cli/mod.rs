@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod run;
@@ -44,6 +45,8 @@ pub enum Command {
     Run(run::Args),
     /// Render the built-in scene, calibrate, track and score it against its truth.
     Demo(demo::Args),
+    /// End-to-end frame sets/s on a rendered scene against the decode-only ceiling.
+    Bench(bench::Args),
     /// Score pose lines against a rendered scene's truth.
     Score(demo::ScoreArgs),
 }
@@ -57,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(args) => run::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Score(args) => demo::score_command(args),
+        Command::Bench(args) => bench::run(args),
     }
 }
 
