@@ -144,8 +144,16 @@ impl GpuContext {
         })?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        let mut required_features = wgpu::Features::empty();
+        let mappable = wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
+        // On a CPU adapter device memory is host memory: mapping buffers
+        // the kernels read lets uploads be one copy instead of two.
+        if info.device_type == wgpu::DeviceType::Cpu && adapter.features().contains(mappable) {
+            required_features |= mappable;
+        }
         let descriptor = wgpu::DeviceDescriptor {
             label: Some("nadir device"),
+            required_features,
             // The adapter's own limits: lavapipe and desktop GPUs allow far
             // larger storage buffers than WebGPU's defaults.
             required_limits: adapter.limits(),
@@ -195,6 +203,11 @@ impl GpuContext {
     /// Whether the adapter is a real GPU or the CPU (lavapipe).
     pub fn adapter_kind(&self) -> AdapterKind {
         AdapterKind::from_device_type(self.adapter.get_info().device_type)
+    }
+
+    /// The features the device was opened with.
+    pub fn features(&self) -> wgpu::Features {
+        self.device.features()
     }
 
     /// The device's limits.
@@ -278,9 +291,10 @@ mod tests {
         };
         let limits = context.limits();
         eprintln!(
-            "{}: kind {:?}, max storage binding {} B, max uniform binding {} B",
+            "{}: kind {:?}, features {:?}, max storage binding {} B, max uniform binding {} B",
             context.adapter_name(),
             context.adapter_kind(),
+            context.features(),
             limits.max_storage_buffer_binding_size,
             limits.max_uniform_buffer_binding_size
         );

@@ -103,7 +103,12 @@ fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut
     let u = &frame.u[row * frame.uv_stride..][..out.len()];
     let v = &frame.v[row * frame.uv_stride..][..out.len()];
     for (cell, class) in out.iter_mut().enumerate() {
-        *class = table.classify(cell_luma(luma_top, luma_bottom, cell), u[cell], v[cell]);
+        let (u, v) = (u[cell], v[cell]);
+        *class = if table.chroma_may_colour(u, v) {
+            table.classify(cell_luma(luma_top, luma_bottom, cell), u, v)
+        } else {
+            0
+        };
     }
 }
 

@@ -114,6 +114,11 @@ pub fn rgb_to_yuv(rgb: [f64; 3]) -> [f64; 3] {
 #[derive(Clone)]
 pub struct ColourTable {
     classes: Box<[u8]>,
+    /// Per (U >> 2, V >> 2): whether any luma gives a colour there. Floor
+    /// cells are grey, so most cells stop at this 4 KiB table (it stays in
+    /// L1) instead of reaching the 128 KiB one; results are identical by
+    /// construction.
+    chroma_may_colour: Box<[bool]>,
     ranges: Vec<HsvRange>,
 }
 
@@ -138,7 +143,12 @@ impl ColourTable {
             let (y, u, v) = bin_centre(index);
             *class = classify_hsv(ranges, rgb_to_hsv(yuv_to_rgb(y, u, v)));
         }
-        Self { classes, ranges: ranges.to_vec() }
+        let chroma_bins = 1 << (2 * UV_BITS);
+        let mut chroma_may_colour = vec![false; chroma_bins].into_boxed_slice();
+        for (index, &class) in classes.iter().enumerate() {
+            chroma_may_colour[index & (chroma_bins - 1)] |= class != 0;
+        }
+        Self { classes, chroma_may_colour, ranges: ranges.to_vec() }
     }
 
     /// The ranges this table was built from.
@@ -155,6 +165,13 @@ impl ColourTable {
     #[inline]
     pub fn classify(&self, y: u8, u: u8, v: u8) -> u8 {
         self.classes[table_index(y, u, v)]
+    }
+
+    /// Whether some luma gives a colour at this chroma: when not, the
+    /// class is 0 whatever the luma, and the luma need not be computed.
+    #[inline]
+    pub fn chroma_may_colour(&self, u: u8, v: u8) -> bool {
+        self.chroma_may_colour[table_index(0, u, v)]
     }
 }
 
@@ -235,6 +252,19 @@ mod tests {
                 assert_eq!(table.classify(y, u, v), 0, "grey {level} under {gain:?}");
             }
         }
+    }
+
+    #[test]
+    fn the_chroma_shortcut_agrees_with_the_table() {
+        let table = ColourTable::default();
+        for u in 0..=255u8 {
+            for v in 0..=255u8 {
+                let any = (0..=255u8).any(|y| table.classify(y, u, v) != 0);
+                assert_eq!(table.chroma_may_colour(u, v), any, "u {u} v {v}");
+            }
+        }
+        // Greys never reach the big table.
+        assert!(!table.chroma_may_colour(128, 128));
     }
 
     #[test]

@@ -9,6 +9,8 @@ use std::sync::{Arc, Mutex};
 use super::kernels::{KernelBindGroups, KernelBuffers, Kernels};
 use super::layout::{FrameSetLayout, GpuCamera, TableParams, RECORD_BYTES};
 use super::GpuDetectError;
+use crate::frame::YuvFrame;
+use crate::gpu::{GpuContext, GpuError};
 
 /// Bytes at the start of a read-back buffer holding the record count;
 /// records follow (16 keeps them aligned for any copy).
@@ -169,6 +171,14 @@ pub(crate) struct Job {
 #[derive(Debug)]
 pub(crate) struct Slot {
     pub planes: wgpu::Buffer,
+    /// Planes written through a mapping of the buffer the kernels read (a
+    /// CPU adapter with `MAPPABLE_PRIMARY_BUFFERS`) rather than staged by
+    /// the queue: one copy of each frame instead of two.
+    direct: bool,
+    /// With `direct`, whether `planes` is mapped for writing.
+    planes_mapped: MapState,
+    /// With `direct`, whether a mapping was asked for and not yet used.
+    map_pending: bool,
     pub cameras: wgpu::Buffer,
     pub readback: wgpu::Buffer,
     bind_groups: Option<(u64, KernelBindGroups)>,
@@ -177,8 +187,12 @@ pub(crate) struct Slot {
 
 impl Slot {
     pub fn new(device: &wgpu::Device) -> Self {
-        Self {
-            planes: buffer(device, "detect planes", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
+        let direct = device.features().contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS);
+        let mut slot = Self {
+            planes: buffer(device, "detect planes", 0, STORAGE),
+            direct,
+            planes_mapped: MapState::default(),
+            map_pending: false,
             cameras: buffer(device, "detect cameras", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
             readback: buffer(
                 device,
@@ -188,7 +202,26 @@ impl Slot {
             ),
             bind_groups: None,
             job: None,
-        }
+        };
+        slot.new_planes(device, 0);
+        slot
+    }
+
+    fn new_planes(&mut self, device: &wgpu::Device, size: u64) {
+        let usage = if self.direct {
+            STORAGE | wgpu::BufferUsages::MAP_WRITE
+        } else {
+            STORAGE | wgpu::BufferUsages::COPY_DST
+        };
+        self.planes = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("detect planes"),
+            size: size.max(16).next_multiple_of(4),
+            usage,
+            mapped_at_creation: self.direct,
+        });
+        self.planes_mapped = Arc::new(Mutex::new(self.direct.then_some(Ok(()))));
+        self.map_pending = false;
+        self.bind_groups = None;
     }
 
     /// Grows the slot's buffers for `layout` and a blob table of
@@ -202,13 +235,7 @@ impl Slot {
     ) -> Result<(), GpuDetectError> {
         if layout.plane_bytes > self.planes.size() {
             check_size("planes", layout.plane_bytes, limits)?;
-            self.planes = buffer(
-                device,
-                "detect planes",
-                layout.plane_bytes,
-                STORAGE | wgpu::BufferUsages::COPY_DST,
-            );
-            self.bind_groups = None;
+            self.new_planes(device, layout.plane_bytes);
         }
         let camera_bytes = std::mem::size_of_val(layout.cameras.as_slice()) as u64;
         if camera_bytes > self.cameras.size() {
@@ -262,23 +289,74 @@ impl Slot {
 
     /// Writes `layout`'s planes and camera table for the next submission.
     pub fn upload(
-        &self,
-        queue: &wgpu::Queue,
+        &mut self,
+        context: &GpuContext,
         layout: &FrameSetLayout,
-        frames: &[crate::frame::YuvFrame<'_>],
-    ) -> bool {
+        frames: &[YuvFrame<'_>],
+    ) -> Result<(), GpuDetectError> {
+        let queue = context.queue();
         queue.write_buffer(
             &self.cameras,
             0,
             bytemuck::cast_slice::<GpuCamera, u8>(&layout.cameras),
         );
+        let refused = |what: &str| {
+            context.check().err().map(GpuDetectError::from).unwrap_or_else(|| {
+                let adapter = context.adapter_name().to_string();
+                GpuError::Device { adapter, message: format!("{what} the planes buffer") }.into()
+            })
+        };
+        if self.direct {
+            // Mapping was asked for when the slot's last job finished (or
+            // is asked for now, after a failed one); the device has let go
+            // of the buffer since, so a poll completes it.
+            if self.map_state().is_none() {
+                self.release();
+                context.poll()?;
+            }
+            if self.map_state().is_none() {
+                context.wait(None)?;
+            }
+            match self.map_state() {
+                Some(Ok(())) => {}
+                Some(Err(error)) => return Err(refused(&format!("{error}: cannot map"))),
+                None => return Err(refused("the device never mapped")),
+            }
+            if layout.plane_bytes > 0 {
+                let mut view = self
+                    .planes
+                    .get_mapped_range_mut(..layout.plane_bytes)
+                    .map_err(|error| refused(&format!("{error}: cannot map")))?;
+                layout.write_planes(frames, view.slice(..));
+            }
+            self.planes.unmap();
+            *self.planes_mapped.lock().unwrap_or_else(|e| e.into_inner()) = None;
+            self.map_pending = false;
+            return Ok(());
+        }
         let Some(size) = wgpu::BufferSize::new(layout.plane_bytes) else {
-            return true;
+            return Ok(());
         };
-        let Some(mut view) = queue.write_buffer_with(&self.planes, 0, size) else {
-            return false;
-        };
+        let mut view = queue
+            .write_buffer_with(&self.planes, 0, size)
+            .ok_or_else(|| refused("the queue refused to stage"))?;
         layout.write_planes(frames, view.slice(..));
-        true
+        Ok(())
+    }
+
+    fn map_state(&self) -> Option<Result<(), wgpu::BufferAsyncError>> {
+        self.planes_mapped.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// Once the slot's job is done: with `direct`, maps the planes for the
+    /// next frame set now, so the wait is over by then.
+    pub fn release(&mut self) {
+        if self.direct && !self.map_pending && self.map_state().is_none() {
+            self.map_pending = true;
+            let mapped = Arc::clone(&self.planes_mapped);
+            self.planes.map_async(wgpu::MapMode::Write, .., move |result| {
+                *mapped.lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
+            });
+        }
     }
 }

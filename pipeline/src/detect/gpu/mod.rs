@@ -204,12 +204,7 @@ impl GpuDetector {
         };
         let slot = &mut self.slots[slot_index];
         slot.fit(device, &layout, self.shared.blob_capacity, &limits)?;
-        if !slot.upload(self.context.queue(), &layout, frames) {
-            self.context.check()?;
-            let adapter = self.context.adapter_name().to_string();
-            let message = "the queue refused to stage the planes".to_string();
-            return Err(GpuError::Device { adapter, message }.into());
-        }
+        slot.upload(&self.context, &layout, frames)?;
         let serial = self.next_serial;
         self.next_serial += 1;
         let job = self.encode_and_submit(slot_index, layout, serial);
@@ -355,6 +350,7 @@ impl GpuDetector {
             }
             return self.finish(slot_index);
         }
+        self.slots[slot_index].release();
         job.layout.blobs_from_records(&words).map_err(|reason| GpuDetectError::BadReadback {
             adapter: self.context.adapter_name().to_string(),
             reason,
