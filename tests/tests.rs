@@ -2,5 +2,6 @@
 
 mod util;
 
+mod acceptance;
 mod example_scene;
 mod sim;

@@ -3,7 +3,7 @@
 //! and prints medians and minima, in ms per frame set:
 //!
 //! ```text
-//! cargo run --release -p nadir-pipeline --example gpu_detect_bench [repetitions]
+//! cargo run --release -p nadir-pipeline --example gpu_detect_bench [repetitions] [--staged-uploads]
 //! ```
 //!
 //! - GPU blocking: `detect` (upload, four kernels, read-back, one wait);
@@ -20,7 +20,7 @@ use nadir_pipeline::detect::gpu::fixtures::FloorScene;
 use nadir_pipeline::detect::gpu::GpuDetector;
 use nadir_pipeline::detect::{Blob, ColourTable, CpuLabeller};
 use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
-use nadir_pipeline::gpu::GpuContext;
+use nadir_pipeline::gpu::{GpuContext, GpuOptions};
 
 /// Median and minimum of `repetitions` timed runs, after one warm-up.
 fn time<F: FnMut()>(repetitions: usize, mut run: F) -> (f64, f64) {
@@ -48,14 +48,20 @@ fn process_cpu_ns() -> Option<u64> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let repetitions: usize =
-        std::env::args().nth(1).and_then(|n| n.parse().ok()).unwrap_or(100).max(1);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let repetitions: usize = args.iter().find_map(|a| a.parse().ok()).unwrap_or(100).max(1);
+    let mapped_uploads = !args.iter().any(|a| a == "--staged-uploads");
     let table = ColourTable::default();
-    let context = GpuContext::new()?;
+    let context = GpuContext::with_options(GpuOptions { mapped_uploads, ..GpuOptions::default() })?;
     println!(
-        "adapter: {} ({:?}), {repetitions} repetitions",
+        "adapter: {} ({:?}), {repetitions} repetitions, {} uploads",
         context.adapter_name(),
-        context.adapter_kind()
+        context.adapter_kind(),
+        if context.features().contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS) {
+            "mapped"
+        } else {
+            "staged"
+        },
     );
     let mut detector = GpuDetector::new(context, &table)?;
     let mut labeller = CpuLabeller::new();

@@ -105,6 +105,23 @@ pub enum GpuError {
     },
 }
 
+/// How [`GpuContext::with_options`] opens a device.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GpuOptions {
+    /// Backends to look for adapters on; nadir's wgpu is built with
+    /// Vulkan only.
+    pub backends: wgpu::Backends,
+    /// On a CPU adapter, let the buffers kernels read be mapped
+    /// (`MAPPABLE_PRIMARY_BUFFERS`), so uploads write them directly.
+    pub mapped_uploads: bool,
+}
+
+impl Default for GpuOptions {
+    fn default() -> Self {
+        Self { backends: wgpu::Backends::VULKAN, mapped_uploads: true }
+    }
+}
+
 /// Failures the device handlers recorded, first one kept.
 #[derive(Debug, Default)]
 struct DeviceHealth {
@@ -126,29 +143,32 @@ impl GpuContext {
     /// Opens a device on the best Vulkan adapter (the one backend nadir is
     /// built with), preferring a real GPU over lavapipe.
     pub fn new() -> Result<Self, GpuError> {
-        Self::with_backends(wgpu::Backends::VULKAN)
+        Self::with_options(GpuOptions::default())
     }
 
-    /// Opens a device on the best adapter of `backends`.
-    pub fn with_backends(backends: wgpu::Backends) -> Result<Self, GpuError> {
+    /// Opens a device as `options` say.
+    pub fn with_options(options: GpuOptions) -> Result<Self, GpuError> {
+        let GpuOptions { backends, mapped_uploads } = options;
         let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
         descriptor.backends = backends;
         let instance = wgpu::Instance::new(descriptor);
-        let options = wgpu::RequestAdapterOptions {
+        let adapter_options = wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
             ..Default::default()
         };
-        let adapter = pollster::block_on(instance.request_adapter(&options)).map_err(|error| {
-            let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
-            GpuError::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
-        })?;
+        let adapter =
+            pollster::block_on(instance.request_adapter(&adapter_options)).map_err(|error| {
+                let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
+                GpuError::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
+            })?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         let mut required_features = wgpu::Features::empty();
         let mappable = wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         // On a CPU adapter device memory is host memory: mapping buffers
         // the kernels read lets uploads be one copy instead of two.
-        if info.device_type == wgpu::DeviceType::Cpu && adapter.features().contains(mappable) {
+        let cpu = info.device_type == wgpu::DeviceType::Cpu;
+        if mapped_uploads && cpu && adapter.features().contains(mappable) {
             required_features |= mappable;
         }
         let descriptor = wgpu::DeviceDescriptor {
@@ -264,7 +284,8 @@ mod tests {
     #[test]
     fn a_backend_without_adapters_says_how_to_install_lavapipe() {
         // nadir builds wgpu with Vulkan only: asking for Metal finds nothing.
-        let error = GpuContext::with_backends(wgpu::Backends::METAL).unwrap_err();
+        let options = GpuOptions { backends: wgpu::Backends::METAL, ..GpuOptions::default() };
+        let error = GpuContext::with_options(options).unwrap_err();
         let message = error.to_string();
         assert!(matches!(error, GpuError::NoAdapter { .. }), "{message}");
         assert!(message.contains("METAL"), "{message}");

@@ -9,11 +9,15 @@ use nadir_pipeline::detect::gpu::{GpuDetectError, GpuDetector};
 use nadir_pipeline::detect::oracle::frame_from_classes;
 use nadir_pipeline::detect::{normalize, Blob, ColourTable, CpuLabeller};
 use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
-use nadir_pipeline::gpu::GpuContext;
+use nadir_pipeline::gpu::{GpuContext, GpuOptions};
 use proptest::prelude::*;
 
 fn detector() -> GpuDetector {
-    let context = GpuContext::new().unwrap_or_else(|error| {
+    detector_with(GpuOptions::default())
+}
+
+fn detector_with(options: GpuOptions) -> GpuDetector {
+    let context = GpuContext::with_options(options).unwrap_or_else(|error| {
         panic!("the GPU tests need a Vulkan adapter; `make test` installs lavapipe: {error}")
     });
     GpuDetector::new(context, &ColourTable::default()).expect("detector builds")
@@ -315,13 +319,48 @@ fn hd_floor_scenes_match() {
 }
 
 #[test]
+fn uploads_staged_by_the_queue_match() {
+    // Real GPUs take the planes through the queue's staging memory;
+    // lavapipe maps the planes buffer itself unless told not to.
+    let staged = GpuOptions { mapped_uploads: false, ..GpuOptions::default() };
+    let mut detector = detector_with(staged);
+    assert!(!detector.context().features().contains(wgpu::Features::MAPPABLE_PRIMARY_BUFFERS));
+    let (w, h) = (77, 53);
+    let images =
+        [spiral(41), noise(w, h, 0.3, 6, 5), Classes::new(w, h, |x, y| ((x + y) % 2) as u8 * 2)];
+    for _ in 0..3 {
+        assert_gpu_equals_cpu(&mut detector, &images);
+    }
+    let table = ColourTable::default();
+    assert_frames_equal(&mut detector, &table, &[FloorScene::hd(3).render()]);
+}
+
+#[test]
 fn a_lost_device_is_an_error_not_a_panic() {
     let table = ColourTable::default();
-    let mut detector = detector();
     let frame = spiral(8).frame(&table);
-    detector.context().device().destroy();
-    let error = detector.detect(&[frame.as_frame()]).unwrap_err();
+    // Lost between submit and collect ...
+    let mut lost_in_flight = detector();
+    let ticket = lost_in_flight.submit(&[frame.as_frame()]).expect("submit");
+    lost_in_flight.context().device().destroy();
+    let error = lost_in_flight.collect(ticket).unwrap_err();
     assert!(error.to_string().contains("device lost"), "{error}");
+    // ... and before submitting.
+    let mut lost_before = detector();
+    lost_before.context().device().destroy();
+    let error = lost_before.detect(&[frame.as_frame()]).unwrap_err();
+    assert!(error.to_string().contains("device lost"), "{error}");
+}
+
+#[test]
+fn another_detectors_ticket_is_refused() {
+    let table = ColourTable::default();
+    let frame = spiral(8).frame(&table);
+    let (mut first, mut second) = (detector(), detector());
+    let ticket = first.submit(&[frame.as_frame()]).expect("submit");
+    let error = second.try_collect(&ticket).unwrap_err();
+    assert!(matches!(error, GpuDetectError::UnknownTicket { .. }), "{error}");
+    assert_eq!(first.collect(ticket).unwrap()[0], cpu_blobs(&table, &frame.as_frame()));
 }
 
 /// Random class images of random sizes: the adversarial shapes, or

@@ -41,6 +41,8 @@ pub struct SimCamera {
     pub gain: f64,
     /// R, G, B gains.
     pub white_balance: [f64; 3],
+    /// Columns and rows of floor reference points written to the rig.
+    pub floor_point_grid: [u32; 2],
 }
 
 impl SimCamera {
@@ -222,6 +224,7 @@ impl SimModel {
                 fold_radius,
                 gain: spec.gain.unwrap_or(drawn_gain),
                 white_balance: spec.white_balance.unwrap_or(drawn_wb),
+                floor_point_grid: spec.floor_point_grid,
             });
         }
         let robots = scene

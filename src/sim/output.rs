@@ -18,8 +18,9 @@ use crate::sim::SimError;
 use crate::stitching::rig::{CameraEntry, FleetEntry, FloorPointEntry, RigFile};
 use crate::stitching::{Intrinsics, PixelPoint};
 
-/// Floor reference points: a 3 x 3 grid at these fractions of the image.
-const FLOOR_POINT_FRACTIONS: [f64; 3] = [0.12, 0.5, 0.88];
+/// Floor reference points: a grid from this fraction of the image to one
+/// minus it (3 x 3 by default, `floor_point_grid` per camera).
+const FLOOR_POINT_MARGIN: f64 = 0.12;
 /// Standard deviations of the calibration noise.
 const PIXEL_NOISE_PX: f64 = 1.0;
 const WORLD_NOISE_M: f64 = 0.003;
@@ -80,7 +81,7 @@ pub fn written_intrinsics(model: &SimModel, camera: usize, options: &SimOptions)
     intrinsics
 }
 
-/// The rig file: per camera its files and a 3 x 3 grid of floor points
+/// The rig file: per camera its files and a grid of floor points
 /// (world rounded to the centimetre, pixel through the true model;
 /// perturbed with calibration noise), the fleet, and the scene's fps.
 pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
@@ -92,9 +93,15 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
             let mut rng =
                 Rng::new(stream_seed(model.seed, &[stream::CALIBRATION, index as u64, 1]));
             let intrinsics = &cam.camera.intrinsics;
-            let mut floor_points = Vec::with_capacity(9);
-            for fu in FLOOR_POINT_FRACTIONS {
-                for fv in FLOOR_POINT_FRACTIONS {
+            let [columns, rows] = cam.floor_point_grid;
+            let fractions = |n: u32| {
+                (0..n).map(move |k| {
+                    FLOOR_POINT_MARGIN + (1.0 - 2.0 * FLOOR_POINT_MARGIN) * k as f64 / (n - 1) as f64
+                })
+            };
+            let mut floor_points = Vec::with_capacity((columns * rows) as usize);
+            for fu in fractions(columns) {
+                for fv in fractions(rows) {
                     let aim = PixelPoint::new(
                         fu * intrinsics.width as f64,
                         fv * intrinsics.height as f64,

@@ -211,6 +211,14 @@ pub struct CameraSpec {
     /// Per-channel R, G, B gains; drawn from `lighting.gain_spread` when absent.
     #[serde(default)]
     pub white_balance: Option<[f64; 3]>,
+    /// Columns and rows of the grid of floor reference points written to
+    /// the rig (rig.md: usually 6 to 12 points); 2 to 8 each.
+    #[serde(default = "default_floor_point_grid")]
+    pub floor_point_grid: [u32; 2],
+}
+
+fn default_floor_point_grid() -> [u32; 2] {
+    [3, 3]
 }
 
 /// One robot: its marker, body and motion.
@@ -470,6 +478,12 @@ impl Scene {
             }
             if !names.insert(cam.name.as_str()) {
                 return Err(bad(field("name"), "used by another camera".into()));
+            }
+            if cam.floor_point_grid.iter().any(|n| !(2..=8).contains(n)) {
+                return Err(bad(
+                    field("floor_point_grid"),
+                    format!("{:?}: need 2 to 8 columns and rows", cam.floor_point_grid),
+                ));
             }
             let [w, h] = cam.size_px;
             if w < 16 || h < 16 || w % 2 != 0 || h % 2 != 0 || w > 8192 || h > 8192 {

@@ -112,3 +112,23 @@ impl XorShift {
         self.0 % bound
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detect::{Blob, ColourTable, CpuLabeller};
+
+    #[test]
+    fn the_hd_scene_has_its_tags_and_lane_and_a_colourless_floor() {
+        let table = ColourTable::default();
+        let frame = FloorScene::hd(0).render();
+        let mut blobs: Vec<Blob> = Vec::new();
+        CpuLabeller::new().label(&table, &frame.as_frame(), &mut blobs);
+        // 36 tags and the lane; the noisy floor adds nothing.
+        assert_eq!(blobs.len(), 37);
+        let coloured = blobs.iter().map(|b| b.m00).sum::<u64>() as f64 / (640.0 * 360.0);
+        assert!((0.03..0.045).contains(&coloured), "{coloured}");
+        let lane = blobs.iter().find(|b| b.bbox.x_max - b.bbox.x_min == 639).expect("the lane");
+        assert_eq!(lane.m00, 2 * 640);
+    }
+}

@@ -3,8 +3,10 @@
 //! the same order.
 //!
 //! Frames are uploaded as the decoder's own YUV 4:2:0 planes (rows padded
-//! to 16-cell chunks, no conversion) and classified at chroma resolution
-//! through the same [`ColourTable`] bytes and the same cell-luma rule. Four
+//! to 16-cell chunks, no conversion; on a CPU adapter written straight into
+//! the buffer the kernels read, elsewhere through the queue's staging
+//! memory) and classified at chroma resolution through the same
+//! [`ColourTable`] bytes and the same cell-luma rule. Four
 //! kernels run per frame set, every camera in the same dispatches
 //! (`workgroup_id.y` is the camera), one invocation per cell row:
 //!
@@ -355,5 +357,28 @@ impl GpuDetector {
             adapter: self.context.adapter_name().to_string(),
             reason,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_detector_and_its_tickets_move_between_threads() {
+        fn assert_send<T: Send>() {}
+        assert_send::<GpuDetector>();
+        assert_send::<Ticket>();
+    }
+
+    #[test]
+    fn errors_name_what_is_at_fault() {
+        let error = GpuDetectError::FrameSetTooLarge { what: "runs", bytes: 9, limit: 8 };
+        assert_eq!(
+            error.to_string(),
+            "frame set needs 9 bytes of runs; the device binds at most 8"
+        );
+        let error = GpuDetectError::TooManyInFlight { limit: MAX_IN_FLIGHT };
+        assert!(error.to_string().contains("collect one"), "{error}");
     }
 }

@@ -1,0 +1,72 @@
+//! Issue 5's acceptance scenes, rendered with `nadir sim --calib-noise`,
+//! run with `nadir run` and scored against their truth: recall >= 99 % of
+//! visible robot-frames, mean error <= 1 cm, no wrong ids, no id switches,
+//! every frame of an uncovered gap still has a (coasted) line.
+
+use std::path::{Path, PathBuf};
+
+use nadir::score::{read_poses, read_truth, score, Score};
+
+use crate::util::{nadir, temp_dir};
+
+fn scene_file(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes").join(name)
+}
+
+/// Renders (sim args), runs and scores a scene.
+fn render_run_score(name: &str, sim_args: &[&str]) -> Score {
+    let dir = temp_dir(name);
+    let dir_arg = dir.to_str().unwrap();
+    let mut args = vec!["sim"];
+    args.extend_from_slice(sim_args);
+    args.extend_from_slice(&[dir_arg, "--calib-noise", "--seed", "7"]);
+    nadir(&args);
+    let rig = dir.join("rig.json");
+    let poses = dir.join("poses.jsonl");
+    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let result = score(&read_truth(&dir.join("truth.csv")).unwrap(), &read_poses(&poses).unwrap());
+    eprintln!("{name}: {result}");
+    std::fs::remove_dir_all(&dir).ok();
+    result
+}
+
+fn assert_accepted(name: &str, result: &Score, expect_gap: bool) {
+    assert!(result.visible_robot_frames > 0, "{name}: {result}");
+    assert!(result.recall() >= 0.99, "{name}: {result}");
+    assert!(result.mean_error_m <= 0.01, "{name}: {result}");
+    assert_eq!(result.wrong_ids, 0, "{name}: {result}");
+    assert_eq!(result.id_switches, 0, "{name}: {result}");
+    assert_eq!(result.gap_frames_with_line, result.gap_robot_frames, "{name}: {result}");
+    if expect_gap {
+        assert!(result.gap_robot_frames > 0, "{name}: the scene must cross a gap: {result}");
+    }
+}
+
+#[test]
+fn a_two_overlapping_cameras_with_robots_crossing_the_seam() {
+    let scene = scene_file("seam.toml");
+    let result = render_run_score("seam", &[scene.to_str().unwrap()]);
+    assert_accepted("seam", &result, false);
+}
+
+#[test]
+fn b_two_cameras_with_an_uncovered_gap() {
+    let scene = scene_file("gap.toml");
+    let result = render_run_score("gap", &[scene.to_str().unwrap()]);
+    assert_accepted("gap", &result, true);
+}
+
+#[test]
+fn c_strong_barrel_distortion_and_two_tag_strips_of_separate_patches() {
+    let scene = scene_file("barrel.toml");
+    let result = render_run_score("barrel", &[scene.to_str().unwrap()]);
+    assert_accepted("barrel", &result, false);
+}
+
+#[test]
+fn d_the_default_four_camera_scene() {
+    // The first 5 s of the 20 s scene: amr-02 crosses the uncovered strip
+    // at 1.5 m/s at t ~ 1.7 s; seams are crossed throughout.
+    let result = render_run_score("default", &["--default", "--duration", "5"]);
+    assert_accepted("default", &result, true);
+}
