@@ -20,7 +20,8 @@ use nadir::sim::{CameraRenderer, Scene, SimModel};
 /// Frame 150 (t = 5 s) of each default-scene camera, as yuv420p.
 fn rendered_frames() -> Vec<Yuv420Image> {
     let scene = Scene::default_scene();
-    let model = SimModel::new(&scene, 1, Path::new("<default>")).expect("the default scene is valid");
+    let model =
+        SimModel::new(&scene, 1, Path::new("<default>")).expect("the default scene is valid");
     (0..scene.cameras.len())
         .map(|camera| {
             let mut renderer = CameraRenderer::new(&model, camera);
@@ -46,7 +47,8 @@ fn detect(c: &mut Criterion) {
     let mut group = c.benchmark_group("detect_720p");
     group.sample_size(20);
     for cameras in [1usize, 4, 8, 16] {
-        let frames: Vec<YuvFrame<'_>> = (0..cameras).map(|i| images[i % images.len()].as_frame()).collect();
+        let frames: Vec<YuvFrame<'_>> =
+            (0..cameras).map(|i| images[i % images.len()].as_frame()).collect();
         let optional: Vec<Option<YuvFrame<'_>>> = frames.iter().copied().map(Some).collect();
         group.throughput(Throughput::Elements(pixels_per_frame * cameras as u64));
 
@@ -61,9 +63,11 @@ fn detect(c: &mut Criterion) {
         });
         let mut backend = CpuBackend::new(table.clone(), 0);
         let mut tables = Vec::new();
-        group.bench_with_input(BenchmarkId::new("cpu_all_cores", cameras), &optional, |b, frames| {
-            b.iter(|| backend.detect(frames, &mut tables))
-        });
+        group.bench_with_input(
+            BenchmarkId::new("cpu_all_cores", cameras),
+            &optional,
+            |b, frames| b.iter(|| backend.detect(frames, &mut tables)),
+        );
         if let Some(gpu) = gpu.as_mut() {
             group.bench_with_input(BenchmarkId::new("gpu", cameras), &frames, |b, frames| {
                 b.iter(|| gpu.detect(frames).expect("GPU detection"))

@@ -41,10 +41,9 @@ pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
     for (number, line) in lines.enumerate() {
         let fields: Vec<&str> = line.split(',').collect();
         let parse = |i: usize| -> anyhow::Result<f64> {
-            fields
-                .get(i)
-                .and_then(|f| f.parse().ok())
-                .with_context(|| format!("{}: line {}: field {} is not a number", path.display(), number + 2, i + 1))
+            fields.get(i).and_then(|f| f.parse().ok()).with_context(|| {
+                format!("{}: line {}: field {} is not a number", path.display(), number + 2, i + 1)
+            })
         };
         if fields.len() != 8 {
             bail!("{}: line {}: {} fields, need 8", path.display(), number + 2, fields.len());
@@ -55,7 +54,11 @@ pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
             x_m: parse(4)?,
             y_m: parse(5)?,
             heading_rad: parse(6)?,
-            visible_cams: fields[7].split(';').filter(|s| !s.is_empty()).map(str::to_string).collect(),
+            visible_cams: fields[7]
+                .split(';')
+                .filter(|s| !s.is_empty())
+                .map(str::to_string)
+                .collect(),
         });
     }
     Ok(rows)
@@ -194,7 +197,9 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
     for line in lines {
         let Some(id) = &line.id else { continue };
         let wrong = match truth_at.get(&(line.frame, id.as_str())) {
-            Some(row) => ((line.x_m - row.x_m).powi(2) + (line.y_m - row.y_m).powi(2)).sqrt() > HIT_RADIUS_M,
+            Some(row) => {
+                ((line.x_m - row.x_m).powi(2) + (line.y_m - row.y_m).powi(2)).sqrt() > HIT_RADIUS_M
+            }
             None => true,
         };
         score.wrong_ids += wrong as u64;
@@ -214,7 +219,8 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
         score.p95_error_m = errors[((errors.len() - 1) as f64 * 0.95).round() as usize];
     }
     if !heading_errors.is_empty() {
-        score.mean_heading_error_rad = heading_errors.iter().sum::<f64>() / heading_errors.len() as f64;
+        score.mean_heading_error_rad =
+            heading_errors.iter().sum::<f64>() / heading_errors.len() as f64;
     }
     score
 }

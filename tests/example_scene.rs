@@ -10,7 +10,8 @@ fn run_on_the_example_finds_both_robots_within_a_centimetre() {
     copy_dir(&example_dir(), &dir);
     let rig = dir.join("rig.json");
     let poses = dir.join("poses.jsonl");
-    let output = nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let output =
+        nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
     let summary = String::from_utf8_lossy(&output.stderr);
     assert!(summary.contains("30 frame sets"), "{summary}");
     // The calibration was cached beside the rig on the way.
@@ -45,7 +46,13 @@ fn csv_output_and_a_missing_video_named_in_the_error() {
 
     // cam1's video vanishes: cam0 carries on, the summary names cam1 and its file.
     std::fs::remove_file(dir.join("cam1.mp4")).unwrap();
-    let output = crate::util::nadir_unchecked(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let output = crate::util::nadir_unchecked(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        poses.to_str().unwrap(),
+        "--quiet",
+    ]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("cam1") && stderr.contains("cam1.mp4"), "{stderr}");
@@ -54,5 +61,32 @@ fn csv_output_and_a_missing_video_named_in_the_error() {
     // is seen only where it enters cam0's view.
     assert_eq!(text.lines().filter(|l| l.contains("amr-01")).count(), 30, "{text}");
     assert!(text.lines().skip(1).all(|l| l.ends_with(",cam0")), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn gpu_and_cpu_backends_write_identical_poses() {
+    let dir = temp_dir("example-backends");
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    let mut outputs = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let poses = dir.join(format!("poses-{backend}.jsonl"));
+        let run = [
+            "run",
+            rig.to_str().unwrap(),
+            "--out",
+            poses.to_str().unwrap(),
+            "--quiet",
+            "--backend",
+            backend,
+        ];
+        let output = nadir(&run);
+        let log = String::from_utf8_lossy(&output.stderr);
+        assert!(log.contains(&format!("detection backend: {backend}")), "{log}");
+        outputs.push(std::fs::read_to_string(&poses).unwrap());
+    }
+    assert_eq!(outputs[0].lines().count(), 60);
+    assert_eq!(outputs[0], outputs[1]);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -75,7 +75,11 @@ impl CameraDetector {
     }
 
     /// The blob table of one frame.
-    pub fn detect(&mut self, table: &ColourTable, frame: &YuvFrame<'_>) -> Result<BlobTable, FrameError> {
+    pub fn detect(
+        &mut self,
+        table: &ColourTable,
+        frame: &YuvFrame<'_>,
+    ) -> Result<BlobTable, FrameError> {
         frame.validate()?;
         self.labeller.label(table, frame, &mut self.blobs);
         Ok(to_blob_table(self.camera, frame, &self.blobs))
@@ -134,7 +138,11 @@ impl Pipeline {
     }
 
     /// A pipeline for a validated rig and its calibration.
-    pub fn new(rig: &Rig, calibration: &RigCalibration, options: PipelineOptions) -> Result<Self, PipelineError> {
+    pub fn new(
+        rig: &Rig,
+        calibration: &RigCalibration,
+        options: PipelineOptions,
+    ) -> Result<Self, PipelineError> {
         let mut calibrated = Vec::new();
         for camera in &rig.cameras {
             if let nadir_stitching::rig::Mount::Ceiling { .. } = camera.mount {
@@ -179,13 +187,19 @@ impl Pipeline {
     }
 
     /// Pushes camera `camera`'s frame taken at stream time `t_s`.
-    pub fn push(&mut self, camera: usize, t_s: f64, frame: &YuvFrame<'_>) -> Result<(), PipelineError> {
+    pub fn push(
+        &mut self,
+        camera: usize,
+        t_s: f64,
+        frame: &YuvFrame<'_>,
+    ) -> Result<(), PipelineError> {
         let cameras = self.camera_names.len();
-        let detector =
-            self.detectors.get_mut(camera).ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
-        let table = detector.detect(&self.colours, frame).map_err(|source| PipelineError::Frame {
-            camera: self.camera_names[camera].clone(),
-            source,
+        let detector = self
+            .detectors
+            .get_mut(camera)
+            .ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
+        let table = detector.detect(&self.colours, frame).map_err(|source| {
+            PipelineError::Frame { camera: self.camera_names[camera].clone(), source }
         })?;
         self.push_table(table, t_s)
     }
@@ -197,12 +211,14 @@ impl Pipeline {
             return Err(PipelineError::UnknownCamera { index: table.camera, cameras });
         }
         let same_set = |pending: &PendingSet| {
-            (pending.t_s - t_s).abs() < 0.5 * self.frame_period_s && pending.tables[table.camera].is_none()
+            (pending.t_s - t_s).abs() < 0.5 * self.frame_period_s
+                && pending.tables[table.camera].is_none()
         };
         if self.pending.as_ref().is_some_and(|p| !same_set(p)) {
             self.complete_pending()?;
         }
-        let pending = self.pending.get_or_insert_with(|| PendingSet { t_s, tables: vec![None; cameras] });
+        let pending =
+            self.pending.get_or_insert_with(|| PendingSet { t_s, tables: vec![None; cameras] });
         let camera = table.camera;
         pending.tables[camera] = Some(table);
         if pending.tables.iter().all(Option::is_some) {
@@ -213,7 +229,11 @@ impl Pipeline {
 
     /// Processes a whole frame set at once: `frames[i]` is camera i's frame
     /// or `None`; returns its pose lines (and any queued before).
-    pub fn process(&mut self, t_s: f64, frames: &[Option<YuvFrame<'_>>]) -> Result<Vec<PoseLine>, PipelineError> {
+    pub fn process(
+        &mut self,
+        t_s: f64,
+        frames: &[Option<YuvFrame<'_>>],
+    ) -> Result<Vec<PoseLine>, PipelineError> {
         self.complete_pending()?;
         let mut tables = vec![None; self.camera_names.len()];
         for (camera, frame) in frames.iter().enumerate() {
@@ -223,9 +243,8 @@ impl Pipeline {
                     .detectors
                     .get_mut(camera)
                     .ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
-                let table = detector.detect(&self.colours, frame).map_err(|source| PipelineError::Frame {
-                    camera: self.camera_names[camera].clone(),
-                    source,
+                let table = detector.detect(&self.colours, frame).map_err(|source| {
+                    PipelineError::Frame { camera: self.camera_names[camera].clone(), source }
                 })?;
                 tables[camera] = Some(table);
             }
@@ -238,9 +257,15 @@ impl Pipeline {
     /// Tracks a frame set whose blob tables were made elsewhere (the
     /// threaded runner's camera threads, an edge node): `tables[i]` is
     /// camera i's table or `None`. Returns its pose lines (and any queued).
-    pub fn process_tables(&mut self, t_s: f64, tables: Vec<Option<BlobTable>>) -> Result<Vec<PoseLine>, PipelineError> {
+    pub fn process_tables(
+        &mut self,
+        t_s: f64,
+        tables: Vec<Option<BlobTable>>,
+    ) -> Result<Vec<PoseLine>, PipelineError> {
         self.complete_pending()?;
-        if let Some(index) = tables.iter().flatten().map(|t| t.camera).find(|&c| c >= self.camera_names.len()) {
+        if let Some(index) =
+            tables.iter().flatten().map(|t| t.camera).find(|&c| c >= self.camera_names.len())
+        {
             return Err(PipelineError::UnknownCamera { index, cameras: self.camera_names.len() });
         }
         self.pending = Some(PendingSet { t_s, tables });
@@ -299,5 +324,82 @@ impl detect::Blob {
                 max_j: self.bbox.y_max,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ingest::{SourceOptions, VideoSource};
+
+    /// A writable copy of the example scene (its calibration cache is
+    /// written beside the rig).
+    fn example_rig(name: &str) -> std::path::PathBuf {
+        let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/example");
+        let dir = std::env::temp_dir().join(format!("nadir-engine-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for file in ["rig.json", "cam0.yaml", "cam1.yaml", "cam0.mp4", "cam1.mp4"] {
+            std::fs::write(dir.join(file), std::fs::read(from.join(file)).unwrap()).unwrap();
+        }
+        dir.join("rig.json")
+    }
+
+    fn sources(rig_path: &Path) -> Vec<VideoSource> {
+        let rig = Rig::load(rig_path).unwrap();
+        rig.cameras
+            .iter()
+            .map(|c| VideoSource::open(&c.name, &c.video, &SourceOptions::default()).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn push_pull_and_process_give_the_same_lines() {
+        let rig_path = example_rig("push");
+        // The first open fits and caches; both below load the same cache.
+        Pipeline::open(&rig_path, PipelineOptions::default()).unwrap();
+        let mut pushed = Pipeline::open(&rig_path, PipelineOptions::default()).unwrap();
+        let mut whole = Pipeline::open(&rig_path, PipelineOptions::default()).unwrap();
+        pushed.set_frame_period(1.0 / 15.0);
+        whole.set_frame_period(1.0 / 15.0);
+        let (mut a, mut b) = (sources(&rig_path), sources(&rig_path));
+        let (mut from_push, mut from_process) = (Vec::new(), Vec::new());
+        loop {
+            let frames: Vec<_> = a.iter_mut().map(|s| s.next_frame().unwrap()).collect();
+            let copies: Vec<_> = b.iter_mut().map(|s| s.next_frame().unwrap()).collect();
+            if frames.iter().all(Option::is_none) {
+                break;
+            }
+            for (camera, frame) in frames.iter().enumerate() {
+                let frame = frame.as_ref().unwrap();
+                pushed.push(camera, frame.t_s, &frame.as_yuv()).unwrap();
+            }
+            from_push.extend(std::iter::from_fn(|| pushed.pull()));
+            let t_s = copies[0].as_ref().unwrap().t_s;
+            let views: Vec<_> = copies.iter().map(|f| f.as_ref().map(|f| f.as_yuv())).collect();
+            from_process.extend(whole.process(t_s, &views).unwrap());
+        }
+        from_push.extend(pushed.finish().unwrap());
+        assert_eq!(from_push.len(), 60);
+        assert_eq!(from_push, from_process);
+        assert_eq!(pushed.frame_sets(), 30);
+        // Both robots, every frame set, in the spec's t = k / 15.
+        assert!(from_push.iter().all(|l| (l.t_s - l.frame as f64 / 15.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn bad_input_is_an_error_naming_the_camera() {
+        let rig_path = example_rig("bad");
+        let mut pipeline = Pipeline::open(&rig_path, PipelineOptions::default()).unwrap();
+        let frame = crate::frame::OwnedYuvFrame::filled(320, 240, [16, 128, 128]);
+        let err = pipeline.push(7, 0.0, &frame.as_frame()).unwrap_err();
+        assert!(err.to_string().contains("camera index 7"), "{err}");
+        let mut short = frame.as_frame();
+        short.y = &frame.y[..100];
+        let err = pipeline.push(1, 0.0, &short).unwrap_err();
+        assert!(err.to_string().contains("cam1") && err.to_string().contains("Y plane"), "{err}");
+        let err = Pipeline::open(Path::new("/nonexistent/rig.json"), PipelineOptions::default())
+            .unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/rig.json"), "{err}");
     }
 }

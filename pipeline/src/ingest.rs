@@ -9,8 +9,8 @@
 
 use std::time::Duration;
 
-use ffmpeg_next as ffmpeg;
 use ffmpeg::{codec, decoder, format, frame, media, software::scaling, Dictionary, Rational};
+use ffmpeg_next as ffmpeg;
 
 use crate::frame::YuvFrame;
 use crate::video::encode::init_ffmpeg;
@@ -67,7 +67,11 @@ pub struct SourceOptions {
 
 impl Default for SourceOptions {
     fn default() -> Self {
-        Self { decoder_threads: 1, skip_loop_filter: false, network_timeout: Duration::from_secs(5) }
+        Self {
+            decoder_threads: 1,
+            skip_loop_filter: false,
+            network_timeout: Duration::from_secs(5),
+        }
     }
 }
 
@@ -138,7 +142,11 @@ unsafe impl Send for VideoSource {}
 
 impl VideoSource {
     /// Opens `source_name` (file, URL, device) for camera `camera`.
-    pub fn open(camera: &str, source_name: &str, options: &SourceOptions) -> Result<Self, IngestError> {
+    pub fn open(
+        camera: &str,
+        source_name: &str,
+        options: &SourceOptions,
+    ) -> Result<Self, IngestError> {
         init_ffmpeg();
         let open_error = |reason: String| IngestError::Open {
             camera: camera.to_string(),
@@ -330,7 +338,8 @@ mod tests {
 
     #[test]
     fn decodes_the_example_camera_with_timestamps() {
-        let mut source = VideoSource::open("cam0", &example("cam0.mp4"), &SourceOptions::default()).unwrap();
+        let mut source =
+            VideoSource::open("cam0", &example("cam0.mp4"), &SourceOptions::default()).unwrap();
         let mut count = 0;
         while let Some(frame) = source.next_frame().unwrap() {
             let yuv = frame.as_yuv();
@@ -345,7 +354,8 @@ mod tests {
 
     #[test]
     fn a_missing_file_names_the_camera_and_file() {
-        let err = VideoSource::open("cam9", "/nonexistent/cam9.mp4", &SourceOptions::default()).unwrap_err();
+        let err = VideoSource::open("cam9", "/nonexistent/cam9.mp4", &SourceOptions::default())
+            .unwrap_err();
         let message = err.to_string();
         assert!(message.contains("cam9") && message.contains("/nonexistent/cam9.mp4"), "{message}");
     }
@@ -374,13 +384,19 @@ mod tests {
                 assert!(frames <= 30);
             }
             // A truncated MP4 may lose its index (moov) entirely: then open fails, naming it.
-            Err(e) => assert!(e.to_string().contains("camT") && e.to_string().contains("truncated.mp4")),
+            Err(e) => {
+                assert!(e.to_string().contains("camT") && e.to_string().contains("truncated.mp4"))
+            }
         }
         // Garbage: not a video at all.
         let garbage = dir.join("garbage.mp4");
         std::fs::write(&garbage, vec![0x5au8; 4096]).unwrap();
-        let err = VideoSource::open("camG", garbage.to_str().unwrap(), &SourceOptions::default()).unwrap_err();
-        assert!(err.to_string().contains("camG") && err.to_string().contains("garbage.mp4"), "{err}");
+        let err = VideoSource::open("camG", garbage.to_str().unwrap(), &SourceOptions::default())
+            .unwrap_err();
+        assert!(
+            err.to_string().contains("camG") && err.to_string().contains("garbage.mp4"),
+            "{err}"
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

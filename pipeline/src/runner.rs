@@ -19,14 +19,59 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
 use nadir_tracking::BlobTable;
 
+use crate::detect::gpu::{GpuDetectError, GpuDetector};
 use crate::detect::ColourTable;
-use crate::engine::{CameraDetector, Pipeline, PipelineError};
-use crate::ingest::{IngestError, SourceOptions, VideoSource};
+use crate::engine::{to_blob_table, CameraDetector, Pipeline, PipelineError};
+use crate::gpu::{GpuContext, GpuError};
+use crate::ingest::{DecodedFrame, IngestError, SourceOptions, VideoSource};
 use crate::sink::{PoseWriter, SinkError};
+
+/// Which detection backend a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BackendChoice {
+    /// The CPU backend, inside each camera's thread.
+    #[default]
+    Cpu,
+    /// The GPU backend: camera threads decode, one batch per frame set.
+    Gpu,
+    /// A real GPU if there is one; on a CPU adapter (lavapipe) or none, the
+    /// CPU backend, which is 2-3 times faster than lavapipe on this
+    /// project's benchmarks.
+    Auto,
+}
+
+/// Resolves a choice: `Some(context)` to detect on that GPU, `None` for
+/// the CPU backend; with the reason, for the log.
+pub fn resolve_backend(choice: BackendChoice) -> Result<(Option<GpuContext>, String), GpuError> {
+    match choice {
+        BackendChoice::Cpu => Ok((None, "cpu, as asked".into())),
+        BackendChoice::Gpu => {
+            let context = GpuContext::new()?;
+            let reason = format!("gpu, as asked: adapter {}", context.adapter_name());
+            Ok((Some(context), reason))
+        }
+        BackendChoice::Auto => match GpuContext::new() {
+            Ok(context) if !context.adapter_kind().is_cpu() => {
+                let reason = format!("gpu (auto): adapter {}", context.adapter_name());
+                Ok((Some(context), reason))
+            }
+            Ok(context) => Ok((
+                None,
+                format!(
+                    "cpu (auto): the only adapter, {}, runs on the CPU, where the CPU backend is faster",
+                    context.adapter_name()
+                ),
+            )),
+            Err(e) => Ok((None, format!("cpu (auto): no GPU adapter: {e}"))),
+        },
+    }
+}
 
 /// Settings of a run.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
+    /// Detection backend; `Auto` is resolved when the run starts.
+    pub backend: BackendChoice,
     /// Pace file sources at their recorded speed.
     pub realtime: bool,
     /// Decoder settings.
@@ -42,6 +87,7 @@ pub struct RunOptions {
 impl Default for RunOptions {
     fn default() -> Self {
         Self {
+            backend: BackendChoice::Cpu,
             realtime: false,
             source: SourceOptions::default(),
             stall_timeout: Duration::from_millis(500),
@@ -64,6 +110,12 @@ pub enum RunError {
     /// Poses could not be written.
     #[error(transparent)]
     Sink(#[from] SinkError),
+    /// No GPU could be had for the GPU backend.
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    /// The GPU backend failed mid-run (device lost, out of memory).
+    #[error(transparent)]
+    GpuDetect(#[from] GpuDetectError),
 }
 
 /// Per-camera counters of a run.
@@ -122,8 +174,16 @@ impl RunStats {
 
 /// What a camera thread sends.
 enum CameraMessage {
-    Table { t_s: f64, table: BlobTable, delivered: Instant, decode_s: f64, detect_s: f64 },
+    Frame { t_s: f64, payload: Payload, delivered: Instant, decode_s: f64, detect_s: f64 },
     End { error: Option<String> },
+}
+
+/// A camera's contribution to a frame set: its blob table (CPU backend,
+/// detected in the camera's thread) or its frame (GPU backend, detected in
+/// one batch per set).
+enum Payload {
+    Table(BlobTable),
+    Frame(DecodedFrame),
 }
 
 /// A progress report after each frame set.
@@ -146,8 +206,17 @@ pub fn run(
 ) -> Result<RunStats, RunError> {
     let started = Instant::now();
     let colours = Arc::new(pipeline.colours().clone());
+    let (context, reason) = resolve_backend(options.backend)?;
+    tracing::info!("detection backend: {reason}");
+    let mut gpu = match context {
+        Some(context) => Some(GpuDetector::new(context, &colours)?),
+        None => None,
+    };
     let mut stats = RunStats {
-        cameras: sources.iter().map(|(name, _)| CameraStats { name: name.clone(), ..Default::default() }).collect(),
+        cameras: sources
+            .iter()
+            .map(|(name, _)| CameraStats { name: name.clone(), ..Default::default() })
+            .collect(),
         ..Default::default()
     };
     let mut receivers = Vec::new();
@@ -164,10 +233,21 @@ pub fn run(
                 let colours = colours.clone();
                 let oldest = receiver.clone();
                 let realtime = options.realtime;
+                let detect_here = gpu.is_none();
                 let handle = std::thread::Builder::new()
                     .name(format!("camera-{name}"))
                     .spawn(move || {
-                        camera_thread(camera, source, &colours, sender, oldest, live, realtime, &thread_stop)
+                        let detect = detect_here.then_some(&*colours);
+                        camera_thread(
+                            camera,
+                            source,
+                            detect,
+                            sender,
+                            oldest,
+                            live,
+                            realtime,
+                            &thread_stop,
+                        )
                     })
                     .expect("spawning a camera thread");
                 handles.push(handle);
@@ -188,7 +268,7 @@ pub fn run(
     pipeline.set_frame_period(period_s);
 
     let cameras = sources.len();
-    let mut heads: Vec<Option<(f64, BlobTable, Instant)>> = vec![None; cameras];
+    let mut heads: Vec<Option<(f64, Payload, Instant)>> = (0..cameras).map(|_| None).collect();
     let mut stalled = vec![false; cameras];
     let mut tracks_seen = std::collections::HashSet::new();
     let result = loop {
@@ -210,13 +290,13 @@ pub fn run(
                 receiver.recv_timeout(options.stall_timeout)
             };
             match message {
-                Ok(CameraMessage::Table { t_s, table, delivered, decode_s, detect_s }) => {
+                Ok(CameraMessage::Frame { t_s, payload, delivered, decode_s, detect_s }) => {
                     let camera_stats = &mut stats.cameras[camera];
                     camera_stats.frames += 1;
                     camera_stats.decode_s += decode_s;
                     camera_stats.detect_s += detect_s;
                     stalled[camera] = false;
-                    heads[camera] = Some((t_s, table, delivered));
+                    heads[camera] = Some((t_s, payload, delivered));
                 }
                 Ok(CameraMessage::End { error }) => {
                     if let Some(e) = &error {
@@ -227,7 +307,10 @@ pub fn run(
                 }
                 Err(RecvTimeoutError::Timeout) => {
                     if !stalled[camera] && !stop.load(Ordering::Relaxed) {
-                        tracing::warn!("camera {:?} stalled: frame sets go on without it", sources[camera].0);
+                        tracing::warn!(
+                            "camera {:?} stalled: frame sets go on without it",
+                            sources[camera].0
+                        );
                     }
                     stalled[camera] = true;
                 }
@@ -241,14 +324,31 @@ pub fn run(
             continue;
         };
         let mut tables = vec![None; cameras];
+        let mut frames = Vec::new();
         let mut oldest_delivery: Option<Instant> = None;
         for camera in 0..cameras {
             if heads[camera].as_ref().is_some_and(|(t, ..)| *t < t_min + 0.5 * period_s) {
-                let (_, table, delivered) = heads[camera].take().expect("checked above");
+                let (_, payload, delivered) = heads[camera].take().expect("checked above");
                 oldest_delivery = Some(oldest_delivery.map_or(delivered, |o| o.min(delivered)));
-                tables[camera] = Some(table);
+                match payload {
+                    Payload::Table(table) => tables[camera] = Some(table),
+                    Payload::Frame(frame) => frames.push((camera, frame)),
+                }
             } else if receivers[camera].is_some() || heads[camera].is_some() {
                 stats.cameras[camera].missed_sets += 1;
+            }
+        }
+        if let (Some(gpu), false) = (gpu.as_mut(), frames.is_empty()) {
+            let detect_started = Instant::now();
+            let views: Vec<_> = frames.iter().map(|(_, f)| f.as_yuv()).collect();
+            let blobs = match gpu.detect(&views) {
+                Ok(blobs) => blobs,
+                Err(e) => break Err(RunError::from(e)),
+            };
+            let per_camera_s = detect_started.elapsed().as_secs_f64() / frames.len() as f64;
+            for (((camera, _), view), blobs) in frames.iter().zip(&views).zip(&blobs) {
+                tables[*camera] = Some(to_blob_table(*camera, view, blobs));
+                stats.cameras[*camera].detect_s += per_camera_s;
             }
         }
         let tracking_started = Instant::now();
@@ -290,7 +390,7 @@ pub fn run(
 fn camera_thread(
     camera: usize,
     mut source: VideoSource,
-    colours: &ColourTable,
+    detect_with: Option<&ColourTable>,
     sender: Sender<CameraMessage>,
     oldest: Receiver<CameraMessage>,
     live: bool,
@@ -318,12 +418,19 @@ fn camera_thread(
         }
         let delivered = Instant::now();
         let decode_s = (delivered - decode_started).as_secs_f64();
-        let table = match detector.detect(colours, &frame.as_yuv()) {
-            Ok(table) => table,
-            Err(e) => break Some(format!("frame {}: {e}", frame.index)),
+        let t_s = frame.t_s;
+        let payload = match detect_with {
+            Some(colours) => match detector.detect(colours, &frame.as_yuv()) {
+                Ok(table) => Payload::Table(table),
+                Err(e) => break Some(format!("frame {}: {e}", frame.index)),
+            },
+            None => match frame.as_yuv().validate() {
+                Ok(()) => Payload::Frame(frame),
+                Err(e) => break Some(format!("frame {}: {e}", frame.index)),
+            },
         };
         let detect_s = delivered.elapsed().as_secs_f64();
-        let mut message = CameraMessage::Table { t_s: frame.t_s, table, delivered, decode_s, detect_s };
+        let mut message = CameraMessage::Frame { t_s, payload, delivered, decode_s, detect_s };
         if live {
             // Overload: make room by dropping the oldest queued table.
             loop {
@@ -349,7 +456,9 @@ fn camera_thread(
                         }
                         message = back;
                     }
-                    Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => return vec![(camera, dropped)],
+                    Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => {
+                        return vec![(camera, dropped)]
+                    }
                 }
             }
         }

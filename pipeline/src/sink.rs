@@ -56,10 +56,8 @@ impl PoseWriter {
                 Ok(Self::new(Box::new(io::stdout()), "stdout".into(), format))
             }
             Some(p) => {
-                let file = std::fs::File::create(p).map_err(|source| SinkError {
-                    destination: p.display().to_string(),
-                    source,
-                })?;
+                let file = std::fs::File::create(p)
+                    .map_err(|source| SinkError { destination: p.display().to_string(), source })?;
                 Ok(Self::new(Box::new(file), p.display().to_string(), format))
             }
         }
@@ -172,7 +170,8 @@ mod tests {
     #[test]
     fn json_lines_are_markers_md_lines() {
         let shared = Shared::default();
-        let mut writer = PoseWriter::new(Box::new(shared.clone()), "test".into(), PoseFormat::JsonLines);
+        let mut writer =
+            PoseWriter::new(Box::new(shared.clone()), "test".into(), PoseFormat::JsonLines);
         writer.write_frame_set(&[line(4, Some("amr-07")), line(5, None)]).unwrap();
         let text = String::from_utf8(shared.0.lock().unwrap().clone()).unwrap();
         let lines: Vec<_> = text.lines().collect();
@@ -181,7 +180,9 @@ mod tests {
             lines[0],
             r#"{"t":12.366666,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.5708,"cameras":["cam0","cam1"]}"#
         );
-        assert!(lines[1].contains(r#""id":null,"code":null"#) && lines[1].contains(r#""heading":null"#));
+        assert!(
+            lines[1].contains(r#""id":null,"code":null"#) && lines[1].contains(r#""heading":null"#)
+        );
         assert_eq!(writer.lines_written(), 2);
     }
 
@@ -202,8 +203,11 @@ mod tests {
 
     #[test]
     fn an_unwritable_path_names_the_file() {
-        let err = PoseWriter::create(Some(Path::new("/nonexistent-dir/poses.jsonl")), PoseFormat::JsonLines)
-            .unwrap_err();
+        let err = PoseWriter::create(
+            Some(Path::new("/nonexistent-dir/poses.jsonl")),
+            PoseFormat::JsonLines,
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("/nonexistent-dir/poses.jsonl"), "{err}");
     }
 }

@@ -42,9 +42,11 @@ pub struct Args {
 
 /// Runs `nadir bench`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let rig_path = if args.scene.is_dir() { args.scene.join("rig.json") } else { args.scene.clone() };
+    let rig_path =
+        if args.scene.is_dir() { args.scene.join("rig.json") } else { args.scene.clone() };
     let rig = Rig::load(&rig_path)?;
-    let sources: Vec<(String, String)> = rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
+    let sources: Vec<(String, String)> =
+        rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
     let source_options = SourceOptions {
         decoder_threads: args.decoder_threads,
         skip_loop_filter: args.skip_loop_filter,
@@ -57,10 +59,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for round in 0..args.rounds.max(1) {
         let (sets, decode_s) = decode_only(&sources, &source_options)?;
         let mut pipeline = Pipeline::open(&rig_path, PipelineOptions::default())?;
-        let mut sink = PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
+        let mut sink =
+            PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
         let options = RunOptions { source: source_options.clone(), ..RunOptions::default() };
-        let stats = runner::run(&mut pipeline, &sources, &mut sink, &options, Arc::new(AtomicBool::new(false)), |_| {})
-            .with_context(|| format!("running {}", rig_path.display()))?;
+        let stats = runner::run(
+            &mut pipeline,
+            &sources,
+            &mut sink,
+            &options,
+            Arc::new(AtomicBool::new(false)),
+            |_| {},
+        )
+        .with_context(|| format!("running {}", rig_path.display()))?;
         frame_sets = stats.frame_sets;
         let decode_rate = sets as f64 / decode_s;
         let pipeline_rate = stats.frame_sets as f64 / stats.wall_s;
@@ -92,7 +102,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 /// Decodes every camera to the end on its own thread; (frame sets, seconds).
-fn decode_only(sources: &[(String, String)], options: &SourceOptions) -> anyhow::Result<(u64, f64)> {
+fn decode_only(
+    sources: &[(String, String)],
+    options: &SourceOptions,
+) -> anyhow::Result<(u64, f64)> {
     let started = Instant::now();
     let counts = std::thread::scope(|scope| {
         let handles: Vec<_> = sources
@@ -108,7 +121,10 @@ fn decode_only(sources: &[(String, String)], options: &SourceOptions) -> anyhow:
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("decoder thread")).collect::<anyhow::Result<Vec<u64>>>()
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("decoder thread"))
+            .collect::<anyhow::Result<Vec<u64>>>()
     })?;
     let sets = counts.into_iter().max().unwrap_or(0);
     Ok((sets, started.elapsed().as_secs_f64()))

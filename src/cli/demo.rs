@@ -48,7 +48,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         };
         sim::run(sim_args)?;
     } else {
-        eprintln!("nadir demo: reusing the rendering in {} (--render to redo it)", args.dir.display());
+        eprintln!(
+            "nadir demo: reusing the rendering in {} (--render to redo it)",
+            args.dir.display()
+        );
     }
     let calibration = calibrate::run(calibrate::Args {
         rig: rig.clone(),
@@ -61,7 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (stats, _) = run_cmd::run_rig(&run_cmd::Args {
         rig: rig.clone(),
         out: Some(poses.clone()),
-        backend: run_cmd::Backend::Cpu,
+        backend: run_cmd::Backend::Auto,
         realtime: false,
         decoder_threads: 1,
         skip_loop_filter: false,

@@ -40,8 +40,11 @@ pub struct Args {
     /// Where pose lines go: a file (.csv for CSV, else JSON lines) or '-' for stdout.
     #[arg(long, short, value_name = "FILE")]
     pub out: Option<PathBuf>,
-    /// Detection backend. Only the CPU backend is wired into `run` so far.
-    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    /// Detection backend: cpu (Rust, in each camera's thread), gpu (wgpu
+    /// compute shaders, one batch per frame set), auto (a real GPU if there
+    /// is one, else cpu: on lavapipe, Mesa's CPU Vulkan, the CPU backend is
+    /// 2-3 times faster).
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
     /// Pace file sources at their recorded speed.
     #[arg(long)]
@@ -66,24 +69,44 @@ pub struct Args {
 /// Detection backends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Backend {
-    /// The multi-threaded Rust backend.
+    /// The Rust backend, run in each camera's thread.
     Cpu,
+    /// The wgpu compute-shader backend (a Vulkan adapter; lavapipe works).
+    Gpu,
+    /// A real GPU if there is one, else the CPU backend.
+    Auto,
+}
+
+impl From<Backend> for runner::BackendChoice {
+    fn from(backend: Backend) -> Self {
+        match backend {
+            Backend::Cpu => runner::BackendChoice::Cpu,
+            Backend::Gpu => runner::BackendChoice::Gpu,
+            Backend::Auto => runner::BackendChoice::Auto,
+        }
+    }
 }
 
 /// Runs `nadir run`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (stats, _) = run_rig(&args)?;
-    Ok(if stats.cameras.iter().all(|c| c.error.is_none()) { ExitCode::SUCCESS } else { ExitCode::from(3) })
+    Ok(if stats.cameras.iter().all(|c| c.error.is_none()) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(3)
+    })
 }
 
 /// Runs a rig as `nadir run` does; returns the stats and the output path.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     let rig = Rig::load(&args.rig)?;
     let mut pipeline = Pipeline::open(&args.rig, PipelineOptions::default())?;
-    let sources: Vec<(String, String)> = rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
+    let sources: Vec<(String, String)> =
+        rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
     let format = PoseWriter::format_for(args.out.as_ref());
     let mut sink = PoseWriter::create(args.out.as_deref(), format)?;
     let options = RunOptions {
+        backend: args.backend.into(),
         realtime: args.realtime,
         source: SourceOptions {
             decoder_threads: args.decoder_threads,
@@ -104,8 +127,10 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     } else {
         let bar = ProgressBar::new_spinner();
         bar.set_style(
-            ProgressStyle::with_template("{spinner} {pos} frame sets, {per_sec}, t = {msg} s, {elapsed}")
-                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+            ProgressStyle::with_template(
+                "{spinner} {pos} frame sets, {per_sec}, t = {msg} s, {elapsed}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
         );
         bar
     };
@@ -134,7 +159,9 @@ fn print_summary(stats: &RunStats) {
         stats.tracks,
         if stats.stopped { ", stopped early" } else { "" },
     );
-    eprintln!("  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended");
+    eprintln!(
+        "  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended"
+    );
     for camera in &stats.cameras {
         let per = |s: f64| 1e3 * s / camera.frames.max(1) as f64;
         eprintln!(
@@ -148,7 +175,9 @@ fn print_summary(stats: &RunStats) {
             camera.error.as_deref().unwrap_or("at end of stream"),
         );
     }
-    let latency = |p: f64| stats.latency_percentile_s(p).map_or("-".to_string(), |s| format!("{:.1}", 1e3 * s));
+    let latency = |p: f64| {
+        stats.latency_percentile_s(p).map_or("-".to_string(), |s| format!("{:.1}", 1e3 * s))
+    };
     eprintln!(
         "  tracking {:.3} ms per frame set; decode-to-pose latency p50 {} ms, p99 {} ms",
         1e3 * stats.track_s / stats.frame_sets.max(1) as f64,

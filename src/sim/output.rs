@@ -96,7 +96,8 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
             let [columns, rows] = cam.floor_point_grid;
             let fractions = |n: u32| {
                 (0..n).map(move |k| {
-                    FLOOR_POINT_MARGIN + (1.0 - 2.0 * FLOOR_POINT_MARGIN) * k as f64 / (n - 1) as f64
+                    FLOOR_POINT_MARGIN
+                        + (1.0 - 2.0 * FLOOR_POINT_MARGIN) * k as f64 / (n - 1) as f64
                 })
             };
             let mut floor_points = Vec::with_capacity((columns * rows) as usize);

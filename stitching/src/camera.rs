@@ -174,10 +174,8 @@ impl Intrinsics {
     pub fn from_camera_info_file(path: &Path) -> Result<Self, Error> {
         let text = std::fs::read_to_string(path)
             .map_err(|io_error| Error::Io { path: path.to_path_buf(), io_error })?;
-        Self::from_camera_info_str(&text).map_err(|reason| Error::CameraInfo {
-            path: path.to_path_buf(),
-            reason,
-        })
+        Self::from_camera_info_str(&text)
+            .map_err(|reason| Error::CameraInfo { path: path.to_path_buf(), reason })
     }
 
     /// Parses ROS `camera_info` YAML text; the error says which field is wrong.
@@ -189,13 +187,14 @@ impl Intrinsics {
         }
         let model = info.distortion_model.as_deref().unwrap_or("plumb_bob");
         if model != "plumb_bob" {
-            return Err(format!(
-                "distortion_model {model:?} is not supported (plumb_bob only)"
-            ));
+            return Err(format!("distortion_model {model:?} is not supported (plumb_bob only)"));
         }
         let d = info.distortion_coefficients.map(|m| m.data).unwrap_or_default();
         if d.len() > 5 {
-            return Err(format!("distortion_coefficients.data has {} values, need at most 5", d.len()));
+            return Err(format!(
+                "distortion_coefficients.data has {} values, need at most 5",
+                d.len()
+            ));
         }
         let coeff = |i: usize| d.get(i).copied().unwrap_or(0.0);
         let intrinsics = Self {
@@ -206,7 +205,13 @@ impl Intrinsics {
             cx: k[2],
             cy: k[5],
             skew: k[1],
-            distortion: PlumbBob { k1: coeff(0), k2: coeff(1), p1: coeff(2), p2: coeff(3), k3: coeff(4) },
+            distortion: PlumbBob {
+                k1: coeff(0),
+                k2: coeff(1),
+                p1: coeff(2),
+                p2: coeff(3),
+                k3: coeff(4),
+            },
         };
         if !(intrinsics.fx > 0.0 && intrinsics.fy > 0.0) || !intrinsics.is_finite() {
             return Err(format!(
@@ -311,9 +316,8 @@ impl CameraPose {
         let z_axis = Vector3::new(0.0, 0.0, -1.0);
         let world_from_camera_rot = Matrix3::from_columns(&[x_axis, y_axis, z_axis]);
         let tilt = nalgebra::Rotation3::from_euler_angles(tilt_x_rad, tilt_y_rad, 0.0);
-        let rotation = nalgebra::Rotation3::from_matrix_unchecked(
-            world_from_camera_rot * tilt.matrix(),
-        );
+        let rotation =
+            nalgebra::Rotation3::from_matrix_unchecked(world_from_camera_rot * tilt.matrix());
         let world_from_camera = Isometry3::from_parts(
             nalgebra::Translation3::from(centre_in_world.0.coords),
             nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
@@ -424,8 +428,10 @@ mod tests {
 
     #[test]
     fn camera_info_errors_name_the_field() {
-        let err = Intrinsics::from_camera_info_str("image_width: 3\nimage_height: 2\ncamera_matrix: {data: [1, 2]}\n")
-            .unwrap_err();
+        let err = Intrinsics::from_camera_info_str(
+            "image_width: 3\nimage_height: 2\ncamera_matrix: {data: [1, 2]}\n",
+        )
+        .unwrap_err();
         assert!(err.contains("camera_matrix"), "{err}");
         let err = Intrinsics::from_camera_info_str(
             "image_width: 3\nimage_height: 2\ncamera_matrix: {data: [0,0,1,0,1,1,0,0,1]}\n",
@@ -441,7 +447,13 @@ mod tests {
 
     #[test]
     fn distort_undistort_round_trip_over_the_whole_image() {
-        for intrinsics in [strong_lens(), Intrinsics { distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 }, ..strong_lens() }] {
+        for intrinsics in [
+            strong_lens(),
+            Intrinsics {
+                distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 },
+                ..strong_lens()
+            },
+        ] {
             let mut worst = 0.0f64;
             for v in (0..intrinsics.height).step_by(8) {
                 for u in (0..intrinsics.width).step_by(8) {

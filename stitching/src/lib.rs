@@ -17,12 +17,12 @@ pub mod mosaic;
 pub mod points;
 pub mod rig;
 
-pub use camera::{Camera, CameraPose, Intrinsics, PlumbBob};
 pub use cache::{load_or_fit, CalibrationCache, RigCalibration};
 pub use calibration::{
     calibrate_camera, CameraCalibration, CameraGeometry, FitOptions, IntrinsicsRefinement, PoseFit,
     Residuals, Verdict,
 };
+pub use camera::{Camera, CameraPose, Intrinsics, PlumbBob};
 pub use error::Error;
 pub use footprint::{Footprint, Overlap};
 pub use homography::{FloorHomography, Homography};

@@ -63,12 +63,18 @@ impl CpuLabeller {
     /// Unions each run of the current row with the touching runs of the
     /// same class in the previous row (8-connectivity: runs touch when
     /// their column spans overlap or meet diagonally).
-    fn join_with_previous(&mut self, previous: std::ops::Range<usize>, current: std::ops::Range<usize>) {
+    fn join_with_previous(
+        &mut self,
+        previous: std::ops::Range<usize>,
+        current: std::ops::Range<usize>,
+    ) {
         let mut first_candidate = previous.start;
         for index in current {
             let run = self.runs[index];
             // Previous-row runs are sorted by column; skip those entirely left.
-            while first_candidate < previous.end && self.runs[first_candidate].x_last + 1 < run.x_first {
+            while first_candidate < previous.end
+                && self.runs[first_candidate].x_last + 1 < run.x_first
+            {
                 first_candidate += 1;
             }
             let mut above = first_candidate;
@@ -127,7 +133,9 @@ fn push_runs(classes: &[u8], row: u32, runs: &mut Vec<Run>) {
     let mut x = 0;
     while x < classes.len() {
         // Most cells are floor: skip zeros eight at a time.
-        while x + 8 <= classes.len() && u64::from_ne_bytes(classes[x..x + 8].try_into().unwrap()) == 0 {
+        while x + 8 <= classes.len()
+            && u64::from_ne_bytes(classes[x..x + 8].try_into().unwrap()) == 0
+        {
             x += 8;
         }
         while x < classes.len() && classes[x] == 0 {
@@ -328,12 +336,15 @@ mod tests {
     #[test]
     fn adversarial_shapes_match_the_flood_fill() {
         let (w, h) = (37, 23);
-        let comb: Vec<u8> = (0..w * h).map(|i| ((i % w) % 2 == 0 || i / w == h - 1) as u8 * 3).collect();
+        let comb: Vec<u8> =
+            (0..w * h).map(|i| ((i % w) % 2 == 0 || i / w == h - 1) as u8 * 3).collect();
         let checker: Vec<u8> = (0..w * h).map(|i| (((i % w) + (i / w)) % 2) as u8 * 2).collect();
-        let checker_two: Vec<u8> = (0..w * h).map(|i| 1 + (((i % w) + (i / w)) % 2) as u8).collect();
+        let checker_two: Vec<u8> =
+            (0..w * h).map(|i| 1 + (((i % w) + (i / w)) % 2) as u8).collect();
         let full = vec![5u8; w * h];
         let diagonal: Vec<u8> = (0..w * h).map(|i| ((i % w) == (i / w)) as u8 * 4).collect();
-        let anti_diagonal: Vec<u8> = (0..w * h).map(|i| ((i % w) + (i / w) == w - 1) as u8 * 6).collect();
+        let anti_diagonal: Vec<u8> =
+            (0..w * h).map(|i| ((i % w) + (i / w) == w - 1) as u8 * 6).collect();
         for cells in [&comb, &checker, &checker_two, &full, &diagonal, &anti_diagonal] {
             assert_matches_flood_fill(cells, w, h);
         }

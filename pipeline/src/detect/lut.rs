@@ -188,18 +188,15 @@ fn bin_centre(index: usize) -> (f64, f64, f64) {
     let qy = index >> (2 * UV_BITS);
     let qu = (index >> UV_BITS) & uv_mask;
     let qv = index & uv_mask;
-    let centre = |q: usize, bits: u32| ((q << (8 - bits)) as f64) + ((1 << (8 - bits)) as f64 - 1.0) / 2.0;
+    let centre =
+        |q: usize, bits: u32| ((q << (8 - bits)) as f64) + ((1 << (8 - bits)) as f64 - 1.0) / 2.0;
     (centre(qy, Y_BITS), centre(qu, UV_BITS), centre(qv, UV_BITS))
 }
 
 /// Class of an HSV colour under `ranges`: 0 for none, else 1 + the colour's
 /// index in [`Colour::ALL`].
 pub fn classify_hsv(ranges: &[HsvRange], hsv: Hsv) -> u8 {
-    ranges
-        .iter()
-        .find(|range| range.accepts(hsv))
-        .map(|range| class_of(range.colour))
-        .unwrap_or(0)
+    ranges.iter().find(|range| range.accepts(hsv)).map(|range| class_of(range.colour)).unwrap_or(0)
 }
 
 /// The class number of a colour (1..=6).
