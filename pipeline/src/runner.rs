@@ -223,43 +223,45 @@ pub fn run(
     let mut handles = Vec::new();
     let mut first_error = None;
     let mut fps = None;
-    for (camera, (name, video)) in sources.iter().enumerate() {
-        let (sender, receiver) = bounded(options.queue_depth.max(1));
-        match VideoSource::open(name, video, &options.source) {
-            Ok(source) => {
-                fps = fps.or(source.declared_fps());
-                let live = video.contains("://") || video.starts_with("/dev/");
-                let thread_stop = stop.clone();
-                let colours = colours.clone();
-                let oldest = receiver.clone();
-                let realtime = options.realtime;
-                let detect_here = gpu.is_none();
-                let handle = std::thread::Builder::new()
-                    .name(format!("camera-{name}"))
-                    .spawn(move || {
-                        let detect = detect_here.then_some(&*colours);
-                        camera_thread(
-                            camera,
-                            source,
-                            detect,
-                            sender,
-                            oldest,
-                            live,
-                            realtime,
-                            &thread_stop,
-                        )
-                    })
-                    .expect("spawning a camera thread");
-                handles.push(handle);
-                receivers.push(Some(receiver));
-            }
+    // Open every source first, so that paced (realtime) cameras share one
+    // clock origin and frames of one timestamp are released together.
+    let opened: Vec<Option<VideoSource>> = sources
+        .iter()
+        .enumerate()
+        .map(|(camera, (name, video))| match VideoSource::open(name, video, &options.source) {
+            Ok(source) => Some(source),
             Err(e) => {
                 tracing::error!("{e}");
                 stats.cameras[camera].error = Some(e.to_string());
                 first_error.get_or_insert(e);
-                receivers.push(None);
+                None
             }
-        }
+        })
+        .collect();
+    let pace_origin = Instant::now();
+    for (camera, source) in opened.into_iter().enumerate() {
+        let Some(source) = source else {
+            receivers.push(None);
+            continue;
+        };
+        let (sender, receiver) = bounded(options.queue_depth.max(1));
+        let video = &sources[camera].1;
+        fps = fps.or(source.declared_fps());
+        let live = video.contains("://") || video.starts_with("/dev/");
+        let thread_stop = stop.clone();
+        let colours = colours.clone();
+        let oldest = receiver.clone();
+        let pacing = (options.realtime && !live).then_some(pace_origin);
+        let detect_here = gpu.is_none();
+        let handle = std::thread::Builder::new()
+            .name(format!("camera-{}", sources[camera].0))
+            .spawn(move || {
+                let detect = detect_here.then_some(&*colours);
+                camera_thread(camera, source, detect, sender, oldest, live, pacing, &thread_stop)
+            })
+            .expect("spawning a camera thread");
+        handles.push(handle);
+        receivers.push(Some(receiver));
     }
     if receivers.iter().all(Option::is_none) {
         return Err(RunError::NoCamera(first_error.expect("at least one camera failed")));
@@ -394,12 +396,11 @@ fn camera_thread(
     sender: Sender<CameraMessage>,
     oldest: Receiver<CameraMessage>,
     live: bool,
-    realtime: bool,
+    pacing: Option<Instant>,
     stop: &AtomicBool,
 ) -> Vec<(usize, u64)> {
     let mut detector = CameraDetector::new(camera);
     let mut dropped = 0;
-    let started = Instant::now();
     let error = loop {
         if stop.load(Ordering::Relaxed) {
             break None;
@@ -410,9 +411,9 @@ fn camera_thread(
             Ok(None) => break None,
             Err(e) => break Some(e.to_string()),
         };
-        if realtime && !live {
+        if let Some(origin) = pacing {
             let due = Duration::from_secs_f64(frame.t_s.max(0.0));
-            if let Some(wait) = due.checked_sub(started.elapsed()) {
+            if let Some(wait) = due.checked_sub(origin.elapsed()) {
                 std::thread::sleep(wait);
             }
         }
