@@ -280,11 +280,11 @@ impl VideoSource {
         let t_s = (pts - start) as f64 * f64::from(self.time_base);
         let index = self.delivered;
         self.delivered += 1;
-        let frame = self.to_yuv420p()?;
+        let frame = self.take_as_yuv420p()?;
         Ok(DecodedFrame { t_s, index, frame })
     }
 
-    fn to_yuv420p(&mut self) -> Result<frame::Video, IngestError> {
+    fn take_as_yuv420p(&mut self) -> Result<frame::Video, IngestError> {
         let (format, width, height) =
             (self.decoded.format(), self.decoded.width(), self.decoded.height());
         if format == format::Pixel::YUV420P {

@@ -162,7 +162,7 @@ mod tests {
             code: id.map(|_| "RGB".to_string()),
             x_m: 1.234_04,
             y_m: 0.567_1,
-            heading_rad: id.map(|_| 1.570_8),
+            heading_rad: id.map(|_| 1.2345),
             cameras: vec!["cam0".into(), "cam1".into()],
         }
     }
@@ -178,7 +178,7 @@ mod tests {
         assert_eq!(lines.len(), 2);
         assert_eq!(
             lines[0],
-            r#"{"t":12.366666,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.5708,"cameras":["cam0","cam1"]}"#
+            r#"{"t":12.366666,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.2345,"cameras":["cam0","cam1"]}"#
         );
         assert!(
             lines[1].contains(r#""id":null,"code":null"#) && lines[1].contains(r#""heading":null"#)
@@ -196,7 +196,7 @@ mod tests {
         assert_eq!(
             text,
             "t,frame,track,id,code,x,y,heading,cameras\n\
-             12.366666,371,4,amr-07,RGB,1.234,0.5671,1.5708,cam0;cam1\n\
+             12.366666,371,4,amr-07,RGB,1.234,0.5671,1.2345,cam0;cam1\n\
              12.366666,371,5,,,1.234,0.5671,,cam0;cam1\n"
         );
     }

@@ -213,7 +213,7 @@ impl Intrinsics {
                 k3: coeff(4),
             },
         };
-        if !(intrinsics.fx > 0.0 && intrinsics.fy > 0.0) || !intrinsics.is_finite() {
+        if intrinsics.fx <= 0.0 || intrinsics.fy <= 0.0 || !intrinsics.is_finite() {
             return Err(format!(
                 "camera_matrix has focal lengths fx = {}, fy = {}: need finite positive values",
                 intrinsics.fx, intrinsics.fy
