@@ -193,15 +193,21 @@ impl Pipeline {
         t_s: f64,
         frame: &YuvFrame<'_>,
     ) -> Result<(), PipelineError> {
+        let table = self.detect(camera, frame)?;
+        self.push_table(table, t_s)
+    }
+
+    /// Camera `camera`'s blob table of `frame`.
+    fn detect(&mut self, camera: usize, frame: &YuvFrame<'_>) -> Result<BlobTable, PipelineError> {
         let cameras = self.camera_names.len();
         let detector = self
             .detectors
             .get_mut(camera)
             .ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
-        let table = detector.detect(&self.colours, frame).map_err(|source| {
-            PipelineError::Frame { camera: self.camera_names[camera].clone(), source }
-        })?;
-        self.push_table(table, t_s)
+        detector.detect(&self.colours, frame).map_err(|source| PipelineError::Frame {
+            camera: self.camera_names[camera].clone(),
+            source,
+        })
     }
 
     /// Pushes a blob table made elsewhere (an edge node, a GPU batch).
@@ -238,15 +244,7 @@ impl Pipeline {
         let mut tables = vec![None; self.camera_names.len()];
         for (camera, frame) in frames.iter().enumerate() {
             if let Some(frame) = frame {
-                let cameras = self.camera_names.len();
-                let detector = self
-                    .detectors
-                    .get_mut(camera)
-                    .ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
-                let table = detector.detect(&self.colours, frame).map_err(|source| {
-                    PipelineError::Frame { camera: self.camera_names[camera].clone(), source }
-                })?;
-                tables[camera] = Some(table);
+                tables[camera] = Some(self.detect(camera, frame)?);
             }
         }
         self.pending = Some(PendingSet { t_s, tables });

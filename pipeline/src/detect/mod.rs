@@ -8,6 +8,9 @@
 //! - each blob carries its class, exact integer raw moments over cell
 //!   coordinates (cell (i, j) at column i, row j; its centre is luma pixel
 //!   (2i + 0.5, 2j + 0.5)) and its inclusive cell bounding box;
+//! - this raw table (class as a number, GPU record layout) is converted to
+//!   the tracker's [`nadir_tracking::Blob`] at the stage boundary
+//!   (`engine::to_blob_table`);
 //! - the CPU backend lists blobs in raster order of their first cell;
 //!   compare other backends' tables after [`normalize`].
 
