@@ -41,6 +41,8 @@ demo: build
 test: setup
 	cargo nextest run --workspace --locked --no-fail-fast
 	cargo test --workspace --locked --doc
+	# Benches and examples are not run here, but they must build.
+	cargo check --workspace --locked --benches --examples
 
 fmt-check:
 	cargo fmt --all --check
