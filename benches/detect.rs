@@ -5,11 +5,15 @@
 //!     cargo bench --bench detect
 //!
 //! Throughput is camera pixels (luma) per second. The 4 rendered cameras
-//! are repeated to make 8 and 16.
+//! are repeated to make 8 and 16. Stages: `cpu_classify_one_core` is the
+//! colour table pass alone; `cpu_one_core` adds labelling and statistics
+//! (the whole CPU stage); `gpu` is the whole GPU stage with upload and
+//! read-back.
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use nadir::pipeline::detect::cpu::classify_frame;
 use nadir::pipeline::detect::gpu::GpuDetector;
 use nadir::pipeline::detect::{Blob, ColourTable, CpuBackend, CpuLabeller};
 use nadir::pipeline::frame::YuvFrame;
@@ -52,6 +56,18 @@ fn detect(c: &mut Criterion) {
         let optional: Vec<Option<YuvFrame<'_>>> = frames.iter().copied().map(Some).collect();
         group.throughput(Throughput::Elements(pixels_per_frame * cameras as u64));
 
+        let mut classes = Vec::new();
+        group.bench_with_input(
+            BenchmarkId::new("cpu_classify_one_core", cameras),
+            &frames,
+            |b, frames| {
+                b.iter(|| {
+                    for frame in frames {
+                        classify_frame(&table, frame, &mut classes);
+                    }
+                })
+            },
+        );
         let mut labeller = CpuLabeller::new();
         let mut blobs: Vec<Blob> = Vec::new();
         group.bench_with_input(BenchmarkId::new("cpu_one_core", cameras), &frames, |b, frames| {

@@ -709,7 +709,9 @@ mod tests {
         fn floor_to_pixel_equals_world_to_pixel(
             x in -1.0f64..5.0, y in -1.0f64..4.0, z in 1.8f64..4.0,
             yaw in -3.1f64..3.1, tx in -0.1f64..0.1, ty in -0.1f64..0.1,
-            f in 350.0f64..900.0, k1 in -0.2f64..0.05, k2 in -0.02f64..0.05,
+            // Lenses that stay monotonic over the whole image: with k2 >= 0 and
+            // f >= 350 px, k1 >= -0.1 keeps the fold outside the 640x480 image.
+            f in 350.0f64..900.0, k1 in -0.1f64..0.05, k2 in 0.0f64..0.05,
             p1 in -0.002f64..0.002, p2 in -0.002f64..0.002,
             du in 0.0f64..1.0, dv in 0.0f64..1.0,
         ) {

@@ -103,6 +103,16 @@ impl CpuLabeller {
     }
 }
 
+/// The class image of a frame alone (cell classes, row by row), without
+/// labelling: the first stage on its own, for pictures and benchmarks.
+pub fn classify_frame(table: &ColourTable, frame: &YuvFrame<'_>, classes: &mut Vec<u8>) {
+    let width = frame.cell_width();
+    classes.resize(width * frame.cell_height(), 0);
+    for (row, out) in classes.chunks_exact_mut(width.max(1)).enumerate().take(frame.cell_height()) {
+        classify_row(table, frame, row, out);
+    }
+}
+
 fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut [u8]) {
     let luma_top = &frame.y[2 * row * frame.y_stride..][..frame.width as usize];
     let luma_bottom = &frame.y[(2 * row + 1) * frame.y_stride..][..frame.width as usize];
@@ -354,6 +364,16 @@ mod tests {
         // A checkerboard is one blob through its diagonals.
         assert_eq!(label_classes(&checker, w, h).len(), 1);
         assert_eq!(label_classes(&full, w, h)[0].m00, (w * h) as u64);
+    }
+
+    #[test]
+    fn the_class_image_is_the_input_classes() {
+        let table = ColourTable::default();
+        let cells = spiral(13);
+        let frame = frame_from_classes(&table, &cells, 13, 13);
+        let mut classes = Vec::new();
+        classify_frame(&table, &frame.as_frame(), &mut classes);
+        assert_eq!(classes, cells);
     }
 
     #[test]

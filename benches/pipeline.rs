@@ -1,0 +1,108 @@
+//! End to end (decode, detection, tracking, poses to a null sink) through
+//! the threaded runner of `nadir run`, for 2, 4, 8 and 16 cameras at 720p.
+//!
+//!     cargo bench --bench pipeline
+//!
+//! The first second of the built-in default scene is rendered once into a
+//! temporary folder; rigs of N cameras reuse its 4 videos round-robin.
+//! Throughput is camera frames per second; `decode_only` is the ceiling,
+//! the same files decoded by the same number of threads with nothing else.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use nadir::pipeline::ingest::{SourceOptions, VideoSource};
+use nadir::pipeline::runner::{self, RunOptions};
+use nadir::pipeline::sink::{PoseFormat, PoseWriter};
+use nadir::pipeline::{Pipeline, PipelineOptions};
+use nadir::sim::{simulate, Scene, SimModel, SimOptions};
+use nadir::stitching::rig::RigFile;
+
+const SECONDS: f64 = 1.0;
+
+fn render_scene() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nadir-bench-pipeline-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp folder");
+    let mut scene = Scene::default_scene();
+    scene.duration_s = SECONDS;
+    let model = SimModel::new(&scene, 1, Path::new("<default>")).expect("default scene");
+    simulate(&model, &SimOptions { calib_noise: true }, &dir, &|_| {}).expect("rendering");
+    dir
+}
+
+/// A rig of `cameras` cameras cycling through the scene's four.
+fn rig_with(dir: &Path, cameras: usize) -> PathBuf {
+    let base = RigFile::load(&dir.join("rig.json")).expect("rendered rig");
+    let mut rig = base.clone();
+    rig.cameras = (0..cameras)
+        .map(|i| {
+            let mut camera = base.cameras[i % base.cameras.len()].clone();
+            camera.name = format!("cam{i}");
+            camera
+        })
+        .collect();
+    let path = dir.join(format!("rig-{cameras}.json"));
+    std::fs::write(&path, rig.to_json_pretty()).expect("rig written");
+    path
+}
+
+fn sources(rig: &Path) -> Vec<(String, String)> {
+    let rig = nadir::stitching::Rig::load(rig).expect("rig");
+    rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect()
+}
+
+fn pipeline(c: &mut Criterion) {
+    let dir = render_scene();
+    let frames_per_camera = (SECONDS * 30.0).round() as u64;
+    let mut group = c.benchmark_group("end_to_end_720p");
+    group.sample_size(10);
+    for cameras in [2usize, 4, 8, 16] {
+        let rig = rig_with(&dir, cameras);
+        let sources = sources(&rig);
+        // Fit once here, so that the runs below load the cache.
+        Pipeline::open(&rig, PipelineOptions::default()).expect("calibration");
+        group.throughput(Throughput::Elements(frames_per_camera * cameras as u64));
+        group.bench_with_input(BenchmarkId::new("decode_only", cameras), &sources, |b, sources| {
+            b.iter(|| {
+                std::thread::scope(|scope| {
+                    for (name, video) in sources {
+                        scope.spawn(move || {
+                            let mut source =
+                                VideoSource::open(name, video, &SourceOptions::default())
+                                    .expect("source");
+                            while source.next_frame().expect("decoding").is_some() {}
+                        });
+                    }
+                })
+            })
+        });
+        group.bench_with_input(BenchmarkId::new("nadir_run", cameras), &sources, |b, sources| {
+            b.iter(|| {
+                let mut pipeline =
+                    Pipeline::open(&rig, PipelineOptions::default()).expect("pipeline");
+                let mut sink = PoseWriter::new(
+                    Box::new(std::io::sink()),
+                    "null".into(),
+                    PoseFormat::JsonLines,
+                );
+                let stats = runner::run(
+                    &mut pipeline,
+                    sources,
+                    &mut sink,
+                    &RunOptions::default(),
+                    Arc::new(AtomicBool::new(false)),
+                    |_| {},
+                )
+                .expect("run");
+                assert_eq!(stats.frame_sets, frames_per_camera);
+            })
+        });
+    }
+    group.finish();
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+criterion_group!(benches, pipeline);
+criterion_main!(benches);
