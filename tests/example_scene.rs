@@ -90,3 +90,35 @@ fn gpu_and_cpu_backends_write_identical_poses() {
     assert_eq!(outputs[0], outputs[1]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn frames_of_another_size_than_the_calibration_end_that_camera_with_a_reason() {
+    let dir = temp_dir("example-size");
+    copy_dir(&example_dir(), &dir);
+    // cam1's camera_info now claims 640x480 while its video is 320x240, as
+    // after a resolution change: its calibration must not be applied.
+    let yaml = std::fs::read_to_string(dir.join("cam1.yaml")).unwrap();
+    let yaml = yaml
+        .replace("image_width: 320", "image_width: 640")
+        .replace("image_height: 240", "image_height: 480");
+    std::fs::write(dir.join("cam1.yaml"), yaml).unwrap();
+    let rig = dir.join("rig.json");
+    let poses = dir.join("poses.jsonl");
+    let output = crate::util::nadir_unchecked(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        poses.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("cam1") && stderr.contains("320x240") && stderr.contains("640x480"),
+        "{stderr}"
+    );
+    let text = std::fs::read_to_string(&poses).unwrap();
+    assert!(!text.contains("\"cam1\""), "no pose from the mis-sized camera: {text}");
+    assert_eq!(text.lines().filter(|l| l.contains("amr-01")).count(), 30);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -37,6 +37,17 @@ pub enum PipelineError {
         /// How many cameras the rig has.
         cameras: usize,
     },
+    /// A frame of another size than the camera's camera_info: its
+    /// calibration does not apply (a resolution change mid-stream).
+    #[error("camera {camera:?}: frame is {}x{}, its camera_info says {}x{}: the calibration does not apply", .got.0, .got.1, .expected.0, .expected.1)]
+    ImageSize {
+        /// The camera.
+        camera: String,
+        /// The frame's width and height.
+        got: (u32, u32),
+        /// The camera_info's width and height.
+        expected: (u32, u32),
+    },
     /// A frame's planes do not match its size.
     #[error("camera {camera:?}: {source}")]
     Frame {
@@ -109,6 +120,9 @@ pub fn to_blob_table(camera: usize, frame: &YuvFrame<'_>, blobs: &[detect::Blob]
 #[derive(Debug)]
 pub struct Pipeline {
     camera_names: Vec<String>,
+    /// Each camera's image size from its camera_info: frames of another
+    /// size would be mapped through the wrong model.
+    image_sizes: Vec<Option<(u32, u32)>>,
     colours: ColourTable,
     detectors: Vec<CameraDetector>,
     tracker: Tracker,
@@ -156,7 +170,13 @@ impl Pipeline {
         let view = RigView::from_rig(rig, &calibrated)?;
         let tracker = Tracker::new(view, options.tracker)?;
         let camera_names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
+        let image_sizes = rig
+            .cameras
+            .iter()
+            .map(|c| c.intrinsics.as_ref().map(|i| (i.width, i.height)))
+            .collect();
         Ok(Self {
+            image_sizes,
             detectors: (0..camera_names.len()).map(CameraDetector::new).collect(),
             camera_names,
             colours: options.colours.unwrap_or_default(),
@@ -171,6 +191,11 @@ impl Pipeline {
     /// The cameras, in rig order: `push`'s camera index points into this.
     pub fn camera_names(&self) -> &[String] {
         &self.camera_names
+    }
+
+    /// Camera `camera`'s image size per its camera_info, if it has one.
+    pub fn image_size(&self, camera: usize) -> Option<(u32, u32)> {
+        self.image_sizes.get(camera).copied().flatten()
     }
 
     /// The colour table every backend classifies with.
@@ -200,6 +225,15 @@ impl Pipeline {
     /// Camera `camera`'s blob table of `frame`.
     fn detect(&mut self, camera: usize, frame: &YuvFrame<'_>) -> Result<BlobTable, PipelineError> {
         let cameras = self.camera_names.len();
+        if let Some(expected) = self.image_size(camera) {
+            if (frame.width, frame.height) != expected {
+                return Err(PipelineError::ImageSize {
+                    camera: self.camera_names[camera].clone(),
+                    got: (frame.width, frame.height),
+                    expected,
+                });
+            }
+        }
         let detector = self
             .detectors
             .get_mut(camera)

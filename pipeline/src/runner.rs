@@ -252,12 +252,14 @@ pub fn run(
         let colours = colours.clone();
         let oldest = receiver.clone();
         let pacing = (options.realtime && !live).then_some(pace_origin);
+        let expected_size = pipeline.image_size(camera);
         let detect_here = gpu.is_none();
         let handle = std::thread::Builder::new()
             .name(format!("camera-{}", sources[camera].0))
             .spawn(move || {
                 let detect = detect_here.then_some(&*colours);
-                camera_thread(camera, source, detect, sender, oldest, live, pacing, &thread_stop)
+                let setup = CameraSetup { camera, detect, expected_size, live, pacing };
+                camera_thread(setup, source, sender, oldest, &thread_stop)
             })
             .expect("spawning a camera thread");
         handles.push(handle);
@@ -386,19 +388,28 @@ pub fn run(
     result.map(|()| stats)
 }
 
+/// How a camera thread works.
+struct CameraSetup<'a> {
+    camera: usize,
+    /// Detect in this thread with this table (CPU backend), or hand frames on.
+    detect: Option<&'a ColourTable>,
+    /// The size its calibration is for; a frame of another size ends the camera.
+    expected_size: Option<(u32, u32)>,
+    live: bool,
+    /// Release frames at origin + t (realtime file playback).
+    pacing: Option<Instant>,
+}
+
 /// Decodes and detects one camera until its stream ends or a stop; returns
 /// (camera, frames dropped).
-#[allow(clippy::too_many_arguments)]
 fn camera_thread(
-    camera: usize,
+    setup: CameraSetup<'_>,
     mut source: VideoSource,
-    detect_with: Option<&ColourTable>,
     sender: Sender<CameraMessage>,
     oldest: Receiver<CameraMessage>,
-    live: bool,
-    pacing: Option<Instant>,
     stop: &AtomicBool,
 ) -> Vec<(usize, u64)> {
+    let CameraSetup { camera, detect: detect_with, expected_size, live, pacing } = setup;
     let mut detector = CameraDetector::new(camera);
     let mut dropped = 0;
     let error = loop {
@@ -411,6 +422,13 @@ fn camera_thread(
             Ok(None) => break None,
             Err(e) => break Some(e.to_string()),
         };
+        let size = (frame.as_yuv().width, frame.as_yuv().height);
+        if let Some(expected) = expected_size.filter(|&e| e != size) {
+            break Some(format!(
+                "frame {} is {}x{}, its camera_info says {}x{}: resolution changed, the calibration does not apply",
+                frame.index, size.0, size.1, expected.0, expected.1
+            ));
+        }
         if let Some(origin) = pacing {
             let due = Duration::from_secs_f64(frame.t_s.max(0.0));
             if let Some(wait) = due.checked_sub(origin.elapsed()) {
