@@ -122,3 +122,32 @@ fn frames_of_another_size_than_the_calibration_end_that_camera_with_a_reason() {
     assert_eq!(text.lines().filter(|l| l.contains("amr-01")).count(), 30);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn trace_records_every_stage_per_frame() {
+    let dir = temp_dir("example-trace");
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    let trace = dir.join("trace.json");
+    let poses = dir.join("poses.jsonl");
+    let args = [
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        poses.to_str().unwrap(),
+        "--quiet",
+        "--trace",
+        trace.to_str().unwrap(),
+    ];
+    nadir(&args);
+    let events: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&trace).unwrap()).unwrap();
+    let count = |name: &str| events.iter().filter(|e| e["name"] == name && e["ph"] == "B").count();
+    // 2 cameras x 30 frames decoded and detected (plus each stream's end),
+    // 30 frame sets tracked and written.
+    assert!(count("decode") >= 60, "{}", count("decode"));
+    assert_eq!(count("detect"), 60);
+    assert_eq!(count("track"), 30);
+    assert_eq!(count("write"), 30);
+    std::fs::remove_dir_all(&dir).ok();
+}

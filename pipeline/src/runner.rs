@@ -344,6 +344,7 @@ pub fn run(
         }
         if let (Some(gpu), false) = (gpu.as_mut(), frames.is_empty()) {
             let detect_started = Instant::now();
+            let _gpu_span = tracing::info_span!("gpu_detect", cameras = frames.len()).entered();
             let views: Vec<_> = frames.iter().map(|(_, f)| f.as_yuv()).collect();
             let blobs = match gpu.detect(&views) {
                 Ok(blobs) => blobs,
@@ -356,14 +357,18 @@ pub fn run(
             }
         }
         let tracking_started = Instant::now();
+        let track_span = tracing::info_span!("track", frame_set = stats.frame_sets).entered();
         let lines = match pipeline.process_tables(t_min, tables) {
             Ok(lines) => lines,
             Err(e) => break Err(RunError::from(e)),
         };
+        drop(track_span);
         stats.track_s += tracking_started.elapsed().as_secs_f64();
+        let write_span = tracing::info_span!("write", lines = lines.len()).entered();
         if let Err(e) = sink.write_frame_set(&lines) {
             break Err(RunError::from(e));
         }
+        drop(write_span);
         if let Some(delivered) = oldest_delivery {
             stats.latencies_s.push(delivered.elapsed().as_secs_f64());
         }
@@ -417,7 +422,10 @@ fn camera_thread(
             break None;
         }
         let decode_started = Instant::now();
-        let frame = match source.next_frame() {
+        let decode_span = tracing::info_span!("decode", camera).entered();
+        let next = source.next_frame();
+        drop(decode_span);
+        let frame = match next {
             Ok(Some(frame)) => frame,
             Ok(None) => break None,
             Err(e) => break Some(e.to_string()),
@@ -438,6 +446,7 @@ fn camera_thread(
         let delivered = Instant::now();
         let decode_s = (delivered - decode_started).as_secs_f64();
         let t_s = frame.t_s;
+        let detect_span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         let payload = match detect_with {
             Some(colours) => match detector.detect(colours, &frame.as_yuv()) {
                 Ok(table) => Payload::Table(table),
@@ -448,6 +457,7 @@ fn camera_thread(
                 Err(e) => break Some(format!("frame {}: {e}", frame.index)),
             },
         };
+        drop(detect_span);
         let detect_s = delivered.elapsed().as_secs_f64();
         let mut message = CameraMessage::Frame { t_s, payload, delivered, decode_s, detect_s };
         if live {

@@ -70,6 +70,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         skip_loop_filter: false,
         stall_timeout_ms: 500,
         max_frame_sets: None,
+        trace: None,
         quiet: false,
     })?;
     let lines = read_poses(&poses)?;

@@ -53,7 +53,12 @@ pub enum Command {
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
-    init_logging(&cli.log);
+    let trace = match &cli.command {
+        Command::Run(args) => args.trace.clone(),
+        _ => None,
+    };
+    // Held to the end: dropping it finishes the trace file.
+    let _trace_guard = init_logging(&cli.log, trace.as_deref())?;
     match cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Calibrate(args) => calibrate::run(args),
@@ -64,13 +69,33 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn init_logging(filter: &str) {
+fn init_logging(
+    filter: &str,
+    trace: Option<&std::path::Path>,
+) -> anyhow::Result<Option<tracing_chrome::FlushGuard>> {
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    use tracing_subscriber::Layer as _;
+
     let filter = tracing_subscriber::EnvFilter::try_new(filter)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // Logs go to stderr so that stdout stays clean for poses and tables.
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
+    let fmt = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_target(false)
-        .try_init();
+        .with_filter(filter);
+    let (chrome, guard) = match trace {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .map_err(|e| anyhow::anyhow!("--trace {}: {e}", path.display()))?;
+            let (layer, guard) = tracing_chrome::ChromeLayerBuilder::new().writer(file).build();
+            // nadir's own spans only: per frame decode, detect, track, write.
+            let targets = tracing_subscriber::filter::Targets::new()
+                .with_target("nadir_pipeline", tracing::Level::INFO);
+            (Some(layer.with_filter(targets)), Some(guard))
+        }
+        None => (None, None),
+    };
+    let _ = tracing_subscriber::registry().with(fmt).with(chrome).try_init();
+    Ok(guard)
 }

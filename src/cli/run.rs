@@ -61,6 +61,11 @@ pub struct Args {
     /// Stop after this many frame sets.
     #[arg(long, value_name = "N")]
     pub max_frame_sets: Option<u64>,
+    /// Write a Chrome/Perfetto trace of the run (per frame decode and
+    /// detect per camera, track and write per frame set) to FILE; open it in
+    /// ui.perfetto.dev or chrome://tracing.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
