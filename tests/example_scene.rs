@@ -151,3 +151,51 @@ fn trace_records_every_stage_per_frame() {
     assert_eq!(count("write"), 30);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_live_source_that_is_not_up_yet_is_connected_when_it_appears_and_ctrl_c_drains() {
+    let dir = temp_dir("example-live");
+    copy_dir(&example_dir(), &dir);
+    // cam1 becomes a live source (a URL) that does not exist yet.
+    let late = dir.join("late.mp4");
+    let rig_text = std::fs::read_to_string(dir.join("rig.json")).unwrap();
+    let rig_text = rig_text.replace("\"cam1.mp4\"", &format!("\"file://{}\"", late.display()));
+    std::fs::write(dir.join("rig.json"), rig_text).unwrap();
+    let rig = dir.join("rig.json");
+    let poses = dir.join("poses.jsonl");
+    let runtime = std::env::temp_dir().join("nadir-e2e-xdg");
+    let _ = std::fs::create_dir_all(&runtime);
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_nadir"))
+        .args(["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"])
+        .env("XDG_RUNTIME_DIR", runtime)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    std::fs::copy(dir.join("cam1.mp4"), &late).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("connected to file://"), "{stderr}");
+    assert!(stderr.contains("stopped early"), "{stderr}");
+    let text = std::fs::read_to_string(&poses).unwrap();
+    // cam0 (a file) gave amr-01 from the start; cam1 joined once it was up.
+    assert!(text.lines().any(|l| l.contains("amr-02") && l.contains("\"cam1\"")), "{text}");
+    // Every line is whole: the stop drained and flushed.
+    for line in text.lines() {
+        serde_json::from_str::<serde_json::Value>(line).unwrap();
+    }
+    // Time never runs backwards across the frame sets written.
+    let times: Vec<f64> = text
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["t"].as_f64().unwrap())
+        .collect();
+    assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -157,6 +157,8 @@ pub struct RunStats {
     pub tracks: u64,
     /// Whether a stop request ended the run.
     pub stopped: bool,
+    /// Frames dropped because they came after a later frame set was tracked.
+    pub out_of_order: u64,
 }
 
 impl RunStats {
@@ -225,11 +227,17 @@ pub fn run(
     let mut fps = None;
     // Open every source first, so that paced (realtime) cameras share one
     // clock origin and frames of one timestamp are released together.
-    let opened: Vec<Option<VideoSource>> = sources
+    // A live source (URL, device) that is not up yet gets its thread all
+    // the same: it keeps trying to connect.
+    let opened: Vec<Option<Option<VideoSource>>> = sources
         .iter()
         .enumerate()
         .map(|(camera, (name, video))| match VideoSource::open(name, video, &options.source) {
-            Ok(source) => Some(source),
+            Ok(source) => Some(Some(source)),
+            Err(e) if is_live(video) => {
+                tracing::warn!("{e}; retrying");
+                Some(None)
+            }
             Err(e) => {
                 tracing::error!("{e}");
                 stats.cameras[camera].error = Some(e.to_string());
@@ -245,9 +253,14 @@ pub fn run(
             continue;
         };
         let (sender, receiver) = bounded(options.queue_depth.max(1));
-        let video = &sources[camera].1;
-        fps = fps.or(source.declared_fps());
-        let live = video.contains("://") || video.starts_with("/dev/");
+        let (name, video) = &sources[camera];
+        fps = fps.or(source.as_ref().and_then(VideoSource::declared_fps));
+        let live = is_live(video);
+        let reconnect = live.then(|| Reconnect {
+            camera_name: name.clone(),
+            source_name: video.clone(),
+            options: options.source.clone(),
+        });
         let thread_stop = stop.clone();
         let colours = colours.clone();
         let oldest = receiver.clone();
@@ -258,7 +271,15 @@ pub fn run(
             .name(format!("camera-{}", sources[camera].0))
             .spawn(move || {
                 let detect = detect_here.then_some(&*colours);
-                let setup = CameraSetup { camera, detect, expected_size, live, pacing };
+                let setup = CameraSetup {
+                    camera,
+                    detect,
+                    expected_size,
+                    live,
+                    pacing,
+                    reconnect,
+                    clock_origin: pace_origin,
+                };
                 camera_thread(setup, source, sender, oldest, &thread_stop)
             })
             .expect("spawning a camera thread");
@@ -275,6 +296,7 @@ pub fn run(
     let mut heads: Vec<Option<(f64, Payload, Instant)>> = (0..cameras).map(|_| None).collect();
     let mut stalled = vec![false; cameras];
     let mut tracks_seen = std::collections::HashSet::new();
+    let mut last_t_s: Option<f64> = None;
     let result = loop {
         if options.max_frame_sets.is_some_and(|max| stats.frame_sets >= max) {
             stop.store(true, Ordering::Relaxed);
@@ -325,8 +347,25 @@ pub fn run(
             if receivers.iter().all(Option::is_none) {
                 break Ok(());
             }
+            // Nothing in hand, every live camera stalled: sleep until one
+            // has something (or the bound passes) instead of spinning.
+            let mut select = crossbeam_channel::Select::new();
+            for receiver in receivers.iter().flatten() {
+                select.recv(receiver);
+            }
+            let _ = select.ready_timeout(options.stall_timeout);
             continue;
         };
+        if last_t_s.is_some_and(|last| t_min <= last) {
+            // A set older than the last one tracked (a live camera that
+            // reconnected late): tracking never goes back in time.
+            for head in heads.iter_mut().filter(|h| h.as_ref().is_some_and(|(t, ..)| *t <= t_min)) {
+                *head = None;
+                stats.out_of_order += 1;
+            }
+            continue;
+        }
+        last_t_s = Some(t_min);
         let mut tables = vec![None; cameras];
         let mut frames = Vec::new();
         let mut oldest_delivery: Option<Instant> = None;
@@ -403,18 +442,86 @@ struct CameraSetup<'a> {
     live: bool,
     /// Release frames at origin + t (realtime file playback).
     pacing: Option<Instant>,
+    /// For live sources: how to connect again after a failure or an end.
+    reconnect: Option<Reconnect>,
+    /// The run's clock origin: a live source's frames are stamped with the
+    /// time of its (re)connection plus its own PTS, so that time runs on
+    /// across reconnections and cameras whose streams began at different
+    /// times.
+    clock_origin: Instant,
+}
+
+/// What a live camera needs to connect again.
+struct Reconnect {
+    camera_name: String,
+    source_name: String,
+    options: SourceOptions,
+}
+
+/// First and longest wait between connection attempts of a live source.
+const RECONNECT_BACKOFF: (Duration, Duration) =
+    (Duration::from_millis(250), Duration::from_secs(8));
+
+/// URLs and devices are live: they drop under overload and reconnect.
+fn is_live(video: &str) -> bool {
+    video.contains("://") || video.starts_with("/dev/")
+}
+
+/// Connects `reconnect`'s source, waiting RECONNECT_BACKOFF between tries
+/// (doubling), until it opens or a stop; `None` on a stop.
+fn connect(reconnect: &Reconnect, stop: &AtomicBool) -> Option<VideoSource> {
+    let mut wait = RECONNECT_BACKOFF.0;
+    loop {
+        let started = Instant::now();
+        while started.elapsed() < wait {
+            if stop.load(Ordering::Relaxed) {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        match VideoSource::open(&reconnect.camera_name, &reconnect.source_name, &reconnect.options)
+        {
+            Ok(source) => {
+                tracing::info!(
+                    "camera {:?}: connected to {}",
+                    reconnect.camera_name,
+                    reconnect.source_name
+                );
+                return Some(source);
+            }
+            Err(e) => tracing::debug!("{e}; next try in {:?}", (wait * 2).min(RECONNECT_BACKOFF.1)),
+        }
+        wait = (wait * 2).min(RECONNECT_BACKOFF.1);
+    }
 }
 
 /// Decodes and detects one camera until its stream ends or a stop; returns
 /// (camera, frames dropped).
 fn camera_thread(
     setup: CameraSetup<'_>,
-    mut source: VideoSource,
+    source: Option<VideoSource>,
     sender: Sender<CameraMessage>,
     oldest: Receiver<CameraMessage>,
     stop: &AtomicBool,
 ) -> Vec<(usize, u64)> {
-    let CameraSetup { camera, detect: detect_with, expected_size, live, pacing } = setup;
+    let CameraSetup {
+        camera,
+        detect: detect_with,
+        expected_size,
+        live,
+        pacing,
+        reconnect,
+        clock_origin,
+    } = setup;
+    let mut live_offset_s = clock_origin.elapsed().as_secs_f64();
+    let mut source = match (source, &reconnect) {
+        (Some(source), _) => source,
+        (None, Some(reconnect)) => match connect(reconnect, stop) {
+            Some(source) => source,
+            None => return vec![(camera, 0)],
+        },
+        (None, None) => return vec![(camera, 0)],
+    };
     let mut detector = CameraDetector::new(camera);
     let mut dropped = 0;
     let error = loop {
@@ -425,10 +532,26 @@ fn camera_thread(
         let decode_span = tracing::info_span!("decode", camera).entered();
         let next = source.next_frame();
         drop(decode_span);
-        let frame = match next {
-            Ok(Some(frame)) => frame,
-            Ok(None) => break None,
-            Err(e) => break Some(e.to_string()),
+        let frame = match (next, &reconnect) {
+            (Ok(Some(frame)), _) => frame,
+            // A live source that ends or breaks is connected again.
+            (Ok(None) | Err(_), Some(reconnect)) => {
+                tracing::warn!(
+                    "camera {:?}: {} ended or failed; reconnecting",
+                    reconnect.camera_name,
+                    reconnect.source_name
+                );
+                match connect(reconnect, stop) {
+                    Some(again) => {
+                        source = again;
+                        live_offset_s = clock_origin.elapsed().as_secs_f64();
+                        continue;
+                    }
+                    None => break None,
+                }
+            }
+            (Ok(None), None) => break None,
+            (Err(e), None) => break Some(e.to_string()),
         };
         let size = (frame.as_yuv().width, frame.as_yuv().height);
         if let Some(expected) = expected_size.filter(|&e| e != size) {
@@ -445,7 +568,7 @@ fn camera_thread(
         }
         let delivered = Instant::now();
         let decode_s = (delivered - decode_started).as_secs_f64();
-        let t_s = frame.t_s;
+        let t_s = if live { live_offset_s + frame.t_s } else { frame.t_s };
         let detect_span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         let payload = match detect_with {
             Some(colours) => match detector.detect(colours, &frame.as_yuv()) {

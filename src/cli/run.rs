@@ -180,6 +180,9 @@ fn print_summary(stats: &RunStats) {
             camera.error.as_deref().unwrap_or("at end of stream"),
         );
     }
+    if stats.out_of_order > 0 {
+        eprintln!("  {} frames dropped for arriving after a later frame set", stats.out_of_order);
+    }
     let latency = |p: f64| {
         stats.latency_percentile_s(p).map_or("-".to_string(), |s| format!("{:.1}", 1e3 * s))
     };
