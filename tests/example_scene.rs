@@ -4,11 +4,17 @@ use nadir::score::{read_poses, read_truth, score};
 
 use crate::util::{copy_dir, example_dir, nadir, temp_dir};
 
-#[test]
-fn run_on_the_example_finds_both_robots_within_a_centimetre() {
-    let dir = temp_dir("example");
+/// A writable copy of the example scene in a fresh folder: (folder, rig).
+fn example_copy(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+    let dir = temp_dir(name);
     copy_dir(&example_dir(), &dir);
     let rig = dir.join("rig.json");
+    (dir, rig)
+}
+
+#[test]
+fn run_on_the_example_finds_both_robots_within_a_centimetre() {
+    let (dir, rig) = example_copy("example");
     let poses = dir.join("poses.jsonl");
     let output =
         nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
@@ -35,9 +41,7 @@ fn run_on_the_example_finds_both_robots_within_a_centimetre() {
 
 #[test]
 fn csv_output_and_a_missing_video_named_in_the_error() {
-    let dir = temp_dir("example-csv");
-    copy_dir(&example_dir(), &dir);
-    let rig = dir.join("rig.json");
+    let (dir, rig) = example_copy("example-csv");
     let poses = dir.join("poses.csv");
     nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
     let text = std::fs::read_to_string(&poses).unwrap();
@@ -66,9 +70,7 @@ fn csv_output_and_a_missing_video_named_in_the_error() {
 
 #[test]
 fn gpu_and_cpu_backends_write_identical_poses() {
-    let dir = temp_dir("example-backends");
-    copy_dir(&example_dir(), &dir);
-    let rig = dir.join("rig.json");
+    let (dir, rig) = example_copy("example-backends");
     let mut outputs = Vec::new();
     for backend in ["cpu", "gpu"] {
         let poses = dir.join(format!("poses-{backend}.jsonl"));
@@ -93,8 +95,7 @@ fn gpu_and_cpu_backends_write_identical_poses() {
 
 #[test]
 fn frames_of_another_size_than_the_calibration_end_that_camera_with_a_reason() {
-    let dir = temp_dir("example-size");
-    copy_dir(&example_dir(), &dir);
+    let (dir, rig) = example_copy("example-size");
     // cam1's camera_info now claims 640x480 while its video is 320x240, as
     // after a resolution change: its calibration must not be applied.
     let yaml = std::fs::read_to_string(dir.join("cam1.yaml")).unwrap();
@@ -102,7 +103,6 @@ fn frames_of_another_size_than_the_calibration_end_that_camera_with_a_reason() {
         .replace("image_width: 320", "image_width: 640")
         .replace("image_height: 240", "image_height: 480");
     std::fs::write(dir.join("cam1.yaml"), yaml).unwrap();
-    let rig = dir.join("rig.json");
     let poses = dir.join("poses.jsonl");
     let output = crate::util::nadir_unchecked(&[
         "run",
@@ -125,9 +125,7 @@ fn frames_of_another_size_than_the_calibration_end_that_camera_with_a_reason() {
 
 #[test]
 fn trace_records_every_stage_per_frame() {
-    let dir = temp_dir("example-trace");
-    copy_dir(&example_dir(), &dir);
-    let rig = dir.join("rig.json");
+    let (dir, rig) = example_copy("example-trace");
     let trace = dir.join("trace.json");
     let poses = dir.join("poses.jsonl");
     let args = [
@@ -154,14 +152,12 @@ fn trace_records_every_stage_per_frame() {
 
 #[test]
 fn a_live_source_that_is_not_up_yet_is_connected_when_it_appears_and_ctrl_c_drains() {
-    let dir = temp_dir("example-live");
-    copy_dir(&example_dir(), &dir);
+    let (dir, rig) = example_copy("example-live");
     // cam1 becomes a live source (a URL) that does not exist yet.
     let late = dir.join("late.mp4");
     let rig_text = std::fs::read_to_string(dir.join("rig.json")).unwrap();
     let rig_text = rig_text.replace("\"cam1.mp4\"", &format!("\"file://{}\"", late.display()));
     std::fs::write(dir.join("rig.json"), rig_text).unwrap();
-    let rig = dir.join("rig.json");
     let poses = dir.join("poses.jsonl");
     let runtime = std::env::temp_dir().join("nadir-e2e-xdg");
     let _ = std::fs::create_dir_all(&runtime);
