@@ -336,6 +336,19 @@ pub fn calibrate_camera(
         )?)),
         None => CameraGeometry::HomographyOnly,
     };
+    if let CameraGeometry::Posed(fit) = &geometry {
+        // A refined k1 must not make the lens fold inside the image, where
+        // pixels would then map to nowhere (or to a wrong place).
+        if let Some(pixel) = fit.camera.intrinsics.first_pixel_without_undistortion() {
+            return Err(Error::PoseFit {
+                camera: camera.to_string(),
+                reason: format!(
+                    "the refined distortion folds back inside the image (no undistortion for pixel ({:.0}, {:.0})); try --intrinsics pose-only",
+                    pixel.0.x, pixel.0.y
+                ),
+            });
+        }
+    }
     Ok(CameraCalibration {
         camera_name: camera.to_string(),
         homography,

@@ -222,6 +222,12 @@ impl Intrinsics {
         if intrinsics.width == 0 || intrinsics.height == 0 {
             return Err("image_width and image_height must be positive".into());
         }
+        if let Some(pixel) = intrinsics.first_pixel_without_undistortion() {
+            return Err(format!(
+                "distortion_coefficients fold back inside the image: no undistorted point maps to pixel ({:.0}, {:.0}), so pixels there could not be placed on the floor",
+                pixel.0.x, pixel.0.y
+            ));
+        }
         Ok(intrinsics)
     }
 
@@ -249,6 +255,24 @@ impl Intrinsics {
             p2 = g(d.p2),
             k3 = g(d.k3),
         )
+    }
+
+    /// A border pixel that no undistorted point distorts to (the lens
+    /// model folds back inside the image), if there is one. Checked along
+    /// the whole image border, where distortion is strongest.
+    pub fn first_pixel_without_undistortion(&self) -> Option<PixelPoint> {
+        let (w, h) = (self.width as f64 - 1.0, self.height as f64 - 1.0);
+        let steps = 64;
+        (0..=steps)
+            .flat_map(|k| {
+                let f = k as f64 / steps as f64;
+                [(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)]
+            })
+            .map(|(u, v)| PixelPoint::new(u, v))
+            .find(|&pixel| {
+                let back = self.distort_pixel(self.undistort_pixel(pixel));
+                !((back.0 - pixel.0).norm() < 0.01)
+            })
     }
 
     fn is_finite(&self) -> bool {
@@ -443,6 +467,33 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.contains("equidistant"), "{err}");
+    }
+
+    #[test]
+    fn a_lens_that_folds_inside_the_image_is_refused_naming_the_field() {
+        // r (1 - 0.3 r^2 + 0.09 r^4 - 0.012 r^6) peaks below the corner's
+        // distorted radius at f = 330 px: the corners have no undistortion.
+        let folding = Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 330.0,
+            fy: 330.0,
+            cx: 320.0,
+            cy: 240.0,
+            skew: 0.0,
+            distortion: PlumbBob { k1: -0.3, k2: 0.09, p1: 0.0, p2: 0.0, k3: -0.012 },
+        };
+        assert!(folding.first_pixel_without_undistortion().is_some());
+        let err =
+            Intrinsics::from_camera_info_str(&folding.to_camera_info_string("c")).unwrap_err();
+        assert!(err.contains("distortion_coefficients") && err.contains("fold"), "{err}");
+        // The same k1 with a monotonic polynomial is fine.
+        let fine = Intrinsics {
+            distortion: PlumbBob { k1: -0.3, k2: 0.08, p1: 0.0, p2: 0.0, k3: 0.0 },
+            ..folding
+        };
+        assert_eq!(fine.first_pixel_without_undistortion(), None);
+        assert!(Intrinsics::from_camera_info_str(&fine.to_camera_info_string("c")).is_ok());
     }
 
     #[test]
