@@ -270,8 +270,9 @@ impl Intrinsics {
             })
             .map(|(u, v)| PixelPoint::new(u, v))
             .find(|&pixel| {
-                let back = self.distort_pixel(self.undistort_pixel(pixel));
-                !((back.0 - pixel.0).norm() < 0.01)
+                let error_px = (self.distort_pixel(self.undistort_pixel(pixel)).0 - pixel.0).norm();
+                // NaN (no convergence at all) counts as a fold too.
+                error_px.is_nan() || error_px >= 0.01
             })
     }
 
