@@ -12,7 +12,7 @@
 //! - A stop request (Ctrl-C) ends the cameras; every table already
 //!   received is tracked and written before `run` returns.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -190,11 +190,15 @@ enum Payload {
 
 /// A progress report after each frame set.
 #[derive(Debug, Clone, Copy)]
-pub struct Progress {
+pub struct Progress<'a> {
     /// Frame sets done.
     pub frame_sets: u64,
     /// Stream time of the last set, seconds.
     pub t_s: f64,
+    /// Per camera so far: frames, drops (live sources), missed sets.
+    pub cameras: &'a [CameraStats],
+    /// Decode-to-pose latency of this set, seconds.
+    pub latency_s: Option<f64>,
 }
 
 /// Runs `pipeline` over `sources` (rig order: name, video) into `sink`.
@@ -204,7 +208,7 @@ pub fn run(
     sink: &mut PoseWriter,
     options: &RunOptions,
     stop: Arc<AtomicBool>,
-    mut progress: impl FnMut(Progress),
+    mut progress: impl FnMut(Progress<'_>),
 ) -> Result<RunStats, RunError> {
     let started = Instant::now();
     let colours = Arc::new(pipeline.colours().clone());
@@ -247,6 +251,8 @@ pub fn run(
         })
         .collect();
     let pace_origin = Instant::now();
+    // Live drops, counted by the camera threads, read for progress reports.
+    let drop_counters: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
     for (camera, source) in opened.into_iter().enumerate() {
         let Some(source) = source else {
             receivers.push(None);
@@ -267,6 +273,7 @@ pub fn run(
         let pacing = (options.realtime && !live).then_some(pace_origin);
         let expected_size = pipeline.image_size(camera);
         let detect_here = gpu.is_none();
+        let dropped = drop_counters[camera].clone();
         let handle = std::thread::Builder::new()
             .name(format!("camera-{}", sources[camera].0))
             .spawn(move || {
@@ -280,7 +287,7 @@ pub fn run(
                     reconnect,
                     clock_origin: pace_origin,
                 };
-                camera_thread(setup, source, sender, oldest, &thread_stop)
+                camera_thread(setup, source, sender, oldest, &dropped, &thread_stop)
             })
             .expect("spawning a camera thread");
         handles.push(handle);
@@ -415,18 +422,25 @@ pub fn run(
         stats.tracks = tracks_seen.len() as u64;
         stats.pose_lines += lines.len() as u64;
         stats.frame_sets += 1;
-        progress(Progress { frame_sets: stats.frame_sets, t_s: t_min });
+        for (camera, counter) in drop_counters.iter().enumerate() {
+            stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
+        }
+        progress(Progress {
+            frame_sets: stats.frame_sets,
+            t_s: t_min,
+            cameras: &stats.cameras,
+            latency_s: oldest_delivery.map(|d| d.elapsed().as_secs_f64()),
+        });
     };
     stats.stopped = stop.load(Ordering::Relaxed);
     stop.store(true, Ordering::Relaxed);
     // Unblock camera threads waiting on a full queue, then join them.
     drop(receivers);
     for handle in handles {
-        if let Ok(dropped) = handle.join() {
-            for (camera, count) in dropped {
-                stats.cameras[camera].dropped += count;
-            }
-        }
+        let _ = handle.join();
+    }
+    for (camera, counter) in drop_counters.iter().enumerate() {
+        stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
     }
     stats.wall_s = started.elapsed().as_secs_f64();
     result.map(|()| stats)
@@ -495,15 +509,16 @@ fn connect(reconnect: &Reconnect, stop: &AtomicBool) -> Option<VideoSource> {
     }
 }
 
-/// Decodes and detects one camera until its stream ends or a stop; returns
-/// (camera, frames dropped).
+/// Decodes and detects one camera until its stream ends or a stop,
+/// counting live frames dropped under overload in `dropped`.
 fn camera_thread(
     setup: CameraSetup<'_>,
     source: Option<VideoSource>,
     sender: Sender<CameraMessage>,
     oldest: Receiver<CameraMessage>,
+    dropped: &AtomicU64,
     stop: &AtomicBool,
-) -> Vec<(usize, u64)> {
+) {
     let CameraSetup {
         camera,
         detect: detect_with,
@@ -518,12 +533,11 @@ fn camera_thread(
         (Some(source), _) => source,
         (None, Some(reconnect)) => match connect(reconnect, stop) {
             Some(source) => source,
-            None => return vec![(camera, 0)],
+            None => return,
         },
-        (None, None) => return vec![(camera, 0)],
+        (None, None) => return,
     };
     let mut detector = CameraDetector::new(camera);
-    let mut dropped = 0;
     let error = loop {
         if stop.load(Ordering::Relaxed) {
             break None;
@@ -590,11 +604,11 @@ fn camera_thread(
                     Ok(()) => break,
                     Err(TrySendError::Full(back)) => {
                         if oldest.try_recv().is_ok() {
-                            dropped += 1;
+                            dropped.fetch_add(1, Ordering::Relaxed);
                         }
                         message = back;
                     }
-                    Err(TrySendError::Disconnected(_)) => return vec![(camera, dropped)],
+                    Err(TrySendError::Disconnected(_)) => return,
                 }
             }
         } else {
@@ -604,17 +618,14 @@ fn camera_thread(
                     Ok(()) => break,
                     Err(crossbeam_channel::SendTimeoutError::Timeout(back)) => {
                         if stop.load(Ordering::Relaxed) {
-                            return vec![(camera, dropped)];
+                            return;
                         }
                         message = back;
                     }
-                    Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => {
-                        return vec![(camera, dropped)]
-                    }
+                    Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => return,
                 }
             }
         }
     };
     let _ = sender.send_timeout(CameraMessage::End { error }, Duration::from_millis(500));
-    vec![(camera, dropped)]
 }

@@ -127,21 +127,32 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     // A second Ctrl-C while draining is ignored: the drain is short.
     let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
 
-    let bar = if args.quiet || args.out.is_none() {
+    let live = sources.iter().any(|(_, video)| video.contains("://") || video.starts_with("/dev/"));
+    // Pose lines on stdout must stay clean: no bar then, unless live (the
+    // status line goes to stderr, which a terminal shows apart).
+    let bar = if args.quiet || (args.out.is_none() && !live) {
         ProgressBar::hidden()
     } else {
-        let bar = ProgressBar::new_spinner();
+        let template = if live {
+            "{spinner} {pos} frame sets, {elapsed}: {msg}"
+        } else {
+            "{spinner} {pos} frame sets, {per_sec}, t = {msg} s, {elapsed}"
+        };
+        let bar = ProgressBar::with_draw_target(None, indicatif::ProgressDrawTarget::stderr());
         bar.set_style(
-            ProgressStyle::with_template(
-                "{spinner} {pos} frame sets, {per_sec}, t = {msg} s, {elapsed}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+            ProgressStyle::with_template(template)
+                .unwrap_or_else(|_| ProgressStyle::default_spinner()),
         );
         bar
     };
+    let mut status = LiveStatus::default();
     let stats = runner::run(&mut pipeline, &sources, &mut sink, &options, stop, |p| {
         bar.set_position(p.frame_sets);
-        if p.frame_sets % 16 == 0 {
+        if live {
+            if let Some(line) = status.update(&p) {
+                bar.set_message(line);
+            }
+        } else if p.frame_sets % 16 == 0 {
             bar.set_message(format!("{:.1}", p.t_s));
         }
     })
@@ -149,6 +160,39 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     bar.finish_and_clear();
     print_summary(&stats);
     Ok((stats, args.out.clone()))
+}
+
+/// The live status line: per camera fps and drops over the last second,
+/// and the latest decode-to-pose latency.
+#[derive(Default)]
+struct LiveStatus {
+    since: Option<std::time::Instant>,
+    frames_then: Vec<u64>,
+}
+
+impl LiveStatus {
+    fn update(&mut self, progress: &runner::Progress<'_>) -> Option<String> {
+        let now = std::time::Instant::now();
+        let since = *self.since.get_or_insert(now);
+        let elapsed_s = (now - since).as_secs_f64();
+        if elapsed_s < 1.0 && !self.frames_then.is_empty() {
+            return None;
+        }
+        self.frames_then.resize(progress.cameras.len(), 0);
+        let cameras: Vec<String> = progress
+            .cameras
+            .iter()
+            .zip(&mut self.frames_then)
+            .map(|(camera, then)| {
+                let fps = (camera.frames - *then) as f64 / elapsed_s.max(1e-3);
+                *then = camera.frames;
+                format!("{} {:.1} fps, {} dropped", camera.name, fps, camera.dropped)
+            })
+            .collect();
+        self.since = Some(now);
+        let latency = progress.latency_s.map_or("-".into(), |s| format!("{:.0} ms", 1e3 * s));
+        Some(format!("{} | latency {latency}", cameras.join(" | ")))
+    }
 }
 
 fn print_summary(stats: &RunStats) {
