@@ -1,8 +1,9 @@
 //! Video in: one camera's source through FFmpeg, frames handed on as the
 //! decoder's own yuv420p planes.
 //!
-//! Files, `rtsp://` URLs (TCP transport, socket timeout) and anything else
-//! FFmpeg opens by name. Timestamps come from each frame's PTS in seconds
+//! Files, `rtsp://` URLs (TCP transport, socket timeout), V4L2 devices
+//! (`/dev/videoN`, FFmpeg's video4linux2 input) and anything else FFmpeg
+//! opens by name. Timestamps come from each frame's PTS in seconds
 //! of stream time. Streams in another pixel format (a webcam's YUYV or
 //! MJPEG's yuvj420p) are converted once per frame with swscale; yuv420p
 //! frames pass through untouched.
@@ -168,8 +169,12 @@ impl VideoSource {
         if !source_name.contains("://") && !std::path::Path::new(source_name).exists() {
             return Err(open_error("no such file".into()));
         }
-        let input = format::input_with_dictionary(&source_name, dictionary)
-            .map_err(|e| open_error(e.to_string()))?;
+        let input = if source_name.starts_with("/dev/") {
+            open_device(source_name, dictionary).map_err(open_error)?
+        } else {
+            format::input_with_dictionary(&source_name, dictionary)
+                .map_err(|e| open_error(e.to_string()))?
+        };
         let stream = input
             .streams()
             .best(media::Type::Video)
@@ -328,6 +333,17 @@ impl VideoSource {
     }
 }
 
+/// Opens a V4L2 device (`/dev/videoN`) through FFmpeg's video4linux2 input.
+fn open_device(device: &str, options: Dictionary) -> Result<format::context::Input, String> {
+    ffmpeg::device::register_all();
+    let v4l2 = ffmpeg::device::input::video()
+        .find(|f| f.name().split(',').any(|name| name == "video4linux2" || name == "v4l2"))
+        .ok_or("this FFmpeg has no video4linux2 input device")?;
+    format::open_with(device, &v4l2, options)
+        .map(format::context::Context::input)
+        .map_err(|e| e.to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -350,6 +366,17 @@ mod tests {
         }
         assert_eq!(count, 30);
         assert_eq!(source.next_frame().unwrap().map(|f| f.index), None);
+    }
+
+    #[test]
+    fn a_missing_or_unusable_device_names_the_camera_and_device() {
+        let err = VideoSource::open("usb0", "/dev/video97", &SourceOptions::default()).unwrap_err();
+        let message = err.to_string();
+        assert!(message.contains("usb0") && message.contains("/dev/video97"), "{message}");
+        // Not a video device at all: FFmpeg's v4l2 input refuses it, named.
+        let err = VideoSource::open("usb1", "/dev/null", &SourceOptions::default()).unwrap_err();
+        let message = err.to_string();
+        assert!(message.contains("usb1") && message.contains("/dev/null"), "{message}");
     }
 
     #[test]
