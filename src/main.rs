@@ -7,6 +7,7 @@ use clap::Parser;
 mod cli;
 
 fn main() -> ExitCode {
+    ensure_runtime_dir();
     match cli::run(cli::Cli::parse()) {
         Ok(code) => code,
         Err(err) => {
@@ -14,5 +15,26 @@ fn main() -> ExitCode {
             eprintln!("nadir: error: {err:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The Vulkan loader (probed for `--backend auto|gpu`) complains on stderr
+/// when XDG_RUNTIME_DIR is unset or unusable, as on servers and in
+/// containers; give it a private folder then. Done first, while the
+/// process has a single thread, as changing the environment requires.
+fn ensure_runtime_dir() {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let usable = std::env::var_os("XDG_RUNTIME_DIR")
+        .map(std::path::PathBuf::from)
+        .and_then(|dir| std::fs::metadata(dir).ok())
+        .is_some_and(|meta| meta.is_dir() && meta.permissions().mode() & 0o077 == 0);
+    if usable {
+        return;
+    }
+    // One folder per user (the owner of this process), reused across runs.
+    let uid = std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(0);
+    let dir = std::env::temp_dir().join(format!("nadir-runtime-{uid}"));
+    if std::fs::DirBuilder::new().recursive(true).mode(0o700).create(&dir).is_ok() {
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
     }
 }
