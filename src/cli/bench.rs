@@ -19,11 +19,12 @@ use nadir::stitching::Rig;
 ///   nadir bench DIR --rounds 5
 ///
 /// Each round runs, one after the other on the same files: decode only
-/// (a thread per camera, as `nadir run` has, frames dropped at once), then
-/// the whole pipeline (decode, detection, tracking, poses to a null sink).
-/// Printed: the median of each, in frame sets/s and camera frames/s, and
-/// their ratio — end-to-end over the decode-only ceiling, the pair of each
-/// round taken together so that a noisy machine's drift cancels.
+/// with the plain decoder (a thread per camera, as `nadir run` has, frames
+/// dropped at once: the ceiling), the whole pipeline as `nadir run` runs it
+/// (deblocking skipped), and the whole pipeline with `--deblock`.
+/// Printed: the medians in frame sets/s and camera frames/s, and the ratios
+/// of each end-to-end rate to the ceiling, each round's pair taken
+/// together so that a noisy machine's drift cancels.
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
@@ -35,9 +36,6 @@ pub struct Args {
     /// Decoder threads per camera.
     #[arg(long, default_value_t = 1)]
     pub decoder_threads: usize,
-    /// Skip H.264's deblocking filter in both measurements.
-    #[arg(long)]
-    pub skip_loop_filter: bool,
 }
 
 /// Runs `nadir bench`.
@@ -47,30 +45,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let rig = Rig::load(&rig_path)?;
     let sources: Vec<(String, String)> =
         rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
-    let source_options = SourceOptions {
+    let plain = SourceOptions {
         decoder_threads: args.decoder_threads,
-        skip_loop_filter: args.skip_loop_filter,
+        skip_loop_filter: false,
         ..SourceOptions::default()
     };
+    let skipping = SourceOptions { skip_loop_filter: true, ..plain.clone() };
     let mut decode_rates = Vec::new();
     let mut pipeline_rates = Vec::new();
     let mut ratios = Vec::new();
+    let mut deblock_ratios = Vec::new();
     let mut frame_sets = 0;
     for round in 0..args.rounds.max(1) {
-        let (sets, decode_s) = decode_only(&sources, &source_options)?;
-        let mut pipeline = Pipeline::open(&rig_path, PipelineOptions::default())?;
-        let mut sink =
-            PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
-        let options = RunOptions { source: source_options.clone(), ..RunOptions::default() };
-        let stats = runner::run(
-            &mut pipeline,
-            &sources,
-            &mut sink,
-            &options,
-            Arc::new(AtomicBool::new(false)),
-            |_| {},
-        )
-        .with_context(|| format!("running {}", rig_path.display()))?;
+        let (sets, decode_s) = decode_only(&sources, &plain)?;
+        let stats = end_to_end(&rig_path, &sources, &skipping)?;
         frame_sets = stats.frame_sets;
         let decode_rate = sets as f64 / decode_s;
         let pipeline_rate = stats.frame_sets as f64 / stats.wall_s;
@@ -81,6 +69,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             pipeline_rate,
             pipeline_rate / decode_rate
         );
+        let deblocked = end_to_end(&rig_path, &sources, &plain)?;
+        let deblocked_rate = deblocked.frame_sets as f64 / deblocked.wall_s;
+        eprintln!(
+            "round {}: end to end with --deblock {:.1} sets/s, ratio {:.3}",
+            round + 1,
+            deblocked_rate,
+            deblocked_rate / decode_rate
+        );
+        deblock_ratios.push(deblocked_rate / decode_rate);
         decode_rates.push(decode_rate);
         pipeline_rates.push(pipeline_rate);
         ratios.push(pipeline_rate / decode_rate);
@@ -98,7 +95,31 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         pipeline * cameras,
         ratio
     );
+    println!(
+        "nadir bench: end to end with --deblock (the decoder's full work) / decode only = {:.3} (median)",
+        median(deblock_ratios)
+    );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The whole pipeline over the sources, poses to a null sink.
+fn end_to_end(
+    rig_path: &std::path::Path,
+    sources: &[(String, String)],
+    source_options: &SourceOptions,
+) -> anyhow::Result<runner::RunStats> {
+    let mut pipeline = Pipeline::open(rig_path, PipelineOptions::default())?;
+    let mut sink = PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
+    let options = RunOptions { source: source_options.clone(), ..RunOptions::default() };
+    runner::run(
+        &mut pipeline,
+        sources,
+        &mut sink,
+        &options,
+        Arc::new(AtomicBool::new(false)),
+        |_| {},
+    )
+    .with_context(|| format!("running {}", rig_path.display()))
 }
 
 /// Decodes every camera to the end on its own thread; (frame sets, seconds).

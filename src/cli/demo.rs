@@ -67,7 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         backend: run_cmd::Backend::Auto,
         realtime: false,
         decoder_threads: 1,
-        skip_loop_filter: false,
+        deblock: false,
         stall_timeout_ms: 500,
         max_frame_sets: None,
         trace: None,

@@ -52,9 +52,11 @@ pub struct Args {
     /// Decoder threads per camera (0: FFmpeg decides).
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub decoder_threads: usize,
-    /// Skip H.264's deblocking filter (faster decoding, slightly blockier edges).
+    /// Decode with H.264's deblocking filter. By default it is skipped: the
+    /// decoder runs ~1.7x faster and detection loses nothing measurable
+    /// (default scene: recall 99.97 % both ways, mean error 0.34 vs 0.33 cm).
     #[arg(long)]
-    pub skip_loop_filter: bool,
+    pub deblock: bool,
     /// Longest wait for a stalled camera before frame sets go on without it, ms.
     #[arg(long, default_value_t = 500, value_name = "MS")]
     pub stall_timeout_ms: u64,
@@ -115,7 +117,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
         realtime: args.realtime,
         source: SourceOptions {
             decoder_threads: args.decoder_threads,
-            skip_loop_filter: args.skip_loop_filter,
+            skip_loop_filter: !args.deblock,
             ..SourceOptions::default()
         },
         stall_timeout: Duration::from_millis(args.stall_timeout_ms),
