@@ -3,16 +3,18 @@
 //!
 //!     cargo bench --bench pipeline
 //!
-//! The first second of the built-in default scene is rendered once into a
+//! The first 4 s of the built-in default scene are rendered once into a
 //! temporary folder; rigs of N cameras reuse its 4 videos round-robin.
 //! Throughput is camera frames per second; `decode_only` is the ceiling,
-//! the same files decoded by the same number of threads with nothing else.
+//! the same files decoded by the plain decoder (deblocking included) on the
+//! same number of threads with nothing else; `nadir_run` runs as `nadir
+//! run` does by default (deblocking skipped).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
 use nadir::pipeline::ingest::{SourceOptions, VideoSource};
 use nadir::pipeline::runner::{self, RunOptions};
 use nadir::pipeline::sink::{PoseFormat, PoseWriter};
@@ -20,7 +22,7 @@ use nadir::pipeline::{Pipeline, PipelineOptions};
 use nadir::sim::{simulate, Scene, SimModel, SimOptions};
 use nadir::stitching::rig::RigFile;
 
-const SECONDS: f64 = 1.0;
+const SECONDS: f64 = 4.0;
 
 fn render_scene() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("nadir-bench-pipeline-{}", std::process::id()));
@@ -79,25 +81,28 @@ fn pipeline(c: &mut Criterion) {
             })
         });
         group.bench_with_input(BenchmarkId::new("nadir_run", cameras), &sources, |b, sources| {
-            b.iter(|| {
-                let mut pipeline =
-                    Pipeline::open(&rig, PipelineOptions::default()).expect("pipeline");
-                let mut sink = PoseWriter::new(
-                    Box::new(std::io::sink()),
-                    "null".into(),
-                    PoseFormat::JsonLines,
-                );
-                let stats = runner::run(
-                    &mut pipeline,
-                    sources,
-                    &mut sink,
-                    &RunOptions::default(),
-                    Arc::new(AtomicBool::new(false)),
-                    |_| {},
-                )
-                .expect("run");
-                assert_eq!(stats.frame_sets, frames_per_camera);
-            })
+            // Start-up (rig, calibration cache, colour table) is not timed.
+            b.iter_batched(
+                || Pipeline::open(&rig, PipelineOptions::default()).expect("pipeline"),
+                |mut pipeline| {
+                    let mut sink = PoseWriter::new(
+                        Box::new(std::io::sink()),
+                        "null".into(),
+                        PoseFormat::JsonLines,
+                    );
+                    let stats = runner::run(
+                        &mut pipeline,
+                        sources,
+                        &mut sink,
+                        &RunOptions::default(),
+                        Arc::new(AtomicBool::new(false)),
+                        |_| {},
+                    )
+                    .expect("run");
+                    assert_eq!(stats.frame_sets, frames_per_camera);
+                },
+                BatchSize::PerIteration,
+            )
         });
     }
     group.finish();
