@@ -1,8 +1,17 @@
 //! `nadir run` on shared/spec/example, scored against its truth.
 
+use std::path::Path;
+
 use nadir::score::{read_poses, read_truth, score};
 
 use crate::util::{copy_dir, example_dir, nadir, temp_dir};
+
+/// `nadir run RIG --out OUT --quiet EXTRA...`, whatever its exit status.
+fn run_rig(rig: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["run", rig.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"];
+    args.extend_from_slice(extra);
+    crate::util::nadir_unchecked(&args)
+}
 
 /// A writable copy of the example scene in a fresh folder: (folder, rig).
 fn example_copy(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
@@ -50,13 +59,7 @@ fn csv_output_and_a_missing_video_named_in_the_error() {
 
     // cam1's video vanishes: cam0 carries on, the summary names cam1 and its file.
     std::fs::remove_file(dir.join("cam1.mp4")).unwrap();
-    let output = crate::util::nadir_unchecked(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        poses.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let output = run_rig(&rig, &poses, &[]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("cam1") && stderr.contains("cam1.mp4"), "{stderr}");
@@ -104,13 +107,7 @@ fn frames_of_another_size_than_the_calibration_end_that_camera_with_a_reason() {
         .replace("image_height: 240", "image_height: 480");
     std::fs::write(dir.join("cam1.yaml"), yaml).unwrap();
     let poses = dir.join("poses.jsonl");
-    let output = crate::util::nadir_unchecked(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        poses.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let output = run_rig(&rig, &poses, &[]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(

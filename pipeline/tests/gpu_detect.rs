@@ -6,7 +6,7 @@
 
 use nadir_pipeline::detect::gpu::fixtures::FloorScene;
 use nadir_pipeline::detect::gpu::{GpuDetectError, GpuDetector};
-use nadir_pipeline::detect::oracle::frame_from_classes;
+use nadir_pipeline::detect::oracle::{self, frame_from_classes};
 use nadir_pipeline::detect::{normalize, Blob, ColourTable, CpuLabeller};
 use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
 use nadir_pipeline::gpu::{GpuContext, GpuOptions};
@@ -97,25 +97,7 @@ fn assert_frames_equal(detector: &mut GpuDetector, table: &ColourTable, frames: 
 }
 
 fn spiral(size: usize) -> Classes {
-    let mut cells = vec![0u8; size * size];
-    let (mut x0, mut y0, mut x1, mut y1) = (0i64, 0i64, size as i64 - 1, size as i64 - 1);
-    while x0 <= x1 && y0 <= y1 {
-        for x in x0..=x1 {
-            cells[y0 as usize * size + x as usize] = 1;
-            cells[y1 as usize * size + x as usize] = 1;
-        }
-        for y in y0..=y1 {
-            cells[y as usize * size + x1 as usize] = 1;
-        }
-        for y in (y0 + 2)..=y1 {
-            cells[y as usize * size + x0 as usize] = 1;
-        }
-        if x0 + 2 <= x1 {
-            cells[(y0 + 2) as usize * size + (x0 + 1) as usize] = 1;
-        }
-        (x0, y0, x1, y1) = (x0 + 2, y0 + 2, x1 - 2, y1 - 2);
-    }
-    Classes { cells, width: size, height: size }
+    Classes { cells: oracle::spiral(size), width: size, height: size }
 }
 
 fn noise(width: usize, height: usize, density: f64, classes: u8, seed: u64) -> Classes {

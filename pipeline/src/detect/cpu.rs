@@ -298,7 +298,7 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
-    use crate::detect::oracle::{flood_fill_blobs, frame_from_classes};
+    use crate::detect::oracle::{flood_fill_blobs, frame_from_classes, spiral};
 
     fn label_classes(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
         let table = ColourTable::default();
@@ -313,34 +313,6 @@ mod tests {
         let oracle = flood_fill_blobs(classes, width, height);
         // Both list blobs in raster order of their first cell: no sorting.
         assert_eq!(fast, oracle, "{width}x{height}");
-    }
-
-    /// Adversarial class images, drawn in the source.
-    fn spiral(size: usize) -> Vec<u8> {
-        let mut cells = vec![0u8; size * size];
-        let (mut x0, mut y0, mut x1, mut y1) = (0i64, 0i64, size as i64 - 1, size as i64 - 1);
-        while x0 <= x1 && y0 <= y1 {
-            for x in x0..=x1 {
-                cells[y0 as usize * size + x as usize] = 1;
-            }
-            for y in y0..=y1 {
-                cells[y as usize * size + x1 as usize] = 1;
-            }
-            for x in x0..=x1 {
-                cells[y1 as usize * size + x as usize] = 1;
-            }
-            for y in (y0 + 2)..=y1 {
-                cells[y as usize * size + x0 as usize] = 1;
-            }
-            if x0 + 2 <= x1 {
-                cells[(y0 + 2) as usize * size + (x0 + 1) as usize] = 1;
-            }
-            x0 += 2;
-            y0 += 2;
-            x1 -= 2;
-            y1 -= 2;
-        }
-        cells
     }
 
     #[test]

@@ -110,3 +110,27 @@ pub fn frame_from_classes(
     }
     frame
 }
+
+/// An adversarial class image: a square spiral of class 1 with 1-cell
+/// walls and corridors, one blob whose union-find merges arrive late.
+pub fn spiral(size: usize) -> Vec<u8> {
+    let mut cells = vec![0u8; size * size];
+    let (mut x0, mut y0, mut x1, mut y1) = (0i64, 0i64, size as i64 - 1, size as i64 - 1);
+    while x0 <= x1 && y0 <= y1 {
+        for x in x0..=x1 {
+            cells[y0 as usize * size + x as usize] = 1;
+            cells[y1 as usize * size + x as usize] = 1;
+        }
+        for y in y0..=y1 {
+            cells[y as usize * size + x1 as usize] = 1;
+        }
+        for y in (y0 + 2)..=y1 {
+            cells[y as usize * size + x0 as usize] = 1;
+        }
+        if x0 + 2 <= x1 {
+            cells[(y0 + 2) as usize * size + (x0 + 1) as usize] = 1;
+        }
+        (x0, y0, x1, y1) = (x0 + 2, y0 + 2, x1 - 2, y1 - 2);
+    }
+    cells
+}
