@@ -4,4 +4,5 @@ mod util;
 
 mod acceptance;
 mod example_scene;
+mod rtsp;
 mod sim;

@@ -8,6 +8,8 @@
 //! MJPEG's yuvj420p) are converted once per frame with swscale; yuv420p
 //! frames pass through untouched.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use ffmpeg::{codec, decoder, format, frame, media, software::scaling, Dictionary, Rational};
@@ -64,13 +66,23 @@ pub struct SourceOptions {
     /// 1.7 times faster, and detection loses nothing measurable (the default
     /// scene: recall 99.97 % either way, mean error 0.34 cm against 0.33 cm).
     pub skip_loop_filter: bool,
-    /// Socket timeout for network sources.
+    /// Socket timeout of network sources, for connecting and for each
+    /// read: a camera that goes silent for longer fails (and a live camera
+    /// of the runner reconnects).
     pub network_timeout: Duration,
+    /// When set to true, FFmpeg gives up a blocking open or read at once
+    /// (a stop request must not wait out a silent camera's timeout).
+    pub interrupt: Option<Arc<AtomicBool>>,
 }
 
 impl Default for SourceOptions {
     fn default() -> Self {
-        Self { decoder_threads: 1, skip_loop_filter: true, network_timeout: Duration::from_secs(5) }
+        Self {
+            decoder_threads: 1,
+            skip_loop_filter: true,
+            network_timeout: Duration::from_secs(5),
+            interrupt: None,
+        }
     }
 }
 
@@ -161,6 +173,11 @@ impl VideoSource {
         if source_name.starts_with("rtsp://") {
             dictionary.set("rtsp_transport", "tcp");
             dictionary.set("timeout", &options.network_timeout.as_micros().to_string());
+            // Probe 0.5 s of stream, not FFmpeg's 5 s: a (re)connection
+            // starts delivering sooner (measured on the test server: 0.8 s
+            // instead of 1.7 s to the first frame); the frame rate still
+            // comes from the SDP or those 0.5 s.
+            dictionary.set("analyzeduration", "500000");
         } else if source_name.contains("://") {
             dictionary.set("rw_timeout", &options.network_timeout.as_micros().to_string());
         }
@@ -169,6 +186,10 @@ impl VideoSource {
         }
         let input = if source_name.starts_with("/dev/") {
             open_device(source_name, dictionary).map_err(open_error)?
+        } else if let Some(interrupt) = options.interrupt.clone() {
+            let interrupted = move || interrupt.load(Ordering::Relaxed);
+            format::input_with_interrupt_and_dictionary(&source_name, interrupted, dictionary)
+                .map_err(|e| open_error(e.to_string()))?
         } else {
             format::input_with_dictionary(&source_name, dictionary)
                 .map_err(|e| open_error(e.to_string()))?

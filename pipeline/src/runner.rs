@@ -78,7 +78,8 @@ pub struct RunOptions {
     pub source: SourceOptions,
     /// Longest wait for a camera's frame before a set goes on without it.
     pub stall_timeout: Duration,
-    /// Tables queued per camera.
+    /// Tables queued per camera (a live camera's queue also holds at least
+    /// `stall_timeout` of frames).
     pub queue_depth: usize,
     /// Stop after this many frame sets.
     pub max_frame_sets: Option<u64>,
@@ -211,6 +212,8 @@ pub fn run(
     mut progress: impl FnMut(Progress<'_>),
 ) -> Result<RunStats, RunError> {
     let started = Instant::now();
+    // A stop also breaks off blocking network reads and connects.
+    let source_options = SourceOptions { interrupt: Some(stop.clone()), ..options.source.clone() };
     let colours = Arc::new(pipeline.colours().clone());
     let (context, reason) = resolve_backend(options.backend)?;
     tracing::info!("detection backend: {reason}");
@@ -228,28 +231,41 @@ pub fn run(
     let mut receivers = Vec::new();
     let mut handles = Vec::new();
     let mut first_error = None;
-    let mut fps = None;
-    // Open every source first, so that paced (realtime) cameras share one
-    // clock origin and frames of one timestamp are released together.
-    // A live source (URL, device) that is not up yet gets its thread all
-    // the same: it keeps trying to connect.
+    // Files are opened first, so that paced (realtime) cameras share one
+    // clock origin and frames of one timestamp are released together. A
+    // live source (URL, device) connects in its own thread, so that one
+    // that is slow to answer or not up yet holds up nobody.
     let opened: Vec<Option<Option<VideoSource>>> = sources
         .iter()
         .enumerate()
-        .map(|(camera, (name, video))| match VideoSource::open(name, video, &options.source) {
-            Ok(source) => Some(Some(source)),
-            Err(e) if is_live(video) => {
-                tracing::warn!("{e}; retrying");
-                Some(None)
+        .map(|(camera, (name, video))| {
+            if is_live(video) {
+                return Some(None);
             }
-            Err(e) => {
-                tracing::error!("{e}");
-                stats.cameras[camera].error = Some(e.to_string());
-                first_error.get_or_insert(e);
-                None
+            match VideoSource::open(name, video, &source_options) {
+                Ok(source) => Some(Some(source)),
+                Err(e) => {
+                    tracing::error!("{e}");
+                    stats.cameras[camera].error = Some(e.to_string());
+                    first_error.get_or_insert(e);
+                    None
+                }
             }
         })
         .collect();
+    // The frame period: a file's declared rate, else the first live
+    // camera's once it has connected (30 fps until then).
+    let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
+    let mut period_s = 1.0 / file_fps.unwrap_or(30.0);
+    let mut period_known = file_fps.is_some();
+    let live_fps: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
+    // A live camera's queue holds a stall bound's worth of frames (at 30
+    // fps or the files' rate), so that waiting for a stalled neighbour
+    // drops nothing; it drops only when tracking falls behind for longer,
+    // which bounds latency to about the stall bound.
+    let live_queue_depth = options
+        .queue_depth
+        .max((options.stall_timeout.as_secs_f64() / period_s.min(1.0 / 30.0)).ceil() as usize + 1);
     let pace_origin = Instant::now();
     // Live drops, counted by the camera threads, read for progress reports.
     let drop_counters: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
@@ -258,14 +274,14 @@ pub fn run(
             receivers.push(None);
             continue;
         };
-        let (sender, receiver) = bounded(options.queue_depth.max(1));
         let (name, video) = &sources[camera];
-        fps = fps.or(source.as_ref().and_then(VideoSource::declared_fps));
         let live = is_live(video);
+        let depth = if live { live_queue_depth } else { options.queue_depth };
+        let (sender, receiver) = bounded(depth.max(1));
         let reconnect = live.then(|| Reconnect {
             camera_name: name.clone(),
             source_name: video.clone(),
-            options: options.source.clone(),
+            options: source_options.clone(),
         });
         let thread_stop = stop.clone();
         let colours = colours.clone();
@@ -274,6 +290,7 @@ pub fn run(
         let expected_size = pipeline.image_size(camera);
         let detect_here = gpu.is_none();
         let dropped = drop_counters[camera].clone();
+        let fps_slot = live_fps[camera].clone();
         let handle = std::thread::Builder::new()
             .name(format!("camera-{}", sources[camera].0))
             .spawn(move || {
@@ -286,6 +303,7 @@ pub fn run(
                     pacing,
                     reconnect,
                     clock_origin: pace_origin,
+                    fps_slot,
                 };
                 camera_thread(setup, source, sender, oldest, &dropped, &thread_stop)
             })
@@ -296,7 +314,6 @@ pub fn run(
     if receivers.iter().all(Option::is_none) {
         return Err(RunError::NoCamera(first_error.expect("at least one camera failed")));
     }
-    let period_s = 1.0 / fps.unwrap_or(30.0);
     pipeline.set_frame_period(period_s);
 
     let cameras = sources.len();
@@ -348,6 +365,17 @@ pub fn run(
                     stalled[camera] = true;
                 }
                 Err(RecvTimeoutError::Disconnected) => receivers[camera] = None,
+            }
+        }
+        if !period_known {
+            let fps = live_fps
+                .iter()
+                .map(|f| f64::from_bits(f.load(Ordering::Relaxed)))
+                .find(|&f| f > 0.0);
+            if let Some(fps) = fps {
+                period_s = 1.0 / fps;
+                period_known = true;
+                pipeline.set_frame_period(period_s);
             }
         }
         let Some(t_min) = heads.iter().flatten().map(|(t, ..)| *t).min_by(f64::total_cmp) else {
@@ -458,11 +486,12 @@ struct CameraSetup<'a> {
     pacing: Option<Instant>,
     /// For live sources: how to connect again after a failure or an end.
     reconnect: Option<Reconnect>,
-    /// The run's clock origin: a live source's frames are stamped with the
-    /// time of its (re)connection plus its own PTS, so that time runs on
-    /// across reconnections and cameras whose streams began at different
-    /// times.
+    /// The run's clock origin: live frames are stamped on this clock
+    /// ([`LiveClock`]).
     clock_origin: Instant,
+    /// Where a live camera posts its declared frame rate (f64 bits) on
+    /// connecting.
+    fps_slot: Arc<AtomicU64>,
 }
 
 /// What a live camera needs to connect again.
@@ -470,6 +499,37 @@ struct Reconnect {
     camera_name: String,
     source_name: String,
     options: SourceOptions,
+}
+
+/// Stamps a live source's frames on the run's clock, so that time runs on
+/// across reconnections and between cameras whose streams began at
+/// different times: t = offset + PTS, where the offset is the smallest
+/// (arrival - PTS) seen since the connection, allowed to creep up by
+/// [`LiveClock::DRIFT`] so that a camera clock slower than ours is
+/// followed. Frames that arrive late (a burst after a network hiccup, the
+/// frames buffered while the stream was probed) are thus stamped near
+/// their capture, never after their arrival, and stamps never go back.
+#[derive(Debug, Default)]
+struct LiveClock {
+    /// (offset, arrival it was last updated at), seconds of the run clock.
+    offset: Option<(f64, f64)>,
+}
+
+impl LiveClock {
+    /// How fast the offset may rise: 1 ms per second (1000 ppm).
+    const DRIFT: f64 = 1e-3;
+
+    /// The run-clock time of a frame with stream time `pts_s` that arrived
+    /// at `arrival_s`.
+    fn stamp(&mut self, arrival_s: f64, pts_s: f64) -> f64 {
+        let candidate = arrival_s - pts_s;
+        let offset = match self.offset {
+            Some((offset, then)) => (offset + Self::DRIFT * (arrival_s - then)).min(candidate),
+            None => candidate,
+        };
+        self.offset = Some((offset, arrival_s));
+        offset + pts_s
+    }
 }
 
 /// First and longest wait between connection attempts of a live source.
@@ -481,10 +541,11 @@ fn is_live(video: &str) -> bool {
     video.contains("://") || video.starts_with("/dev/")
 }
 
-/// Connects `reconnect`'s source, waiting RECONNECT_BACKOFF between tries
-/// (doubling), until it opens or a stop; `None` on a stop.
-fn connect(reconnect: &Reconnect, stop: &AtomicBool) -> Option<VideoSource> {
-    let mut wait = RECONNECT_BACKOFF.0;
+/// Connects `reconnect`'s source after `wait`, then waiting
+/// RECONNECT_BACKOFF between tries (doubling), until it opens or a stop;
+/// `None` on a stop. The first failure is a warning, later ones debug.
+fn connect(reconnect: &Reconnect, mut wait: Duration, stop: &AtomicBool) -> Option<VideoSource> {
+    let mut tries = 0;
     loop {
         let started = Instant::now();
         while started.elapsed() < wait {
@@ -503,9 +564,17 @@ fn connect(reconnect: &Reconnect, stop: &AtomicBool) -> Option<VideoSource> {
                 );
                 return Some(source);
             }
-            Err(e) => tracing::debug!("{e}; next try in {:?}", (wait * 2).min(RECONNECT_BACKOFF.1)),
+            Err(e) => {
+                let next = (wait * 2).clamp(RECONNECT_BACKOFF.0, RECONNECT_BACKOFF.1);
+                if tries == 0 {
+                    tracing::warn!("{e}; retrying, next try in {next:?}");
+                } else {
+                    tracing::debug!("{e}; next try in {next:?}");
+                }
+                wait = next;
+            }
         }
-        wait = (wait * 2).min(RECONNECT_BACKOFF.1);
+        tries += 1;
     }
 }
 
@@ -527,16 +596,23 @@ fn camera_thread(
         pacing,
         reconnect,
         clock_origin,
+        fps_slot,
     } = setup;
-    let mut live_offset_s = clock_origin.elapsed().as_secs_f64();
+    let post_fps = |source: &VideoSource| {
+        if let Some(fps) = source.declared_fps() {
+            fps_slot.store(fps.to_bits(), Ordering::Relaxed);
+        }
+    };
+    let mut live_clock = LiveClock::default();
     let mut source = match (source, &reconnect) {
         (Some(source), _) => source,
-        (None, Some(reconnect)) => match connect(reconnect, stop) {
+        (None, Some(reconnect)) => match connect(reconnect, Duration::ZERO, stop) {
             Some(source) => source,
             None => return,
         },
         (None, None) => return,
     };
+    post_fps(&source);
     let mut detector = CameraDetector::new(camera);
     let error = loop {
         if stop.load(Ordering::Relaxed) {
@@ -549,16 +625,20 @@ fn camera_thread(
         let frame = match (next, &reconnect) {
             (Ok(Some(frame)), _) => frame,
             // A live source that ends or breaks is connected again.
-            (Ok(None) | Err(_), Some(reconnect)) => {
-                tracing::warn!(
-                    "camera {:?}: {} ended or failed; reconnecting",
-                    reconnect.camera_name,
-                    reconnect.source_name
-                );
-                match connect(reconnect, stop) {
+            (ended_or_failed, Some(reconnect)) => {
+                if stop.load(Ordering::Relaxed) {
+                    break None;
+                }
+                let why = match ended_or_failed {
+                    Err(e) => e.to_string(),
+                    _ => format!("{} ended", reconnect.source_name),
+                };
+                tracing::warn!("camera {:?}: {why}; reconnecting", reconnect.camera_name);
+                match connect(reconnect, RECONNECT_BACKOFF.0, stop) {
                     Some(again) => {
                         source = again;
-                        live_offset_s = clock_origin.elapsed().as_secs_f64();
+                        post_fps(&source);
+                        live_clock = LiveClock::default();
                         continue;
                     }
                     None => break None,
@@ -582,7 +662,11 @@ fn camera_thread(
         }
         let delivered = Instant::now();
         let decode_s = (delivered - decode_started).as_secs_f64();
-        let t_s = if live { live_offset_s + frame.t_s } else { frame.t_s };
+        let t_s = if live {
+            live_clock.stamp((delivered - clock_origin).as_secs_f64(), frame.t_s)
+        } else {
+            frame.t_s
+        };
         let detect_span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         let payload = match detect_with {
             Some(colours) => match detector.detect(colours, &frame.as_yuv()) {
@@ -628,4 +712,44 @@ fn camera_thread(
         }
     };
     let _ = sender.send_timeout(CameraMessage::End { error }, Duration::from_millis(500));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LiveClock;
+
+    #[test]
+    fn live_stamps_follow_capture_not_bursts_and_never_go_back() {
+        let mut clock = LiveClock::default();
+        // 10 frames at 10 fps buffered while probing arrive within 1 ms at 2 s,
+        // then the stream runs steadily with 5 ms of delay.
+        let mut stamps = Vec::new();
+        for k in 0..10 {
+            stamps.push(clock.stamp(2.0 + 1e-4 * k as f64, 0.1 * k as f64));
+        }
+        for k in 10..40 {
+            stamps.push(clock.stamp(1.005 + 0.1 * k as f64, 0.1 * k as f64));
+        }
+        assert!(stamps.windows(2).all(|w| w[0] < w[1]), "{stamps:?}");
+        // Once caught up, stamps are the capture times on the run clock.
+        for (k, t) in stamps.iter().enumerate().skip(12) {
+            assert!((t - (1.005 + 0.1 * k as f64)).abs() < 0.01, "frame {k}: {t}");
+        }
+    }
+
+    #[test]
+    fn live_stamps_are_never_after_arrival_and_follow_a_slow_camera_clock() {
+        let mut clock = LiveClock::default();
+        // The camera's clock runs 500 ppm slow against ours, for an hour.
+        let mut last = f64::NEG_INFINITY;
+        for k in 0..108_000 {
+            let arrival = 0.02 + k as f64 / 30.0;
+            let pts = arrival * (1.0 - 500e-6);
+            let t = clock.stamp(arrival, pts);
+            assert!(t <= arrival + 1e-9 && t > last, "frame {k}: {t} vs {arrival}");
+            last = t;
+        }
+        // Followed within the drift allowance's frame step, not 1.8 s behind.
+        assert!((107_999.0 / 30.0 + 0.02) - last < 0.01, "{last}");
+    }
 }

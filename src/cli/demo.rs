@@ -69,6 +69,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         decoder_threads: 1,
         deblock: false,
         stall_timeout_ms: 500,
+        network_timeout_ms: 5000,
         max_frame_sets: None,
         trace: None,
         quiet: false,

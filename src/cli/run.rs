@@ -60,6 +60,10 @@ pub struct Args {
     /// Longest wait for a stalled camera before frame sets go on without it, ms.
     #[arg(long, default_value_t = 500, value_name = "MS")]
     pub stall_timeout_ms: u64,
+    /// Network cameras (rtsp://, http://): longest wait to connect or for
+    /// the next data before the camera counts as lost and is reconnected, ms.
+    #[arg(long, default_value_t = 5000, value_name = "MS")]
+    pub network_timeout_ms: u64,
     /// Stop after this many frame sets.
     #[arg(long, value_name = "N")]
     pub max_frame_sets: Option<u64>,
@@ -118,6 +122,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
         source: SourceOptions {
             decoder_threads: args.decoder_threads,
             skip_loop_filter: !args.deblock,
+            network_timeout: Duration::from_millis(args.network_timeout_ms),
             ..SourceOptions::default()
         },
         stall_timeout: Duration::from_millis(args.stall_timeout_ms),
