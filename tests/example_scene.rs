@@ -192,3 +192,38 @@ fn a_live_source_that_is_not_up_yet_is_connected_when_it_appears_and_ctrl_c_drai
     assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn cameras_without_camera_info_run_on_their_floor_homography() {
+    let (dir, rig) = example_copy("example-homography");
+    // rig.md: without camera_info a camera is distortion-free and its floor
+    // mapping is the plain homography of its floor points.
+    let mut rig_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rig).unwrap()).unwrap();
+    for camera in rig_json["cameras"].as_array_mut().unwrap() {
+        camera.as_object_mut().unwrap().remove("camera_info");
+    }
+    std::fs::write(&rig, serde_json::to_string_pretty(&rig_json).unwrap()).unwrap();
+    let poses = dir.join("poses.jsonl");
+    let output = run_rig(&rig, &poses, &[]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    for camera in ["cam0", "cam1"] {
+        assert!(stderr.contains(&format!("camera {camera:?} has no camera_info")), "{stderr}");
+    }
+    let lines = read_poses(&poses).unwrap();
+    let truth = read_truth(&dir.join("truth.csv")).unwrap();
+    let result = score(&truth, &lines);
+    // Both robots in every frame set, one track each; placed where their
+    // markers' rays meet the floor (h = 0.2 m, no parallax correction),
+    // which costs centimetres here.
+    assert_eq!(lines.len(), 60, "{result}");
+    for id in ["amr-01", "amr-02"] {
+        let tracks: std::collections::HashSet<u64> =
+            lines.iter().filter(|l| l.id.as_deref() == Some(id)).map(|l| l.track).collect();
+        assert_eq!(tracks.len(), 1, "{id}: {tracks:?}");
+    }
+    assert_eq!(result.id_switches, 0, "{result}");
+    assert!(result.mean_error_m < 0.12, "{result}");
+    std::fs::remove_dir_all(&dir).ok();
+}

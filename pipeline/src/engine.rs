@@ -7,7 +7,9 @@ use std::collections::VecDeque;
 use std::path::Path;
 
 use nadir_stitching::{load_or_fit, FitOptions, Rig, RigCalibration};
-use nadir_tracking::{BlobTable, FrameSet, PoseLine, RigView, Tracker, TrackerConfig};
+use nadir_tracking::{
+    BlobTable, CeilingCamera, FrameSet, PoseLine, RigView, Tracker, TrackerConfig,
+};
 
 use crate::detect::{self, ColourTable, CpuLabeller};
 use crate::frame::{FrameError, YuvFrame};
@@ -19,13 +21,6 @@ pub enum PipelineError {
     /// The rig or its calibration could not be had.
     #[error(transparent)]
     Rig(#[from] nadir_stitching::Error),
-    /// A ceiling camera has no camera model (no camera_info): the tracker
-    /// needs one to place markers riding at height h.
-    #[error("camera {camera:?}: no camera_info, so no camera model to map markers at their height; add camera_info to the rig")]
-    NoCameraModel {
-        /// The camera.
-        camera: String,
-    },
     /// The tracker refused its configuration or input.
     #[error(transparent)]
     Tracking(#[from] nadir_tracking::Error),
@@ -159,13 +154,21 @@ impl Pipeline {
     ) -> Result<Self, PipelineError> {
         let mut calibrated = Vec::new();
         for camera in &rig.cameras {
-            if let nadir_stitching::rig::Mount::Ceiling { .. } = camera.mount {
-                let model = calibration
-                    .calibration(&camera.name)
-                    .and_then(|c| c.camera())
-                    .ok_or_else(|| PipelineError::NoCameraModel { camera: camera.name.clone() })?;
-                calibrated.push((camera.name.clone(), model.clone()));
-            }
+            let Some(fit) = calibration.calibration(&camera.name) else { continue };
+            let model = match fit.camera() {
+                Some(posed) => CeilingCamera::Posed(posed.clone()),
+                None => {
+                    tracing::warn!(
+                        "camera {:?} has no camera_info: its floor mapping is the plain homography of its floor points, so markers riding above the floor are placed without a height (parallax) correction",
+                        camera.name
+                    );
+                    CeilingCamera::Homography {
+                        homography: fit.homography.clone(),
+                        image_size: None,
+                    }
+                }
+            };
+            calibrated.push((camera.name.clone(), model));
         }
         let view = RigView::from_rig(rig, &calibrated)?;
         let tracker = Tracker::new(view, options.tracker)?;

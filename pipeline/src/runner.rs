@@ -614,6 +614,7 @@ fn camera_thread(
     };
     post_fps(&source);
     let mut detector = CameraDetector::new(camera);
+    let mut first_size = None;
     let error = loop {
         if stop.load(Ordering::Relaxed) {
             break None;
@@ -648,9 +649,14 @@ fn camera_thread(
             (Err(e), None) => break Some(e.to_string()),
         };
         let size = (frame.as_yuv().width, frame.as_yuv().height);
-        if let Some(expected) = expected_size.filter(|&e| e != size) {
+        let (expected, said_by) = match expected_size {
+            Some(expected) => (expected, "its camera_info says"),
+            // Without camera_info the first frame fixes the size.
+            None => (*first_size.get_or_insert(size), "its first frame was"),
+        };
+        if size != expected {
             break Some(format!(
-                "frame {} is {}x{}, its camera_info says {}x{}: resolution changed, the calibration does not apply",
+                "frame {} is {}x{}, {said_by} {}x{}: resolution changed, the calibration does not apply",
                 frame.index, size.0, size.1, expected.0, expected.1
             ));
         }

@@ -140,7 +140,7 @@ fn main() -> Result<(), nadir_tracking::Error> {
                 .enumerate()
                 .map(|(k, c)| CameraView {
                     name: format!("cam{k}"),
-                    mount: CameraMount::Ceiling(c.clone()),
+                    mount: CameraMount::Ceiling(c.clone().into()),
                 })
                 .collect(),
             fleet: scene.fleet.clone(),

@@ -34,7 +34,7 @@
 //!     side_m: 0.08, pitch_m: 0.08, height_m: 0.20,
 //! };
 //! let rig = RigView {
-//!     cameras: vec![CameraView { name: "cam0".into(), mount: CameraMount::Ceiling(camera.clone()) }],
+//!     cameras: vec![CameraView { name: "cam0".into(), mount: CameraMount::Ceiling(camera.clone().into()) }],
 //!     fleet: vec![Robot { id: "amr-01".into(), marker: marker.clone() }],
 //!     beacons: vec![],
 //! };
@@ -58,6 +58,7 @@
 
 mod assign;
 pub mod blob;
+mod ceiling;
 mod error;
 mod fleet;
 mod fragments;
@@ -73,6 +74,7 @@ pub mod synth;
 mod tracker;
 
 pub use blob::{Blob, BlobTable, CellBox};
+pub use ceiling::CeilingCamera;
 pub use error::Error;
 pub use pose::PoseLine;
 pub use rig_view::{CameraMount, CameraView, RigView};

@@ -13,7 +13,9 @@
 //! distance from the principal point over the half diagonal (lens and
 //! calibration errors grow towards the image edges).
 
-use nadir_stitching::{Camera, FloorPoint, PixelPoint};
+use nadir_stitching::{FloorPoint, PixelPoint};
+
+use crate::CeilingCamera;
 use nalgebra::{Matrix2, Vector2};
 
 use crate::blob::Blob;
@@ -71,10 +73,15 @@ pub(crate) struct Precision {
 impl Precision {
     /// Expected error, metres, of a centroid at `pixel` where one pixel
     /// spans `metres_per_px`.
-    pub fn sigma_m(&self, camera: &Camera, pixel: PixelPoint, metres_per_px: f64) -> f64 {
-        let k = &camera.intrinsics;
-        let half_diagonal = 0.5 * f64::hypot(f64::from(k.width), f64::from(k.height));
-        let r = (pixel.0 - nalgebra::Point2::new(k.cx, k.cy)).norm() / half_diagonal;
+    pub fn sigma_m(&self, camera: &CeilingCamera, pixel: PixelPoint, metres_per_px: f64) -> f64 {
+        // Without a known size (never, once a table was seen) no edge term.
+        let r = match (camera.image_size(), camera.principal_point()) {
+            (Some((width, height)), Some(centre)) => {
+                let half_diagonal = 0.5 * f64::hypot(f64::from(width), f64::from(height));
+                (pixel.0 - centre).norm() / half_diagonal
+            }
+            _ => 0.0,
+        };
         self.centroid_sigma_px * metres_per_px * (1.0 + self.edge_sigma_gain * r * r)
     }
 }
@@ -84,7 +91,7 @@ impl Precision {
 pub(crate) fn floor_blob(
     blob: &Blob,
     cell_size_px: u32,
-    camera: &Camera,
+    camera: &CeilingCamera,
     height_m: f64,
     precision: &Precision,
 ) -> Option<FloorBlob> {
@@ -108,7 +115,7 @@ mod tests {
     use super::*;
     use crate::synth::{paint_marker, CellCanvas};
     use nadir_stitching::rig::{Colour, Marker};
-    use nadir_stitching::{CameraPose, Intrinsics, PlumbBob, WorldPoint};
+    use nadir_stitching::{Camera, CameraPose, Intrinsics, PlumbBob, WorldPoint};
 
     fn camera(distortion: PlumbBob) -> Camera {
         Camera {
@@ -143,7 +150,7 @@ mod tests {
             assert_eq!(table.blobs.len(), 2, "at ({x}, {y})");
             let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
             let red = table.blobs.iter().find(|b| b.class == Colour::Red).unwrap();
-            let seen = floor_blob(red, 2, &camera, 0.25, &precision).unwrap();
+            let seen = floor_blob(red, 2, &camera.clone().into(), 0.25, &precision).unwrap();
             let truth = FloorPoint::new(x + 0.08 * 1f64.cos(), y + 0.08 * 1f64.sin());
             assert!(seen.centre.distance_m(truth) < 0.004, "{:?} vs {truth:?}", seen.centre);
             assert!((seen.area_m2 / 0.0064 - 1.0).abs() < 0.2, "area {}", seen.area_m2);
@@ -155,7 +162,7 @@ mod tests {
 
     #[test]
     fn precision_is_worse_towards_the_edges() {
-        let camera = camera(PlumbBob::NONE);
+        let camera = CeilingCamera::from(camera(PlumbBob::NONE));
         let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
         let centre = precision.sigma_m(&camera, PixelPoint::new(321.0, 238.0), 0.006);
         let corner = precision.sigma_m(&camera, PixelPoint::new(0.0, 0.0), 0.006);

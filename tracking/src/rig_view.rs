@@ -6,16 +6,16 @@
 //! [`RigView::from_rig`].
 
 use nadir_stitching::rig::{Beacon, Mount, Rig, Robot};
-use nadir_stitching::{Camera, Intrinsics};
+use nadir_stitching::Intrinsics;
 
-use crate::Error;
+use crate::{CeilingCamera, Error};
 
 /// How one camera sees the world.
 #[derive(Debug, Clone, PartialEq)]
 pub enum CameraMount {
     /// A fixed ceiling camera looking down, calibrated: it sees the robots'
     /// markers.
-    Ceiling(Camera),
+    Ceiling(CeilingCamera),
     /// A camera carried by a robot, looking up at the beacons (rig.md `mount`).
     Carried {
         /// The carrying robot's id.
@@ -49,9 +49,9 @@ pub struct RigView {
 
 impl RigView {
     /// The view of a validated rig, taking each ceiling camera's calibrated
-    /// [`Camera`] from `calibrated` by name (the floor-fitting step makes
-    /// them) and each carried camera's intrinsics from its camera_info.
-    pub fn from_rig(rig: &Rig, calibrated: &[(String, Camera)]) -> Result<Self, Error> {
+    /// [`CeilingCamera`] from `calibrated` by name (the floor-fitting step
+    /// makes them) and each carried camera's intrinsics from its camera_info.
+    pub fn from_rig(rig: &Rig, calibrated: &[(String, CeilingCamera)]) -> Result<Self, Error> {
         let mut cameras = Vec::with_capacity(rig.cameras.len());
         for rig_camera in &rig.cameras {
             let mount = match &rig_camera.mount {
@@ -83,6 +83,7 @@ impl RigView {
 mod tests {
     use super::*;
     use nadir_stitching::rig::RigCamera;
+    use nadir_stitching::Camera;
     use nadir_stitching::{CameraPose, PlumbBob, WorldPoint};
 
     fn intrinsics() -> Intrinsics {
@@ -127,12 +128,14 @@ mod tests {
             intrinsics: intrinsics(),
             pose: CameraPose::looking_down(WorldPoint::new(1.0, 1.0, 2.0), 0.0),
         };
-        let view =
-            RigView::from_rig(&rig(Some(intrinsics())), &[("cam0".into(), calibrated.clone())])
-                .unwrap();
+        let view = RigView::from_rig(
+            &rig(Some(intrinsics())),
+            &[("cam0".into(), calibrated.clone().into())],
+        )
+        .unwrap();
         assert_eq!(
             view.cameras[0],
-            CameraView { name: "cam0".into(), mount: CameraMount::Ceiling(calibrated) }
+            CameraView { name: "cam0".into(), mount: CameraMount::Ceiling(calibrated.into()) }
         );
         assert!(matches!(&view.cameras[1].mount, CameraMount::Carried { robot_id, height_m, .. }
             if robot_id == "amr-01" && *height_m == 0.3));
@@ -146,7 +149,8 @@ mod tests {
             intrinsics: intrinsics(),
             pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.0), 0.0),
         };
-        let error = RigView::from_rig(&rig(None), &[("cam0".into(), calibrated)]).unwrap_err();
+        let error =
+            RigView::from_rig(&rig(None), &[("cam0".into(), calibrated.into())]).unwrap_err();
         assert!(error.to_string().contains("\"up\""), "{error}");
     }
 }

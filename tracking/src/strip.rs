@@ -26,12 +26,13 @@
 //! last tag to the first.
 
 use nadir_stitching::rig::Colour;
-use nadir_stitching::{Camera, FloorPoint};
+use nadir_stitching::FloorPoint;
 use nalgebra::Vector2;
 
 use crate::blob::BlobTable;
 use crate::fleet::StripGroup;
 use crate::observe::FloorBlob;
+use crate::CeilingCamera;
 
 /// Accepted tag area on the plane, relative to s^2 (quantisation of small
 /// tags at chroma resolution is coarse).
@@ -104,7 +105,7 @@ struct Candidate {
 /// onto the group's plane; blobs with `taken[k]` belong to other markers.
 pub(crate) fn decode_strips(
     table: &BlobTable,
-    camera: &Camera,
+    camera: &CeilingCamera,
     group: &StripGroup,
     floor: &[Option<FloorBlob>],
     taken: &[bool],
@@ -212,7 +213,7 @@ fn extend_chains(
 }
 
 fn judge_chain(
-    camera: &Camera,
+    camera: &CeilingCamera,
     group: &StripGroup,
     floor: &[Option<FloorBlob>],
     candidates: &[Candidate],
@@ -278,16 +279,17 @@ fn judge_chain(
 
 /// Whether a whole tag centred at `centre` (on the group's plane) lies
 /// inside the image, so that a tag there would have been seen.
-fn tag_fully_in_image(camera: &Camera, group: &StripGroup, centre: FloorPoint) -> bool {
+fn tag_fully_in_image(camera: &CeilingCamera, group: &StripGroup, centre: FloorPoint) -> bool {
+    // The tracker learns a homography-only camera's size before decoding.
+    let Some((width, height)) = camera.image_size() else { return false };
     let half = group.side_m / 2.0;
     [(-half, -half), (half, -half), (half, half), (-half, half)].iter().all(|(dx, dy)| {
         let corner = FloorPoint::new(centre.0.x + dx, centre.0.y + dy);
         camera.plane_to_pixel(corner, group.height_m).is_some_and(|pixel| {
-            let k = &camera.intrinsics;
             pixel.0.x >= 0.5
                 && pixel.0.y >= 0.5
-                && pixel.0.x <= f64::from(k.width) - 1.5
-                && pixel.0.y <= f64::from(k.height) - 1.5
+                && pixel.0.x <= f64::from(width) - 1.5
+                && pixel.0.y <= f64::from(height) - 1.5
         })
     })
 }
@@ -299,7 +301,7 @@ mod tests {
     use crate::observe::{floor_blob, Precision};
     use crate::synth::{paint_marker, paint_plane_polygon, rectangle, CellCanvas};
     use nadir_stitching::rig::{Marker, Robot};
-    use nadir_stitching::{CameraPose, Intrinsics, PlumbBob, WorldPoint};
+    use nadir_stitching::{Camera, CameraPose, Intrinsics, PlumbBob, WorldPoint};
 
     fn camera() -> Camera {
         Camera {
@@ -331,10 +333,11 @@ mod tests {
         paint(&mut canvas, &camera);
         let table = canvas.blob_table(0);
         let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
+        let ceiling = CeilingCamera::from(camera);
         let floor: Vec<_> =
-            table.blobs.iter().map(|b| floor_blob(b, 2, &camera, 0.2, &precision)).collect();
+            table.blobs.iter().map(|b| floor_blob(b, 2, &ceiling, 0.2, &precision)).collect();
         let taken = vec![false; table.blobs.len()];
-        decode_strips(&table, &camera, &fleet.strips[0], &floor, &taken)
+        decode_strips(&table, &ceiling, &fleet.strips[0], &floor, &taken)
             .into_iter()
             .map(|o| (o.robot, o.centre, o.heading_rad))
             .collect()
@@ -381,7 +384,8 @@ mod tests {
         paint_plane_polygon(&mut canvas, &camera, &lane, 0.0, Some(Colour::Yellow));
         let table = canvas.blob_table(0);
         let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
-        let lane_blob = floor_blob(&table.blobs[0], 2, &camera, 0.2, &precision).unwrap();
+        let lane_blob =
+            floor_blob(&table.blobs[0], 2, &camera.clone().into(), 0.2, &precision).unwrap();
         assert!(!is_tag(&table, 0, &lane_blob, &fleet.strips[0]));
     }
 }

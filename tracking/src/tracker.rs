@@ -11,7 +11,6 @@
 use std::collections::BTreeMap;
 
 use nadir_stitching::rig::Marker;
-use nadir_stitching::Camera;
 use serde::{Deserialize, Serialize};
 
 use crate::blob::BlobTable;
@@ -25,7 +24,7 @@ use crate::pose::PoseLine;
 use crate::rig_view::{CameraMount, CameraView, RigView};
 use crate::rings::find_rings;
 use crate::strip::{decode_strips, is_tag};
-use crate::Error;
+use crate::{CeilingCamera, Error};
 
 /// Accepted ratio of a rings sighting's inner radius to the marker's r/3.
 const RINGS_SIZE_RATIO: (f64, f64) = (0.6, 1.5);
@@ -207,6 +206,16 @@ impl Tracker {
     /// an inconsistent table, time going backwards) leave the tracker as it was.
     pub fn process(&mut self, frame_set: &FrameSet) -> Result<Vec<PoseLine>, Error> {
         self.check(frame_set)?;
+        for table in &frame_set.tables {
+            if let CameraMount::Ceiling(CeilingCamera::Homography { image_size, .. }) =
+                &mut self.cameras[table.camera].mount
+            {
+                image_size.get_or_insert((
+                    table.width_cells * table.cell_size_px,
+                    table.height_cells * table.cell_size_px,
+                ));
+            }
+        }
         let t_s = frame_set.t_s;
         let dt_s = self.last_t_s.map_or(0.0, |previous| t_s - previous);
         self.last_t_s = Some(t_s);
@@ -348,22 +357,24 @@ impl Tracker {
             }
             let bad = |reason: String| Error::BadTable { frame, camera: view.name.clone(), reason };
             table.check().map_err(bad)?;
-            let intrinsics = match &view.mount {
-                CameraMount::Ceiling(camera) => &camera.intrinsics,
-                CameraMount::Carried { intrinsics, .. } => intrinsics,
+            let size = match &view.mount {
+                CameraMount::Ceiling(camera) => camera.image_size(),
+                CameraMount::Carried { intrinsics, .. } => {
+                    Some((intrinsics.width, intrinsics.height))
+                }
             };
-            let expected = (
-                intrinsics.width.div_ceil(table.cell_size_px),
-                intrinsics.height.div_ceil(table.cell_size_px),
-            );
+            // A homography-only camera's first table sets its size.
+            let Some((width, height)) = size else { continue };
+            let expected =
+                (width.div_ceil(table.cell_size_px), height.div_ceil(table.cell_size_px));
             if (table.width_cells, table.height_cells) != expected {
                 return Err(bad(format!(
                     "grid {}x{} cells of {} px does not cover the {}x{} image (want {}x{})",
                     table.width_cells,
                     table.height_cells,
                     table.cell_size_px,
-                    intrinsics.width,
-                    intrinsics.height,
+                    width,
+                    height,
                     expected.0,
                     expected.1
                 )));
@@ -377,7 +388,7 @@ impl Tracker {
     fn observe_ceiling(
         &self,
         table: &BlobTable,
-        camera: &Camera,
+        camera: &CeilingCamera,
         observations: &mut Vec<Observation>,
         loose: &mut Vec<LooseBlob>,
     ) {

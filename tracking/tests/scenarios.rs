@@ -4,14 +4,17 @@
 
 use std::f64::consts::PI;
 
-use nadir_stitching::rig::{Beacon, Colour, Marker, Robot};
-use nadir_stitching::{Camera, CameraPose, FloorPoint, Intrinsics, PlumbBob, WorldPoint};
+use nadir_stitching::rig::{Beacon, Colour, FloorReference, Marker, Robot};
+use nadir_stitching::{
+    Camera, CameraPose, FloorHomography, FloorPoint, Intrinsics, PlumbBob, WorldPoint,
+};
 use nadir_tracking::inside_out::carried_camera_pose;
 use nadir_tracking::synth::{
     paint_beacon, paint_marker, paint_plane_polygon, rectangle, CellCanvas,
 };
 use nadir_tracking::{
-    CameraMount, CameraView, Error, FrameSet, PoseLine, RigView, Tracker, TrackerConfig,
+    CameraMount, CameraView, CeilingCamera, Error, FrameSet, PoseLine, RigView, Tracker,
+    TrackerConfig,
 };
 
 const FPS: f64 = 30.0;
@@ -78,7 +81,7 @@ impl Scene {
                 .iter()
                 .map(|(name, c)| CameraView {
                     name: name.clone(),
-                    mount: CameraMount::Ceiling(c.clone()),
+                    mount: CameraMount::Ceiling(c.clone().into()),
                 })
                 .collect(),
             fleet: self.fleet.clone(),
@@ -626,4 +629,55 @@ fn bad_frame_sets_are_errors_that_name_what_is_wrong() {
         Tracker::new(rig, TrackerConfig::default()),
         Err(Error::DuplicateCamera { .. })
     ));
+}
+
+#[test]
+fn a_camera_without_camera_info_maps_markers_through_its_floor_homography() {
+    // Distortion-free, slightly tilted: the homography is all the rig gives.
+    let mut camera = ceiling(1.0, 1.0, 0.3);
+    camera.intrinsics.distortion = PlumbBob::NONE;
+    camera.pose = CameraPose::looking_down_tilted(WorldPoint::new(1.0, 1.0, 2.8), 0.3, 0.04, -0.03);
+    let floor_points: Vec<FloorReference> = [-1.0, 0.0, 1.0]
+        .iter()
+        .flat_map(|&dx| [-0.8, 0.0, 0.8].map(move |dy| FloorPoint::new(1.0 + dx, 1.0 + dy)))
+        .map(|world| FloorReference { world, pixel: camera.plane_to_pixel(world, 0.0).unwrap() })
+        .collect();
+    let homography = FloorHomography::fit("cam0", None, &floor_points).unwrap();
+    let rig = RigView {
+        cameras: vec![CameraView {
+            name: "cam0".into(),
+            mount: CameraMount::Ceiling(CeilingCamera::Homography { homography, image_size: None }),
+        }],
+        fleet: vec![strip("amr-01", "RGB")],
+        beacons: Vec::new(),
+    };
+    let mut tracker = Tracker::new(rig, TrackerConfig::default()).unwrap();
+    let centre = camera.pose.centre_in_world().0;
+    for (frame, (x, y)) in [(1.6, 1.3), (0.5, 0.6), (1.0, 1.0)].into_iter().enumerate() {
+        let mut canvas = CellCanvas::for_camera(&camera, 2);
+        let marker = &strip("amr-01", "RGB").marker;
+        paint_marker(&mut canvas, &camera, marker, FloorPoint::new(x, y), 0.5);
+        let frame_set = FrameSet {
+            t_s: frame as f64 / FPS,
+            frame: frame as u64,
+            tables: vec![canvas.blob_table(0)],
+        };
+        let lines = tracker.process(&frame_set).unwrap();
+        let line = line_for(&lines, "amr-01").expect("decoded without camera_info");
+        // No parallax correction: the marker (at h = 0.2 m) is placed where
+        // its ray meets the floor.
+        let scale = centre.z / (centre.z - 0.2);
+        let on_floor = (centre.x + (x - centre.x) * scale, centre.y + (y - centre.y) * scale);
+        let error = f64::hypot(line.x_m - on_floor.0, line.y_m - on_floor.1);
+        assert!(error < 0.004, "frame {frame}: ({}, {}) vs {on_floor:?}", line.x_m, line.y_m);
+    }
+    // The first table fixed the image size: another size is refused, named.
+    let small = Camera {
+        intrinsics: Intrinsics { width: 320, height: 240, ..camera.intrinsics.clone() },
+        ..camera.clone()
+    };
+    let canvas = CellCanvas::for_camera(&small, 2);
+    let frame_set = FrameSet { t_s: 1.0, frame: 3, tables: vec![canvas.blob_table(0)] };
+    let error = tracker.process(&frame_set).unwrap_err();
+    assert!(error.to_string().contains("cam0") && error.to_string().contains("640x480"), "{error}");
 }
