@@ -5,17 +5,20 @@
 //!
 //! The first 4 s of the built-in default scene are rendered once into a
 //! temporary folder; rigs of N cameras reuse its 4 videos round-robin.
-//! Throughput is camera frames per second; `decode_only` is the ceiling,
-//! the same files decoded by the plain decoder (deblocking included) on the
-//! same number of threads with nothing else; `nadir_run` runs as `nadir
-//! run` does by default (deblocking skipped).
+//! Throughput is camera frames per second. Two ceilings, the same files
+//! decoded on a thread per camera with nothing else
+//! (`ingest::decode_to_end`, as `nadir bench` does): `decode_plain`, the
+//! plain decoder (deblocking on), and `decode_skipping`, deblocking skipped
+//! as `nadir run` decodes by default; `nadir_run` runs as `nadir run` does.
+//! nadir_run / decode_skipping is what detection, tracking and scheduling
+//! cost; nadir_run / decode_plain compares with a plain decoder.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion, Throughput};
-use nadir::pipeline::ingest::{SourceOptions, VideoSource};
+use nadir::pipeline::ingest::{decode_to_end, SourceOptions};
 use nadir::pipeline::runner::{self, RunOptions};
 use nadir::pipeline::sink::{PoseFormat, PoseWriter};
 use nadir::pipeline::{Pipeline, PipelineOptions};
@@ -66,20 +69,12 @@ fn pipeline(c: &mut Criterion) {
         // Fit once here, so that the runs below load the cache.
         Pipeline::open(&rig, PipelineOptions::default()).expect("calibration");
         group.throughput(Throughput::Elements(frames_per_camera * cameras as u64));
-        group.bench_with_input(BenchmarkId::new("decode_only", cameras), &sources, |b, sources| {
-            b.iter(|| {
-                std::thread::scope(|scope| {
-                    for (name, video) in sources {
-                        scope.spawn(move || {
-                            let mut source =
-                                VideoSource::open(name, video, &SourceOptions::default())
-                                    .expect("source");
-                            while source.next_frame().expect("decoding").is_some() {}
-                        });
-                    }
-                })
-            })
-        });
+        for (name, skip_loop_filter) in [("decode_plain", false), ("decode_skipping", true)] {
+            let options = SourceOptions { skip_loop_filter, ..SourceOptions::default() };
+            group.bench_with_input(BenchmarkId::new(name, cameras), &sources, |b, sources| {
+                b.iter(|| decode_to_end(sources, &options).expect("decoding"))
+            });
+        }
         group.bench_with_input(BenchmarkId::new("nadir_run", cameras), &sources, |b, sources| {
             // Start-up (rig, calibration cache, colour table) is not timed.
             b.iter_batched(

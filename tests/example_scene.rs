@@ -227,3 +227,22 @@ fn cameras_without_camera_info_run_on_their_floor_homography() {
     assert!(result.mean_error_m < 0.12, "{result}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bench_reports_every_job_and_both_ratios() {
+    let (dir, _) = example_copy("example-bench");
+    let output = nadir(&["bench", dir.to_str().unwrap(), "--rounds", "2"]);
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    for label in [
+        "decode only, plain decoder",
+        "decode only, deblocking skipped",
+        "end to end (nadir run)",
+        "end to end with --deblock",
+        "end to end / decode with the same settings",
+        "end to end / the plain decoder",
+    ] {
+        assert!(stdout.contains(label), "{label}: {stdout}");
+    }
+    assert!(stdout.contains("2 cameras, 30 frame sets"), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -352,6 +352,28 @@ impl VideoSource {
     }
 }
 
+/// Decodes every source to its end, each on its own thread (as `nadir run`
+/// has them) and drops the frames at once: the decoder's own ceiling, for
+/// benchmarks. Returns the frames decoded per source, in order.
+pub fn decode_to_end(
+    sources: &[(String, String)],
+    options: &SourceOptions,
+) -> Result<Vec<u64>, IngestError> {
+    std::thread::scope(|scope| {
+        let decoders: Vec<_> = sources
+            .iter()
+            .map(|(camera, source_name)| {
+                scope.spawn(move || {
+                    let mut source = VideoSource::open(camera, source_name, options)?;
+                    while source.next_frame()?.is_some() {}
+                    Ok(source.frames_delivered())
+                })
+            })
+            .collect();
+        decoders.into_iter().map(|d| d.join().expect("a decoder thread panicked")).collect()
+    })
+}
+
 /// Opens a V4L2 device (`/dev/videoN`) through FFmpeg's video4linux2 input.
 fn open_device(device: &str, options: Dictionary) -> Result<format::context::Input, String> {
     ffmpeg::device::register_all();
@@ -396,6 +418,19 @@ mod tests {
         let err = VideoSource::open("usb1", "/dev/null", &SourceOptions::default()).unwrap_err();
         let message = err.to_string();
         assert!(message.contains("usb1") && message.contains("/dev/null"), "{message}");
+    }
+
+    #[test]
+    fn decode_to_end_counts_every_frame_of_every_source_and_names_a_missing_one() {
+        let sources = [("cam0", "cam0.mp4"), ("cam1", "cam1.mp4")]
+            .map(|(camera, file)| (camera.to_string(), example(file)));
+        for skip_loop_filter in [false, true] {
+            let options = SourceOptions { skip_loop_filter, ..SourceOptions::default() };
+            assert_eq!(decode_to_end(&sources, &options).unwrap(), [30, 30]);
+        }
+        let missing = [("cam7".to_string(), "/nonexistent/cam7.mp4".to_string())];
+        let err = decode_to_end(&missing, &SourceOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("cam7"), "{err}");
     }
 
     #[test]

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
-use nadir::pipeline::ingest::{SourceOptions, VideoSource};
+use nadir::pipeline::ingest::{decode_to_end, SourceOptions};
 use nadir::pipeline::runner::{self, RunOptions};
 use nadir::pipeline::sink::{PoseFormat, PoseWriter};
 use nadir::stitching::Rig;
@@ -18,24 +18,51 @@ use nadir::stitching::Rig;
 ///   nadir bench DIR              DIR holds rig.json (e.g. from `nadir sim`)
 ///   nadir bench DIR --rounds 5
 ///
-/// Each round runs, one after the other on the same files: decode only
-/// with the plain decoder (a thread per camera, as `nadir run` has, frames
-/// dropped at once: the ceiling), the whole pipeline as `nadir run` runs it
-/// (deblocking skipped), and the whole pipeline with `--deblock`.
-/// Printed: the medians in frame sets/s and camera frames/s, and the ratios
-/// of each end-to-end rate to the ceiling, each round's pair taken
-/// together so that a noisy machine's drift cancels.
+/// Each round runs four jobs on the same files, their order rotated from
+/// round to round (after one untimed decode that warms the file cache):
+///   decode, plain      the plain decoder (deblocking on), a thread per
+///                      camera, frames dropped at once: the usual ceiling
+///   decode, skipping   the same with deblocking skipped, as nadir decodes
+///   end to end         the whole pipeline as `nadir run` runs it
+///   end to end, --deblock   the whole pipeline decoding fully
+/// Printed: each job's median in frame sets/s and camera frames/s, and the
+/// median per-round ratios: end to end against decoding with the same
+/// settings (what detection, tracking and scheduling cost), and end to end
+/// against the plain decoder (the figure to compare with other systems).
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
     /// Scene folder with rig.json, or a rig file.
     pub scene: PathBuf,
-    /// Rounds of (decode only, end to end).
+    /// Rounds of the four jobs.
     #[arg(long, default_value_t = 3)]
     pub rounds: usize,
     /// Decoder threads per camera.
     #[arg(long, default_value_t = 1)]
     pub decoder_threads: usize,
+}
+
+/// The four timed jobs of a round.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Job {
+    DecodePlain,
+    DecodeSkipping,
+    EndToEnd,
+    EndToEndDeblock,
+}
+
+impl Job {
+    const ALL: [Job; 4] =
+        [Job::DecodePlain, Job::DecodeSkipping, Job::EndToEnd, Job::EndToEndDeblock];
+
+    fn label(self) -> &'static str {
+        match self {
+            Job::DecodePlain => "decode only, plain decoder",
+            Job::DecodeSkipping => "decode only, deblocking skipped",
+            Job::EndToEnd => "end to end (nadir run)",
+            Job::EndToEndDeblock => "end to end with --deblock",
+        }
+    }
 }
 
 /// Runs `nadir bench`.
@@ -51,53 +78,68 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ..SourceOptions::default()
     };
     let skipping = SourceOptions { skip_loop_filter: true, ..plain.clone() };
-    let mut decode_rates = Vec::new();
-    let mut pipeline_rates = Vec::new();
-    let mut ratios = Vec::new();
-    let mut deblock_ratios = Vec::new();
+    decode_to_end(&sources, &skipping).context("warm-up decode")?;
+    let rounds = args.rounds.max(1);
+    let mut rates: Vec<Vec<f64>> = vec![Vec::new(); Job::ALL.len()];
     let mut frame_sets = 0;
-    for round in 0..args.rounds.max(1) {
-        let (sets, decode_s) = decode_only(&sources, &plain)?;
-        let stats = end_to_end(&rig_path, &sources, &skipping)?;
-        frame_sets = stats.frame_sets;
-        let decode_rate = sets as f64 / decode_s;
-        let pipeline_rate = stats.frame_sets as f64 / stats.wall_s;
-        eprintln!(
-            "round {}: decode only {:.1} sets/s, end to end {:.1} sets/s, ratio {:.3}",
-            round + 1,
-            decode_rate,
-            pipeline_rate,
-            pipeline_rate / decode_rate
-        );
-        let deblocked = end_to_end(&rig_path, &sources, &plain)?;
-        let deblocked_rate = deblocked.frame_sets as f64 / deblocked.wall_s;
-        eprintln!(
-            "round {}: end to end with --deblock {:.1} sets/s, ratio {:.3}",
-            round + 1,
-            deblocked_rate,
-            deblocked_rate / decode_rate
-        );
-        deblock_ratios.push(deblocked_rate / decode_rate);
-        decode_rates.push(decode_rate);
-        pipeline_rates.push(pipeline_rate);
-        ratios.push(pipeline_rate / decode_rate);
+    for round in 0..rounds {
+        let mut this_round = [0.0; 4];
+        for k in 0..Job::ALL.len() {
+            let job = Job::ALL[(k + round) % Job::ALL.len()];
+            let (sets, seconds) = match job {
+                Job::DecodePlain | Job::DecodeSkipping => {
+                    let options = if job == Job::DecodePlain { &plain } else { &skipping };
+                    let started = Instant::now();
+                    let frames = decode_to_end(&sources, options)?;
+                    (frames.into_iter().max().unwrap_or(0), started.elapsed().as_secs_f64())
+                }
+                Job::EndToEnd | Job::EndToEndDeblock => {
+                    let options = if job == Job::EndToEnd { &skipping } else { &plain };
+                    let stats = end_to_end(&rig_path, &sources, options)?;
+                    (stats.frame_sets, stats.wall_s)
+                }
+            };
+            frame_sets = frame_sets.max(sets);
+            let index = Job::ALL.iter().position(|&j| j == job).expect("a job of ALL");
+            this_round[index] = sets as f64 / seconds;
+            eprintln!(
+                "round {}: {:<32} {:>8.1} frame sets/s",
+                round + 1,
+                job.label(),
+                this_round[index]
+            );
+        }
+        for (rate, all) in this_round.iter().zip(&mut rates) {
+            all.push(*rate);
+        }
     }
     let cameras = sources.len() as f64;
-    let (decode, pipeline, ratio) = (median(decode_rates), median(pipeline_rates), median(ratios));
     println!(
-        "nadir bench: {} cameras, {frame_sets} frame sets; medians of {} rounds: decode only {:.1} sets/s ({:.0} camera frames/s), \
-         end to end {:.1} sets/s ({:.0} camera frames/s), end to end / decode only = {:.3}",
-        sources.len(),
-        args.rounds.max(1),
-        decode,
-        decode * cameras,
-        pipeline,
-        pipeline * cameras,
-        ratio
+        "nadir bench: {} cameras, {frame_sets} frame sets, medians of {rounds} rounds:",
+        sources.len()
+    );
+    for (job, all) in Job::ALL.iter().zip(&rates) {
+        let rate = median(all.clone());
+        println!(
+            "  {:<32} {:>8.1} frame sets/s {:>8.0} camera frames/s",
+            job.label(),
+            rate,
+            rate * cameras
+        );
+    }
+    let ratio = |num: Job, den: Job| {
+        let (n, d) = (num as usize, den as usize);
+        median(rates[n].iter().zip(&rates[d]).map(|(a, b)| a / b).collect())
+    };
+    println!(
+        "  end to end / decode with the same settings: {:.3} (deblocking skipped), {:.3} (--deblock)",
+        ratio(Job::EndToEnd, Job::DecodeSkipping),
+        ratio(Job::EndToEndDeblock, Job::DecodePlain)
     );
     println!(
-        "nadir bench: end to end with --deblock (the decoder's full work) / decode only = {:.3} (median)",
-        median(deblock_ratios)
+        "  end to end / the plain decoder: {:.3} (as nadir run runs), {:.3} (--deblock)",
+        ratio(Job::EndToEnd, Job::DecodePlain),
+        ratio(Job::EndToEndDeblock, Job::DecodePlain)
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -120,35 +162,6 @@ fn end_to_end(
         |_| {},
     )
     .with_context(|| format!("running {}", rig_path.display()))
-}
-
-/// Decodes every camera to the end on its own thread; (frame sets, seconds).
-fn decode_only(
-    sources: &[(String, String)],
-    options: &SourceOptions,
-) -> anyhow::Result<(u64, f64)> {
-    let started = Instant::now();
-    let counts = std::thread::scope(|scope| {
-        let handles: Vec<_> = sources
-            .iter()
-            .map(|(name, video)| {
-                scope.spawn(move || -> anyhow::Result<u64> {
-                    let mut source = VideoSource::open(name, video, options)?;
-                    let mut frames = 0;
-                    while source.next_frame()?.is_some() {
-                        frames += 1;
-                    }
-                    Ok(frames)
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("decoder thread"))
-            .collect::<anyhow::Result<Vec<u64>>>()
-    })?;
-    let sets = counts.into_iter().max().unwrap_or(0);
-    Ok((sets, started.elapsed().as_secs_f64()))
 }
 
 fn median(mut values: Vec<f64>) -> f64 {
