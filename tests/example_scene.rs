@@ -93,6 +93,13 @@ fn gpu_and_cpu_backends_write_identical_poses() {
     }
     assert_eq!(outputs[0].lines().count(), 60);
     assert_eq!(outputs[0], outputs[1]);
+    // A stop after 7 sets writes exactly 7 on both (GPU sets are in flight).
+    for backend in ["cpu", "gpu"] {
+        let poses = dir.join(format!("poses-7-{backend}.jsonl"));
+        run_rig(&rig, &poses, &["--backend", backend, "--max-frame-sets", "7"]);
+        let text = std::fs::read_to_string(&poses).unwrap();
+        assert_eq!(text, outputs[0].lines().take(14).map(|l| format!("{l}\n")).collect::<String>());
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -12,6 +12,7 @@
 //! - A stop request (Ctrl-C) ends the cameras; every table already
 //!   received is tracked and written before `run` returns.
 
+use std::collections::{HashSet, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -19,7 +20,7 @@ use std::time::{Duration, Instant};
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
 use nadir_tracking::BlobTable;
 
-use crate::detect::gpu::{GpuDetectError, GpuDetector};
+use crate::detect::gpu::{GpuDetectError, GpuDetector, Ticket};
 use crate::detect::ColourTable;
 use crate::engine::{to_blob_table, CameraDetector, Pipeline, PipelineError};
 use crate::gpu::{GpuContext, GpuError};
@@ -81,7 +82,7 @@ pub struct RunOptions {
     /// Tables queued per camera (a live camera's queue also holds at least
     /// `stall_timeout` of frames).
     pub queue_depth: usize,
-    /// Stop after this many frame sets.
+    /// Stop after this many frame sets (exactly that many are written).
     pub max_frame_sets: Option<u64>,
 }
 
@@ -319,11 +320,26 @@ pub fn run(
     let cameras = sources.len();
     let mut heads: Vec<Option<(f64, Payload, Instant)>> = (0..cameras).map(|_| None).collect();
     let mut stalled = vec![false; cameras];
-    let mut tracks_seen = std::collections::HashSet::new();
+    let mut writer = SetWriter {
+        sink,
+        drop_counters: &drop_counters,
+        tracks_seen: HashSet::new(),
+        progress: &mut progress,
+    };
+    // GPU sets in flight: files keep the device busy while the next set is
+    // assembled; live and paced runs collect each set at once (latency).
+    let gpu_depth = if options.realtime || sources.iter().any(|(_, v)| is_live(v)) {
+        1
+    } else {
+        GPU_SETS_IN_FLIGHT
+    };
+    let mut in_flight: VecDeque<GpuSet> = VecDeque::new();
     let mut last_t_s: Option<f64> = None;
+    let mut sets_assembled = 0u64;
     let result = loop {
-        if options.max_frame_sets.is_some_and(|max| stats.frame_sets >= max) {
+        if options.max_frame_sets.is_some_and(|max| sets_assembled >= max) {
             stop.store(true, Ordering::Relaxed);
+            break Ok(());
         }
         // Fill every live camera's head, waiting a bounded time for each.
         for camera in 0..cameras {
@@ -401,6 +417,7 @@ pub fn run(
             continue;
         }
         last_t_s = Some(t_min);
+        sets_assembled += 1;
         let mut tables = vec![None; cameras];
         let mut frames = Vec::new();
         let mut oldest_delivery: Option<Instant> = None;
@@ -416,49 +433,37 @@ pub fn run(
                 stats.cameras[camera].missed_sets += 1;
             }
         }
-        if let (Some(gpu), false) = (gpu.as_mut(), frames.is_empty()) {
-            let detect_started = Instant::now();
-            let _gpu_span = tracing::info_span!("gpu_detect", cameras = frames.len()).entered();
-            let views: Vec<_> = frames.iter().map(|(_, f)| f.as_yuv()).collect();
-            let blobs = match gpu.detect(&views) {
-                Ok(blobs) => blobs,
-                Err(e) => break Err(RunError::from(e)),
-            };
-            let per_camera_s = detect_started.elapsed().as_secs_f64() / frames.len() as f64;
-            for (((camera, _), view), blobs) in frames.iter().zip(&views).zip(&blobs) {
-                tables[*camera] = Some(to_blob_table(*camera, view, blobs));
-                stats.cameras[*camera].detect_s += per_camera_s;
+        let Some(gpu) = gpu.as_mut() else {
+            if let Err(e) = writer.write(pipeline, &mut stats, t_min, tables, oldest_delivery) {
+                break Err(e);
             }
-        }
-        let tracking_started = Instant::now();
-        let track_span = tracing::info_span!("track", frame_set = stats.frame_sets).entered();
-        let lines = match pipeline.process_tables(t_min, tables) {
-            Ok(lines) => lines,
+            continue;
+        };
+        let submitted = Instant::now();
+        let gpu_span = tracing::info_span!("gpu_submit", cameras = frames.len()).entered();
+        let views: Vec<_> = frames.iter().map(|(_, f)| f.as_yuv()).collect();
+        let ticket = match gpu.submit(&views) {
+            Ok(ticket) => ticket,
             Err(e) => break Err(RunError::from(e)),
         };
-        drop(track_span);
-        stats.track_s += tracking_started.elapsed().as_secs_f64();
-        let write_span = tracing::info_span!("write", lines = lines.len()).entered();
-        if let Err(e) = sink.write_frame_set(&lines) {
-            break Err(RunError::from(e));
+        drop((views, gpu_span));
+        let per_camera_s = submitted.elapsed().as_secs_f64() / frames.len().max(1) as f64;
+        for (camera, _) in &frames {
+            stats.cameras[*camera].detect_s += per_camera_s;
         }
-        drop(write_span);
-        if let Some(delivered) = oldest_delivery {
-            stats.latencies_s.push(delivered.elapsed().as_secs_f64());
+        in_flight.push_back(GpuSet { ticket, t_s: t_min, tables, frames, oldest_delivery });
+        if let Err(e) =
+            writer.collect_gpu_sets(gpu, pipeline, &mut stats, &mut in_flight, gpu_depth)
+        {
+            break Err(e);
         }
-        tracks_seen.extend(lines.iter().map(|l| l.track));
-        stats.tracks = tracks_seen.len() as u64;
-        stats.pose_lines += lines.len() as u64;
-        stats.frame_sets += 1;
-        for (camera, counter) in drop_counters.iter().enumerate() {
-            stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
+    };
+    // Sets still on the GPU are tracked and written before the end.
+    let result = match (result, gpu.as_mut()) {
+        (Ok(()), Some(gpu)) => {
+            writer.collect_gpu_sets(gpu, pipeline, &mut stats, &mut in_flight, 1)
         }
-        progress(Progress {
-            frame_sets: stats.frame_sets,
-            t_s: t_min,
-            cameras: &stats.cameras,
-            latency_s: oldest_delivery.map(|d| d.elapsed().as_secs_f64()),
-        });
+        (result, _) => result,
     };
     stats.stopped = stop.load(Ordering::Relaxed);
     stop.store(true, Ordering::Relaxed);
@@ -472,6 +477,101 @@ pub fn run(
     }
     stats.wall_s = started.elapsed().as_secs_f64();
     result.map(|()| stats)
+}
+
+/// Frame sets on the GPU at once when reading files.
+const GPU_SETS_IN_FLIGHT: usize = 3;
+
+/// A frame set whose blob tables the GPU is detecting.
+struct GpuSet {
+    ticket: Ticket,
+    t_s: f64,
+    /// Tables of cameras detected elsewhere (none today), the GPU's filled in.
+    tables: Vec<Option<BlobTable>>,
+    /// The frames on the GPU, by camera index; kept for their sizes.
+    frames: Vec<(usize, DecodedFrame)>,
+    oldest_delivery: Option<Instant>,
+}
+
+/// The runner's last stage: tracks a frame set and writes its lines.
+struct SetWriter<'a, P: FnMut(Progress<'_>)> {
+    sink: &'a mut PoseWriter,
+    drop_counters: &'a [Arc<AtomicU64>],
+    tracks_seen: HashSet<u64>,
+    progress: &'a mut P,
+}
+
+impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
+    /// Tracks one frame set and writes its lines, flushed.
+    fn write(
+        &mut self,
+        pipeline: &mut Pipeline,
+        stats: &mut RunStats,
+        t_s: f64,
+        tables: Vec<Option<BlobTable>>,
+        oldest_delivery: Option<Instant>,
+    ) -> Result<(), RunError> {
+        let tracking_started = Instant::now();
+        let track_span = tracing::info_span!("track", frame_set = stats.frame_sets).entered();
+        let lines = pipeline.process_tables(t_s, tables)?;
+        drop(track_span);
+        stats.track_s += tracking_started.elapsed().as_secs_f64();
+        let write_span = tracing::info_span!("write", lines = lines.len()).entered();
+        self.sink.write_frame_set(&lines)?;
+        drop(write_span);
+        let latency_s = oldest_delivery.map(|d| d.elapsed().as_secs_f64());
+        stats.latencies_s.extend(latency_s);
+        self.tracks_seen.extend(lines.iter().map(|l| l.track));
+        stats.tracks = self.tracks_seen.len() as u64;
+        stats.pose_lines += lines.len() as u64;
+        stats.frame_sets += 1;
+        for (camera, counter) in self.drop_counters.iter().enumerate() {
+            stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
+        }
+        (self.progress)(Progress {
+            frame_sets: stats.frame_sets,
+            t_s,
+            cameras: &stats.cameras,
+            latency_s,
+        });
+        Ok(())
+    }
+
+    /// Tracks and writes the GPU's finished sets in order: waits for the
+    /// oldest while `depth` or more are in flight, and takes the others
+    /// only if they are done.
+    fn collect_gpu_sets(
+        &mut self,
+        gpu: &mut GpuDetector,
+        pipeline: &mut Pipeline,
+        stats: &mut RunStats,
+        in_flight: &mut VecDeque<GpuSet>,
+        depth: usize,
+    ) -> Result<(), RunError> {
+        while let Some(mut set) = in_flight.pop_front() {
+            let waited = Instant::now();
+            let blobs = if in_flight.len() + 1 >= depth {
+                let _span =
+                    tracing::info_span!("gpu_collect", cameras = set.frames.len()).entered();
+                gpu.collect(set.ticket)?
+            } else {
+                match gpu.try_collect(&set.ticket)? {
+                    Some(blobs) => blobs,
+                    None => {
+                        in_flight.push_front(set);
+                        return Ok(());
+                    }
+                }
+            };
+            let per_camera_s = waited.elapsed().as_secs_f64() / set.frames.len().max(1) as f64;
+            for ((camera, frame), blobs) in set.frames.iter().zip(&blobs) {
+                set.tables[*camera] = Some(to_blob_table(*camera, &frame.as_yuv(), blobs));
+                stats.cameras[*camera].detect_s += per_camera_s;
+            }
+            self.write(pipeline, stats, set.t_s, set.tables, set.oldest_delivery)?;
+        }
+        Ok(())
+    }
 }
 
 /// How a camera thread works.
