@@ -118,15 +118,39 @@ fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut
     let luma_bottom = &frame.y[(2 * row + 1) * frame.y_stride..][..frame.width as usize];
     let u = &frame.u[row * frame.uv_stride..][..out.len()];
     let v = &frame.v[row * frame.uv_stride..][..out.len()];
-    for (cell, class) in out.iter_mut().enumerate() {
-        let (u, v) = (u[cell], v[cell]);
-        *class = if table.chroma_may_colour(u, v) {
-            table.classify(cell_luma(luma_top, luma_bottom, cell), u, v)
-        } else {
-            0
-        };
+    let classify_cells = |cells: std::ops::Range<usize>, out: &mut [u8]| {
+        for cell in cells {
+            let (u, v) = (u[cell], v[cell]);
+            out[cell] = if table.chroma_may_colour(u, v) {
+                table.classify(cell_luma(luma_top, luma_bottom, cell), u, v)
+            } else {
+                0
+            };
+        }
+    };
+    let mut done = 0;
+    if let Some(grey) = table.grey_box() {
+        // Floor is grey: test 16 cells' chroma at once (the compiler
+        // vectorises this) and skip the chunk when all lie in the box.
+        while done + GREY_CHUNK <= out.len() {
+            let (u, v) = (&u[done..done + GREY_CHUNK], &v[done..done + GREY_CHUNK]);
+            let mut outside = false;
+            for i in 0..GREY_CHUNK {
+                outside |= !grey.contains(u[i], v[i]);
+            }
+            if outside {
+                classify_cells(done..done + GREY_CHUNK, out);
+            } else {
+                out[done..done + GREY_CHUNK].fill(0);
+            }
+            done += GREY_CHUNK;
+        }
     }
+    classify_cells(done..out.len(), out);
 }
+
+/// Cells whose chroma is tested against the grey box at once.
+const GREY_CHUNK: usize = 16;
 
 /// The mean luma of a cell's 2x2 block, rounded half up: the one rule every
 /// backend uses.

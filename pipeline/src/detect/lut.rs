@@ -119,7 +119,74 @@ pub struct ColourTable {
     /// L1) instead of reaching the 128 KiB one; results are identical by
     /// construction.
     chroma_may_colour: Box<[bool]>,
+    grey_box: Option<GreyBox>,
     ranges: Vec<HsvRange>,
+}
+
+/// A box of chroma around the neutral U = V = 128 where every luma
+/// classifies as 0: a classifier may skip whole chunks of cells inside it
+/// (the CPU backend 16 cells at a time, the GPU's first kernel likewise).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GreyBox {
+    /// Lowest U of the box.
+    pub u_low: u8,
+    /// U range above `u_low` (at most 127).
+    pub u_span: u8,
+    /// Lowest V of the box.
+    pub v_low: u8,
+    /// V range above `v_low` (at most 127).
+    pub v_span: u8,
+}
+
+impl GreyBox {
+    /// The largest box of chroma bins around U = V = 128, grown one side
+    /// at a time, whose bins classify as 0 at every luma; `None` when the
+    /// neutral bin itself has a colour. `classes` is indexed by
+    /// [`table_index`].
+    pub fn of_table(classes: &[u8]) -> Option<Self> {
+        let (y_bins, uv_bins) = (1usize << Y_BITS, 1usize << UV_BITS);
+        let clear = |u_bin: usize, v_bin: usize| {
+            (0..y_bins).all(|y_bin| classes[(y_bin * uv_bins + u_bin) * uv_bins + v_bin] == 0)
+        };
+        let centre = 128 >> (8 - UV_BITS);
+        if !clear(centre, centre) {
+            return None;
+        }
+        let (mut u0, mut u1, mut v0, mut v1) = (centre, centre, centre, centre);
+        // At most 128 values a side, so that spans fit below 128.
+        let max_bins = 128 >> (8 - UV_BITS);
+        loop {
+            let grown = (u0, u1, v0, v1);
+            if u1 - u0 + 1 < max_bins && u0 > 0 && (v0..=v1).all(|v| clear(u0 - 1, v)) {
+                u0 -= 1;
+            }
+            if u1 - u0 + 1 < max_bins && u1 + 1 < uv_bins && (v0..=v1).all(|v| clear(u1 + 1, v)) {
+                u1 += 1;
+            }
+            if v1 - v0 + 1 < max_bins && v0 > 0 && (u0..=u1).all(|u| clear(u, v0 - 1)) {
+                v0 -= 1;
+            }
+            if v1 - v0 + 1 < max_bins && v1 + 1 < uv_bins && (u0..=u1).all(|u| clear(u, v1 + 1)) {
+                v1 += 1;
+            }
+            if grown == (u0, u1, v0, v1) {
+                break;
+            }
+        }
+        let bin = 1usize << (8 - UV_BITS);
+        Some(Self {
+            u_low: (u0 * bin) as u8,
+            u_span: ((u1 - u0 + 1) * bin - 1) as u8,
+            v_low: (v0 * bin) as u8,
+            v_span: ((v1 - v0 + 1) * bin - 1) as u8,
+        })
+    }
+
+    /// Whether (U, V) lies in the box.
+    #[inline]
+    pub fn contains(&self, u: u8, v: u8) -> bool {
+        u.wrapping_sub(self.u_low) <= self.u_span && v.wrapping_sub(self.v_low) <= self.v_span
+    }
 }
 
 impl std::fmt::Debug for ColourTable {
@@ -148,7 +215,13 @@ impl ColourTable {
         for (index, &class) in classes.iter().enumerate() {
             chroma_may_colour[index & (chroma_bins - 1)] |= class != 0;
         }
-        Self { classes, chroma_may_colour, ranges: ranges.to_vec() }
+        let grey_box = GreyBox::of_table(&classes);
+        Self { classes, chroma_may_colour, grey_box, ranges: ranges.to_vec() }
+    }
+
+    /// The table's [`GreyBox`], if the neutral chroma has no colour.
+    pub fn grey_box(&self) -> Option<GreyBox> {
+        self.grey_box
     }
 
     /// The ranges this table was built from.
@@ -238,6 +311,26 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_grey_box_holds_only_chroma_without_colour_at_any_luma() {
+        let table = ColourTable::default();
+        let grey = table.grey_box().expect("the default table has a grey box");
+        assert!(grey.contains(128, 128));
+        // Wide enough for a noisy floor under tinted light.
+        assert!(grey.u_span >= 15 && grey.v_span >= 15, "{grey:?}");
+        for u in 0..=255u8 {
+            for v in 0..=255u8 {
+                if grey.contains(u, v) {
+                    assert!((0..=255u8).all(|y| table.classify(y, u, v) == 0), "({u}, {v})");
+                }
+            }
+        }
+        // A table that colours the neutral chroma has none.
+        let mut classes = vec![0u8; TABLE_LEN];
+        classes[table_index(100, 128, 128)] = 1;
+        assert_eq!(GreyBox::of_table(&classes), None);
     }
 
     #[test]

@@ -65,47 +65,17 @@ pub(crate) struct TableParams {
 }
 
 impl TableParams {
-    /// The largest box of chroma bins around U = V = 128, grown one side
-    /// at a time, whose bins classify as 0 at every luma.
+    /// The table's [`lut::GreyBox`] as the kernel's uniform.
     pub fn from_table(table: &[u8]) -> Self {
-        let (y_bins, uv_bins) = (1usize << lut::Y_BITS, 1usize << lut::UV_BITS);
-        let clear = |u_bin: usize, v_bin: usize| {
-            (0..y_bins).all(|y_bin| table[(y_bin * uv_bins + u_bin) * uv_bins + v_bin] == 0)
-        };
-        let centre = 128 >> (8 - lut::UV_BITS);
-        let mut params =
-            Self { u_low: 0, u_span: 0, v_low: 0, v_span: 0, grey_box: 0, _padding: [0; 3] };
-        if !clear(centre, centre) {
-            return params;
-        }
-        let (mut u0, mut u1, mut v0, mut v1) = (centre, centre, centre, centre);
-        // A span of 32 bins is 128 values, one too many for the kernel's test.
-        let max_bins = 128 >> (8 - lut::UV_BITS);
-        loop {
-            let grown = (u0, u1, v0, v1);
-            if u1 - u0 + 1 < max_bins && u0 > 0 && (v0..=v1).all(|v| clear(u0 - 1, v)) {
-                u0 -= 1;
-            }
-            if u1 - u0 + 1 < max_bins && u1 + 1 < uv_bins && (v0..=v1).all(|v| clear(u1 + 1, v)) {
-                u1 += 1;
-            }
-            if v1 - v0 + 1 < max_bins && v0 > 0 && (u0..=u1).all(|u| clear(u, v0 - 1)) {
-                v0 -= 1;
-            }
-            if v1 - v0 + 1 < max_bins && v1 + 1 < uv_bins && (u0..=u1).all(|u| clear(u, v1 + 1)) {
-                v1 += 1;
-            }
-            if grown == (u0, u1, v0, v1) {
-                break;
-            }
-        }
-        let bin = 1u32 << (8 - lut::UV_BITS);
-        params.u_low = u0 as u32 * bin;
-        params.u_span = (u1 - u0 + 1) as u32 * bin - 1;
-        params.v_low = v0 as u32 * bin;
-        params.v_span = (v1 - v0 + 1) as u32 * bin - 1;
-        params.grey_box = 1;
-        params
+        let none = Self { u_low: 0, u_span: 0, v_low: 0, v_span: 0, grey_box: 0, _padding: [0; 3] };
+        lut::GreyBox::of_table(table).map_or(none, |grey| Self {
+            u_low: grey.u_low.into(),
+            u_span: grey.u_span.into(),
+            v_low: grey.v_low.into(),
+            v_span: grey.v_span.into(),
+            grey_box: 1,
+            ..none
+        })
     }
 
     /// Whether (U, V) lies in the box.
