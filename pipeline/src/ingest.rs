@@ -482,6 +482,116 @@ mod tests {
     }
 }
 #[cfg(test)]
+mod other_pixel_formats {
+    use ffmpeg::{codec, encoder, format, frame, Packet, Rational};
+    use ffmpeg_next as ffmpeg;
+
+    use super::{SourceOptions, VideoSource};
+    use crate::detect::{ColourTable, CpuLabeller};
+
+    /// The example's cam0 rewritten as raw YUYV 4:2:2, as a USB webcam
+    /// delivers it (FFmpeg's rawvideo in NUT).
+    fn write_yuyv_copy(path: &std::path::Path) -> usize {
+        let source = format!("{}/../../shared/spec/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
+        let mut input = VideoSource::open("cam0", &source, &SourceOptions::default()).unwrap();
+        let (width, height) = (320, 240);
+        let mut output = format::output(&path).unwrap();
+        let codec = encoder::find(codec::Id::RAWVIDEO).unwrap();
+        let mut context = codec::context::Context::new_with_codec(codec).encoder().video().unwrap();
+        context.set_width(width);
+        context.set_height(height);
+        context.set_format(format::Pixel::YUYV422);
+        context.set_time_base(Rational(1, 15));
+        let mut encoder = context.open().unwrap();
+        let index = {
+            let mut stream = output.add_stream(codec).unwrap();
+            stream.set_parameters(&encoder);
+            stream.set_time_base(Rational(1, 15));
+            stream.index()
+        };
+        output.write_header().unwrap();
+        let time_base = output.stream(index).unwrap().time_base();
+        let mut frames = 0;
+        let mut packet = Packet::empty();
+        while let Some(decoded) = input.next_frame().unwrap() {
+            // Packed Y0 U Y1 V; each 4:2:0 chroma row serves both its luma
+            // rows (so the 4:2:2 -> 4:2:0 conversion can restore it).
+            let planes = decoded.as_yuv();
+            let mut yuyv = frame::Video::new(format::Pixel::YUYV422, width, height);
+            let stride = yuyv.stride(0);
+            let data = yuyv.data_mut(0);
+            for row in 0..height as usize {
+                for pair in 0..width as usize / 2 {
+                    let chroma = (row / 2) * planes.uv_stride + pair;
+                    let at = row * stride + 4 * pair;
+                    data[at] = planes.y[row * planes.y_stride + 2 * pair];
+                    data[at + 1] = planes.u[chroma];
+                    data[at + 2] = planes.y[row * planes.y_stride + 2 * pair + 1];
+                    data[at + 3] = planes.v[chroma];
+                }
+            }
+            yuyv.set_pts(Some(decoded.index as i64));
+            encoder.send_frame(&yuyv).unwrap();
+            while encoder.receive_packet(&mut packet).is_ok() {
+                packet.set_stream(index);
+                packet.rescale_ts(Rational(1, 15), time_base);
+                packet.write_interleaved(&mut output).unwrap();
+            }
+            frames += 1;
+        }
+        encoder.send_eof().unwrap();
+        while encoder.receive_packet(&mut packet).is_ok() {
+            packet.set_stream(index);
+            packet.rescale_ts(Rational(1, 15), time_base);
+            packet.write_interleaved(&mut output).unwrap();
+        }
+        output.write_trailer().unwrap();
+        frames
+    }
+
+    #[test]
+    fn a_yuyv_stream_is_converted_to_yuv420p_and_yields_the_same_tags() {
+        let dir = std::env::temp_dir().join(format!("nadir-yuyv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cam0-yuyv.nut");
+        assert_eq!(write_yuyv_copy(&path), 30);
+        let original = format!("{}/../../shared/spec/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
+        let mut yuyv =
+            VideoSource::open("cam0", path.to_str().unwrap(), &Default::default()).unwrap();
+        let mut plain = VideoSource::open("cam0", &original, &Default::default()).unwrap();
+        let table = ColourTable::default();
+        let mut labeller = CpuLabeller::new();
+        let mut tags = |frame: &super::DecodedFrame| {
+            let mut blobs = Vec::new();
+            labeller.label(&table, &frame.as_yuv(), &mut blobs);
+            let mut tags: Vec<_> = blobs
+                .iter()
+                .filter(|b| (20..80).contains(&b.m00))
+                .map(|b| (b.class, b.m10 as f64 / b.m00 as f64, b.m01 as f64 / b.m00 as f64))
+                .collect();
+            tags.sort_by_key(|t| t.0);
+            tags
+        };
+        let mut frames = 0;
+        while let Some(converted) = yuyv.next_frame().unwrap() {
+            let reference = plain.next_frame().unwrap().unwrap();
+            assert_eq!(converted.frame.format(), format::Pixel::YUV420P);
+            assert!((converted.t_s - reference.t_s).abs() < 1e-6);
+            let (got, want) = (tags(&converted), tags(&reference));
+            assert_eq!(got.len(), want.len(), "frame {frames}: {got:?} vs {want:?}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.0, w.0, "frame {frames}");
+                // Centroids, in cells, agree to a tenth of a cell.
+                assert!((g.1 - w.1).abs() < 0.1 && (g.2 - w.2).abs() < 0.1, "{g:?} vs {w:?}");
+            }
+            frames += 1;
+        }
+        assert_eq!(frames, 30);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[cfg(test)]
 mod detection_on_decoded_frames {
     use crate::detect::{lut::colour_of, ColourTable, CpuLabeller};
     use nadir_stitching::rig::Colour;

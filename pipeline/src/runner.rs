@@ -84,6 +84,10 @@ pub struct RunOptions {
     pub queue_depth: usize,
     /// Stop after this many frame sets (exactly that many are written).
     pub max_frame_sets: Option<u64>,
+    /// GPU backend, files: frame sets on the device at once while the next
+    /// is assembled (at most [`crate::detect::gpu::MAX_IN_FLIGHT`]); live
+    /// and paced runs always take 1, each set collected at once.
+    pub gpu_sets_in_flight: usize,
 }
 
 impl Default for RunOptions {
@@ -95,6 +99,7 @@ impl Default for RunOptions {
             stall_timeout: Duration::from_millis(500),
             queue_depth: 4,
             max_frame_sets: None,
+            gpu_sets_in_flight: 3,
         }
     }
 }
@@ -331,7 +336,7 @@ pub fn run(
     let gpu_depth = if options.realtime || sources.iter().any(|(_, v)| is_live(v)) {
         1
     } else {
-        GPU_SETS_IN_FLIGHT
+        options.gpu_sets_in_flight.clamp(1, crate::detect::gpu::MAX_IN_FLIGHT)
     };
     let mut in_flight: VecDeque<GpuSet> = VecDeque::new();
     let mut last_t_s: Option<f64> = None;
@@ -478,9 +483,6 @@ pub fn run(
     stats.wall_s = started.elapsed().as_secs_f64();
     result.map(|()| stats)
 }
-
-/// Frame sets on the GPU at once when reading files.
-const GPU_SETS_IN_FLIGHT: usize = 3;
 
 /// A frame set whose blob tables the GPU is detecting.
 struct GpuSet {

@@ -66,6 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         out: Some(poses.clone()),
         backend: run_cmd::Backend::Auto,
         realtime: false,
+        gpu_sets_in_flight: 3,
         decoder_threads: 1,
         deblock: false,
         stall_timeout_ms: 500,

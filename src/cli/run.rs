@@ -46,6 +46,10 @@ pub struct Args {
     /// 2-3 times faster).
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
+    /// GPU backend, files: frame sets on the device at once while the next
+    /// is assembled (1 to 8; live and --realtime runs always take 1).
+    #[arg(long, default_value_t = 3, value_name = "N")]
+    pub gpu_sets_in_flight: usize,
     /// Pace file sources at their recorded speed.
     #[arg(long)]
     pub realtime: bool,
@@ -127,6 +131,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
         },
         stall_timeout: Duration::from_millis(args.stall_timeout_ms),
         max_frame_sets: args.max_frame_sets,
+        gpu_sets_in_flight: args.gpu_sets_in_flight,
         ..RunOptions::default()
     };
     let stop = Arc::new(AtomicBool::new(false));
