@@ -3,6 +3,7 @@
 mod util;
 
 mod acceptance;
+mod cli;
 mod example_scene;
 mod rtsp;
 mod sim;

@@ -13,7 +13,7 @@ use nadir::pipeline::runner::{self, RunOptions};
 use nadir::pipeline::sink::{PoseFormat, PoseWriter};
 use nadir::stitching::Rig;
 
-/// Measure end-to-end frame sets/s on a rendered scene against the decode-only rate of the same files.
+/// Measure end-to-end frame sets/s on a rendered scene against decoding alone.
 ///
 ///   nadir bench DIR              DIR holds rig.json (e.g. from `nadir sim`)
 ///   nadir bench DIR --rounds 5

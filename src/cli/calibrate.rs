@@ -9,9 +9,11 @@ use anyhow::Context as _;
 use nadir_stitching::cache::{self, CameraOutcome, Reuse, RigCalibration};
 use nadir_stitching::{CameraGeometry, FitOptions, IntrinsicsRefinement, Rig};
 
-/// Fit each camera of a rig to its floor points once and cache the result
-/// beside the rig (`rig.json` -> `rig.calib.json`). [`AFTER_HELP`], printed
-/// by `--help`, explains the residual table's columns and the exit status.
+/// Fit each camera of a rig to its floor points once and cache the result beside the rig.
+///
+/// The cache is `rig.calib.json` beside `rig.json`; every run loads it and
+/// fits a camera again only when its rig entry or camera_info changed. The
+/// residual table's columns and the exit status are explained below.
 #[derive(Debug, clap::Args)]
 #[command(after_long_help = AFTER_HELP)]
 pub struct Args {

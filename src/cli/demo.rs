@@ -8,7 +8,7 @@ use nadir::score::{read_poses, read_truth, score};
 
 use super::{calibrate, run as run_cmd, sim};
 
-/// Render the built-in scene, calibrate it, track it and score the poses against its truth.
+/// Render the built-in scene, calibrate it, track it and score the poses.
 ///
 ///   nadir demo                   into ./demo-scene
 ///   nadir demo --dir /tmp/scene  elsewhere

@@ -34,20 +34,15 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// The subcommands.
+/// The subcommands. Each one's help (short and long) is its Args' doc.
 #[derive(Debug, Subcommand)]
+#[allow(missing_docs)]
 pub enum Command {
-    /// Render a scene description into camera videos, camera files, a rig and its ground truth.
     Sim(sim::Args),
-    /// Fit each camera of a rig to its floor points once and cache the result beside the rig.
     Calibrate(calibrate::Args),
-    /// Track the robots of a rig's cameras and write their poses.
     Run(run::Args),
-    /// Render the built-in scene, calibrate, track and score it against its truth.
     Demo(demo::Args),
-    /// End-to-end frame sets/s on a rendered scene against the decode-only ceiling.
     Bench(bench::Args),
-    /// Score pose lines against a rendered scene's truth.
     Score(demo::ScoreArgs),
 }
 

@@ -19,13 +19,17 @@ use nadir::stitching::Rig;
 ///   nadir run rig.json                    poses to stdout (JSON lines)
 ///   nadir run rig.json --out poses.jsonl  to a file (.csv: CSV)
 ///
-/// Each camera's `video` may be a file, an rtsp:// or http:// URL, or
-/// anything else FFmpeg opens. Cameras are calibrated once from their floor
-/// points and cached beside the rig (rig.calib.json); `nadir calibrate`
-/// shows the residuals. Files run as fast as they decode (nothing is
-/// dropped); --realtime paces them at recorded speed. Live sources drop
-/// their oldest frames when nadir falls behind, counted in the summary.
-/// Ctrl-C stops: every frame set already decoded is tracked and written.
+/// Each camera's `video` may be a file, an rtsp:// or http:// URL, a V4L2
+/// device (/dev/videoN) or anything else FFmpeg opens. Cameras are
+/// calibrated once from their floor points and cached beside the rig
+/// (rig.calib.json); `nadir calibrate` shows the residuals. Files run as
+/// fast as they decode (nothing is dropped); --realtime paces them at
+/// recorded speed. Live sources connect in the background, are connected
+/// again (backoff 0.25 s to 8 s) when they end, break or stay silent
+/// longer than --network-timeout-ms, and drop their oldest frames when
+/// nadir falls behind, counted in the summary. Ctrl-C stops at once, even
+/// a silent camera's read: every frame set already decoded is tracked and
+/// written.
 ///
 /// Pose lines (markers.md): {"t", "frame", "track", "id", "code", "x", "y",
 /// "heading", "cameras"}; x, y in floor metres of the marker centre; a
