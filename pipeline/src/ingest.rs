@@ -511,6 +511,15 @@ mod other_pixel_formats {
         };
         output.write_header().unwrap();
         let time_base = output.stream(index).unwrap().time_base();
+        let write_packets = |encoder: &mut encoder::Video,
+                             output: &mut format::context::Output,
+                             packet: &mut Packet| {
+            while encoder.receive_packet(packet).is_ok() {
+                packet.set_stream(index);
+                packet.rescale_ts(Rational(1, 15), time_base);
+                packet.write_interleaved(output).unwrap();
+            }
+        };
         let mut frames = 0;
         let mut packet = Packet::empty();
         while let Some(decoded) = input.next_frame().unwrap() {
@@ -532,19 +541,11 @@ mod other_pixel_formats {
             }
             yuyv.set_pts(Some(decoded.index as i64));
             encoder.send_frame(&yuyv).unwrap();
-            while encoder.receive_packet(&mut packet).is_ok() {
-                packet.set_stream(index);
-                packet.rescale_ts(Rational(1, 15), time_base);
-                packet.write_interleaved(&mut output).unwrap();
-            }
+            write_packets(&mut encoder, &mut output, &mut packet);
             frames += 1;
         }
         encoder.send_eof().unwrap();
-        while encoder.receive_packet(&mut packet).is_ok() {
-            packet.set_stream(index);
-            packet.rescale_ts(Rational(1, 15), time_base);
-            packet.write_interleaved(&mut output).unwrap();
-        }
+        write_packets(&mut encoder, &mut output, &mut packet);
         output.write_trailer().unwrap();
         frames
     }
