@@ -406,7 +406,7 @@ fn seen_by(lines: &[serde_json::Value], robot: &str, camera: &str) -> usize {
 fn rtsp_cameras_are_tracked_and_a_dropped_connection_is_reconnected() {
     // cam1 hangs up after 12 frames (0.8 s) on every connection.
     let (dir, server) =
-        example_over_rtsp("rtsp-drop", [Behaviour::Steady, Behaviour::DropAfter(12)]);
+        example_over_rtsp("rtsp-drop", [Behaviour::Steady, Behaviour::DropAfter(30)]);
     let (ok, stderr, lines) =
         run_then_interrupt(&dir, &[], Duration::from_secs(4), Duration::from_secs(10));
     assert!(ok, "{stderr}");
@@ -424,16 +424,22 @@ fn rtsp_cameras_are_tracked_and_a_dropped_connection_is_reconnected() {
 
 #[test]
 fn a_silent_rtsp_camera_times_out_and_reconnects_while_the_others_go_on() {
-    // cam1 falls silent after 8 frames, holding its connection open; a read
-    // timeout of 0.7 s must find it out and connect again.
+    // cam1 falls silent after 25 frames (1.7 s, some 0.8 s after the
+    // connection's probe), holding its connection open; a read timeout of
+    // 0.7 s must find it out and connect again.
     let (dir, server) =
-        example_over_rtsp("rtsp-silent", [Behaviour::Steady, Behaviour::FallSilentAfter(8)]);
+        example_over_rtsp("rtsp-silent", [Behaviour::Steady, Behaviour::FallSilentAfter(25)]);
     let extra = ["--network-timeout-ms", "700"];
     let (ok, stderr, lines) =
         run_then_interrupt(&dir, &extra, Duration::from_secs(4), Duration::from_secs(10));
     assert!(ok, "{stderr}");
     assert!(server.plays("cam1") >= 2, "{} plays: {stderr}", server.plays("cam1"));
     assert!(stderr.contains("stalled"), "{stderr}");
+    assert!(stderr.contains("timed out"), "{stderr}");
+    assert!(
+        seen_by(&lines, "amr-02", "cam1") >= 5,
+        "cam1 streamed before it fell silent: {stderr}"
+    );
     // cam0 was not held up: amr-01's lines have no gap longer than the
     // stall bound (0.5 s) plus a frame.
     let times: Vec<f64> =

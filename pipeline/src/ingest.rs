@@ -286,6 +286,8 @@ impl VideoSource {
                     return Ok(());
                 }
                 Err(ffmpeg::Error::Eof) => break,
+                // A stop request broke off the read (the interrupt flag).
+                Err(ffmpeg::Error::Exit) => break,
                 Err(e) => {
                     // A read error mid-file (truncation) ends the stream cleanly.
                     tracing::warn!(camera = %self.camera, source = %self.source_name,

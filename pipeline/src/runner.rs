@@ -266,12 +266,13 @@ pub fn run(
     let mut period_known = file_fps.is_some();
     let live_fps: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
     // A live camera's queue holds a stall bound's worth of frames (at 30
-    // fps or the files' rate), so that waiting for a stalled neighbour
-    // drops nothing; it drops only when tracking falls behind for longer,
-    // which bounds latency to about the stall bound.
-    let live_queue_depth = options
-        .queue_depth
-        .max((options.stall_timeout.as_secs_f64() / period_s.min(1.0 / 30.0)).ceil() as usize + 1);
+    // fps or the files' rate, at most MAX_LIVE_QUEUE_DEPTH), so that
+    // waiting for a stalled neighbour drops nothing; it drops only when
+    // tracking falls behind for longer, which bounds latency to about the
+    // stall bound.
+    let live_queue_depth =
+        ((options.stall_timeout.as_secs_f64() / period_s.min(1.0 / 30.0)).ceil() as usize + 1)
+            .clamp(options.queue_depth, MAX_LIVE_QUEUE_DEPTH.max(options.queue_depth));
     let pace_origin = Instant::now();
     // Live drops, counted by the camera threads, read for progress reports.
     let drop_counters: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
@@ -484,6 +485,10 @@ pub fn run(
     result.map(|()| stats)
 }
 
+/// The most frames a live camera's queue holds (each may be a decoded
+/// frame on the GPU backend): about 2 s at 30 fps.
+const MAX_LIVE_QUEUE_DEPTH: usize = 64;
+
 /// A frame set whose blob tables the GPU is detecting.
 struct GpuSet {
     ticket: Ticket,
@@ -608,29 +613,66 @@ struct Reconnect {
 /// different times: t = offset + PTS, where the offset is the smallest
 /// (arrival - PTS) seen since the connection, allowed to creep up by
 /// [`LiveClock::DRIFT`] so that a camera clock slower than ours is
-/// followed. Frames that arrive late (a burst after a network hiccup, the
-/// frames buffered while the stream was probed) are thus stamped near
-/// their capture, never after their arrival, and stamps never go back.
-#[derive(Debug, Default)]
+/// followed. Stamps are never after their frame's arrival and never go
+/// back.
+///
+/// The frames that arrive in a burst right after connecting (buffered
+/// while FFmpeg probed the stream) are stale and would be stamped
+/// together: they are refused (`None`, counted as dropped by the caller)
+/// until one arrives at least half a frame period after the one before,
+/// or [`LiveClock::CATCH_UP_S`] of stream time has gone by (a stream
+/// that is read faster than real time, such as a recording behind a URL).
+/// A frame more than [`LiveClock::REANCHOR_S`] later than the offset
+/// predicts (the camera's PTS jumped back) re-anchors the offset.
+#[derive(Debug)]
 struct LiveClock {
+    period_s: f64,
     /// (offset, arrival it was last updated at), seconds of the run clock.
     offset: Option<(f64, f64)>,
+    /// Until caught up: the arrival of the last frame and the first PTS.
+    catching_up: Option<(Option<f64>, Option<f64>)>,
 }
 
 impl LiveClock {
     /// How fast the offset may rise: 1 ms per second (1000 ppm).
     const DRIFT: f64 = 1e-3;
+    /// Stream time after which frames are taken even if still in a burst.
+    const CATCH_UP_S: f64 = 1.0;
+    /// Lateness beyond which the offset is taken afresh, seconds.
+    const REANCHOR_S: f64 = 1.0;
+
+    /// A clock for a fresh connection to a stream of `period_s` frames.
+    fn new(period_s: f64) -> Self {
+        Self { period_s, offset: None, catching_up: Some((None, None)) }
+    }
 
     /// The run-clock time of a frame with stream time `pts_s` that arrived
-    /// at `arrival_s`.
-    fn stamp(&mut self, arrival_s: f64, pts_s: f64) -> f64 {
+    /// at `arrival_s`; `None` for a stale frame of the connection's burst.
+    fn stamp(&mut self, arrival_s: f64, pts_s: f64) -> Option<f64> {
+        if let Some((last_arrival, first_pts)) = &mut self.catching_up {
+            let first_pts = *first_pts.get_or_insert(pts_s);
+            let gap = last_arrival.replace(arrival_s).map(|last| arrival_s - last);
+            let caught_up = gap.is_some_and(|gap| gap >= 0.5 * self.period_s)
+                || pts_s - first_pts >= Self::CATCH_UP_S;
+            if !caught_up {
+                return None;
+            }
+            self.catching_up = None;
+        }
         let candidate = arrival_s - pts_s;
         let offset = match self.offset {
-            Some((offset, then)) => (offset + Self::DRIFT * (arrival_s - then)).min(candidate),
+            Some((offset, then)) => {
+                let crept = offset + Self::DRIFT * (arrival_s - then);
+                if candidate > crept + Self::REANCHOR_S {
+                    candidate
+                } else {
+                    crept.min(candidate)
+                }
+            }
             None => candidate,
         };
         self.offset = Some((offset, arrival_s));
-        offset + pts_s
+        Some(offset + pts_s)
     }
 }
 
@@ -666,6 +708,7 @@ fn connect(reconnect: &Reconnect, mut wait: Duration, stop: &AtomicBool) -> Opti
                 );
                 return Some(source);
             }
+            Err(_) if stop.load(Ordering::Relaxed) => return None,
             Err(e) => {
                 let next = (wait * 2).clamp(RECONNECT_BACKOFF.0, RECONNECT_BACKOFF.1);
                 if tries == 0 {
@@ -700,12 +743,14 @@ fn camera_thread(
         clock_origin,
         fps_slot,
     } = setup;
-    let post_fps = |source: &VideoSource| {
-        if let Some(fps) = source.declared_fps() {
+    // Posts the declared frame rate and gives the connection its clock.
+    let connected = |source: &VideoSource| {
+        let fps = source.declared_fps();
+        if let Some(fps) = fps {
             fps_slot.store(fps.to_bits(), Ordering::Relaxed);
         }
+        LiveClock::new(1.0 / fps.unwrap_or(30.0))
     };
-    let mut live_clock = LiveClock::default();
     let mut source = match (source, &reconnect) {
         (Some(source), _) => source,
         (None, Some(reconnect)) => match connect(reconnect, Duration::ZERO, stop) {
@@ -714,7 +759,7 @@ fn camera_thread(
         },
         (None, None) => return,
     };
-    post_fps(&source);
+    let mut live_clock = connected(&source);
     let mut detector = CameraDetector::new(camera);
     let mut first_size = None;
     let error = loop {
@@ -740,8 +785,7 @@ fn camera_thread(
                 match connect(reconnect, RECONNECT_BACKOFF.0, stop) {
                     Some(again) => {
                         source = again;
-                        post_fps(&source);
-                        live_clock = LiveClock::default();
+                        live_clock = connected(&source);
                         continue;
                     }
                     None => break None,
@@ -771,7 +815,14 @@ fn camera_thread(
         let delivered = Instant::now();
         let decode_s = (delivered - decode_started).as_secs_f64();
         let t_s = if live {
-            live_clock.stamp((delivered - clock_origin).as_secs_f64(), frame.t_s)
+            match live_clock.stamp((delivered - clock_origin).as_secs_f64(), frame.t_s) {
+                Some(t_s) => t_s,
+                None => {
+                    // Stale: buffered before the stream caught up.
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                    continue;
+                }
+            }
         } else {
             frame.t_s
         };
@@ -827,37 +878,60 @@ mod tests {
     use super::LiveClock;
 
     #[test]
-    fn live_stamps_follow_capture_not_bursts_and_never_go_back() {
-        let mut clock = LiveClock::default();
-        // 10 frames at 10 fps buffered while probing arrive within 1 ms at 2 s,
-        // then the stream runs steadily with 5 ms of delay.
-        let mut stamps = Vec::new();
-        for k in 0..10 {
-            stamps.push(clock.stamp(2.0 + 1e-4 * k as f64, 0.1 * k as f64));
-        }
-        for k in 10..40 {
-            stamps.push(clock.stamp(1.005 + 0.1 * k as f64, 0.1 * k as f64));
-        }
+    fn live_stamps_skip_the_connection_burst_then_follow_capture_and_never_go_back() {
+        let mut clock = LiveClock::new(0.1);
+        // 10 frames at 10 fps buffered while probing arrive within 1 ms at
+        // 2 s; then the stream runs steadily with 5 ms of delay.
+        let burst: Vec<_> =
+            (0..10).map(|k| clock.stamp(2.0 + 1e-4 * k as f64, 0.1 * k as f64)).collect();
+        assert!(burst.iter().all(Option::is_none), "{burst:?}");
+        let stamps: Vec<f64> = (10..40)
+            .map(|k| clock.stamp(1.005 + 0.1 * k as f64, 0.1 * k as f64).unwrap())
+            .collect();
         assert!(stamps.windows(2).all(|w| w[0] < w[1]), "{stamps:?}");
-        // Once caught up, stamps are the capture times on the run clock.
-        for (k, t) in stamps.iter().enumerate().skip(12) {
-            assert!((t - (1.005 + 0.1 * k as f64)).abs() < 0.01, "frame {k}: {t}");
+        // Caught up: stamps are the capture times on the run clock.
+        for (k, t) in (10..).zip(&stamps) {
+            assert!((t - (1.005 + 0.1 * k as f64)).abs() < 1e-9, "frame {k}: {t}");
         }
     }
 
     #[test]
+    fn a_stream_read_faster_than_real_time_is_taken_after_a_second_of_it() {
+        let mut clock = LiveClock::new(1.0 / 30.0);
+        let stamps: Vec<_> =
+            (0..90).map(|k| clock.stamp(0.5 + 1e-3 * k as f64, k as f64 / 30.0)).collect();
+        assert!(stamps[..30].iter().all(Option::is_none));
+        assert!(stamps[30..].iter().all(Option::is_some));
+    }
+
+    #[test]
     fn live_stamps_are_never_after_arrival_and_follow_a_slow_camera_clock() {
-        let mut clock = LiveClock::default();
+        let mut clock = LiveClock::new(1.0 / 30.0);
         // The camera's clock runs 500 ppm slow against ours, for an hour.
         let mut last = f64::NEG_INFINITY;
         for k in 0..108_000 {
             let arrival = 0.02 + k as f64 / 30.0;
             let pts = arrival * (1.0 - 500e-6);
-            let t = clock.stamp(arrival, pts);
+            let Some(t) = clock.stamp(arrival, pts) else { continue };
             assert!(t <= arrival + 1e-9 && t > last, "frame {k}: {t} vs {arrival}");
             last = t;
         }
         // Followed within the drift allowance's frame step, not 1.8 s behind.
         assert!((107_999.0 / 30.0 + 0.02) - last < 0.01, "{last}");
+    }
+
+    #[test]
+    fn a_camera_whose_pts_jumps_back_is_re_anchored_not_left_behind() {
+        let mut clock = LiveClock::new(0.1);
+        let mut stamps = Vec::new();
+        for k in 0..100 {
+            // At frame 50 the camera restarts its PTS from 0 (10 s back).
+            let pts = if k < 50 { 5.0 + 0.1 * k as f64 } else { 0.1 * (k - 50) as f64 };
+            let arrival = 1.0 + 0.1 * k as f64;
+            stamps.extend(clock.stamp(arrival, pts).map(|t| (arrival, t)));
+        }
+        assert!(stamps.windows(2).all(|w| w[0].1 < w[1].1));
+        let (arrival, t) = *stamps.last().unwrap();
+        assert!(arrival - t < 0.01, "{t} at {arrival}: left behind");
     }
 }
