@@ -133,12 +133,16 @@ fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut
         // Floor is grey: test 16 cells' chroma at once (the compiler
         // vectorises this) and skip the chunk when all lie in the box.
         while done + GREY_CHUNK <= out.len() {
-            let (u, v) = (&u[done..done + GREY_CHUNK], &v[done..done + GREY_CHUNK]);
-            let mut outside = false;
+            let u: &[u8; GREY_CHUNK] = u[done..done + GREY_CHUNK].try_into().expect("a chunk");
+            let v: &[u8; GREY_CHUNK] = v[done..done + GREY_CHUNK].try_into().expect("a chunk");
+            // Byte arithmetic only, so that it compiles to SIMD: a byte of
+            // `outside` is non-zero where (U, V) lies outside the box.
+            let mut outside = 0u8;
             for i in 0..GREY_CHUNK {
-                outside |= !grey.contains(u[i], v[i]);
+                outside |= u[i].wrapping_sub(grey.u_low).saturating_sub(grey.u_span)
+                    | v[i].wrapping_sub(grey.v_low).saturating_sub(grey.v_span);
             }
-            if outside {
+            if outside != 0 {
                 classify_cells(done..done + GREY_CHUNK, out);
             } else {
                 out[done..done + GREY_CHUNK].fill(0);
@@ -426,6 +430,68 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(200))]
+
+        /// The grey-box chunk skip changes nothing: every cell's class is
+        /// the table's class of its mean luma and chroma, for chroma
+        /// crowding the box's edges, rows of any width (not only multiples
+        /// of 16 cells) and padded strides.
+        #[test]
+        fn classification_equals_the_table_cell_by_cell(
+            cell_width in 1usize..70,
+            cell_height in 1usize..6,
+            padding in 0usize..5,
+            grey_share in 0.0f64..1.0,
+            seed in any::<u64>(),
+        ) {
+            let table = ColourTable::default();
+            let grey = table.grey_box().expect("the default table has a grey box");
+            let mut state = seed | 1;
+            let mut next = move || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                state
+            };
+            // Chroma inside the box, or within 3 of one of its edges, or anywhere.
+            let mut chroma = |low: u8, span: u8| -> u8 {
+                let r = next();
+                let pick = (r >> 11) as f64 / (1u64 << 53) as f64;
+                let jitter = (r % 7) as i32 - 3;
+                if pick < grey_share {
+                    low.wrapping_add((r % (u64::from(span) + 1)) as u8)
+                } else if pick < grey_share + (1.0 - grey_share) * 0.7 {
+                    let edge = if r % 2 == 0 { i32::from(low) } else { i32::from(low) + i32::from(span) };
+                    (edge + jitter).clamp(0, 255) as u8
+                } else {
+                    (r >> 20) as u8
+                }
+            };
+            let (width, height) = (2 * cell_width, 2 * cell_height);
+            let (y_stride, uv_stride) = (width + padding, cell_width + padding);
+            let u: Vec<u8> = (0..uv_stride * cell_height).map(|_| chroma(grey.u_low, grey.u_span)).collect();
+            let v: Vec<u8> = (0..uv_stride * cell_height).map(|_| chroma(grey.v_low, grey.v_span)).collect();
+            let y: Vec<u8> = (0..y_stride * height).map(|i| (i as u64 * 2_654_435_761 >> 7) as u8).collect();
+            let frame = YuvFrame {
+                width: width as u32,
+                height: height as u32,
+                y: &y,
+                y_stride,
+                u: &u,
+                v: &v,
+                uv_stride,
+            };
+            let mut classes = Vec::new();
+            classify_frame(&table, &frame, &mut classes);
+            for row in 0..cell_height {
+                let top = &y[2 * row * y_stride..][..width];
+                let bottom = &y[(2 * row + 1) * y_stride..][..width];
+                for cell in 0..cell_width {
+                    let (cu, cv) = (u[row * uv_stride + cell], v[row * uv_stride + cell]);
+                    let want = table.classify(cell_luma(top, bottom, cell), cu, cv);
+                    prop_assert_eq!(classes[row * cell_width + cell], want, "cell ({}, {})", cell, row);
+                }
+            }
+        }
 
         #[test]
         fn random_class_images_match_the_flood_fill(
