@@ -470,7 +470,7 @@ mod tests {
             let (y_stride, uv_stride) = (width + padding, cell_width + padding);
             let u: Vec<u8> = (0..uv_stride * cell_height).map(|_| chroma(grey.u_low, grey.u_span)).collect();
             let v: Vec<u8> = (0..uv_stride * cell_height).map(|_| chroma(grey.v_low, grey.v_span)).collect();
-            let y: Vec<u8> = (0..y_stride * height).map(|i| (i as u64 * 2_654_435_761 >> 7) as u8).collect();
+            let y: Vec<u8> = (0..y_stride * height).map(|i| ((i as u64 * 2_654_435_761) >> 7) as u8).collect();
             let frame = YuvFrame {
                 width: width as u32,
                 height: height as u32,
