@@ -36,7 +36,7 @@ pub enum BackendChoice {
     /// The GPU backend: camera threads decode, one batch per frame set.
     Gpu,
     /// A real GPU if there is one; on a CPU adapter (lavapipe) or none, the
-    /// CPU backend, which is 6 to 16 times faster than lavapipe on this
+    /// CPU backend, which is 5 to 16 times faster than lavapipe on this
     /// project's benchmarks.
     Auto,
 }

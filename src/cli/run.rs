@@ -47,7 +47,7 @@ pub struct Args {
     /// Detection backend: cpu (Rust, in each camera's thread), gpu (wgpu
     /// compute shaders, one batch per frame set), auto (a real GPU if there
     /// is one, else cpu: on lavapipe, Mesa's CPU Vulkan, the CPU backend is
-    /// 6 to 16 times faster).
+    /// 5 to 16 times faster).
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
     /// GPU backend, files: frame sets on the device at once while the next
