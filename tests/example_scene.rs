@@ -4,13 +4,25 @@ use std::path::Path;
 
 use nadir::score::{read_poses, read_truth, score};
 
-use crate::util::{copy_dir, example_dir, nadir, temp_dir};
+use crate::util::{copy_dir, example_dir, nadir, nadir_command, temp_dir};
 
 /// `nadir run RIG --out OUT --quiet EXTRA...`, whatever its exit status.
 fn run_rig(rig: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let mut args = vec!["run", rig.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"];
     args.extend_from_slice(extra);
     crate::util::nadir_unchecked(&args)
+}
+
+/// `run_rig` that must succeed; panics with its output otherwise.
+fn run_rig_ok(rig: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let output = run_rig(rig, out, extra);
+    assert!(
+        output.status.success(),
+        "nadir run failed ({}):\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr)
+    );
+    output
 }
 
 /// A writable copy of the example scene in a fresh folder: (folder, rig).
@@ -25,8 +37,7 @@ fn example_copy(name: &str) -> (std::path::PathBuf, std::path::PathBuf) {
 fn run_on_the_example_finds_both_robots_within_a_centimetre() {
     let (dir, rig) = example_copy("example");
     let poses = dir.join("poses.jsonl");
-    let output =
-        nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let output = run_rig_ok(&rig, &poses, &[]);
     let summary = String::from_utf8_lossy(&output.stderr);
     assert!(summary.contains("30 frame sets"), "{summary}");
     // The calibration was cached beside the rig on the way.
@@ -52,7 +63,7 @@ fn run_on_the_example_finds_both_robots_within_a_centimetre() {
 fn csv_output_and_a_missing_video_named_in_the_error() {
     let (dir, rig) = example_copy("example-csv");
     let poses = dir.join("poses.csv");
-    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    run_rig_ok(&rig, &poses, &[]);
     let text = std::fs::read_to_string(&poses).unwrap();
     assert!(text.starts_with("t,frame,track,id,code,x,y,heading,cameras\n"), "{text}");
     assert_eq!(text.lines().count(), 61);
@@ -77,16 +88,7 @@ fn gpu_and_cpu_backends_write_identical_poses() {
     let mut outputs = Vec::new();
     for backend in ["cpu", "gpu"] {
         let poses = dir.join(format!("poses-{backend}.jsonl"));
-        let run = [
-            "run",
-            rig.to_str().unwrap(),
-            "--out",
-            poses.to_str().unwrap(),
-            "--quiet",
-            "--backend",
-            backend,
-        ];
-        let output = nadir(&run);
+        let output = run_rig_ok(&rig, &poses, &["--backend", backend]);
         let log = String::from_utf8_lossy(&output.stderr);
         assert!(log.contains(&format!("detection backend: {backend}")), "{log}");
         outputs.push(std::fs::read_to_string(&poses).unwrap());
@@ -132,16 +134,7 @@ fn trace_records_every_stage_per_frame() {
     let (dir, rig) = example_copy("example-trace");
     let trace = dir.join("trace.json");
     let poses = dir.join("poses.jsonl");
-    let args = [
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        poses.to_str().unwrap(),
-        "--quiet",
-        "--trace",
-        trace.to_str().unwrap(),
-    ];
-    nadir(&args);
+    run_rig_ok(&rig, &poses, &["--trace", trace.to_str().unwrap()]);
     let events: Vec<serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(&trace).unwrap()).unwrap();
     let count = |name: &str| events.iter().filter(|e| e["name"] == name && e["ph"] == "B").count();
@@ -163,14 +156,11 @@ fn a_live_source_that_is_not_up_yet_is_connected_when_it_appears_and_ctrl_c_drai
     let rig_text = rig_text.replace("\"cam1.mp4\"", &format!("\"file://{}\"", late.display()));
     std::fs::write(dir.join("rig.json"), rig_text).unwrap();
     let poses = dir.join("poses.jsonl");
-    let runtime = std::env::temp_dir().join("nadir-e2e-xdg");
-    let _ = std::fs::create_dir_all(&runtime);
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_nadir"))
-        .args(["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"])
-        .env("XDG_RUNTIME_DIR", runtime)
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child =
+        nadir_command(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
     std::fs::copy(dir.join("cam1.mp4"), &late).unwrap();
     std::thread::sleep(std::time::Duration::from_millis(2500));

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use ffmpeg_next as ffmpeg;
 
-use crate::util::{copy_dir, example_dir, temp_dir};
+use crate::util::{copy_dir, example_dir, nadir_command, temp_dir};
 
 /// An H.264 clip as NAL units per frame (decode order, with each frame's
 /// presentation time in seconds), with its parameter sets.
@@ -351,14 +351,10 @@ fn run_then_interrupt(
     deadline: Duration,
 ) -> (bool, String, Vec<serde_json::Value>) {
     let poses = dir.join("poses.jsonl");
-    let runtime = std::env::temp_dir().join("nadir-e2e-xdg");
-    let _ = std::fs::create_dir_all(&runtime);
     let rig = dir.join("rig.json");
     let mut args = vec!["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"];
     args.extend_from_slice(extra);
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_nadir"))
-        .args(&args)
-        .env("XDG_RUNTIME_DIR", runtime)
+    let mut child = nadir_command(&args)
         .env("RUST_LOG", "info")
         .stderr(std::process::Stdio::piped())
         .spawn()

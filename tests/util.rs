@@ -48,11 +48,14 @@ pub fn nadir(args: &[&str]) -> Output {
 
 /// Runs the nadir binary with `args`, whatever its exit status.
 pub fn nadir_unchecked(args: &[&str]) -> Output {
+    nadir_command(args).output().expect("the nadir binary runs")
+}
+
+/// The nadir binary with `args`, its Vulkan runtime folder set, not started.
+pub fn nadir_command(args: &[&str]) -> Command {
     let runtime = std::env::temp_dir().join("nadir-e2e-xdg");
     let _ = std::fs::create_dir_all(&runtime);
-    Command::new(env!("CARGO_BIN_EXE_nadir"))
-        .args(args)
-        .env("XDG_RUNTIME_DIR", runtime)
-        .output()
-        .expect("the nadir binary runs")
+    let mut command = Command::new(env!("CARGO_BIN_EXE_nadir"));
+    command.args(args).env("XDG_RUNTIME_DIR", runtime);
+    command
 }

@@ -88,17 +88,22 @@ impl CameraDetector {
     ) -> Result<BlobTable, FrameError> {
         frame.validate()?;
         self.labeller.label(table, frame, &mut self.blobs);
-        Ok(to_blob_table(self.camera, frame, &self.blobs))
+        Ok(to_blob_table(self.camera, frame.cell_grid(), &self.blobs))
     }
 }
 
-/// Converts the detection stage's raw blobs into the tracker's table.
-pub fn to_blob_table(camera: usize, frame: &YuvFrame<'_>, blobs: &[detect::Blob]) -> BlobTable {
+/// Converts the detection stage's raw blobs of a frame with a cell grid of
+/// `(width, height)` cells ([`YuvFrame::cell_grid`]) into the tracker's table.
+pub fn to_blob_table(
+    camera: usize,
+    (width_cells, height_cells): (u32, u32),
+    blobs: &[detect::Blob],
+) -> BlobTable {
     BlobTable {
         camera,
-        cell_size_px: 2,
-        width_cells: frame.cell_width() as u32,
-        height_cells: frame.cell_height() as u32,
+        cell_size_px: detect::CELL_SIZE_PX,
+        width_cells,
+        height_cells,
         blobs: blobs.iter().filter_map(|b| b.to_tracking()).collect(),
     }
 }
@@ -285,8 +290,7 @@ impl Pipeline {
             }
         }
         self.pending = Some(PendingSet { t_s, tables });
-        self.complete_pending()?;
-        Ok(self.poses.drain(..).collect())
+        self.finish()
     }
 
     /// Tracks a frame set whose blob tables were made elsewhere (the
@@ -304,8 +308,7 @@ impl Pipeline {
             return Err(PipelineError::UnknownCamera { index, cameras: self.camera_names.len() });
         }
         self.pending = Some(PendingSet { t_s, tables });
-        self.complete_pending()?;
-        Ok(self.poses.drain(..).collect())
+        self.finish()
     }
 
     /// The next queued pose line.
@@ -345,7 +348,7 @@ impl detect::Blob {
     pub fn to_tracking(&self) -> Option<nadir_tracking::Blob> {
         Some(nadir_tracking::Blob {
             class: detect::lut::colour_of(self.class)?,
-            area_px: u32::try_from(self.m00 * 4).ok()?,
+            area_px: u32::try_from(self.m00 * u64::from(detect::CELL_SIZE_PX.pow(2))).ok()?,
             m00: self.m00,
             m10: self.m10,
             m01: self.m01,

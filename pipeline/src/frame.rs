@@ -59,6 +59,11 @@ impl<'a> YuvFrame<'a> {
         self.height as usize / 2
     }
 
+    /// The cell grid, (width, height) in cells.
+    pub fn cell_grid(&self) -> (u32, u32) {
+        (self.cell_width() as u32, self.cell_height() as u32)
+    }
+
     /// Checks sizes and strides against the planes' lengths.
     pub fn validate(&self) -> Result<(), FrameError> {
         let (width, height) = (self.width, self.height);

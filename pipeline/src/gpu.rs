@@ -210,11 +210,6 @@ impl GpuContext {
         &self.queue
     }
 
-    /// The driver's description of the adapter.
-    pub fn adapter_info(&self) -> wgpu::AdapterInfo {
-        self.adapter.get_info()
-    }
-
     /// Adapter name, backend and type, for messages.
     pub fn adapter_name(&self) -> &str {
         &self.adapter_name

@@ -18,6 +18,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
+use nadir_stitching::rig::is_live_source;
 use nadir_tracking::BlobTable;
 
 use crate::detect::gpu::{GpuDetectError, GpuDetector, Ticket};
@@ -237,6 +238,7 @@ pub fn run(
     let mut receivers = Vec::new();
     let mut handles = Vec::new();
     let mut first_error = None;
+    let live_sources: Vec<bool> = sources.iter().map(|(_, video)| is_live_source(video)).collect();
     // Files are opened first, so that paced (realtime) cameras share one
     // clock origin and frames of one timestamp are released together. A
     // live source (URL, device) connects in its own thread, so that one
@@ -245,7 +247,7 @@ pub fn run(
         .iter()
         .enumerate()
         .map(|(camera, (name, video))| {
-            if is_live(video) {
+            if live_sources[camera] {
                 return Some(None);
             }
             match VideoSource::open(name, video, &source_options) {
@@ -282,7 +284,7 @@ pub fn run(
             continue;
         };
         let (name, video) = &sources[camera];
-        let live = is_live(video);
+        let live = live_sources[camera];
         let depth = if live { live_queue_depth } else { options.queue_depth };
         let (sender, receiver) = bounded(depth.max(1));
         let reconnect = live.then(|| Reconnect {
@@ -334,7 +336,7 @@ pub fn run(
     };
     // GPU sets in flight: files keep the device busy while the next set is
     // assembled; live and paced runs collect each set at once (latency).
-    let gpu_depth = if options.realtime || sources.iter().any(|(_, v)| is_live(v)) {
+    let gpu_depth = if options.realtime || live_sources.contains(&true) {
         1
     } else {
         options.gpu_sets_in_flight.clamp(1, crate::detect::gpu::MAX_IN_FLIGHT)
@@ -457,7 +459,9 @@ pub fn run(
         for (camera, _) in &frames {
             stats.cameras[*camera].detect_s += per_camera_s;
         }
-        in_flight.push_back(GpuSet { ticket, t_s: t_min, tables, frames, oldest_delivery });
+        // The planes are on the device now: the decoder's frames can go.
+        let grids = frames.iter().map(|(camera, f)| (*camera, f.as_yuv().cell_grid())).collect();
+        in_flight.push_back(GpuSet { ticket, t_s: t_min, grids, oldest_delivery });
         if let Err(e) =
             writer.collect_gpu_sets(gpu, pipeline, &mut stats, &mut in_flight, gpu_depth)
         {
@@ -493,10 +497,8 @@ const MAX_LIVE_QUEUE_DEPTH: usize = 64;
 struct GpuSet {
     ticket: Ticket,
     t_s: f64,
-    /// Tables of cameras detected elsewhere (none today), the GPU's filled in.
-    tables: Vec<Option<BlobTable>>,
-    /// The frames on the GPU, by camera index; kept for their sizes.
-    frames: Vec<(usize, DecodedFrame)>,
+    /// The cameras on the GPU, by index, with their frames' cell grids.
+    grids: Vec<(usize, (u32, u32))>,
     oldest_delivery: Option<Instant>,
 }
 
@@ -555,11 +557,10 @@ impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
         in_flight: &mut VecDeque<GpuSet>,
         depth: usize,
     ) -> Result<(), RunError> {
-        while let Some(mut set) = in_flight.pop_front() {
+        while let Some(set) = in_flight.pop_front() {
             let waited = Instant::now();
             let blobs = if in_flight.len() + 1 >= depth {
-                let _span =
-                    tracing::info_span!("gpu_collect", cameras = set.frames.len()).entered();
+                let _span = tracing::info_span!("gpu_collect", cameras = set.grids.len()).entered();
                 gpu.collect(set.ticket)?
             } else {
                 match gpu.try_collect(&set.ticket)? {
@@ -570,12 +571,13 @@ impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
                     }
                 }
             };
-            let per_camera_s = waited.elapsed().as_secs_f64() / set.frames.len().max(1) as f64;
-            for ((camera, frame), blobs) in set.frames.iter().zip(&blobs) {
-                set.tables[*camera] = Some(to_blob_table(*camera, &frame.as_yuv(), blobs));
+            let per_camera_s = waited.elapsed().as_secs_f64() / set.grids.len().max(1) as f64;
+            let mut tables = vec![None; pipeline.camera_names().len()];
+            for ((camera, grid), blobs) in set.grids.iter().zip(&blobs) {
+                tables[*camera] = Some(to_blob_table(*camera, *grid, blobs));
                 stats.cameras[*camera].detect_s += per_camera_s;
             }
-            self.write(pipeline, stats, set.t_s, set.tables, set.oldest_delivery)?;
+            self.write(pipeline, stats, set.t_s, tables, set.oldest_delivery)?;
         }
         Ok(())
     }
@@ -679,11 +681,6 @@ impl LiveClock {
 /// First and longest wait between connection attempts of a live source.
 const RECONNECT_BACKOFF: (Duration, Duration) =
     (Duration::from_millis(250), Duration::from_secs(8));
-
-/// URLs and devices are live: they drop under overload and reconnect.
-fn is_live(video: &str) -> bool {
-    video.contains("://") || video.starts_with("/dev/")
-}
 
 /// Connects `reconnect`'s source after `wait`, then waiting
 /// RECONNECT_BACKOFF between tries (doubling), until it opens or a stop;

@@ -52,6 +52,7 @@ enum Job {
 }
 
 impl Job {
+    /// Every job, in declaration order: `job as usize` indexes this.
     const ALL: [Job; 4] =
         [Job::DecodePlain, Job::DecodeSkipping, Job::EndToEnd, Job::EndToEndDeblock];
 
@@ -100,7 +101,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }
             };
             frame_sets = frame_sets.max(sets);
-            let index = Job::ALL.iter().position(|&j| j == job).expect("a job of ALL");
+            let index = job as usize;
             this_round[index] = sets as f64 / seconds;
             eprintln!(
                 "round {}: {:<32} {:>8.1} frame sets/s",

@@ -143,7 +143,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     // A second Ctrl-C while draining is ignored: the drain is short.
     let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
 
-    let live = sources.iter().any(|(_, video)| video.contains("://") || video.starts_with("/dev/"));
+    let live = sources.iter().any(|(_, video)| nadir::stitching::rig::is_live_source(video));
     // Pose lines on stdout must stay clean: no bar then, unless live (the
     // status line goes to stderr, which a terminal shows apart).
     let bar = if args.quiet || (args.out.is_none() && !live) {

@@ -8,6 +8,7 @@
 
 use std::f64::consts::PI;
 
+use nadir_tracking::wrap_angle;
 use nalgebra::{Point2, Vector2};
 
 use crate::sim::scene::{Direction, PathSpec, WaypointMode};
@@ -51,23 +52,13 @@ enum Kind {
     },
 }
 
-/// Wraps an angle into (-pi, pi].
-pub fn wrap_angle_rad(angle: f64) -> f64 {
-    let wrapped = (angle + PI).rem_euclid(2.0 * PI) - PI;
-    if wrapped <= -PI {
-        wrapped + 2.0 * PI
-    } else {
-        wrapped
-    }
-}
-
 impl Trajectory {
     /// Builds the trajectory of a validated path.
     pub fn new(path: &PathSpec) -> Self {
         match *path {
             PathSpec::Still { at_m, heading_deg } => Trajectory(Kind::Still(Pose {
                 position_m: Point2::new(at_m[0], at_m[1]),
-                heading_rad: wrap_angle_rad(heading_deg.to_radians()),
+                heading_rad: wrap_angle(heading_deg.to_radians()),
             })),
             PathSpec::Circle { centre_m, radius_m, speed_mps, direction, start_deg } => {
                 let sign = if direction == Direction::Ccw { 1.0 } else { -1.0 };
@@ -105,7 +96,7 @@ impl Trajectory {
                 let along = if *rate_rad_s >= 0.0 { PI / 2.0 } else { -PI / 2.0 };
                 Pose {
                     position_m: centre_m + Vector2::new(angle.cos(), angle.sin()) * *radius_m,
-                    heading_rad: wrap_angle_rad(angle + along),
+                    heading_rad: wrap_angle(angle + along),
                 }
             }
             Kind::Pieces { pieces, period_s, offset_s } => {
@@ -158,13 +149,12 @@ impl Piece {
                 let along = if sweep_rad >= 0.0 { PI / 2.0 } else { -PI / 2.0 };
                 Pose {
                     position_m: centre + Vector2::new(angle.cos(), angle.sin()) * radius_m,
-                    heading_rad: wrap_angle_rad(angle + along),
+                    heading_rad: wrap_angle(angle + along),
                 }
             }
-            Piece::Turn { at, from_heading_rad, sweep_rad } => Pose {
-                position_m: at,
-                heading_rad: wrap_angle_rad(from_heading_rad + sweep_rad * f),
-            },
+            Piece::Turn { at, from_heading_rad, sweep_rad } => {
+                Pose { position_m: at, heading_rad: wrap_angle(from_heading_rad + sweep_rad * f) }
+            }
         }
     }
 }
@@ -202,7 +192,7 @@ fn waypoints(
     if speed_mps <= 0.0 {
         return Trajectory(Kind::Still(Pose {
             position_m: vertices[0],
-            heading_rad: wrap_angle_rad(first_heading),
+            heading_rad: wrap_angle(first_heading),
         }));
     }
     let n = vertices.len();
@@ -252,7 +242,7 @@ fn waypoints(
         let (from, to) = (a + d * cut[i], b - d * cut[(i + 1) % n]);
         let length = (to - from).norm();
         pieces.push((
-            Piece::Line { from, to, heading_rad: wrap_angle_rad(d.y.atan2(d.x)) },
+            Piece::Line { from, to, heading_rad: wrap_angle(d.y.atan2(d.x)) },
             length / speed_mps,
         ));
         if let Some(corner) = corners[(i + 1) % n].clone() {
@@ -292,7 +282,7 @@ mod tests {
         for (angle, want) in
             [(PI, PI), (-PI, PI), (3.0 * PI, PI), (0.5, 0.5), (-0.5 - 2.0 * PI, -0.5)]
         {
-            assert!((wrap_angle_rad(angle) - want).abs() < 1e-12, "{angle}");
+            assert!((wrap_angle(angle) - want).abs() < 1e-12, "{angle}");
         }
     }
 
@@ -305,7 +295,7 @@ mod tests {
             let pose = trajectory.pose_at(k as f64 * dt);
             let speed = (pose.position_m - last.position_m).norm() / dt;
             assert!((speed - 1.0).abs() < 1e-3, "speed {speed} at {}", k as f64 * dt);
-            let turn = wrap_angle_rad(pose.heading_rad - last.heading_rad).abs();
+            let turn = wrap_angle(pose.heading_rad - last.heading_rad).abs();
             assert!(turn < 1.0 / 0.3 * dt * 1.01, "heading jumps by {turn} at step {k}");
             last = pose;
         }

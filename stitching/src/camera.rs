@@ -409,11 +409,20 @@ impl Camera {
     /// Ground sampling distance at the image centre on plane z = `height_m`:
     /// metres per pixel, for sizing expected blobs.
     pub fn metres_per_pixel_at(&self, pixel: PixelPoint, height_m: f64) -> Option<f64> {
-        let a = self.pixel_to_plane(pixel, height_m)?;
-        let b = self.pixel_to_plane(PixelPoint(pixel.0 + Vector2::new(1.0, 0.0)), height_m)?;
-        let c = self.pixel_to_plane(PixelPoint(pixel.0 + Vector2::new(0.0, 1.0)), height_m)?;
-        Some(0.5 * (a.distance_m(b) + a.distance_m(c)))
+        metres_per_pixel(pixel, |p| self.pixel_to_plane(p, height_m))
     }
+}
+
+/// Metres per pixel at `pixel` under any pixel-to-plane map: the mean
+/// length of one pixel step right and one down, carried onto the plane.
+pub fn metres_per_pixel(
+    pixel: PixelPoint,
+    to_plane: impl Fn(PixelPoint) -> Option<FloorPoint>,
+) -> Option<f64> {
+    let a = to_plane(pixel)?;
+    let b = to_plane(PixelPoint(pixel.0 + Vector2::new(1.0, 0.0)))?;
+    let c = to_plane(PixelPoint(pixel.0 + Vector2::new(0.0, 1.0)))?;
+    Some(0.5 * (a.distance_m(b) + a.distance_m(c)))
 }
 
 #[cfg(test)]

@@ -256,6 +256,14 @@ pub const DEFAULT_MARKER_HEIGHT_M: f64 = 0.20;
 /// Default rings outer radius, metres (rig.md is silent; nadir's choice).
 pub const DEFAULT_RING_RADIUS_M: f64 = 0.10;
 
+/// Whether a camera's `video` is a live source: a URL (`://`) or a device
+/// (`/dev/`). Such a video is taken as written, not against the rig's
+/// folder; `nadir run` reconnects it and drops its oldest frames under
+/// overload.
+pub fn is_live_source(video: &str) -> bool {
+    video.contains("://") || video.starts_with("/dev/")
+}
+
 /// A robot's marker, validated, with defaults filled in.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Marker {

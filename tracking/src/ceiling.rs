@@ -1,7 +1,8 @@
 //! How a ceiling camera's pixels meet the planes its markers ride on.
 
+use nadir_stitching::camera::metres_per_pixel;
 use nadir_stitching::{Camera, FloorHomography, FloorPoint, PixelPoint};
-use nalgebra::{Point2, Vector2};
+use nalgebra::Point2;
 
 /// A fixed ceiling camera's map between raw pixels and horizontal planes.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,10 +51,7 @@ impl CeilingCamera {
 
     /// Metres per pixel at `pixel` on the plane z = `height_m`.
     pub fn metres_per_pixel_at(&self, pixel: PixelPoint, height_m: f64) -> Option<f64> {
-        let a = self.pixel_to_plane(pixel, height_m)?;
-        let b = self.pixel_to_plane(PixelPoint(pixel.0 + Vector2::new(1.0, 0.0)), height_m)?;
-        let c = self.pixel_to_plane(PixelPoint(pixel.0 + Vector2::new(0.0, 1.0)), height_m)?;
-        Some(0.5 * (a.distance_m(b) + a.distance_m(c)))
+        metres_per_pixel(pixel, |p| self.pixel_to_plane(p, height_m))
     }
 
     /// Width and height in pixels, when known.

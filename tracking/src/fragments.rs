@@ -10,8 +10,8 @@
 //! so two robots passing close each get their own blobs. Each matched blob
 //! then says where the robot's centre is: its position minus its slot's
 //! offset along the heading. A whole tag (one that passes the tag tests of
-//! strip.rs) is trusted to its centroid's precision; a cut one to a third
-//! of a tag side. Two whole tags of different slots also give a heading.
+//! strip.rs) is trusted to its centroid's precision; a cut one to half a
+//! tag side. Two whole tags of different slots also give a heading.
 
 use nadir_stitching::rig::Colour;
 use nadir_stitching::FloorPoint;

@@ -20,7 +20,7 @@ const INITIAL_SPEED_SIGMA_MPS: f64 = 1.0;
 const INITIAL_TURN_SIGMA_RADPS: f64 = 2.0;
 
 /// Wraps an angle to (-pi, pi].
-pub(crate) fn wrap_angle(angle_rad: f64) -> f64 {
+pub fn wrap_angle(angle_rad: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
     let wrapped = (angle_rad + PI).rem_euclid(TAU) - PI;
     if wrapped <= -PI {

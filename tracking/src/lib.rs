@@ -76,6 +76,7 @@ mod tracker;
 pub use blob::{Blob, BlobTable, CellBox};
 pub use ceiling::CeilingCamera;
 pub use error::Error;
+pub use kalman::wrap_angle;
 pub use pose::PoseLine;
 pub use rig_view::{CameraMount, CameraView, RigView};
 pub use tracker::{FrameSet, Tracker, TrackerConfig};

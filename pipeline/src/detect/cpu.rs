@@ -9,7 +9,7 @@
 //! floor.
 
 use super::lut::ColourTable;
-use super::{Blob, CellBox};
+use super::Blob;
 use crate::frame::YuvFrame;
 
 /// A horizontal run of cells of one class.
@@ -214,19 +214,6 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 }
 
 impl Blob {
-    fn empty(class: u8, x: u32, row: u32) -> Self {
-        Blob {
-            class,
-            m00: 0,
-            m10: 0,
-            m01: 0,
-            m20: 0,
-            m11: 0,
-            m02: 0,
-            bbox: CellBox { x_min: x, y_min: row, x_max: x, y_max: row },
-        }
-    }
-
     fn add_run(&mut self, x_first: u32, x_last: u32, row: u32) {
         let n = (x_last - x_first + 1) as u64;
         let (a, b, y) = (x_first as u64, x_last as u64, row as u64);
@@ -327,6 +314,7 @@ mod tests {
 
     use super::*;
     use crate::detect::oracle::{flood_fill_blobs, frame_from_classes, spiral};
+    use crate::detect::CellBox;
 
     fn label_classes(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
         let table = ColourTable::default();

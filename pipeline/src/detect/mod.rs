@@ -14,6 +14,9 @@
 //! - the CPU backend lists blobs in raster order of their first cell;
 //!   compare other backends' tables after [`normalize`].
 
+/// Luma pixels per cell side: one cell per 4:2:0 chroma sample.
+pub const CELL_SIZE_PX: u32 = 2;
+
 pub mod cpu;
 pub mod gpu;
 pub mod lut;
@@ -54,6 +57,22 @@ pub struct Blob {
     pub m02: u64,
     /// Bounding box.
     pub bbox: CellBox,
+}
+
+impl Blob {
+    /// A blob of `class` with no cells yet, its box at cell (x, row).
+    pub(crate) fn empty(class: u8, x: u32, row: u32) -> Self {
+        Blob {
+            class,
+            m00: 0,
+            m10: 0,
+            m01: 0,
+            m20: 0,
+            m11: 0,
+            m02: 0,
+            bbox: CellBox { x_min: x, y_min: row, x_max: x, y_max: row },
+        }
+    }
 }
 
 /// Sorts a blob table into a canonical order, for comparing backends.

@@ -4,7 +4,7 @@
 use std::collections::VecDeque;
 
 use super::lut::{table_index, ColourTable, TABLE_LEN};
-use super::{Blob, CellBox};
+use super::Blob;
 use crate::frame::OwnedYuvFrame;
 
 /// Connected components of a class image (`width * height` cells, 0 =
@@ -21,16 +21,7 @@ pub fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob
         }
         let class = classes[start];
         let (x0, y0) = ((start % width) as u32, (start / width) as u32);
-        let mut blob = Blob {
-            class,
-            m00: 0,
-            m10: 0,
-            m01: 0,
-            m20: 0,
-            m11: 0,
-            m02: 0,
-            bbox: CellBox { x_min: x0, y_min: y0, x_max: x0, y_max: y0 },
-        };
+        let mut blob = Blob::empty(class, x0, y0);
         seen[start] = true;
         queue.push_back(start);
         while let Some(cell) = queue.pop_front() {

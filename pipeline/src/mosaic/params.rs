@@ -159,7 +159,7 @@ mod tests {
 
     /// The shader's struct layouts as naga computes them.
     fn wgsl_struct(name: &str) -> (u32, Vec<(String, u32)>) {
-        let module = naga::front::wgsl::parse_str(include_str!("../../../shaders/mosaic.wgsl"))
+        let module = naga::front::wgsl::parse_str(crate::mosaic::gpu::MOSAIC_WGSL)
             .expect("mosaic.wgsl parses");
         for (_, ty) in module.types.iter() {
             if ty.name.as_deref() == Some(name) {

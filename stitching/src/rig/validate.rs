@@ -297,7 +297,7 @@ impl Check<'_> {
     /// URLs (`://`) and devices (`/dev/`) as written, paths against the
     /// rig's folder.
     fn video(&self, video: &str, camera: &str) -> Result<String, Error> {
-        if video.contains("://") || video.starts_with("/dev/") {
+        if super::is_live_source(video) {
             return Ok(video.to_string());
         }
         self.folder()

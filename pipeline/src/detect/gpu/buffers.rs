@@ -62,18 +62,21 @@ pub(crate) struct SharedBuffers {
 const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE;
 
 impl SharedBuffers {
-    /// `table_words`: the colour table, uploaded once with its `params`.
+    /// `table`: the colour table's bytes (WGSL reads them as little-endian
+    /// words), uploaded once with its `params`.
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-        table_words: &[u32],
+        table: &[u8],
         params: &TableParams,
         blob_capacity: u64,
     ) -> Self {
         let copy_dst = wgpu::BufferUsages::COPY_DST;
+        // The table's length is a multiple of 4 (TABLE_LEN is a power of 2).
+        let table_bytes = table;
         let table =
-            buffer(device, "detect colour table", table_words.len() as u64 * 4, STORAGE | copy_dst);
-        queue.write_buffer(&table, 0, bytemuck::cast_slice(table_words));
+            buffer(device, "detect colour table", table_bytes.len() as u64, STORAGE | copy_dst);
+        queue.write_buffer(&table, 0, table_bytes);
         let size = std::mem::size_of::<TableParams>() as u64;
         let params_buffer =
             buffer(device, "detect table params", size, wgpu::BufferUsages::UNIFORM | copy_dst);

@@ -273,7 +273,7 @@ impl Kernels {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::detect::gpu::layout::{RECORD_WORDS, ROWS_PER_WORKGROUP};
+    use crate::detect::gpu::layout::{CELLS_PER_CHUNK, RECORD_WORDS, ROWS_PER_WORKGROUP};
     use crate::detect::lut;
 
     fn parse_and_validate(name: &str, kernel: &str) -> naga::Module {
@@ -324,6 +324,7 @@ mod tests {
         assert_eq!(u32_constant(&module, "TABLE_Y_SHIFT"), 8 - lut::Y_BITS);
         assert_eq!(u32_constant(&module, "TABLE_UV_SHIFT"), 8 - lut::UV_BITS);
         assert_eq!(u32_constant(&module, "TABLE_UV_BITS"), lut::UV_BITS);
+        assert_eq!(u32_constant(&module, "CELLS_PER_CHUNK"), CELLS_PER_CHUNK as u32);
     }
 
     /// Size and member names of a struct of a module.

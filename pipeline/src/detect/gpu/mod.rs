@@ -148,21 +148,11 @@ impl GpuDetector {
         if let Some((index, &class)) = bytes.iter().enumerate().find(|(_, &class)| class > 15) {
             return Err(GpuDetectError::TableClass { index, class });
         }
-        // Little-endian words: byte i is bits 8 (i % 4) of word i / 4, as
-        // WGSL reads storage buffers.
-        let words: Vec<u32> = bytes
-            .chunks(4)
-            .map(|chunk| {
-                let mut word = [0u8; 4];
-                word[..chunk.len()].copy_from_slice(chunk);
-                u32::from_le_bytes(word)
-            })
-            .collect();
         let device = context.device();
         let kernels = Kernels::new(device);
         let params = TableParams::from_table(bytes);
         let shared =
-            SharedBuffers::new(device, context.queue(), &words, &params, INITIAL_BLOBS_PER_CAMERA);
+            SharedBuffers::new(device, context.queue(), bytes, &params, INITIAL_BLOBS_PER_CAMERA);
         context.check()?;
         Ok(Self {
             detector_id: NEXT_DETECTOR_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
