@@ -9,32 +9,19 @@ use anyhow::{bail, Context};
 use nadir_tracking::PoseLine;
 use serde::Deserialize;
 
+pub use crate::sim::truth::TruthRow;
+use crate::sim::truth::TRUTH_HEADER;
+
 /// Distance under which a matched line is a hit, metres.
 pub const HIT_RADIUS_M: f64 = 0.10;
 
-/// One row of truth.csv.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TruthRow {
-    /// Frame set index.
-    pub frame: u64,
-    /// Robot id.
-    pub id: String,
-    /// Floor x, metres.
-    pub x_m: f64,
-    /// Floor y, metres.
-    pub y_m: f64,
-    /// Heading, radians.
-    pub heading_rad: f64,
-    /// Cameras whose image fully contains the marker.
-    pub visible_cams: Vec<String>,
-}
-
-/// Reads truth.csv.
+/// Reads truth.csv (the simulator's [`TruthRow`]s); a rings robot's
+/// heading is empty there, as it has none.
 pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
-    if header.trim() != "frame,t,id,code,x,y,heading,visible_cams" {
+    if header.trim() != TRUTH_HEADER {
         bail!("{}: unexpected header {header:?}", path.display());
     }
     let mut rows = Vec::new();
@@ -50,10 +37,12 @@ pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
         }
         rows.push(TruthRow {
             frame: parse(0)? as u64,
+            t_s: parse(1)?,
             id: fields[2].to_string(),
+            code: fields[3].to_string(),
             x_m: parse(4)?,
             y_m: parse(5)?,
-            heading_rad: parse(6)?,
+            heading_rad: if fields[6].is_empty() { None } else { Some(parse(6)?) },
             visible_cams: fields[7]
                 .split(';')
                 .filter(|s| !s.is_empty())
@@ -188,8 +177,8 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
         if error <= HIT_RADIUS_M {
             score.hits += 1;
             errors.push(error);
-            if let Some(heading) = line.heading_rad {
-                let d = (heading - row.heading_rad).rem_euclid(std::f64::consts::TAU);
+            if let (Some(heading), Some(truth)) = (line.heading_rad, row.heading_rad) {
+                let d = (heading - truth).rem_euclid(std::f64::consts::TAU);
                 heading_errors.push(d.min(std::f64::consts::TAU - d));
             }
         }
@@ -232,10 +221,12 @@ mod tests {
     fn row(frame: u64, id: &str, x: f64, visible: bool) -> TruthRow {
         TruthRow {
             frame,
+            t_s: 0.0,
             id: id.into(),
+            code: String::new(),
             x_m: x,
             y_m: 0.0,
-            heading_rad: 0.0,
+            heading_rad: Some(0.0),
             visible_cams: if visible { vec!["cam0".into()] } else { vec![] },
         }
     }
@@ -252,6 +243,43 @@ mod tests {
             heading_rad: Some(0.1),
             cameras: vec![],
         }
+    }
+
+    #[test]
+    fn truth_written_by_the_simulator_reads_back_rings_robots_included() {
+        let rows = vec![
+            TruthRow {
+                frame: 0,
+                t_s: 0.0,
+                id: "amr-01".into(),
+                code: "RGB".into(),
+                x_m: 1.5,
+                y_m: 0.25,
+                heading_rad: Some(-1.25),
+                visible_cams: vec!["cam0".into(), "cam1".into()],
+            },
+            // A rings robot has no heading: its field is empty.
+            TruthRow {
+                frame: 0,
+                t_s: 0.0,
+                id: "ring-01".into(),
+                code: "RG".into(),
+                x_m: 2.0,
+                y_m: 1.0,
+                heading_rad: None,
+                visible_cams: vec![],
+            },
+        ];
+        let path = std::env::temp_dir().join(format!("nadir-truth-{}.csv", std::process::id()));
+        std::fs::write(&path, crate::sim::truth::truth_csv(&rows)).unwrap();
+        let read = read_truth(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(read, rows);
+        // A rings robot's line scores by position; its heading is not judged.
+        let ring =
+            PoseLine { id: Some("ring-01".into()), x_m: 2.0, y_m: 1.0, ..line(0, 1, "x", 0.0) };
+        let result = score(&read[1..], &[ring]);
+        assert_eq!(result.wrong_ids, 0, "{result}");
     }
 
     #[test]
