@@ -9,19 +9,7 @@
 @group(0) @binding(0) var<storage, read> cameras: array<Camera>;
 @group(0) @binding(1) var<storage, read> runs: array<vec2<u32>>;
 @group(0) @binding(2) var<storage, read> row_runs: array<u32>;
-@group(0) @binding(3) var<storage, read_write> parent: array<atomic<u32>>;
-
-fn find_root(slot: u32) -> u32 {
-    var node = slot;
-    loop {
-        let up = atomicLoad(&parent[node]);
-        if up == node {
-            break;
-        }
-        node = up;
-    }
-    return node;
-}
+// binding 3, `parent`, and `find_root`: detect_union_find.wgsl.
 
 fn union_runs(first: u32, second: u32) {
     var a = first;

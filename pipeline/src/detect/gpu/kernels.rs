@@ -8,10 +8,16 @@ pub(crate) const COMMON_WGSL: &str = include_str!("../../../../shaders/detect_co
 /// Kernel 1: classification and run extraction.
 pub(crate) const CLASSIFY_RUNS_WGSL: &str =
     include_str!("../../../../shaders/detect_classify_runs.wgsl");
-/// Kernel 2: union of touching runs.
-pub(crate) const MERGE_RUNS_WGSL: &str = include_str!("../../../../shaders/detect_merge_runs.wgsl");
-/// Kernel 3: path flattening and blob record allocation.
-pub(crate) const ROOTS_WGSL: &str = include_str!("../../../../shaders/detect_roots.wgsl");
+/// Kernel 2: union of touching runs (with the shared union-find forest).
+pub(crate) const MERGE_RUNS_WGSL: &str = concat!(
+    include_str!("../../../../shaders/detect_union_find.wgsl"),
+    include_str!("../../../../shaders/detect_merge_runs.wgsl")
+);
+/// Kernel 3: path flattening and blob record allocation (likewise).
+pub(crate) const ROOTS_WGSL: &str = concat!(
+    include_str!("../../../../shaders/detect_union_find.wgsl"),
+    include_str!("../../../../shaders/detect_roots.wgsl")
+);
 /// Kernel 4: moments and bounding boxes.
 pub(crate) const ACCUMULATE_WGSL: &str = include_str!("../../../../shaders/detect_accumulate.wgsl");
 
