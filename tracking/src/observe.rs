@@ -113,22 +113,13 @@ pub(crate) fn floor_blob(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::{paint_marker, CellCanvas};
+    use crate::synth::{paint_marker, test_intrinsics, CellCanvas};
     use nadir_stitching::rig::{Colour, Marker};
     use nadir_stitching::{Camera, CameraPose, Intrinsics, PlumbBob, WorldPoint};
 
     fn camera(distortion: PlumbBob) -> Camera {
         Camera {
-            intrinsics: Intrinsics {
-                width: 640,
-                height: 480,
-                fx: 420.0,
-                fy: 420.0,
-                cx: 321.0,
-                cy: 238.0,
-                skew: 0.0,
-                distortion,
-            },
+            intrinsics: Intrinsics { cx: 321.0, cy: 238.0, ..test_intrinsics(distortion) },
             pose: CameraPose::looking_down_tilted(WorldPoint::new(1.0, 1.0, 2.8), 0.7, 0.05, -0.03),
         }
     }

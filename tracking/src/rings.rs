@@ -147,21 +147,16 @@ pub(crate) fn find_rings(table: &BlobTable, taken: &[bool]) -> Vec<RingsSighting
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::{paint_marker, CellCanvas};
+    use crate::synth::{paint_marker, test_intrinsics, CellCanvas};
     use nadir_stitching::rig::Marker;
     use nadir_stitching::{Camera, CameraPose, FloorPoint, Intrinsics, PlumbBob, WorldPoint};
 
     fn camera() -> Camera {
         Camera {
             intrinsics: Intrinsics {
-                width: 640,
-                height: 480,
-                fx: 420.0,
-                fy: 420.0,
                 cx: 320.0,
                 cy: 240.0,
-                skew: 0.0,
-                distortion: PlumbBob { k1: -0.1, k2: 0.02, p1: 0.0, p2: 0.0, k3: 0.0 },
+                ..test_intrinsics(PlumbBob { k1: -0.1, k2: 0.02, p1: 0.0, p2: 0.0, k3: 0.0 })
             },
             pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.8), 0.2),
         }

@@ -299,22 +299,13 @@ mod tests {
     use super::*;
     use crate::fleet::FleetIndex;
     use crate::observe::{floor_blob, Precision};
-    use crate::synth::{paint_marker, paint_plane_polygon, rectangle, CellCanvas};
+    use crate::synth::{paint_marker, paint_plane_polygon, rectangle, test_intrinsics, CellCanvas};
     use nadir_stitching::rig::{Marker, Robot};
-    use nadir_stitching::{Camera, CameraPose, Intrinsics, PlumbBob, WorldPoint};
+    use nadir_stitching::{Camera, CameraPose, PlumbBob, WorldPoint};
 
     fn camera() -> Camera {
         Camera {
-            intrinsics: Intrinsics {
-                width: 640,
-                height: 480,
-                fx: 420.0,
-                fy: 420.0,
-                cx: 319.5,
-                cy: 239.5,
-                skew: 0.0,
-                distortion: PlumbBob::NONE,
-            },
+            intrinsics: test_intrinsics(PlumbBob::NONE),
             pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.8), 0.0),
         }
     }

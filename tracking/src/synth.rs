@@ -12,7 +12,7 @@
 //! distortion bends long edges as it would in a real image.
 
 use nadir_stitching::rig::{Beacon, Colour, Marker};
-use nadir_stitching::{Camera, FloorPoint, PixelPoint, WorldPoint};
+use nadir_stitching::{Camera, FloorPoint, Intrinsics, PixelPoint, PlumbBob, WorldPoint};
 use nalgebra::Vector3;
 
 use crate::blob::{Blob, BlobTable};
@@ -150,6 +150,22 @@ impl CellCanvas {
             height_cells: h,
             blobs,
         }
+    }
+}
+
+/// The tests' ceiling camera intrinsics: 640x480, f = 420 px, principal
+/// point at the image centre, with `distortion` (6.2 mm per pixel on a
+/// marker plane 2.6 m away). Override fields with `..` where a test needs.
+pub fn test_intrinsics(distortion: PlumbBob) -> Intrinsics {
+    Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 420.0,
+        fy: 420.0,
+        cx: 319.5,
+        cy: 239.5,
+        skew: 0.0,
+        distortion,
     }
 }
 

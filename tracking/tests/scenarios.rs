@@ -10,7 +10,7 @@ use nadir_stitching::{
 };
 use nadir_tracking::inside_out::carried_camera_pose;
 use nadir_tracking::synth::{
-    paint_beacon, paint_marker, paint_plane_polygon, rectangle, CellCanvas,
+    paint_beacon, paint_marker, paint_plane_polygon, rectangle, test_intrinsics, CellCanvas,
 };
 use nadir_tracking::{
     CameraMount, CameraView, CeilingCamera, Error, FrameSet, PoseLine, RigView, Tracker,
@@ -35,16 +35,7 @@ fn strip(id: &str, code: &str) -> Robot {
 /// distortion: 6.2 mm per pixel on the marker plane, a tag is 6.5 chroma cells.
 fn ceiling(x_m: f64, y_m: f64, yaw_rad: f64) -> Camera {
     Camera {
-        intrinsics: Intrinsics {
-            width: 640,
-            height: 480,
-            fx: 420.0,
-            fy: 420.0,
-            cx: 319.5,
-            cy: 239.5,
-            skew: 0.0,
-            distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 },
-        },
+        intrinsics: test_intrinsics(PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 }),
         pose: CameraPose::looking_down(WorldPoint::new(x_m, y_m, CAMERA_HEIGHT_M), yaw_rad),
     }
 }
