@@ -101,30 +101,12 @@ fn spiral(size: usize) -> Classes {
 }
 
 fn noise(width: usize, height: usize, density: f64, classes: u8, seed: u64) -> Classes {
-    let mut state = seed | 1;
-    Classes::new(width, height, |_, _| {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        let r = (state >> 11) as f64 / (1u64 << 53) as f64;
-        if r < density {
-            1 + (state % classes as u64) as u8
-        } else {
-            0
-        }
-    })
+    Classes { cells: oracle::noise(width, height, density, classes, seed), width, height }
 }
 
 #[test]
 fn drawn_shapes_match() {
-    #[rustfmt::skip]
-    let u_shape = [
-        1, 0, 0, 0, 1,
-        1, 0, 2, 0, 1,
-        1, 0, 2, 0, 1,
-        1, 1, 1, 1, 1,
-    ];
-    let u_shape = Classes { cells: u_shape.to_vec(), width: 5, height: 4 };
+    let u_shape = Classes { cells: oracle::U_SHAPE.to_vec(), width: 5, height: 4 };
     let mut detector = detector();
     assert_gpu_equals_cpu(&mut detector, &[u_shape]);
     let single = Classes { cells: vec![3], width: 1, height: 1 };

@@ -366,20 +366,13 @@ mod tests {
 
     #[test]
     fn a_u_shape_merges_late() {
-        #[rustfmt::skip]
-        let cells = [
-            1, 0, 0, 0, 1,
-            1, 0, 2, 0, 1,
-            1, 0, 2, 0, 1,
-            1, 1, 1, 1, 1,
-        ];
-        let blobs = label_classes(&cells, 5, 4);
+        let blobs = label_classes(&crate::detect::oracle::U_SHAPE, 5, 4);
         assert_eq!(blobs.len(), 2);
         assert_eq!(blobs[0].m00, 11);
         assert_eq!(blobs[0].bbox, CellBox { x_min: 0, y_min: 0, x_max: 4, y_max: 3 });
         assert_eq!(blobs[1].class, 2);
         assert_eq!((blobs[1].m00, blobs[1].m10, blobs[1].m01), (2, 4, 3));
-        assert_matches_flood_fill(&cells, 5, 4);
+        assert_matches_flood_fill(&crate::detect::oracle::U_SHAPE, 5, 4);
     }
 
     #[test]
@@ -489,16 +482,7 @@ mod tests {
             classes in 1u8..=6,
             seed in any::<u64>(),
         ) {
-            let mut state = seed | 1;
-            let cells: Vec<u8> = (0..width * height)
-                .map(|_| {
-                    state ^= state << 13;
-                    state ^= state >> 7;
-                    state ^= state << 17;
-                    let r = (state >> 11) as f64 / (1u64 << 53) as f64;
-                    if r < density { 1 + (state % classes as u64) as u8 } else { 0 }
-                })
-                .collect();
+            let cells = crate::detect::oracle::noise(width, height, density, classes, seed);
             let fast = label_classes(&cells, width, height);
             let oracle = flood_fill_blobs(&cells, width, height);
             prop_assert_eq!(fast, oracle);

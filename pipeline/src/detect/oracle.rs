@@ -125,3 +125,32 @@ pub fn spiral(size: usize) -> Vec<u8> {
     }
     cells
 }
+
+/// A U of class 1 around a bar of class 2 (5 x 4 cells): the U's two arms
+/// meet only in its last row, so their runs merge late.
+#[rustfmt::skip]
+pub const U_SHAPE: [u8; 20] = [
+    1, 0, 0, 0, 1,
+    1, 0, 2, 0, 1,
+    1, 0, 2, 0, 1,
+    1, 1, 1, 1, 1,
+];
+
+/// A random class image, raster order: each cell is one of classes
+/// 1..=`classes` with probability `density`, else 0 (xorshift64 from `seed`).
+pub fn noise(width: usize, height: usize, density: f64, classes: u8, seed: u64) -> Vec<u8> {
+    let mut state = seed | 1;
+    (0..width * height)
+        .map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let r = (state >> 11) as f64 / (1u64 << 53) as f64;
+            if r < density {
+                1 + (state % classes as u64) as u8
+            } else {
+                0
+            }
+        })
+        .collect()
+}
