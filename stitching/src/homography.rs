@@ -201,10 +201,7 @@ impl FloorHomography {
         let floor: Vec<Point2<f64>> = points.iter().map(|p| p.world.0).collect();
         let mut undistorted = Vec::with_capacity(points.len());
         for (i, p) in points.iter().enumerate() {
-            let u = match intrinsics {
-                Some(k) => k.undistort_pixel(p.pixel).0,
-                None => p.pixel.0,
-            };
+            let u = undistort(intrinsics, p.pixel).0;
             if !(u.x.is_finite() && u.y.is_finite()) {
                 return Err(degenerate(format!("floor point {i}: pixel cannot be undistorted")));
             }
@@ -222,20 +219,19 @@ impl FloorHomography {
         // other right singular vectors of the DLT system are an orthonormal
         // basis of the directions orthogonal to the solution.
         let denormalize = |h_norm: &Matrix3<f64>| t_undist_inv * h_norm * t_floor;
-        let residuals_of = |x: &DVector<f64>| {
+        let on_tangent_plane = |x: &DVector<f64>| {
             let mut h_norm = dlt.solution;
             for (k, direction) in dlt.tangent.iter().enumerate() {
                 h_norm += direction * x[k];
             }
-            let h = Homography::<FloorPoint, UndistortedPixel>::from_matrix(denormalize(&h_norm));
+            denormalize(&h_norm)
+        };
+        let residuals_of = |x: &DVector<f64>| {
+            let h = Homography::<FloorPoint, UndistortedPixel>::from_matrix(on_tangent_plane(x));
             raw_pixel_residuals(&h, intrinsics, points)
         };
         let minimum = lsq::minimize(DVector::zeros(8), residuals_of);
-        let mut h_norm = dlt.solution;
-        for (k, direction) in dlt.tangent.iter().enumerate() {
-            h_norm += direction * minimum.x[k];
-        }
-        let mut matrix = denormalize(&h_norm);
+        let mut matrix = on_tangent_plane(&minimum.x);
         let norm = matrix.norm();
         // Scale to unit norm with the floor points in front (w > 0): a
         // canonical form for the cache file and the pose decomposition.
@@ -277,26 +273,29 @@ impl FloorHomography {
 
     /// A raw pixel to the floor point (z = 0) it sees.
     pub fn pixel_to_floor(&self, pixel: PixelPoint) -> Option<FloorPoint> {
-        let undistorted = match &self.intrinsics {
-            Some(k) => k.undistort_pixel(pixel),
-            None => UndistortedPixel(pixel.0),
-        };
-        self.undistorted_to_floor(undistorted)
+        self.undistorted_to_floor(undistort(self.intrinsics.as_ref(), pixel))
     }
 
     /// A floor point (z = 0) to the raw pixel where it is seen.
     pub fn floor_to_pixel(&self, point: FloorPoint) -> Option<PixelPoint> {
-        let undistorted = self.floor_to_undistorted(point)?;
-        Some(match &self.intrinsics {
-            Some(k) => k.distort_pixel(undistorted),
-            None => PixelPoint(undistorted.0),
-        })
+        Some(distort(self.intrinsics.as_ref(), self.floor_to_undistorted(point)?))
     }
 
     /// Reprojection (raw px) and floor (cm) residuals over `points`.
     pub fn residuals(&self, points: &[FloorReference]) -> Residuals {
         Residuals::measure(points, |w| self.floor_to_pixel(w), |p| self.pixel_to_floor(p))
     }
+}
+
+/// A raw pixel undistorted with camera_info's model; as is without one
+/// (the camera is then distortion-free, rig.md).
+fn undistort(intrinsics: Option<&Intrinsics>, pixel: PixelPoint) -> UndistortedPixel {
+    intrinsics.map_or(UndistortedPixel(pixel.0), |k| k.undistort_pixel(pixel))
+}
+
+/// The inverse of [`undistort`].
+fn distort(intrinsics: Option<&Intrinsics>, pixel: UndistortedPixel) -> PixelPoint {
+    intrinsics.map_or(PixelPoint(pixel.0), |k| k.distort_pixel(pixel))
 }
 
 /// Raw-pixel reprojection residuals (u, v interleaved) of a floor-to-image
@@ -310,10 +309,7 @@ fn raw_pixel_residuals(
     let mut r = DVector::zeros(2 * points.len());
     for (i, p) in points.iter().enumerate() {
         let w = (h.matrix() * Vector3::new(p.world.0.x, p.world.0.y, 1.0)).z;
-        let predicted = h.apply(p.world).filter(|_| w > 0.0).map(|u| match intrinsics {
-            Some(k) => k.distort_pixel(u).0,
-            None => u.0,
-        });
+        let predicted = h.apply(p.world).filter(|_| w > 0.0).map(|u| distort(intrinsics, u).0);
         match predicted {
             Some(q) => {
                 r[2 * i] = q.x - p.pixel.0.x;

@@ -49,9 +49,9 @@ where
     }
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
-        let m = (self.residuals_of)(&self.x).len();
         let n = self.x.len();
-        let mut jacobian = DMatrix::zeros(m, n);
+        // Sized by the first column: the residual count is the problem's.
+        let mut jacobian = DMatrix::zeros(0, n);
         let mut probe = self.x.clone();
         for j in 0..n {
             // Relative step: the cube root of machine epsilon is the optimum
@@ -65,6 +65,9 @@ where
             let column = (plus - minus) / (2.0 * step);
             if column.iter().any(|v| !v.is_finite()) {
                 return None;
+            }
+            if j == 0 {
+                jacobian = DMatrix::zeros(column.len(), n);
             }
             jacobian.set_column(j, &column);
         }
