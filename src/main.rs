@@ -11,11 +11,26 @@ fn main() -> ExitCode {
     match cli::run(cli::Cli::parse()) {
         Ok(code) => code,
         Err(err) => {
-            // `{:#}` prints the whole chain of causes on one line.
-            eprintln!("nadir: error: {err:#}");
+            eprintln!("nadir: error: {}", error_chain(&err));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The chain of causes on one line, each said once: an error whose text
+/// already quotes its cause (as thiserror's `{source}` does) does not get
+/// it repeated.
+fn error_chain(err: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in err.chain().map(ToString::to_string) {
+        if !text.contains(&cause) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&cause);
+        }
+    }
+    text
 }
 
 /// The Vulkan loader (probed for `--backend auto|gpu`) complains on stderr

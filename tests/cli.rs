@@ -8,7 +8,7 @@ fn every_subcommand_help_teaches_beyond_its_summary() {
         ("sim", "nadir sim SCENE OUTDIR"),
         ("calibrate", "rig.calib.json"),
         ("run", "--network-timeout-ms"),
-        ("run", "Ctrl-C stops at once"),
+        ("run", "SIGTERM stops at once"),
         ("demo", "nadir demo"),
         ("bench", "end to end against decoding with the same"),
         ("score", "nadir score DIR/truth.csv poses.jsonl"),

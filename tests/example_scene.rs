@@ -171,9 +171,9 @@ fn a_live_source_that_is_not_up_yet_is_connected_when_it_appears_and_ctrl_c_drai
     assert!(status.success());
     let output = child.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "{stderr}");
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
     assert!(stderr.contains("connected to file://"), "{stderr}");
-    assert!(stderr.contains("stopped early"), "{stderr}");
+    assert!(stderr.contains("interrupted (SIGINT)"), "{stderr}");
     let text = std::fs::read_to_string(&poses).unwrap();
     // cam0 (a file) gave amr-01 from the start; cam1 joined once it was up.
     assert!(text.lines().any(|l| l.contains("amr-02") && l.contains("\"cam1\"")), "{text}");

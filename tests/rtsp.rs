@@ -342,14 +342,15 @@ fn example_over_rtsp(name: &str, behaviours: [Behaviour; 2]) -> (std::path::Path
     (dir, server)
 }
 
-/// Starts `nadir run` on the folder's rig, lets it run, then Ctrl-C; waits
-/// at most `deadline` for it to end. Returns (exit success, stderr, poses).
+/// Starts `nadir run` on the folder's rig, waits until `ready` (log so far,
+/// whole pose lines), then Ctrl-C; waits
+/// at most `deadline` for it to end. Returns (exit code, stderr, poses).
 fn run_then_interrupt(
     dir: &Path,
     extra: &[&str],
-    run_for: Duration,
+    ready: impl Fn(&str, &[serde_json::Value]) -> bool,
     deadline: Duration,
-) -> (bool, String, Vec<serde_json::Value>) {
+) -> (Option<i32>, String, Vec<serde_json::Value>) {
     let poses = dir.join("poses.jsonl");
     let rig = dir.join("rig.json");
     let mut args = vec!["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"];
@@ -359,13 +360,36 @@ fn run_then_interrupt(
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut stderr = child.stderr.take().unwrap();
-    let collected = std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = stderr.read_to_string(&mut text);
-        text
-    });
-    std::thread::sleep(run_for);
+    let stderr = child.stderr.take().unwrap();
+    let log = Arc::new(std::sync::Mutex::new(String::new()));
+    let collected = {
+        let log = log.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let mut log = log.lock().unwrap();
+                log.push_str(&line);
+                log.push('\n');
+            }
+        })
+    };
+    // Driven by what the run has done, not by the clock: a loaded machine
+    // only makes the wait longer (bounded, generously, against a hang).
+    let read_lines = || -> Vec<serde_json::Value> {
+        let text = std::fs::read_to_string(&poses).unwrap_or_default();
+        // The last line may still be being written: only whole ones count.
+        text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
+    };
+    let waiting = Instant::now();
+    while !ready(&log.lock().unwrap(), &read_lines()) {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("nadir run ended ({status}) before it was ready:\n{}", log.lock().unwrap());
+        }
+        if waiting.elapsed() > Duration::from_secs(120) {
+            let _ = child.kill();
+            panic!("not ready in 120 s:\n{}", log.lock().unwrap());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let interrupted = Instant::now();
     assert!(std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
@@ -382,11 +406,12 @@ fn run_then_interrupt(
         }
         std::thread::sleep(Duration::from_millis(20));
     };
-    let stderr = collected.join().unwrap();
+    collected.join().unwrap();
+    let stderr = log.lock().unwrap().clone();
     let text = std::fs::read_to_string(&poses).unwrap_or_default();
     // Every line is whole: the stop drained and flushed.
     let lines = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
-    (status.success(), stderr, lines)
+    (status.code(), stderr, lines)
 }
 
 fn seen_by(lines: &[serde_json::Value], robot: &str, camera: &str) -> usize {
@@ -403,10 +428,16 @@ fn rtsp_cameras_are_tracked_and_a_dropped_connection_is_reconnected() {
     // cam1 hangs up after 12 frames (0.8 s) on every connection.
     let (dir, server) =
         example_over_rtsp("rtsp-drop", [Behaviour::Steady, Behaviour::DropAfter(30)]);
-    let (ok, stderr, lines) =
-        run_then_interrupt(&dir, &[], Duration::from_secs(4), Duration::from_secs(10));
-    assert!(ok, "{stderr}");
-    assert!(stderr.contains("stopped early"), "{stderr}");
+    // Ready once cam1 was connected again and both robots have lines
+    // enough (at real time that is some 4 s).
+    let ready = |_: &str, lines: &[serde_json::Value]| {
+        server.plays("cam1") >= 2
+            && seen_by(lines, "amr-01", "cam0") >= 30
+            && seen_by(lines, "amr-02", "cam1") >= 15
+    };
+    let (code, stderr, lines) = run_then_interrupt(&dir, &[], ready, Duration::from_secs(10));
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted (SIGINT)"), "{stderr}");
     assert!(stderr.contains("reconnecting"), "{stderr}");
     assert_eq!(server.plays("cam0"), 1, "{stderr}");
     assert!(server.plays("cam1") >= 2, "{} plays: {stderr}", server.plays("cam1"));
@@ -426,9 +457,13 @@ fn a_silent_rtsp_camera_times_out_and_reconnects_while_the_others_go_on() {
     let (dir, server) =
         example_over_rtsp("rtsp-silent", [Behaviour::Steady, Behaviour::FallSilentAfter(25)]);
     let extra = ["--network-timeout-ms", "700"];
-    let (ok, stderr, lines) =
-        run_then_interrupt(&dir, &extra, Duration::from_secs(4), Duration::from_secs(10));
-    assert!(ok, "{stderr}");
+    let ready = |log: &str, lines: &[serde_json::Value]| {
+        server.plays("cam1") >= 2
+            && log.contains("timed out")
+            && lines.iter().filter(|l| l["id"] == "amr-01").count() >= 30
+    };
+    let (code, stderr, lines) = run_then_interrupt(&dir, &extra, ready, Duration::from_secs(10));
+    assert_eq!(code, Some(130), "{stderr}");
     assert!(server.plays("cam1") >= 2, "{} plays: {stderr}", server.plays("cam1"));
     assert!(stderr.contains("stalled"), "{stderr}");
     assert!(stderr.contains("timed out"), "{stderr}");
@@ -436,13 +471,15 @@ fn a_silent_rtsp_camera_times_out_and_reconnects_while_the_others_go_on() {
         seen_by(&lines, "amr-02", "cam1") >= 5,
         "cam1 streamed before it fell silent: {stderr}"
     );
-    // cam0 was not held up: amr-01's lines have no gap longer than the
-    // stall bound (0.5 s) plus a frame.
+    // cam0 was not held up: had it waited for cam1's time-out (0.7 s) and
+    // reconnection (0.25 s back-off, then the 0.8 s to a first frame),
+    // amr-01's lines would have a gap of 1.7 s or more. The bound leaves a
+    // loaded machine's scheduling room above the 0.5 s stall bound.
     let times: Vec<f64> =
         lines.iter().filter(|l| l["id"] == "amr-01").map(|l| l["t"].as_f64().unwrap()).collect();
     assert!(times.len() >= 30, "{stderr}");
     let worst = times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
-    assert!(worst < 0.6, "longest gap {worst} s: {times:?}");
+    assert!(worst < 1.2, "longest gap {worst} s: {times:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -455,10 +492,12 @@ fn ctrl_c_ends_a_run_whose_camera_is_silent_without_waiting_out_the_timeout() {
         [Behaviour::FallSilentAfter(20), Behaviour::FallSilentAfter(3)],
     );
     let extra = ["--network-timeout-ms", "60000"];
-    let (ok, stderr, lines) =
-        run_then_interrupt(&dir, &extra, Duration::from_secs(2), Duration::from_secs(10));
-    assert!(ok, "{stderr}");
-    assert!(stderr.contains("stopped early"), "{stderr}");
+    // Ready once amr-01 has lines: cam0 then streams (or has fallen silent)
+    // and cam1 is still being probed, silent.
+    let ready = |_: &str, lines: &[serde_json::Value]| lines.iter().any(|l| l["id"] == "amr-01");
+    let (code, stderr, lines) = run_then_interrupt(&dir, &extra, ready, Duration::from_secs(10));
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted (SIGINT)"), "{stderr}");
     assert!(lines.iter().any(|l| l["id"] == "amr-01"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }

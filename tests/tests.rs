@@ -5,5 +5,6 @@ mod util;
 mod acceptance;
 mod cli;
 mod example_scene;
+mod inputs;
 mod rtsp;
 mod sim;

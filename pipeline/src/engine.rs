@@ -43,6 +43,14 @@ pub enum PipelineError {
         /// The camera_info's width and height.
         expected: (u32, u32),
     },
+    /// Cameras whose calibration `nadir calibrate` flags: their poses
+    /// would be off, so the pipeline refuses them unless
+    /// [`PipelineOptions::accept_flagged_calibration`] is set.
+    #[error("{}: their poses would be wrong; `nadir calibrate` shows the residuals. Fix the camera_info or the floor points, or accept the calibration as it is (nadir run --accept-flagged)", .cameras.join("; "))]
+    FlaggedCalibration {
+        /// Each flagged camera with its verdict, "camera \"cam0\": SUSPICIOUS: ...".
+        cameras: Vec<String>,
+    },
     /// A frame's planes do not match its size.
     #[error("camera {camera:?}: {source}")]
     Frame {
@@ -62,6 +70,9 @@ pub struct PipelineOptions {
     pub fit: FitOptions,
     /// The colour classification table (markers.md's defaults unless set).
     pub colours: Option<ColourTable>,
+    /// Run with cameras whose calibration is flagged (each is warned
+    /// about) instead of refusing them.
+    pub accept_flagged_calibration: bool,
 }
 
 /// Turns one camera's frames into its blob tables: the per-camera half of
@@ -147,6 +158,19 @@ impl Pipeline {
         let calibration = load_or_fit(&rig, &options.fit)?;
         if let Some(e) = &calibration.cache_write_error {
             tracing::warn!("calibration cache not written, the next run fits again: {e}");
+        }
+        let flagged: Vec<String> = calibration
+            .flagged()
+            .into_iter()
+            .map(|(camera, verdict)| format!("camera {camera:?}: calibration {verdict}"))
+            .collect();
+        if !flagged.is_empty() {
+            if !options.accept_flagged_calibration {
+                return Err(PipelineError::FlaggedCalibration { cameras: flagged });
+            }
+            for camera in &flagged {
+                tracing::warn!("{camera}: running with it as asked; its poses may be off");
+            }
         }
         Self::new(&rig, &calibration, options)
     }

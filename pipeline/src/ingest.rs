@@ -15,6 +15,8 @@ use std::time::Duration;
 use ffmpeg::{codec, decoder, format, frame, media, software::scaling, Dictionary, Rational};
 use ffmpeg_next as ffmpeg;
 
+use nadir_stitching::rig::redact_credentials;
+
 use crate::frame::YuvFrame;
 use crate::video::encode::init_ffmpeg;
 
@@ -53,6 +55,21 @@ pub enum IngestError {
         frame: u64,
         /// FFmpeg's reason.
         reason: String,
+    },
+    /// A file ended before the frames its container declares (or a read
+    /// error broke it off): truncated or corrupt.
+    #[error(
+        "camera {camera:?}: {source_name}: truncated or corrupt after {frames} frames ({why})"
+    )]
+    Truncated {
+        /// Camera name.
+        camera: String,
+        /// The file.
+        source_name: String,
+        /// Frames delivered.
+        frames: u64,
+        /// What gave it away.
+        why: String,
     },
 }
 
@@ -107,6 +124,12 @@ impl std::fmt::Debug for DecodedFrame {
 }
 
 impl DecodedFrame {
+    /// The decoder's width and height, in pixels (the planes handed on
+    /// by [`DecodedFrame::as_yuv`] drop an odd last column or row).
+    pub fn size(&self) -> (u32, u32) {
+        (self.frame.width(), self.frame.height())
+    }
+
     /// The planes as a borrowed [`YuvFrame`], without copying.
     pub fn as_yuv(&self) -> YuvFrame<'_> {
         YuvFrame {
@@ -135,6 +158,16 @@ pub struct VideoSource {
     delivered: u64,
     draining: bool,
     finished: bool,
+    /// Frames the container declares (files), to tell a truncated file's
+    /// end from a whole one's.
+    declared_frames: Option<u64>,
+    /// A regular file (not a URL, device or FIFO): its end may come early.
+    regular_file: bool,
+    /// Why reading broke off before the end, if it did.
+    broke_off: Option<String>,
+    /// For a stream without timestamps (a raw H.264 elementary stream):
+    /// the frame rate its frames are stamped from.
+    stamp_fps: Option<f64>,
 }
 
 impl std::fmt::Debug for VideoSource {
@@ -159,14 +192,16 @@ impl VideoSource {
         options: &SourceOptions,
     ) -> Result<Self, IngestError> {
         init_ffmpeg();
+        // Messages name the source without a URL's password.
+        let shown_name = redact_credentials(source_name).into_owned();
         let open_error = |reason: String| IngestError::Open {
             camera: camera.to_string(),
-            source_name: source_name.to_string(),
+            source_name: shown_name.clone(),
             reason,
         };
         let stream_error = |reason: String| IngestError::Stream {
             camera: camera.to_string(),
-            source_name: source_name.to_string(),
+            source_name: shown_name.clone(),
             reason,
         };
         let mut dictionary = Dictionary::new();
@@ -181,17 +216,22 @@ impl VideoSource {
         } else if source_name.contains("://") {
             dictionary.set("rw_timeout", &options.network_timeout.as_micros().to_string());
         }
-        if !source_name.contains("://") && !std::path::Path::new(source_name).exists() {
+        let is_path = !source_name.contains("://");
+        if is_path && !std::path::Path::new(source_name).exists() {
             return Err(open_error("no such file".into()));
         }
+        // A path that exists is a file, even if its name has a colon
+        // ("cam0:a.mp4" would be taken for protocol "cam0").
+        let ffmpeg_name =
+            if is_path { format!("file:{source_name}") } else { source_name.to_string() };
         let input = if source_name.starts_with("/dev/") {
             open_device(source_name, dictionary).map_err(open_error)?
         } else if let Some(interrupt) = options.interrupt.clone() {
             let interrupted = move || interrupt.load(Ordering::Relaxed);
-            format::input_with_interrupt_and_dictionary(&source_name, interrupted, dictionary)
+            format::input_with_interrupt_and_dictionary(&ffmpeg_name, interrupted, dictionary)
                 .map_err(|e| open_error(e.to_string()))?
         } else {
-            format::input_with_dictionary(&source_name, dictionary)
+            format::input_with_dictionary(&ffmpeg_name, dictionary)
                 .map_err(|e| open_error(e.to_string()))?
         };
         let stream = input
@@ -200,6 +240,9 @@ impl VideoSource {
             .ok_or_else(|| stream_error("no video stream".into()))?;
         let stream_index = stream.index();
         let time_base = stream.time_base();
+        let declared_frames = u64::try_from(stream.frames()).ok().filter(|&n| n > 0);
+        // Only a regular file has an end that can come too soon.
+        let regular_file = is_path && std::fs::metadata(source_name).is_ok_and(|m| m.is_file());
         let mut context = codec::context::Context::from_parameters(stream.parameters())
             .map_err(|e| stream_error(format!("unsupported codec parameters: {e}")))?;
         context.set_threading(codec::threading::Config {
@@ -212,9 +255,12 @@ impl VideoSource {
             decoder.skip_loop_filter(codec::discard::Discard::All);
         }
         let decoder = decoder.video().map_err(|e| stream_error(format!("no decoder: {e}")))?;
+        if let Some(reason) = colourless(decoder.format()) {
+            return Err(stream_error(reason));
+        }
         Ok(Self {
             camera: camera.to_string(),
-            source_name: source_name.to_string(),
+            source_name: shown_name,
             input,
             decoder,
             stream_index,
@@ -225,6 +271,10 @@ impl VideoSource {
             delivered: 0,
             draining: false,
             finished: false,
+            declared_frames: declared_frames.filter(|_| regular_file),
+            regular_file,
+            broke_off: None,
+            stamp_fps: None,
         })
     }
 
@@ -245,9 +295,10 @@ impl VideoSource {
         self.delivered
     }
 
-    /// The next frame, `Ok(None)` at the end of the stream. A stream that
-    /// breaks off mid-way (a truncated file) ends with `Ok(None)` after the
-    /// last whole frame; FFmpeg logs what it skipped.
+    /// The next frame, `Ok(None)` at the end of the stream. A file that
+    /// breaks off mid-way (truncated, or corrupt past repair) delivers its
+    /// last whole frame, then [`IngestError::Truncated`] once, then
+    /// `Ok(None)`.
     pub fn next_frame(&mut self) -> Result<Option<DecodedFrame>, IngestError> {
         loop {
             if self.finished {
@@ -257,7 +308,15 @@ impl VideoSource {
                 Ok(()) => return self.deliver().map(Some),
                 Err(ffmpeg::Error::Eof) => {
                     self.finished = true;
-                    return Ok(None);
+                    return match self.truncation() {
+                        Some(why) => Err(IngestError::Truncated {
+                            camera: self.camera.clone(),
+                            source_name: self.source_name.clone(),
+                            frames: self.delivered,
+                            why,
+                        }),
+                        None => Ok(None),
+                    };
                 }
                 Err(ffmpeg::Error::Other { errno }) if errno == ffmpeg::error::EAGAIN => {}
                 Err(e) => return Err(self.decode_error(e.to_string())),
@@ -289,9 +348,15 @@ impl VideoSource {
                 // A stop request broke off the read (the interrupt flag).
                 Err(ffmpeg::Error::Exit) => break,
                 Err(e) => {
-                    // A read error mid-file (truncation) ends the stream cleanly.
-                    tracing::warn!(camera = %self.camera, source = %self.source_name,
-                        "stream ended early after {} frames: {e}", self.delivered);
+                    // Mid-file (truncation), the frames in the decoder are
+                    // still delivered, then the end is an error; a live
+                    // stream just ends (and the runner reconnects it).
+                    if self.regular_file {
+                        self.broke_off = Some(format!("read error: {e}"));
+                    } else {
+                        tracing::warn!(camera = %self.camera, source = %self.source_name,
+                            "stream broke off after {} frames: {e}", self.delivered);
+                    }
                     break;
                 }
             }
@@ -300,19 +365,62 @@ impl VideoSource {
         self.decoder.send_eof().map_err(|e| self.decode_error(e.to_string()))
     }
 
+    /// Why the stream's end is not a whole file's end, if it is not.
+    fn truncation(&self) -> Option<String> {
+        if let Some(why) = &self.broke_off {
+            return Some(why.clone());
+        }
+        // One frame of slack: an edit list may hide a frame the index counts.
+        let declared = self.declared_frames?;
+        (self.delivered + 1 < declared).then(|| format!("the container declares {declared}"))
+    }
+
     fn deliver(&mut self) -> Result<DecodedFrame, IngestError> {
-        let pts = self.decoded.pts().or(self.decoded.timestamp()).unwrap_or(self.delivered as i64);
-        let start = *self.start_pts.get_or_insert(pts);
-        let t_s = (pts - start) as f64 * f64::from(self.time_base);
         let index = self.delivered;
+        let t_s = match self.decoded.pts().or(self.decoded.timestamp()) {
+            Some(pts) => {
+                let start = *self.start_pts.get_or_insert(pts);
+                (pts - start) as f64 * f64::from(self.time_base)
+            }
+            None => index as f64 / self.stamp_fps(),
+        };
         self.delivered += 1;
         let frame = self.take_as_yuv420p()?;
         Ok(DecodedFrame { t_s, index, frame })
     }
 
+    /// The frame rate that frames without a timestamp are stamped from,
+    /// warned about once: the stream's declared rate, else 30 fps.
+    fn stamp_fps(&mut self) -> f64 {
+        if let Some(fps) = self.stamp_fps {
+            return fps;
+        }
+        let stream = self.input.stream(self.stream_index);
+        let declared = stream
+            .map(|s| [s.avg_frame_rate(), s.rate()])
+            .into_iter()
+            .flatten()
+            .find(|r| r.numerator() > 0 && r.denominator() > 0)
+            .map(f64::from);
+        let fps = declared.unwrap_or(30.0);
+        tracing::warn!(
+            "camera {:?}: {} has no timestamps (a raw elementary stream?): frames are stamped from {}",
+            self.camera,
+            self.source_name,
+            match declared {
+                Some(fps) => format!("its frame rate, {fps:.3} fps"),
+                None => "30 fps (it declares no frame rate)".to_string(),
+            }
+        );
+        *self.stamp_fps.insert(fps)
+    }
+
     fn take_as_yuv420p(&mut self) -> Result<frame::Video, IngestError> {
         let (format, width, height) =
             (self.decoded.format(), self.decoded.width(), self.decoded.height());
+        if let Some(reason) = colourless(format) {
+            return Err(self.decode_error(reason));
+        }
         if format == format::Pixel::YUV420P {
             let mut out = frame::Video::empty();
             // Moves FFmpeg's reference: no pixel is copied.
@@ -352,6 +460,18 @@ impl VideoSource {
             reason,
         }
     }
+}
+
+/// Why a pixel format cannot carry colour markers, if it cannot (grey,
+/// grey with alpha).
+fn colourless(format: format::Pixel) -> Option<String> {
+    let components = format.descriptor()?.nb_components();
+    (components < 3).then(|| {
+        format!(
+            "no colour in this stream (pixel format {}): colour markers cannot be read",
+            format.descriptor().map_or("?", |d| d.name())
+        )
+    })
 }
 
 /// Decodes every source to its end, each on its own thread (as `nadir run`
@@ -444,7 +564,7 @@ mod tests {
     }
 
     #[test]
-    fn a_truncated_file_ends_cleanly_and_a_corrupt_one_is_an_error_or_ends() {
+    fn a_truncated_file_is_named_after_its_last_frame_and_a_corrupt_one_is_an_error() {
         let bytes = std::fs::read(example("cam1.mp4")).unwrap();
         let dir = std::env::temp_dir().join(format!("nadir-ingest-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -454,17 +574,21 @@ mod tests {
         match VideoSource::open("camT", truncated.to_str().unwrap(), &SourceOptions::default()) {
             Ok(mut source) => {
                 let mut frames = 0;
-                loop {
+                let error = loop {
                     match source.next_frame() {
                         Ok(Some(_)) => frames += 1,
-                        Ok(None) => break,
-                        Err(e) => {
-                            assert!(e.to_string().contains("camT"), "{e}");
-                            break;
-                        }
+                        Ok(None) => panic!("a truncated file ended as if whole, after {frames}"),
+                        Err(e) => break e.to_string(),
                     }
-                }
-                assert!(frames <= 30);
+                };
+                assert!(frames < 30);
+                let named = format!(
+                    "camT\": {}: truncated or corrupt after {frames} frames",
+                    truncated.display()
+                );
+                assert!(error.contains(&named), "{error}");
+                // Said once; the end after it is quiet.
+                assert_eq!(source.next_frame().unwrap().map(|f| f.index), None);
             }
             // A truncated MP4 may lose its index (moov) entirely: then open fails, naming it.
             Err(e) => {

@@ -12,13 +12,13 @@
 //! - A stop request (Ctrl-C) ends the cameras; every table already
 //!   received is tracked and written before `run` returns.
 
-use std::collections::{HashSet, VecDeque};
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
-use nadir_stitching::rig::is_live_source;
+use nadir_stitching::rig::{is_live_source, redact_credentials};
 use nadir_tracking::BlobTable;
 
 use crate::detect::gpu::{GpuDetectError, GpuDetector, Ticket};
@@ -89,6 +89,9 @@ pub struct RunOptions {
     /// is assembled (at most [`crate::detect::gpu::MAX_IN_FLIGHT`]); live
     /// and paced runs always take 1, each set collected at once.
     pub gpu_sets_in_flight: usize,
+    /// Files start over at their end, their times running on, until a
+    /// stop (demos, soak tests).
+    pub loop_files: bool,
 }
 
 impl Default for RunOptions {
@@ -101,6 +104,7 @@ impl Default for RunOptions {
             queue_depth: 4,
             max_frame_sets: None,
             gpu_sets_in_flight: 3,
+            loop_files: false,
         }
     }
 }
@@ -126,6 +130,29 @@ pub enum RunError {
     GpuDetect(#[from] GpuDetectError),
 }
 
+/// How a camera's part in a run ended.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub enum CameraEnd {
+    /// Still delivering (or still connecting) when the run stopped: a stop
+    /// request, or `max_frame_sets` reached.
+    #[default]
+    Stopped,
+    /// Its stream ended by itself, whole.
+    EndOfStream,
+    /// It could not be opened, or failed or ended early: why.
+    Failed(String),
+}
+
+impl CameraEnd {
+    /// Why the camera failed, if it did.
+    pub fn error(&self) -> Option<&str> {
+        match self {
+            CameraEnd::Failed(why) => Some(why),
+            CameraEnd::Stopped | CameraEnd::EndOfStream => None,
+        }
+    }
+}
+
 /// Per-camera counters of a run.
 #[derive(Debug, Clone, Default)]
 pub struct CameraStats {
@@ -141,8 +168,8 @@ pub struct CameraStats {
     pub decode_s: f64,
     /// Seconds spent detecting.
     pub detect_s: f64,
-    /// Why the camera ended early, if it did.
-    pub error: Option<String>,
+    /// How it ended.
+    pub end: CameraEnd,
 }
 
 /// What a run did.
@@ -158,9 +185,10 @@ pub struct RunStats {
     pub track_s: f64,
     /// Wall-clock seconds of the run.
     pub wall_s: f64,
-    /// Decode-to-pose latency of each frame set, seconds (the oldest frame
-    /// of the set, from its decoder's delivery to its lines' flush).
-    pub latencies_s: Vec<f64>,
+    /// Decode-to-pose latency of the frame sets (the oldest frame of each
+    /// set, from its decoder's delivery to its lines' flush): a histogram of
+    /// fixed size, however long the run.
+    pub latency: LatencyHistogram,
     /// Distinct tracks that wrote lines.
     pub tracks: u64,
     /// Whether a stop request ended the run.
@@ -172,20 +200,59 @@ pub struct RunStats {
 impl RunStats {
     /// The p-th percentile (0..=100) of the latencies, seconds.
     pub fn latency_percentile_s(&self, p: f64) -> Option<f64> {
-        let mut sorted = self.latencies_s.clone();
-        if sorted.is_empty() {
-            return None;
-        }
-        sorted.sort_by(f64::total_cmp);
-        let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
-        Some(sorted[rank.min(sorted.len() - 1)])
+        self.latency.percentile_s(p)
+    }
+}
+
+/// Latencies, to 0.1 % from 1 us to an hour, in a fixed ~200 KB whatever
+/// the run's length (an HDR histogram): a run that lasts days keeps flat
+/// memory.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram(hdrhistogram::Histogram<u64>);
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        let histogram = hdrhistogram::Histogram::new_with_bounds(1, Self::MAX_US, 3)
+            .expect("constant bounds are valid");
+        Self(histogram)
+    }
+}
+
+impl LatencyHistogram {
+    /// The longest latency recorded as itself; longer ones count as this.
+    const MAX_US: u64 = 3_600_000_000;
+
+    /// Records one latency.
+    pub fn record(&mut self, latency: Duration) {
+        let us = u64::try_from(latency.as_micros()).unwrap_or(u64::MAX).clamp(1, Self::MAX_US);
+        self.0.record(us).expect("clamped into the histogram's bounds");
+    }
+
+    /// How many latencies were recorded.
+    pub fn len(&self) -> u64 {
+        self.0.len()
+    }
+
+    /// Whether none was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// The p-th percentile (0..=100), seconds; `None` when empty.
+    pub fn percentile_s(&self, p: f64) -> Option<f64> {
+        (!self.0.is_empty()).then(|| 1e-6 * self.0.value_at_quantile(p / 100.0) as f64)
+    }
+
+    /// Forgets every latency (for windowed figures).
+    pub fn clear(&mut self) {
+        self.0.reset();
     }
 }
 
 /// What a camera thread sends.
 enum CameraMessage {
     Frame { t_s: f64, payload: Payload, delivered: Instant, decode_s: f64, detect_s: f64 },
-    End { error: Option<String> },
+    End(CameraEnd),
 }
 
 /// A camera's contribution to a frame set: its blob table (CPU backend,
@@ -208,6 +275,37 @@ pub struct Progress<'a> {
     /// Decode-to-pose latency of this set, seconds.
     pub latency_s: Option<f64>,
 }
+
+/// Whether a camera's `video` streams live: a URL or a device
+/// ([`is_live_source`]), or a path that is no regular file (a FIFO, a
+/// socket, a character device). Such a source delivers when its writer
+/// does, may block forever in its open, and cannot be read in lock-step
+/// with files: it connects in its own thread, is stamped on arrival and
+/// is connected again when it ends.
+pub fn streams_live(video: &str) -> bool {
+    is_live_source(video) || is_special_file(video)
+}
+
+#[cfg(unix)]
+fn is_special_file(path: &str) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    // metadata() does not open the file, so a FIFO without a writer
+    // answers at once.
+    std::fs::metadata(path).is_ok_and(|m| {
+        let kind = m.file_type();
+        kind.is_fifo() || kind.is_socket() || kind.is_char_device() || kind.is_block_device()
+    })
+}
+
+#[cfg(not(unix))]
+fn is_special_file(_path: &str) -> bool {
+    false
+}
+
+/// How long a stopped run waits for its camera threads before leaving
+/// behind one that is stuck in an open or read that FFmpeg cannot break
+/// off (a FIFO with no writer blocks in the kernel's open).
+const CAMERA_STOP_GRACE: Duration = Duration::from_millis(500);
 
 /// Runs `pipeline` over `sources` (rig order: name, video) into `sink`.
 pub fn run(
@@ -238,7 +336,7 @@ pub fn run(
     let mut receivers = Vec::new();
     let mut handles = Vec::new();
     let mut first_error = None;
-    let live_sources: Vec<bool> = sources.iter().map(|(_, video)| is_live_source(video)).collect();
+    let live_sources: Vec<bool> = sources.iter().map(|(_, video)| streams_live(video)).collect();
     // Files are opened first, so that paced (realtime) cameras share one
     // clock origin and frames of one timestamp are released together. A
     // live source (URL, device) connects in its own thread, so that one
@@ -254,7 +352,7 @@ pub fn run(
                 Ok(source) => Some(Some(source)),
                 Err(e) => {
                     tracing::error!("{e}");
-                    stats.cameras[camera].error = Some(e.to_string());
+                    stats.cameras[camera].end = CameraEnd::Failed(e.to_string());
                     first_error.get_or_insert(e);
                     None
                 }
@@ -287,11 +385,16 @@ pub fn run(
         let live = live_sources[camera];
         let depth = if live { live_queue_depth } else { options.queue_depth };
         let (sender, receiver) = bounded(depth.max(1));
-        let reconnect = live.then(|| Reconnect {
+        let reopen = Reconnect {
             camera_name: name.clone(),
             source_name: video.clone(),
             options: source_options.clone(),
-        });
+        };
+        let (reconnect, replay) = match (live, options.loop_files) {
+            (true, _) => (Some(reopen), None),
+            (false, true) => (None, Some(reopen)),
+            (false, false) => (None, None),
+        };
         let thread_stop = stop.clone();
         let colours = colours.clone();
         let oldest = receiver.clone();
@@ -311,13 +414,14 @@ pub fn run(
                     live,
                     pacing,
                     reconnect,
+                    replay,
                     clock_origin: pace_origin,
                     fps_slot,
                 };
                 camera_thread(setup, source, sender, oldest, &dropped, &thread_stop)
             })
             .expect("spawning a camera thread");
-        handles.push(handle);
+        handles.push((camera, handle));
         receivers.push(Some(receiver));
     }
     if receivers.iter().all(Option::is_none) {
@@ -331,7 +435,7 @@ pub fn run(
     let mut writer = SetWriter {
         sink,
         drop_counters: &drop_counters,
-        tracks_seen: HashSet::new(),
+        newest_track: None,
         progress: &mut progress,
     };
     // GPU sets in flight: files keep the device busy while the next set is
@@ -344,10 +448,23 @@ pub fn run(
     let mut in_flight: VecDeque<GpuSet> = VecDeque::new();
     let mut last_t_s: Option<f64> = None;
     let mut sets_assembled = 0u64;
+    // When the stop came: cameras have CAMERA_STOP_GRACE from then to end.
+    let mut stopping: Option<Instant> = None;
     let result = loop {
         if options.max_frame_sets.is_some_and(|max| sets_assembled >= max) {
             stop.store(true, Ordering::Relaxed);
             break Ok(());
+        }
+        if stop.load(Ordering::Relaxed)
+            && stopping.get_or_insert_with(Instant::now).elapsed() >= CAMERA_STOP_GRACE
+        {
+            // A camera with nothing queued that has not ended by now is
+            // stuck where FFmpeg cannot break off: the run ends without it.
+            for receiver in &mut receivers {
+                if receiver.as_ref().is_some_and(Receiver::is_empty) {
+                    *receiver = None;
+                }
+            }
         }
         // Fill every live camera's head, waiting a bounded time for each.
         for camera in 0..cameras {
@@ -372,11 +489,11 @@ pub fn run(
                     stalled[camera] = false;
                     heads[camera] = Some((t_s, payload, delivered));
                 }
-                Ok(CameraMessage::End { error }) => {
-                    if let Some(e) = &error {
+                Ok(CameraMessage::End(end)) => {
+                    if let Some(e) = end.error() {
                         tracing::error!("camera {:?} ended: {e}", sources[camera].0);
                     }
-                    stats.cameras[camera].error = error;
+                    stats.cameras[camera].end = end;
                     receivers[camera] = None;
                 }
                 Err(RecvTimeoutError::Timeout) => {
@@ -479,8 +596,20 @@ pub fn run(
     stop.store(true, Ordering::Relaxed);
     // Unblock camera threads waiting on a full queue, then join them.
     drop(receivers);
-    for handle in handles {
-        let _ = handle.join();
+    let grace_ends = stopping.unwrap_or_else(Instant::now) + CAMERA_STOP_GRACE;
+    for (camera, handle) in handles {
+        while !handle.is_finished() && Instant::now() < grace_ends {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        if handle.is_finished() {
+            let _ = handle.join();
+        } else {
+            tracing::warn!(
+                "camera {:?} did not stop (blocked opening or reading {}): left behind",
+                sources[camera].0,
+                redact_credentials(&sources[camera].1)
+            );
+        }
     }
     for (camera, counter) in drop_counters.iter().enumerate() {
         stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
@@ -506,7 +635,7 @@ struct GpuSet {
 struct SetWriter<'a, P: FnMut(Progress<'_>)> {
     sink: &'a mut PoseWriter,
     drop_counters: &'a [Arc<AtomicU64>],
-    tracks_seen: HashSet<u64>,
+    newest_track: Option<u64>,
     progress: &'a mut P,
 }
 
@@ -528,10 +657,20 @@ impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
         let write_span = tracing::info_span!("write", lines = lines.len()).entered();
         self.sink.write_frame_set(&lines)?;
         drop(write_span);
-        let latency_s = oldest_delivery.map(|d| d.elapsed().as_secs_f64());
-        stats.latencies_s.extend(latency_s);
-        self.tracks_seen.extend(lines.iter().map(|l| l.track));
-        stats.tracks = self.tracks_seen.len() as u64;
+        let latency = oldest_delivery.map(|d| d.elapsed());
+        if let Some(latency) = latency {
+            stats.latency.record(latency);
+        }
+        let latency_s = latency.map(|l| l.as_secs_f64());
+        // Track numbers rise and are never reused, and lines come in
+        // ascending number: a number above the newest seen is a new track.
+        // (Counted, not remembered: memory stays flat however many tracks.)
+        for line in &lines {
+            if self.newest_track.is_none_or(|newest| line.track > newest) {
+                self.newest_track = Some(line.track);
+                stats.tracks += 1;
+            }
+        }
         stats.pose_lines += lines.len() as u64;
         stats.frame_sets += 1;
         for (camera, counter) in self.drop_counters.iter().enumerate() {
@@ -595,6 +734,8 @@ struct CameraSetup<'a> {
     pacing: Option<Instant>,
     /// For live sources: how to connect again after a failure or an end.
     reconnect: Option<Reconnect>,
+    /// For files played in a loop: how to open them again at their end.
+    replay: Option<Reconnect>,
     /// The run's clock origin: live frames are stamped on this clock
     /// ([`LiveClock`]).
     clock_origin: Instant,
@@ -701,7 +842,7 @@ fn connect(reconnect: &Reconnect, mut wait: Duration, stop: &AtomicBool) -> Opti
                 tracing::info!(
                     "camera {:?}: connected to {}",
                     reconnect.camera_name,
-                    reconnect.source_name
+                    redact_credentials(&reconnect.source_name)
                 );
                 return Some(source);
             }
@@ -737,6 +878,7 @@ fn camera_thread(
         live,
         pacing,
         reconnect,
+        replay,
         clock_origin,
         fps_slot,
     } = setup;
@@ -759,9 +901,12 @@ fn camera_thread(
     let mut live_clock = connected(&source);
     let mut detector = CameraDetector::new(camera);
     let mut first_size = None;
-    let error = loop {
+    // Files in a loop: the offset of this pass's times, the last time sent.
+    let mut replay_offset_s = 0.0;
+    let mut last_file_t_s: Option<f64> = None;
+    let end = loop {
         if stop.load(Ordering::Relaxed) {
-            break None;
+            break CameraEnd::Stopped;
         }
         let decode_started = Instant::now();
         let decode_span = tracing::info_span!("decode", camera).entered();
@@ -772,11 +917,11 @@ fn camera_thread(
             // A live source that ends or breaks is connected again.
             (ended_or_failed, Some(reconnect)) => {
                 if stop.load(Ordering::Relaxed) {
-                    break None;
+                    break CameraEnd::Stopped;
                 }
                 let why = match ended_or_failed {
                     Err(e) => e.to_string(),
-                    _ => format!("{} ended", reconnect.source_name),
+                    _ => format!("{} ended", redact_credentials(&reconnect.source_name)),
                 };
                 tracing::warn!("camera {:?}: {why}; reconnecting", reconnect.camera_name);
                 match connect(reconnect, RECONNECT_BACKOFF.0, stop) {
@@ -785,26 +930,43 @@ fn camera_thread(
                         live_clock = connected(&source);
                         continue;
                     }
-                    None => break None,
+                    None => break CameraEnd::Stopped,
                 }
             }
-            (Ok(None), None) => break None,
-            (Err(e), None) => break Some(e.to_string()),
+            (Ok(None), None) => match &replay {
+                // In a loop: the file starts over, its times running on.
+                Some(replay) => match VideoSource::open(
+                    &replay.camera_name,
+                    &replay.source_name,
+                    &replay.options,
+                ) {
+                    Ok(again) => {
+                        let period_s = 1.0 / source.declared_fps().unwrap_or(30.0);
+                        replay_offset_s = last_file_t_s.map_or(0.0, |t| t + period_s);
+                        source = again;
+                        continue;
+                    }
+                    Err(e) => break CameraEnd::Failed(e.to_string()),
+                },
+                None => break CameraEnd::EndOfStream,
+            },
+            (Err(e), None) => break CameraEnd::Failed(e.to_string()),
         };
-        let size = (frame.as_yuv().width, frame.as_yuv().height);
+        let size = frame.size();
         let (expected, said_by) = match expected_size {
             Some(expected) => (expected, "its camera_info says"),
             // Without camera_info the first frame fixes the size.
             None => (*first_size.get_or_insert(size), "its first frame was"),
         };
         if size != expected {
-            break Some(format!(
+            break CameraEnd::Failed(format!(
                 "frame {} is {}x{}, {said_by} {}x{}: resolution changed, the calibration does not apply",
                 frame.index, size.0, size.1, expected.0, expected.1
             ));
         }
+        let file_t_s = frame.t_s + replay_offset_s;
         if let Some(origin) = pacing {
-            let due = Duration::from_secs_f64(frame.t_s.max(0.0));
+            let due = Duration::from_secs_f64(file_t_s.max(0.0));
             if let Some(wait) = due.checked_sub(origin.elapsed()) {
                 std::thread::sleep(wait);
             }
@@ -821,17 +983,17 @@ fn camera_thread(
                 }
             }
         } else {
-            frame.t_s
+            *last_file_t_s.insert(file_t_s)
         };
         let detect_span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         let payload = match detect_with {
             Some(colours) => match detector.detect(colours, &frame.as_yuv()) {
                 Ok(table) => Payload::Table(table),
-                Err(e) => break Some(format!("frame {}: {e}", frame.index)),
+                Err(e) => break CameraEnd::Failed(format!("frame {}: {e}", frame.index)),
             },
             None => match frame.as_yuv().validate() {
                 Ok(()) => Payload::Frame(frame),
-                Err(e) => break Some(format!("frame {}: {e}", frame.index)),
+                Err(e) => break CameraEnd::Failed(format!("frame {}: {e}", frame.index)),
             },
         };
         drop(detect_span);
@@ -867,7 +1029,7 @@ fn camera_thread(
             }
         }
     };
-    let _ = sender.send_timeout(CameraMessage::End { error }, Duration::from_millis(500));
+    let _ = sender.send_timeout(CameraMessage::End(end), Duration::from_millis(500));
 }
 
 #[cfg(test)]

@@ -61,7 +61,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         dry_run: false,
     })?;
     let poses = args.dir.join("poses.jsonl");
-    let (stats, _) = run_cmd::run_rig(&run_cmd::Args {
+    let (stats, _, _) = run_cmd::run_rig(&run_cmd::Args {
         rig: rig.clone(),
         out: Some(poses.clone()),
         backend: run_cmd::Backend::Auto,
@@ -72,6 +72,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         stall_timeout_ms: 500,
         network_timeout_ms: 5000,
         max_frame_sets: None,
+        accept_flagged: false,
+        loop_files: false,
+        status_interval: None,
         trace: None,
         quiet: false,
     })?;

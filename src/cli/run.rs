@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -10,9 +10,10 @@ use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
 use nadir::pipeline::ingest::SourceOptions;
-use nadir::pipeline::runner::{self, RunOptions, RunStats};
+use nadir::pipeline::runner::{self, CameraEnd, RunOptions, RunStats};
 use nadir::pipeline::sink::PoseWriter;
 use nadir::stitching::Rig;
+use signal_hook::consts::{SIGINT, SIGTERM};
 
 /// Track every robot of a rig's cameras; write one pose line per robot per frame set.
 ///
@@ -27,9 +28,18 @@ use nadir::stitching::Rig;
 /// recorded speed. Live sources connect in the background, are connected
 /// again (backoff 0.25 s to 8 s) when they end, break or stay silent
 /// longer than --network-timeout-ms, and drop their oldest frames when
-/// nadir falls behind, counted in the summary. Ctrl-C stops at once, even
-/// a silent camera's read: every frame set already decoded is tracked and
-/// written.
+/// nadir falls behind, counted in the summary; so does a FIFO or other
+/// non-regular file. Ctrl-C (SIGINT) or SIGTERM stops at once, even a
+/// silent camera's read: every frame set already decoded is tracked and
+/// written, and the exit status is 130 or 143.
+///
+/// A camera whose calibration `nadir calibrate` flags (exit status 2
+/// there) is refused unless --accept-flagged is given.
+///
+/// Exit status: 0 every camera ran to its end; 1 an error (named);
+/// 3 a camera failed or ended early (truncated, corrupt, colourless, a
+/// resolution change: see the summary's last column); 130 / 143 stopped
+/// by SIGINT / SIGTERM.
 ///
 /// Pose lines (markers.md): {"t", "frame", "track", "id", "code", "x", "y",
 /// "heading", "cameras"}; x, y in floor metres of the marker centre; a
@@ -75,6 +85,20 @@ pub struct Args {
     /// Stop after this many frame sets.
     #[arg(long, value_name = "N")]
     pub max_frame_sets: Option<u64>,
+    /// Play file sources over and over, their times running on, until
+    /// Ctrl-C (demos, soak tests).
+    #[arg(long = "loop")]
+    pub loop_files: bool,
+    /// Every SECONDS, a status line on stderr: frame sets/s and
+    /// decode-to-pose latency p50/p99 over the interval, resident memory,
+    /// tracks so far (for long and unattended runs).
+    #[arg(long, value_name = "SECONDS")]
+    pub status_interval: Option<f64>,
+    /// Run with cameras whose calibration `nadir calibrate` flags (a bad
+    /// floor point, a high RMS): each is warned about; without this flag
+    /// the run refuses them.
+    #[arg(long)]
+    pub accept_flagged: bool,
     /// Write a Chrome/Perfetto trace of the run (per frame decode and
     /// detect per camera, track and write per frame set) to FILE; open it in
     /// ui.perfetto.dev or chrome://tracing.
@@ -108,18 +132,22 @@ impl From<Backend> for runner::BackendChoice {
 
 /// Runs `nadir run`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let (stats, _) = run_rig(&args)?;
-    Ok(if stats.cameras.iter().all(|c| c.error.is_none()) {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(3)
+    let (stats, _, signal) = run_rig(&args)?;
+    Ok(match signal {
+        // The shell's convention: 128 + the signal's number.
+        Some(signal) => ExitCode::from(128 + signal as u8),
+        None if stats.cameras.iter().all(|c| c.end.error().is_none()) => ExitCode::SUCCESS,
+        None => ExitCode::from(3),
     })
 }
 
-/// Runs a rig as `nadir run` does; returns the stats and the output path.
-pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
+/// Runs a rig as `nadir run` does; returns the stats, the output path and
+/// the signal (SIGINT, SIGTERM) that stopped it, if one did.
+pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
     let rig = Rig::load(&args.rig)?;
-    let mut pipeline = Pipeline::open(&args.rig, PipelineOptions::default())?;
+    let options =
+        PipelineOptions { accept_flagged_calibration: args.accept_flagged, ..Default::default() };
+    let mut pipeline = Pipeline::open(&args.rig, options)?;
     let sources: Vec<(String, String)> =
         rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
     let format = PoseWriter::format_for(args.out.as_ref());
@@ -136,14 +164,28 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
         stall_timeout: Duration::from_millis(args.stall_timeout_ms),
         max_frame_sets: args.max_frame_sets,
         gpu_sets_in_flight: args.gpu_sets_in_flight,
+        loop_files: args.loop_files,
         ..RunOptions::default()
     };
+    if let Some(seconds) = args.status_interval {
+        if !(seconds.is_finite() && seconds > 0.0) {
+            anyhow::bail!("--status-interval must be a positive number of seconds, got {seconds}");
+        }
+    }
+    let mut interval_status = args.status_interval.map(IntervalStatus::new);
     let stop = Arc::new(AtomicBool::new(false));
-    let handler_stop = stop.clone();
-    // A second Ctrl-C while draining is ignored: the drain is short.
-    let _ = ctrlc::set_handler(move || handler_stop.store(true, Ordering::Relaxed));
+    // Which signal stopped the run, for the exit status. A second signal
+    // while draining is ignored: the drain is short and bounded.
+    let signal = Arc::new(AtomicUsize::new(0));
+    for number in [SIGINT, SIGTERM] {
+        signal_hook::flag::register(number, stop.clone())
+            .and_then(|_| {
+                signal_hook::flag::register_usize(number, signal.clone(), number as usize)
+            })
+            .context("installing the signal handlers")?;
+    }
 
-    let live = sources.iter().any(|(_, video)| nadir::stitching::rig::is_live_source(video));
+    let live = sources.iter().any(|(_, video)| runner::streams_live(video));
     // Pose lines on stdout must stay clean: no bar then, unless live (the
     // status line goes to stderr, which a terminal shows apart).
     let bar = if args.quiet || (args.out.is_none() && !live) {
@@ -164,6 +206,9 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     let mut status = LiveStatus::default();
     let stats = runner::run(&mut pipeline, &sources, &mut sink, &options, stop, |p| {
         bar.set_position(p.frame_sets);
+        if let Some(line) = interval_status.as_mut().and_then(|s| s.update(&p)) {
+            bar.suspend(|| eprintln!("{line}"));
+        }
         if live {
             if let Some(line) = status.update(&p) {
                 bar.set_message(line);
@@ -174,8 +219,68 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     })
     .with_context(|| format!("running {}", args.rig.display()))?;
     bar.finish_and_clear();
-    print_summary(&stats);
-    Ok((stats, args.out.clone()))
+    let signal = match signal.load(Ordering::Relaxed) {
+        0 => None,
+        number => Some(number as i32),
+    };
+    print_summary(&stats, signal);
+    Ok((stats, args.out.clone(), signal))
+}
+
+/// The status line of `--status-interval`: figures over the interval.
+struct IntervalStatus {
+    interval: Duration,
+    started: std::time::Instant,
+    since: std::time::Instant,
+    sets_then: u64,
+    latency: runner::LatencyHistogram,
+}
+
+impl IntervalStatus {
+    fn new(seconds: f64) -> Self {
+        let now = std::time::Instant::now();
+        Self {
+            interval: Duration::from_secs_f64(seconds),
+            started: now,
+            since: now,
+            sets_then: 0,
+            latency: runner::LatencyHistogram::default(),
+        }
+    }
+
+    fn update(&mut self, progress: &runner::Progress<'_>) -> Option<String> {
+        if let Some(latency_s) = progress.latency_s {
+            self.latency.record(Duration::from_secs_f64(latency_s));
+        }
+        let now = std::time::Instant::now();
+        let elapsed = now - self.since;
+        if elapsed < self.interval {
+            return None;
+        }
+        let ms =
+            |p: f64| self.latency.percentile_s(p).map_or("-".into(), |s| format!("{:.1}", 1e3 * s));
+        let rss = resident_memory_mb().map_or("-".into(), |mb| format!("{mb:.1}"));
+        let line = format!(
+            "nadir run: status at {:.0} s: {:.1} frame sets/s, latency p50 {} ms, p99 {} ms, resident {rss} MB, {} frame sets",
+            (now - self.started).as_secs_f64(),
+            (progress.frame_sets - self.sets_then) as f64 / elapsed.as_secs_f64(),
+            ms(50.0),
+            ms(99.0),
+            progress.frame_sets,
+        );
+        self.since = now;
+        self.sets_then = progress.frame_sets;
+        self.latency.clear();
+        Some(line)
+    }
+}
+
+/// This process's resident memory, MB (Linux: /proc/self/status).
+fn resident_memory_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 /// The live status line: per camera fps and drops over the last second,
@@ -211,18 +316,23 @@ impl LiveStatus {
     }
 }
 
-fn print_summary(stats: &RunStats) {
+fn print_summary(stats: &RunStats, signal: Option<i32>) {
+    let stopped_by = match signal {
+        Some(SIGINT) => ", interrupted (SIGINT)",
+        Some(_) => ", interrupted (SIGTERM)",
+        None if stats.stopped => ", stopped at --max-frame-sets",
+        None => "",
+    };
     let sets_per_s = stats.frame_sets as f64 / stats.wall_s.max(1e-9);
     let frames: u64 = stats.cameras.iter().map(|c| c.frames).sum();
     eprintln!(
-        "nadir run: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} tracks{}",
+        "nadir run: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} tracks{stopped_by}",
         stats.frame_sets,
         stats.wall_s,
         sets_per_s,
         frames as f64 / stats.wall_s.max(1e-9),
         stats.pose_lines,
         stats.tracks,
-        if stats.stopped { ", stopped early" } else { "" },
     );
     eprintln!(
         "  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended"
@@ -237,7 +347,12 @@ fn print_summary(stats: &RunStats) {
             camera.missed_sets,
             per(camera.decode_s),
             per(camera.detect_s),
-            camera.error.as_deref().unwrap_or("at end of stream"),
+            match &camera.end {
+                CameraEnd::EndOfStream => "at end of stream",
+                CameraEnd::Failed(why) => why,
+                CameraEnd::Stopped if signal.is_some() => "interrupted",
+                CameraEnd::Stopped => "stopped",
+            },
         );
     }
     if stats.out_of_order > 0 {

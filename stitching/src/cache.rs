@@ -239,6 +239,16 @@ impl RigCalibration {
         self.cameras.iter().any(|c| matches!(c.outcome, CameraOutcome::Fitted { .. }))
     }
 
+    /// The cameras whose fit `nadir calibrate` flags (its verdict is not
+    /// ok), with the verdict: their poses would be off.
+    pub fn flagged(&self) -> Vec<(&str, crate::calibration::Verdict)> {
+        self.cameras
+            .iter()
+            .filter_map(|c| Some((c.camera_name.as_str(), c.calibration()?.residuals().verdict())))
+            .filter(|(_, verdict)| verdict.is_suspicious())
+            .collect()
+    }
+
     /// The calibration of the named camera, when it has one.
     pub fn calibration(&self, camera_name: &str) -> Option<&CameraCalibration> {
         self.cameras.iter().find(|c| c.camera_name == camera_name)?.calibration()

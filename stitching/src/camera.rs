@@ -181,6 +181,10 @@ impl Intrinsics {
     /// Parses ROS `camera_info` YAML text; the error says which field is wrong.
     pub fn from_camera_info_str(text: &str) -> Result<Self, String> {
         let info: CameraInfoYaml = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+        info.camera_matrix.check("camera_matrix")?;
+        if let Some(d) = &info.distortion_coefficients {
+            d.check("distortion_coefficients")?;
+        }
         let k = &info.camera_matrix.data;
         if k.len() != 9 {
             return Err(format!("camera_matrix.data has {} values, need 9", k.len()));
@@ -213,7 +217,7 @@ impl Intrinsics {
                 k3: coeff(4),
             },
         };
-        if intrinsics.fx <= 0.0 || intrinsics.fy <= 0.0 || !intrinsics.is_finite() {
+        if intrinsics.fx <= 0.0 || intrinsics.fy <= 0.0 {
             return Err(format!(
                 "camera_matrix has focal lengths fx = {}, fy = {}: need finite positive values",
                 intrinsics.fx, intrinsics.fy
@@ -275,13 +279,6 @@ impl Intrinsics {
                 error_px.is_nan() || error_px >= 0.01
             })
     }
-
-    fn is_finite(&self) -> bool {
-        let d = &self.distortion;
-        [self.fx, self.fy, self.cx, self.cy, self.skew, d.k1, d.k2, d.p1, d.p2, d.k3]
-            .iter()
-            .all(|x| x.is_finite())
-    }
 }
 
 /// Shortest decimal that round-trips the f64 exactly (Rust's `Display`).
@@ -304,7 +301,27 @@ struct CameraInfoYaml {
 
 #[derive(Deserialize)]
 struct YamlMatrix {
+    rows: Option<u64>,
+    cols: Option<u64>,
     data: Vec<f64>,
+}
+
+impl YamlMatrix {
+    /// Every value finite, and as many as `rows` x `cols` say, if they do.
+    fn check(&self, field: &str) -> Result<(), String> {
+        if let Some((i, x)) = self.data.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(format!("{field}.data[{i}] is {x}: need a finite number"));
+        }
+        match (self.rows, self.cols) {
+            (Some(rows), Some(cols)) if rows.checked_mul(cols) != Some(self.data.len() as u64) => {
+                Err(format!(
+                    "{field} says rows: {rows}, cols: {cols}, but its data has {} values",
+                    self.data.len()
+                ))
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// Where a camera is: the rigid transform from world to camera frame.
@@ -458,6 +475,24 @@ mod tests {
         assert_eq!(intrinsics.cx, 162.6);
         assert_eq!(intrinsics.distortion.k1, -0.06);
         assert_eq!(intrinsics.distortion.p1, 0.0005);
+    }
+
+    #[test]
+    fn a_non_finite_value_or_a_shape_that_does_not_fit_the_data_is_named() {
+        let example = "image_width: 320\nimage_height: 240\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [210, 0, 162.6, 0, 210, 117.1, 0, 0, 1]\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.06, 0.01, 0.0005, -0.0003, 0]\n";
+        let nan_k1 = example.replace("[-0.06,", "[.nan,");
+        let err = Intrinsics::from_camera_info_str(&nan_k1).unwrap_err();
+        assert_eq!(err, "distortion_coefficients.data[0] is NaN: need a finite number");
+        let inf_cx = example.replace("162.6", ".inf");
+        let err = Intrinsics::from_camera_info_str(&inf_cx).unwrap_err();
+        assert_eq!(err, "camera_matrix.data[2] is inf: need a finite number");
+        let wrong_shape = example.replace("rows: 1\n  cols: 5", "rows: 1\n  cols: 4");
+        let err = Intrinsics::from_camera_info_str(&wrong_shape).unwrap_err();
+        assert_eq!(err, "distortion_coefficients says rows: 1, cols: 4, but its data has 5 values");
+        let wrong_shape = example.replace("rows: 3\n  cols: 3", "rows: 3\n  cols: 4");
+        let err = Intrinsics::from_camera_info_str(&wrong_shape).unwrap_err();
+        assert!(err.starts_with("camera_matrix says rows: 3, cols: 4"), "{err}");
+        assert!(Intrinsics::from_camera_info_str(example).is_ok());
     }
 
     #[test]

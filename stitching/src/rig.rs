@@ -264,6 +264,21 @@ pub fn is_live_source(video: &str) -> bool {
     video.contains("://") || video.starts_with("/dev/")
 }
 
+/// `video` fit for a log, a message or a status line: the password of a
+/// URL's `user:password@` (or a lone user name, often a token) becomes
+/// `***`. Everything nadir prints about a camera's source goes through this.
+pub fn redact_credentials(video: &str) -> std::borrow::Cow<'_, str> {
+    let Some(scheme_end) = video.find("://") else { return video.into() };
+    let rest = &video[scheme_end + 3..];
+    let authority = &rest[..rest.find(['/', '?', '#']).unwrap_or(rest.len())];
+    let Some(at) = authority.rfind('@') else { return video.into() };
+    let user = match authority[..at].split_once(':') {
+        Some((user, _password)) => format!("{user}:***"),
+        None => "***".to_string(),
+    };
+    format!("{}://{user}@{}", &video[..scheme_end], &rest[at + 1..]).into()
+}
+
 /// A robot's marker, validated, with defaults filled in.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Marker {
@@ -464,6 +479,24 @@ pub(crate) fn at_line(line: Option<usize>, column: Option<usize>) -> String {
         (Some(line), Some(column)) => format!(" at line {line}, column {column}"),
         (Some(line), None) => format!(" at line {line}"),
         _ => String::new(),
+    }
+}
+
+#[cfg(test)]
+mod redaction_tests {
+    use super::redact_credentials;
+
+    #[test]
+    fn passwords_and_tokens_in_urls_are_redacted_and_the_rest_kept() {
+        for (video, shown) in [
+            ("rtsp://admin:s3cr:et@10.0.0.5:554/stream1", "rtsp://admin:***@10.0.0.5:554/stream1"),
+            ("http://tok3n@cam.local/mjpeg?x=1", "http://***@cam.local/mjpeg?x=1"),
+            ("rtsp://10.0.0.5/a@b", "rtsp://10.0.0.5/a@b"),
+            ("rtsp://cam.local:554/live", "rtsp://cam.local:554/live"),
+            ("/data/cam0@night.mp4", "/data/cam0@night.mp4"),
+        ] {
+            assert_eq!(redact_credentials(video), shown, "{video}");
+        }
     }
 }
 

@@ -88,7 +88,7 @@ impl H264Writer {
             let path = path_buf.clone();
             move |ffmpeg_error| VideoError::Ffmpeg { path, what, ffmpeg_error }
         };
-        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 {
+        if width == 0 || height == 0 || !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return Err(VideoError::OddSize { path: path_buf, width, height });
         }
         if settings.fps == 0 || settings.fps > i32::MAX as u32 {
