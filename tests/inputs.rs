@@ -365,3 +365,37 @@ fn a_camera_url_password_never_reaches_the_log() {
     assert!(!log.contains("hunter2"), "{log}");
     assert!(log.contains("rtsp://operator:***@127.0.0.1:9/stream"), "{log}");
 }
+
+#[test]
+fn files_in_a_loop_run_on_with_rising_times_and_a_status_line_per_interval() {
+    let (dir, _) = example_copy("loop");
+    // 75 frame sets from 30-frame files: two and a half passes.
+    let output = run_in(
+        &dir,
+        "rig.json",
+        "p.jsonl",
+        &["--loop", "--max-frame-sets", "75", "--status-interval", "0.000001"],
+    );
+    let stderr = stderr_of(&output);
+    assert!(output.status.success(), "{stderr}");
+    let lines = pose_lines(&dir.join("p.jsonl"));
+    let frames: Vec<u64> = lines.iter().map(|l| l["frame"].as_u64().unwrap()).collect();
+    assert_eq!(frames.iter().max(), Some(&74), "{stderr}");
+    let times: Vec<f64> =
+        lines.iter().filter(|l| l["id"] == "amr-02").map(|l| l["t"].as_f64().unwrap()).collect();
+    assert_eq!(times.len(), 75, "amr-02 in every set: {stderr}");
+    // At 15 fps the passes join one frame apart: t = frame / 15 throughout.
+    for (k, t) in times.iter().enumerate() {
+        assert!((t - k as f64 / 15.0).abs() < 1e-6, "set {k}: t = {t}");
+    }
+    let status: Vec<&str> =
+        stderr.lines().filter(|l| l.starts_with("nadir run: status at")).collect();
+    assert!(status.len() >= 2, "{stderr}");
+    assert!(
+        status
+            .iter()
+            .all(|l| l.contains("frame sets/s") && l.contains("p99") && l.contains("resident")),
+        "{status:?}"
+    );
+    assert!(stderr.contains("stopped at --max-frame-sets"), "{stderr}");
+}

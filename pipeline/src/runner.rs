@@ -1034,7 +1034,29 @@ fn camera_thread(
 
 #[cfg(test)]
 mod tests {
-    use super::LiveClock;
+    use super::{LatencyHistogram, LiveClock};
+
+    #[test]
+    fn latency_percentiles_hold_to_a_tenth_of_a_percent() {
+        let mut histogram = LatencyHistogram::default();
+        assert_eq!(histogram.percentile_s(50.0), None);
+        // 1 to 100 000 us, each once, twice over.
+        for round in 0..2 {
+            for us in 1..=100_000u64 {
+                histogram.record(std::time::Duration::from_micros(us));
+            }
+            assert_eq!(histogram.len(), 100_000 * (round + 1));
+        }
+        for (p, want_s) in [(50.0, 0.05), (99.0, 0.099), (100.0, 0.1)] {
+            let got = histogram.percentile_s(p).unwrap();
+            assert!((got - want_s).abs() <= 1e-3 * want_s, "p{p}: {got} vs {want_s}");
+        }
+        // Beyond an hour counts as an hour, not an error.
+        histogram.record(std::time::Duration::from_secs(7200));
+        assert!((histogram.percentile_s(100.0).unwrap() - 3600.0).abs() < 4.0);
+        histogram.clear();
+        assert!(histogram.is_empty());
+    }
 
     #[test]
     fn live_stamps_skip_the_connection_burst_then_follow_capture_and_never_go_back() {
