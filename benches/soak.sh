@@ -30,7 +30,7 @@ fi
 log="$(mktemp)"
 echo "soak: $seconds s of the default scene in a loop, status every $interval s"
 # SIGINT at the end: the run drains, prints its summary and exits 130.
-timeout -s INT "$seconds" "$nadir" run "$scene/rig.json" --loop --quiet \
+timeout --preserve-status -s INT "$seconds" "$nadir" run "$scene/rig.json" --loop --quiet \
   --status-interval "$interval" --out /dev/null 2>"$log" || status=$?
 status="${status:-0}"
 grep -E '^nadir run: status at' "$log" || true

@@ -307,6 +307,9 @@ fn is_special_file(_path: &str) -> bool {
 /// off (a FIFO with no writer blocks in the kernel's open).
 const CAMERA_STOP_GRACE: Duration = Duration::from_millis(500);
 
+/// How often a run with every camera stalled looks for a stop.
+const STOP_POLL: Duration = Duration::from_millis(50);
+
 /// Runs `pipeline` over `sources` (rig order: name, video) into `sink`.
 pub fn run(
     pipeline: &mut Pipeline,
@@ -524,12 +527,13 @@ pub fn run(
                 break Ok(());
             }
             // Nothing in hand, every live camera stalled: sleep until one
-            // has something (or the bound passes) instead of spinning.
+            // has something instead of spinning, waking now and then to
+            // see a stop.
             let mut select = crossbeam_channel::Select::new();
             for receiver in receivers.iter().flatten() {
                 select.recv(receiver);
             }
-            let _ = select.ready_timeout(options.stall_timeout);
+            let _ = select.ready_timeout(options.stall_timeout.min(STOP_POLL));
             continue;
         };
         if last_t_s.is_some_and(|last| t_min <= last) {
