@@ -2,7 +2,7 @@
 //! the frames (here decoded with nadir's own FFmpeg source for brevity;
 //! any yuv420p planes will do) and the loop; nadir starts no thread.
 //!
-//!     cargo run --example embed -- ../shared/spec/example/rig.json
+//!     cargo run --example embed -- tests/data/example/rig.json
 //!
 //! Prints one line per robot per frame set: frame, id, x, y, heading.
 

@@ -11,9 +11,9 @@ pub fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// shared/spec/example, beside the checkout.
+/// The example scene, tests/data/example (a copy of shared/spec/example).
 pub fn example_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/spec/example")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/example")
 }
 
 /// A writable copy of a folder's files (the example is read-only).

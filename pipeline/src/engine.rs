@@ -373,7 +373,7 @@ mod tests {
     /// A writable copy of the example scene (its calibration cache is
     /// written beside the rig).
     fn example_rig(name: &str) -> std::path::PathBuf {
-        let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/example");
+        let from = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/example");
         let dir = std::env::temp_dir().join(format!("nadir-engine-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();

@@ -392,7 +392,7 @@ mod tests {
     use super::*;
 
     fn example(name: &str) -> String {
-        format!("{}/../../shared/spec/example/{name}", env!("CARGO_MANIFEST_DIR"))
+        format!("{}/../tests/data/example/{name}", env!("CARGO_MANIFEST_DIR"))
     }
 
     #[test]
@@ -494,7 +494,7 @@ mod other_pixel_formats {
     /// The example's cam0 rewritten as raw YUYV 4:2:2, as a USB webcam
     /// delivers it (FFmpeg's rawvideo in NUT).
     fn write_yuyv_copy(path: &std::path::Path) -> usize {
-        let source = format!("{}/../../shared/spec/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
+        let source = format!("{}/../tests/data/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
         let mut input = VideoSource::open("cam0", &source, &SourceOptions::default()).unwrap();
         let (width, height) = (320, 240);
         let mut output = format::output(&path).unwrap();
@@ -558,7 +558,7 @@ mod other_pixel_formats {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("cam0-yuyv.nut");
         assert_eq!(write_yuyv_copy(&path), 30);
-        let original = format!("{}/../../shared/spec/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
+        let original = format!("{}/../tests/data/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
         let mut yuyv =
             VideoSource::open("cam0", path.to_str().unwrap(), &Default::default()).unwrap();
         let mut plain = VideoSource::open("cam0", &original, &Default::default()).unwrap();
@@ -603,7 +603,7 @@ mod detection_on_decoded_frames {
     /// yellow tape lane: the decoded planes must yield exactly those blobs.
     #[test]
     fn the_example_frame_yields_its_tags_and_the_tape() {
-        let path = format!("{}/../../shared/spec/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
+        let path = format!("{}/../tests/data/example/cam0.mp4", env!("CARGO_MANIFEST_DIR"));
         let mut source = super::VideoSource::open("cam0", &path, &Default::default()).unwrap();
         let frame = source.next_frame().unwrap().unwrap();
         let mut blobs = Vec::new();

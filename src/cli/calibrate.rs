@@ -341,8 +341,8 @@ mod tests {
 
     #[test]
     fn the_example_rig_fits_well() {
-        // Copied, so that the shared folder is never written.
-        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/spec/example");
+        // Copied, so that the example is never written.
+        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/example");
         let dir = temp_dir("example");
         for file in ["rig.json", "cam0.yaml", "cam1.yaml"] {
             std::fs::copy(example.join(file), dir.join(file)).unwrap();

@@ -15,7 +15,7 @@ use nadir::sim::{simulate, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
 ///   nadir sim --default OUTDIR       render the built-in default scene
 ///   nadir sim --write-default FILE   write the default scene's TOML to edit ('-': stdout)
 ///
-/// OUTDIR gets the layout of shared/spec/example/: <cam>.mp4 (H.264
+/// OUTDIR gets the layout of tests/data/example/: <cam>.mp4 (H.264
 /// yuv420p, BT.601 limited range, frame k at t = k / fps), <cam>.yaml (ROS
 /// camera_info), rig.json (cameras with 3x3 floor points, fleet, fps) and
 /// truth.csv (frame,t,id,code,x,y,heading,visible_cams).

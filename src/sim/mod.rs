@@ -1,6 +1,6 @@
 //! The scene simulator behind `nadir sim`: renders a scene description
 //! (TOML, [`Scene`]) into camera videos, camera_info files, a rig file and
-//! the ground truth, in the layout of `shared/spec/example/`.
+//! the ground truth, in the layout of `tests/data/example/`.
 //!
 //! - [`scene`]: the scene file, its defaults and validation; the built-in
 //!   default scene is [`DEFAULT_SCENE_TOML`].

@@ -1,4 +1,4 @@
-//! Writing a simulated recording in the layout of `shared/spec/example/`:
+//! Writing a simulated recording in the layout of `tests/data/example/`:
 //! `<cam>.mp4`, `<cam>.yaml`, `rig.json`, `truth.csv`.
 //!
 //! With calibration noise on, the written calibration is perturbed the way

@@ -1,5 +1,5 @@
 //! Ground truth: `truth.csv`, one row per robot per frame, in the layout
-//! of `shared/spec/example/truth.csv`:
+//! of `tests/data/example/truth.csv`:
 //!
 //! `frame,t,id,code,x,y,heading,visible_cams`
 //!

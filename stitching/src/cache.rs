@@ -489,10 +489,9 @@ mod tests {
 
     #[test]
     fn the_example_rig_calibrates_to_sub_pixel_residuals() {
-        let rig_path =
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/example/rig.json");
+        let rig_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/example/rig.json");
         let rig = Rig::load(&rig_path).unwrap();
-        // Fit without touching the shared folder: calibrate_rig writes nothing.
+        // Fit without touching the example folder: calibrate_rig writes nothing.
         let report = calibrate_rig(&rig, &FitOptions::default(), Reuse::Never);
         assert_eq!(report.cameras.len(), 2);
         for status in &report.cameras {

@@ -1,4 +1,4 @@
-//! The rig file (`../shared/spec/rig.md`): cameras, their floor reference
+//! The rig file (`docs/spec/rig.md`): cameras, their floor reference
 //! points, the fleet of markers and fixed beacons; JSON or TOML.
 //!
 //! [`RigFile`] is the file as written (serde, both directions: the simulator
@@ -472,7 +472,7 @@ mod tests {
     use super::*;
 
     fn example_folder() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/example")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/example")
     }
 
     /// A fresh folder under the system temp dir, unique to this test.

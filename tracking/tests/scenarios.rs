@@ -556,8 +556,9 @@ fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
 
 #[test]
 fn small_tags_as_in_the_example_scene_are_tracked() {
-    // shared/spec/example: 320x240, f = 210 px, about 128 px per metre on
-    // the floor (camera 1.64 m up): a tag is 11.7 px, under 6 chroma cells.
+    // The example scene (tests/data/example): 320x240, f = 210 px, about
+    // 128 px per metre on the floor (camera 1.64 m up): a tag is 11.7 px,
+    // under 6 chroma cells.
     let small = |x_m: f64| Camera {
         intrinsics: Intrinsics {
             width: 320,

@@ -389,7 +389,7 @@ mod tests {
     const RIG: &str = "/rigs/site/rig.json";
 
     fn example_camera_info() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/spec/example/cam0.yaml")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data/example/cam0.yaml")
     }
 
     fn ceiling_camera(name: &str) -> CameraEntry {
