@@ -1,7 +1,8 @@
-//! `nadir run` on shared/spec/example, scored against its truth.
+//! `nadir run` on the example scene (tests/data/example), scored against its truth.
 
 use std::path::Path;
 
+use nadir::pipeline::sink::CSV_HEADER;
 use nadir::score::{read_poses, read_truth, score};
 
 use crate::util::{copy_dir, example_dir, nadir, nadir_command, temp_dir};
@@ -241,5 +242,104 @@ fn bench_reports_every_job_and_both_ratios() {
         assert!(stdout.contains(label), "{label}: {stdout}");
     }
     assert!(stdout.contains("2 cameras, 30 frame sets"), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The example's rig with its robots renamed `amr,01` and `say "02"`.
+fn rig_with_odd_ids(rig: &Path) {
+    let text = std::fs::read_to_string(rig).unwrap();
+    let text = text.replace("\"amr-01\"", r#""amr,01""#).replace("\"amr-02\"", r#""say \"02\"""#);
+    std::fs::write(rig, text).unwrap();
+}
+
+#[test]
+fn csv_round_trips_ids_with_commas_and_quotes_through_a_csv_reader() {
+    let (dir, rig) = example_copy("example-csv-quoting");
+    rig_with_odd_ids(&rig);
+    let csv_path = dir.join("poses.csv");
+    let json_path = dir.join("poses.jsonl");
+    run_rig_ok(&rig, &csv_path, &[]);
+    run_rig_ok(&rig, &json_path, &[]);
+    let mut reader = csv::Reader::from_path(&csv_path).unwrap();
+    assert_eq!(reader.headers().unwrap(), CSV_HEADER.as_slice());
+    let records: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let json = read_poses(&json_path).unwrap();
+    assert_eq!(records.len(), 60);
+    assert_eq!(records.len(), json.len());
+    // Nine fields each, the same values as the JSON lines.
+    for (record, line) in records.iter().zip(&json) {
+        assert_eq!(record.len(), 9, "{record:?}");
+        assert_eq!(Some(&record[3]), line.id.as_deref(), "{record:?}");
+        assert_eq!(record[1].parse::<u64>().unwrap(), line.frame);
+        assert_eq!(record[5].parse::<f64>().unwrap(), line.x_m);
+        assert_eq!(record[8], line.cameras.join(";"));
+    }
+    let ids: std::collections::BTreeSet<&str> = records.iter().map(|r| &r[3]).collect();
+    assert_eq!(ids.into_iter().collect::<Vec<_>>(), ["amr,01", "say \"02\""]);
+    let text = std::fs::read_to_string(&csv_path).unwrap();
+    assert!(text.contains(r#","amr,01","#) && text.contains(r#","say ""02""","#), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn out_rotate_closes_files_between_frame_sets_and_append_continues_one() {
+    let (dir, rig) = example_copy("example-rotate");
+    let whole = dir.join("whole.csv");
+    run_rig_ok(&rig, &whole, &[]);
+    let whole_text = std::fs::read_to_string(&whole).unwrap();
+    let header = format!("{}\n", CSV_HEADER.join(","));
+
+    let out_dir = dir.join("out");
+    std::fs::create_dir(&out_dir).unwrap();
+    let poses = out_dir.join("poses.csv");
+    let output = run_rig_ok(&rig, &poses, &["--out-rotate", "1KB"]);
+    let log = String::from_utf8_lossy(&output.stderr);
+    let mut names: Vec<String> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    // poses.<UTC time>.csv in time order, then the current poses.csv.
+    assert!(names.len() >= 3, "{names:?}");
+    assert_eq!(names.last().unwrap(), "poses.csv");
+    let mut joined = header.clone();
+    let mut frames_before = std::collections::HashSet::new();
+    for name in &names {
+        assert!(name.starts_with("poses.") && name.ends_with(".csv"), "{name}");
+        if name != "poses.csv" {
+            assert!(log.contains(name.as_str()), "rotation to {name} not logged: {log}");
+        }
+        let text = std::fs::read_to_string(out_dir.join(name)).unwrap();
+        let body = text.strip_prefix(header.as_str()).unwrap_or_else(|| panic!("{name}: {text}"));
+        // Whole frame sets: no frame's lines in two files.
+        let frames: std::collections::HashSet<&str> =
+            body.lines().map(|l| l.split(',').nth(1).unwrap()).collect();
+        assert!(!frames.is_empty(), "{name}: {text}");
+        assert!(frames.iter().all(|f| !frames_before.contains(*f)), "{name}: {text}");
+        frames_before.extend(frames.iter().map(|f| f.to_string()));
+        if name != "poses.csv" {
+            assert!(text.len() >= 1000, "{name} rotated at {} bytes", text.len());
+        }
+        joined.push_str(body);
+    }
+    assert_eq!(joined, whole_text);
+
+    // --append continues poses.csv: no second header, 30 more frame sets.
+    let before = std::fs::read_to_string(&poses).unwrap();
+    run_rig_ok(&rig, &poses, &["--append"]);
+    let after = std::fs::read_to_string(&poses).unwrap();
+    assert_eq!(after, before + whole_text.strip_prefix(header.as_str()).unwrap());
+    assert_eq!(after.matches("t,frame").count(), 1);
+
+    // Mistakes are named: a limit that is no size, a file of another kind.
+    let output = run_rig(&rig, &poses, &["--out-rotate", "10"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("neither a size"), "{stderr}");
+    let foreign = dir.join("foreign.csv");
+    std::fs::write(&foreign, "a,b\n").unwrap();
+    let output = run_rig(&rig, &foreign, &["--append"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("foreign.csv"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&foreign).unwrap(), "a,b\n");
     std::fs::remove_dir_all(&dir).ok();
 }

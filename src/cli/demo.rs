@@ -64,6 +64,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (stats, _) = run_cmd::run_rig(&run_cmd::Args {
         rig: rig.clone(),
         out: Some(poses.clone()),
+        append: false,
+        out_rotate: None,
         backend: run_cmd::Backend::Auto,
         realtime: false,
         gpu_sets_in_flight: 3,

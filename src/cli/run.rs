@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
 use nadir::pipeline::ingest::SourceOptions;
 use nadir::pipeline::runner::{self, RunOptions, RunStats};
-use nadir::pipeline::sink::PoseWriter;
+use nadir::pipeline::sink::{PoseWriter, RotateLimit, SinkOptions};
 use nadir::stitching::Rig;
 
 /// Track every robot of a rig's cameras; write one pose line per robot per frame set.
@@ -39,11 +39,21 @@ use nadir::stitching::Rig;
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
-    /// The rig file (JSON or TOML, see shared/spec/rig.md).
+    /// The rig file (JSON or TOML, see docs/spec/rig.md).
     pub rig: PathBuf,
     /// Where pose lines go: a file (.csv for CSV, else JSON lines) or '-' for stdout.
     #[arg(long, short, value_name = "FILE")]
     pub out: Option<PathBuf>,
+    /// Append to the --out file instead of truncating it (CSV writes its
+    /// header only into an empty file, and refuses one that starts otherwise).
+    #[arg(long)]
+    pub append: bool,
+    /// Rotate the --out file once it holds SIZE (100MB, 1GiB) or has been
+    /// open DURATION (10min, 1h): after the frame set that passes the limit
+    /// it is renamed <stem>.<UTC time>.<ext> (poses.20261214T103000.123Z.jsonl)
+    /// and a new file of the --out name begins, CSV with its header.
+    #[arg(long, value_name = "SIZE|DURATION")]
+    pub out_rotate: Option<RotateLimit>,
     /// Detection backend: cpu (Rust, in each camera's thread), gpu (wgpu
     /// compute shaders, one batch per frame set), auto (a real GPU if there
     /// is one, else cpu: on lavapipe, Mesa's CPU Vulkan, the CPU backend is
@@ -123,7 +133,8 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>)> {
     let sources: Vec<(String, String)> =
         rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
     let format = PoseWriter::format_for(args.out.as_ref());
-    let mut sink = PoseWriter::create(args.out.as_deref(), format)?;
+    let sink_options = SinkOptions { append: args.append, rotate: args.out_rotate };
+    let mut sink = PoseWriter::open(args.out.as_deref(), format, &sink_options)?;
     let options = RunOptions {
         backend: args.backend.into(),
         realtime: args.realtime,
