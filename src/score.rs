@@ -1,13 +1,20 @@
 //! Scoring pose lines against a rendered scene's `truth.csv`
-//! (shared/spec/example/README.md): a line matches a truth row by `frame`
-//! and `id`, and counts as a hit within 10 cm of the truth.
+//! (docs/spec/example/README.md, tests/data/example/README.md): a line
+//! matches a truth row by `frame` and `id`, and counts as a hit within
+//! 10 cm of the truth. In an uncovered gap (no camera sees the marker
+//! whole) the robot's line, coasted or seen in part, is scored apart: how
+//! many gap frames have one and how far it is from the truth.
+//!
+//! Both readers refuse what they cannot score, naming the file and line:
+//! a truth frame that is not a whole number from 0, a non-finite number
+//! (NaN, inf) in either file.
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::{bail, Context};
 use nadir_tracking::PoseLine;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 pub use crate::sim::truth::TruthRow;
 use crate::sim::truth::TRUTH_HEADER;
@@ -15,35 +22,56 @@ use crate::sim::truth::TRUTH_HEADER;
 /// Distance under which a matched line is a hit, metres.
 pub const HIT_RADIUS_M: f64 = 0.10;
 
-/// Reads truth.csv (the simulator's [`TruthRow`]s); a rings robot's
-/// heading is empty there, as it has none.
+/// Reads truth.csv (the simulator's [`TruthRow`]s, CSV as RFC 4180); a
+/// rings robot's heading is empty there, as it has none.
 pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let mut lines = text.lines();
-    let header = lines.next().unwrap_or_default();
+    let mut lines = text.lines().enumerate().filter(|(_, line)| !line.trim().is_empty());
+    let header = lines.next().map_or("", |(_, line)| line);
     if header.trim() != TRUTH_HEADER {
-        bail!("{}: unexpected header {header:?}", path.display());
+        bail!("{}: unexpected header {header:?}, need {TRUTH_HEADER:?}", path.display());
     }
     let mut rows = Vec::new();
-    for (number, line) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
-        let parse = |i: usize| -> anyhow::Result<f64> {
-            fields.get(i).and_then(|f| f.parse().ok()).with_context(|| {
-                format!("{}: line {}: field {} is not a number", path.display(), number + 2, i + 1)
-            })
-        };
-        if fields.len() != 8 {
-            bail!("{}: line {}: {} fields, need 8", path.display(), number + 2, fields.len());
+    // Line by line, so that errors name the line whatever its ending
+    // (the example's is CRLF); a row never spans lines.
+    for (index, line) in lines {
+        let at = || format!("{}: line {}", path.display(), index + 1);
+        let record = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .from_reader(line.as_bytes())
+            .records()
+            .next()
+            .transpose()
+            .with_context(at)?
+            .unwrap_or_default();
+        if record.len() != 8 {
+            bail!("{}: {} fields, need 8 ({TRUTH_HEADER})", at(), record.len());
         }
+        let number = |i: usize, name: &str| -> anyhow::Result<f64> {
+            let field = &record[i];
+            match field.trim().parse::<f64>() {
+                Ok(value) if value.is_finite() => Ok(value),
+                Ok(_) => bail!("{}: {name} is {field:?}, not a finite number", at()),
+                Err(_) => bail!("{}: {name} is {field:?}, not a number", at()),
+            }
+        };
+        let frame = match record[0].trim().parse::<u64>() {
+            Ok(frame) => frame,
+            Err(_) => bail!(
+                "{}: frame is {:?}, not a frame number (a whole number from 0)",
+                at(),
+                &record[0]
+            ),
+        };
         rows.push(TruthRow {
-            frame: parse(0)? as u64,
-            t_s: parse(1)?,
-            id: fields[2].to_string(),
-            code: fields[3].to_string(),
-            x_m: parse(4)?,
-            y_m: parse(5)?,
-            heading_rad: if fields[6].is_empty() { None } else { Some(parse(6)?) },
-            visible_cams: fields[7]
+            frame,
+            t_s: number(1, "t")?,
+            id: record[2].to_string(),
+            code: record[3].to_string(),
+            x_m: number(4, "x")?,
+            y_m: number(5, "y")?,
+            heading_rad: if record[6].is_empty() { None } else { Some(number(6, "heading")?) },
+            visible_cams: record[7]
                 .split(';')
                 .filter(|s| !s.is_empty())
                 .map(str::to_string)
@@ -56,6 +84,7 @@ pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
 /// The fields of a pose line the score needs, as read back from JSON.
 #[derive(Debug, Clone, Deserialize)]
 struct PoseRecord {
+    t: f64,
     frame: u64,
     track: u64,
     id: Option<String>,
@@ -72,10 +101,26 @@ pub fn read_poses(path: &Path) -> anyhow::Result<Vec<PoseLine>> {
         .enumerate()
         .filter(|(_, line)| !line.trim().is_empty())
         .map(|(number, line)| {
-            let r: PoseRecord = serde_json::from_str(line)
-                .with_context(|| format!("{}: line {}", path.display(), number + 1))?;
+            let at = || format!("{}: line {}", path.display(), number + 1);
+            let r: PoseRecord = match serde_json::from_str(line) {
+                Ok(record) => record,
+                Err(e) => match non_finite_literal(line) {
+                    // JSON has no NaN or Infinity; some writers print them.
+                    Some((field, literal)) => {
+                        bail!("{}: {field} is {literal}, not a finite number", at())
+                    }
+                    None => return Err(e).with_context(at),
+                },
+            };
+            let values =
+                [("t", Some(r.t)), ("x", Some(r.x)), ("y", Some(r.y)), ("heading", r.heading)];
+            for (field, value) in values {
+                if let Some(value) = value.filter(|v| !v.is_finite()) {
+                    bail!("{}: {field} is {value}, not a finite number", at());
+                }
+            }
             Ok(PoseLine {
-                t_s: 0.0,
+                t_s: r.t,
                 frame: r.frame,
                 track: r.track,
                 code: None,
@@ -89,13 +134,61 @@ pub fn read_poses(path: &Path) -> anyhow::Result<Vec<PoseLine>> {
         .collect()
 }
 
+/// The first `"key": NaN` (or `Infinity`, `-Infinity`) outside a string in
+/// a JSON-like line: (key, literal).
+fn non_finite_literal(line: &str) -> Option<(String, &'static str)> {
+    let mut last_string = String::new();
+    let mut current = String::new();
+    let mut in_string = false;
+    let mut escaped = false;
+    let mut after_colon = false;
+    for (i, c) in line.char_indices() {
+        if in_string {
+            if escaped {
+                escaped = false;
+            } else if c == '\\' {
+                escaped = true;
+            } else if c == '"' {
+                in_string = false;
+                last_string = std::mem::take(&mut current);
+                continue;
+            }
+            current.push(c);
+            continue;
+        }
+        match c {
+            '"' => in_string = true,
+            ':' => after_colon = true,
+            c if c.is_whitespace() => {}
+            _ => {
+                if after_colon {
+                    for literal in ["NaN", "Infinity", "-Infinity", "+Infinity", "-NaN"] {
+                        if line[i..].starts_with(literal) {
+                            return Some((last_string, literal));
+                        }
+                    }
+                }
+                after_colon = false;
+            }
+        }
+    }
+    None
+}
+
 /// How well pose lines match the truth.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Score {
     /// Truth rows where some camera sees the whole marker.
     pub visible_robot_frames: u64,
     /// Of those, rows with a line of the same frame and id within 10 cm.
     pub hits: u64,
+    /// Visible rows with a line of the same frame and id, hit or not.
+    pub matched: u64,
+    /// Mean position error of the matched lines, metres: unlike the hits'
+    /// mean, not capped by the hit radius.
+    pub matched_mean_error_m: f64,
+    /// Largest position error of a matched line, metres.
+    pub matched_max_error_m: f64,
     /// Mean position error of the hits, metres.
     pub mean_error_m: f64,
     /// 95th percentile of the hits' position error, metres.
@@ -108,9 +201,16 @@ pub struct Score {
     pub id_switches: u64,
     /// Truth rows no camera sees whole, after the robot was first seen.
     pub gap_robot_frames: u64,
-    /// Of those, rows where the robot's track still has a line (coasted or
-    /// seen in part).
+    /// Of those, rows where the robot has a line (coasted or seen in
+    /// part), wherever it is.
     pub gap_frames_with_line: u64,
+    /// Of those, lines within 10 cm of the truth.
+    pub gap_hits: u64,
+    /// Mean position error of the gap frames' lines (all of them, not
+    /// only hits), metres: how well coasting follows the robot.
+    pub gap_mean_error_m: f64,
+    /// Largest position error of a gap frame's line, metres.
+    pub gap_max_error_m: f64,
 }
 
 impl Score {
@@ -120,6 +220,14 @@ impl Score {
             return 0.0;
         }
         self.hits as f64 / self.visible_robot_frames as f64
+    }
+
+    /// The score as one JSON object, the recall included.
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut value = serde_json::to_value(self).unwrap_or_default();
+        value["recall"] = self.recall().into();
+        value["hit_radius_m"] = HIT_RADIUS_M.into();
+        value
     }
 }
 
@@ -139,7 +247,27 @@ impl std::fmt::Display for Score {
             self.id_switches,
             self.gap_frames_with_line,
             self.gap_robot_frames,
-        )
+        )?;
+        if self.matched > self.hits {
+            write!(
+                f,
+                "; {} matched lines off by more than 10 cm (all {} matched: mean error {:.2} cm, max {:.2} cm)",
+                self.matched - self.hits,
+                self.matched,
+                100.0 * self.matched_mean_error_m,
+                100.0 * self.matched_max_error_m,
+            )?;
+        }
+        if self.gap_frames_with_line > 0 {
+            write!(
+                f,
+                " ({} within 10 cm; coasting error mean {:.2} cm, max {:.2} cm)",
+                self.gap_hits,
+                100.0 * self.gap_mean_error_m,
+                100.0 * self.gap_max_error_m,
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -156,6 +284,8 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
     let mut score = Score::default();
     let mut errors = Vec::new();
     let mut heading_errors = Vec::new();
+    let mut gap_errors = Vec::new();
+    let mut matched_errors = Vec::new();
     let mut first_seen: HashMap<&str, u64> = HashMap::new();
     for row in truth {
         if !row.visible_cams.is_empty() {
@@ -164,16 +294,26 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
     }
     for row in truth {
         let line = by_frame_id.get(&(row.frame, row.id.as_str()));
+        let error_of = |line: &PoseLine| (line.x_m - row.x_m).hypot(line.y_m - row.y_m);
         if row.visible_cams.is_empty() {
             if first_seen.get(row.id.as_str()).is_some_and(|&first| row.frame > first) {
                 score.gap_robot_frames += 1;
-                score.gap_frames_with_line += line.is_some() as u64;
+                if let Some(line) = line {
+                    let error = error_of(line);
+                    score.gap_frames_with_line += 1;
+                    score.gap_hits += (error <= HIT_RADIUS_M) as u64;
+                    score.gap_max_error_m = score.gap_max_error_m.max(error);
+                    gap_errors.push(error);
+                }
             }
             continue;
         }
         score.visible_robot_frames += 1;
         let Some(line) = line else { continue };
-        let error = ((line.x_m - row.x_m).powi(2) + (line.y_m - row.y_m).powi(2)).sqrt();
+        let error = error_of(line);
+        score.matched += 1;
+        score.matched_max_error_m = score.matched_max_error_m.max(error);
+        matched_errors.push(error);
         if error <= HIT_RADIUS_M {
             score.hits += 1;
             errors.push(error);
@@ -206,6 +346,13 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
         score.mean_error_m = errors.iter().sum::<f64>() / errors.len() as f64;
         errors.sort_by(f64::total_cmp);
         score.p95_error_m = errors[((errors.len() - 1) as f64 * 0.95).round() as usize];
+    }
+    if !matched_errors.is_empty() {
+        score.matched_mean_error_m =
+            matched_errors.iter().sum::<f64>() / matched_errors.len() as f64;
+    }
+    if !gap_errors.is_empty() {
+        score.gap_mean_error_m = gap_errors.iter().sum::<f64>() / gap_errors.len() as f64;
     }
     if !heading_errors.is_empty() {
         score.mean_heading_error_rad =
@@ -301,17 +448,150 @@ mod tests {
         let score = score(&truth, &lines);
         assert_eq!(score.visible_robot_frames, 4);
         assert_eq!(score.hits, 2);
+        assert_eq!(score.matched, 3);
+        assert!((score.matched_mean_error_m - (0.01 + 0.2 + 0.0) / 3.0).abs() < 1e-9);
+        assert!((score.matched_max_error_m - 0.2).abs() < 1e-9);
+        assert!(score.to_string().contains("; 1 matched lines off by more than 10 cm"), "{score}");
         assert_eq!(score.wrong_ids, 2);
         assert_eq!(score.id_switches, 1);
-        assert_eq!((score.gap_robot_frames, score.gap_frames_with_line), (1, 1));
+        assert_eq!((score.gap_robot_frames, score.gap_frames_with_line, score.gap_hits), (1, 1, 1));
+        assert_eq!((score.gap_mean_error_m, score.gap_max_error_m), (0.0, 0.0));
         assert!((score.mean_error_m - 0.005).abs() < 1e-9);
         assert!((score.mean_heading_error_rad - 0.1).abs() < 1e-9);
         assert!((score.recall() - 0.5).abs() < 1e-12);
     }
 
     #[test]
+    fn a_gap_line_counts_where_it_is() {
+        // a: seen at 0, then two frames of gap where its line coasts 3 cm
+        // and then 25 cm off; b is never seen, so its rows are no gap.
+        let truth = [
+            row(0, "a", 1.0, true),
+            row(1, "a", 1.1, false),
+            row(2, "a", 1.2, false),
+            row(3, "a", 1.3, false),
+            row(1, "b", 5.0, false),
+        ];
+        let lines = [line(0, 1, "a", 1.0), line(1, 1, "a", 1.13), line(2, 1, "a", 1.45)];
+        let score = score(&truth, &lines);
+        assert_eq!(score.gap_robot_frames, 3, "{score}");
+        assert_eq!((score.gap_frames_with_line, score.gap_hits), (2, 1), "{score}");
+        assert!((score.gap_mean_error_m - 0.14).abs() < 1e-9, "{score}");
+        assert!((score.gap_max_error_m - 0.25).abs() < 1e-9, "{score}");
+        assert!(
+            score.to_string().contains("coasting error mean 14.00 cm, max 25.00 cm"),
+            "{score}"
+        );
+        let json = score.to_json();
+        assert_eq!(json["gap_hits"], 1);
+        assert_eq!(json["recall"], 1.0);
+    }
+
+    /// A file of `text` in the temp folder, unique per name.
+    fn temp_file(name: &str, text: &str) -> std::path::PathBuf {
+        let path = std::env::temp_dir().join(format!("nadir-score-{}-{name}", std::process::id()));
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    macro_rules! refused_truth {
+        ($name:expr, $row:expr, $says:expr) => {{
+            let text =
+                format!("{TRUTH_HEADER}\n0,0.000000,amr-01,RGB,1.0,2.0,0.5,cam0\n{}\n", $row);
+            let path = temp_file($name, &text);
+            let err = format!("{:#}", read_truth(&path).unwrap_err());
+            std::fs::remove_file(&path).ok();
+            assert!(err.contains(&format!("{}: line 3: ", path.display())), "{err}");
+            assert!(err.contains($says), "{err}");
+        }};
+    }
+
+    #[test]
+    fn truth_with_a_bad_frame_or_a_non_finite_number_is_refused_by_file_and_line() {
+        refused_truth!(
+            "neg.csv",
+            "-1,0.0,amr-01,RGB,1.0,2.0,0.5,cam0",
+            r#"frame is "-1", not a frame number"#
+        );
+        refused_truth!("frac.csv", "1.5,0.0,amr-01,RGB,1.0,2.0,0.5,cam0", r#"frame is "1.5""#);
+        refused_truth!("empty.csv", ",0.0,amr-01,RGB,1.0,2.0,0.5,cam0", r#"frame is """#);
+        refused_truth!(
+            "nan.csv",
+            "1,0.0,amr-01,RGB,NaN,2.0,0.5,cam0",
+            r#"x is "NaN", not a finite number"#
+        );
+        refused_truth!(
+            "inf.csv",
+            "1,0.0,amr-01,RGB,1.0,-inf,0.5,cam0",
+            r#"y is "-inf", not a finite"#
+        );
+        refused_truth!("t.csv", "1,infinity,amr-01,RGB,1.0,2.0,0.5,cam0", r#"t is "infinity""#);
+        refused_truth!("h.csv", "1,0.0,amr-01,RGB,1.0,2.0,nan,cam0", r#"heading is "nan""#);
+        refused_truth!(
+            "word.csv",
+            "1,0.0,amr-01,RGB,one,2.0,0.5,cam0",
+            r#"x is "one", not a number"#
+        );
+        refused_truth!("short.csv", "1,0.0,amr-01,RGB,1.0,2.0", "6 fields, need 8");
+    }
+
+    #[test]
+    fn truth_errors_name_the_line_with_crlf_endings_and_blank_lines() {
+        let text = format!(
+            "{TRUTH_HEADER}\r\n0,0.0,a,RGB,1.0,2.0,0.5,cam0\r\n\r\n0,0.0,b,RGB,x,2.0,0.5,\r\n"
+        );
+        let path = temp_file("crlf.csv", &text);
+        let err = format!("{:#}", read_truth(&path).unwrap_err());
+        std::fs::remove_file(&path).ok();
+        assert!(err.contains("crlf.csv: line 4: x is \"x\""), "{err}");
+    }
+
+    #[test]
+    fn truth_ids_with_commas_read_back_when_quoted() {
+        let text = format!("{TRUTH_HEADER}\n0,0.000000,\"amr,01\",RGB,1.0,2.0,,cam0;cam1\n");
+        let path = temp_file("quoted.csv", &text);
+        let rows = read_truth(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(rows.len(), 1);
+        assert_eq!((rows[0].id.as_str(), rows[0].heading_rad), ("amr,01", None));
+        assert_eq!(rows[0].visible_cams, ["cam0", "cam1"]);
+    }
+
+    macro_rules! refused_pose {
+        ($name:expr, $line:expr, $says:expr) => {{
+            let good = r#"{"t":0.0,"frame":0,"track":1,"id":"a","code":"RGB","x":1.0,"y":2.0,"heading":0.5,"cameras":[]}"#;
+            let path = temp_file($name, &format!("{good}\n\n{}\n", $line));
+            let err = format!("{:#}", read_poses(&path).unwrap_err());
+            std::fs::remove_file(&path).ok();
+            assert!(err.contains(&format!("{}: line 3", path.display())), "{err}");
+            assert!(err.contains($says), "{err}");
+        }};
+    }
+
+    #[test]
+    fn pose_lines_with_non_finite_numbers_are_refused_by_file_and_line() {
+        let line = |x: &str, heading: &str| {
+            format!(
+                r#"{{"t":0.1,"frame":1,"track":1,"id":"a","code":"RGB","x":{x},"y":2.0,"heading":{heading},"cameras":["cam0"]}}"#
+            )
+        };
+        refused_pose!("nan.jsonl", line("NaN", "0.5"), "x is NaN, not a finite number");
+        refused_pose!("inf.jsonl", line("1.0", "-Infinity"), "heading is -Infinity");
+        refused_pose!("t.jsonl", line("1.0", "0.5").replace("0.1", "Infinity"), "t is Infinity");
+        refused_pose!("huge.jsonl", line("1e999", "0.5"), "number out of range");
+        refused_pose!("null.jsonl", line("null", "0.5"), "invalid type: null");
+        // A string "NaN" is no number either, and is named as JSON does.
+        refused_pose!("str.jsonl", line("\"NaN\"", "0.5"), "invalid type: string");
+        // A null heading is a rings robot's: fine.
+        let path = temp_file("ok.jsonl", &line("1.0", "null"));
+        let lines = read_poses(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!((lines[0].heading_rad, lines[0].t_s), (None, 0.1));
+    }
+
+    #[test]
     fn reads_the_example_truth() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/spec/example/truth.csv");
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/example/truth.csv");
         let rows = read_truth(&path).unwrap();
         assert_eq!(rows.len(), 60);
         assert_eq!(rows[0].id, "amr-01");

@@ -1,7 +1,8 @@
 //! Issue 5's acceptance scenes, rendered with `nadir sim --calib-noise`,
 //! run with `nadir run` and scored against their truth: recall >= 99 % of
 //! visible robot-frames, mean error <= 1 cm, no wrong ids, no id switches,
-//! every frame of an uncovered gap still has a (coasted) line.
+//! every frame of an uncovered gap still has a (coasted) line, and that
+//! line is near the robot (mean <= 3 cm, max <= 6 cm).
 
 use std::path::{Path, PathBuf};
 
@@ -37,6 +38,11 @@ fn assert_accepted(name: &str, result: &Score, expect_gap: bool) {
     assert_eq!(result.wrong_ids, 0, "{name}: {result}");
     assert_eq!(result.id_switches, 0, "{name}: {result}");
     assert_eq!(result.gap_frames_with_line, result.gap_robot_frames, "{name}: {result}");
+    // Where the coasted lines are: measured (seed 7) gap 1.02 cm mean, 2.27
+    // cm max; default 1.23 and 2.18 cm. Bounds at about 2.5x.
+    assert_eq!(result.gap_hits, result.gap_frames_with_line, "{name}: {result}");
+    assert!(result.gap_mean_error_m <= 0.03, "{name}: {result}");
+    assert!(result.gap_max_error_m <= 0.06, "{name}: {result}");
     if expect_gap {
         assert!(result.gap_robot_frames > 0, "{name}: the scene must cross a gap: {result}");
     }

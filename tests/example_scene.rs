@@ -49,7 +49,10 @@ fn run_on_the_example_finds_both_robots_within_a_centimetre() {
     let result = score(&truth, &lines);
     assert_eq!(result.visible_robot_frames, 60);
     assert_eq!(result.hits, 60, "{result}");
-    assert!(result.mean_error_m < 0.01, "{result}");
+    // Measured: every line within 0.33 cm, mean 0.11 cm (p95 0.22 cm);
+    // the bounds leave about 3x, far below the 10 cm that makes a hit.
+    assert!(result.mean_error_m < 0.003, "{result}");
+    assert!(result.matched_max_error_m < 0.01, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
     // One line per robot per frame set, frames in order, t = k / 15.
     assert_eq!(lines.len(), 60);
@@ -222,7 +225,16 @@ fn cameras_without_camera_info_run_on_their_floor_homography() {
         assert_eq!(tracks.len(), 1, "{id}: {tracks:?}");
     }
     assert_eq!(result.id_switches, 0, "{result}");
-    assert!(result.mean_error_m < 0.12, "{result}");
+    // Measured: 49 of 60 lines within the 10 cm of a hit (their mean 8.67
+    // cm), all 60 lines' mean 9.23 cm, max 13.3 cm, 11 wrong ids (the
+    // misses). The hits' mean is capped by the hit radius, so the bounds
+    // are on the number of hits and on every matched line: poses 1 cm
+    // further off than today fail them.
+    assert_eq!(result.matched, 60, "{result}");
+    assert!(result.hits >= 45, "{result}");
+    assert!(result.matched_mean_error_m < 0.10, "{result}");
+    assert!(result.matched_max_error_m < 0.15, "{result}");
+    assert!(result.wrong_ids <= 15, "{result}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -341,5 +353,44 @@ fn out_rotate_closes_files_between_frame_sets_and_append_continues_one() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("foreign.csv"), "{stderr}");
     assert_eq!(std::fs::read_to_string(&foreign).unwrap(), "a,b\n");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn score_refuses_bad_truth_frames_and_non_finite_poses_by_file_and_line() {
+    let (dir, rig) = example_copy("example-score-input");
+    let poses = dir.join("poses.jsonl");
+    run_rig_ok(&rig, &poses, &[]);
+    let truth = dir.join("truth.csv");
+    let score_of = |truth: &Path, poses: &Path| {
+        crate::util::nadir_unchecked(&["score", truth.to_str().unwrap(), poses.to_str().unwrap()])
+    };
+    let output = score_of(&truth, &poses);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+
+    let truth_text = std::fs::read_to_string(&truth).unwrap();
+    // Line 62: one past the header and the 60 rows.
+    for (bad_frame, says) in [("-1", r#"frame is "-1""#), ("1.5", r#"frame is "1.5""#)] {
+        let bad = dir.join(format!("truth{bad_frame}.csv"));
+        std::fs::write(&bad, format!("{truth_text}{bad_frame},0.1,amr-01,RGM,1.0,1.0,0.0,cam0\n"))
+            .unwrap();
+        let output = score_of(&bad, &poses);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{stderr}");
+        let named = format!("{}: line 62: {says}", bad.display());
+        assert!(stderr.contains(&named), "{stderr}");
+    }
+    // A pose line with x NaN (as Python's json writes it), line 5.
+    let poses_text = std::fs::read_to_string(&poses).unwrap();
+    let mut lines: Vec<String> = poses_text.lines().map(str::to_string).collect();
+    let x_at = lines[4].find("\"x\":").unwrap() + 4;
+    let x_end = x_at + lines[4][x_at..].find(',').unwrap();
+    lines[4].replace_range(x_at..x_end, "NaN");
+    let bad = dir.join("nan.jsonl");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let output = score_of(&truth, &bad);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("{}: line 5: x is NaN", bad.display())), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -95,12 +95,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Score pose lines against a rendered scene's truth.csv.
 ///
 ///   nadir score DIR/truth.csv poses.jsonl
+///   nadir score DIR/truth.csv poses.jsonl --json   one JSON object
 ///
 /// A pose line matches a truth row by frame and id and is a hit within
 /// 10 cm; recall counts the robot-frames some camera sees whole. Also:
 /// mean and p95 position error of the hits, heading error, wrong ids
 /// (lines naming a robot that is not there), id switches (a robot's lines
-/// changing track) and how many frames of uncovered gaps still have a line.
+/// changing track), and for the frames of uncovered gaps (no camera sees
+/// the robot whole, after it was first seen) how many still have a line,
+/// how many of those lie within 10 cm and the coasting error (mean and
+/// max distance of those lines from the truth). A truth frame that is not
+/// a whole number from 0, or a NaN or infinite number in either file, is
+/// an error naming the file and line.
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct ScoreArgs {
@@ -108,12 +114,21 @@ pub struct ScoreArgs {
     pub truth: PathBuf,
     /// Pose lines (JSON lines) written by `nadir run`.
     pub poses: PathBuf,
+    /// Print the score as one JSON object (every figure, the recall and
+    /// the hit radius; distances in metres, angles in radians).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Runs `nadir score`.
 pub fn score_command(args: ScoreArgs) -> anyhow::Result<ExitCode> {
     let truth = read_truth(&args.truth)?;
     let lines = read_poses(&args.poses)?;
-    println!("{}", score(&truth, &lines));
+    let result = score(&truth, &lines);
+    if args.json {
+        println!("{}", result.to_json());
+    } else {
+        println!("{result}");
+    }
     Ok(ExitCode::SUCCESS)
 }
