@@ -41,20 +41,31 @@ pub struct TruthRow {
 }
 
 impl TruthRow {
-    /// The CSV line, without the newline.
+    /// The CSV line (RFC 4180: a field with a comma or quote is quoted),
+    /// without the newline.
     pub fn csv_line(&self) -> String {
         let heading = self.heading_rad.map(fixed5).unwrap_or_default();
-        format!(
-            "{},{:.6},{},{},{},{},{},{}",
-            self.frame,
-            self.t_s,
-            self.id,
-            self.code,
+        let fields = [
+            self.frame.to_string(),
+            format!("{:.6}", self.t_s),
+            self.id.clone(),
+            self.code.clone(),
             fixed5(self.x_m),
             fixed5(self.y_m),
             heading,
-            self.visible_cams.join(";")
-        )
+            self.visible_cams.join(";"),
+        ];
+        let mut line = Vec::new();
+        {
+            let mut writer = csv::WriterBuilder::new()
+                .terminator(csv::Terminator::Any(b'\n'))
+                .from_writer(&mut line);
+            // Writing to a Vec cannot fail.
+            let _ = writer.write_record(&fields);
+            let _ = writer.flush();
+        }
+        line.pop();
+        String::from_utf8(line).unwrap_or_default()
     }
 }
 
@@ -133,5 +144,10 @@ mod tests {
         assert_eq!(row.csv_line(), "1,0.066667,amr-01,RGM,0.00000,0.71247,,");
         let row = TruthRow { visible_cams: vec!["cam0".into(), "cam1".into()], ..row };
         assert!(row.csv_line().ends_with(",cam0;cam1"));
+        let row = TruthRow { id: "amr,01".into(), code: "say \"RGB\"".into(), ..row };
+        assert_eq!(
+            row.csv_line(),
+            r#"1,0.066667,"amr,01","say ""RGB""",0.00000,0.71247,,cam0;cam1"#
+        );
     }
 }
