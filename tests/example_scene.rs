@@ -1,7 +1,8 @@
-//! `nadir run` on shared/spec/example, scored against its truth.
+//! `nadir run` on the example scene (tests/data/example), scored against its truth.
 
 use std::path::Path;
 
+use nadir::pipeline::sink::CSV_HEADER;
 use nadir::score::{read_poses, read_truth, score};
 
 use crate::util::{copy_dir, example_dir, nadir, nadir_command, temp_dir};
@@ -48,7 +49,10 @@ fn run_on_the_example_finds_both_robots_within_a_centimetre() {
     let result = score(&truth, &lines);
     assert_eq!(result.visible_robot_frames, 60);
     assert_eq!(result.hits, 60, "{result}");
-    assert!(result.mean_error_m < 0.01, "{result}");
+    // Measured: every line within 0.33 cm, mean 0.11 cm (p95 0.22 cm);
+    // the bounds leave about 3x, far below the 10 cm that makes a hit.
+    assert!(result.mean_error_m < 0.003, "{result}");
+    assert!(result.matched_max_error_m < 0.01, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
     // One line per robot per frame set, frames in order, t = k / 15.
     assert_eq!(lines.len(), 60);
@@ -221,7 +225,16 @@ fn cameras_without_camera_info_run_on_their_floor_homography() {
         assert_eq!(tracks.len(), 1, "{id}: {tracks:?}");
     }
     assert_eq!(result.id_switches, 0, "{result}");
-    assert!(result.mean_error_m < 0.12, "{result}");
+    // Measured: 49 of 60 lines within the 10 cm of a hit (their mean 8.67
+    // cm), all 60 lines' mean 9.23 cm, max 13.3 cm, 11 wrong ids (the
+    // misses). The hits' mean is capped by the hit radius, so the bounds
+    // are on the number of hits and on every matched line: poses 1 cm
+    // further off than today fail them.
+    assert_eq!(result.matched, 60, "{result}");
+    assert!(result.hits >= 45, "{result}");
+    assert!(result.matched_mean_error_m < 0.10, "{result}");
+    assert!(result.matched_max_error_m < 0.15, "{result}");
+    assert!(result.wrong_ids <= 15, "{result}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -241,5 +254,143 @@ fn bench_reports_every_job_and_both_ratios() {
         assert!(stdout.contains(label), "{label}: {stdout}");
     }
     assert!(stdout.contains("2 cameras, 30 frame sets"), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The example's rig with its robots renamed `amr,01` and `say "02"`.
+fn rig_with_odd_ids(rig: &Path) {
+    let text = std::fs::read_to_string(rig).unwrap();
+    let text = text.replace("\"amr-01\"", r#""amr,01""#).replace("\"amr-02\"", r#""say \"02\"""#);
+    std::fs::write(rig, text).unwrap();
+}
+
+#[test]
+fn csv_round_trips_ids_with_commas_and_quotes_through_a_csv_reader() {
+    let (dir, rig) = example_copy("example-csv-quoting");
+    rig_with_odd_ids(&rig);
+    let csv_path = dir.join("poses.csv");
+    let json_path = dir.join("poses.jsonl");
+    run_rig_ok(&rig, &csv_path, &[]);
+    run_rig_ok(&rig, &json_path, &[]);
+    let mut reader = csv::Reader::from_path(&csv_path).unwrap();
+    assert_eq!(reader.headers().unwrap(), CSV_HEADER.as_slice());
+    let records: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
+    let json = read_poses(&json_path).unwrap();
+    assert_eq!(records.len(), 60);
+    assert_eq!(records.len(), json.len());
+    // Nine fields each, the same values as the JSON lines.
+    for (record, line) in records.iter().zip(&json) {
+        assert_eq!(record.len(), 9, "{record:?}");
+        assert_eq!(Some(&record[3]), line.id.as_deref(), "{record:?}");
+        assert_eq!(record[1].parse::<u64>().unwrap(), line.frame);
+        assert_eq!(record[5].parse::<f64>().unwrap(), line.x_m);
+        assert_eq!(record[8], line.cameras.join(";"));
+    }
+    let ids: std::collections::BTreeSet<&str> = records.iter().map(|r| &r[3]).collect();
+    assert_eq!(ids.into_iter().collect::<Vec<_>>(), ["amr,01", "say \"02\""]);
+    let text = std::fs::read_to_string(&csv_path).unwrap();
+    assert!(text.contains(r#","amr,01","#) && text.contains(r#","say ""02""","#), "{text}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn out_rotate_closes_files_between_frame_sets_and_append_continues_one() {
+    let (dir, rig) = example_copy("example-rotate");
+    let whole = dir.join("whole.csv");
+    run_rig_ok(&rig, &whole, &[]);
+    let whole_text = std::fs::read_to_string(&whole).unwrap();
+    let header = format!("{}\n", CSV_HEADER.join(","));
+
+    let out_dir = dir.join("out");
+    std::fs::create_dir(&out_dir).unwrap();
+    let poses = out_dir.join("poses.csv");
+    let output = run_rig_ok(&rig, &poses, &["--out-rotate", "1KB"]);
+    let log = String::from_utf8_lossy(&output.stderr);
+    let mut names: Vec<String> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    // poses.<UTC time>.csv in time order, then the current poses.csv.
+    assert!(names.len() >= 3, "{names:?}");
+    assert_eq!(names.last().unwrap(), "poses.csv");
+    let mut joined = header.clone();
+    let mut frames_before = std::collections::HashSet::new();
+    for name in &names {
+        assert!(name.starts_with("poses.") && name.ends_with(".csv"), "{name}");
+        if name != "poses.csv" {
+            assert!(log.contains(name.as_str()), "rotation to {name} not logged: {log}");
+        }
+        let text = std::fs::read_to_string(out_dir.join(name)).unwrap();
+        let body = text.strip_prefix(header.as_str()).unwrap_or_else(|| panic!("{name}: {text}"));
+        // Whole frame sets: no frame's lines in two files.
+        let frames: std::collections::HashSet<&str> =
+            body.lines().map(|l| l.split(',').nth(1).unwrap()).collect();
+        assert!(!frames.is_empty(), "{name}: {text}");
+        assert!(frames.iter().all(|f| !frames_before.contains(*f)), "{name}: {text}");
+        frames_before.extend(frames.iter().map(|f| f.to_string()));
+        if name != "poses.csv" {
+            assert!(text.len() >= 1000, "{name} rotated at {} bytes", text.len());
+        }
+        joined.push_str(body);
+    }
+    assert_eq!(joined, whole_text);
+
+    // --append continues poses.csv: no second header, 30 more frame sets.
+    let before = std::fs::read_to_string(&poses).unwrap();
+    run_rig_ok(&rig, &poses, &["--append"]);
+    let after = std::fs::read_to_string(&poses).unwrap();
+    assert_eq!(after, before + whole_text.strip_prefix(header.as_str()).unwrap());
+    assert_eq!(after.matches("t,frame").count(), 1);
+
+    // Mistakes are named: a limit that is no size, a file of another kind.
+    let output = run_rig(&rig, &poses, &["--out-rotate", "10"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("neither a size"), "{stderr}");
+    let foreign = dir.join("foreign.csv");
+    std::fs::write(&foreign, "a,b\n").unwrap();
+    let output = run_rig(&rig, &foreign, &["--append"]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("foreign.csv"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&foreign).unwrap(), "a,b\n");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn score_refuses_bad_truth_frames_and_non_finite_poses_by_file_and_line() {
+    let (dir, rig) = example_copy("example-score-input");
+    let poses = dir.join("poses.jsonl");
+    run_rig_ok(&rig, &poses, &[]);
+    let truth = dir.join("truth.csv");
+    let score_of = |truth: &Path, poses: &Path| {
+        crate::util::nadir_unchecked(&["score", truth.to_str().unwrap(), poses.to_str().unwrap()])
+    };
+    let output = score_of(&truth, &poses);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+
+    let truth_text = std::fs::read_to_string(&truth).unwrap();
+    // Line 62: one past the header and the 60 rows.
+    for (bad_frame, says) in [("-1", r#"frame is "-1""#), ("1.5", r#"frame is "1.5""#)] {
+        let bad = dir.join(format!("truth{bad_frame}.csv"));
+        std::fs::write(&bad, format!("{truth_text}{bad_frame},0.1,amr-01,RGM,1.0,1.0,0.0,cam0\n"))
+            .unwrap();
+        let output = score_of(&bad, &poses);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{stderr}");
+        let named = format!("{}: line 62: {says}", bad.display());
+        assert!(stderr.contains(&named), "{stderr}");
+    }
+    // A pose line with x NaN (as Python's json writes it), line 5.
+    let poses_text = std::fs::read_to_string(&poses).unwrap();
+    let mut lines: Vec<String> = poses_text.lines().map(str::to_string).collect();
+    let x_at = lines[4].find("\"x\":").unwrap() + 4;
+    let x_end = x_at + lines[4][x_at..].find(',').unwrap();
+    lines[4].replace_range(x_at..x_end, "NaN");
+    let bad = dir.join("nan.jsonl");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let output = score_of(&truth, &bad);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("{}: line 5: x is NaN", bad.display())), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
