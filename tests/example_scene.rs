@@ -165,9 +165,22 @@ fn a_live_source_that_is_not_up_yet_is_connected_when_it_appears_and_ctrl_c_drai
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Driven by what the run has written, not by the clock (bounded
+    // generously against a hang): cam0 first, then cam1 once it is up.
+    let wait_for = |robot_and_camera: &str| {
+        let started = std::time::Instant::now();
+        while !std::fs::read_to_string(&poses)
+            .unwrap_or_default()
+            .lines()
+            .any(|l| l.contains(robot_and_camera))
+        {
+            assert!(started.elapsed().as_secs() < 120, "no {robot_and_camera} line in 120 s");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    };
+    wait_for("\"id\":\"amr-01\"");
     std::fs::copy(dir.join("cam1.mp4"), &late).unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(2500));
+    wait_for("\"cameras\":[\"cam1\"]");
     let status = std::process::Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()
