@@ -46,7 +46,7 @@ pub enum PipelineError {
     /// Cameras whose calibration `nadir calibrate` flags: their poses
     /// would be off, so the pipeline refuses them unless
     /// [`PipelineOptions::accept_flagged_calibration`] is set.
-    #[error("{}: their poses would be wrong; `nadir calibrate` shows the residuals. Fix the camera_info or the floor points, or accept the calibration as it is (nadir run --accept-flagged)", .cameras.join("; "))]
+    #[error("{}: poses through a flagged calibration would be wrong; `nadir calibrate` shows the residuals. Fix the camera_info or the floor points, or accept the calibration as it is (nadir run --accept-flagged)", .cameras.join("; "))]
     FlaggedCalibration {
         /// Each flagged camera with its verdict, "camera \"cam0\": SUSPICIOUS: ...".
         cameras: Vec<String>,
