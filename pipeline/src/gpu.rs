@@ -139,6 +139,26 @@ pub struct GpuContext {
     adapter_name: String,
 }
 
+/// An adapter as the log names it: "llvmpipe (...) (Vulkan, Cpu)".
+fn adapter_name(info: &wgpu::AdapterInfo) -> String {
+    format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type)
+}
+
+/// The best adapter of `backends`, preferring a real GPU over lavapipe.
+fn best_adapter(backends: wgpu::Backends) -> Result<wgpu::Adapter, GpuError> {
+    let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
+    descriptor.backends = backends;
+    let instance = wgpu::Instance::new(descriptor);
+    let adapter_options = wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        ..Default::default()
+    };
+    pollster::block_on(instance.request_adapter(&adapter_options)).map_err(|error| {
+        let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
+        GpuError::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
+    })
+}
+
 impl GpuContext {
     /// Opens a device on the best Vulkan adapter (the one backend nadir is
     /// built with), preferring a real GPU over lavapipe.
@@ -146,23 +166,27 @@ impl GpuContext {
         Self::with_options(GpuOptions::default())
     }
 
+    /// Opens a device on the best adapter only if it is a real GPU (for
+    /// `--backend auto`); on a CPU adapter (lavapipe) no device is opened,
+    /// everything made is released and `Err(name)` names the adapter.
+    pub fn new_unless_cpu_adapter() -> Result<Result<Self, String>, GpuError> {
+        let options = GpuOptions::default();
+        let adapter = best_adapter(options.backends)?;
+        let info = adapter.get_info();
+        if AdapterKind::from_device_type(info.device_type).is_cpu() {
+            return Ok(Err(adapter_name(&info)));
+        }
+        Self::on_adapter(adapter, options.mapped_uploads).map(Ok)
+    }
+
     /// Opens a device as `options` say.
     pub fn with_options(options: GpuOptions) -> Result<Self, GpuError> {
-        let GpuOptions { backends, mapped_uploads } = options;
-        let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
-        descriptor.backends = backends;
-        let instance = wgpu::Instance::new(descriptor);
-        let adapter_options = wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            ..Default::default()
-        };
-        let adapter =
-            pollster::block_on(instance.request_adapter(&adapter_options)).map_err(|error| {
-                let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
-                GpuError::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
-            })?;
+        Self::on_adapter(best_adapter(options.backends)?, options.mapped_uploads)
+    }
+
+    fn on_adapter(adapter: wgpu::Adapter, mapped_uploads: bool) -> Result<Self, GpuError> {
         let info = adapter.get_info();
-        let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        let adapter_name = adapter_name(&info);
         let mut required_features = wgpu::Features::empty();
         let mappable = wgpu::Features::MAPPABLE_PRIMARY_BUFFERS;
         // On a CPU adapter device memory is host memory: mapping buffers

@@ -52,16 +52,16 @@ pub fn resolve_backend(choice: BackendChoice) -> Result<(Option<GpuContext>, Str
             let reason = format!("gpu, as asked: adapter {}", context.adapter_name());
             Ok((Some(context), reason))
         }
-        BackendChoice::Auto => match GpuContext::new() {
-            Ok(context) if !context.adapter_kind().is_cpu() => {
+        // A machine whose only adapter is lavapipe never opens a device.
+        BackendChoice::Auto => match GpuContext::new_unless_cpu_adapter() {
+            Ok(Ok(context)) => {
                 let reason = format!("gpu (auto): adapter {}", context.adapter_name());
                 Ok((Some(context), reason))
             }
-            Ok(context) => Ok((
+            Ok(Err(name)) => Ok((
                 None,
                 format!(
-                    "cpu (auto): the only adapter, {}, runs on the CPU, where the CPU backend is faster",
-                    context.adapter_name()
+                    "cpu (auto): the only adapter, {name}, runs on the CPU, where the CPU backend is faster"
                 ),
             )),
             Err(e) => Ok((None, format!("cpu (auto): no GPU adapter: {e}"))),
