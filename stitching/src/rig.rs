@@ -5,7 +5,8 @@
 //! writes it). [`Rig`] is the validated rig: camera_info files read, every
 //! rule of rig.md and markers.md checked, paths resolved against the rig's
 //! folder. [`Rig::load`] reads and validates a file, [`Rig::from_file`]
-//! validates a [`RigFile`] built in memory.
+//! validates a [`RigFile`] built in memory or parsed from text
+//! ([`RigFile::parse`]).
 //!
 //! ```no_run
 //! # fn main() -> Result<(), nadir_stitching::Error> {
@@ -445,7 +446,14 @@ impl RigFile {
     pub fn load(path: &Path) -> Result<RigFile, Error> {
         let text = std::fs::read_to_string(path)
             .map_err(|io_error| Error::Io { path: path.to_path_buf(), io_error })?;
-        parse::parse_rig_text(&text, path)
+        RigFile::parse(&text, path)
+    }
+
+    /// Parses rig text as if read from `path` (not opened): its extension
+    /// picks JSON or TOML (module doc, "Reading") and messages name it.
+    /// Not validated, like [`RigFile::load`].
+    pub fn parse(text: &str, path: &Path) -> Result<RigFile, Error> {
+        parse::parse_rig_text(text, path)
     }
 
     /// Pretty JSON, the layout of `example/rig.json`. JSON has no NaN or
