@@ -2,6 +2,7 @@
 #   make demo   set up, build, render the built-in default scene, run nadir on it
 #   make test   set up, then every test
 # Both install what is missing themselves (Debian 12; apt needs root or sudo).
+# `make fuzz` runs each fuzz target in turn; it is not part of `make test`.
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -14,7 +15,7 @@ SCENE_DIR ?= $(CURDIR)/demo-scene
 export XDG_RUNTIME_DIR ?= /tmp/nadir-runtime-$(shell id -u)
 NADIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)/release/nadir
 
-.PHONY: setup demo test build fmt-check
+.PHONY: setup demo test build fmt-check fuzz
 
 setup:
 	@missing=""; for p in $(APT_PACKAGES); do \
@@ -46,3 +47,22 @@ test: setup
 
 fmt-check:
 	cargo fmt --all --check
+
+# Each fuzz target (fuzz/, README "Fuzzing") for FUZZ_SECONDS, one after
+# the other, on nightly. New inputs go to fuzz/corpus/<target>, read
+# together with the hand-written fuzz/seeds/<target>; a crash stops here
+# with its input under fuzz/artifacts/<target>. Not part of `make test`.
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS := rig_json rig_toml camera_info strip_decoder rings_decoder
+
+fuzz:
+	@command -v cargo >/dev/null || { echo "cargo not found: install Rust from rustup.rs"; exit 1; }
+	@rustup toolchain list | grep -q '^nightly' || rustup toolchain install nightly --profile minimal
+	@cargo fuzz --version >/dev/null 2>&1 || cargo install --locked cargo-fuzz
+	@for target in $(FUZZ_TARGETS); do \
+	  echo "fuzz $$target: $(FUZZ_SECONDS) s"; \
+	  seeds=""; [ -d fuzz/seeds/$$target ] && seeds=fuzz/seeds/$$target; \
+	  mkdir -p fuzz/corpus/$$target; \
+	  cargo +nightly fuzz run $$target fuzz/corpus/$$target $$seeds -- \
+	    -max_total_time=$(FUZZ_SECONDS) -timeout=10; \
+	done
