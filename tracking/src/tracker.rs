@@ -210,6 +210,7 @@ impl Tracker {
             if let CameraMount::Ceiling(CeilingCamera::Homography { image_size, .. }) =
                 &mut self.cameras[table.camera].mount
             {
+                // No overflow: checked above.
                 image_size.get_or_insert((
                     table.width_cells * table.cell_size_px,
                     table.height_cells * table.cell_size_px,
@@ -363,8 +364,22 @@ impl Tracker {
                     Some((intrinsics.width, intrinsics.height))
                 }
             };
-            // A homography-only camera's first table sets its size.
-            let Some((width, height)) = size else { continue };
+            // A homography-only camera's first table sets its size, which
+            // must then be an image size at all (it overflowed u32 once).
+            let Some((width, height)) = size else {
+                let width = table.width_cells.checked_mul(table.cell_size_px);
+                let height = table.height_cells.checked_mul(table.cell_size_px);
+                if width.is_none() || height.is_none() {
+                    return Err(bad(format!(
+                        "grid {}x{} cells of {} px is larger than any image ({} px a side at most)",
+                        table.width_cells,
+                        table.height_cells,
+                        table.cell_size_px,
+                        u32::MAX
+                    )));
+                }
+                continue;
+            };
             let expected =
                 (width.div_ceil(table.cell_size_px), height.div_ceil(table.cell_size_px));
             if (table.width_cells, table.height_cells) != expected {

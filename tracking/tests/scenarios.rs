@@ -672,3 +672,35 @@ fn a_camera_without_camera_info_maps_markers_through_its_floor_homography() {
     let error = tracker.process(&frame_set).unwrap_err();
     assert!(error.to_string().contains("cam0") && error.to_string().contains("640x480"), "{error}");
 }
+
+#[test]
+fn a_grid_larger_than_any_image_is_an_error_for_a_camera_without_camera_info() {
+    // Found by fuzzing (fuzz/, strip_decoder): the first table of a
+    // homography-only camera sets its image size, cells times cell size,
+    // and that product overflowed u32.
+    let camera = Camera { intrinsics: test_intrinsics(PlumbBob::NONE), ..ceiling(0.0, 0.0, 0.0) };
+    let floor_points: Vec<FloorReference> = [(-1.0, -0.8), (1.0, -0.8), (1.0, 0.8), (-1.0, 0.8)]
+        .map(|(x, y)| FloorPoint::new(x, y))
+        .map(|world| FloorReference { world, pixel: camera.plane_to_pixel(world, 0.0).unwrap() })
+        .to_vec();
+    let homography = FloorHomography::fit("cam0", None, &floor_points).unwrap();
+    let rig = RigView {
+        cameras: vec![CameraView {
+            name: "cam0".into(),
+            mount: CameraMount::Ceiling(CeilingCamera::Homography { homography, image_size: None }),
+        }],
+        fleet: vec![strip("amr-01", "RGB")],
+        beacons: Vec::new(),
+    };
+    let mut tracker = Tracker::new(rig, TrackerConfig::default()).unwrap();
+    let mut table = CellCanvas::for_camera(&camera, 2).blob_table(0);
+    table.width_cells = u32::MAX / 2 + 1;
+    let frame_set = FrameSet { t_s: 0.0, frame: 0, tables: vec![table] };
+    let error = tracker.process(&frame_set).unwrap_err();
+    assert!(matches!(error, Error::BadTable { .. }), "{error:?}");
+    assert!(error.to_string().contains("larger than any image"), "{error}");
+    // The refused table did not set the size: a real one still can.
+    let frame_set =
+        FrameSet { tables: vec![CellCanvas::for_camera(&camera, 2).blob_table(0)], ..frame_set };
+    assert!(tracker.process(&frame_set).is_ok());
+}
