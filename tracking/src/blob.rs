@@ -179,29 +179,41 @@ impl Blob {
         if self.m00 > b.cells() {
             return Err(format!("m00 = {} exceeds the {} cells of its bbox", self.m00, b.cells()));
         }
-        if u64::from(self.area_px) != self.m00 * u64::from(cell_size_px).pow(2) {
-            return Err(format!(
-                "area_px = {} but m00 * cell_size_px^2 = {}",
-                self.area_px,
-                self.m00 * u64::from(cell_size_px).pow(2)
-            ));
+        // Checked: the fields may be anything, and m00 * c^2 overflowed.
+        let area = self.m00.checked_mul(u64::from(cell_size_px).pow(2));
+        if area != Some(u64::from(self.area_px)) {
+            let area = area.map_or("more than u64 holds".into(), |area| area.to_string());
+            return Err(format!("area_px = {} but m00 * cell_size_px^2 = {area}", self.area_px));
         }
+        // From here m00 <= area_px <= u32::MAX, so n * lo fits u64 and
+        // n * m20 fits i128.
         let n = self.m00;
         let inside =
             |sum: u64, lo: u32, hi: u32| sum >= n * u64::from(lo) && sum <= n * u64::from(hi);
         if !inside(self.m10, b.min_i, b.max_i) || !inside(self.m01, b.min_j, b.max_j) {
             return Err("centroid (m10, m01) lies outside the bbox".into());
         }
+        let not_covariance = || Err("second moments (m20, m11, m02) are not a covariance".into());
         let n = i128::from(n);
-        let var_i = n * i128::from(self.m20) - i128::from(self.m10).pow(2);
-        let var_j = n * i128::from(self.m02) - i128::from(self.m01).pow(2);
+        // m10^2 may not fit i128; then it exceeds n * m20 (< 2^96) and the
+        // variance would be negative.
+        let variance = |sum: u64, squares: u64| {
+            i128::from(sum).checked_pow(2).map(|sum2| n * i128::from(squares) - sum2)
+        };
+        let (Some(var_i), Some(var_j)) =
+            (variance(self.m10, self.m20), variance(self.m01, self.m02))
+        else {
+            return not_covariance();
+        };
+        if var_i < 0 || var_j < 0 {
+            return not_covariance();
+        }
+        // Non-negative variances bound m10^2 and m01^2 by n * m20 < 2^96, so
+        // m10 * m01 fits i128.
         let cov = n * i128::from(self.m11) - i128::from(self.m10) * i128::from(self.m01);
         // Cauchy-Schwarz in integers; f64 for the product, which may exceed i128.
-        if var_i < 0
-            || var_j < 0
-            || (cov as f64).powi(2) > var_i as f64 * var_j as f64 * (1.0 + 1e-9)
-        {
-            return Err("second moments (m20, m11, m02) are not a covariance".into());
+        if (cov as f64).powi(2) > var_i as f64 * var_j as f64 * (1.0 + 1e-9) {
+            return not_covariance();
         }
         Ok(())
     }
@@ -278,5 +290,37 @@ mod tests {
         assert!(table.check().unwrap_err().contains("blob 0"));
         table.blobs[0] = Blob { m00: 0, ..good };
         assert!(table.check().unwrap_err().contains("m00"));
+    }
+
+    #[test]
+    fn check_refuses_fields_whose_arithmetic_overflows() {
+        // Found by fuzzing (fuzz/, strip_decoder): each of these overflowed
+        // inside check instead of being refused.
+        let good = Blob::from_cells(Colour::Blue, 2, &square(1, 1, 3)).unwrap();
+        let grid = u32::MAX;
+        let mut table = BlobTable {
+            camera: 0,
+            cell_size_px: 2,
+            width_cells: grid,
+            height_cells: grid,
+            blobs: vec![good],
+        };
+        let whole_grid = CellBox { min_i: 0, min_j: 0, max_i: grid - 1, max_j: grid - 1 };
+        // m00 * cell_size_px^2 overflows u64.
+        table.blobs[0] = Blob { m00: u64::MAX / 2, bbox: whole_grid, ..good };
+        assert!(table.check().unwrap_err().contains("area_px"));
+        // m10^2 overflows i128: a centroid inside the box, but no variance.
+        table.cell_size_px = 1;
+        let n = u64::from(u32::MAX);
+        let wide = Blob {
+            area_px: u32::MAX,
+            m00: n,
+            m10: n * u64::from(grid - 1),
+            m01: n,
+            bbox: whole_grid,
+            ..good
+        };
+        table.blobs[0] = wide;
+        assert!(table.check().unwrap_err().contains("second moments"));
     }
 }
