@@ -565,6 +565,21 @@ mod tests {
     }
 
     #[test]
+    fn json_numbers_read_back_bit_for_bit() {
+        // Found by fuzzing (fuzz/, rig_json): serde_json's default float
+        // parser read the number to_json_pretty wrote one ulp off.
+        let x = 1.1811111111111112e39;
+        let text = format!(
+            r#"{{"cameras": [{{"name": "c", "video": "v",
+                "floor_points": [{{"world": [{x:e}, 0], "pixel": [0, 0]}}]}}]}}"#
+        );
+        let path = Path::new("/rigs/rig.json");
+        let file = RigFile::parse(&text, path).unwrap();
+        assert_eq!(file.cameras[0].floor_points[0].world[0], x);
+        assert_eq!(RigFile::parse(&file.to_json_pretty(), path).unwrap(), file);
+    }
+
+    #[test]
     fn missing_rig_file_names_it() {
         let path = temp_folder("missing").join("no-such-rig.json");
         let err = Rig::load(&path).unwrap_err();
