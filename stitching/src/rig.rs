@@ -5,7 +5,8 @@
 //! writes it). [`Rig`] is the validated rig: camera_info files read, every
 //! rule of rig.md and markers.md checked, paths resolved against the rig's
 //! folder. [`Rig::load`] reads and validates a file, [`Rig::from_file`]
-//! validates a [`RigFile`] built in memory.
+//! validates a [`RigFile`] built in memory or parsed from text
+//! ([`RigFile::parse`]).
 //!
 //! ```no_run
 //! # fn main() -> Result<(), nadir_stitching::Error> {
@@ -460,7 +461,14 @@ impl RigFile {
     pub fn load(path: &Path) -> Result<RigFile, Error> {
         let text = std::fs::read_to_string(path)
             .map_err(|io_error| Error::Io { path: path.to_path_buf(), io_error })?;
-        parse::parse_rig_text(&text, path)
+        RigFile::parse(&text, path)
+    }
+
+    /// Parses rig text as if read from `path` (not opened): its extension
+    /// picks JSON or TOML (module doc, "Reading") and messages name it.
+    /// Not validated, like [`RigFile::load`].
+    pub fn parse(text: &str, path: &Path) -> Result<RigFile, Error> {
+        parse::parse_rig_text(text, path)
     }
 
     /// Pretty JSON, the layout of `example/rig.json`. JSON has no NaN or
@@ -587,6 +595,21 @@ mod tests {
         assert!(!text.contains("\"fps\"") && !text.contains("\"beacons\""), "{text}");
         std::fs::write(&path, &text).unwrap();
         assert_eq!(RigFile::load(&path).unwrap(), bare);
+    }
+
+    #[test]
+    fn json_numbers_read_back_bit_for_bit() {
+        // Found by fuzzing (fuzz/, rig_json): serde_json's default float
+        // parser read the number to_json_pretty wrote one ulp off.
+        let x = 1.1811111111111112e39;
+        let text = format!(
+            r#"{{"cameras": [{{"name": "c", "video": "v",
+                "floor_points": [{{"world": [{x:e}, 0], "pixel": [0, 0]}}]}}]}}"#
+        );
+        let path = Path::new("/rigs/rig.json");
+        let file = RigFile::parse(&text, path).unwrap();
+        assert_eq!(file.cameras[0].floor_points[0].world[0], x);
+        assert_eq!(RigFile::parse(&file.to_json_pretty(), path).unwrap(), file);
     }
 
     #[test]
