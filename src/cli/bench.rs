@@ -40,6 +40,9 @@ pub struct Args {
     /// Decoder threads per camera.
     #[arg(long, default_value_t = 1)]
     pub decoder_threads: usize,
+    /// Detection backend of the end-to-end jobs (as `nadir run --backend`).
+    #[arg(long, value_enum, default_value_t = super::run::Backend::Cpu)]
+    pub backend: super::run::Backend,
 }
 
 /// The four timed jobs of a round.
@@ -96,7 +99,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }
                 Job::EndToEnd | Job::EndToEndDeblock => {
                     let options = if job == Job::EndToEnd { &skipping } else { &plain };
-                    let stats = end_to_end(&rig_path, &sources, options)?;
+                    let stats = end_to_end(&rig_path, &sources, options, args.backend)?;
                     (stats.frame_sets, stats.wall_s)
                 }
             };
@@ -150,10 +153,15 @@ fn end_to_end(
     rig_path: &std::path::Path,
     sources: &[(String, String)],
     source_options: &SourceOptions,
+    backend: super::run::Backend,
 ) -> anyhow::Result<runner::RunStats> {
     let mut pipeline = Pipeline::open(rig_path, PipelineOptions::default())?;
     let mut sink = PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
-    let options = RunOptions { source: source_options.clone(), ..RunOptions::default() };
+    let options = RunOptions {
+        source: source_options.clone(),
+        backend: backend.into(),
+        ..RunOptions::default()
+    };
     runner::run(
         &mut pipeline,
         sources,
