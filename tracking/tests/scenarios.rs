@@ -623,6 +623,21 @@ fn bad_frame_sets_are_errors_that_name_what_is_wrong() {
     ));
 }
 
+/// A tracker of one camera "cam0" known only by the floor homography of
+/// `floor_points` (no camera_info), and one strip robot "amr-01".
+fn homography_only_tracker(floor_points: &[FloorReference]) -> Tracker {
+    let homography = FloorHomography::fit("cam0", None, floor_points).unwrap();
+    let rig = RigView {
+        cameras: vec![CameraView {
+            name: "cam0".into(),
+            mount: CameraMount::Ceiling(CeilingCamera::Homography { homography, image_size: None }),
+        }],
+        fleet: vec![strip("amr-01", "RGB")],
+        beacons: Vec::new(),
+    };
+    Tracker::new(rig, TrackerConfig::default()).unwrap()
+}
+
 #[test]
 fn a_camera_without_camera_info_maps_markers_through_its_floor_homography() {
     // Distortion-free, slightly tilted: the homography is all the rig gives.
@@ -634,16 +649,7 @@ fn a_camera_without_camera_info_maps_markers_through_its_floor_homography() {
         .flat_map(|&dx| [-0.8, 0.0, 0.8].map(move |dy| FloorPoint::new(1.0 + dx, 1.0 + dy)))
         .map(|world| FloorReference { world, pixel: camera.plane_to_pixel(world, 0.0).unwrap() })
         .collect();
-    let homography = FloorHomography::fit("cam0", None, &floor_points).unwrap();
-    let rig = RigView {
-        cameras: vec![CameraView {
-            name: "cam0".into(),
-            mount: CameraMount::Ceiling(CeilingCamera::Homography { homography, image_size: None }),
-        }],
-        fleet: vec![strip("amr-01", "RGB")],
-        beacons: Vec::new(),
-    };
-    let mut tracker = Tracker::new(rig, TrackerConfig::default()).unwrap();
+    let mut tracker = homography_only_tracker(&floor_points);
     let centre = camera.pose.centre_in_world().0;
     for (frame, (x, y)) in [(1.6, 1.3), (0.5, 0.6), (1.0, 1.0)].into_iter().enumerate() {
         let mut canvas = CellCanvas::for_camera(&camera, 2);
@@ -684,16 +690,7 @@ fn a_grid_larger_than_any_image_is_an_error_for_a_camera_without_camera_info() {
         .map(|(x, y)| FloorPoint::new(x, y))
         .map(|world| FloorReference { world, pixel: camera.plane_to_pixel(world, 0.0).unwrap() })
         .to_vec();
-    let homography = FloorHomography::fit("cam0", None, &floor_points).unwrap();
-    let rig = RigView {
-        cameras: vec![CameraView {
-            name: "cam0".into(),
-            mount: CameraMount::Ceiling(CeilingCamera::Homography { homography, image_size: None }),
-        }],
-        fleet: vec![strip("amr-01", "RGB")],
-        beacons: Vec::new(),
-    };
-    let mut tracker = Tracker::new(rig, TrackerConfig::default()).unwrap();
+    let mut tracker = homography_only_tracker(&floor_points);
     let mut table = CellCanvas::for_camera(&camera, 2).blob_table(0);
     table.width_cells = u32::MAX / 2 + 1;
     let frame_set = FrameSet { t_s: 0.0, frame: 0, tables: vec![table] };
