@@ -36,10 +36,10 @@ use signal_hook::consts::{SIGINT, SIGTERM};
 /// A camera whose calibration `nadir calibrate` flags (exit status 2
 /// there) is refused unless --accept-flagged is given.
 ///
-/// Exit status: 0 every camera ran to its end; 1 an error (named);
-/// 3 a camera failed or ended early (truncated, corrupt, colourless, a
-/// resolution change: see the summary's last column); 130 / 143 stopped
-/// by SIGINT / SIGTERM.
+/// Exit status: 0 every camera ran to its end (or --max-frame-sets was
+/// reached); 1 an error (named); 3 a camera failed or ended early
+/// (truncated, corrupt, colourless, a resolution change: see the
+/// summary's last column); 130 / 143 stopped by SIGINT / SIGTERM.
 ///
 /// Pose lines (markers.md): {"t", "frame", "track", "id", "code", "x", "y",
 /// "heading", "cameras"}; x, y in floor metres of the marker centre; a
