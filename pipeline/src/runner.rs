@@ -14,7 +14,7 @@
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
@@ -377,6 +377,7 @@ pub fn run(
         ((options.stall_timeout.as_secs_f64() / period_s.min(1.0 / 30.0)).ceil() as usize + 1)
             .clamp(options.queue_depth, MAX_LIVE_QUEUE_DEPTH.max(options.queue_depth));
     let pace_origin = Instant::now();
+    let written = Arc::new(WrittenUpTo::default());
     // Live drops, counted by the camera threads, read for progress reports.
     let drop_counters: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
     for (camera, source) in opened.into_iter().enumerate() {
@@ -401,7 +402,8 @@ pub fn run(
         let thread_stop = stop.clone();
         let colours = colours.clone();
         let oldest = receiver.clone();
-        let pacing = (options.realtime && !live).then_some(pace_origin);
+        let pacing = (options.realtime && !live)
+            .then(|| Pacing { origin: pace_origin, written: written.clone() });
         let expected_size = pipeline.image_size(camera);
         let detect_here = gpu.is_none();
         let dropped = drop_counters[camera].clone();
@@ -438,6 +440,7 @@ pub fn run(
     let mut writer = SetWriter {
         sink,
         drop_counters: &drop_counters,
+        written: &written,
         newest_track: None,
         progress: &mut progress,
     };
@@ -622,6 +625,47 @@ pub fn run(
     result.map(|()| stats)
 }
 
+/// How paced (`realtime`) files are released.
+struct Pacing {
+    /// Frames are released at origin + t.
+    origin: Instant,
+    /// How far the writer has come.
+    written: Arc<WrittenUpTo>,
+}
+
+/// The stream time of the last frame set written, for paced cameras to
+/// wait on.
+struct WrittenUpTo {
+    t_s: Mutex<f64>,
+    changed: Condvar,
+}
+
+impl Default for WrittenUpTo {
+    fn default() -> Self {
+        Self { t_s: Mutex::new(f64::NEG_INFINITY), changed: Condvar::new() }
+    }
+}
+
+impl WrittenUpTo {
+    fn advance(&self, t_s: f64) {
+        let mut written = self.t_s.lock().unwrap_or_else(|e| e.into_inner());
+        *written = written.max(t_s);
+        self.changed.notify_all();
+    }
+
+    /// Waits until a set at `t_s` or later is written, or `until`.
+    fn wait_for(&self, t_s: f64, until: Instant) {
+        let mut written = self.t_s.lock().unwrap_or_else(|e| e.into_inner());
+        while *written < t_s {
+            let Some(left) = until.checked_duration_since(Instant::now()) else { return };
+            written = match self.changed.wait_timeout(written, left) {
+                Ok((guard, _)) => guard,
+                Err(poisoned) => poisoned.into_inner().0,
+            };
+        }
+    }
+}
+
 /// The most frames a live camera's queue holds (each may be a decoded
 /// frame on the GPU backend): about 2 s at 30 fps.
 const MAX_LIVE_QUEUE_DEPTH: usize = 64;
@@ -639,6 +683,7 @@ struct GpuSet {
 struct SetWriter<'a, P: FnMut(Progress<'_>)> {
     sink: &'a mut PoseWriter,
     drop_counters: &'a [Arc<AtomicU64>],
+    written: &'a WrittenUpTo,
     newest_track: Option<u64>,
     progress: &'a mut P,
 }
@@ -660,6 +705,7 @@ impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
         stats.track_s += tracking_started.elapsed().as_secs_f64();
         let write_span = tracing::info_span!("write", lines = lines.len()).entered();
         self.sink.write_frame_set(&lines)?;
+        self.written.advance(t_s);
         drop(write_span);
         let latency = oldest_delivery.map(|d| d.elapsed());
         if let Some(latency) = latency {
@@ -735,7 +781,7 @@ struct CameraSetup<'a> {
     expected_size: Option<(u32, u32)>,
     live: bool,
     /// Release frames at origin + t (realtime file playback).
-    pacing: Option<Instant>,
+    pacing: Option<Pacing>,
     /// For live sources: how to connect again after a failure or an end.
     reconnect: Option<Reconnect>,
     /// For files played in a loop: how to open them again at their end.
@@ -903,6 +949,7 @@ fn camera_thread(
         (None, None) => return,
     };
     let mut live_clock = connected(&source);
+    let frame_period_s = 1.0 / source.declared_fps().unwrap_or(30.0);
     let mut detector = CameraDetector::new(camera);
     let mut first_size = None;
     // Files in a loop: the offset of this pass's times, the last time sent.
@@ -969,7 +1016,7 @@ fn camera_thread(
             ));
         }
         let file_t_s = frame.t_s + replay_offset_s;
-        if let Some(origin) = pacing {
+        if let Some(Pacing { origin, .. }) = &pacing {
             let due = Duration::from_secs_f64(file_t_s.max(0.0));
             if let Some(wait) = due.checked_sub(origin.elapsed()) {
                 std::thread::sleep(wait);
@@ -1030,6 +1077,16 @@ fn camera_thread(
                     }
                     Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => return,
                 }
+            }
+            if let Some(pacing) = &pacing {
+                // Paced: the next frame is decoded once this frame's set is
+                // written (at most half a frame period after it was due),
+                // so that decoding does not take the cores from the
+                // detection and tracking of the frames just due (measured:
+                // p50 latency 15 -> 4 ms at 12 cameras, 24 -> 5 ms at 20).
+                let half_period = Duration::from_secs_f64(0.5 * frame_period_s);
+                let due = pacing.origin + Duration::from_secs_f64(t_s.max(0.0));
+                pacing.written.wait_for(t_s - 0.5 * frame_period_s, due + half_period);
             }
         }
     };

@@ -655,7 +655,7 @@ mod tests {
                 }
                 // Whole frame sets: an even number of lines, two per frame.
                 let frames: Vec<&str> = body.lines().collect();
-                assert!(!frames.is_empty() && frames.len() % 2 == 0, "{name}: {text}");
+                assert!(!frames.is_empty() && frames.len().is_multiple_of(2), "{name}: {text}");
                 // Each rotated file passed the limit only with its last set.
                 if name != &current.0 {
                     let last_set: usize =
