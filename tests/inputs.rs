@@ -73,7 +73,8 @@ fn signal(child: &Child, name: &str) {
     assert!(status.success());
 }
 
-/// Waits for a child that was told to stop; panics if it hangs on.
+/// Waits for a child that was told to stop (or must end by itself);
+/// panics if it hangs on.
 fn wait_bounded(mut child: Child) -> (std::process::ExitStatus, String) {
     let started = Instant::now();
     loop {
@@ -250,6 +251,17 @@ fn a_tiny_video_is_reported_at_its_real_size() {
     let stderr = stderr_of(&output);
     assert_eq!(output.status.code(), Some(3), "{stderr}");
     assert!(stderr.contains("frame 0 is 1x1, its camera_info says 320x240"), "{stderr}");
+    // Paced, the cameras start their clock together once each has its
+    // first frame: one that fails on it must not hold the other up.
+    let child = nadir_command(&["run", "rig.json", "--out", "p.jsonl", "--quiet", "--realtime"])
+        .current_dir(&dir)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (status, stderr) = wait_bounded(child);
+    assert_eq!(status.code(), Some(3), "{stderr}");
+    let lines = pose_lines(&dir.join("p.jsonl"));
+    assert_eq!(lines.iter().filter(|l| l["id"] == "amr-02").count(), 30, "{stderr}");
 }
 
 #[test]

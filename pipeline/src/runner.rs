@@ -14,7 +14,7 @@
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::{Arc, Barrier, Condvar, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
@@ -378,6 +378,12 @@ pub fn run(
             .clamp(options.queue_depth, MAX_LIVE_QUEUE_DEPTH.max(options.queue_depth));
     let pace_origin = Instant::now();
     let written = Arc::new(WrittenUpTo::default());
+    let paced_cameras = if options.realtime {
+        opened.iter().zip(&live_sources).filter(|(s, &live)| s.is_some() && !live).count()
+    } else {
+        0
+    };
+    let pace_start = Arc::new(PaceStart::new(paced_cameras));
     // Live drops, counted by the camera threads, read for progress reports.
     let drop_counters: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
     for (camera, source) in opened.into_iter().enumerate() {
@@ -403,7 +409,7 @@ pub fn run(
         let colours = colours.clone();
         let oldest = receiver.clone();
         let pacing = (options.realtime && !live)
-            .then(|| Pacing { origin: pace_origin, written: written.clone() });
+            .then(|| Pacing { start: pace_start.clone(), written: written.clone() });
         let expected_size = pipeline.image_size(camera);
         let detect_here = gpu.is_none();
         let dropped = drop_counters[camera].clone();
@@ -627,10 +633,49 @@ pub fn run(
 
 /// How paced (`realtime`) files are released.
 struct Pacing {
-    /// Frames are released at origin + t.
-    origin: Instant,
+    /// Frames are released at the common start + t.
+    start: Arc<PaceStart>,
     /// How far the writer has come.
     written: Arc<WrittenUpTo>,
+}
+
+/// The start of paced files' clock: once every paced camera has decoded
+/// its first frame. (Started before, many cameras opening their decoders
+/// and decoding their first frames at once began 0.1 to 0.2 s behind, and
+/// those first sets were the run's worst: measured, 20 cameras.)
+struct PaceStart {
+    cameras: Barrier,
+    at: OnceLock<Instant>,
+}
+
+impl PaceStart {
+    fn new(cameras: usize) -> Self {
+        Self { cameras: Barrier::new(cameras.max(1)), at: OnceLock::new() }
+    }
+}
+
+/// One paced camera's part in the common start: it arrives with its first
+/// frame, or when it ends before one, so that the others never wait on it.
+struct PaceArrival<'a> {
+    start: &'a PaceStart,
+    origin: Option<Instant>,
+}
+
+impl PaceArrival<'_> {
+    /// The clock's start, waiting for every paced camera the first time.
+    fn origin(&mut self) -> Instant {
+        let start = self.start;
+        *self.origin.get_or_insert_with(|| {
+            start.cameras.wait();
+            *start.at.get_or_init(Instant::now)
+        })
+    }
+}
+
+impl Drop for PaceArrival<'_> {
+    fn drop(&mut self) {
+        self.origin();
+    }
 }
 
 /// The stream time of the last frame set written, for paced cameras to
@@ -948,6 +993,7 @@ fn camera_thread(
         },
         (None, None) => return,
     };
+    let mut pace_arrival = pacing.as_ref().map(|p| PaceArrival { start: &p.start, origin: None });
     let mut live_clock = connected(&source);
     let frame_period_s = 1.0 / source.declared_fps().unwrap_or(30.0);
     let mut detector = CameraDetector::new(camera);
@@ -1016,7 +1062,8 @@ fn camera_thread(
             ));
         }
         let file_t_s = frame.t_s + replay_offset_s;
-        if let Some(Pacing { origin, .. }) = &pacing {
+        if let Some(arrival) = &mut pace_arrival {
+            let origin = arrival.origin();
             let due = Duration::from_secs_f64(file_t_s.max(0.0));
             if let Some(wait) = due.checked_sub(origin.elapsed()) {
                 std::thread::sleep(wait);
@@ -1078,14 +1125,14 @@ fn camera_thread(
                     Err(crossbeam_channel::SendTimeoutError::Disconnected(_)) => return,
                 }
             }
-            if let Some(pacing) = &pacing {
+            if let (Some(pacing), Some(arrival)) = (&pacing, &mut pace_arrival) {
                 // Paced: the next frame is decoded once this frame's set is
                 // written (at most half a frame period after it was due),
                 // so that decoding does not take the cores from the
                 // detection and tracking of the frames just due (measured:
                 // p50 latency 15 -> 4 ms at 12 cameras, 24 -> 5 ms at 20).
                 let half_period = Duration::from_secs_f64(0.5 * frame_period_s);
-                let due = pacing.origin + Duration::from_secs_f64(t_s.max(0.0));
+                let due = arrival.origin() + Duration::from_secs_f64(t_s.max(0.0));
                 pacing.written.wait_for(t_s - 0.5 * frame_period_s, due + half_period);
             }
         }
