@@ -395,13 +395,15 @@ impl VideoSource {
         if let Some(fps) = self.stamp_fps {
             return fps;
         }
-        let stream = self.input.stream(self.stream_index);
-        let declared = stream
-            .map(|s| [s.avg_frame_rate(), s.rate()])
-            .into_iter()
-            .flatten()
-            .find(|r| r.numerator() > 0 && r.denominator() > 0)
+        // The average rate, else the stream's base rate (a raw stream's
+        // SPS timing, when it has one).
+        let base_rate = self
+            .input
+            .stream(self.stream_index)
+            .map(|s| s.rate())
+            .filter(|r| r.numerator() > 0 && r.denominator() > 0)
             .map(f64::from);
+        let declared = self.declared_fps().or(base_rate);
         let fps = declared.unwrap_or(30.0);
         tracing::warn!(
             "camera {:?}: {} has no timestamps (a raw elementary stream?): frames are stamped from {}",

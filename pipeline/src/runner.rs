@@ -1038,8 +1038,7 @@ fn camera_thread(
                     &replay.options,
                 ) {
                     Ok(again) => {
-                        let period_s = 1.0 / source.declared_fps().unwrap_or(30.0);
-                        replay_offset_s = last_file_t_s.map_or(0.0, |t| t + period_s);
+                        replay_offset_s = last_file_t_s.map_or(0.0, |t| t + frame_period_s);
                         source = again;
                         continue;
                     }
