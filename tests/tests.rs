@@ -4,6 +4,7 @@ mod util;
 
 mod acceptance;
 mod cli;
+mod embedding;
 mod example_scene;
 mod inputs;
 mod rtsp;

@@ -5,14 +5,19 @@
 
 use std::collections::VecDeque;
 use std::path::Path;
+use std::time::Instant;
 
 use nadir_stitching::{load_or_fit, FitOptions, Rig, RigCalibration};
 use nadir_tracking::{
     BlobTable, CeilingCamera, FrameSet, PoseLine, RigView, Tracker, TrackerConfig,
 };
 
-use crate::detect::{self, ColourTable, CpuLabeller};
-use crate::frame::{FrameError, YuvFrame};
+use crate::assemble::FrameSetAssembler;
+use crate::detect::backend::{BackendChoice, BackendOpening, CameraFrame, DetectionBackend};
+use crate::detect::gpu::GpuDetectError;
+use crate::detect::ColourTable;
+use crate::frame::{FrameError, OwnedYuvFrame, YuvFrame};
+use crate::gpu::GpuContext;
 
 /// Errors of building or driving a pipeline; each names what is at fault.
 #[derive(Debug, thiserror::Error)]
@@ -51,6 +56,9 @@ pub enum PipelineError {
         /// Each flagged camera with its verdict, "camera \"cam0\": SUSPICIOUS: ...".
         cameras: Vec<String>,
     },
+    /// The detection backend failed (no GPU to be had, a lost device).
+    #[error(transparent)]
+    Detect(#[from] GpuDetectError),
     /// A frame's planes do not match its size.
     #[error("camera {camera:?}: {source}")]
     Frame {
@@ -62,7 +70,7 @@ pub enum PipelineError {
 }
 
 /// Settings of a [`Pipeline`].
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct PipelineOptions {
     /// The tracker's settings.
     pub tracker: TrackerConfig,
@@ -73,87 +81,114 @@ pub struct PipelineOptions {
     /// Run with cameras whose calibration is flagged (each is warned
     /// about) instead of refusing them.
     pub accept_flagged_calibration: bool,
+    /// The detection backend. `Auto` probes the adapters in the background
+    /// while the rig loads.
+    pub backend: BackendChoice,
+    /// A host application's own wgpu device, for the GPU backend (`Gpu` or
+    /// `Auto`): nadir then opens no device of its own.
+    pub gpu_device: Option<GpuContext>,
+    /// Frame sets the GPU backend may hold in flight before the oldest is
+    /// waited for (1: each set's poses are ready when its last frame is
+    /// pushed; more: poses come later, the device kept busier).
+    pub sets_in_flight: usize,
 }
 
-/// Turns one camera's frames into its blob tables: the per-camera half of
-/// the pipeline, which the threaded runner runs next to each decoder (and
-/// an edge node will run next to its cameras).
-#[derive(Debug)]
-pub struct CameraDetector {
-    camera: usize,
-    labeller: CpuLabeller,
-    blobs: Vec<detect::Blob>,
-}
-
-impl CameraDetector {
-    /// A detector for camera `camera` (its index in the rig).
-    pub fn new(camera: usize) -> Self {
-        Self { camera, labeller: CpuLabeller::new(), blobs: Vec::new() }
-    }
-
-    /// The blob table of one frame.
-    pub fn detect(
-        &mut self,
-        table: &ColourTable,
-        frame: &YuvFrame<'_>,
-    ) -> Result<BlobTable, FrameError> {
-        frame.validate()?;
-        self.labeller.label(table, frame, &mut self.blobs);
-        Ok(to_blob_table(self.camera, frame.cell_grid(), &self.blobs))
-    }
-}
-
-/// Converts the detection stage's raw blobs of a frame with a cell grid of
-/// `(width, height)` cells ([`YuvFrame::cell_grid`]) into the tracker's table.
-pub fn to_blob_table(
-    camera: usize,
-    (width_cells, height_cells): (u32, u32),
-    blobs: &[detect::Blob],
-) -> BlobTable {
-    BlobTable {
-        camera,
-        cell_size_px: detect::CELL_SIZE_PX,
-        width_cells,
-        height_cells,
-        blobs: blobs.iter().filter_map(|b| b.to_tracking()).collect(),
+impl Default for PipelineOptions {
+    fn default() -> Self {
+        Self {
+            tracker: TrackerConfig::default(),
+            fit: FitOptions::default(),
+            colours: None,
+            accept_flagged_calibration: false,
+            backend: BackendChoice::Cpu,
+            gpu_device: None,
+            sets_in_flight: 1,
+        }
     }
 }
 
 /// The whole pipeline for one rig, synchronous.
 ///
-/// Push each camera's frame of a timestamp with [`Pipeline::push`]
-/// (detection runs at once on the borrowed planes, nothing is copied);
-/// a frame set is complete when every camera has pushed for it, or when a
-/// camera pushes a later timestamp (then the set goes on without the
-/// missing cameras). Completed sets are tracked and their pose lines
-/// queue up for [`Pipeline::pull`]. [`Pipeline::finish`] completes the
-/// last set. [`Pipeline::process`] does all of it for a whole frame set.
+/// Push each camera's frame of a timestamp with [`Pipeline::push`]; frame
+/// sets are assembled by [`FrameSetAssembler`]'s rule (the rule of `nadir
+/// run`: a set's time is its earliest frame's, frames within half a frame
+/// period belong together, a set goes on without a camera once another
+/// has moved past it). Completed sets are detected, tracked, and their
+/// pose lines queue up for [`Pipeline::pull`]. [`Pipeline::finish`]
+/// completes the last set. [`Pipeline::process`] does all of it for a
+/// whole frame set.
+///
+/// On the CPU backend a pushed frame is detected at once on the borrowed
+/// planes; on the GPU backend it is copied (into pooled buffers) until its
+/// set is complete, while [`Pipeline::process`] uploads borrowed planes
+/// directly.
 #[derive(Debug)]
 pub struct Pipeline {
     camera_names: Vec<String>,
+    /// Each camera's `video` from the rig.
+    camera_videos: Vec<String>,
     /// Each camera's image size from its camera_info: frames of another
     /// size would be mapped through the wrong model.
     image_sizes: Vec<Option<(u32, u32)>>,
     colours: ColourTable,
-    detectors: Vec<CameraDetector>,
+    backend: Backend,
+    assembler: FrameSetAssembler<Pushed>,
+    in_flight: VecDeque<SetInFlight>,
+    sets_in_flight: usize,
+    /// Buffers of pushed frames already uploaded, for the next copies.
+    frame_pool: Vec<OwnedYuvFrame>,
     tracker: Tracker,
-    pending: Option<PendingSet>,
     next_frame: u64,
-    poses: VecDeque<PoseLine>,
-    frame_period_s: f64,
+    tracked: VecDeque<TrackedSet>,
 }
 
+/// The detection backend, or its opening still under way.
 #[derive(Debug)]
-struct PendingSet {
+enum Backend {
+    Opening(Option<BackendOpening>),
+    Open(Box<dyn DetectionBackend>),
+}
+
+/// A pushed frame waiting for its set: detected already, or a copy.
+#[derive(Debug)]
+enum Pushed {
+    Table(BlobTable),
+    Frame(OwnedYuvFrame),
+}
+
+/// A frame set between assembly and tracking.
+#[derive(Debug)]
+struct SetInFlight {
     t_s: f64,
-    tables: Vec<Option<BlobTable>>,
+    tables: Vec<BlobTable>,
+    /// Whether the backend is detecting frames of it.
+    detecting: bool,
+    detect_s: f64,
+}
+
+/// One tracked frame set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackedSet {
+    /// The set's number, from 0.
+    pub frame: u64,
+    /// The set's time, seconds.
+    pub t_s: f64,
+    /// Its pose lines.
+    pub lines: Vec<PoseLine>,
+    /// Seconds the caller's thread spent on its detection (the whole
+    /// detection on the CPU backend; upload and waiting on the GPU).
+    pub detect_s: f64,
+    /// Seconds spent tracking it.
+    pub track_s: f64,
 }
 
 impl Pipeline {
     /// Loads the rig at `rig_path`, its calibration cache beside it (fitting
     /// and caching cameras whose entry is missing or stale), and builds the
-    /// pipeline.
+    /// pipeline; the backend is opened meanwhile.
     pub fn open(rig_path: &Path, options: PipelineOptions) -> Result<Self, PipelineError> {
+        let colours = options.colours.clone().unwrap_or_default();
+        let opening = BackendOpening::start(options.backend, options.gpu_device.clone(), &colours);
         let rig = Rig::load(rig_path)?;
         let calibration = load_or_fit(&rig, &options.fit)?;
         if let Some(e) = &calibration.cache_write_error {
@@ -172,7 +207,7 @@ impl Pipeline {
                 tracing::warn!("{camera}: running with it as asked; its poses may be off");
             }
         }
-        Self::new(&rig, &calibration, options)
+        Self::with_backend(&rig, &calibration, options, opening)
     }
 
     /// A pipeline for a validated rig and its calibration.
@@ -181,25 +216,18 @@ impl Pipeline {
         calibration: &RigCalibration,
         options: PipelineOptions,
     ) -> Result<Self, PipelineError> {
-        let mut calibrated = Vec::new();
-        for camera in &rig.cameras {
-            let Some(fit) = calibration.calibration(&camera.name) else { continue };
-            let model = match fit.camera() {
-                Some(posed) => CeilingCamera::Posed(posed.clone()),
-                None => {
-                    tracing::warn!(
-                        "camera {:?} has no camera_info: its floor mapping is the plain homography of its floor points, so markers riding above the floor are placed without a height (parallax) correction",
-                        camera.name
-                    );
-                    CeilingCamera::Homography {
-                        homography: fit.homography.clone(),
-                        image_size: None,
-                    }
-                }
-            };
-            calibrated.push((camera.name.clone(), model));
-        }
-        let view = RigView::from_rig(rig, &calibrated)?;
+        let colours = options.colours.clone().unwrap_or_default();
+        let opening = BackendOpening::start(options.backend, options.gpu_device.clone(), &colours);
+        Self::with_backend(rig, calibration, options, opening)
+    }
+
+    fn with_backend(
+        rig: &Rig,
+        calibration: &RigCalibration,
+        options: PipelineOptions,
+        opening: BackendOpening,
+    ) -> Result<Self, PipelineError> {
+        let view = RigView::from_rig(rig, &ceiling_cameras(rig, calibration))?;
         let tracker = Tracker::new(view, options.tracker)?;
         let camera_names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
         let image_sizes = rig
@@ -208,21 +236,29 @@ impl Pipeline {
             .map(|c| c.intrinsics.as_ref().map(|i| (i.width, i.height)))
             .collect();
         Ok(Self {
+            camera_videos: rig.cameras.iter().map(|c| c.video.clone()).collect(),
             image_sizes,
-            detectors: (0..camera_names.len()).map(CameraDetector::new).collect(),
+            assembler: FrameSetAssembler::new(camera_names.len(), 1.0 / 30.0),
             camera_names,
             colours: options.colours.unwrap_or_default(),
+            backend: Backend::Opening(Some(opening)),
+            in_flight: VecDeque::new(),
+            sets_in_flight: options.sets_in_flight.max(1),
+            frame_pool: Vec::new(),
             tracker,
-            pending: None,
             next_frame: 0,
-            poses: VecDeque::new(),
-            frame_period_s: 1.0 / 30.0,
+            tracked: VecDeque::new(),
         })
     }
 
     /// The cameras, in rig order: `push`'s camera index points into this.
     pub fn camera_names(&self) -> &[String] {
         &self.camera_names
+    }
+
+    /// Each camera's name and `video` source, in rig order.
+    pub fn sources(&self) -> Vec<(String, String)> {
+        self.camera_names.iter().cloned().zip(self.camera_videos.iter().cloned()).collect()
     }
 
     /// Camera `camera`'s image size per its camera_info, if it has one.
@@ -238,9 +274,46 @@ impl Pipeline {
     /// Sets the nominal frame period, used to tell timestamps of one frame
     /// set (within half a period) from the next. Default 1/30 s.
     pub fn set_frame_period(&mut self, period_s: f64) {
-        if period_s.is_finite() && period_s > 0.0 {
-            self.frame_period_s = period_s;
+        self.assembler.set_period(period_s);
+    }
+
+    /// The nominal frame period, seconds.
+    pub fn frame_period_s(&self) -> f64 {
+        self.assembler.period_s()
+    }
+
+    /// Sets how many frame sets the GPU backend may hold in flight (at
+    /// least 1, at most the backend's own limit).
+    pub fn set_sets_in_flight(&mut self, sets: usize) {
+        self.sets_in_flight = sets.max(1);
+    }
+
+    /// The detection backend, opening it if its probe is still running.
+    pub fn backend(&mut self) -> Result<&mut dyn DetectionBackend, PipelineError> {
+        if let Backend::Opening(opening) = &mut self.backend {
+            let opened = opening.take().map(BackendOpening::finish);
+            let (backend, reason) = match opened {
+                Some(opened) => opened?,
+                None => unreachable!("an opening is finished once"),
+            };
+            tracing::info!("detection backend: {reason}");
+            self.backend = Backend::Open(backend);
         }
+        match &mut self.backend {
+            Backend::Open(backend) => Ok(backend.as_mut()),
+            Backend::Opening(_) => unreachable!("opened above"),
+        }
+    }
+
+    /// Whether frames are detected one by one as they come (the CPU
+    /// backend), rather than a set at a time.
+    pub fn detects_singly(&mut self) -> Result<bool, PipelineError> {
+        Ok(self.backend()?.detects_singly())
+    }
+
+    /// Frames dropped for coming at or before a frame set already tracked.
+    pub fn late_frames(&self) -> u64 {
+        self.assembler.late()
     }
 
     /// Pushes camera `camera`'s frame taken at stream time `t_s`.
@@ -250,51 +323,47 @@ impl Pipeline {
         t_s: f64,
         frame: &YuvFrame<'_>,
     ) -> Result<(), PipelineError> {
-        let table = self.detect(camera, frame)?;
-        self.push_table(table, t_s)
-    }
-
-    /// Camera `camera`'s blob table of `frame`.
-    fn detect(&mut self, camera: usize, frame: &YuvFrame<'_>) -> Result<BlobTable, PipelineError> {
-        let cameras = self.camera_names.len();
-        if let Some(expected) = self.image_size(camera) {
-            if (frame.width, frame.height) != expected {
-                return Err(PipelineError::ImageSize {
-                    camera: self.camera_names[camera].clone(),
-                    got: (frame.width, frame.height),
-                    expected,
-                });
-            }
-        }
-        let detector = self
-            .detectors
-            .get_mut(camera)
-            .ok_or(PipelineError::UnknownCamera { index: camera, cameras })?;
-        detector.detect(&self.colours, frame).map_err(|source| PipelineError::Frame {
-            camera: self.camera_names[camera].clone(),
-            source,
-        })
+        self.check_frame(camera, frame)?;
+        let pushed = if self.backend()?.detects_singly() {
+            let backend = self.backend()?;
+            backend.submit(&[CameraFrame { camera, frame: *frame }])?;
+            let table = backend.collect(true)?.and_then(|mut t| t.pop());
+            Pushed::Table(table.expect("a CPU set is done when submitted"))
+        } else {
+            let mut copy =
+                self.frame_pool.pop().unwrap_or_else(|| OwnedYuvFrame::filled(0, 0, [0; 3]));
+            copy.copy_from(frame);
+            Pushed::Frame(copy)
+        };
+        self.assembler.offer(camera, t_s, pushed);
+        self.submit_assembled(|_| true)
     }
 
     /// Pushes a blob table made elsewhere (an edge node, a GPU batch).
     pub fn push_table(&mut self, table: BlobTable, t_s: f64) -> Result<(), PipelineError> {
-        let cameras = self.camera_names.len();
-        if table.camera >= cameras {
-            return Err(PipelineError::UnknownCamera { index: table.camera, cameras });
-        }
-        let same_set = |pending: &PendingSet| {
-            (pending.t_s - t_s).abs() < 0.5 * self.frame_period_s
-                && pending.tables[table.camera].is_none()
-        };
-        if self.pending.as_ref().is_some_and(|p| !same_set(p)) {
-            self.complete_pending()?;
-        }
-        let pending =
-            self.pending.get_or_insert_with(|| PendingSet { t_s, tables: vec![None; cameras] });
-        let camera = table.camera;
-        pending.tables[camera] = Some(table);
-        if pending.tables.iter().all(Option::is_some) {
-            self.complete_pending()?;
+        self.check_camera(table.camera)?;
+        self.assembler.offer(table.camera, t_s, Pushed::Table(table));
+        self.submit_assembled(|_| true)
+    }
+
+    /// Submits every set the assembler can decide.
+    fn submit_assembled(&mut self, waits_for: impl Fn(usize) -> bool) -> Result<(), PipelineError> {
+        while let Some(set) = self.assembler.next_set(&waits_for) {
+            let mut tables = Vec::new();
+            let mut copies = Vec::new();
+            for (camera, member) in set.members.into_iter().enumerate() {
+                match member {
+                    Some(Pushed::Table(table)) => tables.push(table),
+                    Some(Pushed::Frame(frame)) => copies.push((camera, frame)),
+                    None => {}
+                }
+            }
+            let frames: Vec<_> = copies
+                .iter()
+                .map(|(camera, f)| CameraFrame { camera: *camera, frame: f.as_frame() })
+                .collect();
+            self.submit_set(set.t_s, tables, &frames)?;
+            self.frame_pool.extend(copies.into_iter().map(|(_, frame)| frame));
         }
         Ok(())
     }
@@ -306,87 +375,176 @@ impl Pipeline {
         t_s: f64,
         frames: &[Option<YuvFrame<'_>>],
     ) -> Result<Vec<PoseLine>, PipelineError> {
-        self.complete_pending()?;
-        let mut tables = vec![None; self.camera_names.len()];
+        self.submit_assembled(|_| false)?;
+        let mut present = Vec::new();
         for (camera, frame) in frames.iter().enumerate() {
             if let Some(frame) = frame {
-                tables[camera] = Some(self.detect(camera, frame)?);
+                self.check_frame(camera, frame)?;
+                present.push(CameraFrame { camera, frame: *frame });
             }
         }
-        self.pending = Some(PendingSet { t_s, tables });
+        self.submit_set(t_s, Vec::new(), &present)?;
         self.finish()
     }
 
-    /// Tracks a frame set whose blob tables were made elsewhere (the
-    /// threaded runner's camera threads, an edge node): `tables[i]` is
-    /// camera i's table or `None`. Returns its pose lines (and any queued).
+    /// Tracks a frame set whose blob tables were made elsewhere (an edge
+    /// node): `tables[i]` is camera i's table or `None`. Returns its pose
+    /// lines (and any queued).
     pub fn process_tables(
         &mut self,
         t_s: f64,
         tables: Vec<Option<BlobTable>>,
     ) -> Result<Vec<PoseLine>, PipelineError> {
-        self.complete_pending()?;
-        if let Some(index) =
-            tables.iter().flatten().map(|t| t.camera).find(|&c| c >= self.camera_names.len())
-        {
-            return Err(PipelineError::UnknownCamera { index, cameras: self.camera_names.len() });
+        self.submit_assembled(|_| false)?;
+        let tables: Vec<BlobTable> = tables.into_iter().flatten().collect();
+        for table in &tables {
+            self.check_camera(table.camera)?;
         }
-        self.pending = Some(PendingSet { t_s, tables });
+        self.submit_set(t_s, tables, &[])?;
         self.finish()
+    }
+
+    /// Queues one assembled frame set: `tables` detected already, `frames`
+    /// for the backend. Tracks every set whose detection is done, waiting
+    /// for the oldest while the sets in flight are at their limit. The
+    /// runner of `nadir run` calls this; take results with
+    /// [`Pipeline::next_tracked`] (or [`Pipeline::pull`]).
+    pub fn submit_set(
+        &mut self,
+        t_s: f64,
+        tables: Vec<BlobTable>,
+        frames: &[CameraFrame<'_>],
+    ) -> Result<(), PipelineError> {
+        let detecting = !frames.is_empty();
+        let mut detect_s = 0.0;
+        if detecting {
+            let limit = self.sets_in_flight.min(self.backend()?.max_in_flight()).max(1);
+            while self.backend()?.in_flight() >= limit {
+                self.track_done(true)?;
+            }
+            let started = Instant::now();
+            let _span = tracing::info_span!("detect_submit", cameras = frames.len()).entered();
+            self.backend()?.submit(frames)?;
+            detect_s = started.elapsed().as_secs_f64();
+        }
+        self.in_flight.push_back(SetInFlight { t_s, tables, detecting, detect_s });
+        self.track_done(false)
+    }
+
+    /// Tracks the sets in flight in order as far as their detection is
+    /// done; with `wait`, waits for the oldest one's.
+    fn track_done(&mut self, mut wait: bool) -> Result<(), PipelineError> {
+        while let Some(front) = self.in_flight.front() {
+            if front.detecting {
+                let started = Instant::now();
+                let Some(detected) = self.backend()?.collect(wait)? else { break };
+                let front = self.in_flight.front_mut().expect("checked above");
+                front.tables.extend(detected);
+                front.detect_s += started.elapsed().as_secs_f64();
+            }
+            let set = self.in_flight.pop_front().expect("checked above");
+            self.track(set)?;
+            wait = false;
+        }
+        Ok(())
+    }
+
+    fn track(&mut self, mut set: SetInFlight) -> Result<(), PipelineError> {
+        let started = Instant::now();
+        let _span = tracing::info_span!("track", frame_set = self.next_frame).entered();
+        set.tables.sort_by_key(|table| table.camera);
+        let frame_set = FrameSet { t_s: set.t_s, frame: self.next_frame, tables: set.tables };
+        let lines = self.tracker.process(&frame_set)?;
+        self.tracked.push_back(TrackedSet {
+            frame: self.next_frame,
+            t_s: set.t_s,
+            lines,
+            detect_s: set.detect_s,
+            track_s: started.elapsed().as_secs_f64(),
+        });
+        self.next_frame += 1;
+        Ok(())
+    }
+
+    /// The oldest tracked set not yet taken; with `wait`, waits for the
+    /// sets in flight. `None` when nothing is left (or, without `wait`,
+    /// nothing is done yet).
+    pub fn next_tracked(&mut self, wait: bool) -> Result<Option<TrackedSet>, PipelineError> {
+        if self.tracked.is_empty() && !self.in_flight.is_empty() {
+            self.track_done(wait)?;
+        }
+        Ok(self.tracked.pop_front())
     }
 
     /// The next queued pose line.
     pub fn pull(&mut self) -> Option<PoseLine> {
-        self.poses.pop_front()
+        loop {
+            let front = self.tracked.front_mut()?;
+            if !front.lines.is_empty() {
+                return Some(front.lines.remove(0));
+            }
+            self.tracked.pop_front();
+        }
     }
 
-    /// Completes the frame set in progress (end of input) and returns every
-    /// queued line.
+    /// Completes the frame set in progress (end of input), waits for every
+    /// set in flight and returns every queued line.
     pub fn finish(&mut self) -> Result<Vec<PoseLine>, PipelineError> {
-        self.complete_pending()?;
-        Ok(self.poses.drain(..).collect())
+        self.submit_assembled(|_| false)?;
+        while !self.in_flight.is_empty() {
+            self.track_done(true)?;
+        }
+        Ok(self.tracked.drain(..).flat_map(|set| set.lines).collect())
     }
 
-    /// Frame sets completed so far.
+    /// Frame sets tracked so far.
     pub fn frame_sets(&self) -> u64 {
         self.next_frame
     }
 
-    fn complete_pending(&mut self) -> Result<(), PipelineError> {
-        let Some(pending) = self.pending.take() else { return Ok(()) };
-        let frame_set = FrameSet {
-            t_s: pending.t_s,
-            frame: self.next_frame,
-            tables: pending.tables.into_iter().flatten().collect(),
-        };
-        self.next_frame += 1;
-        let lines = self.tracker.process(&frame_set)?;
-        self.poses.extend(lines);
+    fn check_camera(&self, camera: usize) -> Result<(), PipelineError> {
+        let cameras = self.camera_names.len();
+        if camera >= cameras {
+            return Err(PipelineError::UnknownCamera { index: camera, cameras });
+        }
         Ok(())
+    }
+
+    /// A frame's camera, size and planes, before any backend sees it.
+    fn check_frame(&self, camera: usize, frame: &YuvFrame<'_>) -> Result<(), PipelineError> {
+        self.check_camera(camera)?;
+        let name = || self.camera_names[camera].clone();
+        if let Some(expected) = self.image_size(camera) {
+            if (frame.width, frame.height) != expected {
+                return Err(PipelineError::ImageSize {
+                    camera: name(),
+                    got: (frame.width, frame.height),
+                    expected,
+                });
+            }
+        }
+        frame.validate().map_err(|source| PipelineError::Frame { camera: name(), source })
     }
 }
 
-impl detect::Blob {
-    /// The tracker's view of this blob; `None` for a class outside the
-    /// palette or an area beyond `u32` pixels.
-    pub fn to_tracking(&self) -> Option<nadir_tracking::Blob> {
-        Some(nadir_tracking::Blob {
-            class: detect::lut::colour_of(self.class)?,
-            area_px: u32::try_from(self.m00 * u64::from(detect::CELL_SIZE_PX.pow(2))).ok()?,
-            m00: self.m00,
-            m10: self.m10,
-            m01: self.m01,
-            m20: self.m20,
-            m11: self.m11,
-            m02: self.m02,
-            bbox: nadir_tracking::CellBox {
-                min_i: self.bbox.x_min,
-                min_j: self.bbox.y_min,
-                max_i: self.bbox.x_max,
-                max_j: self.bbox.y_max,
-            },
-        })
+/// Each calibrated camera's model for the tracker.
+fn ceiling_cameras(rig: &Rig, calibration: &RigCalibration) -> Vec<(String, CeilingCamera)> {
+    let mut calibrated = Vec::new();
+    for camera in &rig.cameras {
+        let Some(fit) = calibration.calibration(&camera.name) else { continue };
+        let model = match fit.camera() {
+            Some(posed) => CeilingCamera::Posed(posed.clone()),
+            None => {
+                tracing::warn!(
+                    "camera {:?} has no camera_info: its floor mapping is the plain homography of its floor points, so markers riding above the floor are placed without a height (parallax) correction",
+                    camera.name
+                );
+                CeilingCamera::Homography { homography: fit.homography.clone(), image_size: None }
+            }
+        };
+        calibrated.push((camera.name.clone(), model));
     }
+    calibrated
 }
 
 #[cfg(test)]
@@ -447,6 +605,79 @@ mod tests {
         assert_eq!(pushed.frame_sets(), 30);
         // Both robots, every frame set, in the spec's t = k / 15.
         assert!(from_push.iter().all(|l| (l.t_s - l.frame as f64 / 15.0).abs() < 1e-6));
+    }
+
+    /// Every pose line of the example scene, pushed frame by frame.
+    fn pushed_lines(rig_path: &Path, options: PipelineOptions) -> Vec<PoseLine> {
+        let mut pipeline = Pipeline::open(rig_path, options).unwrap();
+        pipeline.set_frame_period(1.0 / 15.0);
+        let mut sources = sources(rig_path);
+        let mut lines = Vec::new();
+        loop {
+            let frames: Vec<_> = sources.iter_mut().map(|s| s.next_frame().unwrap()).collect();
+            if frames.iter().all(Option::is_none) {
+                break;
+            }
+            for (camera, frame) in
+                frames.iter().enumerate().filter_map(|(c, f)| Some((c, f.as_ref()?)))
+            {
+                pipeline.push(camera, frame.t_s, &frame.as_yuv()).unwrap();
+            }
+            lines.extend(std::iter::from_fn(|| pipeline.pull()));
+        }
+        lines.extend(pipeline.finish().unwrap());
+        lines
+    }
+
+    #[test]
+    fn a_hosts_own_device_runs_the_gpu_backend_with_the_cpus_poses() {
+        let rig_path = example_rig("host-gpu");
+        let cpu = pushed_lines(&rig_path, PipelineOptions::default());
+        assert_eq!(cpu.len(), 60);
+        // The host opens a device for its own work and lends it to nadir.
+        let host = GpuContext::new().expect("GPU tests need lavapipe (make test installs it)");
+        let lent = GpuContext::from_host(
+            host.adapter_info().clone(),
+            host.device().clone(),
+            host.queue().clone(),
+        );
+        for sets_in_flight in [1, 4] {
+            let options = PipelineOptions {
+                backend: BackendChoice::Gpu,
+                gpu_device: Some(lent.clone()),
+                sets_in_flight,
+                ..PipelineOptions::default()
+            };
+            assert_eq!(pushed_lines(&rig_path, options), cpu, "{sets_in_flight} sets in flight");
+        }
+        // Whole sets through `process` on the GPU: the same again.
+        let options = PipelineOptions {
+            backend: BackendChoice::Gpu,
+            gpu_device: Some(lent),
+            ..PipelineOptions::default()
+        };
+        let mut pipeline = Pipeline::open(&rig_path, options).unwrap();
+        pipeline.set_frame_period(1.0 / 15.0);
+        let mut sources = sources(&rig_path);
+        let mut whole = Vec::new();
+        loop {
+            let frames: Vec<_> = sources.iter_mut().map(|s| s.next_frame().unwrap()).collect();
+            let Some(t_s) = frames.iter().flatten().map(|f| f.t_s).reduce(f64::min) else { break };
+            let views: Vec<_> = frames.iter().map(|f| f.as_ref().map(|f| f.as_yuv())).collect();
+            whole.extend(pipeline.process(t_s, &views).unwrap());
+        }
+        assert_eq!(whole, cpu);
+    }
+
+    #[test]
+    fn a_late_frame_is_dropped_and_counted_not_tracked_back_in_time() {
+        let rig_path = example_rig("late");
+        let mut pipeline = Pipeline::open(&rig_path, PipelineOptions::default()).unwrap();
+        let grey = crate::frame::OwnedYuvFrame::filled(320, 240, [126, 128, 128]);
+        for (camera, t_s) in [(0, 0.0), (1, 0.0), (0, 1.0), (1, 1.0), (0, 0.5)] {
+            pipeline.push(camera, t_s, &grey.as_frame()).unwrap();
+        }
+        assert_eq!((pipeline.frame_sets(), pipeline.late_frames()), (2, 1));
     }
 
     #[test]

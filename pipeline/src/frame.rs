@@ -115,6 +115,18 @@ impl OwnedYuvFrame {
         }
     }
 
+    /// Makes this a tight copy of `frame` (any strides), reusing this
+    /// frame's buffers.
+    pub fn copy_from(&mut self, frame: &YuvFrame<'_>) {
+        let (width, cell_width) = (frame.width as usize, frame.cell_width());
+        self.width = frame.width;
+        self.height = frame.height;
+        pack_plane(&mut self.y, frame.y, frame.y_stride, width, frame.height as usize);
+        let rows = frame.cell_height();
+        pack_plane(&mut self.u, frame.u, frame.uv_stride, cell_width, rows);
+        pack_plane(&mut self.v, frame.v, frame.uv_stride, cell_width, rows);
+    }
+
     /// Borrows it as a [`YuvFrame`].
     pub fn as_frame(&self) -> YuvFrame<'_> {
         YuvFrame {
@@ -126,5 +138,19 @@ impl OwnedYuvFrame {
             v: &self.v,
             uv_stride: self.width as usize / 2,
         }
+    }
+}
+
+/// Packs `rows` rows of `width` bytes, `stride` apart in `plane`, tightly
+/// into `out` (cleared first): the one plane packer of the crate.
+pub fn pack_plane(out: &mut Vec<u8>, plane: &[u8], stride: usize, width: usize, rows: usize) {
+    out.clear();
+    if stride == width {
+        out.extend_from_slice(&plane[..width * rows]);
+        return;
+    }
+    out.reserve(width * rows);
+    for row in plane.chunks(stride.max(1)).take(rows) {
+        out.extend_from_slice(&row[..width]);
     }
 }

@@ -132,7 +132,7 @@ struct DeviceHealth {
 /// An adapter with its device and queue, and the recorded device health.
 #[derive(Debug, Clone)]
 pub struct GpuContext {
-    adapter: wgpu::Adapter,
+    info: wgpu::AdapterInfo,
     device: wgpu::Device,
     queue: wgpu::Queue,
     health: Arc<DeviceHealth>,
@@ -221,7 +221,25 @@ impl GpuContext {
             let mut slot = errors.error.lock().unwrap_or_else(|e| e.into_inner());
             slot.get_or_insert_with(|| error.to_string());
         }));
-        Ok(Self { adapter, device, queue, health, adapter_name })
+        Ok(Self { info, device, queue, health, adapter_name })
+    }
+
+    /// Wraps a host application's own device and queue (and its adapter's
+    /// info, for messages), so that nadir's GPU stages share them instead
+    /// of opening a device of their own.
+    ///
+    /// The host keeps its handlers: nadir installs no error or device-lost
+    /// callback on a host's device, so failures that wgpu cannot return
+    /// from a call go to the host's handlers, and nadir reports what its own
+    /// calls return (failed polls and maps).
+    pub fn from_host(info: wgpu::AdapterInfo, device: wgpu::Device, queue: wgpu::Queue) -> Self {
+        let adapter_name = adapter_name(&info);
+        Self { info, device, queue, health: Arc::default(), adapter_name }
+    }
+
+    /// The adapter's own report: name, backend, device type.
+    pub fn adapter_info(&self) -> &wgpu::AdapterInfo {
+        &self.info
     }
 
     /// The device.
@@ -241,7 +259,7 @@ impl GpuContext {
 
     /// Whether the adapter is a real GPU or the CPU (lavapipe).
     pub fn adapter_kind(&self) -> AdapterKind {
-        AdapterKind::from_device_type(self.adapter.get_info().device_type)
+        AdapterKind::from_device_type(self.info.device_type)
     }
 
     /// The features the device was opened with.

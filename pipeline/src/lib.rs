@@ -19,6 +19,7 @@
 
 pub use engine::{Pipeline, PipelineError, PipelineOptions};
 
+pub mod assemble;
 pub mod detect;
 pub mod engine;
 pub mod frame;

@@ -21,59 +21,16 @@ use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendErro
 use nadir_stitching::rig::{is_live_source, redact_credentials};
 use nadir_tracking::BlobTable;
 
-use crate::detect::gpu::{GpuDetectError, GpuDetector, Ticket};
-use crate::detect::ColourTable;
-use crate::engine::{to_blob_table, CameraDetector, Pipeline, PipelineError};
-use crate::gpu::{GpuContext, GpuError};
+use crate::assemble::{AssembledSet, FrameSetAssembler};
+use crate::detect::backend::CameraFrame;
+use crate::detect::{ColourTable, CpuBackend};
+use crate::engine::{Pipeline, PipelineError, TrackedSet};
 use crate::ingest::{DecodedFrame, IngestError, SourceOptions, VideoSource};
 use crate::sink::{PoseWriter, SinkError};
-
-/// Which detection backend a run uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum BackendChoice {
-    /// The CPU backend, inside each camera's thread.
-    #[default]
-    Cpu,
-    /// The GPU backend: camera threads decode, one batch per frame set.
-    Gpu,
-    /// A real GPU if there is one; on a CPU adapter (lavapipe) or none, the
-    /// CPU backend, which is 5 to 16 times faster than lavapipe on this
-    /// project's benchmarks.
-    Auto,
-}
-
-/// Resolves a choice: `Some(context)` to detect on that GPU, `None` for
-/// the CPU backend; with the reason, for the log.
-pub fn resolve_backend(choice: BackendChoice) -> Result<(Option<GpuContext>, String), GpuError> {
-    match choice {
-        BackendChoice::Cpu => Ok((None, "cpu, as asked".into())),
-        BackendChoice::Gpu => {
-            let context = GpuContext::new()?;
-            let reason = format!("gpu, as asked: adapter {}", context.adapter_name());
-            Ok((Some(context), reason))
-        }
-        // A machine whose only adapter is lavapipe never opens a device.
-        BackendChoice::Auto => match GpuContext::new_unless_cpu_adapter() {
-            Ok(Ok(context)) => {
-                let reason = format!("gpu (auto): adapter {}", context.adapter_name());
-                Ok((Some(context), reason))
-            }
-            Ok(Err(name)) => Ok((
-                None,
-                format!(
-                    "cpu (auto): the only adapter, {name}, runs on the CPU, where the CPU backend is faster"
-                ),
-            )),
-            Err(e) => Ok((None, format!("cpu (auto): no GPU adapter: {e}"))),
-        },
-    }
-}
 
 /// Settings of a run.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
-    /// Detection backend; `Auto` is resolved when the run starts.
-    pub backend: BackendChoice,
     /// Pace file sources at their recorded speed.
     pub realtime: bool,
     /// Decoder settings.
@@ -97,7 +54,6 @@ pub struct RunOptions {
 impl Default for RunOptions {
     fn default() -> Self {
         Self {
-            backend: BackendChoice::Cpu,
             realtime: false,
             source: SourceOptions::default(),
             stall_timeout: Duration::from_millis(500),
@@ -122,12 +78,6 @@ pub enum RunError {
     /// Poses could not be written.
     #[error(transparent)]
     Sink(#[from] SinkError),
-    /// No GPU could be had for the GPU backend.
-    #[error(transparent)]
-    Gpu(#[from] GpuError),
-    /// The GPU backend failed mid-run (device lost, out of memory).
-    #[error(transparent)]
-    GpuDetect(#[from] GpuDetectError),
 }
 
 /// How a camera's part in a run ended.
@@ -320,15 +270,6 @@ pub fn run(
     mut progress: impl FnMut(Progress<'_>),
 ) -> Result<RunStats, RunError> {
     let started = Instant::now();
-    // A stop also breaks off blocking network reads and connects.
-    let source_options = SourceOptions { interrupt: Some(stop.clone()), ..options.source.clone() };
-    let colours = Arc::new(pipeline.colours().clone());
-    let (context, reason) = resolve_backend(options.backend)?;
-    tracing::info!("detection backend: {reason}");
-    let mut gpu = match context {
-        Some(context) => Some(GpuDetector::new(context, &colours)?),
-        None => None,
-    };
     let mut stats = RunStats {
         cameras: sources
             .iter()
@@ -336,22 +277,89 @@ pub fn run(
             .collect(),
         ..Default::default()
     };
-    let mut receivers = Vec::new();
-    let mut handles = Vec::new();
-    let mut first_error = None;
-    let live_sources: Vec<bool> = sources.iter().map(|(_, video)| streams_live(video)).collect();
+    // A stop also breaks off blocking network reads and connects.
+    let source_options = SourceOptions { interrupt: Some(stop.clone()), ..options.source.clone() };
+    let live: Vec<bool> = sources.iter().map(|(_, video)| streams_live(video)).collect();
+    let (opened, first_error) = open_files(sources, &live, &source_options, &mut stats);
+    // The backend was opened (its adapter probe) while the files opened.
+    let detect_in_cameras = pipeline.detects_singly()?;
+    let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
+    let period_s = 1.0 / file_fps.unwrap_or(30.0);
+    let plan = CameraPlan {
+        sources,
+        live: &live,
+        source_options: &source_options,
+        options,
+        detect_with: detect_in_cameras.then(|| Arc::new(pipeline.colours().clone())),
+        expected_sizes: (0..sources.len()).map(|c| pipeline.image_size(c)).collect(),
+        queue_depth: live_queue_depth(options, period_s),
+        stop: &stop,
+    };
+    let mut cameras = plan.spawn(opened);
+    if cameras.receivers.iter().all(Option::is_none) {
+        return Err(RunError::NoCamera(first_error.expect("at least one camera failed")));
+    }
+    pipeline.set_frame_period(period_s);
+    // GPU sets in flight: files keep the device busy while the next set is
+    // assembled; live and paced runs collect each set at once (latency).
+    let depth = if options.realtime || live.contains(&true) {
+        1
+    } else {
+        options.gpu_sets_in_flight.clamp(1, crate::detect::gpu::MAX_IN_FLIGHT)
+    };
+    pipeline.set_sets_in_flight(depth);
+    let mut coordinator = Coordinator {
+        assembler: FrameSetAssembler::new(sources.len(), period_s),
+        stalled: vec![false; sources.len()],
+        period_known: file_fps.is_some(),
+        writer: SetWriter {
+            sink,
+            drop_counters: cameras.drop_counters.clone(),
+            written: cameras.written.clone(),
+            newest_track: None,
+            progress: &mut progress,
+            deliveries: VecDeque::new(),
+        },
+        cameras: &mut cameras,
+        options,
+        stop: &stop,
+        stats: &mut stats,
+        stopping: None,
+    };
+    let result = coordinator.run(pipeline);
+    let stopping = coordinator.stopping;
+    stats.stopped = stop.load(Ordering::Relaxed);
+    stop.store(true, Ordering::Relaxed);
+    cameras.join(sources, stopping.unwrap_or_else(Instant::now) + CAMERA_STOP_GRACE);
+    for (camera, counter) in cameras.drop_counters.iter().enumerate() {
+        stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
+    }
+    stats.wall_s = started.elapsed().as_secs_f64();
+    result.map(|()| stats)
+}
+
+/// Opens every file source (live ones connect in their own threads):
+/// `Some(Some(source))` opened, `Some(None)` live, `None` failed (its end
+/// recorded in `stats`), with the first failure.
+fn open_files(
+    sources: &[(String, String)],
+    live: &[bool],
+    source_options: &SourceOptions,
+    stats: &mut RunStats,
+) -> (Vec<Option<Option<VideoSource>>>, Option<IngestError>) {
     // Files are opened first, so that paced (realtime) cameras share one
     // clock origin and frames of one timestamp are released together. A
     // live source (URL, device) connects in its own thread, so that one
     // that is slow to answer or not up yet holds up nobody.
-    let opened: Vec<Option<Option<VideoSource>>> = sources
+    let mut first_error = None;
+    let opened = sources
         .iter()
         .enumerate()
         .map(|(camera, (name, video))| {
-            if live_sources[camera] {
+            if live[camera] {
                 return Some(None);
             }
-            match VideoSource::open(name, video, &source_options) {
+            match VideoSource::open(name, video, source_options) {
                 Ok(source) => Some(Some(source)),
                 Err(e) => {
                     tracing::error!("{e}");
@@ -362,273 +370,307 @@ pub fn run(
             }
         })
         .collect();
-    // The frame period: a file's declared rate, else the first live
-    // camera's once it has connected (30 fps until then).
-    let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
-    let mut period_s = 1.0 / file_fps.unwrap_or(30.0);
-    let mut period_known = file_fps.is_some();
-    let live_fps: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
-    // A live camera's queue holds a stall bound's worth of frames (at 30
-    // fps or the files' rate, at most MAX_LIVE_QUEUE_DEPTH), so that
-    // waiting for a stalled neighbour drops nothing; it drops only when
-    // tracking falls behind for longer, which bounds latency to about the
-    // stall bound.
-    let live_queue_depth =
-        ((options.stall_timeout.as_secs_f64() / period_s.min(1.0 / 30.0)).ceil() as usize + 1)
-            .clamp(options.queue_depth, MAX_LIVE_QUEUE_DEPTH.max(options.queue_depth));
-    let pace_origin = Instant::now();
-    let written = Arc::new(WrittenUpTo::default());
-    let paced_cameras = if options.realtime {
-        opened.iter().zip(&live_sources).filter(|(s, &live)| s.is_some() && !live).count()
-    } else {
-        0
-    };
-    let pace_start = Arc::new(PaceStart::new(paced_cameras));
-    // Live drops, counted by the camera threads, read for progress reports.
-    let drop_counters: Vec<Arc<AtomicU64>> = (0..sources.len()).map(|_| Arc::default()).collect();
-    for (camera, source) in opened.into_iter().enumerate() {
-        let Some(source) = source else {
-            receivers.push(None);
-            continue;
-        };
-        let (name, video) = &sources[camera];
-        let live = live_sources[camera];
-        let depth = if live { live_queue_depth } else { options.queue_depth };
-        let (sender, receiver) = bounded(depth.max(1));
-        let reopen = Reconnect {
-            camera_name: name.clone(),
-            source_name: video.clone(),
-            options: source_options.clone(),
-        };
-        let (reconnect, replay) = match (live, options.loop_files) {
-            (true, _) => (Some(reopen), None),
-            (false, true) => (None, Some(reopen)),
-            (false, false) => (None, None),
-        };
-        let thread_stop = stop.clone();
-        let colours = colours.clone();
-        let oldest = receiver.clone();
-        let pacing = (options.realtime && !live)
-            .then(|| Pacing { start: pace_start.clone(), written: written.clone() });
-        let expected_size = pipeline.image_size(camera);
-        let detect_here = gpu.is_none();
-        let dropped = drop_counters[camera].clone();
-        let fps_slot = live_fps[camera].clone();
-        let handle = std::thread::Builder::new()
-            .name(format!("camera-{}", sources[camera].0))
-            .spawn(move || {
-                let detect = detect_here.then_some(&*colours);
-                let setup = CameraSetup {
-                    camera,
-                    detect,
-                    expected_size,
-                    live,
-                    pacing,
-                    reconnect,
-                    replay,
-                    clock_origin: pace_origin,
-                    fps_slot,
-                };
-                camera_thread(setup, source, sender, oldest, &dropped, &thread_stop)
-            })
-            .expect("spawning a camera thread");
-        handles.push((camera, handle));
-        receivers.push(Some(receiver));
-    }
-    if receivers.iter().all(Option::is_none) {
-        return Err(RunError::NoCamera(first_error.expect("at least one camera failed")));
-    }
-    pipeline.set_frame_period(period_s);
+    (opened, first_error)
+}
 
-    let cameras = sources.len();
-    let mut heads: Vec<Option<(f64, Payload, Instant)>> = (0..cameras).map(|_| None).collect();
-    let mut stalled = vec![false; cameras];
-    let mut writer = SetWriter {
-        sink,
-        drop_counters: &drop_counters,
-        written: &written,
-        newest_track: None,
-        progress: &mut progress,
-    };
-    // GPU sets in flight: files keep the device busy while the next set is
-    // assembled; live and paced runs collect each set at once (latency).
-    let gpu_depth = if options.realtime || live_sources.contains(&true) {
-        1
-    } else {
-        options.gpu_sets_in_flight.clamp(1, crate::detect::gpu::MAX_IN_FLIGHT)
-    };
-    let mut in_flight: VecDeque<GpuSet> = VecDeque::new();
-    let mut last_t_s: Option<f64> = None;
-    let mut sets_assembled = 0u64;
-    // When the stop came: cameras have CAMERA_STOP_GRACE from then to end.
-    let mut stopping: Option<Instant> = None;
-    let result = loop {
-        if options.max_frame_sets.is_some_and(|max| sets_assembled >= max) {
-            stop.store(true, Ordering::Relaxed);
-            break Ok(());
+/// A live camera's queue holds a stall bound's worth of frames (at 30 fps
+/// or the files' rate, at most MAX_LIVE_QUEUE_DEPTH), so that waiting for
+/// a stalled neighbour drops nothing; it drops only when tracking falls
+/// behind for longer, which bounds latency to about the stall bound.
+fn live_queue_depth(options: &RunOptions, period_s: f64) -> usize {
+    ((options.stall_timeout.as_secs_f64() / period_s.min(1.0 / 30.0)).ceil() as usize + 1)
+        .clamp(options.queue_depth, MAX_LIVE_QUEUE_DEPTH.max(options.queue_depth))
+}
+
+/// What every camera thread of a run shares.
+struct CameraPlan<'a> {
+    sources: &'a [(String, String)],
+    live: &'a [bool],
+    source_options: &'a SourceOptions,
+    options: &'a RunOptions,
+    /// Detect in the camera threads with this table (a backend that
+    /// detects frames singly), or hand frames on.
+    detect_with: Option<Arc<ColourTable>>,
+    expected_sizes: Vec<Option<(u32, u32)>>,
+    queue_depth: usize,
+    stop: &'a Arc<AtomicBool>,
+}
+
+/// The camera threads of a run and what the coordinator reads of them.
+struct CameraThreads {
+    receivers: Vec<Option<Receiver<CameraMessage>>>,
+    handles: Vec<(usize, std::thread::JoinHandle<()>)>,
+    /// Live drops, counted by the camera threads, read for progress.
+    drop_counters: Vec<Arc<AtomicU64>>,
+    /// Where live cameras post their declared frame rates on connecting.
+    live_fps: Vec<Arc<AtomicU64>>,
+    written: Arc<WrittenUpTo>,
+}
+
+impl CameraPlan<'_> {
+    /// Starts a thread per opened (or live) camera.
+    fn spawn(&self, opened: Vec<Option<Option<VideoSource>>>) -> CameraThreads {
+        let count = self.sources.len();
+        let mut threads = CameraThreads {
+            receivers: Vec::new(),
+            handles: Vec::new(),
+            drop_counters: (0..count).map(|_| Arc::default()).collect(),
+            live_fps: (0..count).map(|_| Arc::default()).collect(),
+            written: Arc::new(WrittenUpTo::default()),
+        };
+        let paced_cameras = if self.options.realtime {
+            opened.iter().zip(self.live).filter(|(s, &live)| s.is_some() && !live).count()
+        } else {
+            0
+        };
+        let pace_start = Arc::new(PaceStart::new(paced_cameras));
+        let clock_origin = Instant::now();
+        for (camera, source) in opened.into_iter().enumerate() {
+            let Some(source) = source else {
+                threads.receivers.push(None);
+                continue;
+            };
+            let live = self.live[camera];
+            let depth = if live { self.queue_depth } else { self.options.queue_depth };
+            let (sender, receiver) = bounded(depth.max(1));
+            let (name, video) = &self.sources[camera];
+            let reopen = Reconnect {
+                camera_name: name.clone(),
+                source_name: video.clone(),
+                options: self.source_options.clone(),
+            };
+            let (reconnect, replay) = match (live, self.options.loop_files) {
+                (true, _) => (Some(reopen), None),
+                (false, true) => (None, Some(reopen)),
+                (false, false) => (None, None),
+            };
+            let setup = CameraSetup {
+                camera,
+                detect: self.detect_with.as_deref().map(|table| CpuBackend::new(table.clone(), 1)),
+                expected_size: self.expected_sizes[camera],
+                live,
+                pacing: (self.options.realtime && !live).then(|| Pacing {
+                    start: pace_start.clone(),
+                    written: threads.written.clone(),
+                }),
+                reconnect,
+                replay,
+                clock_origin,
+                fps_slot: threads.live_fps[camera].clone(),
+            };
+            let (stop, oldest) = (self.stop.clone(), receiver.clone());
+            let dropped = threads.drop_counters[camera].clone();
+            let handle = std::thread::Builder::new()
+                .name(format!("camera-{name}"))
+                .spawn(move || camera_thread(setup, source, sender, oldest, &dropped, &stop))
+                .expect("spawning a camera thread");
+            threads.handles.push((camera, handle));
+            threads.receivers.push(Some(receiver));
         }
-        if stop.load(Ordering::Relaxed)
-            && stopping.get_or_insert_with(Instant::now).elapsed() >= CAMERA_STOP_GRACE
+        threads
+    }
+}
+
+impl CameraThreads {
+    /// Unblocks camera threads waiting on a full queue and joins them until
+    /// `grace_ends`; one still stuck then is left behind, logged.
+    fn join(&mut self, sources: &[(String, String)], grace_ends: Instant) {
+        self.receivers.clear();
+        for (camera, handle) in self.handles.drain(..) {
+            while !handle.is_finished() && Instant::now() < grace_ends {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            if handle.is_finished() {
+                let _ = handle.join();
+            } else {
+                tracing::warn!(
+                    "camera {:?} did not stop (blocked opening or reading {}): left behind",
+                    sources[camera].0,
+                    redact_credentials(&sources[camera].1)
+                );
+            }
+        }
+    }
+}
+
+/// A camera's frame waiting for its set: its payload and when its decoder
+/// delivered it.
+struct Arrival {
+    payload: Payload,
+    delivered: Instant,
+}
+
+/// The caller's thread of a run: takes the cameras' frames, assembles
+/// frame sets, hands them to the pipeline and writes what it tracks.
+struct Coordinator<'a, P: FnMut(Progress<'_>)> {
+    assembler: FrameSetAssembler<Arrival>,
+    stalled: Vec<bool>,
+    period_known: bool,
+    writer: SetWriter<'a, P>,
+    cameras: &'a mut CameraThreads,
+    options: &'a RunOptions,
+    stop: &'a AtomicBool,
+    stats: &'a mut RunStats,
+    /// When the stop came: cameras have CAMERA_STOP_GRACE from then to end.
+    stopping: Option<Instant>,
+}
+
+impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
+    fn run(&mut self, pipeline: &mut Pipeline) -> Result<(), RunError> {
+        let mut sets_assembled = 0u64;
+        loop {
+            if self.options.max_frame_sets.is_some_and(|max| sets_assembled >= max) {
+                self.stop.store(true, Ordering::Relaxed);
+                break;
+            }
+            self.leave_stuck_cameras();
+            self.fill_heads();
+            self.learn_live_period(pipeline);
+            let cameras = &self.cameras.receivers;
+            let stalled = &self.stalled;
+            let waits_for = |c: usize| cameras[c].is_some() && !stalled[c];
+            let Some(set) = self.assembler.next_set(waits_for) else {
+                if self.cameras.receivers.iter().all(Option::is_none) {
+                    break;
+                }
+                self.wait_for_any();
+                continue;
+            };
+            sets_assembled += 1;
+            self.stats.out_of_order = self.assembler.late();
+            self.submit(pipeline, set)?;
+            while let Some(tracked) = pipeline.next_tracked(false)? {
+                self.writer.write(self.stats, tracked)?;
+            }
+        }
+        // Sets still in flight are tracked and written before the end.
+        while let Some(tracked) = pipeline.next_tracked(true)? {
+            self.writer.write(self.stats, tracked)?;
+        }
+        self.stats.out_of_order = self.assembler.late();
+        Ok(())
+    }
+
+    /// After a stop's grace, a camera with nothing queued that has not
+    /// ended is stuck where FFmpeg cannot break off: the run ends without it.
+    fn leave_stuck_cameras(&mut self) {
+        let stopped = self.stop.load(Ordering::Relaxed);
+        if stopped && self.stopping.get_or_insert_with(Instant::now).elapsed() >= CAMERA_STOP_GRACE
         {
-            // A camera with nothing queued that has not ended by now is
-            // stuck where FFmpeg cannot break off: the run ends without it.
-            for receiver in &mut receivers {
+            for receiver in &mut self.cameras.receivers {
                 if receiver.as_ref().is_some_and(Receiver::is_empty) {
                     *receiver = None;
                 }
             }
         }
-        // Fill every live camera's head, waiting a bounded time for each.
-        for camera in 0..cameras {
-            if heads[camera].is_some() {
+    }
+
+    /// Takes a frame from every camera without one queued, waiting a
+    /// bounded time for each (not at all for a stalled one).
+    fn fill_heads(&mut self) {
+        for camera in 0..self.cameras.receivers.len() {
+            if self.assembler.has_frame(camera) {
                 continue;
             }
-            let Some(receiver) = &receivers[camera] else { continue };
-            let message = if stalled[camera] {
+            let Some(receiver) = &self.cameras.receivers[camera] else { continue };
+            let message = if self.stalled[camera] {
                 receiver.try_recv().map_err(|e| match e {
                     crossbeam_channel::TryRecvError::Empty => RecvTimeoutError::Timeout,
                     crossbeam_channel::TryRecvError::Disconnected => RecvTimeoutError::Disconnected,
                 })
             } else {
-                receiver.recv_timeout(options.stall_timeout)
+                receiver.recv_timeout(self.options.stall_timeout)
             };
+            let name = &self.stats.cameras[camera].name;
             match message {
                 Ok(CameraMessage::Frame { t_s, payload, delivered, decode_s, detect_s }) => {
-                    let camera_stats = &mut stats.cameras[camera];
+                    let camera_stats = &mut self.stats.cameras[camera];
                     camera_stats.frames += 1;
                     camera_stats.decode_s += decode_s;
                     camera_stats.detect_s += detect_s;
-                    stalled[camera] = false;
-                    heads[camera] = Some((t_s, payload, delivered));
+                    self.stalled[camera] = false;
+                    self.assembler.offer(camera, t_s, Arrival { payload, delivered });
                 }
                 Ok(CameraMessage::End(end)) => {
                     if let Some(e) = end.error() {
-                        tracing::error!("camera {:?} ended: {e}", sources[camera].0);
+                        tracing::error!("camera {name:?} ended: {e}");
                     }
-                    stats.cameras[camera].end = end;
-                    receivers[camera] = None;
+                    self.stats.cameras[camera].end = end;
+                    self.cameras.receivers[camera] = None;
                 }
                 Err(RecvTimeoutError::Timeout) => {
-                    if !stalled[camera] && !stop.load(Ordering::Relaxed) {
-                        tracing::warn!(
-                            "camera {:?} stalled: frame sets go on without it",
-                            sources[camera].0
-                        );
+                    if !self.stalled[camera] && !self.stop.load(Ordering::Relaxed) {
+                        tracing::warn!("camera {name:?} stalled: frame sets go on without it");
                     }
-                    stalled[camera] = true;
+                    self.stalled[camera] = true;
                 }
-                Err(RecvTimeoutError::Disconnected) => receivers[camera] = None,
+                Err(RecvTimeoutError::Disconnected) => self.cameras.receivers[camera] = None,
             }
         }
-        if !period_known {
-            let fps = live_fps
-                .iter()
-                .map(|f| f64::from_bits(f.load(Ordering::Relaxed)))
-                .find(|&f| f > 0.0);
-            if let Some(fps) = fps {
-                period_s = 1.0 / fps;
-                period_known = true;
-                pipeline.set_frame_period(period_s);
-            }
+    }
+
+    /// The frame period: the files' declared rate, else the first live
+    /// camera's once it has connected (30 fps until then).
+    fn learn_live_period(&mut self, pipeline: &mut Pipeline) {
+        if self.period_known {
+            return;
         }
-        let Some(t_min) = heads.iter().flatten().map(|(t, ..)| *t).min_by(f64::total_cmp) else {
-            if receivers.iter().all(Option::is_none) {
-                break Ok(());
-            }
-            // Nothing in hand, every live camera stalled: sleep until one
-            // has something instead of spinning, waking now and then to
-            // see a stop.
-            let mut select = crossbeam_channel::Select::new();
-            for receiver in receivers.iter().flatten() {
-                select.recv(receiver);
-            }
-            let _ = select.ready_timeout(options.stall_timeout.min(STOP_POLL));
-            continue;
-        };
-        if last_t_s.is_some_and(|last| t_min <= last) {
-            // A set older than the last one tracked (a live camera that
-            // reconnected late): tracking never goes back in time.
-            for head in heads.iter_mut().filter(|h| h.as_ref().is_some_and(|(t, ..)| *t <= t_min)) {
-                *head = None;
-                stats.out_of_order += 1;
-            }
-            continue;
+        let fps = self
+            .cameras
+            .live_fps
+            .iter()
+            .map(|f| f64::from_bits(f.load(Ordering::Relaxed)))
+            .find(|&f| f > 0.0);
+        if let Some(fps) = fps {
+            self.period_known = true;
+            self.assembler.set_period(1.0 / fps);
+            pipeline.set_frame_period(1.0 / fps);
         }
-        last_t_s = Some(t_min);
-        sets_assembled += 1;
-        let mut tables = vec![None; cameras];
+    }
+
+    /// Nothing in hand, every live camera stalled: sleeps until one has
+    /// something instead of spinning, waking now and then to see a stop.
+    fn wait_for_any(&self) {
+        let mut select = crossbeam_channel::Select::new();
+        for receiver in self.cameras.receivers.iter().flatten() {
+            select.recv(receiver);
+        }
+        let _ = select.ready_timeout(self.options.stall_timeout.min(STOP_POLL));
+    }
+
+    /// Hands an assembled set to the pipeline: tables detected in the
+    /// camera threads, frames for the backend.
+    fn submit(
+        &mut self,
+        pipeline: &mut Pipeline,
+        set: AssembledSet<Arrival>,
+    ) -> Result<(), RunError> {
+        let mut tables = Vec::new();
         let mut frames = Vec::new();
         let mut oldest_delivery: Option<Instant> = None;
-        for camera in 0..cameras {
-            if heads[camera].as_ref().is_some_and(|(t, ..)| *t < t_min + 0.5 * period_s) {
-                let (_, payload, delivered) = heads[camera].take().expect("checked above");
-                oldest_delivery = Some(oldest_delivery.map_or(delivered, |o| o.min(delivered)));
-                match payload {
-                    Payload::Table(table) => tables[camera] = Some(table),
-                    Payload::Frame(frame) => frames.push((camera, frame)),
+        for (camera, member) in set.members.into_iter().enumerate() {
+            let Some(Arrival { payload, delivered }) = member else {
+                let alive = self.cameras.receivers[camera].is_some();
+                if alive || self.assembler.has_frame(camera) {
+                    self.stats.cameras[camera].missed_sets += 1;
                 }
-            } else if receivers[camera].is_some() || heads[camera].is_some() {
-                stats.cameras[camera].missed_sets += 1;
+                continue;
+            };
+            oldest_delivery = Some(oldest_delivery.map_or(delivered, |o| o.min(delivered)));
+            match payload {
+                Payload::Table(table) => tables.push(table),
+                Payload::Frame(frame) => frames.push((camera, frame)),
             }
         }
-        let Some(gpu) = gpu.as_mut() else {
-            if let Err(e) = writer.write(pipeline, &mut stats, t_min, tables, oldest_delivery) {
-                break Err(e);
-            }
-            continue;
-        };
-        let submitted = Instant::now();
-        let gpu_span = tracing::info_span!("gpu_submit", cameras = frames.len()).entered();
-        let views: Vec<_> = frames.iter().map(|(_, f)| f.as_yuv()).collect();
-        let ticket = match gpu.submit(&views) {
-            Ok(ticket) => ticket,
-            Err(e) => break Err(RunError::from(e)),
-        };
-        drop((views, gpu_span));
-        let per_camera_s = submitted.elapsed().as_secs_f64() / frames.len().max(1) as f64;
-        for (camera, _) in &frames {
-            stats.cameras[*camera].detect_s += per_camera_s;
-        }
-        // The planes are on the device now: the decoder's frames can go.
-        let grids = frames.iter().map(|(camera, f)| (*camera, f.as_yuv().cell_grid())).collect();
-        in_flight.push_back(GpuSet { ticket, t_s: t_min, grids, oldest_delivery });
-        if let Err(e) =
-            writer.collect_gpu_sets(gpu, pipeline, &mut stats, &mut in_flight, gpu_depth)
-        {
-            break Err(e);
-        }
-    };
-    // Sets still on the GPU are tracked and written before the end.
-    let result = match (result, gpu.as_mut()) {
-        (Ok(()), Some(gpu)) => {
-            writer.collect_gpu_sets(gpu, pipeline, &mut stats, &mut in_flight, 1)
-        }
-        (result, _) => result,
-    };
-    stats.stopped = stop.load(Ordering::Relaxed);
-    stop.store(true, Ordering::Relaxed);
-    // Unblock camera threads waiting on a full queue, then join them.
-    drop(receivers);
-    let grace_ends = stopping.unwrap_or_else(Instant::now) + CAMERA_STOP_GRACE;
-    for (camera, handle) in handles {
-        while !handle.is_finished() && Instant::now() < grace_ends {
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        if handle.is_finished() {
-            let _ = handle.join();
-        } else {
-            tracing::warn!(
-                "camera {:?} did not stop (blocked opening or reading {}): left behind",
-                sources[camera].0,
-                redact_credentials(&sources[camera].1)
-            );
-        }
+        self.writer.deliveries.push_back((oldest_delivery, frames.iter().map(|f| f.0).collect()));
+        let views: Vec<_> = frames
+            .iter()
+            .map(|(camera, f)| CameraFrame { camera: *camera, frame: f.as_yuv() })
+            .collect();
+        // The planes are on the device once this returns: the frames can go.
+        pipeline.submit_set(set.t_s, tables, &views)?;
+        Ok(())
     }
-    for (camera, counter) in drop_counters.iter().enumerate() {
-        stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
-    }
-    stats.wall_s = started.elapsed().as_secs_f64();
-    result.map(|()| stats)
 }
 
 /// How paced (`realtime`) files are released.
@@ -715,113 +757,65 @@ impl WrittenUpTo {
 /// frame on the GPU backend): about 2 s at 30 fps.
 const MAX_LIVE_QUEUE_DEPTH: usize = 64;
 
-/// A frame set whose blob tables the GPU is detecting.
-struct GpuSet {
-    ticket: Ticket,
-    t_s: f64,
-    /// The cameras on the GPU, by index, with their frames' cell grids.
-    grids: Vec<(usize, (u32, u32))>,
-    oldest_delivery: Option<Instant>,
-}
-
-/// The runner's last stage: tracks a frame set and writes its lines.
+/// The runner's last stage: writes each tracked set's lines and counts.
 struct SetWriter<'a, P: FnMut(Progress<'_>)> {
     sink: &'a mut PoseWriter,
-    drop_counters: &'a [Arc<AtomicU64>],
-    written: &'a WrittenUpTo,
+    drop_counters: Vec<Arc<AtomicU64>>,
+    written: Arc<WrittenUpTo>,
     newest_track: Option<u64>,
     progress: &'a mut P,
+    /// Per set submitted and not yet written, in order: its oldest frame's
+    /// delivery and the cameras whose frames the backend detects.
+    deliveries: VecDeque<(Option<Instant>, Vec<usize>)>,
 }
 
 impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
-    /// Tracks one frame set and writes its lines, flushed.
-    fn write(
-        &mut self,
-        pipeline: &mut Pipeline,
-        stats: &mut RunStats,
-        t_s: f64,
-        tables: Vec<Option<BlobTable>>,
-        oldest_delivery: Option<Instant>,
-    ) -> Result<(), RunError> {
-        let tracking_started = Instant::now();
-        let track_span = tracing::info_span!("track", frame_set = stats.frame_sets).entered();
-        let lines = pipeline.process_tables(t_s, tables)?;
-        drop(track_span);
-        stats.track_s += tracking_started.elapsed().as_secs_f64();
-        let write_span = tracing::info_span!("write", lines = lines.len()).entered();
-        self.sink.write_frame_set(&lines)?;
-        self.written.advance(t_s);
+    /// Writes one tracked set's lines, flushed, and reports progress.
+    fn write(&mut self, stats: &mut RunStats, tracked: TrackedSet) -> Result<(), RunError> {
+        let (oldest_delivery, detected) = self.deliveries.pop_front().unwrap_or_default();
+        let per_camera_s = tracked.detect_s / detected.len().max(1) as f64;
+        for camera in detected {
+            stats.cameras[camera].detect_s += per_camera_s;
+        }
+        stats.track_s += tracked.track_s;
+        let write_span = tracing::info_span!("write", lines = tracked.lines.len()).entered();
+        self.sink.write_frame_set(&tracked.lines)?;
+        self.written.advance(tracked.t_s);
         drop(write_span);
         let latency = oldest_delivery.map(|d| d.elapsed());
         if let Some(latency) = latency {
             stats.latency.record(latency);
         }
-        let latency_s = latency.map(|l| l.as_secs_f64());
         // Track numbers rise and are never reused, and lines come in
         // ascending number: a number above the newest seen is a new track.
         // (Counted, not remembered: memory stays flat however many tracks.)
-        for line in &lines {
+        for line in &tracked.lines {
             if self.newest_track.is_none_or(|newest| line.track > newest) {
                 self.newest_track = Some(line.track);
                 stats.tracks += 1;
             }
         }
-        stats.pose_lines += lines.len() as u64;
+        stats.pose_lines += tracked.lines.len() as u64;
         stats.frame_sets += 1;
         for (camera, counter) in self.drop_counters.iter().enumerate() {
             stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
         }
         (self.progress)(Progress {
             frame_sets: stats.frame_sets,
-            t_s,
+            t_s: tracked.t_s,
             cameras: &stats.cameras,
-            latency_s,
+            latency_s: latency.map(|l| l.as_secs_f64()),
         });
-        Ok(())
-    }
-
-    /// Tracks and writes the GPU's finished sets in order: waits for the
-    /// oldest while `depth` or more are in flight, and takes the others
-    /// only if they are done.
-    fn collect_gpu_sets(
-        &mut self,
-        gpu: &mut GpuDetector,
-        pipeline: &mut Pipeline,
-        stats: &mut RunStats,
-        in_flight: &mut VecDeque<GpuSet>,
-        depth: usize,
-    ) -> Result<(), RunError> {
-        while let Some(set) = in_flight.pop_front() {
-            let waited = Instant::now();
-            let blobs = if in_flight.len() + 1 >= depth {
-                let _span = tracing::info_span!("gpu_collect", cameras = set.grids.len()).entered();
-                gpu.collect(set.ticket)?
-            } else {
-                match gpu.try_collect(&set.ticket)? {
-                    Some(blobs) => blobs,
-                    None => {
-                        in_flight.push_front(set);
-                        return Ok(());
-                    }
-                }
-            };
-            let per_camera_s = waited.elapsed().as_secs_f64() / set.grids.len().max(1) as f64;
-            let mut tables = vec![None; pipeline.camera_names().len()];
-            for ((camera, grid), blobs) in set.grids.iter().zip(&blobs) {
-                tables[*camera] = Some(to_blob_table(*camera, *grid, blobs));
-                stats.cameras[*camera].detect_s += per_camera_s;
-            }
-            self.write(pipeline, stats, set.t_s, tables, set.oldest_delivery)?;
-        }
         Ok(())
     }
 }
 
 /// How a camera thread works.
-struct CameraSetup<'a> {
+struct CameraSetup {
     camera: usize,
-    /// Detect in this thread with this table (CPU backend), or hand frames on.
-    detect: Option<&'a ColourTable>,
+    /// Detect in this thread (a backend that detects singly), or hand
+    /// frames on.
+    detect: Option<CpuBackend>,
     /// The size its calibration is for; a frame of another size ends the camera.
     expected_size: Option<(u32, u32)>,
     live: bool,
@@ -959,7 +953,7 @@ fn connect(reconnect: &Reconnect, mut wait: Duration, stop: &AtomicBool) -> Opti
 /// Decodes and detects one camera until its stream ends or a stop,
 /// counting live frames dropped under overload in `dropped`.
 fn camera_thread(
-    setup: CameraSetup<'_>,
+    setup: CameraSetup,
     source: Option<VideoSource>,
     sender: Sender<CameraMessage>,
     oldest: Receiver<CameraMessage>,
@@ -968,7 +962,7 @@ fn camera_thread(
 ) {
     let CameraSetup {
         camera,
-        detect: detect_with,
+        detect: mut detector,
         expected_size,
         live,
         pacing,
@@ -996,7 +990,6 @@ fn camera_thread(
     let mut pace_arrival = pacing.as_ref().map(|p| PaceArrival { start: &p.start, origin: None });
     let mut live_clock = connected(&source);
     let frame_period_s = 1.0 / source.declared_fps().unwrap_or(30.0);
-    let mut detector = CameraDetector::new(camera);
     let mut first_size = None;
     // Files in a loop: the offset of this pass's times, the last time sent.
     let mut replay_offset_s = 0.0;
@@ -1083,15 +1076,12 @@ fn camera_thread(
             *last_file_t_s.insert(file_t_s)
         };
         let detect_span = tracing::info_span!("detect", camera, frame = frame.index).entered();
-        let payload = match detect_with {
-            Some(colours) => match detector.detect(colours, &frame.as_yuv()) {
-                Ok(table) => Payload::Table(table),
-                Err(e) => break CameraEnd::Failed(format!("frame {}: {e}", frame.index)),
-            },
-            None => match frame.as_yuv().validate() {
-                Ok(()) => Payload::Frame(frame),
-                Err(e) => break CameraEnd::Failed(format!("frame {}: {e}", frame.index)),
-            },
+        if let Err(e) = frame.as_yuv().validate() {
+            break CameraEnd::Failed(format!("frame {}: {e}", frame.index));
+        }
+        let payload = match &mut detector {
+            Some(detector) => Payload::Table(detector.detect_frame(camera, &frame.as_yuv())),
+            None => Payload::Frame(frame),
         };
         drop(detect_span);
         let detect_s = delivered.elapsed().as_secs_f64();

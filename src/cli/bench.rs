@@ -155,13 +155,10 @@ fn end_to_end(
     source_options: &SourceOptions,
     backend: super::run::Backend,
 ) -> anyhow::Result<runner::RunStats> {
-    let mut pipeline = Pipeline::open(rig_path, PipelineOptions::default())?;
+    let options = PipelineOptions { backend: backend.into(), ..PipelineOptions::default() };
+    let mut pipeline = Pipeline::open(rig_path, options)?;
     let mut sink = PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
-    let options = RunOptions {
-        source: source_options.clone(),
-        backend: backend.into(),
-        ..RunOptions::default()
-    };
+    let options = RunOptions { source: source_options.clone(), ..RunOptions::default() };
     runner::run(
         &mut pipeline,
         sources,

@@ -8,11 +8,11 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressStyle};
+use nadir::pipeline::detect::BackendChoice;
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
 use nadir::pipeline::ingest::SourceOptions;
 use nadir::pipeline::runner::{self, CameraEnd, RunOptions, RunStats};
 use nadir::pipeline::sink::{PoseWriter, RotateLimit, SinkOptions};
-use nadir::stitching::Rig;
 use signal_hook::consts::{SIGINT, SIGTERM};
 
 /// Track every robot of a rig's cameras; write one pose line per robot per frame set.
@@ -130,12 +130,12 @@ pub enum Backend {
     Auto,
 }
 
-impl From<Backend> for runner::BackendChoice {
+impl From<Backend> for BackendChoice {
     fn from(backend: Backend) -> Self {
         match backend {
-            Backend::Cpu => runner::BackendChoice::Cpu,
-            Backend::Gpu => runner::BackendChoice::Gpu,
-            Backend::Auto => runner::BackendChoice::Auto,
+            Backend::Cpu => BackendChoice::Cpu,
+            Backend::Gpu => BackendChoice::Gpu,
+            Backend::Auto => BackendChoice::Auto,
         }
     }
 }
@@ -154,17 +154,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
-    let rig = Rig::load(&args.rig)?;
-    let options =
-        PipelineOptions { accept_flagged_calibration: args.accept_flagged, ..Default::default() };
+    let options = PipelineOptions {
+        accept_flagged_calibration: args.accept_flagged,
+        backend: args.backend.into(),
+        ..Default::default()
+    };
     let mut pipeline = Pipeline::open(&args.rig, options)?;
-    let sources: Vec<(String, String)> =
-        rig.cameras.iter().map(|c| (c.name.clone(), c.video.clone())).collect();
+    let sources = pipeline.sources();
     let format = PoseWriter::format_for(args.out.as_ref());
     let sink_options = SinkOptions { append: args.append, rotate: args.out_rotate };
     let mut sink = PoseWriter::open(args.out.as_deref(), format, &sink_options)?;
     let options = RunOptions {
-        backend: args.backend.into(),
         realtime: args.realtime,
         source: SourceOptions {
             decoder_threads: args.decoder_threads,

@@ -242,6 +242,10 @@ pub struct CpuBackend {
     table: ColourTable,
     labellers: Vec<CpuLabeller>,
     threads: usize,
+    /// Sets detected by `submit` and not yet collected (the trait's queue).
+    pub(super) done: std::collections::VecDeque<Vec<nadir_tracking::BlobTable>>,
+    /// Raw blob tables, reused from set to set.
+    pub(super) scratch: Vec<Vec<Blob>>,
 }
 
 impl CpuBackend {
@@ -253,7 +257,30 @@ impl CpuBackend {
         } else {
             threads
         };
-        Self { table, labellers: Vec::new(), threads }
+        Self {
+            table,
+            labellers: Vec::new(),
+            threads,
+            done: Default::default(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Camera `camera`'s blob table of one frame, on the caller's thread
+    /// (the runner's camera threads detect this way).
+    pub fn detect_frame(
+        &mut self,
+        camera: usize,
+        frame: &YuvFrame<'_>,
+    ) -> nadir_tracking::BlobTable {
+        if self.labellers.is_empty() {
+            self.labellers.push(CpuLabeller::new());
+        }
+        let mut blobs = self.scratch.pop().unwrap_or_default();
+        self.labellers[0].label(&self.table, frame, &mut blobs);
+        let table = super::backend::to_blob_table(camera, frame.cell_grid(), &blobs);
+        self.scratch.push(blobs);
+        table
     }
 
     /// The colour table in use.

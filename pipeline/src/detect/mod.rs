@@ -10,18 +10,20 @@
 //!   (2i + 0.5, 2j + 0.5)) and its inclusive cell bounding box;
 //! - this raw table (class as a number, GPU record layout) is converted to
 //!   the tracker's [`nadir_tracking::Blob`] at the stage boundary
-//!   (`engine::to_blob_table`);
+//!   ([`backend::to_blob_table`]);
 //! - the CPU backend lists blobs in raster order of their first cell;
 //!   compare other backends' tables after [`normalize`].
 
 /// Luma pixels per cell side: one cell per 4:2:0 chroma sample.
 pub const CELL_SIZE_PX: u32 = 2;
 
+pub mod backend;
 pub mod cpu;
 pub mod gpu;
 pub mod lut;
 pub mod oracle;
 
+pub use backend::{BackendChoice, CameraFrame, DetectionBackend, GpuBackend};
 pub use cpu::{CpuBackend, CpuLabeller};
 pub use lut::ColourTable;
 

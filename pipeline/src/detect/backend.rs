@@ -1,0 +1,327 @@
+//! One interface to every detection backend: submit a frame set, collect
+//! its blob tables in the order the sets went in.
+//!
+//! [`CpuBackend`] detects on the caller's thread (spreading cameras over
+//! threads), so a set is done when `submit` returns; [`GpuBackend`] uploads
+//! the set and lets the device work while the caller assembles the next,
+//! up to [`DetectionBackend::max_in_flight`] sets. The embeddable
+//! [`Pipeline`](crate::Pipeline) and the runner of `nadir run` both drive
+//! a backend through this trait only.
+//!
+//! ```
+//! use nadir_pipeline::detect::backend::{CameraFrame, DetectionBackend};
+//! use nadir_pipeline::detect::{ColourTable, CpuBackend};
+//! use nadir_pipeline::frame::OwnedYuvFrame;
+//!
+//! let mut backend = CpuBackend::new(ColourTable::default(), 1);
+//! let grey = OwnedYuvFrame::filled(64, 48, [126, 128, 128]);
+//! backend.submit(&[CameraFrame { camera: 3, frame: grey.as_frame() }]).unwrap();
+//! let tables = backend.collect(true).unwrap().expect("the CPU is done at once");
+//! assert_eq!((tables[0].camera, tables[0].blobs.len()), (3, 0));
+//! ```
+
+use std::collections::VecDeque;
+
+use nadir_tracking::BlobTable;
+
+use super::cpu::CpuBackend;
+use super::gpu::{GpuDetectError, GpuDetector, Ticket, MAX_IN_FLIGHT};
+use super::{Blob, ColourTable, CELL_SIZE_PX};
+use crate::frame::YuvFrame;
+use crate::gpu::{GpuContext, GpuError};
+
+/// Which detection backend to use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BackendChoice {
+    /// The CPU backend ([`CpuBackend`]).
+    #[default]
+    Cpu,
+    /// The GPU backend ([`GpuBackend`]), on the host's device if one is
+    /// given, else on the best adapter (lavapipe will do).
+    Gpu,
+    /// A real GPU if there is one; on a CPU adapter (lavapipe) or none, the
+    /// CPU backend, which is 5 to 16 times faster than lavapipe on this
+    /// project's benchmarks.
+    Auto,
+}
+
+/// One camera's frame of a frame set: `camera` is its index in the rig.
+#[derive(Debug, Clone, Copy)]
+pub struct CameraFrame<'a> {
+    /// The camera's index in the rig.
+    pub camera: usize,
+    /// Its frame.
+    pub frame: YuvFrame<'a>,
+}
+
+/// A detection backend: frame sets in, blob tables out, in order.
+pub trait DetectionBackend: Send + std::fmt::Debug {
+    /// What it runs on, for the log: "cpu", "gpu: llvmpipe (...)".
+    fn describe(&self) -> String;
+
+    /// Whether a frame costs no more detected alone than in its set (the
+    /// CPU): callers then detect each frame as it comes (the runner, in
+    /// its camera's thread) instead of holding frames for a batch.
+    fn detects_singly(&self) -> bool;
+
+    /// The most sets that may be in flight (submitted, not collected).
+    fn max_in_flight(&self) -> usize;
+
+    /// Sets submitted and not yet collected.
+    fn in_flight(&self) -> usize;
+
+    /// Queues detection of one frame set; the planes may be reused once it
+    /// returns. An empty set is allowed and gives an empty list.
+    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), GpuDetectError>;
+
+    /// The oldest submitted set's tables, one per frame in submission
+    /// order: `None` if it is not done and `wait` is false (or if nothing
+    /// is in flight).
+    fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, GpuDetectError>;
+}
+
+/// Converts one frame's raw blobs, on a grid of `(width, height)` cells
+/// ([`YuvFrame::cell_grid`]), into the tracker's table: the stage boundary.
+pub fn to_blob_table(
+    camera: usize,
+    (width_cells, height_cells): (u32, u32),
+    blobs: &[Blob],
+) -> BlobTable {
+    BlobTable {
+        camera,
+        cell_size_px: CELL_SIZE_PX,
+        width_cells,
+        height_cells,
+        blobs: blobs.iter().filter_map(Blob::to_tracking).collect(),
+    }
+}
+
+impl Blob {
+    /// The tracker's view of this blob; `None` for a class outside the
+    /// palette or an area beyond `u32` pixels.
+    pub fn to_tracking(&self) -> Option<nadir_tracking::Blob> {
+        Some(nadir_tracking::Blob {
+            class: super::lut::colour_of(self.class)?,
+            area_px: u32::try_from(self.m00 * u64::from(CELL_SIZE_PX.pow(2))).ok()?,
+            m00: self.m00,
+            m10: self.m10,
+            m01: self.m01,
+            m20: self.m20,
+            m11: self.m11,
+            m02: self.m02,
+            bbox: nadir_tracking::CellBox {
+                min_i: self.bbox.x_min,
+                min_j: self.bbox.y_min,
+                max_i: self.bbox.x_max,
+                max_j: self.bbox.y_max,
+            },
+        })
+    }
+}
+
+impl DetectionBackend for CpuBackend {
+    fn describe(&self) -> String {
+        "cpu".into()
+    }
+
+    fn detects_singly(&self) -> bool {
+        true
+    }
+
+    fn max_in_flight(&self) -> usize {
+        1
+    }
+
+    fn in_flight(&self) -> usize {
+        self.done.len()
+    }
+
+    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), GpuDetectError> {
+        let views: Vec<_> = frames.iter().map(|f| Some(f.frame)).collect();
+        let mut raw = std::mem::take(&mut self.scratch);
+        self.detect(&views, &mut raw);
+        let tables = frames
+            .iter()
+            .zip(&raw)
+            .map(|(f, blobs)| to_blob_table(f.camera, f.frame.cell_grid(), blobs))
+            .collect();
+        self.scratch = raw;
+        self.done.push_back(tables);
+        Ok(())
+    }
+
+    fn collect(&mut self, _wait: bool) -> Result<Option<Vec<BlobTable>>, GpuDetectError> {
+        Ok(self.done.pop_front())
+    }
+}
+
+/// The GPU backend behind the trait: a [`GpuDetector`] and the sets it has
+/// in flight, each with its cameras and their cell grids.
+#[derive(Debug)]
+pub struct GpuBackend {
+    detector: GpuDetector,
+    in_flight: VecDeque<(Ticket, Vec<(usize, (u32, u32))>)>,
+}
+
+impl GpuBackend {
+    /// The GPU backend on `context` (a host's device, or one opened with
+    /// [`GpuContext::new`]), classifying through `table`.
+    pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, GpuDetectError> {
+        Ok(Self { detector: GpuDetector::new(context, table)?, in_flight: VecDeque::new() })
+    }
+
+    /// The device it runs on.
+    pub fn context(&self) -> &GpuContext {
+        self.detector.context()
+    }
+}
+
+impl DetectionBackend for GpuBackend {
+    fn describe(&self) -> String {
+        format!("gpu: {}", self.detector.context().adapter_name())
+    }
+
+    fn detects_singly(&self) -> bool {
+        false
+    }
+
+    fn max_in_flight(&self) -> usize {
+        MAX_IN_FLIGHT
+    }
+
+    fn in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), GpuDetectError> {
+        let views: Vec<_> = frames.iter().map(|f| f.frame).collect();
+        let ticket = self.detector.submit(&views)?;
+        let grids = frames.iter().map(|f| (f.camera, f.frame.cell_grid())).collect();
+        self.in_flight.push_back((ticket, grids));
+        Ok(())
+    }
+
+    fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, GpuDetectError> {
+        let Some((ticket, grids)) = self.in_flight.pop_front() else { return Ok(None) };
+        let blobs = if wait {
+            self.detector.collect(ticket)?
+        } else {
+            match self.detector.try_collect(&ticket)? {
+                Some(blobs) => blobs,
+                None => {
+                    self.in_flight.push_front((ticket, grids));
+                    return Ok(None);
+                }
+            }
+        };
+        let tables = grids
+            .iter()
+            .zip(&blobs)
+            .map(|(&(camera, grid), blobs)| to_blob_table(camera, grid, blobs))
+            .collect();
+        Ok(Some(tables))
+    }
+}
+
+/// Opens the backend `choice` asks for, classifying through `table`, on
+/// `host`'s device when given (GPU and auto); returns it with the reason
+/// for the log.
+pub fn open_backend(
+    choice: BackendChoice,
+    host: Option<GpuContext>,
+    table: &ColourTable,
+) -> Result<(Box<dyn DetectionBackend>, String), GpuDetectError> {
+    let gpu = |context: GpuContext, why: &str| -> Result<_, GpuDetectError> {
+        let reason = format!("gpu ({why}): adapter {}", context.adapter_name());
+        let backend: Box<dyn DetectionBackend> = Box::new(GpuBackend::new(context, table)?);
+        Ok((backend, reason))
+    };
+    let cpu = |reason: String| -> (Box<dyn DetectionBackend>, String) {
+        (Box::new(CpuBackend::new(table.clone(), 0)), reason)
+    };
+    match (choice, host) {
+        (BackendChoice::Cpu, _) => Ok(cpu("cpu, as asked".into())),
+        (BackendChoice::Gpu | BackendChoice::Auto, Some(host)) => gpu(host, "the host's device"),
+        (BackendChoice::Gpu, None) => gpu(GpuContext::new()?, "as asked"),
+        // A machine whose only adapter is lavapipe never opens a device.
+        (BackendChoice::Auto, None) => match GpuContext::new_unless_cpu_adapter() {
+            Ok(Ok(context)) => gpu(context, "auto"),
+            Ok(Err(name)) => Ok(cpu(format!(
+                "cpu (auto): the only adapter, {name}, runs on the CPU, where the CPU backend is faster"
+            ))),
+            Err(e) => Ok(cpu(format!("cpu (auto): no GPU adapter: {e}"))),
+        },
+    }
+}
+
+/// A backend being opened: an adapter probe (tens of milliseconds, more
+/// on lavapipe) runs in a thread of its own, so that it overlaps loading
+/// the rig and opening the cameras.
+#[derive(Debug)]
+pub enum BackendOpening {
+    /// Opened already (the CPU, a host's device, or no thread to be had).
+    Opened(Opened),
+    /// Probing the adapters in this thread.
+    Probing(std::thread::JoinHandle<Opened>),
+}
+
+/// A backend with the reason it was chosen, or why none could be had.
+pub type Opened = Result<(Box<dyn DetectionBackend>, String), GpuDetectError>;
+
+impl BackendOpening {
+    /// Starts opening `choice`'s backend: the CPU or a host's device at
+    /// once, the others by a probe in the background.
+    pub fn start(choice: BackendChoice, host: Option<GpuContext>, table: &ColourTable) -> Self {
+        if choice == BackendChoice::Cpu || host.is_some() {
+            return Self::Opened(open_backend(choice, host, table));
+        }
+        let background = table.clone();
+        let thread = std::thread::Builder::new()
+            .name("gpu-probe".into())
+            .spawn(move || open_backend(choice, None, &background));
+        match thread {
+            Ok(thread) => Self::Probing(thread),
+            Err(_) => Self::Opened(open_backend(choice, None, table)),
+        }
+    }
+
+    /// The opened backend, waiting for the probe if it still runs.
+    pub fn finish(self) -> Opened {
+        match self {
+            Self::Opened(opened) => opened,
+            Self::Probing(thread) => thread.join().unwrap_or_else(|_| {
+                Err(GpuError::Device {
+                    adapter: "unknown".into(),
+                    message: "the adapter probe panicked".into(),
+                }
+                .into())
+            }),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::OwnedYuvFrame;
+
+    #[test]
+    fn the_cpu_backend_hands_back_sets_in_order_with_their_cameras() {
+        let mut backend = CpuBackend::new(ColourTable::default(), 2);
+        let grey = OwnedYuvFrame::filled(32, 16, [126, 128, 128]);
+        let frame = grey.as_frame();
+        backend.submit(&[CameraFrame { camera: 1, frame }]).unwrap();
+        backend.submit(&[]).unwrap();
+        backend
+            .submit(&[CameraFrame { camera: 0, frame }, CameraFrame { camera: 2, frame }])
+            .unwrap();
+        assert_eq!(backend.in_flight(), 3);
+        let cameras =
+            |tables: Vec<BlobTable>| -> Vec<usize> { tables.iter().map(|t| t.camera).collect() };
+        assert_eq!(cameras(backend.collect(false).unwrap().unwrap()), [1]);
+        assert_eq!(cameras(backend.collect(false).unwrap().unwrap()), Vec::<usize>::new());
+        let last = backend.collect(true).unwrap().unwrap();
+        assert_eq!((last[1].camera, last[1].width_cells, last[1].height_cells), (2, 16, 8));
+        assert!(backend.collect(true).unwrap().is_none());
+    }
+}
