@@ -17,5 +17,8 @@ pub use nadir_pipeline as pipeline;
 pub use nadir_stitching as stitching;
 pub use nadir_tracking as tracking;
 
+pub use error::{Error, Result};
+
+pub mod error;
 pub mod score;
 pub mod sim;

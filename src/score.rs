@@ -12,10 +12,10 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use anyhow::{bail, Context};
 use nadir_tracking::PoseLine;
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Error, Result};
 pub use crate::sim::truth::TruthRow;
 use crate::sim::truth::TRUTH_HEADER;
 
@@ -24,44 +24,47 @@ pub const HIT_RADIUS_M: f64 = 0.10;
 
 /// Reads truth.csv (the simulator's [`TruthRow`]s, CSV as RFC 4180); a
 /// rings robot's heading is empty there, as it has none.
-pub fn read_truth(path: &Path) -> anyhow::Result<Vec<TruthRow>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+pub fn read_truth(path: &Path) -> Result<Vec<TruthRow>> {
+    let text = read(path)?;
     let mut lines = text.lines().enumerate().filter(|(_, line)| !line.trim().is_empty());
     let header = lines.next().map_or("", |(_, line)| line);
     if header.trim() != TRUTH_HEADER {
-        bail!("{}: unexpected header {header:?}, need {TRUTH_HEADER:?}", path.display());
+        let reason = format!("unexpected header {header:?}, need {TRUTH_HEADER:?}");
+        return Err(Error::Unscorable { path: path.into(), line: None, reason });
     }
     let mut rows = Vec::new();
     // Line by line, so that errors name the line whatever its ending
     // (the example's is CRLF); a row never spans lines.
     for (index, line) in lines {
-        let at = || format!("{}: line {}", path.display(), index + 1);
+        let bad =
+            |reason: String| Error::Unscorable { path: path.into(), line: Some(index + 1), reason };
         let record = csv::ReaderBuilder::new()
             .has_headers(false)
             .from_reader(line.as_bytes())
             .records()
             .next()
             .transpose()
-            .with_context(at)?
+            .map_err(|e| bad(e.to_string()))?
             .unwrap_or_default();
         if record.len() != 8 {
-            bail!("{}: {} fields, need 8 ({TRUTH_HEADER})", at(), record.len());
+            return Err(bad(format!("{} fields, need 8 ({TRUTH_HEADER})", record.len())));
         }
-        let number = |i: usize, name: &str| -> anyhow::Result<f64> {
+        let number = |i: usize, name: &str| -> Result<f64> {
             let field = &record[i];
             match field.trim().parse::<f64>() {
                 Ok(value) if value.is_finite() => Ok(value),
-                Ok(_) => bail!("{}: {name} is {field:?}, not a finite number", at()),
-                Err(_) => bail!("{}: {name} is {field:?}, not a number", at()),
+                Ok(_) => Err(bad(format!("{name} is {field:?}, not a finite number"))),
+                Err(_) => Err(bad(format!("{name} is {field:?}, not a number"))),
             }
         };
         let frame = match record[0].trim().parse::<u64>() {
             Ok(frame) => frame,
-            Err(_) => bail!(
-                "{}: frame is {:?}, not a frame number (a whole number from 0)",
-                at(),
-                &record[0]
-            ),
+            Err(_) => {
+                return Err(bad(format!(
+                    "frame is {:?}, not a frame number (a whole number from 0)",
+                    &record[0]
+                )))
+            }
         };
         rows.push(TruthRow {
             frame,
@@ -94,29 +97,38 @@ struct PoseRecord {
     cameras: Vec<String>,
 }
 
+/// A file's text, or an error naming it.
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|io_error| Error::Io { path: path.into(), io_error })
+}
+
 /// Reads pose lines (JSON lines) back from a file.
-pub fn read_poses(path: &Path) -> anyhow::Result<Vec<PoseLine>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+pub fn read_poses(path: &Path) -> Result<Vec<PoseLine>> {
+    let text = read(path)?;
     text.lines()
         .enumerate()
         .filter(|(_, line)| !line.trim().is_empty())
         .map(|(number, line)| {
-            let at = || format!("{}: line {}", path.display(), number + 1);
+            let bad = |reason: String| Error::Unscorable {
+                path: path.into(),
+                line: Some(number + 1),
+                reason,
+            };
             let r: PoseRecord = match serde_json::from_str(line) {
                 Ok(record) => record,
                 Err(e) => match non_finite_literal(line) {
                     // JSON has no NaN or Infinity; some writers print them.
                     Some((field, literal)) => {
-                        bail!("{}: {field} is {literal}, not a finite number", at())
+                        return Err(bad(format!("{field} is {literal}, not a finite number")))
                     }
-                    None => return Err(e).with_context(at),
+                    None => return Err(bad(e.to_string())),
                 },
             };
             let values =
                 [("t", Some(r.t)), ("x", Some(r.x)), ("y", Some(r.y)), ("heading", r.heading)];
             for (field, value) in values {
                 if let Some(value) = value.filter(|v| !v.is_finite()) {
-                    bail!("{}: {field} is {value}, not a finite number", at());
+                    return Err(bad(format!("{field} is {value}, not a finite number")));
                 }
             }
             Ok(PoseLine {

@@ -14,60 +14,10 @@ use nadir_tracking::{
 
 use crate::assemble::FrameSetAssembler;
 use crate::detect::backend::{BackendChoice, BackendOpening, CameraFrame, DetectionBackend};
-use crate::detect::gpu::GpuDetectError;
 use crate::detect::ColourTable;
-use crate::frame::{FrameError, OwnedYuvFrame, YuvFrame};
+use crate::error::Error;
+use crate::frame::{OwnedYuvFrame, YuvFrame};
 use crate::gpu::GpuContext;
-
-/// Errors of building or driving a pipeline; each names what is at fault.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum PipelineError {
-    /// The rig or its calibration could not be had.
-    #[error(transparent)]
-    Rig(#[from] nadir_stitching::Error),
-    /// The tracker refused its configuration or input.
-    #[error(transparent)]
-    Tracking(#[from] nadir_tracking::Error),
-    /// A frame pushed for a camera index the rig does not have.
-    #[error("camera index {index} is not in the rig (it has {cameras} cameras)")]
-    UnknownCamera {
-        /// The index given.
-        index: usize,
-        /// How many cameras the rig has.
-        cameras: usize,
-    },
-    /// A frame of another size than the camera's camera_info: its
-    /// calibration does not apply (a resolution change mid-stream).
-    #[error("camera {camera:?}: frame is {}x{}, its camera_info says {}x{}: the calibration does not apply", .got.0, .got.1, .expected.0, .expected.1)]
-    ImageSize {
-        /// The camera.
-        camera: String,
-        /// The frame's width and height.
-        got: (u32, u32),
-        /// The camera_info's width and height.
-        expected: (u32, u32),
-    },
-    /// Cameras whose calibration `nadir calibrate` flags: their poses
-    /// would be off, so the pipeline refuses them unless
-    /// [`PipelineOptions::accept_flagged_calibration`] is set.
-    #[error("{}: poses through a flagged calibration would be wrong; `nadir calibrate` shows the residuals. Fix the camera_info or the floor points, or accept the calibration as it is (nadir run --accept-flagged)", .cameras.join("; "))]
-    FlaggedCalibration {
-        /// Each flagged camera with its verdict, "camera \"cam0\": SUSPICIOUS: ...".
-        cameras: Vec<String>,
-    },
-    /// The detection backend failed (no GPU to be had, a lost device).
-    #[error(transparent)]
-    Detect(#[from] GpuDetectError),
-    /// A frame's planes do not match its size.
-    #[error("camera {camera:?}: {source}")]
-    Frame {
-        /// The camera.
-        camera: String,
-        /// What is wrong with the frame.
-        source: FrameError,
-    },
-}
 
 /// Settings of a [`Pipeline`].
 #[derive(Debug, Clone)]
@@ -186,7 +136,7 @@ impl Pipeline {
     /// Loads the rig at `rig_path`, its calibration cache beside it (fitting
     /// and caching cameras whose entry is missing or stale), and builds the
     /// pipeline; the backend is opened meanwhile.
-    pub fn open(rig_path: &Path, options: PipelineOptions) -> Result<Self, PipelineError> {
+    pub fn open(rig_path: &Path, options: PipelineOptions) -> Result<Self, Error> {
         let colours = options.colours.clone().unwrap_or_default();
         let opening = BackendOpening::start(options.backend, options.gpu_device.clone(), &colours);
         let rig = Rig::load(rig_path)?;
@@ -201,7 +151,7 @@ impl Pipeline {
             .collect();
         if !flagged.is_empty() {
             if !options.accept_flagged_calibration {
-                return Err(PipelineError::FlaggedCalibration { cameras: flagged });
+                return Err(Error::FlaggedCalibration { cameras: flagged });
             }
             for camera in &flagged {
                 tracing::warn!("{camera}: running with it as asked; its poses may be off");
@@ -215,7 +165,7 @@ impl Pipeline {
         rig: &Rig,
         calibration: &RigCalibration,
         options: PipelineOptions,
-    ) -> Result<Self, PipelineError> {
+    ) -> Result<Self, Error> {
         let colours = options.colours.clone().unwrap_or_default();
         let opening = BackendOpening::start(options.backend, options.gpu_device.clone(), &colours);
         Self::with_backend(rig, calibration, options, opening)
@@ -226,7 +176,7 @@ impl Pipeline {
         calibration: &RigCalibration,
         options: PipelineOptions,
         opening: BackendOpening,
-    ) -> Result<Self, PipelineError> {
+    ) -> Result<Self, Error> {
         let view = RigView::from_rig(rig, &ceiling_cameras(rig, calibration))?;
         let tracker = Tracker::new(view, options.tracker)?;
         let camera_names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
@@ -289,7 +239,7 @@ impl Pipeline {
     }
 
     /// The detection backend, opening it if its probe is still running.
-    pub fn backend(&mut self) -> Result<&mut dyn DetectionBackend, PipelineError> {
+    pub fn backend(&mut self) -> Result<&mut dyn DetectionBackend, Error> {
         if let Backend::Opening(opening) = &mut self.backend {
             let opened = opening.take().map(BackendOpening::finish);
             let (backend, reason) = match opened {
@@ -307,7 +257,7 @@ impl Pipeline {
 
     /// Whether frames are detected one by one as they come (the CPU
     /// backend), rather than a set at a time.
-    pub fn detects_singly(&mut self) -> Result<bool, PipelineError> {
+    pub fn detects_singly(&mut self) -> Result<bool, Error> {
         Ok(self.backend()?.detects_singly())
     }
 
@@ -317,12 +267,7 @@ impl Pipeline {
     }
 
     /// Pushes camera `camera`'s frame taken at stream time `t_s`.
-    pub fn push(
-        &mut self,
-        camera: usize,
-        t_s: f64,
-        frame: &YuvFrame<'_>,
-    ) -> Result<(), PipelineError> {
+    pub fn push(&mut self, camera: usize, t_s: f64, frame: &YuvFrame<'_>) -> Result<(), Error> {
         self.check_frame(camera, frame)?;
         let pushed = if self.backend()?.detects_singly() {
             let backend = self.backend()?;
@@ -340,14 +285,14 @@ impl Pipeline {
     }
 
     /// Pushes a blob table made elsewhere (an edge node, a GPU batch).
-    pub fn push_table(&mut self, table: BlobTable, t_s: f64) -> Result<(), PipelineError> {
+    pub fn push_table(&mut self, table: BlobTable, t_s: f64) -> Result<(), Error> {
         self.check_camera(table.camera)?;
         self.assembler.offer(table.camera, t_s, Pushed::Table(table));
         self.submit_assembled(|_| true)
     }
 
     /// Submits every set the assembler can decide.
-    fn submit_assembled(&mut self, waits_for: impl Fn(usize) -> bool) -> Result<(), PipelineError> {
+    fn submit_assembled(&mut self, waits_for: impl Fn(usize) -> bool) -> Result<(), Error> {
         while let Some(set) = self.assembler.next_set(&waits_for) {
             let mut tables = Vec::new();
             let mut copies = Vec::new();
@@ -374,7 +319,7 @@ impl Pipeline {
         &mut self,
         t_s: f64,
         frames: &[Option<YuvFrame<'_>>],
-    ) -> Result<Vec<PoseLine>, PipelineError> {
+    ) -> Result<Vec<PoseLine>, Error> {
         self.submit_assembled(|_| false)?;
         let mut present = Vec::new();
         for (camera, frame) in frames.iter().enumerate() {
@@ -394,7 +339,7 @@ impl Pipeline {
         &mut self,
         t_s: f64,
         tables: Vec<Option<BlobTable>>,
-    ) -> Result<Vec<PoseLine>, PipelineError> {
+    ) -> Result<Vec<PoseLine>, Error> {
         self.submit_assembled(|_| false)?;
         let tables: Vec<BlobTable> = tables.into_iter().flatten().collect();
         for table in &tables {
@@ -414,7 +359,7 @@ impl Pipeline {
         t_s: f64,
         tables: Vec<BlobTable>,
         frames: &[CameraFrame<'_>],
-    ) -> Result<(), PipelineError> {
+    ) -> Result<(), Error> {
         let detecting = !frames.is_empty();
         let mut detect_s = 0.0;
         if detecting {
@@ -433,7 +378,7 @@ impl Pipeline {
 
     /// Tracks the sets in flight in order as far as their detection is
     /// done; with `wait`, waits for the oldest one's.
-    fn track_done(&mut self, mut wait: bool) -> Result<(), PipelineError> {
+    fn track_done(&mut self, mut wait: bool) -> Result<(), Error> {
         while let Some(front) = self.in_flight.front() {
             if front.detecting {
                 let started = Instant::now();
@@ -449,7 +394,7 @@ impl Pipeline {
         Ok(())
     }
 
-    fn track(&mut self, mut set: SetInFlight) -> Result<(), PipelineError> {
+    fn track(&mut self, mut set: SetInFlight) -> Result<(), Error> {
         let started = Instant::now();
         let _span = tracing::info_span!("track", frame_set = self.next_frame).entered();
         set.tables.sort_by_key(|table| table.camera);
@@ -469,7 +414,7 @@ impl Pipeline {
     /// The oldest tracked set not yet taken; with `wait`, waits for the
     /// sets in flight. `None` when nothing is left (or, without `wait`,
     /// nothing is done yet).
-    pub fn next_tracked(&mut self, wait: bool) -> Result<Option<TrackedSet>, PipelineError> {
+    pub fn next_tracked(&mut self, wait: bool) -> Result<Option<TrackedSet>, Error> {
         if self.tracked.is_empty() && !self.in_flight.is_empty() {
             self.track_done(wait)?;
         }
@@ -489,7 +434,7 @@ impl Pipeline {
 
     /// Completes the frame set in progress (end of input), waits for every
     /// set in flight and returns every queued line.
-    pub fn finish(&mut self) -> Result<Vec<PoseLine>, PipelineError> {
+    pub fn finish(&mut self) -> Result<Vec<PoseLine>, Error> {
         self.submit_assembled(|_| false)?;
         while !self.in_flight.is_empty() {
             self.track_done(true)?;
@@ -502,28 +447,30 @@ impl Pipeline {
         self.next_frame
     }
 
-    fn check_camera(&self, camera: usize) -> Result<(), PipelineError> {
+    fn check_camera(&self, camera: usize) -> Result<(), Error> {
         let cameras = self.camera_names.len();
         if camera >= cameras {
-            return Err(PipelineError::UnknownCamera { index: camera, cameras });
+            return Err(Error::UnknownCamera { index: camera, cameras });
         }
         Ok(())
     }
 
     /// A frame's camera, size and planes, before any backend sees it.
-    fn check_frame(&self, camera: usize, frame: &YuvFrame<'_>) -> Result<(), PipelineError> {
+    fn check_frame(&self, camera: usize, frame: &YuvFrame<'_>) -> Result<(), Error> {
         self.check_camera(camera)?;
         let name = || self.camera_names[camera].clone();
         if let Some(expected) = self.image_size(camera) {
             if (frame.width, frame.height) != expected {
-                return Err(PipelineError::ImageSize {
+                return Err(Error::ImageSize {
                     camera: name(),
                     got: (frame.width, frame.height),
                     expected,
                 });
             }
         }
-        frame.validate().map_err(|source| PipelineError::Frame { camera: name(), source })
+        frame
+            .validate()
+            .map_err(|source| Error::Frame { camera: format!("{:?}", name()), fault: source })
     }
 }
 

@@ -21,11 +21,11 @@ pub struct YuvFrame<'a> {
     pub uv_stride: usize,
 }
 
-/// Why a frame's planes do not fit its declared size.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum FrameError {
+/// Why a frame's planes do not fit its declared size: the reason carried
+/// by [`Error::Frame`](crate::Error::Frame), which names the camera.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FrameFault {
     /// Odd or zero sizes cannot be 4:2:0 cells.
-    #[error("frame size {width}x{height}: width and height must be even and non-zero")]
     OddSize {
         /// Declared width.
         width: u32,
@@ -33,7 +33,6 @@ pub enum FrameError {
         height: u32,
     },
     /// A plane is shorter than its stride and rows require.
-    #[error("{plane} plane has {got} bytes, {need} needed for {width}x{height}")]
     ShortPlane {
         /// "Y", "U" or "V".
         plane: &'static str,
@@ -46,6 +45,19 @@ pub enum FrameError {
         /// Declared height.
         height: u32,
     },
+}
+
+impl std::fmt::Display for FrameFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            FrameFault::OddSize { width, height } => {
+                write!(f, "frame size {width}x{height}: width and height must be even and non-zero")
+            }
+            FrameFault::ShortPlane { plane, got, need, width, height } => {
+                write!(f, "{plane} plane has {got} bytes, {need} needed for {width}x{height}")
+            }
+        }
+    }
 }
 
 impl<'a> YuvFrame<'a> {
@@ -65,10 +77,10 @@ impl<'a> YuvFrame<'a> {
     }
 
     /// Checks sizes and strides against the planes' lengths.
-    pub fn validate(&self) -> Result<(), FrameError> {
+    pub fn validate(&self) -> Result<(), FrameFault> {
         let (width, height) = (self.width, self.height);
         if width == 0 || height == 0 || width % 2 == 1 || height % 2 == 1 {
-            return Err(FrameError::OddSize { width, height });
+            return Err(FrameFault::OddSize { width, height });
         }
         let need = |stride: usize, row: usize, rows: usize| stride * (rows - 1) + row;
         let checks = [
@@ -79,7 +91,7 @@ impl<'a> YuvFrame<'a> {
         for (plane, got, stride, row, rows) in checks {
             let need = if stride < row { usize::MAX } else { need(stride, row, rows) };
             if got < need {
-                return Err(FrameError::ShortPlane { plane, got, need, width, height });
+                return Err(FrameFault::ShortPlane { plane, got, need, width, height });
             }
         }
         Ok(())

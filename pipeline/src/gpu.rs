@@ -3,7 +3,7 @@
 //!
 //! wgpu's default handlers panic on a validation error and ignore a lost
 //! device; [`GpuContext`] installs handlers that record both instead, and
-//! [`GpuContext::check`] turns a recorded failure into a [`GpuError`], so a
+//! [`GpuContext::check`] turns a recorded failure into a [`Error`], so a
 //! GPU fault ends a run with an error naming the adapter, never a panic.
 //!
 //! Machines without a GPU run on lavapipe, Mesa's Vulkan driver on the CPU
@@ -11,6 +11,8 @@
 //! says which kind was found, so callers can prefer a CPU backend there.
 
 use std::sync::{Arc, Mutex};
+
+use crate::error::{Error, Result};
 
 /// What the found adapter is, from the driver's own report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -42,67 +44,6 @@ impl AdapterKind {
             wgpu::DeviceType::Other => AdapterKind::Other,
         }
     }
-}
-
-/// Errors of the GPU device, each naming the adapter (or the backends
-/// asked for, when there is none).
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[non_exhaustive]
-pub enum GpuError {
-    /// No adapter on the requested backends.
-    #[error(
-        "no GPU adapter for backends {backends}: {reason}; without a GPU, install lavapipe \
-         (Mesa's Vulkan driver on the CPU): apt-get install mesa-vulkan-drivers"
-    )]
-    NoAdapter {
-        /// The backends asked for, e.g. "VULKAN".
-        backends: String,
-        /// wgpu's own explanation.
-        reason: String,
-    },
-    /// The adapter refused to open a device.
-    #[error("adapter {adapter}: cannot open a device: {reason}")]
-    RequestDevice {
-        /// Adapter name and backend.
-        adapter: String,
-        /// wgpu's explanation.
-        reason: String,
-    },
-    /// The device was lost (driver reset, crash, out of memory).
-    #[error("adapter {adapter}: device lost: {reason}")]
-    DeviceLost {
-        /// Adapter name and backend.
-        adapter: String,
-        /// The driver's message.
-        reason: String,
-    },
-    /// wgpu reported an error it could not return from the call that made
-    /// it (validation, out of memory, internal).
-    #[error("adapter {adapter}: {message}")]
-    Device {
-        /// Adapter name and backend.
-        adapter: String,
-        /// wgpu's message.
-        message: String,
-    },
-    /// Waiting for the device failed.
-    #[error("adapter {adapter}: waiting for the device failed: {reason}")]
-    Poll {
-        /// Adapter name and backend.
-        adapter: String,
-        /// wgpu's explanation.
-        reason: String,
-    },
-    /// Mapping a read-back buffer failed.
-    #[error("adapter {adapter}: mapping {buffer} for reading failed: {reason}")]
-    Map {
-        /// Adapter name and backend.
-        adapter: String,
-        /// The buffer's label.
-        buffer: String,
-        /// wgpu's explanation.
-        reason: String,
-    },
 }
 
 /// How [`GpuContext::with_options`] opens a device.
@@ -145,7 +86,7 @@ fn adapter_name(info: &wgpu::AdapterInfo) -> String {
 }
 
 /// The best adapter of `backends`, preferring a real GPU over lavapipe.
-fn best_adapter(backends: wgpu::Backends) -> Result<wgpu::Adapter, GpuError> {
+fn best_adapter(backends: wgpu::Backends) -> Result<wgpu::Adapter> {
     let mut descriptor = wgpu::InstanceDescriptor::new_without_display_handle();
     descriptor.backends = backends;
     let instance = wgpu::Instance::new(descriptor);
@@ -155,21 +96,36 @@ fn best_adapter(backends: wgpu::Backends) -> Result<wgpu::Adapter, GpuError> {
     };
     pollster::block_on(instance.request_adapter(&adapter_options)).map_err(|error| {
         let names: Vec<&str> = backends.iter_names().map(|(name, _)| name).collect();
-        GpuError::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
+        Error::NoAdapter { backends: names.join(" | "), reason: error.to_string() }
     })
+}
+
+/// Whether this machine may have a hardware GPU: on Linux, whether a GPU
+/// device node exists (a DRM render node, which every Mesa hardware driver
+/// opens, NVIDIA's own, or WSL's); elsewhere it cannot tell and says yes.
+/// Without one, the only Vulkan adapter can be lavapipe, and `auto` need
+/// not load a Vulkan driver (tens to hundreds of milliseconds) to learn it.
+pub fn may_have_hardware_gpu() -> bool {
+    if !cfg!(target_os = "linux") {
+        return true;
+    }
+    let render_node = std::fs::read_dir("/dev/dri").is_ok_and(|entries| {
+        entries.flatten().any(|e| e.file_name().to_string_lossy().starts_with("renderD"))
+    });
+    render_node || ["/dev/nvidiactl", "/dev/dxg"].iter().any(|p| std::path::Path::new(p).exists())
 }
 
 impl GpuContext {
     /// Opens a device on the best Vulkan adapter (the one backend nadir is
     /// built with), preferring a real GPU over lavapipe.
-    pub fn new() -> Result<Self, GpuError> {
+    pub fn new() -> Result<Self> {
         Self::with_options(GpuOptions::default())
     }
 
     /// Opens a device on the best adapter only if it is a real GPU (for
     /// `--backend auto`); on a CPU adapter (lavapipe) no device is opened,
     /// everything made is released and `Err(name)` names the adapter.
-    pub fn new_unless_cpu_adapter() -> Result<Result<Self, String>, GpuError> {
+    pub fn new_unless_cpu_adapter() -> Result<Result<Self, String>> {
         let options = GpuOptions::default();
         let adapter = best_adapter(options.backends)?;
         let info = adapter.get_info();
@@ -180,11 +136,11 @@ impl GpuContext {
     }
 
     /// Opens a device as `options` say.
-    pub fn with_options(options: GpuOptions) -> Result<Self, GpuError> {
+    pub fn with_options(options: GpuOptions) -> Result<Self> {
         Self::on_adapter(best_adapter(options.backends)?, options.mapped_uploads)
     }
 
-    fn on_adapter(adapter: wgpu::Adapter, mapped_uploads: bool) -> Result<Self, GpuError> {
+    fn on_adapter(adapter: wgpu::Adapter, mapped_uploads: bool) -> Result<Self> {
         let info = adapter.get_info();
         let adapter_name = adapter_name(&info);
         let mut required_features = wgpu::Features::empty();
@@ -205,7 +161,7 @@ impl GpuContext {
         };
         let (device, queue) =
             pollster::block_on(adapter.request_device(&descriptor)).map_err(|error| {
-                GpuError::RequestDevice { adapter: adapter_name.clone(), reason: error.to_string() }
+                Error::RequestDevice { adapter: adapter_name.clone(), reason: error.to_string() }
             })?;
         let health = Arc::new(DeviceHealth::default());
         let lost = Arc::clone(&health);
@@ -274,11 +230,11 @@ impl GpuContext {
 
     /// The first failure the device handlers recorded since creation, if
     /// any: a lost device or an error wgpu could not return.
-    pub fn check(&self) -> Result<(), GpuError> {
+    pub fn check(&self) -> Result<()> {
         let lost = || self.health.lost.lock().unwrap_or_else(|e| e.into_inner()).clone();
         let adapter = self.adapter_name.clone();
         if let Some(reason) = lost() {
-            return Err(GpuError::DeviceLost { adapter, reason });
+            return Err(Error::DeviceLost { adapter, reason });
         }
         let error = self.health.error.lock().unwrap_or_else(|e| e.into_inner()).clone();
         if let Some(message) = error {
@@ -286,18 +242,18 @@ impl GpuContext {
             // its next poll (a destroyed device): report the cause.
             let _ = self.device.poll(wgpu::PollType::Poll);
             if let Some(reason) = lost() {
-                return Err(GpuError::DeviceLost { adapter, reason });
+                return Err(Error::DeviceLost { adapter, reason });
             }
-            return Err(GpuError::Device { adapter, message });
+            return Err(Error::Device { adapter, message });
         }
         Ok(())
     }
 
     /// Waits for `submission` (or everything submitted) to finish and runs
     /// the map callbacks that became ready.
-    pub fn wait(&self, submission: Option<wgpu::SubmissionIndex>) -> Result<(), GpuError> {
+    pub fn wait(&self, submission: Option<wgpu::SubmissionIndex>) -> Result<()> {
         let poll = wgpu::PollType::Wait { submission_index: submission, timeout: None };
-        self.device.poll(poll).map_err(|error| GpuError::Poll {
+        self.device.poll(poll).map_err(|error| Error::Poll {
             adapter: self.adapter_name.clone(),
             reason: error.to_string(),
         })?;
@@ -305,8 +261,8 @@ impl GpuContext {
     }
 
     /// Runs the map callbacks that are ready, without blocking.
-    pub fn poll(&self) -> Result<(), GpuError> {
-        self.device.poll(wgpu::PollType::Poll).map_err(|error| GpuError::Poll {
+    pub fn poll(&self) -> Result<()> {
+        self.device.poll(wgpu::PollType::Poll).map_err(|error| Error::Poll {
             adapter: self.adapter_name.clone(),
             reason: error.to_string(),
         })?;
@@ -324,7 +280,7 @@ mod tests {
         let options = GpuOptions { backends: wgpu::Backends::METAL, ..GpuOptions::default() };
         let error = GpuContext::with_options(options).unwrap_err();
         let message = error.to_string();
-        assert!(matches!(error, GpuError::NoAdapter { .. }), "{message}");
+        assert!(matches!(error, Error::NoAdapter { .. }), "{message}");
         assert!(message.contains("METAL"), "{message}");
         assert!(message.contains("apt-get install mesa-vulkan-drivers"), "{message}");
     }

@@ -17,61 +17,9 @@ use ffmpeg_next as ffmpeg;
 
 use nadir_stitching::rig::redact_credentials;
 
+use crate::error::Error;
 use crate::frame::YuvFrame;
 use crate::video::encode::init_ffmpeg;
-
-/// Errors of a camera's source; each names the camera and its source.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum IngestError {
-    /// The source could not be opened (missing file, refused connection).
-    #[error("camera {camera:?}: cannot open {source_name}: {reason}")]
-    Open {
-        /// Camera name.
-        camera: String,
-        /// File, URL or device.
-        source_name: String,
-        /// FFmpeg's reason.
-        reason: String,
-    },
-    /// The source has no video stream, or no decoder for it.
-    #[error("camera {camera:?}: {source_name}: {reason}")]
-    Stream {
-        /// Camera name.
-        camera: String,
-        /// File, URL or device.
-        source_name: String,
-        /// What is missing.
-        reason: String,
-    },
-    /// Reading or decoding failed mid-stream (corrupt data, lost connection).
-    #[error("camera {camera:?}: {source_name}: frame {frame}: {reason}")]
-    Decode {
-        /// Camera name.
-        camera: String,
-        /// File, URL or device.
-        source_name: String,
-        /// Frames delivered before the failure.
-        frame: u64,
-        /// FFmpeg's reason.
-        reason: String,
-    },
-    /// A file ended before the frames its container declares (or a read
-    /// error broke it off): truncated or corrupt.
-    #[error(
-        "camera {camera:?}: {source_name}: truncated or corrupt after {frames} frames ({why})"
-    )]
-    Truncated {
-        /// Camera name.
-        camera: String,
-        /// The file.
-        source_name: String,
-        /// Frames delivered.
-        frames: u64,
-        /// What gave it away.
-        why: String,
-    },
-}
 
 /// How to open and decode a source.
 #[derive(Debug, Clone)]
@@ -186,20 +134,16 @@ unsafe impl Send for VideoSource {}
 
 impl VideoSource {
     /// Opens `source_name` (file, URL, device) for camera `camera`.
-    pub fn open(
-        camera: &str,
-        source_name: &str,
-        options: &SourceOptions,
-    ) -> Result<Self, IngestError> {
+    pub fn open(camera: &str, source_name: &str, options: &SourceOptions) -> Result<Self, Error> {
         init_ffmpeg();
         // Messages name the source without a URL's password.
         let shown_name = redact_credentials(source_name).into_owned();
-        let open_error = |reason: String| IngestError::Open {
+        let open_error = |reason: String| Error::Open {
             camera: camera.to_string(),
             source_name: shown_name.clone(),
             reason,
         };
-        let stream_error = |reason: String| IngestError::Stream {
+        let stream_error = |reason: String| Error::Stream {
             camera: camera.to_string(),
             source_name: shown_name.clone(),
             reason,
@@ -297,9 +241,9 @@ impl VideoSource {
 
     /// The next frame, `Ok(None)` at the end of the stream. A file that
     /// breaks off mid-way (truncated, or corrupt past repair) delivers its
-    /// last whole frame, then [`IngestError::Truncated`] once, then
+    /// last whole frame, then [`Error::Truncated`] once, then
     /// `Ok(None)`.
-    pub fn next_frame(&mut self) -> Result<Option<DecodedFrame>, IngestError> {
+    pub fn next_frame(&mut self) -> Result<Option<DecodedFrame>, Error> {
         loop {
             if self.finished {
                 return Ok(None);
@@ -309,7 +253,7 @@ impl VideoSource {
                 Err(ffmpeg::Error::Eof) => {
                     self.finished = true;
                     return match self.truncation() {
-                        Some(why) => Err(IngestError::Truncated {
+                        Some(why) => Err(Error::Truncated {
                             camera: self.camera.clone(),
                             source_name: self.source_name.clone(),
                             frames: self.delivered,
@@ -329,7 +273,7 @@ impl VideoSource {
         }
     }
 
-    fn feed(&mut self) -> Result<(), IngestError> {
+    fn feed(&mut self) -> Result<(), Error> {
         loop {
             let mut packet = ffmpeg::Packet::empty();
             match packet.read(&mut self.input) {
@@ -375,7 +319,7 @@ impl VideoSource {
         (self.delivered + 1 < declared).then(|| format!("the container declares {declared}"))
     }
 
-    fn deliver(&mut self) -> Result<DecodedFrame, IngestError> {
+    fn deliver(&mut self) -> Result<DecodedFrame, Error> {
         let index = self.delivered;
         let t_s = match self.decoded.pts().or(self.decoded.timestamp()) {
             Some(pts) => {
@@ -417,7 +361,7 @@ impl VideoSource {
         *self.stamp_fps.insert(fps)
     }
 
-    fn take_as_yuv420p(&mut self) -> Result<frame::Video, IngestError> {
+    fn take_as_yuv420p(&mut self) -> Result<frame::Video, Error> {
         let (format, width, height) =
             (self.decoded.format(), self.decoded.width(), self.decoded.height());
         if let Some(reason) = colourless(format) {
@@ -445,7 +389,7 @@ impl VideoSource {
         }
         let mut out = frame::Video::empty();
         let (scaler, ..) = self.scaler.as_mut().expect("scaler set above");
-        scaler.run(&self.decoded, &mut out).map_err(|e| IngestError::Decode {
+        scaler.run(&self.decoded, &mut out).map_err(|e| Error::Decode {
             camera: self.camera.clone(),
             source_name: self.source_name.clone(),
             frame: self.delivered,
@@ -454,8 +398,8 @@ impl VideoSource {
         Ok(out)
     }
 
-    fn decode_error(&self, reason: String) -> IngestError {
-        IngestError::Decode {
+    fn decode_error(&self, reason: String) -> Error {
+        Error::Decode {
             camera: self.camera.clone(),
             source_name: self.source_name.clone(),
             frame: self.delivered,
@@ -482,7 +426,7 @@ fn colourless(format: format::Pixel) -> Option<String> {
 pub fn decode_to_end(
     sources: &[(String, String)],
     options: &SourceOptions,
-) -> Result<Vec<u64>, IngestError> {
+) -> Result<Vec<u64>, Error> {
     std::thread::scope(|scope| {
         let decoders: Vec<_> = sources
             .iter()

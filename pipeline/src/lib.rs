@@ -17,11 +17,13 @@
 //! ```
 #![deny(missing_docs)]
 
-pub use engine::{Pipeline, PipelineError, PipelineOptions};
+pub use engine::{Pipeline, PipelineOptions};
+pub use error::{Error, Result};
 
 pub mod assemble;
 pub mod detect;
 pub mod engine;
+pub mod error;
 pub mod frame;
 pub mod gpu;
 pub mod ingest;

@@ -24,9 +24,10 @@ use nadir_tracking::BlobTable;
 use crate::assemble::{AssembledSet, FrameSetAssembler};
 use crate::detect::backend::CameraFrame;
 use crate::detect::{ColourTable, CpuBackend};
-use crate::engine::{Pipeline, PipelineError, TrackedSet};
-use crate::ingest::{DecodedFrame, IngestError, SourceOptions, VideoSource};
-use crate::sink::{PoseWriter, SinkError};
+use crate::engine::{Pipeline, TrackedSet};
+use crate::error::Error;
+use crate::ingest::{DecodedFrame, SourceOptions, VideoSource};
+use crate::sink::PoseWriter;
 
 /// Settings of a run.
 #[derive(Debug, Clone)]
@@ -63,21 +64,6 @@ impl Default for RunOptions {
             loop_files: false,
         }
     }
-}
-
-/// Errors that end a run.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum RunError {
-    /// No camera could be opened at all.
-    #[error("no camera could be opened: {0}")]
-    NoCamera(IngestError),
-    /// The pipeline failed.
-    #[error(transparent)]
-    Pipeline(#[from] PipelineError),
-    /// Poses could not be written.
-    #[error(transparent)]
-    Sink(#[from] SinkError),
 }
 
 /// How a camera's part in a run ended.
@@ -268,7 +254,7 @@ pub fn run(
     options: &RunOptions,
     stop: Arc<AtomicBool>,
     mut progress: impl FnMut(Progress<'_>),
-) -> Result<RunStats, RunError> {
+) -> Result<RunStats, Error> {
     let started = Instant::now();
     let mut stats = RunStats {
         cameras: sources
@@ -297,7 +283,8 @@ pub fn run(
     };
     let mut cameras = plan.spawn(opened);
     if cameras.receivers.iter().all(Option::is_none) {
-        return Err(RunError::NoCamera(first_error.expect("at least one camera failed")));
+        let first = first_error.expect("at least one camera failed");
+        return Err(Error::NoCamera { first: Box::new(first) });
     }
     pipeline.set_frame_period(period_s);
     // GPU sets in flight: files keep the device busy while the next set is
@@ -346,7 +333,7 @@ fn open_files(
     live: &[bool],
     source_options: &SourceOptions,
     stats: &mut RunStats,
-) -> (Vec<Option<Option<VideoSource>>>, Option<IngestError>) {
+) -> (Vec<Option<Option<VideoSource>>>, Option<Error>) {
     // Files are opened first, so that paced (realtime) cameras share one
     // clock origin and frames of one timestamp are released together. A
     // live source (URL, device) connects in its own thread, so that one
@@ -516,7 +503,7 @@ struct Coordinator<'a, P: FnMut(Progress<'_>)> {
 }
 
 impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
-    fn run(&mut self, pipeline: &mut Pipeline) -> Result<(), RunError> {
+    fn run(&mut self, pipeline: &mut Pipeline) -> Result<(), Error> {
         let mut sets_assembled = 0u64;
         loop {
             if self.options.max_frame_sets.is_some_and(|max| sets_assembled >= max) {
@@ -640,11 +627,7 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
 
     /// Hands an assembled set to the pipeline: tables detected in the
     /// camera threads, frames for the backend.
-    fn submit(
-        &mut self,
-        pipeline: &mut Pipeline,
-        set: AssembledSet<Arrival>,
-    ) -> Result<(), RunError> {
+    fn submit(&mut self, pipeline: &mut Pipeline, set: AssembledSet<Arrival>) -> Result<(), Error> {
         let mut tables = Vec::new();
         let mut frames = Vec::new();
         let mut oldest_delivery: Option<Instant> = None;
@@ -771,7 +754,7 @@ struct SetWriter<'a, P: FnMut(Progress<'_>)> {
 
 impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
     /// Writes one tracked set's lines, flushed, and reports progress.
-    fn write(&mut self, stats: &mut RunStats, tracked: TrackedSet) -> Result<(), RunError> {
+    fn write(&mut self, stats: &mut RunStats, tracked: TrackedSet) -> Result<(), Error> {
         let (oldest_delivery, detected) = self.deliveries.pop_front().unwrap_or_default();
         let per_camera_s = tracked.detect_s / detected.len().max(1) as f64;
         for camera in detected {

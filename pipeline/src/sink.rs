@@ -20,6 +20,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use nadir_tracking::PoseLine;
 
+use crate::error::Error;
+
 /// Output formats for pose lines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoseFormat {
@@ -35,16 +37,6 @@ pub enum PoseFormat {
 pub const CSV_HEADER: [&str; 9] =
     ["t", "frame", "track", "id", "code", "x", "y", "heading", "cameras"];
 
-/// Errors of writing poses, naming the destination.
-#[derive(Debug, thiserror::Error)]
-#[error("writing poses to {destination}: {source}")]
-pub struct SinkError {
-    /// A file path, or "stdout".
-    pub destination: String,
-    /// The operating system's reason.
-    pub source: io::Error,
-}
-
 /// When a rotating file sink closes its file and starts a new one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RotateLimit {
@@ -54,16 +46,8 @@ pub enum RotateLimit {
     Age(Duration),
 }
 
-/// A rotation limit that does not parse; see [`RotateLimit::from_str`].
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{given:?} is neither a size (100MB, 1GiB, 500KiB) nor a duration (30s, 10min, 1h, 1d)")]
-pub struct ParseRotateLimitError {
-    /// The text given.
-    pub given: String,
-}
-
 impl FromStr for RotateLimit {
-    type Err = ParseRotateLimitError;
+    type Err = Error;
 
     /// A positive number and a unit, case-insensitive: B, KB, MB, GB, TB
     /// (powers of 1000), KiB, MiB, GiB, TiB (powers of 1024); s, min, h, d.
@@ -76,7 +60,7 @@ impl FromStr for RotateLimit {
     /// assert!("10".parse::<RotateLimit>().is_err()); // a unit is needed
     /// ```
     fn from_str(text: &str) -> Result<Self, Self::Err> {
-        let error = || ParseRotateLimitError { given: text.to_string() };
+        let error = || Error::RotateLimit { given: text.to_string() };
         let trimmed = text.trim();
         let split = trimmed.find(|c: char| !(c.is_ascii_digit() || c == '.')).ok_or_else(error)?;
         let (number, unit) = trimmed.split_at(split);
@@ -164,7 +148,7 @@ impl std::fmt::Debug for PoseWriter {
 
 impl PoseWriter {
     /// A writer to `path` (created or truncated), or stdout for `None` or `-`.
-    pub fn create(path: Option<&Path>, format: PoseFormat) -> Result<Self, SinkError> {
+    pub fn create(path: Option<&Path>, format: PoseFormat) -> Result<Self, Error> {
         Self::open(path, format, &SinkOptions::default())
     }
 
@@ -174,12 +158,12 @@ impl PoseWriter {
         path: Option<&Path>,
         format: PoseFormat,
         options: &SinkOptions,
-    ) -> Result<Self, SinkError> {
+    ) -> Result<Self, Error> {
         let path = match path {
             Some(p) if p != Path::new("-") => p,
             _ => {
                 if options.append || options.rotate.is_some() {
-                    return Err(SinkError {
+                    return Err(Error::Sink {
                         destination: "stdout".into(),
                         source: io::Error::new(
                             io::ErrorKind::InvalidInput,
@@ -191,7 +175,7 @@ impl PoseWriter {
             }
         };
         let destination = path.display().to_string();
-        let error = |source| SinkError { destination: destination.clone(), source };
+        let error = |source| Error::Sink { destination: destination.clone(), source };
         let file = if options.append {
             OpenOptions::new().append(true).create(true).open(path).map_err(error)?
         } else {
@@ -248,7 +232,7 @@ impl PoseWriter {
 
     /// Writes one frame set's lines in one piece and flushes; first
     /// rotates the file if it is due and there are lines to write.
-    pub fn write_frame_set(&mut self, lines: &[PoseLine]) -> Result<(), SinkError> {
+    pub fn write_frame_set(&mut self, lines: &[PoseLine]) -> Result<(), Error> {
         if !lines.is_empty() && self.rotation_due() {
             self.rotate()?;
         }
@@ -307,7 +291,7 @@ impl PoseWriter {
 
     /// Closes the file, renames it to `<stem>.<UTC time>.<ext>` and opens a
     /// new, empty one of the original name.
-    fn rotate(&mut self) -> Result<(), SinkError> {
+    fn rotate(&mut self) -> Result<(), Error> {
         self.out.flush().map_err(|e| self.error(e))?;
         // Closed before the rename, as some systems will not rename an open file.
         self.out = Box::new(io::sink());
@@ -321,7 +305,7 @@ impl PoseWriter {
             target = rotated_path(&file.path, stamp_ms);
         }
         let destination = self.destination.clone();
-        let error = |source| SinkError { destination: destination.clone(), source };
+        let error = |source| Error::Sink { destination: destination.clone(), source };
         std::fs::rename(&file.path, &target).map_err(|e| {
             error(io::Error::new(e.kind(), format!("moving it to {}: {e}", target.display())))
         })?;
@@ -337,8 +321,8 @@ impl PoseWriter {
         Ok(())
     }
 
-    fn error(&self, source: io::Error) -> SinkError {
-        SinkError { destination: self.destination.clone(), source }
+    fn error(&self, source: io::Error) -> Error {
+        Error::Sink { destination: self.destination.clone(), source }
     }
 }
 

@@ -5,11 +5,12 @@
 //! (Mesa's Vulkan driver on the CPU).
 
 use nadir_pipeline::detect::gpu::fixtures::FloorScene;
-use nadir_pipeline::detect::gpu::{GpuDetectError, GpuDetector};
+use nadir_pipeline::detect::gpu::GpuDetector;
 use nadir_pipeline::detect::oracle::{self, frame_from_classes};
 use nadir_pipeline::detect::{normalize, Blob, ColourTable, CpuLabeller};
 use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
 use nadir_pipeline::gpu::{GpuContext, GpuOptions};
+use nadir_pipeline::Error;
 use proptest::prelude::*;
 
 fn detector() -> GpuDetector {
@@ -200,7 +201,7 @@ fn frame_sets_in_flight_come_back_in_any_order() {
         }
         // A spent ticket is refused, not answered twice.
         let error = detector.try_collect(ticket).unwrap_err();
-        assert!(matches!(error, GpuDetectError::UnknownTicket { .. }), "{error}");
+        assert!(matches!(error, Error::UnknownTicket { .. }), "{error}");
     }
 }
 
@@ -213,7 +214,7 @@ fn too_many_frame_sets_in_flight_is_an_error() {
         .map(|_| detector.submit(&[frame.as_frame()]).expect("submit"))
         .collect();
     let error = detector.submit(&[frame.as_frame()]).unwrap_err();
-    assert!(matches!(error, GpuDetectError::TooManyInFlight { .. }), "{error}");
+    assert!(matches!(error, Error::TooManyInFlight { .. }), "{error}");
     for ticket in tickets {
         assert_eq!(detector.collect(ticket).unwrap()[0], cpu_blobs(&table, &frame.as_frame()));
     }
@@ -227,8 +228,8 @@ fn bad_frames_are_errors_naming_the_camera() {
     let mut short = good.clone();
     short.v.truncate(3);
     let error = detector.detect(&[good.as_frame(), short.as_frame()]).unwrap_err();
-    assert!(matches!(error, GpuDetectError::Frame { camera: 1, .. }), "{error}");
-    assert!(error.to_string().starts_with("camera 1:"), "{error}");
+    assert!(matches!(error, Error::Frame { ref camera, .. } if camera.contains("#1")), "{error}");
+    assert!(error.to_string().starts_with("camera #1 of the frame set:"), "{error}");
     // The detector is still usable.
     assert_eq!(
         detector.detect(&[good.as_frame()]).unwrap()[0],
@@ -323,7 +324,7 @@ fn another_detectors_ticket_is_refused() {
     let (mut first, mut second) = (detector(), detector());
     let ticket = first.submit(&[frame.as_frame()]).expect("submit");
     let error = second.try_collect(&ticket).unwrap_err();
-    assert!(matches!(error, GpuDetectError::UnknownTicket { .. }), "{error}");
+    assert!(matches!(error, Error::UnknownTicket { .. }), "{error}");
     assert_eq!(first.collect(ticket).unwrap()[0], cpu_blobs(&table, &frame.as_frame()));
 }
 

@@ -22,8 +22,6 @@
 //! assert_eq!(rows.len() as u64, scene.frame_count() * 12);
 //! ```
 
-use std::path::PathBuf;
-
 mod default_scene;
 mod floor;
 pub mod model;
@@ -42,52 +40,3 @@ pub use output::{
 };
 pub use render::CameraRenderer;
 pub use scene::Scene;
-
-/// Errors of the simulator; each names the file, field or camera at fault.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum SimError {
-    /// The scene file is not valid TOML for a scene (toml's message gives
-    /// the line, column and key).
-    #[error("{}: {message}", .path.display())]
-    SceneParse {
-        /// The scene file.
-        path: PathBuf,
-        /// What the parser said.
-        message: String,
-    },
-    /// A scene field has an unusable value.
-    #[error("{}: {field}: {reason}", .path.display())]
-    SceneField {
-        /// The scene file.
-        path: PathBuf,
-        /// The field, e.g. `robots[3] (amr-04).marker`.
-        field: String,
-        /// What is wrong.
-        reason: String,
-    },
-    /// A file could not be read or written.
-    #[error("{}: {io_error}", .path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The operating system's reason.
-        io_error: std::io::Error,
-    },
-    /// The rig file could not be serialised.
-    #[error("{}: {json_error}", .path.display())]
-    Json {
-        /// The rig file.
-        path: PathBuf,
-        /// serde_json's reason.
-        json_error: serde_json::Error,
-    },
-    /// Encoding a camera's video failed.
-    #[error("camera {camera}: {video_error}")]
-    Video {
-        /// The camera.
-        camera: String,
-        /// The writer's error (names the file).
-        video_error: crate::pipeline::video::VideoError,
-    },
-}

@@ -9,9 +9,9 @@ use crate::sim::motion::{Pose, Trajectory};
 use crate::sim::noise::{stream_seed, Rng};
 use crate::sim::robot::RobotLook;
 use crate::sim::scene::{RobotSpec, Scene};
-use crate::sim::SimError;
 use crate::stitching::rig::{Colour, MarkerFamily};
 use crate::stitching::{Camera, CameraPose, Intrinsics, PixelPoint, PlumbBob, WorldPoint};
+use crate::Error;
 
 /// Stream labels of [`stream_seed`], one per use of randomness.
 pub(crate) mod stream {
@@ -181,7 +181,7 @@ pub struct SimModel {
 
 impl SimModel {
     /// Builds the model of a validated scene. `origin` names the scene in errors.
-    pub fn new(scene: &Scene, seed: u64, origin: &Path) -> Result<Self, SimError> {
+    pub fn new(scene: &Scene, seed: u64, origin: &Path) -> Result<Self, Error> {
         let spread = scene.lighting.gain_spread;
         let mut cameras = Vec::with_capacity(scene.cameras.len());
         for (i, spec) in scene.cameras.iter().enumerate() {
@@ -206,7 +206,7 @@ impl SimModel {
             let fold_radius = fold_radius(&intrinsics.distortion);
             let image_radius = image_radius(&intrinsics);
             if !image_radius.is_finite() || image_radius >= fold_radius {
-                return Err(SimError::SceneField {
+                return Err(Error::SceneField {
                     path: origin.to_path_buf(),
                     field: format!("cameras[{i}] ({}).distortion", spec.name),
                     reason: format!(

@@ -14,9 +14,9 @@ use crate::sim::model::{stream, SimModel};
 use crate::sim::noise::{stream_seed, Rng};
 use crate::sim::render::CameraRenderer;
 use crate::sim::truth::{truth_csv, truth_rows};
-use crate::sim::SimError;
 use crate::stitching::rig::{CameraEntry, FleetEntry, FloorPointEntry, RigFile};
 use crate::stitching::{Intrinsics, PixelPoint};
+use crate::Error;
 
 /// Floor reference points: a grid from this fraction of the image to one
 /// minus it (3 x 3 by default, `floor_point_grid` per camera).
@@ -162,18 +162,14 @@ fn round_to(x: f64, decimals: i32) -> f64 {
     (x * scale).round() / scale
 }
 
-fn write(path: PathBuf, text: &str) -> Result<(), SimError> {
-    std::fs::write(&path, text).map_err(|io_error| SimError::Io { path, io_error })
+fn write(path: PathBuf, text: &str) -> Result<(), Error> {
+    std::fs::write(&path, text).map_err(|io_error| Error::Io { path, io_error })
 }
 
 /// Writes `<cam>.yaml`, `rig.json` and `truth.csv` into `out_dir` (created if needed).
-pub fn write_metadata(
-    model: &SimModel,
-    options: &SimOptions,
-    out_dir: &Path,
-) -> Result<(), SimError> {
+pub fn write_metadata(model: &SimModel, options: &SimOptions, out_dir: &Path) -> Result<(), Error> {
     std::fs::create_dir_all(out_dir)
-        .map_err(|io_error| SimError::Io { path: out_dir.to_path_buf(), io_error })?;
+        .map_err(|io_error| Error::Io { path: out_dir.to_path_buf(), io_error })?;
     for (index, cam) in model.cameras.iter().enumerate() {
         let text = written_intrinsics(model, index, options).to_camera_info_string(&cam.name);
         write(out_dir.join(format!("{}.yaml", cam.name)), &text)?;
@@ -185,10 +181,9 @@ pub fn write_metadata(
     let formatter = serde_json::ser::PrettyFormatter::with_indent(b" ");
     let mut serializer = serde_json::Serializer::with_formatter(&mut json, formatter);
     serde::Serialize::serialize(&rig, &mut serializer)
-        .map_err(|json_error| SimError::Json { path: rig_path.clone(), json_error })?;
+        .map_err(|json_error| Error::Json { path: rig_path.clone(), json_error })?;
     json.push(b'\n');
-    std::fs::write(&rig_path, json)
-        .map_err(|io_error| SimError::Io { path: rig_path, io_error })?;
+    std::fs::write(&rig_path, json).map_err(|io_error| Error::Io { path: rig_path, io_error })?;
     write(out_dir.join("truth.csv"), &truth_csv(&truth_rows(model)))
 }
 
@@ -199,12 +194,12 @@ pub fn write_videos(
     model: &SimModel,
     out_dir: &Path,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<(), SimError> {
+) -> Result<(), Error> {
     let cameras = model.cameras.len();
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get()).min(cameras).max(1);
     let next = AtomicUsize::new(0);
     let failed = AtomicBool::new(false);
-    let results: Vec<Result<(), SimError>> = std::thread::scope(|scope| {
+    let results: Vec<Result<(), Error>> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..workers)
             .map(|_| {
                 scope.spawn(|| loop {
@@ -233,7 +228,7 @@ fn write_video(
     out_dir: &Path,
     progress: &(dyn Fn(u64) + Sync),
     failed: &AtomicBool,
-) -> Result<(), SimError> {
+) -> Result<(), Error> {
     let name = &model.cameras[camera].name;
     let video = &model.scene.video;
     let settings = H264Settings {
@@ -245,7 +240,7 @@ fn write_video(
     };
     let mut renderer = CameraRenderer::new(model, camera);
     let (width, height) = renderer.size();
-    let video_err = |video_error| SimError::Video { camera: name.clone(), video_error };
+    let video_err = |video_error| Error::Video { camera: name.clone(), video_error };
     let mut writer =
         H264Writer::create(&out_dir.join(format!("{name}.mp4")), width, height, &settings)
             .map_err(video_err)?;
@@ -272,7 +267,7 @@ pub fn simulate(
     options: &SimOptions,
     out_dir: &Path,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<SimSummary, SimError> {
+) -> Result<SimSummary, Error> {
     write_metadata(model, options, out_dir)?;
     let start = Instant::now();
     write_videos(model, out_dir, progress)?;
@@ -284,10 +279,10 @@ pub fn simulate(
             let path = out_dir.join(format!("{}.mp4", cam.name));
             let bytes = std::fs::metadata(&path)
                 .map(|m| m.len())
-                .map_err(|io_error| SimError::Io { path, io_error })?;
+                .map_err(|io_error| Error::Io { path, io_error })?;
             Ok((cam.name.clone(), bytes))
         })
-        .collect::<Result<_, SimError>>()?;
+        .collect::<Result<_, Error>>()?;
     Ok(SimSummary {
         frames_per_camera: model.scene.frame_count(),
         videos,

@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::sim::SimError;
 use crate::stitching::rig::{Colour, MarkerFamily, DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M};
+use crate::Error;
 
 /// A whole scene: floor, lighting, cameras, robots, timing.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -426,8 +426,8 @@ pub enum Direction {
 impl Scene {
     /// Parses scene TOML. `origin` names the text in errors (a file path or
     /// `<default scene>`). The result is validated.
-    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self, SimError> {
-        let scene: Scene = toml::from_str(text).map_err(|err| SimError::SceneParse {
+    pub fn from_toml_str(text: &str, origin: &Path) -> Result<Self, Error> {
+        let scene: Scene = toml::from_str(text).map_err(|err| Error::SceneParse {
             path: origin.to_path_buf(),
             message: err.to_string(),
         })?;
@@ -436,9 +436,9 @@ impl Scene {
     }
 
     /// Reads and validates a scene file.
-    pub fn from_file(path: &Path) -> Result<Self, SimError> {
+    pub fn from_file(path: &Path) -> Result<Self, Error> {
         let text = std::fs::read_to_string(path)
-            .map_err(|io_error| SimError::Io { path: path.to_path_buf(), io_error })?;
+            .map_err(|io_error| Error::Io { path: path.to_path_buf(), io_error })?;
         Self::from_toml_str(&text, path)
     }
 
@@ -449,8 +449,8 @@ impl Scene {
 
     /// Checks every rule the renderer relies on; errors name `origin` and
     /// the field.
-    pub fn validate(&self, origin: &Path) -> Result<(), SimError> {
-        let bad = |field: String, reason: String| SimError::SceneField {
+    pub fn validate(&self, origin: &Path) -> Result<(), Error> {
+        let bad = |field: String, reason: String| Error::SceneField {
             path: origin.to_path_buf(),
             field,
             reason,
@@ -553,8 +553,8 @@ impl Scene {
         Ok(())
     }
 
-    fn validate_floor_and_light(&self, origin: &Path) -> Result<(), SimError> {
-        let bad = |field: String, reason: String| SimError::SceneField {
+    fn validate_floor_and_light(&self, origin: &Path) -> Result<(), Error> {
+        let bad = |field: String, reason: String| Error::SceneField {
             path: origin.to_path_buf(),
             field,
             reason,
@@ -798,7 +798,7 @@ marker = { family = "strip", code = "RGB" }
 path = { kind = "still", at_m = [1.0, 1.0] }
 "#;
 
-    fn parse(text: &str) -> Result<Scene, SimError> {
+    fn parse(text: &str) -> Result<Scene, Error> {
         Scene::from_toml_str(text, Path::new("scene.toml"))
     }
 

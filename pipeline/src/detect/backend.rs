@@ -25,10 +25,11 @@ use std::collections::VecDeque;
 use nadir_tracking::BlobTable;
 
 use super::cpu::CpuBackend;
-use super::gpu::{GpuDetectError, GpuDetector, Ticket, MAX_IN_FLIGHT};
+use super::gpu::{GpuDetector, Ticket, MAX_IN_FLIGHT};
 use super::{Blob, ColourTable, CELL_SIZE_PX};
+use crate::error::Error;
 use crate::frame::YuvFrame;
-use crate::gpu::{GpuContext, GpuError};
+use crate::gpu::GpuContext;
 
 /// Which detection backend to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -72,12 +73,12 @@ pub trait DetectionBackend: Send + std::fmt::Debug {
 
     /// Queues detection of one frame set; the planes may be reused once it
     /// returns. An empty set is allowed and gives an empty list.
-    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), GpuDetectError>;
+    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error>;
 
     /// The oldest submitted set's tables, one per frame in submission
     /// order: `None` if it is not done and `wait` is false (or if nothing
     /// is in flight).
-    fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, GpuDetectError>;
+    fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, Error>;
 }
 
 /// Converts one frame's raw blobs, on a grid of `(width, height)` cells
@@ -136,7 +137,7 @@ impl DetectionBackend for CpuBackend {
         self.done.len()
     }
 
-    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), GpuDetectError> {
+    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error> {
         let views: Vec<_> = frames.iter().map(|f| Some(f.frame)).collect();
         let mut raw = std::mem::take(&mut self.scratch);
         self.detect(&views, &mut raw);
@@ -150,7 +151,7 @@ impl DetectionBackend for CpuBackend {
         Ok(())
     }
 
-    fn collect(&mut self, _wait: bool) -> Result<Option<Vec<BlobTable>>, GpuDetectError> {
+    fn collect(&mut self, _wait: bool) -> Result<Option<Vec<BlobTable>>, Error> {
         Ok(self.done.pop_front())
     }
 }
@@ -166,7 +167,7 @@ pub struct GpuBackend {
 impl GpuBackend {
     /// The GPU backend on `context` (a host's device, or one opened with
     /// [`GpuContext::new`]), classifying through `table`.
-    pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, GpuDetectError> {
+    pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, Error> {
         Ok(Self { detector: GpuDetector::new(context, table)?, in_flight: VecDeque::new() })
     }
 
@@ -193,7 +194,7 @@ impl DetectionBackend for GpuBackend {
         self.in_flight.len()
     }
 
-    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), GpuDetectError> {
+    fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error> {
         let views: Vec<_> = frames.iter().map(|f| f.frame).collect();
         let ticket = self.detector.submit(&views)?;
         let grids = frames.iter().map(|f| (f.camera, f.frame.cell_grid())).collect();
@@ -201,7 +202,7 @@ impl DetectionBackend for GpuBackend {
         Ok(())
     }
 
-    fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, GpuDetectError> {
+    fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, Error> {
         let Some((ticket, grids)) = self.in_flight.pop_front() else { return Ok(None) };
         let blobs = if wait {
             self.detector.collect(ticket)?
@@ -230,8 +231,8 @@ pub fn open_backend(
     choice: BackendChoice,
     host: Option<GpuContext>,
     table: &ColourTable,
-) -> Result<(Box<dyn DetectionBackend>, String), GpuDetectError> {
-    let gpu = |context: GpuContext, why: &str| -> Result<_, GpuDetectError> {
+) -> Result<(Box<dyn DetectionBackend>, String), Error> {
+    let gpu = |context: GpuContext, why: &str| -> Result<_, Error> {
         let reason = format!("gpu ({why}): adapter {}", context.adapter_name());
         let backend: Box<dyn DetectionBackend> = Box::new(GpuBackend::new(context, table)?);
         Ok((backend, reason))
@@ -243,6 +244,9 @@ pub fn open_backend(
         (BackendChoice::Cpu, _) => Ok(cpu("cpu, as asked".into())),
         (BackendChoice::Gpu | BackendChoice::Auto, Some(host)) => gpu(host, "the host's device"),
         (BackendChoice::Gpu, None) => gpu(GpuContext::new()?, "as asked"),
+        (BackendChoice::Auto, None) if !crate::gpu::may_have_hardware_gpu() => Ok(cpu(
+            "cpu (auto): no GPU device node (/dev/dri/renderD*, /dev/nvidiactl), so no GPU adapter but the CPU's".into(),
+        )),
         // A machine whose only adapter is lavapipe never opens a device.
         (BackendChoice::Auto, None) => match GpuContext::new_unless_cpu_adapter() {
             Ok(Ok(context)) => gpu(context, "auto"),
@@ -266,13 +270,16 @@ pub enum BackendOpening {
 }
 
 /// A backend with the reason it was chosen, or why none could be had.
-pub type Opened = Result<(Box<dyn DetectionBackend>, String), GpuDetectError>;
+pub type Opened = Result<(Box<dyn DetectionBackend>, String), Error>;
 
 impl BackendOpening {
-    /// Starts opening `choice`'s backend: the CPU or a host's device at
-    /// once, the others by a probe in the background.
+    /// Starts opening `choice`'s backend: the CPU, a host's device, or
+    /// `Auto` on a machine without a GPU device node at once; the others
+    /// by a probe in the background.
     pub fn start(choice: BackendChoice, host: Option<GpuContext>, table: &ColourTable) -> Self {
-        if choice == BackendChoice::Cpu || host.is_some() {
+        let probe_needed = choice == BackendChoice::Gpu
+            || (choice == BackendChoice::Auto && crate::gpu::may_have_hardware_gpu());
+        if !probe_needed || host.is_some() {
             return Self::Opened(open_backend(choice, host, table));
         }
         let background = table.clone();
@@ -290,11 +297,10 @@ impl BackendOpening {
         match self {
             Self::Opened(opened) => opened,
             Self::Probing(thread) => thread.join().unwrap_or_else(|_| {
-                Err(GpuError::Device {
+                Err(Error::Device {
                     adapter: "unknown".into(),
                     message: "the adapter probe panicked".into(),
-                }
-                .into())
+                })
             }),
         }
     }

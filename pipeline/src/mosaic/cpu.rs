@@ -5,7 +5,8 @@
 use nadir_stitching::mosaic::MosaicPixel;
 use nadir_stitching::{MosaicCamera, MosaicLayout, PixelPoint};
 
-use super::{check_frames, MosaicError, MosaicImage};
+use super::{check_frames, MosaicImage};
+use crate::error::Error;
 use crate::frame::YuvFrame;
 
 /// Renders the mosaic of `frames` (one per camera, in `cameras`' order)
@@ -15,7 +16,7 @@ pub fn render_mosaic_cpu(
     cameras: &[MosaicCamera],
     frames: &[YuvFrame<'_>],
     out: &mut MosaicImage,
-) -> Result<(), MosaicError> {
+) -> Result<(), Error> {
     check_frames(cameras, frames)?;
     out.resize(layout.width_px, layout.height_px);
     for row in 0..layout.height_px {

@@ -21,7 +21,8 @@ use nadir_stitching::{MosaicCamera, MosaicLayout};
 use wgpu::util::DeviceExt;
 
 use super::params::{pack_planes, GpuCameraParams, GpuMosaicParams, PlaneOffsets};
-use super::{MosaicError, MosaicImage};
+use super::MosaicImage;
+use crate::error::Error;
 use crate::frame::YuvFrame;
 
 /// The WGSL source, validated by naga in this module's tests.
@@ -54,15 +55,19 @@ impl MosaicKernel {
         device: &wgpu::Device,
         layout: &MosaicLayout,
         cameras: &[MosaicCamera],
-    ) -> Result<Self, MosaicError> {
+    ) -> Result<Self, Error> {
         if cameras.is_empty() {
-            return Err(MosaicError::NoCameras);
+            return Err(Error::Mosaic { reason: "no cameras".into() });
         }
         for cam in cameras {
             let (width, height) = (cam.width_px(), cam.height_px());
             if width % 2 == 1 || height % 2 == 1 {
                 let camera = cam.camera_name().to_string();
-                return Err(MosaicError::OddCameraSize { camera, width, height });
+                return Err(Error::Mosaic {
+                    reason: format!(
+                        "camera {camera:?}: image size {width}x{height} is not even (yuv420p)"
+                    ),
+                });
             }
         }
         let (plane_offsets, planes_len) = pack_planes(cameras);
@@ -198,19 +203,17 @@ impl MosaicKernel {
         &mut self,
         queue: &wgpu::Queue,
         cameras: &[MosaicCamera],
-    ) -> Result<(), MosaicError> {
+    ) -> Result<(), Error> {
         if cameras.len() != self.camera_sizes.len() {
-            return Err(MosaicError::FrameCount {
-                expected: self.camera_sizes.len(),
-                got: cameras.len(),
+            return Err(Error::Mosaic {
+                reason: format!("{} frames for {} cameras", cameras.len(), self.camera_sizes.len()),
             });
         }
         for (index, (cam, (name, w, h))) in cameras.iter().zip(&self.camera_sizes).enumerate() {
             if (cam.width_px(), cam.height_px()) != (*w, *h) {
-                return Err(MosaicError::CameraMismatch {
-                    index,
+                return Err(Error::Mosaic {
                     reason: format!(
-                        "{:?} is {}x{}, the kernel was built for {name:?} at {w}x{h}",
+                        "camera {index}: {:?} is {}x{}, the kernel was built for {name:?} at {w}x{h}",
                         cam.camera_name(),
                         cam.width_px(),
                         cam.height_px()
@@ -236,7 +239,7 @@ impl MosaicKernel {
         queue: &wgpu::Queue,
         frames: &[YuvFrame<'_>],
         out: &mut MosaicImage,
-    ) -> Result<(), MosaicError> {
+    ) -> Result<(), Error> {
         self.check(frames)?;
         for (frame, offsets) in frames.iter().zip(&self.plane_offsets) {
             pack_frame(frame, *offsets, &mut self.planes_staging);
@@ -268,44 +271,57 @@ impl MosaicKernel {
         });
         device
             .poll(wgpu::PollType::Wait { submission_index: Some(submission_index), timeout: None })
-            .map_err(|e| MosaicError::Readback { reason: e.to_string() })?;
+            .map_err(|e| Error::Readback {
+                adapter: "the mosaic's device".into(),
+                buffer: "mosaic read-back".into(),
+                reason: e.to_string(),
+            })?;
         receiver
             .recv()
-            .map_err(|e| MosaicError::Readback { reason: e.to_string() })?
-            .map_err(|e| MosaicError::Readback { reason: e.to_string() })?;
+            .map_err(|e| Error::Readback {
+                adapter: "the mosaic's device".into(),
+                buffer: "mosaic read-back".into(),
+                reason: e.to_string(),
+            })?
+            .map_err(|e| Error::Readback {
+                adapter: "the mosaic's device".into(),
+                buffer: "mosaic read-back".into(),
+                reason: e.to_string(),
+            })?;
         out.resize(self.layout.width_px, self.layout.height_px);
         let copied = match self.readback_buffer.get_mapped_range(..) {
             Ok(mapped) => {
                 out.rgba.copy_from_slice(&mapped);
                 Ok(())
             }
-            Err(e) => Err(MosaicError::Readback { reason: e.to_string() }),
+            Err(e) => Err(Error::Readback {
+                adapter: "the mosaic's device".into(),
+                buffer: "mosaic read-back".into(),
+                reason: e.to_string(),
+            }),
         };
         // Unmapped on failure too, so that the next frame set can map it.
         self.readback_buffer.unmap();
         copied
     }
 
-    fn check(&self, frames: &[YuvFrame<'_>]) -> Result<(), MosaicError> {
+    fn check(&self, frames: &[YuvFrame<'_>]) -> Result<(), Error> {
         if frames.len() != self.camera_sizes.len() {
-            return Err(MosaicError::FrameCount {
-                expected: self.camera_sizes.len(),
-                got: frames.len(),
+            return Err(Error::Mosaic {
+                reason: format!("{} frames for {} cameras", frames.len(), self.camera_sizes.len()),
             });
         }
         for ((camera, width, height), frame) in self.camera_sizes.iter().zip(frames) {
             if (frame.width, frame.height) != (*width, *height) {
-                return Err(MosaicError::FrameSize {
+                return Err(Error::ImageSize {
                     camera: camera.clone(),
-                    width: *width,
-                    height: *height,
-                    got_width: frame.width,
-                    got_height: frame.height,
+                    got: (frame.width, frame.height),
+                    expected: (*width, *height),
                 });
             }
             frame
                 .validate()
-                .map_err(|source| MosaicError::Frame { camera: camera.clone(), source })?;
+                .map_err(|fault| Error::Frame { camera: format!("{camera:?}"), fault })?;
         }
         Ok(())
     }
@@ -346,7 +362,7 @@ fn check_limits(
     output_len: u64,
     cameras_len: u64,
     layout: &MosaicLayout,
-) -> Result<(), MosaicError> {
+) -> Result<(), Error> {
     let limits = device.limits();
     let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
     for (what, need) in [
@@ -355,21 +371,21 @@ fn check_limits(
         ("camera buffer bytes", cameras_len),
     ] {
         if need > binding {
-            return Err(MosaicError::TooLarge { what, need, limit: binding });
+            return Err(Error::TooLarge { what: format!("mosaic {what}"), need, limit: binding });
         }
     }
     // Plane offsets are u32 in the shader.
     if planes_len > u32::MAX as u64 {
-        return Err(MosaicError::TooLarge {
-            what: "frame buffer bytes",
+        return Err(Error::TooLarge {
+            what: "mosaic frame buffer bytes".into(),
             need: planes_len,
             limit: u32::MAX as u64,
         });
     }
     let groups = layout.width_px.max(layout.height_px).div_ceil(WORKGROUP_SIDE);
     if groups > limits.max_compute_workgroups_per_dimension {
-        return Err(MosaicError::TooLarge {
-            what: "workgroups per dimension",
+        return Err(Error::TooLarge {
+            what: "mosaic workgroups per dimension".into(),
             need: groups as u64,
             limit: limits.max_compute_workgroups_per_dimension as u64,
         });
@@ -605,12 +621,12 @@ mod tests {
         let mut out = MosaicImage::default();
         let (d, q) = (context.device(), context.queue());
         let err = kernel.render(d, q, &[good.as_frame()], &mut out).unwrap_err();
-        assert!(matches!(err, MosaicError::FrameCount { expected: 2, got: 1 }), "{err}");
+        assert!(err.to_string().contains("1 frames for 2 cameras"), "{err}");
         let err = kernel.render(d, q, &[good.as_frame(), small.as_frame()], &mut out).unwrap_err();
         assert!(err.to_string().contains("\"b\"") && err.to_string().contains("40x28"), "{err}");
         let short = YuvFrame { y: &good.y[..100], ..good.as_frame() };
         let err = kernel.render(d, q, &[short, good.as_frame()], &mut out).unwrap_err();
-        assert!(matches!(&err, MosaicError::Frame { camera, .. } if camera == "a"), "{err}");
+        assert!(matches!(&err, Error::Frame { camera, .. } if camera == "\"a\""), "{err}");
         let err =
             render_mosaic_cpu(&layout, &mosaic, &[good.as_frame(), small.as_frame()], &mut out)
                 .unwrap_err();
@@ -620,7 +636,7 @@ mod tests {
             "a".to_string(),
             camera([1.0, 1.0, 2.5], 0.0, [0.0; 2], [42, 30], 30.0, PlumbBob::NONE),
         )]);
-        assert!(matches!(MosaicKernel::new(d, &layout, &[]), Err(MosaicError::NoCameras)));
+        assert!(matches!(MosaicKernel::new(d, &layout, &[]), Err(Error::Mosaic { .. })));
         let moved = mosaic_cameras(&[
             (
                 "a".to_string(),
@@ -629,7 +645,7 @@ mod tests {
             cameras[1].clone(),
         ]);
         let err = kernel.set_cameras(q, &[odd[0].clone(), mosaic[1].clone()]).unwrap_err();
-        assert!(matches!(err, MosaicError::CameraMismatch { index: 0, .. }), "{err}");
+        assert!(err.to_string().contains("camera 0: "), "{err}");
         kernel.set_cameras(q, &moved).unwrap();
         let noise = noise_frame(40, 30, 9);
         let frames = [good.as_frame(), noise.as_frame()];

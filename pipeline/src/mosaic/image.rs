@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use super::MosaicError;
+use crate::error::Error;
 
 /// An RGBA8 mosaic, rows top to bottom, 4 bytes per pixel, no padding.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -46,8 +46,8 @@ impl MosaicImage {
     }
 
     /// Writes [`MosaicImage::to_ppm`] to `path`.
-    pub fn write_ppm(&self, path: &Path) -> Result<(), MosaicError> {
-        let io = |source| MosaicError::Io { path: path.to_path_buf(), source };
+    pub fn write_ppm(&self, path: &Path) -> Result<(), Error> {
+        let io = |source| Error::Io { path: path.to_path_buf(), source };
         let mut file = std::fs::File::create(path).map_err(io)?;
         file.write_all(&self.to_ppm()).map_err(io)
     }

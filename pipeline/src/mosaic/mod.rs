@@ -51,7 +51,6 @@ mod params;
 mod testkit;
 
 pub use cpu::render_mosaic_cpu;
-pub use error::MosaicError;
 pub use gpu::MosaicKernel;
 pub use image::MosaicImage;
 pub use nadir_stitching::{MosaicCamera, MosaicLayout};

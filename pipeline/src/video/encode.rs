@@ -12,7 +12,8 @@ use std::sync::Once;
 use ffmpeg::{codec, color, encoder, format, frame, Dictionary, Packet, Rational};
 use ffmpeg_next as ffmpeg;
 
-use super::{VideoError, Yuv420Image};
+use super::Yuv420Image;
+use crate::error::Error;
 
 /// Encoder settings of an [`H264Writer`].
 #[derive(Debug, Clone, PartialEq)]
@@ -82,24 +83,33 @@ impl H264Writer {
         width: u32,
         height: u32,
         settings: &H264Settings,
-    ) -> Result<Self, VideoError> {
+    ) -> Result<Self, Error> {
         let path_buf = path.to_path_buf();
         let ffmpeg_err = |what: &'static str| {
             let path = path_buf.clone();
-            move |ffmpeg_error| VideoError::Ffmpeg { path, what, ffmpeg_error }
+            move |e: ffmpeg_next::Error| Error::Encode {
+                path,
+                what: what.into(),
+                reason: e.to_string(),
+            }
         };
         if width == 0 || height == 0 || !width.is_multiple_of(2) || !height.is_multiple_of(2) {
-            return Err(VideoError::OddSize { path: path_buf, width, height });
+            return Err(Error::VideoSettings {
+                path: path_buf,
+                reason: format!(
+                    "frame size {width}x{height}: both sides must be even and non-zero"
+                ),
+            });
         }
         if settings.fps == 0 || settings.fps > i32::MAX as u32 {
-            return Err(VideoError::Settings {
+            return Err(Error::VideoSettings {
                 path: path_buf,
                 reason: format!("fps {} must be positive", settings.fps),
             });
         }
         init_ffmpeg();
         let codec = encoder::find_by_name("libx264")
-            .ok_or_else(|| VideoError::NoEncoder { name: "libx264".into() })?;
+            .ok_or_else(|| Error::NoEncoder { name: "libx264".into() })?;
         let mut output = format::output(&path).map_err(ffmpeg_err("opening the output"))?;
         let global_header = output.format().flags().contains(format::Flags::GLOBAL_HEADER);
         let encoder_time_base = Rational(1, settings.fps as i32);
@@ -162,9 +172,9 @@ impl H264Writer {
     }
 
     /// Encodes the next frame (pts = the number of frames before it).
-    pub fn write(&mut self, image: &Yuv420Image) -> Result<(), VideoError> {
+    pub fn write(&mut self, image: &Yuv420Image) -> Result<(), Error> {
         if image.width != self.width || image.height != self.height {
-            return Err(VideoError::FrameSize {
+            return Err(Error::VideoFrameSize {
                 path: self.path.clone(),
                 expected: (self.width, self.height),
                 got: (image.width, image.height),
@@ -183,10 +193,10 @@ impl H264Writer {
         frame.set_color_transfer_characteristic(color::TransferCharacteristic::SMPTE170M);
         frame.set_pts(Some(self.frames_written as i64));
         let frame_index = self.frames_written;
-        self.encoder.send_frame(&frame).map_err(|ffmpeg_error| VideoError::Encode {
+        self.encoder.send_frame(&frame).map_err(|e| Error::Encode {
             path: self.path.clone(),
-            frame: frame_index,
-            ffmpeg_error,
+            what: format!("encoding frame {frame_index}"),
+            reason: e.to_string(),
         })?;
         self.frames_written += 1;
         self.drain()
@@ -194,34 +204,32 @@ impl H264Writer {
 
     /// Flushes the encoder and writes the container's index. Returns the
     /// number of frames written.
-    pub fn finish(mut self) -> Result<u64, VideoError> {
+    pub fn finish(mut self) -> Result<u64, Error> {
         let frame = self.frames_written;
-        self.encoder.send_eof().map_err(|ffmpeg_error| VideoError::Encode {
+        self.encoder.send_eof().map_err(|e| Error::Encode {
             path: self.path.clone(),
-            frame,
-            ffmpeg_error,
+            what: format!("flushing the encoder after frame {frame}"),
+            reason: e.to_string(),
         })?;
         self.drain()?;
         let path = self.path.clone();
-        self.output.write_trailer().map_err(|ffmpeg_error| VideoError::Ffmpeg {
+        self.output.write_trailer().map_err(|e| Error::Encode {
             path,
-            what: "writing the trailer",
-            ffmpeg_error,
+            what: "writing the trailer".into(),
+            reason: e.to_string(),
         })?;
         Ok(self.frames_written)
     }
 
-    fn drain(&mut self) -> Result<(), VideoError> {
+    fn drain(&mut self) -> Result<(), Error> {
         let mut packet = Packet::empty();
         while self.encoder.receive_packet(&mut packet).is_ok() {
             packet.set_stream(self.stream_index);
             packet.rescale_ts(self.encoder_time_base, self.stream_time_base);
-            packet.write_interleaved(&mut self.output).map_err(|ffmpeg_error| {
-                VideoError::Ffmpeg {
-                    path: self.path.clone(),
-                    what: "writing a packet",
-                    ffmpeg_error,
-                }
+            packet.write_interleaved(&mut self.output).map_err(|e| Error::Encode {
+                path: self.path.clone(),
+                what: "writing a packet".into(),
+                reason: e.to_string(),
             })?;
         }
         Ok(())

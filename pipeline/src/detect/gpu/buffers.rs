@@ -8,9 +8,9 @@ use std::sync::{Arc, Mutex};
 
 use super::kernels::{KernelBindGroups, KernelBuffers, Kernels};
 use super::layout::{FrameSetLayout, GpuCamera, TableParams, RECORD_BYTES};
-use super::GpuDetectError;
+use crate::error::Error;
 use crate::frame::YuvFrame;
-use crate::gpu::{GpuContext, GpuError};
+use crate::gpu::GpuContext;
 
 /// Bytes at the start of a read-back buffer holding the record count;
 /// records follow (16 keeps them aligned for any copy).
@@ -32,10 +32,14 @@ fn buffer(
 }
 
 /// Refuses a buffer larger than the device can bind.
-fn check_size(what: &'static str, bytes: u64, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
+fn check_size(what: &'static str, bytes: u64, limits: &wgpu::Limits) -> Result<(), Error> {
     let limit = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
     if bytes > limit {
-        return Err(GpuDetectError::FrameSetTooLarge { what, bytes, limit });
+        return Err(Error::TooLarge {
+            what: format!("the frame set's {what} bytes"),
+            need: bytes,
+            limit,
+        });
     }
     Ok(())
 }
@@ -114,7 +118,7 @@ impl SharedBuffers {
         device: &wgpu::Device,
         layout: &FrameSetLayout,
         limits: &wgpu::Limits,
-    ) -> Result<(), GpuDetectError> {
+    ) -> Result<(), Error> {
         if layout.cells > self.cells {
             check_size("runs", layout.cells * 8, limits)?;
             self.runs = buffer(device, "detect runs", layout.cells * 8, STORAGE);
@@ -139,7 +143,7 @@ impl SharedBuffers {
         device: &wgpu::Device,
         records: u64,
         limits: &wgpu::Limits,
-    ) -> Result<(), GpuDetectError> {
+    ) -> Result<(), Error> {
         if records > self.blob_capacity {
             let capacity = records.next_power_of_two();
             check_size("blob records", capacity * RECORD_BYTES, limits)?;
@@ -235,7 +239,7 @@ impl Slot {
         layout: &FrameSetLayout,
         blob_capacity: u64,
         limits: &wgpu::Limits,
-    ) -> Result<(), GpuDetectError> {
+    ) -> Result<(), Error> {
         if layout.plane_bytes > self.planes.size() {
             check_size("planes", layout.plane_bytes, limits)?;
             self.new_planes(device, layout.plane_bytes);
@@ -296,7 +300,7 @@ impl Slot {
         context: &GpuContext,
         layout: &FrameSetLayout,
         frames: &[YuvFrame<'_>],
-    ) -> Result<(), GpuDetectError> {
+    ) -> Result<(), Error> {
         let queue = context.queue();
         queue.write_buffer(
             &self.cameras,
@@ -304,9 +308,9 @@ impl Slot {
             bytemuck::cast_slice::<GpuCamera, u8>(&layout.cameras),
         );
         let refused = |what: &str| {
-            context.check().err().map(GpuDetectError::from).unwrap_or_else(|| {
+            context.check().err().unwrap_or_else(|| {
                 let adapter = context.adapter_name().to_string();
-                GpuError::Device { adapter, message: format!("{what} the planes buffer") }.into()
+                Error::Device { adapter, message: format!("{what} the planes buffer") }
             })
         };
         if self.direct {

@@ -4,8 +4,8 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use super::GpuDetectError;
 use crate::detect::{lut, Blob, CellBox};
+use crate::error::Error;
 use crate::frame::YuvFrame;
 
 /// Invocations (cell rows) per workgroup; `ROWS_PER_WORKGROUP` in
@@ -111,7 +111,7 @@ pub(crate) struct FrameSetLayout {
 
 impl FrameSetLayout {
     /// Checks each frame and places it after the previous one.
-    pub fn new(frames: &[YuvFrame<'_>]) -> Result<Self, GpuDetectError> {
+    pub fn new(frames: &[YuvFrame<'_>]) -> Result<Self, Error> {
         let mut layout = Self {
             cameras: Vec::with_capacity(frames.len()),
             plane_bytes: 0,
@@ -121,14 +121,19 @@ impl FrameSetLayout {
         };
         let mut chunk_index: u64 = 0;
         for (camera, frame) in frames.iter().enumerate() {
-            frame.validate().map_err(|source| GpuDetectError::Frame { camera, source })?;
+            frame.validate().map_err(|source| Error::Frame {
+                camera: format!("#{camera} of the frame set"),
+                fault: source,
+            })?;
             let (cell_width, cell_height) = (frame.cell_width(), frame.cell_height());
             if cell_width > MAX_CELL_SIDE || cell_height > MAX_CELL_SIDE {
-                return Err(GpuDetectError::FrameTooLarge {
-                    camera,
-                    width: frame.width,
-                    height: frame.height,
-                    max_side: 2 * MAX_CELL_SIDE as u32,
+                return Err(Error::TooLarge {
+                    what: format!(
+                        "camera #{camera} of the frame set: a {}x{} frame's longest side, pixels",
+                        frame.width, frame.height
+                    ),
+                    need: u64::from(frame.width.max(frame.height)),
+                    limit: 2 * MAX_CELL_SIDE as u64,
                 });
             }
             let chunks_per_row = cell_width.div_ceil(CELLS_PER_CHUNK) as u64;
@@ -253,10 +258,10 @@ impl FrameSetLayout {
     }
 }
 
-fn to_u32(value: u64, what: &'static str) -> Result<u32, GpuDetectError> {
-    u32::try_from(value).map_err(|_| GpuDetectError::FrameSetTooLarge {
-        what,
-        bytes: value,
+fn to_u32(value: u64, what: &'static str) -> Result<u32, Error> {
+    u32::try_from(value).map_err(|_| Error::TooLarge {
+        what: format!("the frame set's {what}, 32-bit words"),
+        need: value,
         limit: u32::MAX as u64,
     })
 }
@@ -339,11 +344,11 @@ mod tests {
         let mut short = good.clone();
         short.u.pop();
         let error = FrameSetLayout::new(&[good.as_frame(), short.as_frame()]).unwrap_err();
-        assert!(matches!(error, GpuDetectError::Frame { camera: 1, .. }), "{error}");
+        assert!(matches!(&error, Error::Frame { camera, .. } if camera.contains("#1")), "{error}");
         let wide = OwnedYuvFrame::filled(131_072, 2, [0, 0, 0]);
         let wide = wide.as_frame();
         let error = FrameSetLayout::new(&[wide]).unwrap_err();
-        assert!(matches!(error, GpuDetectError::FrameTooLarge { camera: 0, .. }), "{error}");
+        assert!(matches!(&error, Error::TooLarge { what, .. } if what.contains("#0")), "{error}");
     }
 
     #[test]

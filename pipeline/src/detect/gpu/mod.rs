@@ -40,83 +40,15 @@ use kernels::Kernels;
 use layout::{FrameSetLayout, TableParams, RECORD_BYTES, RECORD_WORDS};
 
 use super::{Blob, ColourTable};
-use crate::frame::{FrameError, YuvFrame};
-use crate::gpu::{GpuContext, GpuError};
+use crate::error::Error;
+use crate::frame::YuvFrame;
+use crate::gpu::GpuContext;
 
 /// Frame sets that may be in flight at once, each holding one slot.
 pub const MAX_IN_FLIGHT: usize = 8;
 
 /// Blob records the read-back holds per camera before it first grows.
 const INITIAL_BLOBS_PER_CAMERA: u64 = 1024;
-
-/// Errors of the GPU detection backend.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[non_exhaustive]
-pub enum GpuDetectError {
-    /// The device failed (no adapter, lost, validation).
-    #[error(transparent)]
-    Gpu(#[from] GpuError),
-    /// A frame's planes do not fit its declared size.
-    #[error("camera {camera}: {source}")]
-    Frame {
-        /// Index of the camera in the frame set.
-        camera: usize,
-        /// What is wrong with the frame.
-        source: FrameError,
-    },
-    /// A frame too large for the kernels' 16-bit cell coordinates.
-    #[error("camera {camera}: frame {width}x{height} is larger than {max_side} pixels on a side")]
-    FrameTooLarge {
-        /// Index of the camera in the frame set.
-        camera: usize,
-        /// Frame width, pixels.
-        width: u32,
-        /// Frame height, pixels.
-        height: u32,
-        /// Largest side accepted, pixels.
-        max_side: u32,
-    },
-    /// A frame set needing a buffer larger than the device can bind.
-    #[error("frame set needs {bytes} bytes of {what}; the device binds at most {limit}")]
-    FrameSetTooLarge {
-        /// Which buffer.
-        what: &'static str,
-        /// Bytes it would need.
-        bytes: u64,
-        /// The device's limit.
-        limit: u64,
-    },
-    /// The colour table holds a class the kernels cannot pack.
-    #[error(
-        "colour table entry {index} has class {class}; the GPU backend packs classes below 16"
-    )]
-    TableClass {
-        /// Table index.
-        index: usize,
-        /// Its class.
-        class: u8,
-    },
-    /// More frame sets submitted than collected.
-    #[error("{limit} frame sets already in flight: collect one before submitting another")]
-    TooManyInFlight {
-        /// [`MAX_IN_FLIGHT`].
-        limit: usize,
-    },
-    /// A ticket this detector did not issue, or one already collected.
-    #[error("ticket {serial} is not in flight on this detector")]
-    UnknownTicket {
-        /// The ticket's serial number.
-        serial: u64,
-    },
-    /// The device returned records that cannot be blobs (a driver fault).
-    #[error("adapter {adapter}: bad blob records read back: {reason}")]
-    BadReadback {
-        /// Adapter name.
-        adapter: String,
-        /// What was wrong.
-        reason: String,
-    },
-}
 
 /// A frame set in flight; redeem it with [`GpuDetector::collect`] or
 /// [`GpuDetector::try_collect`].
@@ -143,10 +75,10 @@ pub struct GpuDetector {
 
 impl GpuDetector {
     /// Builds the kernels on `context`'s device and uploads `table` once.
-    pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, GpuDetectError> {
+    pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, Error> {
         let bytes = table.as_bytes();
         if let Some((index, &class)) = bytes.iter().enumerate().find(|(_, &class)| class > 15) {
-            return Err(GpuDetectError::TableClass { index, class });
+            return Err(Error::TableClass { index, class });
         }
         let device = context.device();
         let kernels = Kernels::new(device);
@@ -171,14 +103,14 @@ impl GpuDetector {
 
     /// Finds every blob of every frame, blocking: one table per frame, in
     /// the CPU backend's order.
-    pub fn detect(&mut self, frames: &[YuvFrame<'_>]) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
+    pub fn detect(&mut self, frames: &[YuvFrame<'_>]) -> Result<Vec<Vec<Blob>>, Error> {
         let ticket = self.submit(frames)?;
         self.collect(ticket)
     }
 
     /// Uploads a frame set (one frame per camera, any sizes) and queues its
     /// detection; returns at once.
-    pub fn submit(&mut self, frames: &[YuvFrame<'_>]) -> Result<Ticket, GpuDetectError> {
+    pub fn submit(&mut self, frames: &[YuvFrame<'_>]) -> Result<Ticket, Error> {
         self.context.check()?;
         let layout = FrameSetLayout::new(frames)?;
         let limits = self.context.limits();
@@ -192,7 +124,7 @@ impl GpuDetector {
                 self.slots.push(Slot::new(device));
                 self.slots.len() - 1
             }
-            None => return Err(GpuDetectError::TooManyInFlight { limit: MAX_IN_FLIGHT }),
+            None => return Err(Error::TooManyInFlight { limit: MAX_IN_FLIGHT }),
         };
         let slot = &mut self.slots[slot_index];
         slot.fit(device, &layout, self.shared.blob_capacity, &limits)?;
@@ -245,7 +177,7 @@ impl GpuDetector {
         Job { serial, layout, submission, blob_capacity, mapped }
     }
 
-    fn job_slot(&self, ticket: &Ticket) -> Result<usize, GpuDetectError> {
+    fn job_slot(&self, ticket: &Ticket) -> Result<usize, Error> {
         let in_flight = ticket.detector == self.detector_id
             && self
                 .slots
@@ -255,16 +187,13 @@ impl GpuDetector {
         if in_flight {
             Ok(ticket.slot)
         } else {
-            Err(GpuDetectError::UnknownTicket { serial: ticket.serial })
+            Err(Error::UnknownTicket { serial: ticket.serial })
         }
     }
 
     /// The blob tables of `ticket`'s frame set if the device has finished
     /// it, without blocking; after `Some`, the ticket is spent.
-    pub fn try_collect(
-        &mut self,
-        ticket: &Ticket,
-    ) -> Result<Option<Vec<Vec<Blob>>>, GpuDetectError> {
+    pub fn try_collect(&mut self, ticket: &Ticket) -> Result<Option<Vec<Vec<Blob>>>, Error> {
         let slot = self.job_slot(ticket)?;
         self.context.poll()?;
         if self.map_state(slot)?.is_none() {
@@ -274,7 +203,7 @@ impl GpuDetector {
     }
 
     /// The blob tables of `ticket`'s frame set, waiting for the device.
-    pub fn collect(&mut self, ticket: Ticket) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
+    pub fn collect(&mut self, ticket: Ticket) -> Result<Vec<Vec<Blob>>, Error> {
         let slot = self.job_slot(&ticket)?;
         let submission = self.slots[slot].job.as_ref().map(|job| job.submission.clone());
         self.context.wait(submission)?;
@@ -288,7 +217,7 @@ impl GpuDetector {
     }
 
     /// `Some(())` once the slot's read-back is mapped.
-    fn map_state(&self, slot: usize) -> Result<Option<()>, GpuDetectError> {
+    fn map_state(&self, slot: usize) -> Result<Option<()>, Error> {
         let job = self.slots[slot].job.as_ref().expect("slot holds a job");
         let state = job.mapped.lock().unwrap_or_else(|e| e.into_inner()).clone();
         match state {
@@ -301,14 +230,14 @@ impl GpuDetector {
         }
     }
 
-    fn map_error(&self, reason: String) -> GpuDetectError {
+    fn map_error(&self, reason: String) -> Error {
         let buffer = "detect blob read-back".to_string();
-        GpuError::Map { adapter: self.context.adapter_name().to_string(), buffer, reason }.into()
+        Error::Readback { adapter: self.context.adapter_name().to_string(), buffer, reason }
     }
 
     /// Reads a mapped slot's records and frees the slot; runs the frame
     /// set again, blocking, if the blob table overflowed.
-    fn finish(&mut self, slot_index: usize) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
+    fn finish(&mut self, slot_index: usize) -> Result<Vec<Vec<Blob>>, Error> {
         let (count, words) = {
             let slot = &self.slots[slot_index];
             let job = slot.job.as_ref().expect("slot holds a job");
@@ -343,9 +272,10 @@ impl GpuDetector {
             return self.finish(slot_index);
         }
         self.slots[slot_index].release();
-        job.layout.blobs_from_records(&words).map_err(|reason| GpuDetectError::BadReadback {
+        job.layout.blobs_from_records(&words).map_err(|reason| Error::Readback {
             adapter: self.context.adapter_name().to_string(),
-            reason,
+            buffer: "detect blob read-back".into(),
+            reason: format!("records that cannot be blobs: {reason}"),
         })
     }
 }
@@ -363,12 +293,10 @@ mod tests {
 
     #[test]
     fn errors_name_what_is_at_fault() {
-        let error = GpuDetectError::FrameSetTooLarge { what: "runs", bytes: 9, limit: 8 };
-        assert_eq!(
-            error.to_string(),
-            "frame set needs 9 bytes of runs; the device binds at most 8"
-        );
-        let error = GpuDetectError::TooManyInFlight { limit: MAX_IN_FLIGHT };
+        let error =
+            Error::TooLarge { what: "the frame set's runs bytes".into(), need: 9, limit: 8 };
+        assert_eq!(error.to_string(), "the frame set's runs bytes needs 9; at most 8 is allowed");
+        let error = Error::TooManyInFlight { limit: MAX_IN_FLIGHT };
         assert!(error.to_string().contains("collect one"), "{error}");
     }
 }
