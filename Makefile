@@ -15,7 +15,7 @@ SCENE_DIR ?= $(CURDIR)/demo-scene
 export XDG_RUNTIME_DIR ?= /tmp/nadir-runtime-$(shell id -u)
 NADIR := $(or $(CARGO_TARGET_DIR),$(CURDIR)/target)/release/nadir
 
-.PHONY: setup demo test build fmt-check fuzz
+.PHONY: setup demo test build features fmt-check fuzz
 
 setup:
 	@missing=""; for p in $(APT_PACKAGES); do \
@@ -44,6 +44,18 @@ test: setup
 	cargo test --workspace --locked --doc
 	# Benches and examples are not run here, but they must build.
 	cargo check --workspace --locked --benches --examples
+	$(MAKE) --no-print-directory features
+
+# The feature matrix (README "Cargo features"): the libraries build with
+# their features off and with each alone; default is built by the tests.
+features:
+	cargo check --locked -p nadir-pipeline --no-default-features
+	cargo check --locked -p nadir-pipeline --no-default-features --features gpu
+	cargo check --locked -p nadir-pipeline --no-default-features --features video
+	cargo check --locked -p nadir --no-default-features
+	cargo check --locked -p nadir --no-default-features --features gpu
+	cargo check --locked -p nadir --no-default-features --features video
+	cargo check --locked -p nadir --no-default-features --features sim
 
 fmt-check:
 	cargo fmt --all --check

@@ -9,8 +9,16 @@
 //! | `nadir-tracking` | [`tracking`] | marker decoding, fusion, tracks, hand-off |
 //! | `nadir-pipeline` | [`pipeline`] | video ingest and encode, the GPU stage, scheduling, sinks |
 //!
-//! [`sim`] renders synthetic multi-camera scenes with ground truth: the test
-//! bench of every stage.
+//! `sim` renders synthetic multi-camera scenes with ground truth, the test
+//! bench of every stage, and `score` scores pose lines against it (cargo
+//! feature `sim`).
+//!
+//! Cargo features, all on by default: `gpu` (the wgpu detection backend),
+//! `video` (FFmpeg sources, the threaded runner, video out), `sim` (the
+//! simulator and the scorer; needs `video`). The `nadir` binary needs
+//! `video` and `sim`. With `default-features = false` the facade is the
+//! push-frames-in, poses-out [`pipeline::Pipeline`] on the CPU backend,
+//! with neither FFmpeg nor wgpu.
 #![deny(missing_docs)]
 
 pub use nadir_pipeline as pipeline;
@@ -20,5 +28,7 @@ pub use nadir_tracking as tracking;
 pub use error::{Error, Result};
 
 pub mod error;
+#[cfg(feature = "sim")]
 pub mod score;
+#[cfg(feature = "sim")]
 pub mod sim;

@@ -13,11 +13,12 @@ use nadir_tracking::{
 };
 
 use crate::assemble::FrameSetAssembler;
-use crate::detect::backend::{BackendChoice, BackendOpening, CameraFrame, DetectionBackend};
+use crate::detect::backend::{
+    BackendChoice, BackendOpening, CameraFrame, DetectionBackend, HostDevice,
+};
 use crate::detect::ColourTable;
 use crate::error::Error;
 use crate::frame::{OwnedYuvFrame, YuvFrame};
-use crate::gpu::GpuContext;
 
 /// Settings of a [`Pipeline`].
 #[derive(Debug, Clone)]
@@ -36,7 +37,7 @@ pub struct PipelineOptions {
     pub backend: BackendChoice,
     /// A host application's own wgpu device, for the GPU backend (`Gpu` or
     /// `Auto`): nadir then opens no device of its own.
-    pub gpu_device: Option<GpuContext>,
+    pub gpu_device: Option<HostDevice>,
     /// Frame sets the GPU backend may hold in flight before the oldest is
     /// waited for (1: each set's poses are ready when its last frame is
     /// pushed; more: poses come later, the device kept busier).
@@ -576,8 +577,10 @@ mod tests {
         lines
     }
 
+    #[cfg(feature = "gpu")]
     #[test]
     fn a_hosts_own_device_runs_the_gpu_backend_with_the_cpus_poses() {
+        use crate::gpu::GpuContext;
         let rig_path = example_rig("host-gpu");
         let cpu = pushed_lines(&rig_path, PipelineOptions::default());
         assert_eq!(cpu.len(), 60);

@@ -100,21 +100,6 @@ fn best_adapter(backends: wgpu::Backends) -> Result<wgpu::Adapter> {
     })
 }
 
-/// Whether this machine may have a hardware GPU: on Linux, whether a GPU
-/// device node exists (a DRM render node, which every Mesa hardware driver
-/// opens, NVIDIA's own, or WSL's); elsewhere it cannot tell and says yes.
-/// Without one, the only Vulkan adapter can be lavapipe, and `auto` need
-/// not load a Vulkan driver (tens to hundreds of milliseconds) to learn it.
-pub fn may_have_hardware_gpu() -> bool {
-    if !cfg!(target_os = "linux") {
-        return true;
-    }
-    let render_node = std::fs::read_dir("/dev/dri").is_ok_and(|entries| {
-        entries.flatten().any(|e| e.file_name().to_string_lossy().starts_with("renderD"))
-    });
-    render_node || ["/dev/nvidiactl", "/dev/dxg"].iter().any(|p| std::path::Path::new(p).exists())
-}
-
 impl GpuContext {
     /// Opens a device on the best Vulkan adapter (the one backend nadir is
     /// built with), preferring a real GPU over lavapipe.

@@ -25,9 +25,12 @@ pub mod detect;
 pub mod engine;
 pub mod error;
 pub mod frame;
+#[cfg(feature = "gpu")]
 pub mod gpu;
+#[cfg(feature = "video")]
 pub mod ingest;
 pub mod mosaic;
+#[cfg(feature = "video")]
 pub mod runner;
 pub mod sink;
 pub mod video;

@@ -292,7 +292,7 @@ pub fn run(
     let depth = if options.realtime || live.contains(&true) {
         1
     } else {
-        options.gpu_sets_in_flight.clamp(1, crate::detect::gpu::MAX_IN_FLIGHT)
+        options.gpu_sets_in_flight.max(1)
     };
     pipeline.set_sets_in_flight(depth);
     let mut coordinator = Coordinator {

@@ -4,7 +4,7 @@
 //! These tests need a Vulkan adapter; `make test` installs lavapipe
 //! (Mesa's Vulkan driver on the CPU).
 
-use nadir_pipeline::detect::gpu::fixtures::FloorScene;
+use nadir_pipeline::detect::fixtures::FloorScene;
 use nadir_pipeline::detect::gpu::GpuDetector;
 use nadir_pipeline::detect::oracle::{self, frame_from_classes};
 use nadir_pipeline::detect::{normalize, Blob, ColourTable, CpuLabeller};

@@ -70,6 +70,7 @@ mod pose;
 mod rig_view;
 mod rings;
 mod strip;
+#[cfg(any(test, feature = "testkit"))]
 pub mod synth;
 mod tracker;
 

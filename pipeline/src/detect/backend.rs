@@ -20,16 +20,30 @@
 //! assert_eq!((tables[0].camera, tables[0].blobs.len()), (3, 0));
 //! ```
 
+#[cfg(feature = "gpu")]
 use std::collections::VecDeque;
 
 use nadir_tracking::BlobTable;
 
 use super::cpu::CpuBackend;
+#[cfg(feature = "gpu")]
 use super::gpu::{GpuDetector, Ticket, MAX_IN_FLIGHT};
 use super::{Blob, ColourTable, CELL_SIZE_PX};
 use crate::error::Error;
 use crate::frame::YuvFrame;
+#[cfg(feature = "gpu")]
 use crate::gpu::GpuContext;
+
+/// A host application's own GPU device, lent to nadir's GPU stages
+/// ([`GpuContext::from_host`](crate::gpu::GpuContext::from_host)).
+#[cfg(feature = "gpu")]
+pub type HostDevice = GpuContext;
+
+/// A host application's own GPU device: none can be had in a build
+/// without the `gpu` feature.
+#[cfg(not(feature = "gpu"))]
+#[derive(Debug, Clone)]
+pub enum HostDevice {}
 
 /// Which detection backend to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -158,12 +172,14 @@ impl DetectionBackend for CpuBackend {
 
 /// The GPU backend behind the trait: a [`GpuDetector`] and the sets it has
 /// in flight, each with its cameras and their cell grids.
+#[cfg(feature = "gpu")]
 #[derive(Debug)]
 pub struct GpuBackend {
     detector: GpuDetector,
     in_flight: VecDeque<(Ticket, Vec<(usize, (u32, u32))>)>,
 }
 
+#[cfg(feature = "gpu")]
 impl GpuBackend {
     /// The GPU backend on `context` (a host's device, or one opened with
     /// [`GpuContext::new`]), classifying through `table`.
@@ -177,6 +193,7 @@ impl GpuBackend {
     }
 }
 
+#[cfg(feature = "gpu")]
 impl DetectionBackend for GpuBackend {
     fn describe(&self) -> String {
         format!("gpu: {}", self.detector.context().adapter_name())
@@ -229,33 +246,55 @@ impl DetectionBackend for GpuBackend {
 /// for the log.
 pub fn open_backend(
     choice: BackendChoice,
-    host: Option<GpuContext>,
+    host: Option<HostDevice>,
     table: &ColourTable,
-) -> Result<(Box<dyn DetectionBackend>, String), Error> {
-    let gpu = |context: GpuContext, why: &str| -> Result<_, Error> {
-        let reason = format!("gpu ({why}): adapter {}", context.adapter_name());
-        let backend: Box<dyn DetectionBackend> = Box::new(GpuBackend::new(context, table)?);
-        Ok((backend, reason))
+) -> Opened {
+    let cpu = |reason: &str| -> Opened {
+        Ok((Box::new(CpuBackend::new(table.clone(), 0)), reason.to_string()))
     };
-    let cpu = |reason: String| -> (Box<dyn DetectionBackend>, String) {
-        (Box::new(CpuBackend::new(table.clone(), 0)), reason)
+    #[cfg(feature = "gpu")]
+    let gpu = |context: GpuContext, why: &str| -> Opened {
+        let reason = format!("gpu ({why}): adapter {}", context.adapter_name());
+        Ok((Box::new(GpuBackend::new(context, table)?), reason))
     };
     match (choice, host) {
-        (BackendChoice::Cpu, _) => Ok(cpu("cpu, as asked".into())),
+        (BackendChoice::Cpu, _) => cpu("cpu, as asked"),
+        #[cfg(feature = "gpu")]
         (BackendChoice::Gpu | BackendChoice::Auto, Some(host)) => gpu(host, "the host's device"),
+        #[cfg(feature = "gpu")]
         (BackendChoice::Gpu, None) => gpu(GpuContext::new()?, "as asked"),
-        (BackendChoice::Auto, None) if !crate::gpu::may_have_hardware_gpu() => Ok(cpu(
-            "cpu (auto): no GPU device node (/dev/dri/renderD*, /dev/nvidiactl), so no GPU adapter but the CPU's".into(),
-        )),
+        (BackendChoice::Auto, _) if !may_have_hardware_gpu() => cpu(
+            "cpu (auto): no GPU device node (/dev/dri/renderD*, /dev/nvidiactl), so no GPU adapter but the CPU's",
+        ),
         // A machine whose only adapter is lavapipe never opens a device.
+        #[cfg(feature = "gpu")]
         (BackendChoice::Auto, None) => match GpuContext::new_unless_cpu_adapter() {
             Ok(Ok(context)) => gpu(context, "auto"),
-            Ok(Err(name)) => Ok(cpu(format!(
+            Ok(Err(name)) => cpu(&format!(
                 "cpu (auto): the only adapter, {name}, runs on the CPU, where the CPU backend is faster"
-            ))),
-            Err(e) => Ok(cpu(format!("cpu (auto): no GPU adapter: {e}"))),
+            )),
+            Err(e) => cpu(&format!("cpu (auto): no GPU adapter: {e}")),
         },
+        #[cfg(not(feature = "gpu"))]
+        (BackendChoice::Gpu, _) => Err(Error::NoGpuFeature { what: "the gpu backend".into() }),
+        #[cfg(not(feature = "gpu"))]
+        (BackendChoice::Auto, _) => cpu("cpu (auto): this nadir was built without the gpu feature"),
     }
+}
+
+/// Whether this machine may have a hardware GPU: on Linux, whether a GPU
+/// device node exists (a DRM render node, which every Mesa hardware driver
+/// opens, NVIDIA's own, or WSL's); elsewhere it cannot tell and says yes.
+/// Without one, the only Vulkan adapter can be lavapipe, and `auto` need
+/// not load a Vulkan driver (tens to hundreds of milliseconds) to learn it.
+pub fn may_have_hardware_gpu() -> bool {
+    if !cfg!(target_os = "linux") {
+        return true;
+    }
+    let render_node = std::fs::read_dir("/dev/dri").is_ok_and(|entries| {
+        entries.flatten().any(|e| e.file_name().to_string_lossy().starts_with("renderD"))
+    });
+    render_node || ["/dev/nvidiactl", "/dev/dxg"].iter().any(|p| std::path::Path::new(p).exists())
 }
 
 /// A backend being opened: an adapter probe (tens of milliseconds, more
@@ -276,9 +315,10 @@ impl BackendOpening {
     /// Starts opening `choice`'s backend: the CPU, a host's device, or
     /// `Auto` on a machine without a GPU device node at once; the others
     /// by a probe in the background.
-    pub fn start(choice: BackendChoice, host: Option<GpuContext>, table: &ColourTable) -> Self {
-        let probe_needed = choice == BackendChoice::Gpu
-            || (choice == BackendChoice::Auto && crate::gpu::may_have_hardware_gpu());
+    pub fn start(choice: BackendChoice, host: Option<HostDevice>, table: &ColourTable) -> Self {
+        let probe_needed = cfg!(feature = "gpu")
+            && (choice == BackendChoice::Gpu
+                || (choice == BackendChoice::Auto && may_have_hardware_gpu()));
         if !probe_needed || host.is_some() {
             return Self::Opened(open_backend(choice, host, table));
         }

@@ -19,11 +19,17 @@ pub const CELL_SIZE_PX: u32 = 2;
 
 pub mod backend;
 pub mod cpu;
+#[cfg(any(test, feature = "testkit"))]
+pub mod fixtures;
+#[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod lut;
+#[cfg(any(test, feature = "testkit"))]
 pub mod oracle;
 
-pub use backend::{BackendChoice, CameraFrame, DetectionBackend, GpuBackend};
+#[cfg(feature = "gpu")]
+pub use backend::GpuBackend;
+pub use backend::{BackendChoice, CameraFrame, DetectionBackend, HostDevice};
 pub use cpu::{CpuBackend, CpuLabeller};
 pub use lut::ColourTable;
 

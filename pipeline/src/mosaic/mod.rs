@@ -44,13 +44,17 @@
 
 pub mod cpu;
 mod error;
+#[cfg(feature = "gpu")]
 pub mod gpu;
 mod image;
+// Part of it (plane packing, the uniforms) serves only the GPU kernel.
+#[cfg_attr(not(feature = "gpu"), allow(dead_code))]
 mod params;
-#[cfg(test)]
+#[cfg(all(test, feature = "gpu"))]
 mod testkit;
 
 pub use cpu::render_mosaic_cpu;
+#[cfg(feature = "gpu")]
 pub use gpu::MosaicKernel;
 pub use image::MosaicImage;
 pub use nadir_stitching::{MosaicCamera, MosaicLayout};

@@ -29,7 +29,6 @@
 //! [`GpuDetector::detect`] does both, blocking.
 
 mod buffers;
-pub mod fixtures;
 mod kernels;
 mod layout;
 
