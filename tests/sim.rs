@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use ffmpeg_next as ffmpeg;
-use nadir::pipeline::video::yuv::ycbcr_to_rgb_bt601;
+use nadir::pipeline::video::yuv::ycbcr_to_rgb;
 use nadir::sim::scene::default_scene_origin;
 use nadir::sim::{simulate, write_metadata, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
 use nadir::stitching::{Intrinsics, Rig, WorldPoint};
@@ -66,7 +66,7 @@ struct Decoded {
 impl Decoded {
     fn rgb(&self, u: usize, v: usize) -> [u8; 3] {
         let c = (v / 2) * (self.width / 2) + u / 2;
-        ycbcr_to_rgb_bt601(self.y[v * self.width + u], self.u[c], self.v[c])
+        ycbcr_to_rgb(self.y[v * self.width + u].into(), self.u[c].into(), self.v[c].into())
     }
 }
 

@@ -133,10 +133,14 @@ impl OwnedYuvFrame {
         let (width, cell_width) = (frame.width as usize, frame.cell_width());
         self.width = frame.width;
         self.height = frame.height;
-        pack_plane(&mut self.y, frame.y, frame.y_stride, width, frame.height as usize);
+        let rows = frame.height as usize;
+        self.y.resize(width * rows, 0);
+        copy_plane_rows(&mut self.y, width, frame.y, frame.y_stride, width, rows);
         let rows = frame.cell_height();
-        pack_plane(&mut self.u, frame.u, frame.uv_stride, cell_width, rows);
-        pack_plane(&mut self.v, frame.v, frame.uv_stride, cell_width, rows);
+        for (out, plane) in [(&mut self.u, frame.u), (&mut self.v, frame.v)] {
+            out.resize(cell_width * rows, 0);
+            copy_plane_rows(out, cell_width, plane, frame.uv_stride, cell_width, rows);
+        }
     }
 
     /// Borrows it as a [`YuvFrame`].
@@ -153,16 +157,56 @@ impl OwnedYuvFrame {
     }
 }
 
-/// Packs `rows` rows of `width` bytes, `stride` apart in `plane`, tightly
-/// into `out` (cleared first): the one plane packer of the crate.
-pub fn pack_plane(out: &mut Vec<u8>, plane: &[u8], stride: usize, width: usize, rows: usize) {
-    out.clear();
-    if stride == width {
-        out.extend_from_slice(&plane[..width * rows]);
+/// Copies `rows` rows of `width` bytes from `src`, rows `src_stride`
+/// apart, to `dst`, rows `dst_stride` apart: the one plane packer (padded
+/// to tight, tight to padded; one copy when both are tight).
+///
+/// # Panics
+/// If either plane is too short for its rows.
+pub fn copy_plane_rows(
+    dst: &mut [u8],
+    dst_stride: usize,
+    src: &[u8],
+    src_stride: usize,
+    width: usize,
+    rows: usize,
+) {
+    if rows == 0 || width == 0 {
         return;
     }
-    out.reserve(width * rows);
-    for row in plane.chunks(stride.max(1)).take(rows) {
-        out.extend_from_slice(&row[..width]);
+    if dst_stride == width && src_stride == width {
+        dst[..width * rows].copy_from_slice(&src[..width * rows]);
+        return;
+    }
+    for row in 0..rows {
+        let (to, from) = (row * dst_stride, row * src_stride);
+        dst[to..to + width].copy_from_slice(&src[from..from + width]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_padded_frame_copies_to_the_same_tight_frame_and_back() {
+        let tight = OwnedYuvFrame {
+            width: 4,
+            height: 2,
+            y: (0..8).collect(),
+            u: vec![100, 101],
+            v: vec![200, 201],
+        };
+        // The same frame with 3 bytes of padding per row, as decoders give.
+        let mut padded_y = vec![0xEE; 2 * 7];
+        copy_plane_rows(&mut padded_y, 7, &tight.y, 4, 4, 2);
+        assert_eq!(&padded_y[7..11], &[4, 5, 6, 7]);
+        let (u, v) = ([100, 101, 0xEE, 0xEE], [200, 201, 0xEE, 0xEE]);
+        let padded =
+            YuvFrame { y: &padded_y, y_stride: 7, u: &u, v: &v, uv_stride: 4, ..tight.as_frame() };
+        padded.validate().unwrap();
+        let mut copy = OwnedYuvFrame::filled(64, 64, [1, 2, 3]);
+        copy.copy_from(&padded);
+        assert_eq!(copy, tight);
     }
 }

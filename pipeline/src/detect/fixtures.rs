@@ -4,8 +4,8 @@
 
 use nadir_stitching::rig::Colour;
 
-use crate::detect::lut::rgb_to_yuv;
 use crate::frame::OwnedYuvFrame;
+use crate::video::yuv::rgb_to_ycbcr;
 
 /// What to draw on the floor.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,7 +50,7 @@ impl FloorScene {
                      cy: usize,
                      colour: Colour,
                      random: &mut XorShift| {
-            let [y, u, v] = rgb_to_yuv(colour.print_srgb().map(f64::from));
+            let [y, u, v] = rgb_to_ycbcr(colour.print_srgb().map(f64::from));
             for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
                 let noisy = y + random.below(5) as f64 - 2.0;
                 frame.y[(2 * cy + dy) * width + 2 * cx + dx] =

@@ -12,6 +12,8 @@
 
 use nadir_stitching::rig::Colour;
 
+use crate::video::yuv::ycbcr_to_rgb;
+
 /// Bits of Y kept in the table index.
 pub const Y_BITS: u32 = 5;
 /// Bits of U and of V kept in the table index.
@@ -87,27 +89,6 @@ pub fn rgb_to_hsv(rgb: [u8; 3]) -> Hsv {
         60.0 * ((r - g) / chroma + 4.0)
     };
     Hsv { hue_deg, saturation: if max == 0.0 { 0.0 } else { chroma / max }, value: max }
-}
-
-/// BT.601 limited-range YCbCr to 8-bit RGB, rounded and clamped.
-pub fn yuv_to_rgb(y: f64, u: f64, v: f64) -> [u8; 3] {
-    let c = 255.0 / 219.0 * (y - 16.0);
-    let d = u - 128.0;
-    let e = v - 128.0;
-    let r = c + 255.0 / 224.0 * 1.402 * e;
-    let g = c - 255.0 / 224.0 * (1.772 * 0.114 / 0.587 * d + 1.402 * 0.299 / 0.587 * e);
-    let b = c + 255.0 / 224.0 * 1.772 * d;
-    [r, g, b].map(|x| x.round().clamp(0.0, 255.0) as u8)
-}
-
-/// 8-bit RGB to BT.601 limited-range YCbCr (the inverse of [`yuv_to_rgb`]
-/// before rounding); the simulator and tests use it to make frames.
-pub fn rgb_to_yuv(rgb: [f64; 3]) -> [f64; 3] {
-    let [r, g, b] = rgb;
-    let y = 0.299 * r + 0.587 * g + 0.114 * b;
-    let u = (b - y) / 1.772;
-    let v = (r - y) / 1.402;
-    [16.0 + 219.0 / 255.0 * y, 128.0 + 224.0 / 255.0 * u, 128.0 + 224.0 / 255.0 * v]
 }
 
 /// The class lookup table shared by every backend.
@@ -208,7 +189,7 @@ impl ColourTable {
         let mut classes = vec![0u8; TABLE_LEN].into_boxed_slice();
         for (index, class) in classes.iter_mut().enumerate() {
             let (y, u, v) = bin_centre(index);
-            *class = classify_hsv(ranges, rgb_to_hsv(yuv_to_rgb(y, u, v)));
+            *class = classify_hsv(ranges, rgb_to_hsv(ycbcr_to_rgb(y, u, v)));
         }
         let chroma_bins = 1 << (2 * UV_BITS);
         let mut chroma_may_colour = vec![false; chroma_bins].into_boxed_slice();
@@ -290,7 +271,8 @@ mod tests {
     /// channel, then BT.601 limited-range YUV, rounded.
     fn seen(rgb: [u8; 3], gain: [f64; 3]) -> (u8, u8, u8) {
         let lit = [0, 1, 2].map(|i| (rgb[i] as f64 * gain[i]).clamp(0.0, 255.0));
-        let [y, u, v] = rgb_to_yuv(lit).map(|x| x.round().clamp(0.0, 255.0) as u8);
+        let [y, u, v] =
+            crate::video::yuv::rgb_to_ycbcr(lit).map(|x| x.round().clamp(0.0, 255.0) as u8);
         (y, u, v)
     }
 
@@ -355,14 +337,6 @@ mod tests {
         }
         // Greys never reach the big table.
         assert!(!table.chroma_may_colour(128, 128));
-    }
-
-    #[test]
-    fn yuv_rgb_conversions_invert_each_other() {
-        for rgb in [[220u8, 35, 35], [35, 200, 200], [128, 128, 128], [0, 0, 0], [255, 255, 255]] {
-            let [y, u, v] = rgb_to_yuv(rgb.map(|c| c as f64));
-            assert_eq!(yuv_to_rgb(y, u, v), rgb);
-        }
     }
 
     #[test]

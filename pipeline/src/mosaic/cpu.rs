@@ -8,6 +8,7 @@ use nadir_stitching::{MosaicCamera, MosaicLayout, PixelPoint};
 use super::{check_frames, MosaicImage};
 use crate::error::Error;
 use crate::frame::YuvFrame;
+use crate::video::yuv::ycbcr_to_rgb;
 
 /// Renders the mosaic of `frames` (one per camera, in `cameras`' order)
 /// into `out`, which is resized to the layout (its buffer is reused).
@@ -85,43 +86,10 @@ fn bilinear(plane: &[u8], stride: usize, w: usize, h: usize, x: f64, y: f64) -> 
     top + fy * (bottom - top)
 }
 
-/// BT.601 limited range Y, Cb, Cr (any real values) to 8-bit RGB, rounded
-/// half up and clamped: the coefficients of
-/// [`crate::video::yuv::ycbcr_to_rgb_bt601`].
-pub fn ycbcr_to_rgb(y: f64, cb: f64, cr: f64) -> [u8; 3] {
-    let y = (y - 16.0) * (255.0 / 219.0);
-    let cb = (cb - 128.0) * (255.0 / 224.0);
-    let cr = (cr - 128.0) * (255.0 / 224.0);
-    let r = y + 1.402 * cr;
-    let g = y - 0.344_136 * cb - 0.714_136 * cr;
-    let b = y + 1.772 * cb;
-    [r, g, b].map(|x| (x + 0.5).floor().clamp(0.0, 255.0) as u8)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::frame::OwnedYuvFrame;
-    use crate::video::yuv::ycbcr_to_rgb_bt601;
-
-    #[test]
-    fn float_conversion_equals_the_decoders_on_whole_levels() {
-        for y in (16..=235).step_by(7) {
-            for cb in (16..=240).step_by(11) {
-                for cr in (16..=240).step_by(13) {
-                    let want = ycbcr_to_rgb_bt601(y, cb, cr);
-                    let got = ycbcr_to_rgb(y as f64, cb as f64, cr as f64);
-                    for (g, w) in got.iter().zip(want) {
-                        // Ties round half up here, half away from zero there.
-                        assert!(
-                            (*g as i32 - w as i32).abs() <= 1,
-                            "{y} {cb} {cr}: {got:?} {want:?}"
-                        );
-                    }
-                }
-            }
-        }
-    }
 
     #[rustfmt::skip]
     const LUMA_4X2: [u8; 8] = [

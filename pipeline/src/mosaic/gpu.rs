@@ -23,6 +23,7 @@ use wgpu::util::DeviceExt;
 use super::params::{pack_planes, GpuCameraParams, GpuMosaicParams, PlaneOffsets};
 use super::MosaicImage;
 use crate::error::Error;
+use crate::frame::copy_plane_rows;
 use crate::frame::YuvFrame;
 
 /// The WGSL source, validated by naga in this module's tests.
@@ -344,15 +345,7 @@ fn pack_frame(frame: &YuvFrame<'_>, offsets: PlaneOffsets, staging: &mut [u8]) {
         (frame.v, frame.uv_stride, w / 2, h / 2, offsets.v),
     ];
     for (plane, stride, row_len, rows, start) in planes {
-        if stride == row_len {
-            staging[start..start + row_len * rows].copy_from_slice(&plane[..row_len * rows]);
-        } else {
-            for r in 0..rows {
-                let dst = start + r * row_len;
-                staging[dst..dst + row_len]
-                    .copy_from_slice(&plane[r * stride..r * stride + row_len]);
-            }
-        }
+        copy_plane_rows(&mut staging[start..], row_len, plane, stride, row_len, rows);
     }
 }
 

@@ -17,7 +17,7 @@
 //!   resolution, chroma at half resolution with chroma sample (i, j)
 //!   centred on luma (2i + 0.5, 2j + 0.5) (markers.md pixel centres);
 //! - colour: the weighted mean of Y, Cb, Cr, converted with BT.601 limited
-//!   range to 8-bit RGB ([`cpu::ycbcr_to_rgb`]), rounded half up;
+//!   range to 8-bit RGB ([`crate::video::yuv::ycbcr_to_rgb`]), rounded half up;
 //! - output: RGBA8, rows top to bottom, A = 255 where at least one camera
 //!   sees the pixel; a pixel no camera sees is [`BACKGROUND_RGBA`]
 //!   (black, alpha 0);

@@ -239,10 +239,7 @@ impl H264Writer {
 /// Copies a tightly packed plane into a frame plane whose rows may be padded.
 fn copy_plane(frame: &mut frame::Video, plane: usize, src: &[u8], width: usize, height: usize) {
     let stride = frame.stride(plane);
-    let dst = frame.data_mut(plane);
-    for (row, src_row) in src.chunks_exact(width).take(height).enumerate() {
-        dst[row * stride..row * stride + width].copy_from_slice(src_row);
-    }
+    crate::frame::copy_plane_rows(frame.data_mut(plane), stride, src, width, width, height);
 }
 
 #[cfg(test)]

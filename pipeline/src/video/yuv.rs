@@ -102,7 +102,7 @@ impl Yuv420Image {
         for v in 0..h {
             for u in 0..w {
                 let c = (v / 2) * (w / 2) + u / 2;
-                let px = ycbcr_to_rgb_bt601(self.y[v * w + u], self.u[c], self.v[c]);
+                let px = ycbcr_to_rgb(self.y[v * w + u].into(), self.u[c].into(), self.v[c].into());
                 rgb.data[(v * w + u) * 3..(v * w + u) * 3 + 3].copy_from_slice(&px);
             }
         }
@@ -116,15 +116,29 @@ pub fn luma_bt601(r: i32, g: i32, b: i32) -> u8 {
     (((66 * r + 129 * g + 25 * b + 128) >> 8) + 16) as u8
 }
 
-/// One BT.601 limited-range Y, Cb, Cr sample to 8-bit RGB (clamped).
-pub fn ycbcr_to_rgb_bt601(y: u8, cb: u8, cr: u8) -> [u8; 3] {
-    let y = (y as f32 - 16.0) * (255.0 / 219.0);
-    let cb = (cb as f32 - 128.0) * (255.0 / 224.0);
-    let cr = (cr as f32 - 128.0) * (255.0 / 224.0);
-    let r = y + 1.402 * cr;
-    let g = y - 0.344_136 * cb - 0.714_136 * cr;
-    let b = y + 1.772 * cb;
-    [r, g, b].map(|x| x.round().clamp(0.0, 255.0) as u8)
+/// BT.601 limited-range Y, Cb, Cr (any real values: decoded levels, or
+/// interpolated ones) to 8-bit RGB, rounded half up and clamped: the one
+/// YCbCr -> RGB conversion of nadir (the colour table, the mosaic's CPU
+/// reference, pictures; `shaders/mosaic.wgsl` follows it on the GPU).
+pub fn ycbcr_to_rgb(y: f64, cb: f64, cr: f64) -> [u8; 3] {
+    let c = 255.0 / 219.0 * (y - 16.0);
+    let d = 255.0 / 224.0 * (cb - 128.0);
+    let e = 255.0 / 224.0 * (cr - 128.0);
+    let r = c + 1.402 * e;
+    let g = c - (1.772 * 0.114 / 0.587 * d + 1.402 * 0.299 / 0.587 * e);
+    let b = c + 1.772 * d;
+    [r, g, b].map(|x| (x + 0.5).floor().clamp(0.0, 255.0) as u8)
+}
+
+/// 8-bit RGB to BT.601 limited-range Y, Cb, Cr, exact (unrounded): the
+/// inverse of [`ycbcr_to_rgb`] before its rounding, and the oracle of the
+/// integer path of [`Yuv420Image::from_rgb_bt601`].
+pub fn rgb_to_ycbcr(rgb: [f64; 3]) -> [f64; 3] {
+    let [r, g, b] = rgb;
+    let y = 0.299 * r + 0.587 * g + 0.114 * b;
+    let u = (b - y) / 1.772;
+    let v = (r - y) / 1.402;
+    [16.0 + 219.0 / 255.0 * y, 128.0 + 224.0 / 255.0 * u, 128.0 + 224.0 / 255.0 * v]
 }
 
 #[cfg(test)]
@@ -133,9 +147,19 @@ mod tests {
 
     /// Exact BT.601 limited range, the scalar oracle of the integer path.
     fn exact(rgb: [u8; 3]) -> [f64; 3] {
-        let [r, g, b] = rgb.map(|x| x as f64 / 255.0);
-        let y = 0.299 * r + 0.587 * g + 0.114 * b;
-        [16.0 + 219.0 * y, 128.0 + 224.0 * (b - y) / 1.772, 128.0 + 224.0 * (r - y) / 1.402]
+        rgb_to_ycbcr(rgb.map(f64::from))
+    }
+
+    #[test]
+    fn the_exact_conversions_invert_each_other() {
+        for rgb in [[220u8, 35, 35], [35, 200, 200], [128, 128, 128], [0, 0, 0], [255, 255, 255]] {
+            let [y, u, v] = rgb_to_ycbcr(rgb.map(f64::from));
+            assert_eq!(ycbcr_to_rgb(y, u, v), rgb);
+        }
+        // Out of range levels clamp; ties round up.
+        assert_eq!(ycbcr_to_rgb(0.0, 128.0, 128.0), [0, 0, 0]);
+        assert_eq!(ycbcr_to_rgb(255.0, 128.0, 128.0), [255, 255, 255]);
+        assert_eq!(ycbcr_to_rgb(16.0 + 0.5 * 219.0 / 255.0, 128.0, 128.0), [1, 1, 1]);
     }
 
     #[test]
