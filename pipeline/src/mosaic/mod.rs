@@ -50,7 +50,8 @@ mod image;
 // Part of it (plane packing, the uniforms) serves only the GPU kernel.
 #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
 mod params;
-#[cfg(all(test, feature = "gpu"))]
+pub mod table;
+#[cfg(test)]
 mod testkit;
 
 pub use cpu::render_mosaic_cpu;
@@ -58,6 +59,7 @@ pub use cpu::render_mosaic_cpu;
 pub use gpu::MosaicKernel;
 pub use image::MosaicImage;
 pub use nadir_stitching::{MosaicCamera, MosaicLayout};
+pub use table::{CameraGains, GainEstimate, WarpTable};
 
 pub(crate) use error::check_frames;
 

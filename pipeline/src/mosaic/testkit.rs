@@ -10,10 +10,12 @@ use nadir_stitching::{Camera, FloorPoint, MosaicCamera, MosaicLayout, PixelPoint
 
 use super::MosaicImage;
 use crate::frame::OwnedYuvFrame;
+#[cfg(feature = "gpu")]
 use crate::gpu::GpuContext;
 use crate::video::{RgbImage, Yuv420Image};
 
 /// One device for every test in the process (lavapipe is slow to open).
+#[cfg(feature = "gpu")]
 pub fn gpu() -> &'static GpuContext {
     static CONTEXT: OnceLock<GpuContext> = OnceLock::new();
     CONTEXT.get_or_init(|| match GpuContext::new() {

@@ -1,0 +1,80 @@
+//! The floor mosaic of the built-in default scene (4 x 1280x720, frame
+//! 150) at 1 cm per pixel: the table warp on one core against the
+//! per-pixel model evaluation it replaces (CPU reference and the GPU
+//! kernel on lavapipe here), side by side in one run.
+//!
+//!     cargo bench --bench mosaic
+
+use std::path::Path;
+use std::time::Instant;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use nadir::pipeline::frame::OwnedYuvFrame;
+use nadir::pipeline::gpu::GpuContext;
+use nadir::pipeline::mosaic::{render_mosaic_cpu, MosaicImage, MosaicKernel, WarpTable};
+use nadir::pipeline::video::{RgbImage, Yuv420Image};
+use nadir::sim::{CameraRenderer, Scene, SimModel};
+use nadir::stitching::{MosaicCamera, MosaicLayout};
+
+fn mosaic(c: &mut Criterion) {
+    let scene = Scene::default_scene();
+    let model = SimModel::new(&scene, 1, Path::new("<default>")).expect("the default scene");
+    let frames: Vec<Yuv420Image> = (0..model.cameras.len())
+        .map(|camera| {
+            let mut renderer = CameraRenderer::new(&model, camera);
+            let mut rgb = RgbImage::new(1, 1);
+            renderer.render_frame(150, &mut rgb);
+            Yuv420Image::from_rgb_bt601(&rgb).expect("even frame size")
+        })
+        .collect();
+    let cameras: Vec<MosaicCamera> = model
+        .cameras
+        .iter()
+        .map(|c| MosaicCamera::from_camera(&c.name, &c.camera).expect("a ceiling camera"))
+        .collect();
+    let layout = MosaicLayout::around_cameras(&cameras, 0.01, 0.0).expect("a layout");
+    let built = Instant::now();
+    let table = WarpTable::new(&layout, &cameras).expect("a table");
+    eprintln!(
+        "mosaic {}x{} from {} cameras; table built in {:.0} ms",
+        table.width,
+        table.height,
+        cameras.len(),
+        built.elapsed().as_secs_f64() * 1e3
+    );
+    let views: Vec<_> = frames.iter().map(|f| Some(f.as_frame())).collect();
+    let plain: Vec<_> = frames.iter().map(|f| f.as_frame()).collect();
+    let gains = table.measure_overlaps(&views).expect("frames fit").solve();
+    let mut group = c.benchmark_group("mosaic_default_scene_1cm");
+    group.sample_size(20);
+    let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
+    group.bench_function("table_warp_one_core", |b| {
+        b.iter(|| table.warp(&views, &gains, &mut out).expect("frames fit"))
+    });
+    group.bench_function("measure_overlaps", |b| {
+        b.iter(|| table.measure_overlaps(&views).expect("frames fit").solve())
+    });
+    group.sample_size(10);
+    let mut image = MosaicImage::default();
+    group.bench_function("per_pixel_model_cpu_reference", |b| {
+        b.iter(|| render_mosaic_cpu(&layout, &cameras, &plain, &mut image).expect("frames fit"))
+    });
+    match GpuContext::new() {
+        Ok(context) => {
+            let mut kernel =
+                MosaicKernel::new(context.device(), &layout, &cameras).expect("kernel");
+            group.bench_function("per_pixel_model_gpu", |b| {
+                b.iter(|| {
+                    kernel
+                        .render(context.device(), context.queue(), &plain, &mut image)
+                        .expect("frames fit")
+                })
+            });
+        }
+        Err(e) => eprintln!("GPU mosaic skipped: {e}"),
+    }
+    group.finish();
+}
+
+criterion_group!(benches, mosaic);
+criterion_main!(benches);
