@@ -45,9 +45,22 @@ fn mosaic(c: &mut Criterion) {
     let views: Vec<_> = frames.iter().map(|f| Some(f.as_frame())).collect();
     let plain: Vec<_> = frames.iter().map(|f| f.as_frame()).collect();
     let gains = table.measure_overlaps(&views).expect("frames fit").solve();
+    // CPU time of this thread, which other load on a shared machine does
+    // not inflate the way it does wall time.
+    let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
+    let runs = 40;
+    let cpu = thread_cpu_s();
+    for _ in 0..runs {
+        table.warp(&views, &gains, &mut out).expect("frames fit");
+    }
+    if let (Some(before), Some(after)) = (cpu, thread_cpu_s()) {
+        eprintln!(
+            "table warp: {:.2} ms of thread CPU time per mosaic",
+            (after - before) / runs as f64 * 1e3
+        );
+    }
     let mut group = c.benchmark_group("mosaic_default_scene_1cm");
     group.sample_size(20);
-    let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
     group.bench_function("table_warp_one_core", |b| {
         b.iter(|| table.warp(&views, &gains, &mut out).expect("frames fit"))
     });
@@ -74,6 +87,13 @@ fn mosaic(c: &mut Criterion) {
         Err(e) => eprintln!("GPU mosaic skipped: {e}"),
     }
     group.finish();
+}
+
+/// This thread's time on a CPU, seconds (Linux: /proc/thread-self/schedstat).
+fn thread_cpu_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
 }
 
 criterion_group!(benches, mosaic);

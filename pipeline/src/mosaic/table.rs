@@ -300,8 +300,9 @@ fn sample_q8(plane: &[u8], stride: usize, width: u32, height: u32, tap: &Tap) ->
 #[inline]
 fn luma_gain(gain: CameraGains, v_q8: u32) -> u32 {
     let black = 16 * 256;
-    let g = gain.luma_q8 as i64;
-    (black as i64 + ((v_q8 as i64 - black as i64) * g >> 8)).clamp(0, 255 * 256) as u32
+    // (65280 - 4096) * 512 fits an i32.
+    let g = gain.luma_q8 as i32;
+    (black + (((v_q8 as i32 - black) * g) >> 8)).clamp(0, 255 * 256) as u32
 }
 
 /// Chroma with a camera's offset, 1/256 levels.
