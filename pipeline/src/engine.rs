@@ -78,6 +78,8 @@ pub struct Pipeline {
     camera_names: Vec<String>,
     /// Each camera's `video` from the rig.
     camera_videos: Vec<String>,
+    /// The ceiling cameras' calibrations (rig index), for the mosaic view.
+    ceiling_calibrations: Vec<(usize, nadir_stitching::CameraCalibration)>,
     /// Each camera's image size from its camera_info: frames of another
     /// size would be mapped through the wrong model.
     image_sizes: Vec<Option<(u32, u32)>>,
@@ -186,7 +188,14 @@ impl Pipeline {
             .iter()
             .map(|c| c.intrinsics.as_ref().map(|i| (i.width, i.height)))
             .collect();
+        let ceiling_calibrations = rig
+            .cameras
+            .iter()
+            .enumerate()
+            .filter_map(|(index, c)| Some((index, calibration.calibration(&c.name)?.clone())))
+            .collect();
         Ok(Self {
+            ceiling_calibrations,
             camera_videos: rig.cameras.iter().map(|c| c.video.clone()).collect(),
             image_sizes,
             assembler: FrameSetAssembler::new(camera_names.len(), 1.0 / 30.0),
@@ -210,6 +219,31 @@ impl Pipeline {
     /// Each camera's name and `video` source, in rig order.
     pub fn sources(&self) -> Vec<(String, String)> {
         self.camera_names.iter().cloned().zip(self.camera_videos.iter().cloned()).collect()
+    }
+
+    /// The floor models of the cameras a mosaic can show (rig index, model):
+    /// the ceiling cameras with camera_info (its image size); a camera
+    /// without one is left out, with a warning.
+    pub fn mosaic_cameras(&self) -> Result<Vec<(usize, nadir_stitching::MosaicCamera)>, Error> {
+        let mut cameras = Vec::new();
+        for (index, calibration) in &self.ceiling_calibrations {
+            let Some((width, height)) = self.image_size(*index) else {
+                tracing::warn!(
+                    "camera {:?} has no camera_info: the mosaic view leaves it out (it needs the image size)",
+                    self.camera_names[*index]
+                );
+                continue;
+            };
+            let model =
+                nadir_stitching::MosaicCamera::from_calibration(calibration, width, height)?;
+            cameras.push((*index, model));
+        }
+        if cameras.is_empty() {
+            return Err(Error::Mosaic {
+                reason: "no ceiling camera with camera_info to draw".into(),
+            });
+        }
+        Ok(cameras)
     }
 
     /// Camera `camera`'s image size per its camera_info, if it has one.

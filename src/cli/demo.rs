@@ -61,25 +61,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         dry_run: false,
     })?;
     let poses = args.dir.join("poses.jsonl");
-    let (stats, _, _) = run_cmd::run_rig(&run_cmd::Args {
-        rig: rig.clone(),
-        out: Some(poses.clone()),
-        append: false,
-        out_rotate: None,
-        backend: run_cmd::Backend::Auto,
-        realtime: false,
-        gpu_sets_in_flight: 3,
-        decoder_threads: 1,
-        deblock: false,
-        stall_timeout_ms: 500,
-        network_timeout_ms: 5000,
-        max_frame_sets: None,
-        accept_flagged: false,
-        loop_files: false,
-        status_interval: None,
-        trace: None,
-        quiet: false,
-    })?;
+    // The poses, and a snapshot of the stitched floor view every 5 s.
+    let mut run_args = run_cmd::Args::defaults(&rig);
+    run_args.out = Some(poses.clone());
+    run_args.snapshot = Some(args.dir.join("mosaic"));
+    run_args.every = 5.0;
+    let (stats, _, _) = run_cmd::run_rig(&run_args)?;
     let lines = read_poses(&poses)?;
     let last_frame = lines.iter().map(|l| l.frame).max().unwrap_or(0);
     println!("last frame set's pose lines ({}):", poses.display());

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
+pub mod mosaic;
 pub mod run;
 pub mod sim;
 
@@ -41,6 +42,7 @@ pub enum Command {
     Sim(sim::Args),
     Calibrate(calibrate::Args),
     Run(run::Args),
+    Mosaic(mosaic::Args),
     Demo(demo::Args),
     Bench(bench::Args),
     Score(demo::ScoreArgs),
@@ -58,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Sim(args) => sim::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Run(args) => run::run(args),
+        Command::Mosaic(args) => mosaic::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Score(args) => demo::score_command(args),
         Command::Bench(args) => bench::run(args),

@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nadir::pipeline::detect::BackendChoice;
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
 use nadir::pipeline::ingest::SourceOptions;
+use nadir::pipeline::mosaic::view::MosaicSettings;
 use nadir::pipeline::runner::{self, CameraEnd, RunOptions, RunStats};
 use nadir::pipeline::sink::{PoseWriter, RotateLimit, SinkOptions};
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -114,9 +115,89 @@ pub struct Args {
     /// ui.perfetto.dev or chrome://tracing.
     #[arg(long, value_name = "FILE")]
     pub trace: Option<PathBuf>,
+    /// Also write the stitched floor view: every camera warped onto the
+    /// floor through its calibration, blended across the seams, with each
+    /// track's ring, heading arrow, trail and id and the time drawn on, as
+    /// H.264 MP4. It runs in a thread of its own and never holds up a pose
+    /// line: a view still busy skips a frame set (counted in the summary,
+    /// repeated in the video so that its time stays the run's).
+    #[arg(long, value_name = "FILE.mp4")]
+    pub mosaic: Option<PathBuf>,
+    /// Floor metres per pixel of the mosaic view (0.01: 1 cm).
+    #[arg(long, default_value_t = 0.01, value_name = "METRES")]
+    pub mosaic_scale: f64,
+    /// Frames per second of the mosaic view (stream time).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub mosaic_fps: u32,
+    /// Write PNG snapshots of the mosaic view into DIR (with or without
+    /// --mosaic), one every --every seconds of stream time.
+    #[arg(long, value_name = "DIR")]
+    pub snapshot: Option<PathBuf>,
+    /// Seconds of stream time between --snapshot pictures.
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    pub every: f64,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Set by `nadir mosaic`: the view alone, every frame set drawn (none
+    /// skipped), its tracks drawn if true.
+    #[arg(skip)]
+    pub view_only: Option<bool>,
+}
+
+impl Args {
+    /// `nadir run RIG` with every option at its default.
+    pub fn defaults(rig: &std::path::Path) -> Self {
+        #[derive(clap::Parser)]
+        struct Line {
+            #[command(flatten)]
+            args: Args,
+        }
+        let line = [std::ffi::OsString::from("nadir"), rig.as_os_str().to_owned()];
+        <Line as clap::Parser>::parse_from(line).args
+    }
+
+    /// `nadir run`'s arguments for `nadir mosaic`: poses to nowhere, the
+    /// view lossless.
+    pub fn for_mosaic(mosaic: &super::mosaic::Args) -> Self {
+        let mut args = Self::defaults(&mosaic.rig);
+        args.out = Some(PathBuf::from("/dev/null"));
+        args.mosaic = mosaic.out.clone();
+        args.mosaic_scale = mosaic.scale;
+        args.mosaic_fps = mosaic.fps;
+        args.snapshot = mosaic.snapshot.clone();
+        args.every = mosaic.every;
+        args.view_only = Some(mosaic.tracks);
+        args
+    }
+
+    /// The mosaic view these arguments ask for, if any.
+    pub fn mosaic_settings(&self) -> anyhow::Result<Option<MosaicSettings>> {
+        if self.mosaic.is_none() && self.snapshot.is_none() {
+            return Ok(None);
+        }
+        if !(self.mosaic_scale.is_finite() && self.mosaic_scale > 0.0) {
+            anyhow::bail!(
+                "--mosaic-scale must be a positive number of metres, got {}",
+                self.mosaic_scale
+            );
+        }
+        if self.mosaic_fps == 0 || self.mosaic_fps > 120 {
+            anyhow::bail!("--mosaic-fps must be 1 to 120, got {}", self.mosaic_fps);
+        }
+        if !(self.every.is_finite() && self.every > 0.0) {
+            anyhow::bail!("--every must be a positive number of seconds, got {}", self.every);
+        }
+        Ok(Some(MosaicSettings {
+            video: self.mosaic.clone(),
+            snapshots: self.snapshot.clone(),
+            snapshot_every_s: self.every,
+            metres_per_px: self.mosaic_scale,
+            fps: self.mosaic_fps,
+            overlays: self.view_only.unwrap_or(true),
+            lossless: self.view_only.is_some(),
+        }))
+    }
 }
 
 /// Detection backends.
@@ -138,6 +219,11 @@ impl From<Backend> for BackendChoice {
             Backend::Auto => BackendChoice::Auto,
         }
     }
+}
+
+/// Runs `nadir mosaic` (the arguments from [`Args::for_mosaic`]).
+pub fn run_view(args: Args) -> anyhow::Result<ExitCode> {
+    run(args)
 }
 
 /// Runs `nadir run`.
@@ -176,6 +262,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         max_frame_sets: args.max_frame_sets,
         gpu_sets_in_flight: args.gpu_sets_in_flight,
         loop_files: args.loop_files,
+        mosaic: args.mosaic_settings()?,
         ..RunOptions::default()
     };
     if let Some(seconds) = args.status_interval {
@@ -378,4 +465,10 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
         latency(50.0),
         latency(99.0),
     );
+    if let Some(mosaic) = &stats.mosaic {
+        eprintln!(
+            "  mosaic view: {} video frames, {} snapshots, {} frame sets skipped while it was busy",
+            mosaic.frames, mosaic.snapshots, mosaic.dropped
+        );
+    }
 }

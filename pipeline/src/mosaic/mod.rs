@@ -48,11 +48,15 @@ mod error;
 pub mod gpu;
 mod image;
 // Part of it (plane packing, the uniforms) serves only the GPU kernel.
+#[cfg(feature = "video")]
+pub mod draw;
 #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
 mod params;
 pub mod table;
 #[cfg(test)]
 mod testkit;
+#[cfg(feature = "video")]
+pub mod view;
 
 pub use cpu::render_mosaic_cpu;
 #[cfg(feature = "gpu")]

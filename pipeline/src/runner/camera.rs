@@ -24,7 +24,8 @@ pub(super) enum CameraMessage {
 /// detected in the camera's thread) or its frame (GPU backend, detected in
 /// one batch per set).
 pub(super) enum Payload {
-    Table(BlobTable),
+    /// The table, and the frame itself when the mosaic view wants it.
+    Table(BlobTable, Option<DecodedFrame>),
     Frame(DecodedFrame),
 }
 
@@ -130,6 +131,9 @@ pub(super) struct CameraSetup {
     /// The run's clock origin: live frames are stamped on this clock
     /// ([`LiveClock`]).
     pub(super) clock_origin: Instant,
+    /// The mosaic view's period, when there is a view: frames of a new
+    /// period go to it with their tables.
+    pub(super) mosaic_period_s: Option<f64>,
     /// Where a live camera posts its declared frame rate (f64 bits) on
     /// connecting.
     pub(super) fps_slot: Arc<AtomicU64>,
@@ -293,6 +297,8 @@ struct CameraWorker {
     /// Files in a loop: the offset of this pass's times, the last time sent.
     replay_offset_s: f64,
     last_file_t_s: Option<f64>,
+    /// The mosaic view's period of the last frame kept for it.
+    last_mosaic_tick: Option<i64>,
 }
 
 impl CameraWorker {
@@ -315,6 +321,7 @@ impl CameraWorker {
             first_size: None,
             replay_offset_s: 0.0,
             last_file_t_s: None,
+            last_mosaic_tick: None,
         };
         worker.connected();
         Some(worker)
@@ -361,7 +368,8 @@ impl CameraWorker {
         } else {
             *self.last_file_t_s.insert(file_t_s)
         };
-        let payload = self.payload(frame)?;
+        let for_view = self.mosaic_tick(t_s);
+        let payload = self.payload(frame, for_view)?;
         let detect_s = delivered.elapsed().as_secs_f64();
         Ok(Some((CameraMessage::Frame { t_s, payload, delivered, decode_s, detect_s }, t_s)))
     }
@@ -421,15 +429,25 @@ impl CameraWorker {
     }
 
     /// The frame's blob table (detected here) or the frame itself.
-    fn payload(&mut self, frame: DecodedFrame) -> Result<Payload, CameraEnd> {
-        let view = frame.as_yuv();
-        if let Err(e) = view.validate() {
+    /// Whether the mosaic view wants this frame: the first of each of its
+    /// periods (every camera keeps the frames of the same periods).
+    fn mosaic_tick(&mut self, t_s: f64) -> bool {
+        let Some(period) = self.setup.mosaic_period_s else { return false };
+        let tick = (t_s / period + 1e-6).floor() as i64;
+        self.last_mosaic_tick.replace(tick) != Some(tick)
+    }
+
+    fn payload(&mut self, frame: DecodedFrame, for_view: bool) -> Result<Payload, CameraEnd> {
+        if let Err(e) = frame.as_yuv().validate() {
             return Err(CameraEnd::Failed(format!("frame {}: {e}", frame.index)));
         }
         let camera = self.setup.camera;
         let _span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         Ok(match &mut self.setup.detect {
-            Some(detector) => Payload::Table(detector.detect_frame(camera, &view)),
+            Some(detector) => {
+                let table = detector.detect_frame(camera, &frame.as_yuv());
+                Payload::Table(table, for_view.then_some(frame))
+            }
             None => Payload::Frame(frame),
         })
     }

@@ -25,7 +25,9 @@ use crate::detect::backend::CameraFrame;
 use crate::detect::{ColourTable, CpuBackend};
 use crate::engine::{Pipeline, TrackedSet};
 use crate::error::Error;
-use crate::ingest::{SourceOptions, VideoSource};
+use crate::ingest::{DecodedFrame, SourceOptions, VideoSource};
+use crate::mosaic::draw::Trails;
+use crate::mosaic::view::{MosaicJob, MosaicRecorder, MosaicSettings, MosaicStats};
 use crate::sink::PoseWriter;
 
 mod camera;
@@ -55,6 +57,8 @@ pub struct RunOptions {
     /// Files start over at their end, their times running on, until a
     /// stop (demos, soak tests).
     pub loop_files: bool,
+    /// The mosaic view (video, snapshots), if any.
+    pub mosaic: Option<MosaicSettings>,
 }
 
 impl Default for RunOptions {
@@ -67,6 +71,7 @@ impl Default for RunOptions {
             max_frame_sets: None,
             gpu_sets_in_flight: 3,
             loop_files: false,
+            mosaic: None,
         }
     }
 }
@@ -136,6 +141,8 @@ pub struct RunStats {
     pub stopped: bool,
     /// Frames dropped because they came after a later frame set was tracked.
     pub out_of_order: u64,
+    /// What the mosaic view wrote and dropped, when there was one.
+    pub mosaic: Option<MosaicStats>,
 }
 
 impl RunStats {
@@ -262,6 +269,15 @@ pub fn run(
     let detect_in_cameras = pipeline.detects_singly()?;
     let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
     let period_s = 1.0 / file_fps.unwrap_or(30.0);
+    let (recorder, view_cameras) = match &options.mosaic {
+        Some(settings) => {
+            let cameras = pipeline.mosaic_cameras()?;
+            let rig_order = cameras.iter().map(|(camera, _)| *camera).collect();
+            let models = cameras.into_iter().map(|(_, model)| model).collect();
+            (Some(MosaicRecorder::start(settings.clone(), models)?), rig_order)
+        }
+        None => (None, Vec::new()),
+    };
     let plan = CameraPlan {
         sources,
         live: &live,
@@ -271,6 +287,7 @@ pub fn run(
         expected_sizes: (0..sources.len()).map(|c| pipeline.image_size(c)).collect(),
         queue_depth: live_queue_depth(options, period_s),
         stop: &stop,
+        mosaic_period_s: options.mosaic.as_ref().map(|m| 1.0 / f64::from(m.fps.max(1))),
     };
     let mut cameras = plan.spawn(opened);
     if cameras.receivers.iter().all(Option::is_none) {
@@ -297,20 +314,35 @@ pub fn run(
             newest_track: None,
             progress: &mut progress,
             deliveries: VecDeque::new(),
+            view: recorder.map(|recorder| View {
+                recorder,
+                cameras: view_cameras,
+                pending: VecDeque::new(),
+                trails: Trails::default(),
+            }),
         },
         cameras: &mut cameras,
         options,
         stop: &stop,
         stats: &mut stats,
         stopping: None,
+        submitted: 0,
     };
     let result = coordinator.run(pipeline);
     let stopping = coordinator.stopping;
+    let view = coordinator.writer.view.take();
     stats.stopped = stop.load(Ordering::Relaxed);
     stop.store(true, Ordering::Relaxed);
     cameras.join(sources, stopping.unwrap_or_else(Instant::now) + CAMERA_STOP_GRACE);
     for (camera, counter) in cameras.drop_counters.iter().enumerate() {
         stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
+    }
+    if let Some(view) = view {
+        match view.recorder.finish() {
+            Ok(mosaic) => stats.mosaic = Some(mosaic),
+            Err(e) if result.is_ok() => return Err(e),
+            Err(e) => tracing::error!("mosaic view: {e}"),
+        }
     }
     stats.wall_s = started.elapsed().as_secs_f64();
     result.map(|()| stats)
@@ -372,6 +404,7 @@ struct CameraPlan<'a> {
     expected_sizes: Vec<Option<(u32, u32)>>,
     queue_depth: usize,
     stop: &'a Arc<AtomicBool>,
+    mosaic_period_s: Option<f64>,
 }
 
 /// The camera threads of a run and what the coordinator reads of them.
@@ -435,6 +468,7 @@ impl CameraPlan<'_> {
                 replay,
                 clock_origin,
                 fps_slot: threads.live_fps[camera].clone(),
+                mosaic_period_s: self.mosaic_period_s,
             };
             let (stop, oldest) = (self.stop.clone(), receiver.clone());
             let dropped = threads.drop_counters[camera].clone();
@@ -491,6 +525,8 @@ struct Coordinator<'a, P: FnMut(Progress<'_>)> {
     stats: &'a mut RunStats,
     /// When the stop came: cameras have CAMERA_STOP_GRACE from then to end.
     stopping: Option<Instant>,
+    /// Frame sets handed to the pipeline: the next one's number.
+    submitted: u64,
 }
 
 impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
@@ -621,6 +657,7 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
     fn submit(&mut self, pipeline: &mut Pipeline, set: AssembledSet<Arrival>) -> Result<(), Error> {
         let mut tables = Vec::new();
         let mut frames = Vec::new();
+        let mut view_frames = Vec::new();
         let mut oldest_delivery: Option<Instant> = None;
         for (camera, member) in set.members.into_iter().enumerate() {
             let Some(Arrival { payload, delivered }) = member else {
@@ -632,7 +669,12 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
             };
             oldest_delivery = Some(oldest_delivery.map_or(delivered, |o| o.min(delivered)));
             match payload {
-                Payload::Table(table) => tables.push(table),
+                Payload::Table(table, view) => {
+                    tables.push(table);
+                    if let Some(view) = view {
+                        view_frames.push((camera, view));
+                    }
+                }
                 Payload::Frame(frame) => frames.push((camera, frame)),
             }
         }
@@ -641,8 +683,15 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
             .iter()
             .map(|(camera, f)| CameraFrame { camera: *camera, frame: f.as_yuv() })
             .collect();
-        // The planes are on the device once this returns: the frames can go.
+        // The planes are on the device once this returns: the frames can go,
+        // or on to the mosaic view.
         pipeline.submit_set(set.t_s, tables, &views)?;
+        drop(views);
+        view_frames.extend(frames);
+        if let Some(view) = &mut self.writer.view {
+            view.hold(self.submitted, set.t_s, view_frames);
+        }
+        self.submitted += 1;
         Ok(())
     }
 }
@@ -661,6 +710,51 @@ struct SetWriter<'a, P: FnMut(Progress<'_>)> {
     /// Per set submitted and not yet written, in order: its oldest frame's
     /// delivery and the cameras whose frames the backend detects.
     deliveries: VecDeque<(Option<Instant>, Vec<usize>)>,
+    /// The mosaic view, when there is one.
+    view: Option<View>,
+}
+
+/// The mosaic view of a run and the frame sets it waits to see tracked.
+struct View {
+    recorder: MosaicRecorder,
+    /// The rig index of each of the view's cameras.
+    cameras: Vec<usize>,
+    /// Frame sets due for the view, by number, until their lines come.
+    pending: VecDeque<(u64, MosaicJob)>,
+    /// Every set's positions, for the trails.
+    trails: Trails,
+}
+
+impl View {
+    /// Keeps a due set's frames (rig camera, frame) until it is tracked.
+    fn hold(&mut self, number: u64, t_s: f64, frames: Vec<(usize, DecodedFrame)>) {
+        if frames.is_empty() || !self.recorder.take_due(t_s) {
+            return;
+        }
+        let mut by_camera: Vec<Option<DecodedFrame>> =
+            (0..self.cameras.len()).map(|_| None).collect();
+        for (camera, frame) in frames {
+            if let Some(slot) = self.cameras.iter().position(|&c| c == camera) {
+                by_camera[slot] = Some(frame);
+            }
+        }
+        let job = MosaicJob { t_s, frames: by_camera, lines: Vec::new(), trails: Vec::new() };
+        self.pending.push_back((number, job));
+    }
+
+    /// Offers the held set `tracked` is, with its lines.
+    fn tracked(&mut self, tracked: &TrackedSet) {
+        self.trails.add(tracked.t_s, &tracked.lines);
+        while self.pending.front().is_some_and(|(number, _)| *number < tracked.frame) {
+            self.pending.pop_front();
+        }
+        if self.pending.front().is_some_and(|(number, _)| *number == tracked.frame) {
+            let (_, mut job) = self.pending.pop_front().expect("checked above");
+            job.lines = tracked.lines.clone();
+            job.trails = self.trails.snapshot();
+            self.recorder.offer(job);
+        }
+    }
 }
 
 impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
@@ -676,6 +770,9 @@ impl<P: FnMut(Progress<'_>)> SetWriter<'_, P> {
         self.sink.write_frame_set(&tracked.lines)?;
         self.written.advance(tracked.t_s);
         drop(write_span);
+        if let Some(view) = &mut self.view {
+            view.tracked(&tracked);
+        }
         let latency = oldest_delivery.map(|d| d.elapsed());
         if let Some(latency) = latency {
             stats.latency.record(latency);

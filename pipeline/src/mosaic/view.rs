@@ -1,0 +1,267 @@
+//! The mosaic view of a run: frame sets warped through the [`WarpTable`],
+//! tracks drawn on, written as H.264 MP4 and PNG snapshots, in a thread of
+//! its own at its own rate. It never holds up a pose line: a frame set
+//! offered while the view is still busy with the last is dropped and
+//! counted, and the video repeats its last picture in its place, so that
+//! its time stays the run's.
+
+use std::path::PathBuf;
+use std::thread::JoinHandle;
+
+use crossbeam_channel::{bounded, Sender, TrySendError};
+use nadir_stitching::{MosaicCamera, MosaicLayout};
+use nadir_tracking::PoseLine;
+
+use super::draw::TrackOverlay;
+use super::table::{CameraGains, WarpTable};
+use crate::error::Error;
+use crate::frame::OwnedYuvFrame;
+use crate::ingest::DecodedFrame;
+use crate::video::{H264Settings, H264Writer};
+
+/// What a run's mosaic view writes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MosaicSettings {
+    /// The H.264 MP4 to write, if any.
+    pub video: Option<PathBuf>,
+    /// A folder for PNG snapshots, if any, one every `snapshot_every_s`.
+    pub snapshots: Option<PathBuf>,
+    /// Seconds of stream time between snapshots.
+    pub snapshot_every_s: f64,
+    /// Floor metres per mosaic pixel.
+    pub metres_per_px: f64,
+    /// Mosaic frames per second of stream time.
+    pub fps: u32,
+    /// Draw the tracks (the time is always drawn).
+    pub overlays: bool,
+    /// Wait for the view instead of skipping frame sets (`nadir mosaic`:
+    /// the view is the job, not the poses).
+    pub lossless: bool,
+}
+
+impl Default for MosaicSettings {
+    fn default() -> Self {
+        Self {
+            video: None,
+            snapshots: None,
+            snapshot_every_s: 10.0,
+            metres_per_px: 0.01,
+            fps: 10,
+            overlays: true,
+            lossless: false,
+        }
+    }
+}
+
+/// One frame set for the view: its time, each camera's frame (rig order)
+/// and its pose lines.
+#[derive(Debug)]
+pub struct MosaicJob {
+    /// The set's time, seconds.
+    pub t_s: f64,
+    /// Per camera, its frame in the set.
+    pub frames: Vec<Option<DecodedFrame>>,
+    /// The set's pose lines.
+    pub lines: Vec<PoseLine>,
+    /// Each track's recent positions ([`super::draw::Trails::snapshot`]).
+    pub trails: Vec<(u64, Vec<(f64, f64)>)>,
+}
+
+/// What the view did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MosaicStats {
+    /// Mosaic frames written to the video (repeats included).
+    pub frames: u64,
+    /// Frame sets offered while the view was busy, not drawn.
+    pub dropped: u64,
+    /// PNG snapshots written.
+    pub snapshots: u64,
+}
+
+/// The view's thread and the queue to it.
+#[derive(Debug)]
+pub struct MosaicRecorder {
+    sender: Option<Sender<MosaicJob>>,
+    thread: Option<JoinHandle<Result<MosaicStats, Error>>>,
+    period_s: f64,
+    next_due_s: Option<f64>,
+    dropped: u64,
+    lossless: bool,
+}
+
+impl MosaicRecorder {
+    /// Builds the table (once: the calibration does not change) and opens
+    /// the outputs; the work runs in a thread named `mosaic`.
+    pub fn start(settings: MosaicSettings, cameras: Vec<MosaicCamera>) -> Result<Self, Error> {
+        let layout = MosaicLayout::around_cameras(&cameras, settings.metres_per_px, 0.1)?;
+        let table = WarpTable::new(&layout, &cameras)?;
+        let writer = match &settings.video {
+            Some(path) => {
+                let h264 = H264Settings { fps: settings.fps.max(1), ..H264Settings::default() };
+                Some(H264Writer::create(path, table.width, table.height, &h264)?)
+            }
+            None => None,
+        };
+        if let Some(dir) = &settings.snapshots {
+            std::fs::create_dir_all(dir)
+                .map_err(|source| Error::Io { path: dir.clone(), source })?;
+        }
+        tracing::info!(
+            "mosaic view: {}x{} at {} m per pixel, {} fps",
+            table.width,
+            table.height,
+            settings.metres_per_px,
+            settings.fps
+        );
+        let period_s = 1.0 / f64::from(settings.fps.max(1));
+        let lossless = settings.lossless;
+        // One set queued while one is drawn: more would only add latency.
+        let (sender, receiver) = bounded::<MosaicJob>(1);
+        let worker =
+            ViewWorker { settings, layout, table, writer, overlay: TrackOverlay::default() };
+        let thread = std::thread::Builder::new()
+            .name("mosaic".into())
+            .spawn(move || worker.run(receiver))
+            .map_err(|e| Error::Mosaic {
+                reason: format!("cannot start the mosaic thread: {e}"),
+            })?;
+        Ok(Self {
+            sender: Some(sender),
+            thread: Some(thread),
+            period_s,
+            next_due_s: None,
+            dropped: 0,
+            lossless,
+        })
+    }
+
+    /// Whether a frame set at `t_s` is due for the view (one per period of
+    /// stream time); a due set moves the view's clock on to the next.
+    pub fn take_due(&mut self, t_s: f64) -> bool {
+        if self.next_due_s.is_some_and(|due| t_s < due - 1e-6) {
+            return false;
+        }
+        let due = self.next_due_s.unwrap_or(t_s);
+        // The next tick after this set: ticks stay on the period's grid.
+        let periods = ((t_s - due) / self.period_s).floor().max(0.0);
+        self.next_due_s = Some(due + (periods + 1.0) * self.period_s);
+        true
+    }
+
+    /// Offers a due frame set; a view still busy drops it (counted).
+    pub fn offer(&mut self, job: MosaicJob) {
+        let Some(sender) = &self.sender else { return };
+        if self.lossless {
+            if sender.send(job).is_err() {
+                self.dropped += 1;
+            }
+            return;
+        }
+        match sender.try_send(job) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) => self.dropped += 1,
+            Err(TrySendError::Disconnected(_)) => self.dropped += 1,
+        }
+    }
+
+    /// Drains the queue, finishes the video and returns what was written.
+    pub fn finish(mut self) -> Result<MosaicStats, Error> {
+        drop(self.sender.take());
+        let thread = self.thread.take().expect("finished once");
+        let mut stats = thread
+            .join()
+            .map_err(|_| Error::Mosaic { reason: "the mosaic thread panicked".into() })??;
+        stats.dropped += self.dropped;
+        Ok(stats)
+    }
+}
+
+/// The view's thread: warp, draw, encode.
+struct ViewWorker {
+    settings: MosaicSettings,
+    layout: MosaicLayout,
+    table: WarpTable,
+    writer: Option<H264Writer>,
+    overlay: TrackOverlay,
+}
+
+/// Gains are measured again every this many mosaic frames (light changes
+/// slowly; the measure costs about a warp).
+const GAINS_EVERY: u64 = 50;
+
+impl ViewWorker {
+    fn run(mut self, jobs: crossbeam_channel::Receiver<MosaicJob>) -> Result<MosaicStats, Error> {
+        let mut stats = MosaicStats::default();
+        let mut image = OwnedYuvFrame::filled(0, 0, [0; 3]);
+        let mut gains: Vec<CameraGains> = Vec::new();
+        let mut drawn = 0u64;
+        let mut next_snapshot_s = f64::NEG_INFINITY;
+        let fps = f64::from(self.settings.fps.max(1));
+        let mut first_t_s = None;
+        for job in jobs {
+            let views: Vec<_> =
+                job.frames.iter().map(|f| f.as_ref().map(DecodedFrame::as_yuv)).collect();
+            if drawn % GAINS_EVERY == 0 && views.iter().all(Option::is_some) {
+                gains = self.table.measure_overlaps(&views)?.solve();
+            }
+            self.table.warp(&views, &gains, &mut image)?;
+            drop(views);
+            let (lines, trails) = if self.settings.overlays {
+                (&job.lines[..], &job.trails[..])
+            } else {
+                (&[][..], &[][..])
+            };
+            self.overlay.draw(&mut image, &self.layout, job.t_s, lines, trails);
+            drawn += 1;
+            if let Some(writer) = &mut self.writer {
+                // Frame k of the video shows stream time first + k / fps:
+                // sets dropped in between become repeats of this one.
+                let first = *first_t_s.get_or_insert(job.t_s);
+                let index = ((job.t_s - first) * fps).round().max(0.0) as u64;
+                while writer.frames_written() <= index {
+                    writer.write(&image)?;
+                    stats.frames += 1;
+                }
+            }
+            if let Some(dir) = &self.settings.snapshots {
+                if job.t_s >= next_snapshot_s {
+                    let path = dir.join(format!("mosaic-{:010.3}.png", job.t_s.max(0.0)));
+                    write_png(&image, &path)?;
+                    stats.snapshots += 1;
+                    next_snapshot_s = job.t_s + self.settings.snapshot_every_s;
+                }
+            }
+        }
+        if let Some(writer) = self.writer.take() {
+            writer.finish()?;
+        }
+        Ok(stats)
+    }
+}
+
+/// Writes a YUV image as an RGB PNG (feature `png`).
+fn write_png(image: &OwnedYuvFrame, path: &std::path::Path) -> Result<(), Error> {
+    #[cfg(feature = "png")]
+    {
+        let io = |source| Error::Io { path: path.to_path_buf(), source };
+        let rgb = image.to_rgb_bt601();
+        let file = std::fs::File::create(path).map_err(io)?;
+        let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), rgb.width, rgb.height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let encoding = |e: png::EncodingError| Error::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e),
+        };
+        let mut writer = encoder.write_header().map_err(encoding)?;
+        writer.write_image_data(&rgb.data).map_err(encoding)?;
+        writer.finish().map_err(encoding)
+    }
+    #[cfg(not(feature = "png"))]
+    {
+        let _ = image;
+        Err(Error::Mosaic {
+            reason: format!("{}: PNG snapshots need the `png` feature", path.display()),
+        })
+    }
+}
