@@ -7,5 +7,6 @@ mod cli;
 mod embedding;
 mod example_scene;
 mod inputs;
+mod mosaic;
 mod rtsp;
 mod sim;

@@ -240,8 +240,52 @@ impl TrackOverlay {
                 dot(image, tip.0, tip.1, 4.0, colour);
             }
             let label = pose.id.clone().unwrap_or_else(|| format!("#{}", pose.track));
-            self.labels.text(image, centre.0 + r + 4.0, centre.1 - r, 16.0, &label, WHITE);
+            // Above the ring's right, clear of its arrow but at a turn up.
+            self.labels.text(image, centre.0 + 0.7 * r, centre.1 - r - 20.0, 16.0, &label, WHITE);
         }
         self.labels.text(image, 8.0, 6.0, 18.0, &format!("t = {t_s:8.3} s"), WHITE);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grey(width: u32, height: u32) -> OwnedYuvFrame {
+        OwnedYuvFrame::filled(width, height, [126, 128, 128])
+    }
+
+    #[test]
+    fn a_track_is_drawn_at_its_pose_ring_arrow_and_label() {
+        // 1 cm per pixel, the floor's (0, 2) at the top-left pixel.
+        let layout = MosaicLayout::new(FloorPoint::new(0.0, 2.0), 0.01, 300, 200).unwrap();
+        let mut image = grey(300, 200);
+        let pose = PoseLine {
+            t_s: 1.0,
+            frame: 30,
+            track: 2,
+            id: Some("amr-07".into()),
+            code: None,
+            x_m: 1.0,
+            y_m: 1.0,
+            heading_rad: Some(0.0),
+            cameras: vec![],
+        };
+        TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
+        let colour = track_colour(2);
+        let at = |col: usize, row: usize| image.y[row * 300 + col];
+        // The pose is mosaic pixel (100, 100); the ring has a 12 px radius.
+        assert_eq!(at(100, 100 - 12), colour[0], "ring above the centre");
+        assert_eq!(at(100 - 12, 100), colour[0], "ring left of the centre");
+        // Heading 0 points along +x: the arrow's tip at 1.8 ring radii.
+        assert_eq!(at(100 + 21, 100), colour[0], "arrow tip");
+        assert_eq!(at(100, 100 + 21), 126, "nothing below");
+        // The label right of the ring: white glyph pixels there.
+        let label = (60..90).flat_map(|row| (100..180).map(move |col| (col, row)));
+        assert!(label.filter(|&(c, r)| at(c, r) == WHITE[0]).count() > 20);
+        // The time at the top left.
+        assert!((0..30)
+            .flat_map(|r| (0..120).map(move |c| (c, r)))
+            .any(|(c, r)| at(c, r) == WHITE[0]));
     }
 }
