@@ -1,4 +1,5 @@
-// Kernel 4 of 4: add each run's moments and extent to its blob's record.
+// Kernel 4 of 4: add the moments and extent of each run of an uploaded
+// chunk to its blob's record.
 //
 // A run's moments have closed forms (as cpu.rs's Blob::add_run), computed
 // exactly in 64 bits from 32-bit words: cell coordinates are below 2^16,
@@ -8,11 +9,12 @@
 // the 64-bit sum exact under any interleaving.
 
 @group(0) @binding(0) var<storage, read> cameras: array<Camera>;
-@group(0) @binding(1) var<storage, read> runs: array<vec2<u32>>;
-@group(0) @binding(2) var<storage, read> row_runs: array<u32>;
+@group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
+@group(0) @binding(2) var<storage, read> runs: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read> parent: array<u32>;
-@group(0) @binding(4) var<storage, read> blob_of_slot: array<u32>;
-@group(0) @binding(5) var<storage, read_write> blobs: array<atomic<u32>>;
+@group(0) @binding(4) var<storage, read> chunk_runs: array<u32>;
+@group(0) @binding(5) var<storage, read> blob_of_slot: array<u32>;
+@group(0) @binding(6) var<storage, read_write> blobs: array<atomic<u32>>;
 
 // a * b as (low, high) words.
 fn mul_wide(a: u32, b: u32) -> vec2<u32> {
@@ -46,21 +48,21 @@ fn atomic_add_64(word: u32, value: vec2<u32>) {
     atomicAdd(&blobs[word + 1u], value.y + carry);
 }
 
-@compute @workgroup_size(ROWS_PER_WORKGROUP)
+@compute @workgroup_size(CHUNKS_PER_WORKGROUP)
 fn accumulate(
     @builtin(workgroup_id) group: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    let camera = cameras[group.y];
-    let row = group.x * ROWS_PER_WORKGROUP + lane;
-    if row >= camera.cell_height {
+    let entry = entry_index(group, groups, lane);
+    if entry >= planes[0].x {
         return;
     }
-    let slot_base = camera.slot_offset + row * camera.cell_width;
-    let count = row_runs[camera.row_offset + row];
+    let chunk = chunk_of(planes[1u + entry * ENTRY_VEC4S]);
+    let count = chunk_runs[chunk.index];
     let capacity = arrayLength(&blobs) / RECORD_WORDS;
     for (var k = 0u; k < count; k += 1u) {
-        let slot = slot_base + k;
+        let slot = chunk.slot_base + k;
         // Kernel 3 left every run pointing at its root.
         let blob = blob_of_slot[parent[slot]];
         if blob >= capacity {
@@ -70,7 +72,7 @@ fn accumulate(
         let a = run_x_first(run);
         let b = run_x_last(run);
         let n = b - a + 1u;
-        let y = row;
+        let y = chunk.row;
         // n (a + b) is even: n is odd only when a + b is.
         let sum_x = mul_wide(n, a + b);
         let sum_x_half = vec2<u32>((sum_x.x >> 1u) | (sum_x.y << 31u), sum_x.y >> 1u);

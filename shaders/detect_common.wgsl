@@ -2,37 +2,65 @@
 // detect_classify_runs.wgsl, detect_merge_runs.wgsl, detect_roots.wgsl and
 // detect_accumulate.wgsl when they are compiled (WGSL has no include).
 //
-// Work layout: one invocation per cell row of one camera, workgroup_id.y is
-// the camera. Each invocation walks its row run by run, so the per-invocation
-// cost of a CPU driver (lavapipe) is paid per row, not per cell.
+// Work layout: one invocation per uploaded chunk (16 cells of one cell row
+// of one camera), 64 to a workgroup. The host uploads only the chunks whose
+// chroma may colour a cell; every other chunk is floor (class 0) and has no
+// invocation. Each invocation walks its chunk run by run.
 //
-// Run slots: camera c's row r owns slots slot_offset + r * cell_width + k,
-// k < row_runs[row_offset + r], its runs left to right. Slot order is raster
-// order of runs, so the smallest slot of a component is its first run, the
-// root union-find keeps and the blob order of the CPU backend.
+// Run slots: the runs of a chunk are its cells' runs of equal non-zero
+// class, cut at the chunk's edges. Chunk (row r, column c) of a camera owns
+// slots slot_offset + r * cell_width + 16 c + k, k < chunk_runs[chunk], its
+// runs left to right. Slot order is raster order of runs, so the smallest
+// slot of a component is its first run, the root union-find keeps and the
+// blob order of the CPU backend.
 
 // One camera of the frame set; `Camera` in detect/gpu/layout.rs.
 struct Camera {
     cell_width: u32,
     cell_height: u32,
-    // 16-cell chunks per row: chroma rows are this many vec4<u32>, luma
-    // rows twice as many (32 bytes of luma per chunk).
+    // 16-cell chunks per row.
     chunks_per_row: u32,
-    // vec4<u32> index of the luma plane's first row in `planes`.
-    y_offset: u32,
-    u_offset: u32,
-    v_offset: u32,
+    // Index of the camera's first chunk in `chunk_runs`.
+    chunk_offset: u32,
     // First run slot (cells of the cameras before this one).
     slot_offset: u32,
-    // First row of this camera in `row_runs` (rows of the cameras before).
-    row_offset: u32,
+}
+
+// `planes` holds the chunk count in its first vec4, then ENTRY_VEC4S per
+// uploaded chunk: header (camera, cell row, chunk column, chunk index in
+// `chunk_runs`), U, V, the top luma row's two, the bottom's two.
+const ENTRY_VEC4S: u32 = 7u;
+
+// An uploaded chunk: where it is, and its first run slot.
+struct Chunk {
+    camera: Camera,
+    row: u32,
+    column: u32,
+    index: u32,
+    first_cell: u32,
+    slot_base: u32,
+}
+
+// Invocations (chunks) per workgroup; CHUNKS_PER_WORKGROUP in layout.rs.
+const CHUNKS_PER_WORKGROUP: u32 = 64u;
+
+const CELLS_PER_CHUNK: u32 = 16u;
+
+// The uploaded chunk an invocation works on: workgroups are numbered
+// row-major over x then y (the host splits large dispatches over y).
+fn entry_index(group: vec3<u32>, groups: vec3<u32>, lane: u32) -> u32 {
+    return (group.y * groups.x + group.x) * CHUNKS_PER_WORKGROUP + lane;
+}
+
+fn chunk_of(header: vec4<u32>) -> Chunk {
+    let camera = cameras[header.x];
+    let first_cell = header.z * CELLS_PER_CHUNK;
+    let slot_base = camera.slot_offset + header.y * camera.cell_width + first_cell;
+    return Chunk(camera, header.y, header.z, header.w, first_cell, slot_base);
 }
 
 // A run: x_first | x_last << 16, class.
 const RUN_X_MASK: u32 = 0xFFFFu;
-
-// Invocations (cell rows) per workgroup; ROWS_PER_WORKGROUP in layout.rs.
-const ROWS_PER_WORKGROUP: u32 = 16u;
 
 // A blob record, RECORD_WORDS u32 words (layout.rs reads them back):
 // first slot, class, x_min, x_max, y_min, y_max, then m00, m10, m01, m20,

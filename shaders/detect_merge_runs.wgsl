@@ -1,15 +1,18 @@
-// Kernel 2 of 4: join each run with the runs of the same class touching it
-// in the row above (8-connectivity: column spans overlap or meet at a
-// corner), by lock-free union-find on run slots.
+// Kernel 2 of 4: join each run of an uploaded chunk with the runs of the
+// same class touching it (8-connectivity: column spans overlap or meet at a
+// corner): the run ending at the chunk's left edge in the same row, and
+// runs of the three chunks above. Lock-free union-find on run slots.
 //
 // Union is Playne and Hawick's (2018): link the larger root below the
 // smaller with atomicMin and retry from whatever root won a race. Every
 // link points to a smaller slot, so each tree's root is its smallest slot.
+// Chunks not uploaded have no runs: their count stays cleared to 0.
 
 @group(0) @binding(0) var<storage, read> cameras: array<Camera>;
-@group(0) @binding(1) var<storage, read> runs: array<vec2<u32>>;
-@group(0) @binding(2) var<storage, read> row_runs: array<u32>;
+@group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
+@group(0) @binding(2) var<storage, read> runs: array<vec2<u32>>;
 // binding 3, `parent`, and `find_root`: detect_union_find.wgsl.
+@group(0) @binding(4) var<storage, read> chunk_runs: array<u32>;
 
 fn union_runs(first: u32, second: u32) {
     var a = first;
@@ -33,24 +36,19 @@ fn union_runs(first: u32, second: u32) {
     }
 }
 
-@compute @workgroup_size(ROWS_PER_WORKGROUP)
-fn merge_runs(
-    @builtin(workgroup_id) group: vec3<u32>,
-    @builtin(local_invocation_index) lane: u32,
-) {
-    let camera = cameras[group.y];
-    let row = group.x * ROWS_PER_WORKGROUP + lane;
-    if row == 0u || row >= camera.cell_height {
-        return;
+// Joins slots `a` and `b` if their runs have one class and `a`'s ends
+// right before `b`'s starts, corner to corner or side by side.
+fn union_if_adjacent(a: u32, b: u32) {
+    if runs[a].y == runs[b].y && run_x_last(runs[a]) + 1u == run_x_first(runs[b]) {
+        union_runs(a, b);
     }
-    let here_base = camera.slot_offset + row * camera.cell_width;
-    let above_base = here_base - camera.cell_width;
-    let here_count = row_runs[camera.row_offset + row];
-    let above_count = row_runs[camera.row_offset + row - 1u];
+}
 
-    // As cpu.rs's join_with_previous, flattened into one loop: `first` is
-    // the first run above not entirely left of run `here`, `above` scans
-    // from it while runs above still start within reach.
+// Joins the runs of a chunk with those of the chunk above it, as cpu.rs's
+// join_with_previous, flattened into one loop: `first` is the first run
+// above not entirely left of run `here`, `above` scans from it while runs
+// above still start within reach.
+fn merge_with_above(here_base: u32, here_count: u32, above_base: u32, above_count: u32) {
     var here = 0u;
     var first = 0u;
     var above = 0u;
@@ -78,5 +76,50 @@ fn merge_runs(
             here += 1u;
             above = first;
         }
+    }
+}
+
+@compute @workgroup_size(CHUNKS_PER_WORKGROUP)
+fn merge_runs(
+    @builtin(workgroup_id) group: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let entry = entry_index(group, groups, lane);
+    if entry >= planes[0].x {
+        return;
+    }
+    let chunk = chunk_of(planes[1u + entry * ENTRY_VEC4S]);
+    let count = chunk_runs[chunk.index];
+    if count == 0u {
+        return;
+    }
+    let here_first = chunk.slot_base;
+    let here_last = chunk.slot_base + count - 1u;
+    // Neighbour chunks' slots start 16 slots (cells) apart in a row.
+    let has_left = chunk.column > 0u;
+    let has_right = chunk.column + 1u < chunk.camera.chunks_per_row;
+    if has_left {
+        let left_count = chunk_runs[chunk.index - 1u];
+        if left_count > 0u {
+            union_if_adjacent(here_first - CELLS_PER_CHUNK + left_count - 1u, here_first);
+        }
+    }
+    if chunk.row == 0u {
+        return;
+    }
+    let above = chunk.index - chunk.camera.chunks_per_row;
+    let above_base = chunk.slot_base - chunk.camera.cell_width;
+    merge_with_above(chunk.slot_base, count, above_base, chunk_runs[above]);
+    // Corners across the chunk's edges: the last run above-left against
+    // this chunk's first, this chunk's last against the first above-right.
+    if has_left {
+        let left_count = chunk_runs[above - 1u];
+        if left_count > 0u {
+            union_if_adjacent(above_base - CELLS_PER_CHUNK + left_count - 1u, here_first);
+        }
+    }
+    if has_right && chunk_runs[above + 1u] > 0u {
+        union_if_adjacent(here_last, above_base + CELLS_PER_CHUNK);
     }
 }

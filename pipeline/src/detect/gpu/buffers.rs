@@ -4,6 +4,7 @@
 //! read-back buffer. Everything grows when a larger frame set arrives and
 //! is never freed per frame.
 
+use std::ops::Range;
 use std::sync::{Arc, Mutex};
 
 use super::kernels::{KernelBindGroups, KernelBuffers, Kernels};
@@ -44,26 +45,32 @@ fn check_size(what: &'static str, bytes: u64, limits: &wgpu::Limits) -> Result<(
 #[derive(Debug)]
 pub(crate) struct SharedBuffers {
     pub table: wgpu::Buffer,
-    pub params: wgpu::Buffer,
+    /// The table's grey box, for the host's choice of chunks to upload.
+    pub params: TableParams,
     pub runs: wgpu::Buffer,
     pub parent: wgpu::Buffer,
-    pub row_runs: wgpu::Buffer,
+    pub chunk_runs: wgpu::Buffer,
     pub blob_of_slot: wgpu::Buffer,
-    pub blobs: wgpu::Buffer,
-    pub blob_count: wgpu::Buffer,
+    /// The chunks chosen for the frame set being uploaded (scratch).
+    pub selected: Vec<u32>,
     cells: u64,
-    rows: u64,
-    /// Records the blob table holds.
+    chunks: u64,
+    /// Records every slot's blob table holds.
     pub blob_capacity: u64,
+    /// Blobs of the frame set collected last: the next read-back copies
+    /// about this many records at once.
+    pub recent_blobs: u64,
     /// Bumped whenever a buffer above is replaced, so slots rebind.
     pub generation: u64,
 }
 
 const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE;
+const BLOB_USAGE: wgpu::BufferUsages =
+    wgpu::BufferUsages::STORAGE.union(wgpu::BufferUsages::COPY_SRC);
 
 impl SharedBuffers {
     /// `table`: the colour table's bytes (WGSL reads them as little-endian
-    /// words), uploaded once with its `params`.
+    /// words), uploaded once; `params`: its grey box.
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -77,38 +84,23 @@ impl SharedBuffers {
         let table =
             buffer(device, "detect colour table", table_bytes.len() as u64, STORAGE | copy_dst);
         queue.write_buffer(&table, 0, table_bytes);
-        let size = std::mem::size_of::<TableParams>() as u64;
-        let params_buffer =
-            buffer(device, "detect table params", size, wgpu::BufferUsages::UNIFORM | copy_dst);
-        queue.write_buffer(&params_buffer, 0, bytemuck::bytes_of(params));
-        let copy_src = wgpu::BufferUsages::COPY_SRC;
         Self {
             table,
-            params: params_buffer,
+            params: *params,
             runs: buffer(device, "detect runs", 0, STORAGE),
             parent: buffer(device, "detect run parents", 0, STORAGE),
-            row_runs: buffer(device, "detect runs per row", 0, STORAGE),
+            chunk_runs: buffer(device, "detect runs per chunk", 0, STORAGE | copy_dst),
             blob_of_slot: buffer(device, "detect blob of root run", 0, STORAGE),
-            blobs: buffer(
-                device,
-                "detect blob records",
-                blob_capacity * RECORD_BYTES,
-                STORAGE | copy_src,
-            ),
-            blob_count: buffer(
-                device,
-                "detect blob count",
-                16,
-                STORAGE | copy_src | wgpu::BufferUsages::COPY_DST,
-            ),
+            selected: Vec::new(),
             cells: 0,
-            rows: 0,
+            chunks: 0,
             blob_capacity,
+            recent_blobs: 0,
             generation: 0,
         }
     }
 
-    /// Grows the run and row buffers to hold `layout`.
+    /// Grows the run and chunk buffers to hold `layout`.
     pub fn fit(
         &mut self,
         device: &wgpu::Device,
@@ -124,40 +116,54 @@ impl SharedBuffers {
             self.cells = layout.cells;
             self.generation += 1;
         }
-        if layout.rows > self.rows {
-            check_size("runs per row", layout.rows * 4, limits)?;
-            self.row_runs = buffer(device, "detect runs per row", layout.rows * 4, STORAGE);
-            self.rows = layout.rows;
+        if layout.chunks > self.chunks {
+            check_size("runs per chunk", layout.chunks * 4, limits)?;
+            let usage = STORAGE | wgpu::BufferUsages::COPY_DST;
+            self.chunk_runs = buffer(device, "detect runs per chunk", layout.chunks * 4, usage);
+            self.chunks = layout.chunks;
             self.generation += 1;
         }
         Ok(())
     }
 
-    /// Grows the blob table to at least `records`.
-    pub fn fit_blobs(
-        &mut self,
-        device: &wgpu::Device,
-        records: u64,
-        limits: &wgpu::Limits,
-    ) -> Result<(), GpuDetectError> {
+    /// Grows the blob tables (each slot's, as it next fits) to at least
+    /// `records`.
+    pub fn fit_blobs(&mut self, records: u64, limits: &wgpu::Limits) -> Result<(), GpuDetectError> {
         if records > self.blob_capacity {
             let capacity = records.next_power_of_two();
             check_size("blob records", capacity * RECORD_BYTES, limits)?;
-            self.blobs = buffer(
-                device,
-                "detect blob records",
-                capacity * RECORD_BYTES,
-                STORAGE | wgpu::BufferUsages::COPY_SRC,
-            );
             self.blob_capacity = capacity;
-            self.generation += 1;
         }
         Ok(())
+    }
+
+    /// Records the first read-back of a frame set of `cameras` copies:
+    /// the last set's blobs with a quarter and 16 per camera to spare, so
+    /// that a second copy (of the rest) is rare.
+    pub fn records_to_copy(&self, cameras: usize) -> u64 {
+        let guess = self.recent_blobs + self.recent_blobs / 4 + 16 * cameras as u64;
+        guess.min(self.blob_capacity)
     }
 }
 
 /// Whether a slot's read-back buffer has been mapped, set by wgpu's callback.
 pub(crate) type MapState = Arc<Mutex<Option<Result<(), wgpu::BufferAsyncError>>>>;
+
+/// Asks for `range` of a read-back buffer to be mapped; the state is set
+/// when it is.
+pub(crate) fn map_readback(buffer: &wgpu::Buffer, range: Range<u64>) -> MapState {
+    let mapped = MapState::default();
+    let done = Arc::clone(&mapped);
+    buffer.map_async(wgpu::MapMode::Read, range, move |result| {
+        *done.lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
+    });
+    mapped
+}
+
+/// Little-endian words of read-back bytes.
+pub(crate) fn words_of(bytes: &[u8]) -> Vec<u32> {
+    bytes.chunks_exact(4).map(|w| u32::from_le_bytes(w.try_into().expect("4 bytes"))).collect()
+}
 
 /// A frame set in flight in a slot.
 #[derive(Debug)]
@@ -167,6 +173,8 @@ pub(crate) struct Job {
     pub submission: wgpu::SubmissionIndex,
     /// Records the blob table held when the job ran.
     pub blob_capacity: u64,
+    /// Records copied into the read-back after the count.
+    pub copied: u64,
     pub mapped: MapState,
 }
 
@@ -183,6 +191,10 @@ pub(crate) struct Slot {
     /// With `direct`, whether a mapping was asked for and not yet used.
     map_pending: bool,
     pub cameras: wgpu::Buffer,
+    /// The frame set's blob table and record count: per slot, so that
+    /// records can still be copied after later frame sets ran.
+    pub blobs: wgpu::Buffer,
+    pub blob_count: wgpu::Buffer,
     pub readback: wgpu::Buffer,
     bind_groups: Option<(u64, KernelBindGroups)>,
     pub job: Option<Job>,
@@ -197,6 +209,13 @@ impl Slot {
             planes_mapped: MapState::default(),
             map_pending: false,
             cameras: buffer(device, "detect cameras", 0, STORAGE | wgpu::BufferUsages::COPY_DST),
+            blobs: buffer(device, "detect blob records", 0, BLOB_USAGE),
+            blob_count: buffer(
+                device,
+                "detect blob count",
+                16,
+                BLOB_USAGE | wgpu::BufferUsages::COPY_DST,
+            ),
             readback: buffer(
                 device,
                 "detect blob read-back",
@@ -238,7 +257,11 @@ impl Slot {
     ) -> Result<(), GpuDetectError> {
         if layout.plane_bytes > self.planes.size() {
             check_size("planes", layout.plane_bytes, limits)?;
-            self.new_planes(device, layout.plane_bytes);
+            // The uploaded chunks vary from frame to frame: leave room, so
+            // that a few more do not make a new buffer.
+            let limit = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+            let room = layout.plane_bytes.next_power_of_two().min(limit & !3);
+            self.new_planes(device, room.max(layout.plane_bytes));
         }
         let camera_bytes = std::mem::size_of_val(layout.cameras.as_slice()) as u64;
         if camera_bytes > self.cameras.size() {
@@ -249,6 +272,11 @@ impl Slot {
                 camera_bytes,
                 STORAGE | wgpu::BufferUsages::COPY_DST,
             );
+            self.bind_groups = None;
+        }
+        if blob_capacity * RECORD_BYTES > self.blobs.size() {
+            let bytes = blob_capacity * RECORD_BYTES;
+            self.blobs = buffer(device, "detect blob records", bytes, BLOB_USAGE);
             self.bind_groups = None;
         }
         let readback_bytes = COUNT_BYTES + blob_capacity * RECORD_BYTES;
@@ -277,25 +305,26 @@ impl Slot {
                 cameras: &self.cameras,
                 planes: &self.planes,
                 table: &shared.table,
-                params: &shared.params,
                 runs: &shared.runs,
                 parent: &shared.parent,
-                row_runs: &shared.row_runs,
+                chunk_runs: &shared.chunk_runs,
                 blob_of_slot: &shared.blob_of_slot,
-                blobs: &shared.blobs,
-                blob_count: &shared.blob_count,
+                blobs: &self.blobs,
+                blob_count: &self.blob_count,
             };
             self.bind_groups = Some((shared.generation, kernels.bind_groups(device, &buffers)));
         }
         &self.bind_groups.as_ref().expect("bind groups were just built").1
     }
 
-    /// Writes `layout`'s planes and camera table for the next submission.
+    /// Writes `layout`'s `selected` chunks and camera table for the next
+    /// submission.
     pub fn upload(
         &mut self,
         context: &GpuContext,
         layout: &FrameSetLayout,
         frames: &[YuvFrame<'_>],
+        selected: &[u32],
     ) -> Result<(), GpuDetectError> {
         let queue = context.queue();
         queue.write_buffer(
@@ -330,7 +359,7 @@ impl Slot {
                     .planes
                     .get_mapped_range_mut(..layout.plane_bytes)
                     .map_err(|error| refused(&format!("{error}: cannot map")))?;
-                layout.write_planes(frames, view.slice(..));
+                layout.write_planes(frames, selected, view.slice(..));
             }
             self.planes.unmap();
             *self.planes_mapped.lock().unwrap_or_else(|e| e.into_inner()) = None;
@@ -343,8 +372,58 @@ impl Slot {
         let mut view = queue
             .write_buffer_with(&self.planes, 0, size)
             .ok_or_else(|| refused("the queue refused to stage"))?;
-        layout.write_planes(frames, view.slice(..));
+        layout.write_planes(frames, selected, view.slice(..));
         Ok(())
+    }
+
+    /// Copies `records` of the slot's blob table to its read-back (at their
+    /// place after the count) and reads them, blocking.
+    pub fn fetch_records(
+        &self,
+        context: &GpuContext,
+        records: Range<u64>,
+    ) -> Result<Vec<u32>, GpuDetectError> {
+        let bytes =
+            COUNT_BYTES + records.start * RECORD_BYTES..COUNT_BYTES + records.end * RECORD_BYTES;
+        let mut encoder =
+            context.device().create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("detect blob records past the guess"),
+            });
+        let length = bytes.end - bytes.start;
+        encoder.copy_buffer_to_buffer(
+            &self.blobs,
+            records.start * RECORD_BYTES,
+            &self.readback,
+            bytes.start,
+            length,
+        );
+        let submission = context.queue().submit([encoder.finish()]);
+        let mapped = map_readback(&self.readback, bytes.clone());
+        context.wait(Some(submission))?;
+        let map_error = |reason: String| {
+            let adapter = context.adapter_name().to_string();
+            let buffer = "detect blob read-back".to_string();
+            GpuDetectError::from(GpuError::Map { adapter, buffer, reason })
+        };
+        let state = mapped.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        match state {
+            Some(Ok(())) => {}
+            Some(Err(error)) => {
+                context.check()?;
+                return Err(map_error(error.to_string()));
+            }
+            None => {
+                context.check()?;
+                return Err(map_error("the map callback never ran".to_string()));
+            }
+        }
+        let words = {
+            let view =
+                self.readback.get_mapped_range(bytes).map_err(|e| map_error(e.to_string()))?;
+            words_of(&view)
+        };
+        self.readback.unmap();
+        Ok(words)
     }
 
     fn map_state(&self) -> Option<Result<(), wgpu::BufferAsyncError>> {

@@ -33,11 +33,9 @@ enum Binding {
     Read,
     /// `var<storage, read_write>`.
     ReadWrite,
-    /// `var<uniform>`.
-    Uniform,
 }
 
-use Binding::{Read, ReadWrite, Uniform};
+use Binding::{Read, ReadWrite};
 
 /// Pipeline and layout; what every kernel struct holds.
 #[derive(Debug)]
@@ -63,11 +61,7 @@ impl Compiled {
                 binding: index as u32,
                 visibility: wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::Buffer {
-                    ty: match binding {
-                        Read => wgpu::BufferBindingType::Storage { read_only: true },
-                        ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
-                        Uniform => wgpu::BufferBindingType::Uniform,
-                    },
+                    ty: wgpu::BufferBindingType::Storage { read_only: binding == Read },
                     has_dynamic_offset: false,
                     min_binding_size: None,
                 },
@@ -132,18 +126,16 @@ impl Compiled {
 pub(crate) struct KernelBuffers<'a> {
     /// `array<Camera>`, per frame set.
     pub cameras: &'a wgpu::Buffer,
-    /// Packed planes, per frame set.
+    /// The uploaded chunks and their count, per frame set.
     pub planes: &'a wgpu::Buffer,
     /// The colour table's bytes.
     pub table: &'a wgpu::Buffer,
-    /// The table's grey box, a uniform [`TableParams`](super::layout::TableParams).
-    pub params: &'a wgpu::Buffer,
     /// Runs, one slot per cell.
     pub runs: &'a wgpu::Buffer,
     /// Union-find parents, one per run slot.
     pub parent: &'a wgpu::Buffer,
-    /// Runs per cell row.
-    pub row_runs: &'a wgpu::Buffer,
+    /// Runs per chunk, cleared before each frame set.
+    pub chunk_runs: &'a wgpu::Buffer,
     /// Blob record of each root slot.
     pub blob_of_slot: &'a wgpu::Buffer,
     /// The compacted blob table.
@@ -152,13 +144,13 @@ pub(crate) struct KernelBuffers<'a> {
     pub blob_count: &'a wgpu::Buffer,
 }
 
-/// Kernel 1: classifies cells and cuts rows into runs.
+/// Kernel 1: classifies the uploaded chunks' cells and cuts them into runs.
 #[derive(Debug)]
 pub(crate) struct ClassifyRunsKernel(Compiled);
 
 impl ClassifyRunsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let bindings = [Read, Read, Read, ReadWrite, ReadWrite, ReadWrite, Uniform];
+        let bindings = [Read, Read, ReadWrite, ReadWrite, ReadWrite, Read];
         Self(Compiled::new(
             device,
             "detect classify_runs",
@@ -169,25 +161,22 @@ impl ClassifyRunsKernel {
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        self.0.bind_group(
-            device,
-            &[b.cameras, b.planes, b.table, b.runs, b.parent, b.row_runs, b.params],
-        )
+        self.0.bind_group(device, &[b.cameras, b.planes, b.runs, b.parent, b.chunk_runs, b.table])
     }
 }
 
-/// Kernel 2: unions runs with the touching runs above.
+/// Kernel 2: unions runs with the touching runs left and above.
 #[derive(Debug)]
 pub(crate) struct MergeRunsKernel(Compiled);
 
 impl MergeRunsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let bindings = [Read, Read, Read, ReadWrite];
+        let bindings = [Read, Read, Read, ReadWrite, Read];
         Self(Compiled::new(device, "detect merge_runs", MERGE_RUNS_WGSL, "merge_runs", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        self.0.bind_group(device, &[b.cameras, b.runs, b.row_runs, b.parent])
+        self.0.bind_group(device, &[b.cameras, b.planes, b.runs, b.parent, b.chunk_runs])
     }
 }
 
@@ -197,13 +186,21 @@ pub(crate) struct RootsKernel(Compiled);
 
 impl RootsKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let bindings = [Read, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite];
+        let bindings = [Read, Read, Read, ReadWrite, Read, ReadWrite, ReadWrite, ReadWrite];
         Self(Compiled::new(device, "detect roots", ROOTS_WGSL, "roots", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        let buffers =
-            [b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs, b.blob_count];
+        let buffers = [
+            b.cameras,
+            b.planes,
+            b.runs,
+            b.parent,
+            b.chunk_runs,
+            b.blob_of_slot,
+            b.blobs,
+            b.blob_count,
+        ];
         self.0.bind_group(device, &buffers)
     }
 }
@@ -214,13 +211,14 @@ pub(crate) struct AccumulateKernel(Compiled);
 
 impl AccumulateKernel {
     pub fn new(device: &wgpu::Device) -> Self {
-        let bindings = [Read, Read, Read, Read, Read, ReadWrite];
+        let bindings = [Read, Read, Read, Read, Read, Read, ReadWrite];
         Self(Compiled::new(device, "detect accumulate", ACCUMULATE_WGSL, "accumulate", &bindings))
     }
 
     pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
-        self.0
-            .bind_group(device, &[b.cameras, b.runs, b.row_runs, b.parent, b.blob_of_slot, b.blobs])
+        let buffers =
+            [b.cameras, b.planes, b.runs, b.parent, b.chunk_runs, b.blob_of_slot, b.blobs];
+        self.0.bind_group(device, &buffers)
     }
 }
 
@@ -260,26 +258,27 @@ impl Kernels {
         ])
     }
 
-    /// Records the four dispatches, `x` workgroups of rows by `cameras`.
+    /// Records the four dispatches, `(x, y)` workgroups of chunks each.
     pub fn encode(
         &self,
         pass: &mut wgpu::ComputePass<'_>,
         groups: &KernelBindGroups,
-        x: u32,
-        cameras: u32,
+        (x, y): (u32, u32),
     ) {
         let [classify, merge, roots, accumulate] = &groups.0;
-        self.classify_runs.0.dispatch(pass, classify, x, cameras);
-        self.merge_runs.0.dispatch(pass, merge, x, cameras);
-        self.roots.0.dispatch(pass, roots, x, cameras);
-        self.accumulate.0.dispatch(pass, accumulate, x, cameras);
+        self.classify_runs.0.dispatch(pass, classify, x, y);
+        self.merge_runs.0.dispatch(pass, merge, x, y);
+        self.roots.0.dispatch(pass, roots, x, y);
+        self.accumulate.0.dispatch(pass, accumulate, x, y);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::detect::gpu::layout::{CELLS_PER_CHUNK, RECORD_WORDS, ROWS_PER_WORKGROUP};
+    use crate::detect::gpu::layout::{
+        CELLS_PER_CHUNK, CHUNKS_PER_WORKGROUP, ENTRY_VEC4S, RECORD_WORDS,
+    };
     use crate::detect::lut;
 
     fn parse_and_validate(name: &str, kernel: &str) -> naga::Module {
@@ -318,7 +317,7 @@ mod tests {
         ] {
             let module = parse_and_validate(name, kernel);
             let entry_point = module.entry_points.iter().find(|e| e.name == entry).expect(name);
-            assert_eq!(entry_point.workgroup_size, [ROWS_PER_WORKGROUP, 1, 1], "{name}");
+            assert_eq!(entry_point.workgroup_size, [CHUNKS_PER_WORKGROUP, 1, 1], "{name}");
         }
     }
 
@@ -326,7 +325,8 @@ mod tests {
     fn shared_constants_match_the_host() {
         let module = parse_and_validate("classify_runs", CLASSIFY_RUNS_WGSL);
         assert_eq!(u32_constant(&module, "RECORD_WORDS"), RECORD_WORDS as u32);
-        assert_eq!(u32_constant(&module, "ROWS_PER_WORKGROUP"), ROWS_PER_WORKGROUP);
+        assert_eq!(u32_constant(&module, "CHUNKS_PER_WORKGROUP"), CHUNKS_PER_WORKGROUP);
+        assert_eq!(u32_constant(&module, "ENTRY_VEC4S"), ENTRY_VEC4S as u32);
         assert_eq!(u32_constant(&module, "TABLE_Y_SHIFT"), 8 - lut::Y_BITS);
         assert_eq!(u32_constant(&module, "TABLE_UV_SHIFT"), 8 - lut::UV_BITS);
         assert_eq!(u32_constant(&module, "TABLE_UV_BITS"), lut::UV_BITS);
@@ -344,30 +344,13 @@ mod tests {
     }
 
     #[test]
-    fn the_table_params_struct_matches_the_host() {
-        let module = parse_and_validate("classify_runs", CLASSIFY_RUNS_WGSL);
-        let (size, names) = struct_layout(&module, "Params");
-        assert_eq!(size, std::mem::size_of::<super::super::layout::TableParams>());
-        assert_eq!(names[..5], ["u_low", "u_span", "v_low", "v_span", "grey_box"]);
-    }
-
-    #[test]
     fn the_camera_struct_matches_the_host() {
         let module = parse_and_validate("merge_runs", MERGE_RUNS_WGSL);
         let (size, names) = struct_layout(&module, "Camera");
         assert_eq!(size, std::mem::size_of::<super::super::layout::GpuCamera>());
         assert_eq!(
             names,
-            [
-                "cell_width",
-                "cell_height",
-                "chunks_per_row",
-                "y_offset",
-                "u_offset",
-                "v_offset",
-                "slot_offset",
-                "row_offset"
-            ]
+            ["cell_width", "cell_height", "chunks_per_row", "chunk_offset", "slot_offset"]
         );
     }
 }

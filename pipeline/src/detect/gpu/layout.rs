@@ -8,13 +8,25 @@ use super::GpuDetectError;
 use crate::detect::{lut, Blob, CellBox};
 use crate::frame::YuvFrame;
 
-/// Invocations (cell rows) per workgroup; `ROWS_PER_WORKGROUP` in
-/// detect_common.wgsl.
-pub(crate) const ROWS_PER_WORKGROUP: u32 = 16;
-/// Cells per `vec4<u32>` of chroma; `CELLS_PER_CHUNK` in the classifier.
+/// Invocations (chunks) per workgroup; `CHUNKS_PER_WORKGROUP` in
+/// detect_common.wgsl. 64 fills a wave on every desktop GPU (two warps, one
+/// AMD wave64) and is a multiple of lavapipe's SIMD width.
+pub(crate) const CHUNKS_PER_WORKGROUP: u32 = 64;
+/// Workgroups a dispatch may have along one dimension (WebGPU's minimum
+/// `max_compute_workgroups_per_dimension`).
+const MAX_WORKGROUPS_X: u32 = 65_535;
+/// Cells per chunk, the unit of work; `CELLS_PER_CHUNK` in the classifier.
 pub(crate) const CELLS_PER_CHUNK: usize = 16;
 /// Bytes of one chunk's chroma row, or half of one luma row's.
 const CHUNK_BYTES: usize = 16;
+/// `vec4<u32>`s per uploaded chunk: its header (camera, cell row, chunk
+/// column, chunk index), U, V, two of the top luma row and two of the
+/// bottom; `ENTRY_VEC4S` in detect_common.wgsl.
+pub(crate) const ENTRY_VEC4S: usize = 7;
+/// Bytes per uploaded chunk.
+const ENTRY_BYTES: usize = ENTRY_VEC4S * CHUNK_BYTES;
+/// Bytes before the first chunk: the chunk count, padded to a `vec4`.
+const HEADER_BYTES: usize = 16;
 /// u32 words per blob record; `RECORD_WORDS` in detect_common.wgsl.
 pub(crate) const RECORD_WORDS: usize = 18;
 /// Bytes per blob record.
@@ -33,21 +45,15 @@ pub(crate) struct GpuCamera {
     pub cell_height: u32,
     /// 16-cell chunks per row.
     pub chunks_per_row: u32,
-    /// `vec4<u32>` index of the luma plane in the planes buffer.
-    pub y_offset: u32,
-    /// `vec4<u32>` index of the U plane.
-    pub u_offset: u32,
-    /// `vec4<u32>` index of the V plane.
-    pub v_offset: u32,
+    /// Index of the camera's first chunk among the frame set's chunks.
+    pub chunk_offset: u32,
     /// First run slot.
     pub slot_offset: u32,
-    /// First row in the row-count buffer.
-    pub row_offset: u32,
 }
 
-/// The colour table's grey box: chroma where every luma classifies as 0,
-/// so the classifier can skip chunks inside it. `Params` in
-/// detect_classify_runs.wgsl.
+/// The colour table's grey box: chroma where every luma classifies as 0.
+/// The host tests each chunk's chroma against it and uploads only the
+/// chunks outside it.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
 pub(crate) struct TableParams {
@@ -65,7 +71,7 @@ pub(crate) struct TableParams {
 }
 
 impl TableParams {
-    /// The table's [`lut::GreyBox`] as the kernel's uniform.
+    /// The table's [`lut::GreyBox`].
     pub fn from_table(table: &[u8]) -> Self {
         let none = Self { u_low: 0, u_span: 0, v_low: 0, v_span: 0, grey_box: 0, _padding: [0; 3] };
         lut::GreyBox::of_table(table).map_or(none, |grey| Self {
@@ -86,11 +92,41 @@ impl TableParams {
             && within(u, self.u_low, self.u_span)
             && within(v, self.v_low, self.v_span)
     }
+
+    /// Whether some cell of a chunk (its U and V, at most 16 each) may have
+    /// a colour: not every (U, V) lies in the box.
+    fn may_colour(&self, u: &[u8], v: &[u8]) -> bool {
+        if self.grey_box == 0 {
+            return true;
+        }
+        let [u_low, u_span, v_low, v_span] =
+            [self.u_low, self.u_span, self.v_low, self.v_span].map(|x| x as u8);
+        // Byte arithmetic only (as cpu.rs's GREY_CHUNK test), so that whole
+        // chunks compile to SIMD: non-zero where (U, V) is outside.
+        let outside = |u: u8, v: u8| {
+            u.wrapping_sub(u_low).saturating_sub(u_span)
+                | v.wrapping_sub(v_low).saturating_sub(v_span)
+        };
+        if let (Ok(u), Ok(v)) =
+            (<&[u8; CELLS_PER_CHUNK]>::try_from(u), <&[u8; CELLS_PER_CHUNK]>::try_from(v))
+        {
+            let mut any = 0u8;
+            for i in 0..CELLS_PER_CHUNK {
+                any |= outside(u[i], v[i]);
+            }
+            return any != 0;
+        }
+        u.iter().zip(v).any(|(&u, &v)| outside(u, v) != 0)
+    }
 }
 
 impl GpuCamera {
     fn cells(&self) -> u64 {
         self.cell_width as u64 * self.cell_height as u64
+    }
+
+    fn chunks(&self) -> u64 {
+        self.chunks_per_row as u64 * self.cell_height as u64
     }
 }
 
@@ -99,27 +135,28 @@ impl GpuCamera {
 pub(crate) struct FrameSetLayout {
     /// One entry per camera, in frame order.
     pub cameras: Vec<GpuCamera>,
-    /// Bytes of packed planes.
+    /// Chunks uploaded (those that may be coloured), after
+    /// [`select_chunks`](Self::select_chunks).
+    pub entries: u32,
+    /// Bytes of the uploaded chunks and their count.
     pub plane_bytes: u64,
     /// Run slots: cells of all cameras.
     pub cells: u64,
-    /// Cell rows of all cameras.
-    pub rows: u64,
-    /// Tallest camera, in cell rows.
-    pub max_cell_height: u32,
+    /// Chunks of all cameras.
+    pub chunks: u64,
 }
 
 impl FrameSetLayout {
-    /// Checks each frame and places it after the previous one.
+    /// Checks each frame and places it after the previous one; no chunk
+    /// is selected yet.
     pub fn new(frames: &[YuvFrame<'_>]) -> Result<Self, GpuDetectError> {
         let mut layout = Self {
             cameras: Vec::with_capacity(frames.len()),
-            plane_bytes: 0,
+            entries: 0,
+            plane_bytes: HEADER_BYTES as u64,
             cells: 0,
-            rows: 0,
-            max_cell_height: 0,
+            chunks: 0,
         };
-        let mut chunk_index: u64 = 0;
         for (camera, frame) in frames.iter().enumerate() {
             frame.validate().map_err(|source| GpuDetectError::Frame { camera, source })?;
             let (cell_width, cell_height) = (frame.cell_width(), frame.cell_height());
@@ -131,76 +168,83 @@ impl FrameSetLayout {
                     max_side: 2 * MAX_CELL_SIDE as u32,
                 });
             }
-            let chunks_per_row = cell_width.div_ceil(CELLS_PER_CHUNK) as u64;
-            let chroma_chunks = chunks_per_row * cell_height as u64;
             let entry = GpuCamera {
                 cell_width: cell_width as u32,
                 cell_height: cell_height as u32,
-                chunks_per_row: chunks_per_row as u32,
-                y_offset: to_u32(chunk_index, "planes")?,
-                u_offset: to_u32(chunk_index + 4 * chroma_chunks, "planes")?,
-                v_offset: to_u32(chunk_index + 5 * chroma_chunks, "planes")?,
+                chunks_per_row: cell_width.div_ceil(CELLS_PER_CHUNK) as u32,
+                chunk_offset: to_u32(layout.chunks, "chunks")?,
                 slot_offset: to_u32(layout.cells, "run slots")?,
-                row_offset: to_u32(layout.rows, "rows")?,
             };
-            // Luma: two rows per cell row, twice the chunks each.
-            chunk_index += 6 * chroma_chunks;
             layout.cells += entry.cells();
-            layout.rows += cell_height as u64;
-            layout.max_cell_height = layout.max_cell_height.max(entry.cell_height);
+            layout.chunks += entry.chunks();
             layout.cameras.push(entry);
         }
         to_u32(layout.cells, "run slots")?;
-        layout.plane_bytes = chunk_index * CHUNK_BYTES as u64;
+        to_u32(layout.chunks, "chunks")?;
         Ok(layout)
     }
 
-    /// Workgroups along x: rows of the tallest camera.
-    pub fn workgroups_x(&self) -> u32 {
-        self.max_cell_height.div_ceil(ROWS_PER_WORKGROUP)
-    }
-
-    /// Copies the frames' planes into `out` (`plane_bytes` long: the
-    /// upload buffer's staging memory), each row padded to whole chunks.
-    pub fn write_planes(&self, frames: &[YuvFrame<'_>], mut out: wgpu::WriteOnly<'_, [u8]>) {
-        debug_assert_eq!(out.len() as u64, self.plane_bytes);
+    /// Lists in `selected` (ascending frame-set chunk indices) the chunks
+    /// whose chroma may colour a cell under `params`, the only ones
+    /// uploaded and run: the others are floor, class 0 throughout.
+    pub fn select_chunks(
+        &mut self,
+        frames: &[YuvFrame<'_>],
+        params: &TableParams,
+        selected: &mut Vec<u32>,
+    ) {
+        selected.clear();
         for (camera, frame) in self.cameras.iter().zip(frames) {
-            let chroma_row_bytes = camera.chunks_per_row as usize * CHUNK_BYTES;
-            let luma_row_bytes = 2 * chroma_row_bytes;
-            let (width, cell_width) = (frame.width as usize, camera.cell_width as usize);
-            let rows = camera.cell_height as usize;
-            // Chroma is padded grey, so padding never makes a chunk look
-            // coloured (the kernel masks padding cells out regardless).
-            let planes = [
-                (camera.y_offset, frame.y, frame.y_stride, width, luma_row_bytes, 2 * rows, 0),
-                (
-                    camera.u_offset,
-                    frame.u,
-                    frame.uv_stride,
-                    cell_width,
-                    chroma_row_bytes,
-                    rows,
-                    128,
-                ),
-                (
-                    camera.v_offset,
-                    frame.v,
-                    frame.uv_stride,
-                    cell_width,
-                    chroma_row_bytes,
-                    rows,
-                    128,
-                ),
-            ];
-            for (offset, plane, stride, row_bytes, padded, row_count, padding) in planes {
-                let plane_start = offset as usize * CHUNK_BYTES;
-                for row in 0..row_count {
-                    let start = plane_start + row * padded;
-                    let source = &plane[row * stride..row * stride + row_bytes];
-                    out.slice(start..start + row_bytes).copy_from_slice(source);
-                    out.slice(start + row_bytes..start + padded).fill(padding);
+            let width = camera.cell_width as usize;
+            for row in 0..camera.cell_height as usize {
+                let u = &frame.u[row * frame.uv_stride..][..width];
+                let v = &frame.v[row * frame.uv_stride..][..width];
+                let first = camera.chunk_offset + row as u32 * camera.chunks_per_row;
+                let chunks = u.chunks(CELLS_PER_CHUNK).zip(v.chunks(CELLS_PER_CHUNK));
+                for (chunk, (u, v)) in chunks.enumerate() {
+                    if params.may_colour(u, v) {
+                        selected.push(first + chunk as u32);
+                    }
                 }
             }
+        }
+        self.entries = selected.len() as u32;
+        self.plane_bytes = HEADER_BYTES as u64 + selected.len() as u64 * ENTRY_BYTES as u64;
+    }
+
+    /// Workgroups of a dispatch over the uploaded chunks, as (x, y): the
+    /// kernels number invocations row-major over x, then y.
+    pub fn workgroups(&self) -> (u32, u32) {
+        let groups = self.entries.div_ceil(CHUNKS_PER_WORKGROUP);
+        let y = groups.div_ceil(MAX_WORKGROUPS_X);
+        (groups.div_ceil(y.max(1)), y)
+    }
+
+    /// Copies the `selected` chunks of the frames into `out` (`plane_bytes`
+    /// long: the upload buffer's staging memory), after their count: per
+    /// chunk its header, U, V and its part of both luma rows, padded to
+    /// whole chunks.
+    pub fn write_planes(
+        &self,
+        frames: &[YuvFrame<'_>],
+        selected: &[u32],
+        mut out: wgpu::WriteOnly<'_, [u8]>,
+    ) {
+        debug_assert_eq!(out.len() as u64, self.plane_bytes);
+        debug_assert_eq!(selected.len(), self.entries as usize);
+        let mut header = [0u8; HEADER_BYTES];
+        header[..4].copy_from_slice(&self.entries.to_le_bytes());
+        out.slice(..HEADER_BYTES).copy_from_slice(&header);
+        let mut next = 0;
+        for (index, (camera, frame)) in self.cameras.iter().zip(frames).enumerate() {
+            let end = camera.chunk_offset as u64 + camera.chunks();
+            let count = selected[next..].partition_point(|&chunk| (chunk as u64) < end);
+            for (k, &chunk) in selected[next..next + count].iter().enumerate() {
+                let entry = chunk_entry(index as u32, camera, frame, chunk);
+                let start = HEADER_BYTES + (next + k) * ENTRY_BYTES;
+                out.slice(start..start + ENTRY_BYTES).copy_from_slice(&entry);
+            }
+            next += count;
         }
     }
 
@@ -253,6 +297,37 @@ impl FrameSetLayout {
     }
 }
 
+/// The upload of frame-set chunk `chunk` of `camera` (frame-set camera
+/// `index`): chroma padded grey, luma padded black, so that padding never
+/// looks coloured (the kernel masks padding cells out regardless).
+fn chunk_entry(
+    index: u32,
+    camera: &GpuCamera,
+    frame: &YuvFrame<'_>,
+    chunk: u32,
+) -> [u8; ENTRY_BYTES] {
+    let local = chunk - camera.chunk_offset;
+    let (row, column) = (local / camera.chunks_per_row, local % camera.chunks_per_row);
+    let mut entry = [0u8; ENTRY_BYTES];
+    for (word, value) in [index, row, column, chunk].into_iter().enumerate() {
+        entry[4 * word..4 * word + 4].copy_from_slice(&value.to_le_bytes());
+    }
+    let (row, first) = (row as usize, column as usize * CELLS_PER_CHUNK);
+    let cells = (camera.cell_width as usize - first).min(CELLS_PER_CHUNK);
+    let (chroma, luma) = entry[CHUNK_BYTES..].split_at_mut(2 * CHUNK_BYTES);
+    let (u_out, v_out) = chroma.split_at_mut(CHUNK_BYTES);
+    for (out, plane) in [(u_out, frame.u), (v_out, frame.v)] {
+        out[..cells].copy_from_slice(&plane[row * frame.uv_stride + first..][..cells]);
+        out[cells..].fill(128);
+    }
+    let luma_bytes = 2 * cells;
+    for (half, out) in luma.chunks_exact_mut(2 * CHUNK_BYTES).enumerate() {
+        let line = (2 * row + half) * frame.y_stride + 2 * first;
+        out[..luma_bytes].copy_from_slice(&frame.y[line..line + luma_bytes]);
+    }
+    entry
+}
+
 fn to_u32(value: u64, what: &'static str) -> Result<u32, GpuDetectError> {
     u32::try_from(value).map_err(|_| GpuDetectError::FrameSetTooLarge {
         what,
@@ -289,33 +364,82 @@ mod tests {
         assert_eq!(TableParams::from_table(&grey).grey_box, 0);
     }
 
+    fn selected(frames: &[YuvFrame<'_>]) -> (FrameSetLayout, Vec<u32>) {
+        let params = TableParams::from_table(crate::detect::ColourTable::default().as_bytes());
+        let mut layout = FrameSetLayout::new(frames).unwrap();
+        let mut chunks = Vec::new();
+        layout.select_chunks(frames, &params, &mut chunks);
+        (layout, chunks)
+    }
+
     #[test]
     fn cameras_follow_each_other_in_whole_chunks() {
         let small = OwnedYuvFrame::filled(34, 6, [1, 2, 3]);
         let large = OwnedYuvFrame::filled(64, 4, [4, 5, 6]);
-        let layout = FrameSetLayout::new(&[small.as_frame(), large.as_frame()]).unwrap();
+        let (layout, chunks) = selected(&[small.as_frame(), large.as_frame()]);
         let [a, b] = [layout.cameras[0], layout.cameras[1]];
         // 17 cells wide: two chunks per row, 3 rows.
         assert_eq!((a.cell_width, a.cell_height, a.chunks_per_row), (17, 3, 2));
-        assert_eq!((a.y_offset, a.u_offset, a.v_offset), (0, 24, 30));
-        assert_eq!((b.y_offset, b.slot_offset, b.row_offset), (36, 51, 3));
-        assert_eq!(layout.cells, 51 + 64);
-        assert_eq!(layout.plane_bytes, (36 + 24) * 16);
-        assert_eq!(layout.workgroups_x(), 1);
+        assert_eq!((a.chunk_offset, a.slot_offset), (0, 0));
+        assert_eq!((b.chunk_offset, b.slot_offset), (6, 51));
+        assert_eq!((layout.cells, layout.chunks), (51 + 64, 10));
+        // Chroma far from grey: every chunk is uploaded.
+        assert_eq!(chunks, (0..10).collect::<Vec<_>>());
+        assert_eq!(layout.plane_bytes, 16 + 10 * 112);
+        assert_eq!(layout.workgroups(), (1, 1));
     }
 
     #[test]
-    fn planes_are_copied_row_by_row_with_padding() {
+    fn only_chunks_whose_chroma_may_colour_are_uploaded() {
+        let grey = [100, 128, 128];
+        let mut frame = OwnedYuvFrame::filled(2 * 40, 4, grey);
+        // Row 0: a coloured cell in chunk 1; row 1: in the last chunk, of
+        // 8 cells (its padding is not tested).
+        frame.u[17] = 200;
+        frame.v[40 + 39] = 20;
+        let (layout, chunks) = selected(&[frame.as_frame()]);
+        assert_eq!(chunks, [1, 5]);
+        assert_eq!(layout.entries, 2);
+        // A table without a grey box uploads everything.
+        let mut classes = vec![0u8; lut::TABLE_LEN];
+        classes[lut::table_index(100, 128, 128)] = 1;
+        let params = TableParams::from_table(&classes);
+        let mut all = Vec::new();
+        FrameSetLayout::new(&[frame.as_frame()]).unwrap().select_chunks(
+            &[frame.as_frame()],
+            &params,
+            &mut all,
+        );
+        assert_eq!(all, (0..6).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn large_dispatches_split_over_y() {
+        let mut layout = FrameSetLayout::new(&[]).unwrap();
+        for entries in [0, 1, 64, 65, 65_535 * 64, 65_535 * 64 + 1, u32::MAX] {
+            layout.entries = entries;
+            let (x, y) = layout.workgroups();
+            assert!(x <= MAX_WORKGROUPS_X && y <= MAX_WORKGROUPS_X, "{entries}: {x} x {y}");
+            assert!(x as u64 * y as u64 * 64 >= entries as u64, "{entries}: {x} x {y}");
+        }
+    }
+
+    #[test]
+    fn chunks_are_copied_with_their_header_and_padding() {
         let mut frame = OwnedYuvFrame::filled(2, 2, [9, 7, 5]);
         frame.y = vec![1, 2, 3, 4];
-        let layout = FrameSetLayout::new(&[frame.as_frame()]).unwrap();
+        let (layout, chunks) = selected(&[frame.as_frame()]);
         let mut out = vec![0xEEu8; layout.plane_bytes as usize];
-        layout.write_planes(&[frame.as_frame()], (&mut out[..]).into());
-        assert_eq!(&out[..2], &[1, 2]);
-        assert!(out[2..32].iter().all(|&b| b == 0));
-        assert_eq!(&out[32..34], &[3, 4]);
-        assert_eq!((out[64], out[80]), (7, 5));
-        assert!(out[65..80].iter().all(|&b| b == 128));
+        layout.write_planes(&[frame.as_frame()], &chunks, (&mut out[..]).into());
+        assert_eq!(&out[..4], &1u32.to_le_bytes());
+        // Header: camera 0, row 0, column 0, chunk 0.
+        assert!(out[16..32].iter().all(|&b| b == 0));
+        assert_eq!((out[32], out[48]), (7, 5));
+        assert!(out[33..48].iter().all(|&b| b == 128) && out[49..64].iter().all(|&b| b == 128));
+        assert_eq!(&out[64..66], &[1, 2]);
+        assert!(out[66..96].iter().all(|&b| b == 0));
+        assert_eq!(&out[96..98], &[3, 4]);
+        assert!(out[98..128].iter().all(|&b| b == 0));
     }
 
     #[test]
@@ -324,13 +448,18 @@ mod tests {
         let uv = [8u8, 9, 0, 0, 10, 11];
         let frame =
             YuvFrame { width: 4, height: 4, y: &y, y_stride: 10, u: &uv, v: &uv, uv_stride: 4 };
-        let layout = FrameSetLayout::new(&[frame]).unwrap();
+        let (layout, chunks) = selected(&[frame]);
+        assert_eq!(chunks, [0, 1]);
         let mut out = vec![0u8; layout.plane_bytes as usize];
-        layout.write_planes(&[frame], (&mut out[..]).into());
-        assert_eq!(&out[0..4], &[0, 1, 2, 3]);
-        assert_eq!(&out[32..36], &[10, 11, 12, 13]);
-        let u = layout.cameras[0].u_offset as usize * 16;
-        assert_eq!((&out[u..u + 2], &out[u + 16..u + 18]), (&[8, 9][..], &[10, 11][..]));
+        layout.write_planes(&[frame], &chunks, (&mut out[..]).into());
+        let entry = |k: usize| &out[16 + 112 * k..16 + 112 * (k + 1)];
+        assert_eq!(&entry(1)[4..8], &1u32.to_le_bytes(), "row 1");
+        assert_eq!((&entry(0)[16..18], &entry(1)[16..18]), (&[8, 9][..], &[10, 11][..]));
+        assert_eq!(
+            (&entry(0)[48..52], &entry(0)[80..84]),
+            (&[0, 1, 2, 3][..], &[10, 11, 12, 13][..])
+        );
+        assert_eq!(&entry(1)[48..52], &[20, 21, 22, 23]);
     }
 
     #[test]

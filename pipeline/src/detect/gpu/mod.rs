@@ -2,26 +2,32 @@
 //! tables as [`CpuLabeller`](crate::detect::CpuLabeller), bit for bit and in
 //! the same order.
 //!
-//! Frames are uploaded as the decoder's own YUV 4:2:0 planes (rows padded
-//! to 16-cell chunks, no conversion; on a CPU adapter written straight into
-//! the buffer the kernels read, elsewhere through the queue's staging
-//! memory) and classified at chroma resolution through the same
-//! [`ColourTable`] bytes and the same cell-luma rule. Four
-//! kernels run per frame set, every camera in the same dispatches
-//! (`workgroup_id.y` is the camera), one invocation per cell row:
+//! The unit of work is the chunk, 16 cells of one cell row. The host tests
+//! each chunk's chroma against the colour table's grey box (as the CPU
+//! labeller does) and uploads only the chunks that may hold a colour,
+//! compacted: per chunk a header (camera, row, column), its U and V and its
+//! two rows of luma. On the floor scenes this is a few percent of the
+//! frame (the decoder's planes are never uploaded whole); on a CPU adapter
+//! the chunks are written straight into the buffer the kernels read,
+//! elsewhere through the queue's staging memory. They are classified
+//! through the same [`ColourTable`] bytes and the same cell-luma rule. Four
+//! kernels run per frame set, one invocation per uploaded chunk, 64 to a
+//! workgroup, every camera in the same dispatches:
 //!
-//! 1. `classify_runs` cuts each row into runs of equal class;
-//! 2. `merge_runs` unions touching runs of the row above (atomicMin
-//!    union-find over run slots, Playne and Hawick);
+//! 1. `classify_runs` cuts the chunk into runs of equal class;
+//! 2. `merge_runs` unions touching runs of the chunk to the left and the
+//!    three chunks above (atomicMin union-find over run slots, Playne and
+//!    Hawick);
 //! 3. `roots` flattens every run to its root and gives each root a record
 //!    of the compacted blob table;
 //! 4. `accumulate` adds run moments (exact 64-bit sums of 32-bit words).
 //!
-//! Work after classification scales with the runs, not the cells, and the
-//! per-invocation overhead of a CPU driver (lavapipe) is paid per row. Only
-//! the record count and the compacted records are read back; the host
-//! sorts each camera's records by their root's run slot, which is raster
-//! order of first cells, the CPU backend's order.
+//! Work scales with the coloured chunks, not the frame. Only the record
+//! count and the records likely used (the last frame set's count with a
+//! margin) are read back; if there were more, a second copy brings the
+//! rest from the slot's own blob table. The host sorts each camera's
+//! records by their root's run slot, which is raster order of first cells,
+//! the CPU backend's order.
 //!
 //! [`GpuDetector::submit`] queues a frame set and returns a [`Ticket`];
 //! [`GpuDetector::try_collect`] and [`GpuDetector::collect`] read results
@@ -33,9 +39,7 @@ pub mod fixtures;
 mod kernels;
 mod layout;
 
-use std::sync::{Arc, Mutex};
-
-use buffers::{Job, SharedBuffers, Slot, COUNT_BYTES};
+use buffers::{map_readback, words_of, Job, SharedBuffers, Slot, COUNT_BYTES};
 use kernels::Kernels;
 use layout::{FrameSetLayout, TableParams, RECORD_BYTES, RECORD_WORDS};
 
@@ -180,12 +184,13 @@ impl GpuDetector {
     /// detection; returns at once.
     pub fn submit(&mut self, frames: &[YuvFrame<'_>]) -> Result<Ticket, GpuDetectError> {
         self.context.check()?;
-        let layout = FrameSetLayout::new(frames)?;
+        let mut layout = FrameSetLayout::new(frames)?;
+        layout.select_chunks(frames, &self.shared.params, &mut self.shared.selected);
         let limits = self.context.limits();
         let device = self.context.device();
         self.shared.fit(device, &layout, &limits)?;
         let wanted_blobs = INITIAL_BLOBS_PER_CAMERA * layout.cameras.len().max(1) as u64;
-        self.shared.fit_blobs(device, wanted_blobs, &limits)?;
+        self.shared.fit_blobs(wanted_blobs, &limits)?;
         let slot_index = match self.slots.iter().position(|slot| slot.job.is_none()) {
             Some(index) => index,
             None if self.slots.len() < MAX_IN_FLIGHT => {
@@ -196,53 +201,59 @@ impl GpuDetector {
         };
         let slot = &mut self.slots[slot_index];
         slot.fit(device, &layout, self.shared.blob_capacity, &limits)?;
-        slot.upload(&self.context, &layout, frames)?;
+        slot.upload(&self.context, &layout, frames, &self.shared.selected)?;
         let serial = self.next_serial;
         self.next_serial += 1;
-        let job = self.encode_and_submit(slot_index, layout, serial);
+        let records = self.shared.records_to_copy(layout.cameras.len());
+        let job = self.encode_and_submit(slot_index, layout, serial, records);
         self.slots[slot_index].job = Some(job);
         self.context.check()?;
         Ok(Ticket { detector: self.detector_id, slot: slot_index, serial })
     }
 
-    /// Encodes and submits the kernels for the planes in slot `slot_index`,
-    /// and asks for its read-back to be mapped.
-    fn encode_and_submit(&mut self, slot_index: usize, layout: FrameSetLayout, serial: u64) -> Job {
+    /// Encodes and submits the kernels for the chunks in slot `slot_index`,
+    /// copies the record count and the first `records` records to its
+    /// read-back, and asks for them to be mapped.
+    fn encode_and_submit(
+        &mut self,
+        slot_index: usize,
+        layout: FrameSetLayout,
+        serial: u64,
+        records: u64,
+    ) -> Job {
         let device = self.context.device();
         let slot = &mut self.slots[slot_index];
-        let groups = slot.bind_groups(device, &self.kernels, &self.shared);
         let blob_capacity = self.shared.blob_capacity;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("detect frame set"),
         });
-        encoder.clear_buffer(&self.shared.blob_count, 0, None);
-        {
+        encoder.clear_buffer(&slot.blob_count, 0, None);
+        // Chunks not uploaded have no runs; the kernels read their count.
+        encoder.clear_buffer(&self.shared.chunk_runs, 0, Some(layout.chunks * 4));
+        if layout.entries > 0 {
+            let groups = slot.bind_groups(device, &self.kernels, &self.shared);
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("detect frame set"),
                 timestamp_writes: None,
             });
-            self.kernels.encode(
-                &mut pass,
-                groups,
-                layout.workgroups_x(),
-                layout.cameras.len() as u32,
+            self.kernels.encode(&mut pass, groups, layout.workgroups());
+        }
+        // Only the records likely used come back, not the table's capacity;
+        // `finish` copies the rest if there were more.
+        let copied = records.min(blob_capacity);
+        encoder.copy_buffer_to_buffer(&slot.blob_count, 0, &slot.readback, 0, 4);
+        if copied > 0 {
+            encoder.copy_buffer_to_buffer(
+                &slot.blobs,
+                0,
+                &slot.readback,
+                COUNT_BYTES,
+                copied * RECORD_BYTES,
             );
         }
-        encoder.copy_buffer_to_buffer(&self.shared.blob_count, 0, &slot.readback, 0, 4);
-        encoder.copy_buffer_to_buffer(
-            &self.shared.blobs,
-            0,
-            &slot.readback,
-            COUNT_BYTES,
-            blob_capacity * RECORD_BYTES,
-        );
         let submission = self.context.queue().submit([encoder.finish()]);
-        let mapped = Arc::new(Mutex::new(None));
-        let done = Arc::clone(&mapped);
-        slot.readback.map_async(wgpu::MapMode::Read, .., move |result| {
-            *done.lock().unwrap_or_else(|e| e.into_inner()) = Some(result);
-        });
-        Job { serial, layout, submission, blob_capacity, mapped }
+        let mapped = map_readback(&slot.readback, 0..COUNT_BYTES + copied * RECORD_BYTES);
+        Job { serial, layout, submission, blob_capacity, copied, mapped }
     }
 
     fn job_slot(&self, ticket: &Ticket) -> Result<usize, GpuDetectError> {
@@ -306,34 +317,33 @@ impl GpuDetector {
         GpuError::Map { adapter: self.context.adapter_name().to_string(), buffer, reason }.into()
     }
 
-    /// Reads a mapped slot's records and frees the slot; runs the frame
-    /// set again, blocking, if the blob table overflowed.
+    /// Reads a mapped slot's records and frees the slot; copies the
+    /// records past the first read-back's, or runs the frame set again,
+    /// blocking, if the blob table overflowed.
     fn finish(&mut self, slot_index: usize) -> Result<Vec<Vec<Blob>>, GpuDetectError> {
-        let (count, words) = {
+        let (count, mut words) = {
             let slot = &self.slots[slot_index];
             let job = slot.job.as_ref().expect("slot holds a job");
-            let view =
-                slot.readback.get_mapped_range(..).map_err(|e| self.map_error(e.to_string()))?;
+            let bytes = COUNT_BYTES + job.copied * RECORD_BYTES;
+            let view = slot
+                .readback
+                .get_mapped_range(..bytes)
+                .map_err(|e| self.map_error(e.to_string()))?;
             let count = u32::from_le_bytes(view[..4].try_into().expect("4 bytes")) as u64;
-            let records = count.min(job.blob_capacity) as usize;
-            let bytes =
-                &view[COUNT_BYTES as usize..COUNT_BYTES as usize + records * RECORD_WORDS * 4];
-            let words: Vec<u32> = bytes
-                .chunks_exact(4)
-                .map(|w| u32::from_le_bytes(w.try_into().expect("4 bytes")))
-                .collect();
-            (count, words)
+            let records = count.min(job.copied) as usize;
+            let end = COUNT_BYTES as usize + records * RECORD_WORDS * 4;
+            (count, words_of(&view[COUNT_BYTES as usize..end]))
         };
         self.slots[slot_index].readback.unmap();
         let job = self.slots[slot_index].job.take().expect("slot holds a job");
         if count > job.blob_capacity {
             // More blobs than records: grow the table and run this frame
-            // set again from the planes still in its slot.
+            // set again from the chunks still in its slot.
             let limits = self.context.limits();
             let device = self.context.device();
-            self.shared.fit_blobs(device, count, &limits)?;
+            self.shared.fit_blobs(count, &limits)?;
             self.slots[slot_index].fit(device, &job.layout, self.shared.blob_capacity, &limits)?;
-            let rerun = self.encode_and_submit(slot_index, job.layout, job.serial);
+            let rerun = self.encode_and_submit(slot_index, job.layout, job.serial, count);
             self.slots[slot_index].job = Some(rerun);
             let submission = self.slots[slot_index].job.as_ref().map(|job| job.submission.clone());
             self.context.wait(submission)?;
@@ -342,6 +352,13 @@ impl GpuDetector {
             }
             return self.finish(slot_index);
         }
+        if count > job.copied {
+            // More blobs than the first read-back guessed: a second copy
+            // of just the rest, from the slot's own table.
+            let rest = self.slots[slot_index].fetch_records(&self.context, job.copied..count)?;
+            words.extend(rest);
+        }
+        self.shared.recent_blobs = count;
         self.slots[slot_index].release();
         job.layout.blobs_from_records(&words).map_err(|reason| GpuDetectError::BadReadback {
             adapter: self.context.adapter_name().to_string(),
