@@ -382,3 +382,27 @@ proptest! {
         assert_gpu_equals_cpu(&mut detector, &images);
     }
 }
+
+#[test]
+fn blob_counts_above_and_below_the_read_back_guess_match() {
+    // The first read-back copies about the last frame set's blob count: a
+    // set with many more blobs (still within the table) takes a second
+    // copy of the rest, one with far fewer a short first copy.
+    let mut detector = detector();
+    let few = noise(64, 48, 0.02, 2, 1);
+    // Single cells 3 apart: 27 x 20 = 540 blobs.
+    let many = Classes::new(80, 60, |x, y| (x % 3 == 0 && y % 3 == 0) as u8 * (1 + (x % 5) as u8));
+    for image in [few.clone(), many.clone(), few, many] {
+        assert_gpu_equals_cpu(&mut detector, &[image]);
+    }
+}
+
+#[test]
+fn sparse_coloured_chunks_join_across_skipped_ones() {
+    // On a grey floor only chunks with colour are uploaded: diagonals and
+    // staircases crossing chunk corners, with floor chunks between them.
+    let mut detector = detector();
+    let diagonal = Classes::new(96, 40, |x, y| (x == y + 8 || x + y == 60) as u8 * 4);
+    let stairs = Classes::new(70, 33, |x, y| ((x / 16 == y / 2) || x == 69) as u8 * 2);
+    assert_gpu_equals_cpu(&mut detector, &[diagonal, stairs]);
+}
