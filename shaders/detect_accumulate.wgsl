@@ -8,7 +8,7 @@
 // word detects its own wrap and carries into the high word, which keeps
 // the 64-bit sum exact under any interleaving.
 
-@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
+// binding 0, `cameras`: unused, the chunk headers say enough.
 @group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
 @group(0) @binding(2) var<storage, read> runs: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read> parent: array<u32>;
@@ -45,7 +45,12 @@ fn add_64(x: vec2<u32>, y: vec2<u32>) -> vec2<u32> {
 fn atomic_add_64(word: u32, value: vec2<u32>) {
     let old = atomicAdd(&blobs[word], value.x);
     let carry = select(0u, 1u, old + value.x < old);
-    atomicAdd(&blobs[word + 1u], value.y + carry);
+    // A chunk's moments rarely reach the high word: adding 0 is no add,
+    // and skipping it halves the atomics (each costs, contended or on a
+    // CPU driver).
+    if value.y + carry != 0u {
+        atomicAdd(&blobs[word + 1u], value.y + carry);
+    }
 }
 
 @compute @workgroup_size(CHUNKS_PER_WORKGROUP)

@@ -8,7 +8,7 @@
 // visits only those edges. Runs end at the chunk's edges; kernel 2 joins
 // them with their neighbours.
 
-@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
+// binding 0, `cameras`: unused, the chunk headers say enough.
 @group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
 @group(0) @binding(2) var<storage, read_write> runs: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read_write> parent: array<u32>;
@@ -85,7 +85,7 @@ fn classify_runs(
     let bottom_lo = planes[base + 5u];
     let bottom_hi = planes[base + 6u];
     // Cells past the row's end (row padding) are no cells: class 0.
-    let valid = min(chunk.camera.cell_width - chunk.first_cell, CELLS_PER_CHUNK);
+    let valid = chunk.cells;
     let lo = (quad_classes(u.x, v.x, top_lo.x, bottom_lo.x, top_lo.y, bottom_lo.y)
         | (quad_classes(u.y, v.y, top_lo.z, bottom_lo.z, top_lo.w, bottom_lo.w) << 16u))
         & nibble_mask(min(valid, 8u));

@@ -27,15 +27,20 @@ struct Camera {
 }
 
 // `planes` holds the chunk count in its first vec4, then ENTRY_VEC4S per
-// uploaded chunk: header (camera, cell row, chunk column, chunk index in
-// `chunk_runs`), U, V, the top luma row's two, the bottom's two.
+// uploaded chunk: header, U, V, the top luma row's two, the bottom's two.
+// The header (layout.rs's chunk_entry) is the chunk's first run slot, its
+// index in `chunk_runs`, row | column << 16 | (cells - 1) << 28 and its
+// camera, so that most kernels need not read `cameras` at all (on a CPU
+// driver every load of every invocation costs).
 const ENTRY_VEC4S: u32 = 7u;
 
 // An uploaded chunk: where it is, and its first run slot.
 struct Chunk {
-    camera: Camera,
+    camera: u32,
     row: u32,
     column: u32,
+    // Cells of the chunk inside the row: 16 but at a short row end.
+    cells: u32,
     index: u32,
     first_cell: u32,
     slot_base: u32,
@@ -53,10 +58,9 @@ fn entry_index(group: vec3<u32>, groups: vec3<u32>, lane: u32) -> u32 {
 }
 
 fn chunk_of(header: vec4<u32>) -> Chunk {
-    let camera = cameras[header.x];
-    let first_cell = header.z * CELLS_PER_CHUNK;
-    let slot_base = camera.slot_offset + header.y * camera.cell_width + first_cell;
-    return Chunk(camera, header.y, header.z, header.w, first_cell, slot_base);
+    let column = (header.z >> 16u) & 0xFFFu;
+    let cells = (header.z >> 28u) + 1u;
+    return Chunk(header.w, header.z & 0xFFFFu, column, cells, header.y, column * CELLS_PER_CHUNK, header.x);
 }
 
 // A run: x_first | x_last << 16, class.

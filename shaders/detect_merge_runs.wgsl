@@ -98,7 +98,8 @@ fn merge_runs(
     let here_last = chunk.slot_base + count - 1u;
     // Neighbour chunks' slots start 16 slots (cells) apart in a row.
     let has_left = chunk.column > 0u;
-    let has_right = chunk.column + 1u < chunk.camera.chunks_per_row;
+    let camera = cameras[chunk.camera];
+    let has_right = chunk.column + 1u < camera.chunks_per_row;
     if has_left {
         let left_count = chunk_runs[chunk.index - 1u];
         if left_count > 0u {
@@ -108,8 +109,8 @@ fn merge_runs(
     if chunk.row == 0u {
         return;
     }
-    let above = chunk.index - chunk.camera.chunks_per_row;
-    let above_base = chunk.slot_base - chunk.camera.cell_width;
+    let above = chunk.index - camera.chunks_per_row;
+    let above_base = chunk.slot_base - camera.cell_width;
     merge_with_above(chunk.slot_base, count, above_base, chunk_runs[above]);
     // Corners across the chunk's edges: the last run above-left against
     // this chunk's first, this chunk's last against the first above-right.

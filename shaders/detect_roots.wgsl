@@ -8,7 +8,7 @@
 // counted but not written; the host sees the count, grows the table and
 // runs the frame set again.
 
-@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
+// binding 0, `cameras`: unused, the chunk headers say enough.
 @group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
 @group(0) @binding(2) var<storage, read> runs: array<vec2<u32>>;
 // binding 3, `parent`, and `find_root`: detect_union_find.wgsl.

@@ -19,9 +19,9 @@ const MAX_WORKGROUPS_X: u32 = 65_535;
 pub(crate) const CELLS_PER_CHUNK: usize = 16;
 /// Bytes of one chunk's chroma row, or half of one luma row's.
 const CHUNK_BYTES: usize = 16;
-/// `vec4<u32>`s per uploaded chunk: its header (camera, cell row, chunk
-/// column, chunk index), U, V, two of the top luma row and two of the
-/// bottom; `ENTRY_VEC4S` in detect_common.wgsl.
+/// `vec4<u32>`s per uploaded chunk: its header (first run slot, chunk
+/// index, row | column << 16 | (cells - 1) << 28, camera), U, V, two of the
+/// top luma row and two of the bottom; `ENTRY_VEC4S` in detect_common.wgsl.
 pub(crate) const ENTRY_VEC4S: usize = 7;
 /// Bytes per uploaded chunk.
 const ENTRY_BYTES: usize = ENTRY_VEC4S * CHUNK_BYTES;
@@ -308,12 +308,16 @@ fn chunk_entry(
 ) -> [u8; ENTRY_BYTES] {
     let local = chunk - camera.chunk_offset;
     let (row, column) = (local / camera.chunks_per_row, local % camera.chunks_per_row);
+    let first = column * CELLS_PER_CHUNK as u32;
+    let cells = (camera.cell_width - first).min(CELLS_PER_CHUNK as u32);
+    let slot = camera.slot_offset + row * camera.cell_width + first;
+    // Rows and columns fit: cell sides are below 2^16, so columns below 2^12.
+    let place = row | column << 16 | (cells - 1) << 28;
     let mut entry = [0u8; ENTRY_BYTES];
-    for (word, value) in [index, row, column, chunk].into_iter().enumerate() {
+    for (word, value) in [slot, chunk, place, index].into_iter().enumerate() {
         entry[4 * word..4 * word + 4].copy_from_slice(&value.to_le_bytes());
     }
-    let (row, first) = (row as usize, column as usize * CELLS_PER_CHUNK);
-    let cells = (camera.cell_width as usize - first).min(CELLS_PER_CHUNK);
+    let (row, first, cells) = (row as usize, first as usize, cells as usize);
     let (chroma, luma) = entry[CHUNK_BYTES..].split_at_mut(2 * CHUNK_BYTES);
     let (u_out, v_out) = chroma.split_at_mut(CHUNK_BYTES);
     for (out, plane) in [(u_out, frame.u), (v_out, frame.v)] {
@@ -453,7 +457,11 @@ mod tests {
         let mut out = vec![0u8; layout.plane_bytes as usize];
         layout.write_planes(&[frame], &chunks, (&mut out[..]).into());
         let entry = |k: usize| &out[16 + 112 * k..16 + 112 * (k + 1)];
-        assert_eq!(&entry(1)[4..8], &1u32.to_le_bytes(), "row 1");
+        // Header: first run slot, chunk index, row | column << 16 |
+        // (cells - 1) << 28, camera.
+        let word =
+            |k: usize, w: usize| u32::from_le_bytes(entry(k)[4 * w..4 * w + 4].try_into().unwrap());
+        assert_eq!([word(1, 0), word(1, 1), word(1, 2), word(1, 3)], [2, 1, 1 | 1 << 28, 0]);
         assert_eq!((&entry(0)[16..18], &entry(1)[16..18]), (&[8, 9][..], &[10, 11][..]));
         assert_eq!(
             (&entry(0)[48..52], &entry(0)[80..84]),
