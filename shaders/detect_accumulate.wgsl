@@ -1,5 +1,8 @@
-// Kernel 4 of 4: add the moments and extent of each run of an uploaded
-// chunk to its blob's record.
+// Kernel 4 of 4: add the moments and extent of each run to its blob's
+// record, a row's run once, however many chunks it crosses: the invocation
+// of the chunk where it starts walks it to its end, the others skip it. So
+// a run costs as many atomics as on one invocation per row, not one set
+// per chunk (a wide blob's record is contended by every chunk it touches).
 //
 // A run's moments have closed forms (as cpu.rs's Blob::add_run), computed
 // exactly in 64 bits from 32-bit words: cell coordinates are below 2^16,
@@ -8,7 +11,7 @@
 // word detects its own wrap and carries into the high word, which keeps
 // the 64-bit sum exact under any interleaving.
 
-// binding 0, `cameras`: unused, the chunk headers say enough.
+@group(0) @binding(0) var<storage, read> cameras: array<Camera>;
 @group(0) @binding(1) var<storage, read> planes: array<vec4<u32>>;
 @group(0) @binding(2) var<storage, read> runs: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read> parent: array<u32>;
@@ -53,6 +56,44 @@ fn atomic_add_64(word: u32, value: vec2<u32>) {
     }
 }
 
+// Whether the first run of `chunk` continues the last run of the chunk to
+// its left (counted there).
+fn continues_from_left(chunk: Chunk, run: vec2<u32>) -> bool {
+    if chunk.column == 0u || run_x_first(run) != chunk.first_cell {
+        return false;
+    }
+    let left_count = chunk_runs[chunk.index - 1u];
+    if left_count == 0u {
+        return false;
+    }
+    let left = runs[chunk.slot_base - CELLS_PER_CHUNK + left_count - 1u];
+    return left.y == run.y && run_x_last(left) + 1u == chunk.first_cell;
+}
+
+// The last cell of the row run that `run`, the last of `chunk`, starts:
+// through the chunks to the right whose first run continues it.
+fn run_end(chunk: Chunk, run: vec2<u32>) -> u32 {
+    var last = run_x_last(run);
+    let chunks_per_row = cameras[chunk.camera].chunks_per_row;
+    var column = chunk.column + 1u;
+    var index = chunk.index + 1u;
+    var slot = chunk.slot_base + CELLS_PER_CHUNK;
+    loop {
+        if column >= chunks_per_row || last + 1u != column * CELLS_PER_CHUNK || chunk_runs[index] == 0u {
+            break;
+        }
+        let next = runs[slot];
+        if next.y != run.y || run_x_first(next) != last + 1u {
+            break;
+        }
+        last = run_x_last(next);
+        column += 1u;
+        index += 1u;
+        slot += CELLS_PER_CHUNK;
+    }
+    return last;
+}
+
 @compute @workgroup_size(CHUNKS_PER_WORKGROUP)
 fn accumulate(
     @builtin(workgroup_id) group: vec3<u32>,
@@ -68,14 +109,17 @@ fn accumulate(
     let capacity = arrayLength(&blobs) / RECORD_WORDS;
     for (var k = 0u; k < count; k += 1u) {
         let slot = chunk.slot_base + k;
+        let run = runs[slot];
+        if k == 0u && continues_from_left(chunk, run) {
+            continue;
+        }
         // Kernel 3 left every run pointing at its root.
         let blob = blob_of_slot[parent[slot]];
         if blob >= capacity {
             continue;
         }
-        let run = runs[slot];
         let a = run_x_first(run);
-        let b = run_x_last(run);
+        let b = select(run_x_last(run), run_end(chunk, run), k + 1u == count);
         let n = b - a + 1u;
         let y = chunk.row;
         // n (a + b) is even: n is odd only when a + b is.
