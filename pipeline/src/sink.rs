@@ -54,9 +54,10 @@ impl FromStr for RotateLimit {
     /// ```
     /// use nadir_pipeline::sink::RotateLimit;
     /// use std::time::Duration;
-    /// assert_eq!("100MB".parse(), Ok(RotateLimit::Bytes(100_000_000)));
-    /// assert_eq!("1GiB".parse(), Ok(RotateLimit::Bytes(1 << 30)));
-    /// assert_eq!("10min".parse(), Ok(RotateLimit::Age(Duration::from_secs(600))));
+    /// assert_eq!("100MB".parse::<RotateLimit>().unwrap(), RotateLimit::Bytes(100_000_000));
+    /// assert_eq!("1GiB".parse::<RotateLimit>().unwrap(), RotateLimit::Bytes(1 << 30));
+    /// let ten_minutes = RotateLimit::Age(Duration::from_secs(600));
+    /// assert_eq!("10min".parse::<RotateLimit>().unwrap(), ten_minutes);
     /// assert!("10".parse::<RotateLimit>().is_err()); // a unit is needed
     /// ```
     fn from_str(text: &str) -> Result<Self, Self::Err> {

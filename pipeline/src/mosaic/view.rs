@@ -24,7 +24,8 @@ use crate::video::{H264Settings, H264Writer};
 pub struct MosaicSettings {
     /// The H.264 MP4 to write, if any.
     pub video: Option<PathBuf>,
-    /// A folder for PNG snapshots, if any, one every `snapshot_every_s`.
+    /// A folder for PNG snapshots, if any, one every `snapshot_every_s`
+    /// (the frame set of a snapshot waits for the view: never skipped).
     pub snapshots: Option<PathBuf>,
     /// Seconds of stream time between snapshots.
     pub snapshot_every_s: f64,
@@ -78,10 +79,26 @@ pub struct MosaicStats {
     pub snapshots: u64,
 }
 
+/// What the view's thread is sent.
+#[derive(Debug)]
+enum ViewMessage {
+    /// A frame set to draw.
+    Draw(MosaicJob),
+    /// The run's last due time: the video runs on to it (its last picture
+    /// repeated over sets skipped at the end).
+    Until(f64),
+}
+
 /// The view's thread and the queue to it.
 #[derive(Debug)]
 pub struct MosaicRecorder {
-    sender: Option<Sender<MosaicJob>>,
+    sender: Option<Sender<ViewMessage>>,
+    /// The last due frame set's time, drawn or skipped.
+    last_due_s: Option<f64>,
+    /// When the next snapshot is due, if there are snapshots: that set is
+    /// waited for rather than skipped.
+    next_snapshot_s: Option<f64>,
+    snapshot_every_s: f64,
     thread: Option<JoinHandle<Result<MosaicStats, Error>>>,
     period_s: f64,
     next_due_s: Option<f64>,
@@ -115,8 +132,10 @@ impl MosaicRecorder {
         );
         let period_s = 1.0 / f64::from(settings.fps.max(1));
         let lossless = settings.lossless;
+        let (snapshots, snapshot_every_s) =
+            (settings.snapshots.is_some(), settings.snapshot_every_s);
         // One set queued while one is drawn: more would only add latency.
-        let (sender, receiver) = bounded::<MosaicJob>(1);
+        let (sender, receiver) = bounded::<ViewMessage>(1);
         let worker =
             ViewWorker { settings, layout, table, writer, overlay: TrackOverlay::default() };
         let thread = std::thread::Builder::new()
@@ -132,6 +151,9 @@ impl MosaicRecorder {
             next_due_s: None,
             dropped: 0,
             lossless,
+            last_due_s: None,
+            next_snapshot_s: snapshots.then_some(f64::NEG_INFINITY),
+            snapshot_every_s,
         })
     }
 
@@ -141,6 +163,7 @@ impl MosaicRecorder {
         if self.next_due_s.is_some_and(|due| t_s < due - 1e-6) {
             return false;
         }
+        self.last_due_s = Some(t_s);
         let due = self.next_due_s.unwrap_or(t_s);
         // The next tick after this set: ticks stay on the period's grid.
         let periods = ((t_s - due) / self.period_s).floor().max(0.0);
@@ -148,16 +171,21 @@ impl MosaicRecorder {
         true
     }
 
-    /// Offers a due frame set; a view still busy drops it (counted).
+    /// Offers a due frame set; a view still busy drops it (counted),
+    /// unless it is due for a snapshot.
     pub fn offer(&mut self, job: MosaicJob) {
         let Some(sender) = &self.sender else { return };
-        if self.lossless {
-            if sender.send(job).is_err() {
+        let snapshot = self.next_snapshot_s.is_some_and(|due| job.t_s >= due);
+        if snapshot {
+            self.next_snapshot_s = Some(job.t_s + self.snapshot_every_s);
+        }
+        if self.lossless || snapshot {
+            if sender.send(ViewMessage::Draw(job)).is_err() {
                 self.dropped += 1;
             }
             return;
         }
-        match sender.try_send(job) {
+        match sender.try_send(ViewMessage::Draw(job)) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => self.dropped += 1,
             Err(TrySendError::Disconnected(_)) => self.dropped += 1,
@@ -166,7 +194,10 @@ impl MosaicRecorder {
 
     /// Drains the queue, finishes the video and returns what was written.
     pub fn finish(mut self) -> Result<MosaicStats, Error> {
-        drop(self.sender.take());
+        if let (Some(sender), Some(t_s)) = (self.sender.take(), self.last_due_s) {
+            // A thread that ended early has its error waiting in join.
+            let _ = sender.send(ViewMessage::Until(t_s));
+        }
         let thread = self.thread.take().expect("finished once");
         let mut stats = thread
             .join()
@@ -190,15 +221,31 @@ struct ViewWorker {
 const GAINS_EVERY: u64 = 50;
 
 impl ViewWorker {
-    fn run(mut self, jobs: crossbeam_channel::Receiver<MosaicJob>) -> Result<MosaicStats, Error> {
+    fn run(
+        mut self,
+        messages: crossbeam_channel::Receiver<ViewMessage>,
+    ) -> Result<MosaicStats, Error> {
         let mut stats = MosaicStats::default();
         let mut image = OwnedYuvFrame::filled(0, 0, [0; 3]);
         let mut gains: Vec<CameraGains> = Vec::new();
         let mut drawn = 0u64;
         let mut next_snapshot_s = f64::NEG_INFINITY;
         let fps = f64::from(self.settings.fps.max(1));
-        let mut first_t_s = None;
-        for job in jobs {
+        let mut first_t_s: Option<f64> = None;
+        for message in messages {
+            let job = match message {
+                ViewMessage::Draw(job) => job,
+                ViewMessage::Until(t_s) => {
+                    if let (Some(writer), Some(first)) = (&mut self.writer, first_t_s) {
+                        let index = ((t_s - first) * fps).round().max(0.0) as u64;
+                        while drawn > 0 && writer.frames_written() <= index {
+                            writer.write(&image)?;
+                            stats.frames += 1;
+                        }
+                    }
+                    continue;
+                }
+            };
             let views: Vec<_> =
                 job.frames.iter().map(|f| f.as_ref().map(DecodedFrame::as_yuv)).collect();
             if drawn % GAINS_EVERY == 0 && views.iter().all(Option::is_some) {
