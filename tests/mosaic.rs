@@ -25,7 +25,7 @@ fn nadir_mosaic_writes_every_frame_set_at_its_rate_and_the_mp4_plays() {
         nadir(&["mosaic", rig.to_str().unwrap(), "--out", video.to_str().unwrap(), "--fps", "5"]);
     let log = String::from_utf8_lossy(&output.stderr);
     assert!(
-        log.contains("mosaic view: 10 video frames") && log.contains("0 frame sets skipped"),
+        log.contains("mosaic view: 10 video frames") && log.contains("0 due frame sets skipped"),
         "{log}"
     );
     let frames = frames_of(&video);
@@ -61,9 +61,17 @@ fn nadir_run_writes_poses_a_mosaic_and_snapshots_and_its_poses_do_not_change() {
     let log = String::from_utf8_lossy(&output.stderr);
     assert!(log.contains("mosaic view:"), "{log}");
     assert_eq!(std::fs::read(&plain).unwrap(), std::fs::read(&with_view).unwrap());
-    // At the default 10 fps, 2 s of video; frames skipped are repeated.
+    // At the default 10 fps: pictures at k / 10 s, the last one held to the
+    // run's last due set (1.9 s); sets skipped in between are gaps.
     let frames = frames_of(&video);
-    assert!((19..=20).contains(&frames.len()), "{} frames", frames.len());
+    assert!(!frames.is_empty() && frames.len() <= 20, "{} frames", frames.len());
+    for pair in frames.windows(2) {
+        assert!(pair[1].0 > pair[0].0, "{frames:?}");
+    }
+    for (t_s, ..) in &frames {
+        assert!((t_s * 10.0 - (t_s * 10.0).round()).abs() < 1e-2, "{t_s} off the 1/10 s grid");
+    }
+    assert!((frames.last().unwrap().0 - 1.9).abs() < 0.15, "{frames:?}");
     let mut pictures: Vec<_> =
         std::fs::read_dir(&shots).unwrap().map(|e| e.unwrap().file_name()).collect();
     pictures.sort();

@@ -466,9 +466,16 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
         latency(99.0),
     );
     if let Some(mosaic) = &stats.mosaic {
+        let per = |s: f64| 1e3 * s / mosaic.drawn.max(1) as f64;
         eprintln!(
-            "  mosaic view: {} video frames, {} snapshots, {} frame sets skipped while it was busy",
-            mosaic.frames, mosaic.snapshots, mosaic.dropped
+            "  mosaic view: {} video frames, {} snapshots, {} due frame sets skipped (view busy, or faster than real time); {} drawn: warp {:.1} ms, overlays {:.1} ms, encoding {:.1} ms each",
+            mosaic.frames,
+            mosaic.snapshots,
+            mosaic.dropped,
+            mosaic.drawn,
+            per(mosaic.warp_s),
+            per(mosaic.draw_s),
+            per(mosaic.encode_s)
         );
     }
 }

@@ -2,8 +2,9 @@
 //! tracks drawn on, written as H.264 MP4 and PNG snapshots, in a thread of
 //! its own at its own rate. It never holds up a pose line: a frame set
 //! offered while the view is still busy with the last is dropped and
-//! counted, and the video repeats its last picture in its place, so that
-//! its time stays the run's.
+//! counted, and the video holds its last picture in its place (pictures at
+//! their stream time, a variable frame rate), so that its time stays the
+//! run's.
 
 use std::path::PathBuf;
 use std::thread::JoinHandle;
@@ -69,14 +70,24 @@ pub struct MosaicJob {
 }
 
 /// What the view did.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct MosaicStats {
     /// Mosaic frames written to the video (repeats included).
     pub frames: u64,
-    /// Frame sets offered while the view was busy, not drawn.
+    /// Due frame sets not drawn: the view was busy, or the run went faster
+    /// than real time.
     pub dropped: u64,
     /// PNG snapshots written.
     pub snapshots: u64,
+    /// Frame sets drawn.
+    pub drawn: u64,
+    /// Seconds spent warping (gains included), drawing the overlays, and
+    /// encoding (video and PNG), on the view's thread.
+    pub warp_s: f64,
+    /// See `warp_s`.
+    pub draw_s: f64,
+    /// See `warp_s`.
+    pub encode_s: f64,
 }
 
 /// What the view's thread is sent.
@@ -99,6 +110,8 @@ pub struct MosaicRecorder {
     /// waited for rather than skipped.
     next_snapshot_s: Option<f64>,
     snapshot_every_s: f64,
+    /// When the last due set was taken, wall clock.
+    last_wall: Option<std::time::Instant>,
     thread: Option<JoinHandle<Result<MosaicStats, Error>>>,
     period_s: f64,
     next_due_s: Option<f64>,
@@ -114,7 +127,13 @@ impl MosaicRecorder {
         let table = WarpTable::new(&layout, &cameras)?;
         let writer = match &settings.video {
             Some(path) => {
-                let h264 = H264Settings { fps: settings.fps.max(1), ..H264Settings::default() };
+                // superfast: a monitoring view, not an archive; a third of
+                // veryfast's time here.
+                let h264 = H264Settings {
+                    fps: settings.fps.max(1),
+                    preset: "superfast".into(),
+                    ..H264Settings::default()
+                };
                 Some(H264Writer::create(path, table.width, table.height, &h264)?)
             }
             None => None,
@@ -154,6 +173,7 @@ impl MosaicRecorder {
             last_due_s: None,
             next_snapshot_s: snapshots.then_some(f64::NEG_INFINITY),
             snapshot_every_s,
+            last_wall: None,
         })
     }
 
@@ -163,11 +183,24 @@ impl MosaicRecorder {
         if self.next_due_s.is_some_and(|due| t_s < due - 1e-6) {
             return false;
         }
-        self.last_due_s = Some(t_s);
         let due = self.next_due_s.unwrap_or(t_s);
         // The next tick after this set: ticks stay on the period's grid.
         let periods = ((t_s - due) / self.period_s).floor().max(0.0);
         self.next_due_s = Some(due + (periods + 1.0) * self.period_s);
+        self.last_due_s = Some(t_s);
+        // Faster than real time (files at full speed), at most one picture
+        // per period of wall time: the view's share of the cores stays what
+        // it is in real time. A snapshot's set is always taken.
+        let now = std::time::Instant::now();
+        let wall_due = self
+            .last_wall
+            .is_none_or(|last| now.duration_since(last).as_secs_f64() >= self.period_s - 1e-3);
+        let snapshot = self.next_snapshot_s.is_some_and(|due| t_s >= due);
+        if !(wall_due || self.lossless || snapshot) {
+            self.dropped += 1;
+            return false;
+        }
+        self.last_wall = Some(now);
         true
     }
 
@@ -237,15 +270,18 @@ impl ViewWorker {
                 ViewMessage::Draw(job) => job,
                 ViewMessage::Until(t_s) => {
                     if let (Some(writer), Some(first)) = (&mut self.writer, first_t_s) {
+                        // The last picture once more at the end, so that the
+                        // video lasts as long as the run.
                         let index = ((t_s - first) * fps).round().max(0.0) as u64;
-                        while drawn > 0 && writer.frames_written() <= index {
-                            writer.write(&image)?;
+                        if drawn > 0 && writer.next_pts() <= index {
+                            writer.write_at(&image, index)?;
                             stats.frames += 1;
                         }
                     }
                     continue;
                 }
             };
+            let started = std::time::Instant::now();
             let views: Vec<_> =
                 job.frames.iter().map(|f| f.as_ref().map(DecodedFrame::as_yuv)).collect();
             if drawn % GAINS_EVERY == 0 && views.iter().all(Option::is_some) {
@@ -253,6 +289,8 @@ impl ViewWorker {
             }
             self.table.warp(&views, &gains, &mut image)?;
             drop(views);
+            let warped = std::time::Instant::now();
+            stats.warp_s += (warped - started).as_secs_f64();
             let (lines, trails) = if self.settings.overlays {
                 (&job.lines[..], &job.trails[..])
             } else {
@@ -260,15 +298,16 @@ impl ViewWorker {
             };
             self.overlay.draw(&mut image, &self.layout, job.t_s, lines, trails);
             drawn += 1;
+            let overlaid = std::time::Instant::now();
+            stats.draw_s += (overlaid - warped).as_secs_f64();
             if let Some(writer) = &mut self.writer {
-                // Frame k of the video shows stream time first + k / fps:
-                // sets dropped in between become repeats of this one.
+                // A picture at index k shows stream time first + k / fps;
+                // over sets skipped the last picture is held (variable frame
+                // rate: nothing is encoded twice).
                 let first = *first_t_s.get_or_insert(job.t_s);
                 let index = ((job.t_s - first) * fps).round().max(0.0) as u64;
-                while writer.frames_written() <= index {
-                    writer.write(&image)?;
-                    stats.frames += 1;
-                }
+                writer.write_at(&image, index)?;
+                stats.frames += 1;
             }
             if let Some(dir) = &self.settings.snapshots {
                 if job.t_s >= next_snapshot_s {
@@ -278,7 +317,9 @@ impl ViewWorker {
                     next_snapshot_s = job.t_s + self.settings.snapshot_every_s;
                 }
             }
+            stats.encode_s += overlaid.elapsed().as_secs_f64();
         }
+        stats.drawn = drawn;
         if let Some(writer) = self.writer.take() {
             writer.finish()?;
         }

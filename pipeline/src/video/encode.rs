@@ -51,6 +51,8 @@ pub struct H264Writer {
     width: u32,
     height: u32,
     frames_written: u64,
+    /// The next frame's presentation index (frames at 1/fps).
+    next_pts: u64,
 }
 
 impl std::fmt::Debug for H264Writer {
@@ -158,6 +160,7 @@ impl H264Writer {
             width,
             height,
             frames_written: 0,
+            next_pts: 0,
         })
     }
 
@@ -173,6 +176,19 @@ impl H264Writer {
 
     /// Encodes the next frame (pts = the number of frames before it).
     pub fn write(&mut self, image: &Yuv420Image) -> Result<(), Error> {
+        self.write_at(image, self.next_pts)
+    }
+
+    /// The next presentation index [`H264Writer::write`] gives.
+    pub fn next_pts(&self) -> u64 {
+        self.next_pts
+    }
+
+    /// Encodes a frame shown at `pts / fps` (at or after the next index:
+    /// a gap holds the last frame, a variable frame rate that MP4 and every
+    /// player take).
+    pub fn write_at(&mut self, image: &Yuv420Image, pts: u64) -> Result<(), Error> {
+        let pts = pts.max(self.next_pts);
         if image.width != self.width || image.height != self.height {
             return Err(Error::VideoFrameSize {
                 path: self.path.clone(),
@@ -191,7 +207,7 @@ impl H264Writer {
         frame.set_color_range(color::Range::MPEG);
         frame.set_color_primaries(color::Primaries::SMPTE170M);
         frame.set_color_transfer_characteristic(color::TransferCharacteristic::SMPTE170M);
-        frame.set_pts(Some(self.frames_written as i64));
+        frame.set_pts(Some(pts as i64));
         let frame_index = self.frames_written;
         self.encoder.send_frame(&frame).map_err(|e| Error::Encode {
             path: self.path.clone(),
@@ -199,6 +215,7 @@ impl H264Writer {
             reason: e.to_string(),
         })?;
         self.frames_written += 1;
+        self.next_pts = pts + 1;
         self.drain()
     }
 
