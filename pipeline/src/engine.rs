@@ -1,7 +1,9 @@
 //! The embedding API: a synchronous [`Pipeline`] from YUV frames to pose
-//! lines. No thread, no async runtime: the host pushes frames when it has
-//! them and pulls poses when it wants them. The `nadir run` binary's
-//! threaded runner is built on the same pieces.
+//! lines, on the CPU or the GPU backend. No async runtime, and no thread
+//! outlives a call (`Auto`'s adapter probe ends before the backend is
+//! used): the host pushes frames when it has them and pulls poses when it
+//! wants them. The threaded runner of `nadir run` drives the same
+//! `Pipeline` ([`Pipeline::submit_set`]).
 
 use std::collections::VecDeque;
 use std::path::Path;

@@ -38,6 +38,9 @@ pub struct Args {
     /// Draw the tracks too (detecting and tracking as `nadir run` does).
     #[arg(long)]
     pub tracks: bool,
+    /// Draw each camera's footprint border and the seams between cameras.
+    #[arg(long)]
+    pub outlines: bool,
 }
 
 /// Runs `nadir mosaic`.

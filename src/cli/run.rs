@@ -136,6 +136,9 @@ pub struct Args {
     /// Seconds of stream time between --snapshot pictures.
     #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
     pub every: f64,
+    /// Draw each camera's footprint border and the seams on the mosaic view.
+    #[arg(long)]
+    pub mosaic_outlines: bool,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -168,6 +171,7 @@ impl Args {
         args.snapshot = mosaic.snapshot.clone();
         args.every = mosaic.every;
         args.view_only = Some(mosaic.tracks);
+        args.mosaic_outlines = mosaic.outlines;
         args
     }
 
@@ -196,6 +200,7 @@ impl Args {
             fps: self.mosaic_fps,
             overlays: self.view_only.unwrap_or(true),
             lossless: self.view_only.is_some(),
+            outlines: self.mosaic_outlines,
         }))
     }
 }
@@ -424,13 +429,14 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
     let sets_per_s = stats.frame_sets as f64 / stats.wall_s.max(1e-9);
     let frames: u64 = stats.cameras.iter().map(|c| c.frames).sum();
     eprintln!(
-        "nadir run: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} tracks{stopped_by}",
+        "nadir run: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} track{}{stopped_by}",
         stats.frame_sets,
         stats.wall_s,
         sets_per_s,
         frames as f64 / stats.wall_s.max(1e-9),
         stats.pose_lines,
         stats.tracks,
+        if stats.tracks == 1 { "" } else { "s" },
     );
     eprintln!(
         "  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended"

@@ -170,6 +170,43 @@ impl WarpTable {
         Ok(())
     }
 
+    /// The luma samples on a camera's footprint border (the camera sees the
+    /// sample but not a 4-neighbour) and on the seams (the heaviest camera
+    /// changes to the next sample): (sample index, camera), rig order of
+    /// the table's cameras. For drawing footprints and seams.
+    pub fn outlines(&self) -> Vec<(usize, u8)> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let sees = |index: usize, camera: u8| {
+            self.luma[index].iter().any(|t| t.weight > 0 && t.camera == camera)
+        };
+        let mut out = Vec::new();
+        for row in 0..h {
+            for col in 0..w {
+                let index = row * w + col;
+                let neighbours = [
+                    (col > 0).then(|| index - 1),
+                    (col + 1 < w).then(|| index + 1),
+                    (row > 0).then(|| index - w),
+                    (row + 1 < h).then(|| index + w),
+                ];
+                for tap in self.luma[index].iter().filter(|t| t.weight > 0) {
+                    let border = neighbours.iter().any(|n| n.is_none_or(|n| !sees(n, tap.camera)));
+                    let seam = tap.weight > 0
+                        && self.luma[index][0].camera == tap.camera
+                        && neighbours.iter().flatten().any(|&n| {
+                            let first = self.luma[n][0];
+                            first.weight > 0 && first.camera < tap.camera
+                        });
+                    if border || seam {
+                        out.push((index, tap.camera));
+                        break;
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Measures, on one frame set, each camera's luma and chroma against
     /// its neighbours' in the overlaps: the sums [`GainEstimate::solve`]
     /// turns into gains.
@@ -571,6 +608,34 @@ mod tests {
         assert!(compensated < 1.5, "{compensated} levels across the seam");
         // Camera 1 is 6 levels bluer: the offsets close most of it.
         assert!(gains[0].cb - gains[1].cb >= 4, "{gains:?}");
+    }
+
+    #[test]
+    fn outlines_follow_each_footprint_border_and_the_seam() {
+        let mosaic = mosaic_cameras(&two_cameras());
+        let layout = MosaicLayout::around_cameras(&mosaic, 0.02, 0.1).unwrap();
+        let table = WarpTable::new(&layout, &mosaic).unwrap();
+        let outlines = table.outlines();
+        let w = table.width as usize;
+        for camera in 0..2u8 {
+            let mine: Vec<_> = outlines.iter().filter(|o| o.1 == camera).collect();
+            // A footprint's border is at least its perimeter's worth of samples.
+            assert!(mine.len() > 2 * 60, "camera {camera}: {}", mine.len());
+            for &&(index, _) in &mine {
+                assert!(table.luma[index].iter().any(|t| t.weight > 0 && t.camera == camera));
+            }
+        }
+        // The seam: camera 1's samples whose left neighbour camera 0 leads.
+        let seam = outlines
+            .iter()
+            .filter(|&&(i, c)| {
+                c == 1
+                    && i % w > 0
+                    && table.luma[i - 1][0].camera == 0
+                    && table.luma[i - 1][0].weight > 0
+            })
+            .count();
+        assert!(seam > 10, "{seam} seam samples");
     }
 
     #[test]

@@ -39,6 +39,8 @@ pub struct MosaicSettings {
     /// Wait for the view instead of skipping frame sets (`nadir mosaic`:
     /// the view is the job, not the poses).
     pub lossless: bool,
+    /// Draw each camera's footprint border and the seams between cameras.
+    pub outlines: bool,
 }
 
 impl Default for MosaicSettings {
@@ -51,6 +53,7 @@ impl Default for MosaicSettings {
             fps: 10,
             overlays: true,
             lossless: false,
+            outlines: false,
         }
     }
 }
@@ -155,8 +158,9 @@ impl MosaicRecorder {
             (settings.snapshots.is_some(), settings.snapshot_every_s);
         // One set queued while one is drawn: more would only add latency.
         let (sender, receiver) = bounded::<ViewMessage>(1);
-        let worker =
-            ViewWorker { settings, layout, table, writer, overlay: TrackOverlay::default() };
+        let outlines = if settings.outlines { table.outlines() } else { Vec::new() };
+        let overlay = TrackOverlay::default();
+        let worker = ViewWorker { settings, layout, table, writer, overlay, outlines };
         let thread = std::thread::Builder::new()
             .name("mosaic".into())
             .spawn(move || worker.run(receiver))
@@ -247,6 +251,8 @@ struct ViewWorker {
     table: WarpTable,
     writer: Option<H264Writer>,
     overlay: TrackOverlay,
+    /// Footprint borders and seams to draw: (luma sample, camera).
+    outlines: Vec<(usize, u8)>,
 }
 
 /// Gains are measured again every this many mosaic frames (light changes
@@ -291,6 +297,10 @@ impl ViewWorker {
             drop(views);
             let warped = std::time::Instant::now();
             stats.warp_s += (warped - started).as_secs_f64();
+            for &(index, camera) in &self.outlines {
+                // Each camera's outline a shade of its own, dark on the floor.
+                image.y[index] = 60 + 30 * (camera % 4);
+            }
             let (lines, trails) = if self.settings.overlays {
                 (&job.lines[..], &job.trails[..])
             } else {
