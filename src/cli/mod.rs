@@ -23,6 +23,8 @@ pub mod sim;
 ///   nadir sim --default /tmp/scene        # render the built-in 4-camera scene
 ///   nadir calibrate /tmp/scene/rig.json   # fit every camera once, print residuals
 ///   nadir run /tmp/scene/rig.json --out poses.jsonl
+///   nadir run /tmp/scene/rig.json --out poses.jsonl --mosaic floor.mp4
+///                                         # and the stitched floor view, tracks drawn
 ///   nadir demo                            # all of it on the default scene, scored
 #[derive(Debug, Parser)]
 #[command(name = "nadir", version, about, long_about, verbatim_doc_comment)]
