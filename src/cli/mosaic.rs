@@ -3,10 +3,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Writes the stitched floor view of a rig: every camera warped onto the
-/// floor through its cached calibration and blended across the seams,
-/// as H.264 MP4, with the time drawn on and no tracks (`nadir run --mosaic`
-/// draws them beside the poses).
+/// Write the stitched floor view of a rig's videos: H.264 MP4, PNG snapshots.
+///
+/// Every camera is warped onto the floor through its cached calibration
+/// and blended across the seams, the time drawn on, and no tracks unless
+/// --tracks (`nadir run --mosaic` draws them beside the poses).
 ///
 ///   nadir mosaic rig.json --out floor.mp4
 ///   nadir mosaic rig.json --out floor.mp4 --scale 0.02 --fps 15
