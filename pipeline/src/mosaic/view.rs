@@ -96,8 +96,9 @@ pub struct MosaicStats {
 /// What the view's thread is sent.
 #[derive(Debug)]
 enum ViewMessage {
-    /// A frame set to draw.
-    Draw(MosaicJob),
+    /// A frame set to draw, and whether it is also a snapshot (the
+    /// recorder keeps the one snapshot schedule).
+    Draw(MosaicJob, bool),
     /// The run's last due time: the video runs on to it (its last picture
     /// repeated over sets skipped at the end).
     Until(f64),
@@ -217,12 +218,12 @@ impl MosaicRecorder {
             self.next_snapshot_s = Some(job.t_s + self.snapshot_every_s);
         }
         if self.lossless || snapshot {
-            if sender.send(ViewMessage::Draw(job)).is_err() {
+            if sender.send(ViewMessage::Draw(job, snapshot)).is_err() {
                 self.dropped += 1;
             }
             return;
         }
-        match sender.try_send(ViewMessage::Draw(job)) {
+        match sender.try_send(ViewMessage::Draw(job, false)) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => self.dropped += 1,
             Err(TrySendError::Disconnected(_)) => self.dropped += 1,
@@ -268,12 +269,11 @@ impl ViewWorker {
         let mut image = OwnedYuvFrame::filled(0, 0, [0; 3]);
         let mut gains: Vec<CameraGains> = Vec::new();
         let mut drawn = 0u64;
-        let mut next_snapshot_s = f64::NEG_INFINITY;
         let fps = f64::from(self.settings.fps.max(1));
         let mut first_t_s: Option<f64> = None;
         for message in messages {
-            let job = match message {
-                ViewMessage::Draw(job) => job,
+            let (job, snapshot) = match message {
+                ViewMessage::Draw(job, snapshot) => (job, snapshot),
                 ViewMessage::Until(t_s) => {
                     if let (Some(writer), Some(first)) = (&mut self.writer, first_t_s) {
                         // The last picture once more at the end, so that the
@@ -319,13 +319,10 @@ impl ViewWorker {
                 writer.write_at(&image, index)?;
                 stats.frames += 1;
             }
-            if let Some(dir) = &self.settings.snapshots {
-                if job.t_s >= next_snapshot_s {
-                    let path = dir.join(format!("mosaic-{:010.3}.png", job.t_s.max(0.0)));
-                    write_png(&image, &path)?;
-                    stats.snapshots += 1;
-                    next_snapshot_s = job.t_s + self.settings.snapshot_every_s;
-                }
+            if let (Some(dir), true) = (&self.settings.snapshots, snapshot) {
+                let path = dir.join(format!("mosaic-{:010.3}.png", job.t_s.max(0.0)));
+                write_png(&image, &path)?;
+                stats.snapshots += 1;
             }
             stats.encode_s += overlaid.elapsed().as_secs_f64();
         }
