@@ -1,7 +1,6 @@
 //! The floor mosaic of the built-in default scene (4 x 1280x720, frame
-//! 150) at 1 cm per pixel: the table warp on one core against the
-//! per-pixel model evaluation it replaces (CPU reference and the GPU
-//! kernel on lavapipe here), side by side in one run.
+//! 150) at 1 cm per pixel: the table warp on one core (CPU backend) and
+//! the same table on the GPU (lavapipe here), side by side in one run.
 //!
 //!     cargo bench --bench mosaic
 
@@ -11,7 +10,7 @@ use std::time::Instant;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nadir::pipeline::frame::OwnedYuvFrame;
 use nadir::pipeline::gpu::GpuContext;
-use nadir::pipeline::mosaic::{render_mosaic_cpu, MosaicImage, MosaicKernel, WarpTable};
+use nadir::pipeline::mosaic::{TableWarpKernel, WarpTable};
 use nadir::pipeline::video::{RgbImage, Yuv420Image};
 use nadir::sim::{CameraRenderer, Scene, SimModel};
 use nadir::stitching::{MosaicCamera, MosaicLayout};
@@ -43,12 +42,14 @@ fn mosaic(c: &mut Criterion) {
         built.elapsed().as_secs_f64() * 1e3
     );
     let views: Vec<_> = frames.iter().map(|f| Some(f.as_frame())).collect();
-    let plain: Vec<_> = frames.iter().map(|f| f.as_frame()).collect();
     let gains = table.measure_overlaps(&views).expect("frames fit").solve();
     // CPU time of this thread, which other load on a shared machine does
     // not inflate the way it does wall time.
     let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
-    let runs = 40;
+    let runs = 100;
+    for _ in 0..10 {
+        table.warp(&views, &gains, &mut out).expect("frames fit");
+    }
     let cpu = thread_cpu_s();
     for _ in 0..runs {
         table.warp(&views, &gains, &mut out).expect("frames fit");
@@ -61,27 +62,21 @@ fn mosaic(c: &mut Criterion) {
     }
     let mut group = c.benchmark_group("mosaic_default_scene_1cm");
     group.sample_size(20);
-    group.bench_function("table_warp_one_core", |b| {
+    group.bench_function("table_warp_cpu_one_core", |b| {
         b.iter(|| table.warp(&views, &gains, &mut out).expect("frames fit"))
     });
     group.bench_function("measure_overlaps", |b| {
         b.iter(|| table.measure_overlaps(&views).expect("frames fit").solve())
     });
-    group.sample_size(10);
-    let mut image = MosaicImage::default();
-    group.bench_function("per_pixel_model_cpu_reference", |b| {
-        b.iter(|| render_mosaic_cpu(&layout, &cameras, &plain, &mut image).expect("frames fit"))
-    });
     match GpuContext::new() {
         Ok(context) => {
-            let mut kernel =
-                MosaicKernel::new(context.device(), &layout, &cameras).expect("kernel");
-            group.bench_function("per_pixel_model_gpu", |b| {
-                b.iter(|| {
-                    kernel
-                        .render(context.device(), context.queue(), &plain, &mut image)
-                        .expect("frames fit")
-                })
+            let mut kernel = TableWarpKernel::new(&context, &table).expect("kernel");
+            let mut on_gpu = OwnedYuvFrame::filled(0, 0, [0; 3]);
+            kernel.warp(&views, &gains, &mut on_gpu).expect("frames fit");
+            assert_eq!(on_gpu, out, "the GPU warp equals the CPU's");
+            eprintln!("GPU warp on {}", context.adapter_name());
+            group.bench_function("table_warp_gpu", |b| {
+                b.iter(|| kernel.warp(&views, &gains, &mut on_gpu).expect("frames fit"))
             });
         }
         Err(e) => eprintln!("GPU mosaic skipped: {e}"),

@@ -81,6 +81,31 @@ fn nadir_run_writes_poses_a_mosaic_and_snapshots_and_its_poses_do_not_change() {
 }
 
 #[test]
+fn the_gpu_warp_gives_the_cpu_s_video_and_the_table_is_cached() {
+    let dir = temp_dir("mosaic-gpu");
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    let cache = dir.join("cache");
+    let run = |backend: &str| {
+        let video = dir.join(format!("{backend}.mp4"));
+        let args = ["mosaic", rig.to_str().unwrap(), "--out", video.to_str().unwrap()];
+        let output = crate::util::nadir_command(&[&args[..], &["--backend", backend]].concat())
+            .env("NADIR_CACHE_DIR", &cache)
+            .output()
+            .unwrap();
+        let log = String::from_utf8_lossy(&output.stderr).to_string();
+        assert!(output.status.success(), "{log}");
+        (std::fs::read(&video).unwrap(), log)
+    };
+    let (on_cpu, log) = run("cpu");
+    assert!(log.contains("(cpu, table built)"), "{log}");
+    let (on_gpu, log) = run("gpu");
+    assert!(log.contains("(gpu, table cached)"), "{log}");
+    // Every frame set drawn, the same integers, one x264 thread: the same file.
+    assert_eq!(on_gpu, on_cpu, "the GPU warp's video differs from the CPU's");
+}
+
+#[test]
 fn a_bad_mosaic_option_is_an_error_naming_it() {
     let dir = temp_dir("mosaic-bad");
     copy_dir(&example_dir(), &dir);

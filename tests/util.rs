@@ -57,5 +57,9 @@ pub fn nadir_command(args: &[&str]) -> Command {
     let _ = std::fs::create_dir_all(&runtime);
     let mut command = Command::new(env!("CARGO_BIN_EXE_nadir"));
     command.args(args).env("XDG_RUNTIME_DIR", runtime);
+    // The mosaic table cache: never the user's own.
+    if std::env::var_os("NADIR_CACHE_DIR").is_none() {
+        command.env("NADIR_CACHE_DIR", std::env::temp_dir().join("nadir-e2e-cache"));
+    }
     command
 }

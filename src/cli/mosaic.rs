@@ -15,7 +15,9 @@ use std::process::ExitCode;
 ///
 /// Every frame set of the videos is drawn (nothing is skipped as `nadir
 /// run` may), at --fps of stream time. Cameras need camera_info (the
-/// image size); one without is left out, with a warning.
+/// image size); one without is left out, with a warning. The warp table
+/// is computed once per calibration and cached in NADIR_CACHE_DIR (else
+/// $XDG_CACHE_HOME/nadir, else ~/.cache/nadir).
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct Args {
@@ -42,6 +44,10 @@ pub struct Args {
     /// Draw each camera's footprint border and the seams between cameras.
     #[arg(long)]
     pub outlines: bool,
+    /// Where to detect and warp: cpu, gpu (the warp too: all cameras in
+    /// one dispatch), auto (a real GPU if there is one, else cpu).
+    #[arg(long, value_enum, default_value_t = super::run::Backend::Auto)]
+    pub backend: super::run::Backend,
 }
 
 /// Runs `nadir mosaic`.

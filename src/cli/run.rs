@@ -172,6 +172,7 @@ impl Args {
         args.every = mosaic.every;
         args.view_only = Some(mosaic.tracks);
         args.mosaic_outlines = mosaic.outlines;
+        args.backend = mosaic.backend;
         args
     }
 
@@ -201,6 +202,7 @@ impl Args {
             overlays: self.view_only.unwrap_or(true),
             lossless: self.view_only.is_some(),
             outlines: self.mosaic_outlines,
+            cache_dir: nadir::pipeline::mosaic::cache::default_dir(),
         }))
     }
 }
@@ -474,12 +476,20 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
     if let Some(mosaic) = &stats.mosaic {
         let per = |s: f64| 1e3 * s / mosaic.drawn.max(1) as f64;
         eprintln!(
-            "  mosaic view: {} video frames, {} snapshots, {} due frame sets skipped (view busy, or faster than real time); {} drawn: warp {:.1} ms, overlays {:.1} ms, encoding {:.1} ms each",
+            "  mosaic view: {} video frames, {} snapshots, {} due frame sets skipped (view busy, or faster than real time); {} drawn: warp {:.1} ms ({}, table {}), overlays {:.1} ms, encoding {:.1} ms each",
             mosaic.frames,
             mosaic.snapshots,
             mosaic.dropped,
             mosaic.drawn,
             per(mosaic.warp_s),
+            if mosaic.gpu_warps == mosaic.drawn && mosaic.drawn > 0 {
+                "gpu".to_string()
+            } else if mosaic.gpu_warps > 0 {
+                format!("{} on the gpu, then cpu", mosaic.gpu_warps)
+            } else {
+                "cpu".to_string()
+            },
+            if mosaic.table_cached { "cached" } else { "built" },
             per(mosaic.draw_s),
             per(mosaic.encode_s)
         );

@@ -93,6 +93,12 @@ pub trait DetectionBackend: Send + std::fmt::Debug {
     /// order: `None` if it is not done and `wait` is false (or if nothing
     /// is in flight).
     fn collect(&mut self, wait: bool) -> Result<Option<Vec<BlobTable>>, Error>;
+
+    /// The GPU device it runs on, if any: other GPU stages (the mosaic
+    /// view) share it.
+    fn device(&self) -> Option<HostDevice> {
+        None
+    }
 }
 
 /// Converts one frame's raw blobs, on a grid of `(width, height)` cells
@@ -197,6 +203,10 @@ impl GpuBackend {
 impl DetectionBackend for GpuBackend {
     fn describe(&self) -> String {
         format!("gpu: {}", self.detector.context().adapter_name())
+    }
+
+    fn device(&self) -> Option<HostDevice> {
+        Some(self.detector.context().clone())
     }
 
     fn detects_singly(&self) -> bool {

@@ -52,8 +52,10 @@ fn dot(image: &mut OwnedYuvFrame, x: f64, y: f64, r: f64, colour: Yuv) {
     let (c0, r0) = ((x - r).floor() as i64, (y - r).floor() as i64);
     let (c1, r1) = ((x + r).ceil() as i64, (y + r).ceil() as i64);
     for row in r0..=r1 {
+        let dy = row as f64 - y;
         for col in c0..=c1 {
-            if (col as f64 - x).hypot(row as f64 - y) <= r {
+            let dx = col as f64 - x;
+            if dx * dx + dy * dy <= r * r {
                 plot(image, col, row, colour);
             }
         }
@@ -82,14 +84,27 @@ pub fn line(
     }
 }
 
-/// A ring of radius `r` pixels.
-pub fn ring(image: &mut OwnedYuvFrame, centre: (f64, f64), r: f64, width: f64, colour: Yuv) {
+/// A ring of radius `r` pixels; `dashed` draws it as dashes and gaps of
+/// about 6 pixels of arc each (wide enough to show past the line width).
+pub fn ring(
+    image: &mut OwnedYuvFrame,
+    centre: (f64, f64),
+    r: f64,
+    width: f64,
+    dashed: bool,
+    colour: Yuv,
+) {
     let steps = (r * 8.0).ceil().max(16.0) as usize;
     let point = |k: usize| {
         let a = k as f64 / steps as f64 * std::f64::consts::TAU;
         (centre.0 + r * a.cos(), centre.1 + r * a.sin())
     };
+    // An even count of dash-or-gap pieces, so that the ring closes on a gap.
+    let pieces = ((std::f64::consts::TAU * r / 6.0 / 2.0).round().max(4.0) * 2.0) as usize;
     for k in 0..steps {
+        if dashed && (k * pieces / steps) % 2 == 1 {
+            continue;
+        }
         line(image, point(k), point(k + 1), width, 0.0, colour);
     }
 }
@@ -230,14 +245,19 @@ impl TrackOverlay {
             let colour = track_colour(pose.track);
             let centre = px(pose.x_m, pose.y_m);
             let r = RING_M * scale;
-            ring(image, centre, r, 3.0, colour);
+            // A track no camera measures now (it coasts on its prediction)
+            // is drawn dashed, without the arrow's head.
+            let coasting = pose.cameras.is_empty();
+            ring(image, centre, r, 3.0, coasting, colour);
             if let Some(heading) = pose.heading_rad {
                 let tip = px(
                     pose.x_m + 1.8 * RING_M * heading.cos(),
                     pose.y_m + 1.8 * RING_M * heading.sin(),
                 );
-                line(image, centre, tip, 3.0, 0.0, colour);
-                dot(image, tip.0, tip.1, 4.0, colour);
+                line(image, centre, tip, 3.0, if coasting { 6.0 } else { 0.0 }, colour);
+                if !coasting {
+                    dot(image, tip.0, tip.1, 4.0, colour);
+                }
             }
             let label = pose.id.clone().unwrap_or_else(|| format!("#{}", pose.track));
             // Above the ring's right, clear of its arrow but at a turn up.
@@ -269,7 +289,7 @@ mod tests {
             x_m: 1.0,
             y_m: 1.0,
             heading_rad: Some(0.0),
-            cameras: vec![],
+            cameras: vec!["cam0".into()],
         };
         TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
         let colour = track_colour(2);
@@ -287,5 +307,44 @@ mod tests {
         assert!((0..30)
             .flat_map(|r| (0..120).map(move |c| (c, r)))
             .any(|(c, r)| at(c, r) == WHITE[0]));
+        assert_eq!(ring_coverage(&image, colour), 1.0, "a seen track's ring is whole");
+    }
+
+    /// The share of 96 points round the 12 px ring at (100, 100) drawn in
+    /// `colour`.
+    fn ring_coverage(image: &OwnedYuvFrame, colour: Yuv) -> f64 {
+        let drawn = (0..96)
+            .filter(|k| {
+                let a = *k as f64 / 96.0 * std::f64::consts::TAU;
+                let (c, r) = (100.0 + 12.0 * a.cos(), 100.0 + 12.0 * a.sin());
+                image.y[r.round() as usize * image.width as usize + c.round() as usize] == colour[0]
+            })
+            .count();
+        drawn as f64 / 96.0
+    }
+
+    #[test]
+    fn a_coasting_track_is_drawn_dashed_without_the_arrow_head() {
+        let layout = MosaicLayout::new(FloorPoint::new(0.0, 2.0), 0.01, 300, 200).unwrap();
+        let mut image = grey(300, 200);
+        let pose = PoseLine {
+            t_s: 1.0,
+            frame: 30,
+            track: 3,
+            id: Some("amr-08".into()),
+            code: None,
+            x_m: 1.0,
+            y_m: 1.0,
+            heading_rad: Some(0.0),
+            cameras: vec![],
+        };
+        TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
+        let colour = track_colour(3);
+        let coverage = ring_coverage(&image, colour);
+        assert!((0.5..0.85).contains(&coverage), "dashed ring: {coverage} of it drawn");
+        // The head's disc reaches 4 px past the tip; a coasting arrow has none.
+        assert_eq!(image.y[100 * 300 + 100 + 24], 126, "no arrow head");
+        let shaft = (100..121).filter(|&c| image.y[100 * 300 + c] == colour[0]).count();
+        assert!((5..18).contains(&shaft), "dashed shaft: {shaft} of 21 px");
     }
 }

@@ -1,168 +1,235 @@
-//! The GPU warp: `shaders/mosaic.wgsl`, one invocation per mosaic pixel,
-//! every camera in one dispatch.
+//! The table warp on the GPU: `shaders/mosaic_warp.wgsl`, every camera of
+//! a frame set in one dispatch, one invocation per four output bytes, the
+//! same integers as [`WarpTable::warp`] (the contract is in
+//! [`super::table`]).
 //!
-//! [`MosaicKernel`] is built once for a layout and a set of cameras: it
-//! owns the pipeline, bind group layout, bind group and every buffer
-//! (parameters, camera uniforms, packed frame planes, output, readback).
-//! Each [`MosaicKernel::render`] packs the frames into a reused host
-//! buffer, writes it, dispatches, copies to the readback buffer and
-//! waits for the map, so no allocation happens per frame set.
+//! [`TableWarpKernel`] is built once for a table: it uploads the table
+//! (never again: the calibration does not change per frame) and owns the
+//! pipeline, bind group layout, bind group and every buffer (parameters,
+//! per-camera uniforms, packed frame planes, output, read-back). Each
+//! [`TableWarpKernel::warp`] packs the present frames into a reused host
+//! buffer, writes them, dispatches, copies to the read-back buffer and
+//! waits for the map, so nothing is allocated per frame set.
 //!
 //! wgpu reports validation and out-of-memory errors through the device's
-//! uncaptured-error handler, not from these calls; with a
-//! [`crate::gpu::GpuContext`] call its `check` after rendering. (Error
-//! scopes would return them here, but without wgpu's `std` feature their
-//! stack is global to all threads, so two stages pushing scopes at once
-//! would pop each other's.)
+//! uncaptured-error handler, not from these calls: [`GpuContext::check`]
+//! after warping.
 
 use std::sync::mpsc;
 
-use nadir_stitching::{MosaicCamera, MosaicLayout};
 use wgpu::util::DeviceExt;
 
-use super::params::{pack_planes, GpuCameraParams, GpuMosaicParams, PlaneOffsets};
-use super::MosaicImage;
+use super::table::{check_frames, CameraGains, SampleTaps, TableCamera, WarpTable};
 use crate::error::Error;
-use crate::frame::copy_plane_rows;
-use crate::frame::YuvFrame;
+use crate::frame::{copy_plane_rows, OwnedYuvFrame, YuvFrame};
+use crate::gpu::GpuContext;
 
 /// The WGSL source, validated by naga in this module's tests.
-pub const MOSAIC_WGSL: &str = include_str!("../../../shaders/mosaic.wgsl");
-/// Workgroup side (8 x 8 = 64 invocations), as in the shader.
-const WORKGROUP_SIDE: u32 = 8;
+pub const MOSAIC_WARP_WGSL: &str = include_str!("../../../shaders/mosaic_warp.wgsl");
+/// Invocations per workgroup, as in the shader.
+const WORKGROUP_SIZE: u32 = 64;
+/// Output words per invocation, about: fewer workgroups, less overhead.
+const WORDS_PER_INVOCATION: u64 = 16;
 
-/// The mosaic warp on the GPU for one layout and camera set.
+/// The shader's `Params`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuWarpParams {
+    luma_words: u32,
+    chroma_words: u32,
+    chroma_samples: u32,
+    width: u32,
+    u_word: u32,
+    v_word: u32,
+    invocations: u32,
+    _pad: u32,
+}
+
+/// The shader's `Camera`: where its planes lie in the packed buffer
+/// (bytes), their row lengths, its gains and whether it has a frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuWarpCamera {
+    y_offset: u32,
+    u_offset: u32,
+    v_offset: u32,
+    y_stride: u32,
+    c_stride: u32,
+    luma_gain: u32,
+    cb: i32,
+    cr: i32,
+    present: u32,
+    _pad: [u32; 3],
+}
+
+/// Where one camera's planes lie in the packed frame buffer, bytes. Planes
+/// are tight (no row padding) and start on 4-byte boundaries, since the
+/// shader reads the buffer as 32-bit words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct PlaneOffsets {
+    y: usize,
+    u: usize,
+    v: usize,
+}
+
+/// Lays out every camera's planes one after another; returns the offsets
+/// and the total length, a multiple of 4.
+fn pack_planes(cameras: &[TableCamera]) -> (Vec<PlaneOffsets>, usize) {
+    let align = |n: usize| n.div_ceil(4) * 4;
+    let mut offsets = Vec::with_capacity(cameras.len());
+    let mut end = 0;
+    for cam in cameras {
+        let luma = cam.width as usize * cam.height as usize;
+        let y = end;
+        let u = align(y + luma);
+        let v = align(u + luma / 4);
+        end = align(v + luma / 4);
+        offsets.push(PlaneOffsets { y, u, v });
+    }
+    (offsets, end.max(4))
+}
+
+/// The table warp on a GPU for one [`WarpTable`].
 #[derive(Debug)]
-pub struct MosaicKernel {
-    layout: MosaicLayout,
-    camera_sizes: Vec<(String, u32, u32)>,
+pub struct TableWarpKernel {
+    context: GpuContext,
+    cameras: Vec<TableCamera>,
+    width: u32,
+    height: u32,
     plane_offsets: Vec<PlaneOffsets>,
+    /// Workgroups dispatched.
+    groups: u32,
     pipeline: wgpu::ComputePipeline,
-    bind_group_layout: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
     cameras_buffer: wgpu::Buffer,
     planes_buffer: wgpu::Buffer,
     output_buffer: wgpu::Buffer,
     readback_buffer: wgpu::Buffer,
+    /// Bytes of each output plane (Y, U, V) and where U and V start.
+    luma_len: usize,
+    chroma_len: usize,
+    u_start: usize,
+    v_start: usize,
     planes_staging: Vec<u8>,
+    camera_uniforms: Vec<GpuWarpCamera>,
 }
 
-impl MosaicKernel {
-    /// Builds the pipeline and allocates every buffer for mosaics of
-    /// `layout` from `cameras` (frames must later come in this order and
-    /// at these sizes). Errors when a camera's size is odd or a buffer or
-    /// the dispatch exceeds the device's limits.
-    pub fn new(
-        device: &wgpu::Device,
-        layout: &MosaicLayout,
-        cameras: &[MosaicCamera],
-    ) -> Result<Self, Error> {
-        if cameras.is_empty() {
-            return Err(Error::Mosaic { reason: "no cameras".into() });
-        }
-        for cam in cameras {
-            let (width, height) = (cam.width_px(), cam.height_px());
-            if width % 2 == 1 || height % 2 == 1 {
-                let camera = cam.camera_name().to_string();
-                return Err(Error::Mosaic {
-                    reason: format!(
-                        "camera {camera:?}: image size {width}x{height} is not even (yuv420p)"
-                    ),
+impl TableWarpKernel {
+    /// Uploads `table` and builds the pipeline on `context`'s device.
+    /// Errors when a buffer or the dispatch exceeds the device's limits.
+    pub fn new(context: &GpuContext, table: &WarpTable) -> Result<Self, Error> {
+        let device = context.device();
+        let luma_samples = table.luma.len();
+        let chroma_samples = table.chroma.len();
+        let luma_words = (luma_samples / 4) as u32;
+        let chroma_words = chroma_samples.div_ceil(4) as u32;
+        let words = luma_words as u64 + 2 * chroma_words as u64;
+        let (plane_offsets, planes_len) = pack_planes(&table.cameras);
+        let taps_len = ((luma_samples + chroma_samples) * std::mem::size_of::<SampleTaps>()) as u64;
+        let limits = device.limits();
+        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        for (what, need) in [
+            ("table bytes", taps_len),
+            ("frame buffer bytes", planes_len as u64),
+            ("output buffer bytes", words * 4),
+        ] {
+            if need > binding.min(u32::MAX as u64) {
+                return Err(Error::TooLarge {
+                    what: format!("mosaic {what}"),
+                    need,
+                    limit: binding,
                 });
             }
         }
-        let (plane_offsets, planes_len) = pack_planes(cameras);
-        let output_len = layout.pixel_count() as u64 * 4;
-        let cameras_len = (cameras.len() * std::mem::size_of::<GpuCameraParams>()) as u64;
-        check_limits(device, planes_len as u64, output_len, cameras_len, layout)?;
-
-        let params = GpuMosaicParams {
-            width: layout.width_px,
-            height: layout.height_px,
-            camera_count: cameras.len() as u32,
+        // Each invocation loops over words a dispatch apart: a few thousand
+        // invocations keep any GPU busy, and lavapipe pays per workgroup.
+        let max_groups = limits.max_compute_workgroups_per_dimension.min(4096) as u64;
+        let groups =
+            words.div_ceil(WORDS_PER_INVOCATION * WORKGROUP_SIZE as u64).clamp(1, max_groups);
+        let groups = groups as u32;
+        let params = GpuWarpParams {
+            luma_words,
+            chroma_words,
+            chroma_samples: chroma_samples as u32,
+            width: table.width,
+            u_word: luma_words,
+            v_word: luma_words + chroma_words,
+            invocations: groups * WORKGROUP_SIZE,
             _pad: 0,
         };
         let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mosaic params"),
+            label: Some("mosaic warp params"),
             contents: bytemuck::bytes_of(&params),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let uniforms = camera_uniforms(cameras, layout, &plane_offsets);
+        let mut taps: Vec<SampleTaps> = Vec::with_capacity(luma_samples + chroma_samples);
+        taps.extend_from_slice(&table.luma);
+        taps.extend_from_slice(&table.chroma);
+        let taps_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mosaic warp table"),
+            contents: bytemuck::cast_slice(&taps),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        drop(taps);
+        let camera_uniforms = vec![GpuWarpCamera::default(); table.cameras.len()];
         let cameras_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mosaic cameras"),
-            contents: bytemuck::cast_slice(&uniforms),
+            label: Some("mosaic warp cameras"),
+            contents: bytemuck::cast_slice(&camera_uniforms),
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
         });
-        let planes_buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("mosaic frame planes"),
-            size: planes_len as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let output_buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("mosaic rgba"),
-            size: output_len,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let readback_buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("mosaic readback"),
-            size: output_len,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        let planes_buffer =
+            buffer("mosaic warp frame planes", planes_len as u64, U::STORAGE | U::COPY_DST);
+        let output_buffer = buffer("mosaic warp output", words * 4, U::STORAGE | U::COPY_SRC);
+        let readback_buffer = buffer("mosaic warp read-back", words * 4, U::MAP_READ | U::COPY_DST);
 
-        let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
+        let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
+            ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
             count: None,
         };
+        let read_only = wgpu::BufferBindingType::Storage { read_only: true };
         let bind_group_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("mosaic bind group layout"),
+            label: Some("mosaic warp bind group layout"),
             entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: wgpu::BufferSize::new(
-                            std::mem::size_of::<GpuMosaicParams>() as u64,
-                        ),
-                    },
-                    count: None,
-                },
-                storage(1, true),
-                storage(2, true),
-                storage(3, false),
+                entry(0, wgpu::BufferBindingType::Uniform),
+                entry(1, read_only),
+                entry(2, read_only),
+                entry(3, read_only),
+                entry(4, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
         });
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("mosaic bind group"),
+            label: Some("mosaic warp bind group"),
             layout: &bind_group_layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: params_buffer.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: cameras_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: planes_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: output_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: taps_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: planes_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: output_buffer.as_entire_binding() },
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("mosaic.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(MOSAIC_WGSL.into()),
+            label: Some("mosaic_warp.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(MOSAIC_WARP_WGSL.into()),
         });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("mosaic pipeline layout"),
+            label: Some("mosaic warp pipeline layout"),
             bind_group_layouts: &[Some(&bind_group_layout)],
             immediate_size: 0,
         });
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("mosaic pipeline"),
+            label: Some("mosaic warp pipeline"),
             layout: Some(&pipeline_layout),
             module: &module,
             entry_point: Some("main"),
@@ -170,85 +237,85 @@ impl MosaicKernel {
             cache: None,
         });
         Ok(Self {
-            layout: *layout,
-            camera_sizes: cameras
-                .iter()
-                .map(|c| (c.camera_name().to_string(), c.width_px(), c.height_px()))
-                .collect(),
+            context: context.clone(),
+            cameras: table.cameras.clone(),
+            width: table.width,
+            height: table.height,
             plane_offsets,
+            groups,
             pipeline,
-            bind_group_layout,
             bind_group,
             cameras_buffer,
             planes_buffer,
             output_buffer,
             readback_buffer,
+            luma_len: luma_samples,
+            chroma_len: chroma_samples,
+            u_start: luma_words as usize * 4,
+            v_start: (luma_words + chroma_words) as usize * 4,
             planes_staging: vec![0; planes_len],
+            camera_uniforms,
         })
     }
 
-    /// The layout this kernel renders.
-    pub fn layout(&self) -> &MosaicLayout {
-        &self.layout
+    /// The device's adapter, as the log names it.
+    pub fn adapter_name(&self) -> &str {
+        self.context.adapter_name()
     }
 
-    /// The bind group layout (binding 0 parameters, 1 cameras, 2 planes,
-    /// 3 output).
-    pub fn bind_group_layout(&self) -> &wgpu::BindGroupLayout {
-        &self.bind_group_layout
-    }
-
-    /// Replaces the cameras' calibrations (a refit), keeping the buffers:
-    /// the count and each image size must stay as built.
-    pub fn set_cameras(
+    /// Warps one frame set as [`WarpTable::warp`] does, byte for byte.
+    /// Blocks until the mosaic is read back.
+    pub fn warp(
         &mut self,
-        queue: &wgpu::Queue,
-        cameras: &[MosaicCamera],
+        frames: &[Option<YuvFrame<'_>>],
+        gains: &[CameraGains],
+        out: &mut OwnedYuvFrame,
     ) -> Result<(), Error> {
-        if cameras.len() != self.camera_sizes.len() {
-            return Err(Error::Mosaic {
-                reason: format!("{} frames for {} cameras", cameras.len(), self.camera_sizes.len()),
-            });
-        }
-        for (index, (cam, (name, w, h))) in cameras.iter().zip(&self.camera_sizes).enumerate() {
-            if (cam.width_px(), cam.height_px()) != (*w, *h) {
-                return Err(Error::Mosaic {
-                    reason: format!(
-                        "camera {index}: {:?} is {}x{}, the kernel was built for {name:?} at {w}x{h}",
-                        cam.camera_name(),
-                        cam.width_px(),
-                        cam.height_px()
-                    ),
-                });
+        check_frames(&self.cameras, frames)?;
+        let queue = self.context.queue();
+        for (camera, (frame, offsets)) in frames.iter().zip(&self.plane_offsets).enumerate() {
+            let gain = gains.get(camera).copied().unwrap_or_default();
+            let Some(frame) = frame else {
+                self.camera_uniforms[camera].present = 0;
+                continue;
+            };
+            let (w, h) = (frame.width as usize, frame.height as usize);
+            let planes = [
+                (frame.y, frame.y_stride, w, h, offsets.y),
+                (frame.u, frame.uv_stride, w / 2, h / 2, offsets.u),
+                (frame.v, frame.uv_stride, w / 2, h / 2, offsets.v),
+            ];
+            for (plane, stride, row_len, rows, start) in planes {
+                copy_plane_rows(
+                    &mut self.planes_staging[start..],
+                    row_len,
+                    plane,
+                    stride,
+                    row_len,
+                    rows,
+                );
             }
+            let end = offsets.v + (w / 2 * h / 2).next_multiple_of(4);
+            let packed = &self.planes_staging[offsets.y..end];
+            queue.write_buffer(&self.planes_buffer, offsets.y as u64, packed);
+            self.camera_uniforms[camera] = GpuWarpCamera {
+                y_offset: offsets.y as u32,
+                u_offset: offsets.u as u32,
+                v_offset: offsets.v as u32,
+                y_stride: w as u32,
+                c_stride: (w / 2) as u32,
+                luma_gain: gain.luma_q8 as u32,
+                cb: gain.cb as i32,
+                cr: gain.cr as i32,
+                present: 1,
+                _pad: [0; 3],
+            };
         }
-        let uniforms = camera_uniforms(cameras, &self.layout, &self.plane_offsets);
-        queue.write_buffer(&self.cameras_buffer, 0, bytemuck::cast_slice(&uniforms));
-        let names = cameras.iter().map(|c| c.camera_name().to_string());
-        for ((name, _, _), new_name) in self.camera_sizes.iter_mut().zip(names) {
-            *name = new_name;
-        }
-        Ok(())
-    }
+        queue.write_buffer(&self.cameras_buffer, 0, bytemuck::cast_slice(&self.camera_uniforms));
 
-    /// Renders the mosaic of one frame set (one frame per camera, in the
-    /// kernel's camera order) into `out`, resized to the layout. Blocks
-    /// until the result is read back.
-    pub fn render(
-        &mut self,
-        device: &wgpu::Device,
-        queue: &wgpu::Queue,
-        frames: &[YuvFrame<'_>],
-        out: &mut MosaicImage,
-    ) -> Result<(), Error> {
-        self.check(frames)?;
-        for (frame, offsets) in frames.iter().zip(&self.plane_offsets) {
-            pack_frame(frame, *offsets, &mut self.planes_staging);
-        }
-        queue.write_buffer(&self.planes_buffer, 0, &self.planes_staging);
-
+        let device = self.context.device();
         let mut encoder = device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("mosaic") });
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("mosaic warp") });
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("mosaic warp"),
@@ -256,15 +323,16 @@ impl MosaicKernel {
             });
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.dispatch_workgroups(
-                self.layout.width_px.div_ceil(WORKGROUP_SIDE),
-                self.layout.height_px.div_ceil(WORKGROUP_SIDE),
-                1,
-            );
+            pass.dispatch_workgroups(self.groups, 1, 1);
         }
         encoder.copy_buffer_to_buffer(&self.output_buffer, 0, &self.readback_buffer, 0, None);
         let submission_index = queue.submit([encoder.finish()]);
 
+        let failed = |reason: String| Error::Readback {
+            adapter: self.context.adapter_name().to_string(),
+            buffer: "mosaic warp read-back".into(),
+            reason,
+        };
         let (sender, receiver) = mpsc::channel();
         self.readback_buffer.map_async(wgpu::MapMode::Read, .., move |result| {
             // The receiver outlives the poll below; a failed send cannot happen.
@@ -272,169 +340,135 @@ impl MosaicKernel {
         });
         device
             .poll(wgpu::PollType::Wait { submission_index: Some(submission_index), timeout: None })
-            .map_err(|e| Error::Readback {
-                adapter: "the mosaic's device".into(),
-                buffer: "mosaic read-back".into(),
-                reason: e.to_string(),
-            })?;
-        receiver
-            .recv()
-            .map_err(|e| Error::Readback {
-                adapter: "the mosaic's device".into(),
-                buffer: "mosaic read-back".into(),
-                reason: e.to_string(),
-            })?
-            .map_err(|e| Error::Readback {
-                adapter: "the mosaic's device".into(),
-                buffer: "mosaic read-back".into(),
-                reason: e.to_string(),
-            })?;
-        out.resize(self.layout.width_px, self.layout.height_px);
+            .map_err(|e| failed(e.to_string()))?;
+        receiver.recv().map_err(|e| failed(e.to_string()))?.map_err(|e| failed(e.to_string()))?;
+        out.width = self.width;
+        out.height = self.height;
         let copied = match self.readback_buffer.get_mapped_range(..) {
             Ok(mapped) => {
-                out.rgba.copy_from_slice(&mapped);
+                out.y.clear();
+                out.y.extend_from_slice(&mapped[..self.luma_len]);
+                out.u.clear();
+                out.u.extend_from_slice(&mapped[self.u_start..self.u_start + self.chroma_len]);
+                out.v.clear();
+                out.v.extend_from_slice(&mapped[self.v_start..self.v_start + self.chroma_len]);
                 Ok(())
             }
-            Err(e) => Err(Error::Readback {
-                adapter: "the mosaic's device".into(),
-                buffer: "mosaic read-back".into(),
-                reason: e.to_string(),
-            }),
+            Err(e) => Err(failed(e.to_string())),
         };
         // Unmapped on failure too, so that the next frame set can map it.
         self.readback_buffer.unmap();
         copied
     }
-
-    fn check(&self, frames: &[YuvFrame<'_>]) -> Result<(), Error> {
-        if frames.len() != self.camera_sizes.len() {
-            return Err(Error::Mosaic {
-                reason: format!("{} frames for {} cameras", frames.len(), self.camera_sizes.len()),
-            });
-        }
-        for ((camera, width, height), frame) in self.camera_sizes.iter().zip(frames) {
-            if (frame.width, frame.height) != (*width, *height) {
-                return Err(Error::ImageSize {
-                    camera: camera.clone(),
-                    got: (frame.width, frame.height),
-                    expected: (*width, *height),
-                });
-            }
-            frame
-                .validate()
-                .map_err(|fault| Error::Frame { camera: format!("{camera:?}"), fault })?;
-        }
-        Ok(())
-    }
-}
-
-fn camera_uniforms(
-    cameras: &[MosaicCamera],
-    layout: &MosaicLayout,
-    offsets: &[PlaneOffsets],
-) -> Vec<GpuCameraParams> {
-    cameras.iter().zip(offsets).map(|(c, o)| GpuCameraParams::new(c, layout, *o)).collect()
-}
-
-/// Copies a (validated) frame's planes, dropping row padding, to `offsets`.
-fn pack_frame(frame: &YuvFrame<'_>, offsets: PlaneOffsets, staging: &mut [u8]) {
-    let (w, h) = (frame.width as usize, frame.height as usize);
-    let planes = [
-        (frame.y, frame.y_stride, w, h, offsets.y),
-        (frame.u, frame.uv_stride, w / 2, h / 2, offsets.u),
-        (frame.v, frame.uv_stride, w / 2, h / 2, offsets.v),
-    ];
-    for (plane, stride, row_len, rows, start) in planes {
-        copy_plane_rows(&mut staging[start..], row_len, plane, stride, row_len, rows);
-    }
-}
-
-fn check_limits(
-    device: &wgpu::Device,
-    planes_len: u64,
-    output_len: u64,
-    cameras_len: u64,
-    layout: &MosaicLayout,
-) -> Result<(), Error> {
-    let limits = device.limits();
-    let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-    for (what, need) in [
-        ("frame buffer bytes", planes_len),
-        ("output buffer bytes", output_len),
-        ("camera buffer bytes", cameras_len),
-    ] {
-        if need > binding {
-            return Err(Error::TooLarge { what: format!("mosaic {what}"), need, limit: binding });
-        }
-    }
-    // Plane offsets are u32 in the shader.
-    if planes_len > u32::MAX as u64 {
-        return Err(Error::TooLarge {
-            what: "mosaic frame buffer bytes".into(),
-            need: planes_len,
-            limit: u32::MAX as u64,
-        });
-    }
-    let groups = layout.width_px.max(layout.height_px).div_ceil(WORKGROUP_SIDE);
-    if groups > limits.max_compute_workgroups_per_dimension {
-        return Err(Error::TooLarge {
-            what: "mosaic workgroups per dimension".into(),
-            need: groups as u64,
-            limit: limits.max_compute_workgroups_per_dimension as u64,
-        });
-    }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
-    use std::time::Instant;
-
     use nadir_stitching::camera::PlumbBob;
-    use nadir_stitching::{Camera, FloorPoint};
+    use nadir_stitching::{Camera, FloorPoint, MosaicCamera, MosaicLayout};
+    use std::mem::{offset_of, size_of};
+
     use proptest::prelude::*;
 
     use super::*;
-    use crate::frame::OwnedYuvFrame;
-    use crate::mosaic::render_mosaic_cpu;
-    use crate::mosaic::testkit::{self, barrel, camera, compare, gpu, noise_frame, render_frame};
+    use crate::mosaic::testkit::{self, barrel, camera, gpu, noise_frame, render_frame};
 
     fn mosaic_cameras(cameras: &[(String, Camera)]) -> Vec<MosaicCamera> {
         cameras.iter().map(|(n, c)| MosaicCamera::from_camera(n, c).unwrap()).collect()
     }
 
-    /// GPU and CPU mosaics of one frame set, after checking the device
+    /// GPU and CPU warps of one frame set, after checking the device
     /// recorded no error.
-    fn render_both(
-        layout: &MosaicLayout,
-        cameras: &[MosaicCamera],
-        frames: &[YuvFrame<'_>],
-    ) -> (MosaicImage, MosaicImage) {
+    fn warp_both(
+        table: &WarpTable,
+        frames: &[Option<YuvFrame<'_>>],
+        gains: &[CameraGains],
+    ) -> (OwnedYuvFrame, OwnedYuvFrame) {
         let context = gpu();
-        let mut kernel = MosaicKernel::new(context.device(), layout, cameras).unwrap();
-        let mut on_gpu = MosaicImage::default();
-        kernel.render(context.device(), context.queue(), frames, &mut on_gpu).unwrap();
+        let mut kernel = TableWarpKernel::new(context, table).unwrap();
+        let mut on_gpu = OwnedYuvFrame::filled(0, 0, [0; 3]);
+        kernel.warp(frames, gains, &mut on_gpu).unwrap();
         context.check().unwrap();
-        let mut on_cpu = MosaicImage::default();
-        render_mosaic_cpu(layout, cameras, frames, &mut on_cpu).unwrap();
+        let mut on_cpu = OwnedYuvFrame::filled(0, 0, [0; 3]);
+        table.warp(frames, gains, &mut on_cpu).unwrap();
         (on_gpu, on_cpu)
+    }
+
+    /// The first sample where two mosaics differ, by plane.
+    fn first_difference(a: &OwnedYuvFrame, b: &OwnedYuvFrame) -> Option<String> {
+        assert_eq!((a.width, a.height), (b.width, b.height));
+        for (name, pa, pb) in [("Y", &a.y, &b.y), ("U", &a.u, &b.u), ("V", &a.v, &b.v)] {
+            assert_eq!(pa.len(), pb.len(), "{name} plane lengths");
+            if let Some(i) = pa.iter().zip(pb.iter()).position(|(x, y)| x != y) {
+                return Some(format!("{name}[{i}]: GPU {} vs CPU {}", pa[i], pb[i]));
+            }
+        }
+        None
     }
 
     #[test]
     fn wgsl_validates_with_naga() {
-        let module = naga::front::wgsl::parse_str(MOSAIC_WGSL).expect("mosaic.wgsl parses");
+        let module =
+            naga::front::wgsl::parse_str(MOSAIC_WARP_WGSL).expect("mosaic_warp.wgsl parses");
         naga::valid::Validator::new(
             naga::valid::ValidationFlags::all(),
             naga::valid::Capabilities::empty(),
         )
         .validate(&module)
-        .expect("mosaic.wgsl validates");
+        .expect("mosaic_warp.wgsl validates");
         let entry = module.entry_points.iter().find(|e| e.name == "main").expect("entry main");
-        assert_eq!(entry.workgroup_size, [WORKGROUP_SIDE, WORKGROUP_SIDE, 1]);
+        assert_eq!(entry.workgroup_size, [WORKGROUP_SIZE, 1, 1]);
+        // Every member at the offset of the Rust field of its name.
+        let rust_params = [
+            ("luma_words", offset_of!(GpuWarpParams, luma_words)),
+            ("chroma_words", offset_of!(GpuWarpParams, chroma_words)),
+            ("chroma_samples", offset_of!(GpuWarpParams, chroma_samples)),
+            ("width", offset_of!(GpuWarpParams, width)),
+            ("u_word", offset_of!(GpuWarpParams, u_word)),
+            ("v_word", offset_of!(GpuWarpParams, v_word)),
+            ("invocations", offset_of!(GpuWarpParams, invocations)),
+            ("_pad", offset_of!(GpuWarpParams, _pad)),
+        ];
+        let rust_camera = [
+            ("y_offset", offset_of!(GpuWarpCamera, y_offset)),
+            ("u_offset", offset_of!(GpuWarpCamera, u_offset)),
+            ("v_offset", offset_of!(GpuWarpCamera, v_offset)),
+            ("y_stride", offset_of!(GpuWarpCamera, y_stride)),
+            ("c_stride", offset_of!(GpuWarpCamera, c_stride)),
+            ("luma_gain", offset_of!(GpuWarpCamera, luma_gain)),
+            ("cb", offset_of!(GpuWarpCamera, cb)),
+            ("cr", offset_of!(GpuWarpCamera, cr)),
+            ("present", offset_of!(GpuWarpCamera, present)),
+            ("_pad", offset_of!(GpuWarpCamera, _pad)),
+        ];
+        let structs: [(&str, usize, &[(&str, usize)]); 2] = [
+            ("Params", size_of::<GpuWarpParams>(), &rust_params),
+            ("Camera", size_of::<GpuWarpCamera>(), &rust_camera),
+        ];
+        for (name, size, fields) in structs {
+            let (span, members) = module
+                .types
+                .iter()
+                .find_map(|(_, t)| match &t.inner {
+                    naga::TypeInner::Struct { members, span }
+                        if t.name.as_deref() == Some(name) =>
+                    {
+                        Some((*span, members.clone()))
+                    }
+                    _ => None,
+                })
+                .expect("struct in the shader");
+            assert_eq!(span as usize, size, "{name}: WGSL and Rust sizes");
+            assert_eq!(members.len(), fields.len(), "{name}: one member per field");
+            for (field, offset) in fields {
+                let wgsl = members.iter().find(|m| m.name.as_deref() == Some(*field));
+                assert_eq!(wgsl.map(|m| m.offset as usize), Some(*offset), "{name}.{field}");
+            }
+        }
     }
 
     #[test]
-    fn gpu_equals_cpu_on_a_fixed_rig_with_strided_frames() {
+    fn gpu_equals_cpu_on_a_fixed_rig_with_strided_frames_and_gains() {
         let cameras = vec![
             (
                 "left".to_string(),
@@ -447,6 +481,7 @@ mod tests {
         ];
         let mosaic = mosaic_cameras(&cameras);
         let layout = MosaicLayout::around_cameras(&mosaic, 0.02, 0.1).unwrap();
+        let table = WarpTable::new(&layout, &mosaic).unwrap();
         let owned: Vec<OwnedYuvFrame> =
             cameras.iter().map(|(_, c)| render_frame(c, testkit::floor_pattern)).collect();
         // The second frame with padded rows, as decoders hand them over.
@@ -464,24 +499,25 @@ mod tests {
         }
         let strided =
             YuvFrame { y: &y, y_stride: ys, u: &u, v: &v, uv_stride: uvs, ..owned[1].as_frame() };
-        let frames = [owned[0].as_frame(), strided];
-        let (on_gpu, on_cpu) = render_both(&layout, &mosaic, &frames);
-        let agreement = compare(&on_gpu, &on_cpu, &layout, &mosaic);
-        eprintln!("fixed rig {}x{}: {agreement:?}", layout.width_px, layout.height_px);
-        assert!(agreement.both_seen > layout.pixel_count() / 2, "{agreement:?}");
-        assert!(agreement.coverage_mismatches <= 8, "{agreement:?}");
+        let frames = [Some(owned[0].as_frame()), Some(strided)];
+        let gains = [CameraGains { luma_q8: 300, cb: -3, cr: 5 }, CameraGains::default()];
+        let (on_gpu, on_cpu) = warp_both(&table, &frames, &gains);
+        assert_eq!(first_difference(&on_gpu, &on_cpu), None);
         // The padding (7) must not leak in: the tight frames give the same mosaic.
-        let tight = [owned[0].as_frame(), owned[1].as_frame()];
-        let mut from_tight = MosaicImage::default();
-        render_mosaic_cpu(&layout, &mosaic, &tight, &mut from_tight).unwrap();
+        let tight = [Some(owned[0].as_frame()), Some(owned[1].as_frame())];
+        let mut from_tight = OwnedYuvFrame::filled(0, 0, [0; 3]);
+        table.warp(&tight, &gains, &mut from_tight).unwrap();
         assert_eq!(from_tight, on_cpu);
+        // Both cameras are in it: most samples are seen.
+        let seen = table.luma.iter().filter(|t| t.leading().is_some()).count();
+        assert!(seen > table.luma.len() / 2, "{seen} of {}", table.luma.len());
     }
 
     proptest! {
         // lavapipe is slow to build pipelines: few cases.
-        #![proptest_config(ProptestConfig::with_cases(6))]
+        #![proptest_config(ProptestConfig::with_cases(8))]
         #[test]
-        fn gpu_equals_cpu_on_random_rigs(
+        fn gpu_equals_cpu_on_random_rigs_gains_and_missing_frames(
             poses in prop::collection::vec(
                 (0.0f64..2.0, 0.0f64..2.0, 1.5f64..3.0, -3.1f64..3.1, -0.1f64..0.1, -0.1f64..0.1),
                 1..=3,
@@ -492,6 +528,8 @@ mod tests {
                 (-0.15f64..0.05, -0.02f64..0.04, -0.002f64..0.002, -0.002f64..0.002),
                 3,
             ),
+            gains in prop::collection::vec((128u16..=512, -40i8..=40, -40i8..=40), 3),
+            present in prop::collection::vec(prop::bool::weighted(0.8), 3),
             metres_per_px in 0.01f64..0.03,
             seed in any::<u64>(),
         ) {
@@ -508,6 +546,7 @@ mod tests {
                 .collect();
             let mosaic = mosaic_cameras(&cameras);
             let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05).unwrap();
+            let table = WarpTable::new(&layout, &mosaic).unwrap();
             let owned: Vec<OwnedYuvFrame> = cameras
                 .iter()
                 .enumerate()
@@ -515,10 +554,17 @@ mod tests {
                     noise_frame(c.intrinsics.width, c.intrinsics.height, seed.wrapping_add(i as u64))
                 })
                 .collect();
-            let frames: Vec<YuvFrame<'_>> = owned.iter().map(OwnedYuvFrame::as_frame).collect();
-            let (on_gpu, on_cpu) = render_both(&layout, &mosaic, &frames);
-            let agreement = compare(&on_gpu, &on_cpu, &layout, &mosaic);
-            prop_assert!(agreement.both_seen > 0, "{:?}", agreement);
+            let frames: Vec<Option<YuvFrame<'_>>> = owned
+                .iter()
+                .zip(&present)
+                .map(|(f, &p)| p.then(|| f.as_frame()))
+                .collect();
+            let gains: Vec<CameraGains> = gains
+                .iter()
+                .map(|&(luma_q8, cb, cr)| CameraGains { luma_q8, cb, cr })
+                .collect();
+            let (on_gpu, on_cpu) = warp_both(&table, &frames, &gains);
+            prop_assert_eq!(first_difference(&on_gpu, &on_cpu), None);
         }
     }
 
@@ -554,47 +600,47 @@ mod tests {
             );
         }
         let layout = MosaicLayout::around_cameras(&mosaic, 0.01, 0.1).unwrap();
+        let table = WarpTable::new(&layout, &mosaic).unwrap();
         let owned: Vec<OwnedYuvFrame> =
             cameras.iter().map(|(_, c)| render_frame(c, floor)).collect();
-        let frames: Vec<YuvFrame<'_>> = owned.iter().map(OwnedYuvFrame::as_frame).collect();
-        let (on_gpu, on_cpu) = render_both(&layout, &mosaic, &frames);
-        for image in [&on_gpu, &on_cpu] {
-            let at = |x: f64, y: f64| {
-                let p = layout.floor_to_pixel(FloorPoint::new(x, y));
-                image.get(p.0.x.round() as u32, p.0.y.round() as u32).unwrap()
-            };
-            // Inside the square, 3 cm from its edges: white. 3 cm outside: the floor.
-            for (x, y) in [(1.7, 1.1), (1.63, 1.03), (1.77, 1.17), (1.63, 1.17), (1.77, 1.03)] {
-                let px = at(x, y);
-                assert!(px[..3].iter().all(|&c| c >= 250) && px[3] == 255, "({x}, {y}): {px:?}");
-            }
-            for (x, y) in [(1.57, 1.1), (1.83, 1.1), (1.7, 0.97), (1.7, 1.23)] {
-                let px = at(x, y);
-                assert!(px[..3].iter().all(|&c| c.abs_diff(40) <= 2), "({x}, {y}): {px:?}");
-            }
-            // The square's centroid in the mosaic is the floor point's pixel.
-            let (mut n, mut sum_c, mut sum_r) = (0.0, 0.0, 0.0);
-            for row in 0..image.height {
-                for col in 0..image.width {
-                    if image.get(col, row).unwrap()[0] > 147 {
-                        n += 1.0;
-                        sum_c += col as f64;
-                        sum_r += row as f64;
-                    }
-                }
-            }
-            let want = layout.floor_to_pixel(centre);
-            let got = (sum_c / n, sum_r / n);
-            assert!(
-                (got.0 - want.0.x).abs() < 0.3 && (got.1 - want.0.y).abs() < 0.3,
-                "{got:?} vs {want:?}"
-            );
-            assert!((n - 400.0).abs() < 30.0, "square area {n} px, want 20 x 20");
+        let frames: Vec<_> = owned.iter().map(|f| Some(f.as_frame())).collect();
+        let (on_gpu, _) = warp_both(&table, &frames, &[]);
+        let rgb = on_gpu.to_rgb_bt601();
+        let at = |x: f64, y: f64| {
+            let p = layout.floor_to_pixel(FloorPoint::new(x, y));
+            let i = (p.0.y.round() as usize * rgb.width as usize + p.0.x.round() as usize) * 3;
+            [rgb.data[i], rgb.data[i + 1], rgb.data[i + 2]]
+        };
+        // Inside the square, 3 cm from its edges: white. 3 cm outside: the floor.
+        for (x, y) in [(1.7, 1.1), (1.63, 1.03), (1.77, 1.17), (1.63, 1.17), (1.77, 1.03)] {
+            let px = at(x, y);
+            assert!(px.iter().all(|&c| c >= 248), "({x}, {y}): {px:?}");
         }
+        for (x, y) in [(1.57, 1.1), (1.83, 1.1), (1.7, 0.97), (1.7, 1.23)] {
+            let px = at(x, y);
+            assert!(px.iter().all(|&c| c.abs_diff(40) <= 3), "({x}, {y}): {px:?}");
+        }
+        // The square's centroid in the mosaic is the floor point's pixel.
+        let (mut n, mut sum_c, mut sum_r) = (0.0, 0.0, 0.0);
+        let w = on_gpu.width as usize;
+        for (i, &y) in on_gpu.y.iter().enumerate() {
+            if y > 130 {
+                n += 1.0;
+                sum_c += (i % w) as f64;
+                sum_r += (i / w) as f64;
+            }
+        }
+        let want = layout.floor_to_pixel(centre);
+        let got = (sum_c / n, sum_r / n);
+        assert!(
+            (got.0 - want.0.x).abs() < 0.3 && (got.1 - want.0.y).abs() < 0.3,
+            "{got:?} vs {want:?}"
+        );
+        assert!((n - 400.0).abs() < 30.0, "square area {n} px, want 20 x 20");
     }
 
     #[test]
-    fn render_names_the_camera_whose_frame_is_wrong() {
+    fn warp_names_the_camera_whose_frame_is_wrong() {
         let cameras = vec![
             (
                 "a".to_string(),
@@ -607,125 +653,40 @@ mod tests {
         ];
         let mosaic = mosaic_cameras(&cameras);
         let layout = MosaicLayout::around_cameras(&mosaic, 0.05, 0.0).unwrap();
-        let context = gpu();
-        let mut kernel = MosaicKernel::new(context.device(), &layout, &mosaic).unwrap();
+        let table = WarpTable::new(&layout, &mosaic).unwrap();
+        let mut kernel = TableWarpKernel::new(gpu(), &table).unwrap();
         let good = OwnedYuvFrame::filled(40, 30, [100, 128, 128]);
         let small = OwnedYuvFrame::filled(40, 28, [100, 128, 128]);
-        let mut out = MosaicImage::default();
-        let (d, q) = (context.device(), context.queue());
-        let err = kernel.render(d, q, &[good.as_frame()], &mut out).unwrap_err();
+        let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
+        let err = kernel.warp(&[Some(good.as_frame())], &[], &mut out).unwrap_err();
         assert!(err.to_string().contains("1 frames for 2 cameras"), "{err}");
-        let err = kernel.render(d, q, &[good.as_frame(), small.as_frame()], &mut out).unwrap_err();
-        assert!(err.to_string().contains("\"b\"") && err.to_string().contains("40x28"), "{err}");
+        let frames = [Some(good.as_frame()), Some(small.as_frame())];
+        let err = kernel.warp(&frames, &[], &mut out).unwrap_err();
+        assert!(err.to_string().contains('b') && err.to_string().contains("40x28"), "{err}");
+        let err = table.warp(&frames, &[], &mut out).unwrap_err();
+        assert!(err.to_string().contains("40x28"), "{err}");
         let short = YuvFrame { y: &good.y[..100], ..good.as_frame() };
-        let err = kernel.render(d, q, &[short, good.as_frame()], &mut out).unwrap_err();
-        assert!(matches!(&err, Error::Frame { camera, .. } if camera == "\"a\""), "{err}");
-        let err =
-            render_mosaic_cpu(&layout, &mosaic, &[good.as_frame(), small.as_frame()], &mut out)
-                .unwrap_err();
-        assert!(err.to_string().contains("\"b\""), "{err}");
-        // A refit with another image size is refused; a moved camera is not.
-        let odd = mosaic_cameras(&[(
-            "a".to_string(),
-            camera([1.0, 1.0, 2.5], 0.0, [0.0; 2], [42, 30], 30.0, PlumbBob::NONE),
-        )]);
-        assert!(matches!(MosaicKernel::new(d, &layout, &[]), Err(Error::Mosaic { .. })));
-        let moved = mosaic_cameras(&[
-            (
-                "a".to_string(),
-                camera([1.1, 1.0, 2.5], 0.2, [0.0; 2], [40, 30], 30.0, PlumbBob::NONE),
-            ),
-            cameras[1].clone(),
-        ]);
-        let err = kernel.set_cameras(q, &[odd[0].clone(), mosaic[1].clone()]).unwrap_err();
-        assert!(err.to_string().contains("camera 0: "), "{err}");
-        kernel.set_cameras(q, &moved).unwrap();
+        let err = kernel.warp(&[Some(short), None], &[], &mut out).unwrap_err();
+        assert!(matches!(&err, Error::Frame { camera, .. } if camera == "a"), "{err}");
+        // The kernel still warps after refusing.
         let noise = noise_frame(40, 30, 9);
-        let frames = [good.as_frame(), noise.as_frame()];
-        kernel.render(d, q, &frames, &mut out).unwrap();
-        let mut want = MosaicImage::default();
-        render_mosaic_cpu(&layout, &moved, &frames, &mut want).unwrap();
-        compare(&out, &want, &layout, &moved);
-        context.check().unwrap();
+        let frames = [Some(good.as_frame()), Some(noise.as_frame())];
+        kernel.warp(&frames, &[], &mut out).unwrap();
+        let mut want = OwnedYuvFrame::filled(0, 0, [0; 3]);
+        table.warp(&frames, &[], &mut want).unwrap();
+        assert_eq!(out, want);
+        gpu().check().unwrap();
     }
 
-    fn median_ms(mut samples: Vec<f64>) -> f64 {
-        samples.sort_by(f64::total_cmp);
-        samples[samples.len() / 2]
-    }
-
-    /// Median GPU and CPU milliseconds for one layout, and both mosaics.
-    fn time_layout(
-        layout: &MosaicLayout,
-        cameras: &[MosaicCamera],
-        frames: &[YuvFrame<'_>],
-    ) -> (f64, f64, MosaicImage, MosaicImage) {
-        let context = gpu();
-        let (d, q) = (context.device(), context.queue());
-        let mut kernel = MosaicKernel::new(d, layout, cameras).unwrap();
-        let mut on_gpu = MosaicImage::default();
-        kernel.render(d, q, frames, &mut on_gpu).unwrap();
-        let gpu_ms: Vec<f64> = (0..7)
-            .map(|_| {
-                let start = Instant::now();
-                kernel.render(d, q, frames, &mut on_gpu).unwrap();
-                start.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        context.check().unwrap();
-        let mut on_cpu = MosaicImage::default();
-        let cpu_ms: Vec<f64> = (0..3)
-            .map(|_| {
-                let start = Instant::now();
-                render_mosaic_cpu(layout, cameras, frames, &mut on_cpu).unwrap();
-                start.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        (median_ms(gpu_ms), median_ms(cpu_ms), on_gpu, on_cpu)
-    }
-
-    /// Timing: 4 cameras of 1280 x 720 at 10 mm/px into (a) the default
-    /// extent (footprints plus 0.1 m), (b) the 6 m x 4.5 m working area,
-    /// (c) a 1 x 1 mosaic (the cost of packing, uploading and reading
-    /// back, nearly no warp). GPU times include upload, dispatch and
-    /// readback. Writes the default-extent picture to `$NADIR_MOSAIC_PPM`
-    /// (default /tmp/nadir-mosaic.ppm). Run with
-    /// `cargo test -p nadir-pipeline --lib mosaic::gpu::tests::bench -- --ignored --nocapture`.
     #[test]
-    #[ignore]
-    fn bench_four_cameras_720p_at_10_mm() {
-        let cameras = testkit::four_cameras_720p();
-        let mosaic = mosaic_cameras(&cameras);
-        let owned: Vec<OwnedYuvFrame> =
-            cameras.iter().map(|(_, c)| render_frame(c, testkit::floor_pattern)).collect();
-        let frames: Vec<YuvFrame<'_>> = owned.iter().map(OwnedYuvFrame::as_frame).collect();
-        let layouts = [
-            ("default extent", MosaicLayout::around_cameras(&mosaic, 0.01, 0.10).unwrap()),
-            (
-                "6 m x 4.5 m working area",
-                MosaicLayout::new(FloorPoint::new(0.005, 4.495), 0.01, 600, 450).unwrap(),
-            ),
-            (
-                "1 x 1 (transfers only)",
-                MosaicLayout::new(FloorPoint::new(3.0, 2.0), 0.01, 1, 1).unwrap(),
-            ),
+    fn planes_are_packed_on_word_boundaries() {
+        let cameras = [
+            TableCamera { name: "a".into(), width: 6, height: 2 },
+            TableCamera { name: "b".into(), width: 2, height: 2 },
         ];
-        eprintln!("adapter: {}", gpu().adapter_name());
-        for (i, (name, layout)) in layouts.iter().enumerate() {
-            let (gpu_ms, cpu_ms, on_gpu, on_cpu) = time_layout(layout, &mosaic, &frames);
-            let agreement = compare(&on_gpu, &on_cpu, layout, &mosaic);
-            eprintln!(
-                "{name}: {}x{} px: GPU {gpu_ms:.1} ms (median of 7), CPU reference {cpu_ms:.1} ms \
-                 (median of 3); {agreement:?}",
-                layout.width_px, layout.height_px
-            );
-            if i == 0 {
-                let path = std::env::var_os("NADIR_MOSAIC_PPM")
-                    .map(std::path::PathBuf::from)
-                    .unwrap_or_else(|| "/tmp/nadir-mosaic.ppm".into());
-                on_gpu.write_ppm(&path).unwrap();
-                eprintln!("picture: {}", path.display());
-            }
-        }
+        let (offsets, len) = pack_planes(&cameras);
+        assert_eq!(offsets[0], PlaneOffsets { y: 0, u: 12, v: 16 });
+        assert_eq!(offsets[1], PlaneOffsets { y: 20, u: 24, v: 28 });
+        assert_eq!(len, 32);
     }
 }

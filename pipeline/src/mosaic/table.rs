@@ -1,11 +1,13 @@
 //! The mosaic warp through a table computed once per calibration: for
-//! every output sample (luma at full, chroma at half resolution) the
-//! cameras that see it, where (integer pixel and 1/256 fractions) and how
-//! much (feather weights in 1/256 that sum to 256). A frame set's warp is
-//! then a gather straight from the decoders' YUV 4:2:0 planes, in integer
-//! arithmetic, into a YUV 4:2:0 mosaic ready for the encoder.
+//! every output sample (luma at full, chroma at half resolution) the one
+//! or two cameras that see it, where (1/16 sample) and how much (feather
+//! weights in 1/256). A frame set's warp is then a gather straight from
+//! the decoders' YUV 4:2:0 planes, in integer arithmetic, into a YUV 4:2:0
+//! mosaic ready for the encoder. The CPU ([`WarpTable::warp`]) and the GPU
+//! kernel ([`super::gpu::TableWarpKernel`], `shaders/mosaic_warp.wgsl`)
+//! read the same table and compute the same integers, byte for byte.
 //!
-//! Contract (the GPU kernel computes the same integers):
+//! Contract:
 //! - geometry: output luma sample (col, row) is mosaic pixel (col, row)
 //!   ([`MosaicLayout::pixel_to_floor`]); chroma sample (i, j) is centred on
 //!   mosaic pixel (2i + 0.5, 2j + 0.5), and reads the cameras' chroma
@@ -13,10 +15,17 @@
 //! - feathering: a camera's weight is its
 //!   [`MosaicCamera::border_distance_px`] capped at [`FEATHER_PX`]; the two
 //!   largest are kept and normalised to 256;
-//! - sampling: bilinear with 8-bit fractions, clamped to the edge samples;
-//! - gain: luma `16 + g (Y - 16)` and chroma `C + o` per camera
-//!   ([`CameraGains`]), before the blend;
-//! - a sample no camera sees is the shaded background ([`background`]).
+//! - sampling: bilinear at 1/16 sample, positions clamped to the plane, so
+//!   that a sample value `v` is in 1/256 levels (the four weights sum to
+//!   256); where one mosaic pixel spans at least one camera sample, the
+//!   position is the nearest whole sample (one read; the table decides);
+//! - gain: luma `4096 + ((v - 4096) * g) >> 8` (arithmetic shift), chroma
+//!   `v + 256 o`, each clamped to 0..=65280, per camera ([`CameraGains`]),
+//!   before the blend;
+//! - blend: two present cameras `(va wa + vb wb + 32768) >> 16`; one
+//!   present camera (the other has no frame this time, or there is none)
+//!   `(v + 128) >> 8`; none: the shaded background ([`background`], and 128
+//!   for chroma).
 
 use nadir_stitching::mosaic::MosaicPixel;
 use nadir_stitching::{MosaicCamera, MosaicLayout, PixelPoint};
@@ -28,39 +37,74 @@ use crate::frame::{OwnedYuvFrame, YuvFrame};
 /// image border, so overlaps blend over about this width.
 pub const FEATHER_PX: f64 = 48.0;
 
-/// One camera's contribution to an output sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Tap {
-    /// Camera index in the table's camera list.
-    pub camera: u8,
-    /// Weight in 1/256; the taps of a sample sum to 256 (0: unused tap).
-    pub weight: u16,
-    /// Integer sample column (the left of the bilinear pair).
-    pub x: u16,
-    /// Integer sample row (the top of the bilinear pair).
-    pub y: u16,
-    /// Fraction towards the right sample, 1/256.
-    pub fx: u8,
-    /// Fraction towards the lower sample, 1/256.
-    pub fy: u8,
+/// The camera index of an unused tap.
+pub const NO_CAMERA: u8 = 255;
+
+/// The largest camera image side: positions are 16-bit, 1/16 sample.
+pub const MAX_IMAGE_SIDE_PX: u32 = 4096;
+
+/// One output sample's sources, three 32-bit words as the GPU kernel
+/// reads them.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SampleTaps {
+    /// Tap A's plane position, 1/16 sample: x in the low 16 bits, y in the
+    /// high 16.
+    pub a: u32,
+    /// Tap B's, likewise.
+    pub b: u32,
+    /// Tap A's camera (bits 0 to 7), tap B's (8 to 15), [`NO_CAMERA`] for
+    /// none, and A's weight in 1/256 (16 to 24); B weighs the rest.
+    pub mix: u32,
 }
 
-/// The taps per output sample: the two cameras that see it most.
-pub const TAPS: usize = 2;
+impl SampleTaps {
+    /// No camera sees the sample.
+    pub const NONE: Self = Self { a: 0, b: 0, mix: NO_CAMERA as u32 | (NO_CAMERA as u32) << 8 };
 
-/// The precomputed warp of one rig into one mosaic layout.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WarpTable {
-    /// Output width and height, luma samples (even).
-    pub width: u32,
-    /// See `width`.
-    pub height: u32,
-    /// Each camera's image size (the planes the taps index).
-    pub camera_sizes: Vec<(u32, u32)>,
-    /// Luma: `TAPS` taps per sample, rows top to bottom.
-    pub luma: Vec<[Tap; TAPS]>,
-    /// Chroma: `TAPS` taps per chroma sample (width / 2 x height / 2).
-    pub chroma: Vec<[Tap; TAPS]>,
+    /// Tap A's and tap B's camera.
+    pub fn cameras(&self) -> [u8; 2] {
+        [(self.mix & 0xff) as u8, ((self.mix >> 8) & 0xff) as u8]
+    }
+
+    /// Tap A's weight, 1/256.
+    pub fn weight_a(&self) -> u32 {
+        self.mix >> 16
+    }
+
+    /// The cameras that see the sample with their weights (1/256),
+    /// heaviest first.
+    pub fn seen_by(&self) -> impl Iterator<Item = (u8, u32)> {
+        let [a, b] = self.cameras();
+        let wa = self.weight_a();
+        [(a, wa), (b, 256 - wa)].into_iter().filter(|&(c, w)| c != NO_CAMERA && w > 0)
+    }
+
+    /// Whether `camera` sees the sample.
+    pub fn sees(&self, camera: u8) -> bool {
+        self.seen_by().any(|(c, _)| c == camera)
+    }
+
+    /// The camera that sees the sample most, if any.
+    pub fn leading(&self) -> Option<u8> {
+        self.seen_by().next().map(|(c, _)| c)
+    }
+}
+
+/// The taps of one sample as the table builds them: camera, weight,
+/// position in 1/16 sample.
+type BuiltTap = (u8, u32, u32);
+
+fn pack(taps: &[BuiltTap]) -> SampleTaps {
+    match *taps {
+        [] => SampleTaps::NONE,
+        [(camera, _, at)] => {
+            SampleTaps { a: at, b: 0, mix: camera as u32 | (NO_CAMERA as u32) << 8 | 256 << 16 }
+        }
+        [(ca, wa, a), (cb, _, b), ..] => {
+            SampleTaps { a, b, mix: ca as u32 | (cb as u32) << 8 | wa << 16 }
+        }
+    }
 }
 
 /// Per-camera colour corrections, measured in the overlaps
@@ -83,7 +127,7 @@ impl Default for CameraGains {
 
 /// The shade of floor no camera sees: a dim grey checker of 8-pixel
 /// squares (plainly not floor, and not black noise an encoder wastes bits
-/// on); (Y, Cb, Cr) of luma sample (col, row).
+/// on); the luma of sample (col, row), chroma neutral.
 pub fn background(col: u32, row: u32) -> u8 {
     if ((col / 8) + (row / 8)) % 2 == 0 {
         40
@@ -92,20 +136,161 @@ pub fn background(col: u32, row: u32) -> u8 {
     }
 }
 
+/// The precomputed warp of one rig into one mosaic layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WarpTable {
+    /// Output width and height, luma samples (even).
+    pub width: u32,
+    /// See `width`.
+    pub height: u32,
+    /// Each camera's name and image size (the planes the taps index), in
+    /// the order frames are passed.
+    pub cameras: Vec<TableCamera>,
+    /// Luma: one entry per sample, rows top to bottom.
+    pub luma: Vec<SampleTaps>,
+    /// Chroma: one entry per chroma sample (width / 2 x height / 2), for
+    /// both chroma planes.
+    pub chroma: Vec<SampleTaps>,
+}
+
+/// A camera of a [`WarpTable`]: its name (for errors) and image size.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TableCamera {
+    /// The camera's name in the rig.
+    pub name: String,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+}
+
+/// Checks a frame set against a table's cameras: one entry per camera,
+/// each present frame of its camera's size, with planes that hold it.
+pub(crate) fn check_frames(
+    cameras: &[TableCamera],
+    frames: &[Option<YuvFrame<'_>>],
+) -> Result<(), Error> {
+    if frames.len() != cameras.len() {
+        let reason = format!("{} frames for {} cameras", frames.len(), cameras.len());
+        return Err(Error::Mosaic { reason });
+    }
+    for (frame, camera) in frames.iter().zip(cameras) {
+        let Some(frame) = frame else { continue };
+        let size = (camera.width, camera.height);
+        if (frame.width, frame.height) != size {
+            let got = (frame.width, frame.height);
+            return Err(Error::ImageSize { camera: camera.name.clone(), got, expected: size });
+        }
+        frame.validate().map_err(|fault| Error::Frame { camera: camera.name.clone(), fault })?;
+    }
+    Ok(())
+}
+
+/// One camera's planes and corrections during a warp, with each plane's
+/// corrected value of every whole sample (the fast paths: a sample at
+/// whole positions is one read and one look-up per camera, equal to the
+/// general path's integers).
+struct Source<'a> {
+    frame: YuvFrame<'a>,
+    gains: CameraGains,
+    /// Per plane (Y, Cb, Cr) and level: the corrected value, 1/256 levels,
+    /// and rounded to a level (the value when this camera alone is blended).
+    gained: [[u16; 256]; 3],
+    alone: [[u8; 256]; 3],
+}
+
+impl<'a> Source<'a> {
+    fn new(frame: YuvFrame<'a>, gains: CameraGains) -> Self {
+        let mut gained = [[0u16; 256]; 3];
+        let mut alone = [[0u8; 256]; 3];
+        for level in 0..256usize {
+            let q8 = (level as u32) << 8;
+            let values =
+                [luma_gain(gains, q8), chroma_offset(gains.cb, q8), chroma_offset(gains.cr, q8)];
+            for (plane, value) in values.into_iter().enumerate() {
+                gained[plane][level] = value as u16;
+                alone[plane][level] = blend(Some(value), None, 256).unwrap_or(0);
+            }
+        }
+        Self { frame, gains, gained, alone }
+    }
+}
+
+/// A position's fraction bits: zero at a whole sample.
+const FRACTIONS: u32 = 0x000f_000f;
+
+/// The end of the run from `start` on of samples with `taps[start]`'s
+/// cameras, each `alike` (whole positions where the run's fast path
+/// reads them).
+#[inline(always)]
+fn run_end(taps: &[SampleTaps], start: usize, alike: impl Fn(&SampleTaps) -> bool) -> usize {
+    let cameras = taps[start].mix & 0xffff;
+    let rest = &taps[start..];
+    start + rest.iter().position(|t| t.mix & 0xffff != cameras || !alike(t)).unwrap_or(rest.len())
+}
+
+/// How the warp handles a run of samples.
+enum Run<'s, 'a> {
+    /// Tap A's camera alone has a frame, at whole positions.
+    Alone(&'s Source<'a>),
+    /// Both cameras have frames, at whole positions.
+    Both(&'s Source<'a>, &'s Source<'a>),
+    /// Neither camera has a frame: the background.
+    Background,
+    /// Anything else: one sample through the general path.
+    General,
+}
+
+/// The run starting at `taps[start]` and where it ends.
+#[inline(always)]
+fn run<'s, 'a>(
+    taps: &[SampleTaps],
+    start: usize,
+    source: impl Fn(u8) -> Option<&'s Source<'a>>,
+) -> (Run<'s, 'a>, usize) {
+    let first = &taps[start];
+    let [ca, cb] = first.cameras();
+    let whole_a = |t: &SampleTaps| t.a & FRACTIONS == 0;
+    let whole_both = |t: &SampleTaps| (t.a | t.b) & FRACTIONS == 0;
+    match (source(ca), source(cb)) {
+        (Some(a), None) if whole_a(first) => (Run::Alone(a), run_end(taps, start, whole_a)),
+        (Some(a), Some(b)) if whole_both(first) => {
+            (Run::Both(a, b), run_end(taps, start, whole_both))
+        }
+        (None, None) => (Run::Background, run_end(taps, start, |_| true)),
+        _ => (Run::General, start + 1),
+    }
+}
+
+/// The byte index of whole-sample position `at` in a plane.
+#[inline(always)]
+fn whole_index(stride: usize, at: u32) -> usize {
+    (at >> 20) as usize * stride + ((at & 0xffff) >> 4) as usize
+}
+
+/// Two corrected values blended by A's weight `weight_a` (the contract's
+/// two-camera blend).
+#[inline(always)]
+fn mix_two(a: u16, b: u16, weight_a: u32) -> u8 {
+    ((a as u32 * weight_a + b as u32 * (256 - weight_a) + 32768) >> 16) as u8
+}
+
 impl WarpTable {
     /// Computes the table of `cameras` into `layout` (its size rounded up
-    /// to even for 4:2:0). At most 255 cameras.
+    /// to even for 4:2:0). At most 255 cameras, each at most
+    /// [`MAX_IMAGE_SIDE_PX`] a side.
     pub fn new(layout: &MosaicLayout, cameras: &[MosaicCamera]) -> Result<Self, Error> {
-        if cameras.is_empty() || cameras.len() > 255 {
+        if cameras.is_empty() || cameras.len() > NO_CAMERA as usize {
             let reason = format!("{} cameras: a mosaic takes 1 to 255", cameras.len());
             return Err(Error::Mosaic { reason });
         }
         for cam in cameras {
             let (w, h) = (cam.width_px(), cam.height_px());
-            if w % 2 == 1 || h % 2 == 1 || w > u16::MAX as u32 || h > u16::MAX as u32 {
+            if w % 2 == 1 || h % 2 == 1 || w > MAX_IMAGE_SIDE_PX || h > MAX_IMAGE_SIDE_PX {
                 return Err(Error::Mosaic {
                     reason: format!(
-                        "camera {:?}: image size {w}x{h} is not even (yuv420p) or too large",
+                        "camera {:?}: image size {w}x{h} is not even (yuv420p) or over \
+                         {MAX_IMAGE_SIDE_PX} a side",
                         cam.camera_name()
                     ),
                 });
@@ -120,8 +305,15 @@ impl WarpTable {
             let pixel = MosaicPixel::new(2.0 * i as f64 + 0.5, 2.0 * j as f64 + 0.5);
             taps(layout, cameras, pixel, true)
         });
-        let camera_sizes = cameras.iter().map(|c| (c.width_px(), c.height_px())).collect();
-        Ok(Self { width, height, camera_sizes, luma, chroma })
+        let cameras = cameras
+            .iter()
+            .map(|c| TableCamera {
+                name: c.camera_name().to_string(),
+                width: c.width_px(),
+                height: c.height_px(),
+            })
+            .collect();
+        Ok(Self { width, height, cameras, luma, chroma })
     }
 
     /// Warps one frame set (`frames[c]` for the table's camera `c`, `None`
@@ -133,39 +325,118 @@ impl WarpTable {
         gains: &[CameraGains],
         out: &mut OwnedYuvFrame,
     ) -> Result<(), Error> {
-        self.check(frames)?;
+        check_frames(&self.cameras, frames)?;
+        let sources: Vec<Option<Source<'_>>> = frames
+            .iter()
+            .enumerate()
+            .map(|(c, f)| f.map(|f| Source::new(f, gains.get(c).copied().unwrap_or_default())))
+            .collect();
+        let source = |camera: u8| sources.get(camera as usize).and_then(Option::as_ref);
         let (w, h) = (self.width as usize, self.height as usize);
         out.width = self.width;
         out.height = self.height;
         out.y.resize(w * h, 0);
         out.u.resize(w * h / 4, 0);
         out.v.resize(w * h / 4, 0);
-        let gain = |c: usize| gains.get(c).copied().unwrap_or_default();
-        for (index, (taps, y)) in self.luma.iter().zip(out.y.iter_mut()).enumerate() {
-            *y = blend(taps, frames, Plane::Y, |c, v| luma_gain(gain(c), v))
-                .unwrap_or_else(|| background((index % w) as u32, (index / w) as u32));
-        }
-        for ((taps, u), v) in self.chroma.iter().zip(out.u.iter_mut()).zip(out.v.iter_mut()) {
-            *u = blend(taps, frames, Plane::U, |c, v| chroma_offset(gain(c).cb, v)).unwrap_or(128);
-            *v = blend(taps, frames, Plane::V, |c, v| chroma_offset(gain(c).cr, v)).unwrap_or(128);
-        }
-        Ok(())
-    }
-
-    /// Each present frame has its camera's size and valid planes.
-    fn check(&self, frames: &[Option<YuvFrame<'_>>]) -> Result<(), Error> {
-        if frames.len() != self.camera_sizes.len() {
-            let reason = format!("{} frames for {} cameras", frames.len(), self.camera_sizes.len());
-            return Err(Error::Mosaic { reason });
-        }
-        for (camera, (frame, &size)) in frames.iter().zip(&self.camera_sizes).enumerate() {
-            let Some(frame) = frame else { continue };
-            let name = || format!("#{camera} of the mosaic");
-            if (frame.width, frame.height) != size {
-                let got = (frame.width, frame.height);
-                return Err(Error::ImageSize { camera: name(), got, expected: size });
+        for (row, (taps, out)) in
+            self.luma.chunks_exact(w).zip(out.y.chunks_exact_mut(w)).enumerate()
+        {
+            let mut col = 0;
+            while col < w {
+                let (kind, end) = run(taps, col, source);
+                let (taps, out) = (&taps[col..end], &mut out[col..end]);
+                // Loops the compiler keeps tight, one per kind of run.
+                match kind {
+                    Run::Alone(s) => {
+                        let (plane, stride, lut) = (s.frame.y, s.frame.y_stride, &s.alone[0]);
+                        for (t, y) in taps.iter().zip(out) {
+                            *y = lut[plane[whole_index(stride, t.a)] as usize];
+                        }
+                    }
+                    Run::Both(a, b) => {
+                        let (pa, sa, la) = (a.frame.y, a.frame.y_stride, &a.gained[0]);
+                        let (pb, sb, lb) = (b.frame.y, b.frame.y_stride, &b.gained[0]);
+                        for (t, y) in taps.iter().zip(out) {
+                            let va = la[pa[whole_index(sa, t.a)] as usize];
+                            let vb = lb[pb[whole_index(sb, t.b)] as usize];
+                            *y = mix_two(va, vb, t.weight_a());
+                        }
+                    }
+                    Run::Background => {
+                        for (c, y) in (col..end).zip(out) {
+                            *y = background(c as u32, row as u32);
+                        }
+                    }
+                    Run::General => {
+                        let t = &taps[0];
+                        let [ca, cb] = t.cameras();
+                        let luma = |s: &Source<'_>, at: u32| {
+                            luma_gain(s.gains, sample_q8(s.frame.y, s.frame.y_stride, at))
+                        };
+                        let a = source(ca).map(|s| luma(s, t.a));
+                        let b = source(cb).map(|s| luma(s, t.b));
+                        out[0] = blend(a, b, t.weight_a())
+                            .unwrap_or_else(|| background(col as u32, row as u32));
+                    }
+                }
+                col = end;
             }
-            frame.validate().map_err(|fault| Error::Frame { camera: name(), fault })?;
+        }
+        let cw = w / 2;
+        let rows = self.chroma.chunks_exact(cw).zip(out.u.chunks_exact_mut(cw));
+        for ((taps, out_u), out_v) in rows.zip(out.v.chunks_exact_mut(cw)) {
+            let mut col = 0;
+            while col < cw {
+                let (kind, end) = run(taps, col, source);
+                let taps = &taps[col..end];
+                let outs = out_u[col..end].iter_mut().zip(&mut out_v[col..end]);
+                match kind {
+                    Run::Alone(s) => {
+                        let (u_plane, v_plane, stride) = (s.frame.u, s.frame.v, s.frame.uv_stride);
+                        let (u_lut, v_lut) = (&s.alone[1], &s.alone[2]);
+                        for (t, (u, v)) in taps.iter().zip(outs) {
+                            let i = whole_index(stride, t.a);
+                            *u = u_lut[u_plane[i] as usize];
+                            *v = v_lut[v_plane[i] as usize];
+                        }
+                    }
+                    Run::Both(a, b) => {
+                        let (sa, sb) = (a.frame.uv_stride, b.frame.uv_stride);
+                        for (t, (u, v)) in taps.iter().zip(outs) {
+                            let (ia, ib, wa) =
+                                (whole_index(sa, t.a), whole_index(sb, t.b), t.weight_a());
+                            let ua = a.gained[1][a.frame.u[ia] as usize];
+                            let ub = b.gained[1][b.frame.u[ib] as usize];
+                            let va = a.gained[2][a.frame.v[ia] as usize];
+                            let vb = b.gained[2][b.frame.v[ib] as usize];
+                            *u = mix_two(ua, ub, wa);
+                            *v = mix_two(va, vb, wa);
+                        }
+                    }
+                    Run::Background => {
+                        for (u, v) in outs {
+                            (*u, *v) = (128, 128);
+                        }
+                    }
+                    Run::General => {
+                        let t = &taps[0];
+                        let [ca, cb] = t.cameras();
+                        let chroma = |s: &Source<'_>, at: u32| {
+                            let stride = s.frame.uv_stride;
+                            (
+                                chroma_offset(s.gains.cb, sample_q8(s.frame.u, stride, at)),
+                                chroma_offset(s.gains.cr, sample_q8(s.frame.v, stride, at)),
+                            )
+                        };
+                        let a = source(ca).map(|s| chroma(s, t.a));
+                        let b = source(cb).map(|s| chroma(s, t.b));
+                        let wa = t.weight_a();
+                        out_u[col] = blend(a.map(|a| a.0), b.map(|b| b.0), wa).unwrap_or(128);
+                        out_v[col] = blend(a.map(|a| a.1), b.map(|b| b.1), wa).unwrap_or(128);
+                    }
+                }
+                col = end;
+            }
         }
         Ok(())
     }
@@ -176,9 +447,6 @@ impl WarpTable {
     /// the table's cameras. For drawing footprints and seams.
     pub fn outlines(&self) -> Vec<(usize, u8)> {
         let (w, h) = (self.width as usize, self.height as usize);
-        let sees = |index: usize, camera: u8| {
-            self.luma[index].iter().any(|t| t.weight > 0 && t.camera == camera)
-        };
         let mut out = Vec::new();
         for row in 0..h {
             for col in 0..w {
@@ -189,16 +457,17 @@ impl WarpTable {
                     (row > 0).then(|| index - w),
                     (row + 1 < h).then(|| index + w),
                 ];
-                for tap in self.luma[index].iter().filter(|t| t.weight > 0) {
-                    let border = neighbours.iter().any(|n| n.is_none_or(|n| !sees(n, tap.camera)));
-                    let seam = tap.weight > 0
-                        && self.luma[index][0].camera == tap.camera
-                        && neighbours.iter().flatten().any(|&n| {
-                            let first = self.luma[n][0];
-                            first.weight > 0 && first.camera < tap.camera
-                        });
+                let leading = self.luma[index].leading();
+                for (camera, _) in self.luma[index].seen_by() {
+                    let border =
+                        neighbours.iter().any(|n| n.is_none_or(|n| !self.luma[n].sees(camera)));
+                    let seam = leading == Some(camera)
+                        && neighbours
+                            .iter()
+                            .flatten()
+                            .any(|&n| self.luma[n].leading().is_some_and(|first| first < camera));
                     if border || seam {
-                        out.push((index, tap.camera));
+                        out.push((index, camera));
                         break;
                     }
                 }
@@ -211,22 +480,23 @@ impl WarpTable {
     /// its neighbours' in the overlaps: the sums [`GainEstimate::solve`]
     /// turns into gains.
     pub fn measure_overlaps(&self, frames: &[Option<YuvFrame<'_>>]) -> Result<GainEstimate, Error> {
-        self.check(frames)?;
-        let mut estimate = GainEstimate::new(self.camera_sizes.len());
+        check_frames(&self.cameras, frames)?;
+        let mut estimate = GainEstimate::new(self.cameras.len());
+        let w = self.width as usize;
         // Every other sample in each direction is plenty for a mean.
-        for (index, taps) in self.luma.iter().enumerate().filter(|(i, _)| i % 2 == 0) {
-            if (index / self.width as usize) % 2 == 1 {
+        for (index, taps) in self.luma.iter().enumerate() {
+            if index % 2 == 1 || (index / w) % 2 == 1 {
                 continue;
             }
-            if let Some(pair) = overlap(taps, frames, Plane::Y) {
+            if let Some(pair) = overlap(taps, frames, |f, at| sample_q8(f.y, f.y_stride, at)) {
                 estimate.add(0, pair);
             }
         }
         for taps in &self.chroma {
-            if let Some(pair) = overlap(taps, frames, Plane::U) {
+            if let Some(pair) = overlap(taps, frames, |f, at| sample_q8(f.u, f.uv_stride, at)) {
                 estimate.add(1, pair);
             }
-            if let Some(pair) = overlap(taps, frames, Plane::V) {
+            if let Some(pair) = overlap(taps, frames, |f, at| sample_q8(f.v, f.uv_stride, at)) {
                 estimate.add(2, pair);
             }
         }
@@ -249,8 +519,9 @@ fn taps(
     cameras: &[MosaicCamera],
     pixel: MosaicPixel,
     chroma: bool,
-) -> [Tap; TAPS] {
-    let mut seen: Vec<(f64, usize, PixelPoint)> = Vec::with_capacity(cameras.len());
+) -> SampleTaps {
+    // At most a handful of cameras see one floor point.
+    let mut seen: Vec<(f64, usize, PixelPoint)> = Vec::new();
     for (camera, cam) in cameras.iter().enumerate() {
         let Some(raw) = cam.mosaic_to_pixel(layout, pixel) else { continue };
         let weight = cam.border_distance_px(raw).min(FEATHER_PX);
@@ -261,80 +532,86 @@ fn taps(
     }
     // The two heaviest, ties by camera order, so the table is deterministic.
     seen.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
-    seen.truncate(TAPS);
+    seen.truncate(2);
     let total: f64 = seen.iter().map(|s| s.0).sum();
-    let mut out = [Tap::default(); TAPS];
-    let mut given = 0u16;
+    let mut built: Vec<BuiltTap> = Vec::with_capacity(2);
+    let mut given = 0u32;
     for (slot, &(weight, camera, raw)) in seen.iter().enumerate() {
         // Weights sum to exactly 256: the last takes the rest.
         let share = if slot + 1 == seen.len() {
             256 - given
         } else {
-            ((weight / total * 256.0).round() as u16).min(256 - given)
+            ((weight / total * 256.0).round() as u32).min(256 - given)
         };
         given += share;
-        let cam = &cameras[camera];
-        out[slot] = if chroma {
-            let at = PixelPoint::new((raw.0.x - 0.5) * 0.5, (raw.0.y - 0.5) * 0.5);
-            bilinear_tap(camera as u8, share, at, cam.width_px() / 2, cam.height_px() / 2)
-        } else {
-            bilinear_tap(camera as u8, share, raw, cam.width_px(), cam.height_px())
-        };
-    }
-    out
-}
-
-/// Which plane of a frame a sample reads.
-#[derive(Debug, Clone, Copy)]
-enum Plane {
-    Y,
-    U,
-    V,
-}
-
-impl Plane {
-    /// The plane's bytes, stride, width and height.
-    fn of<'a>(self, frame: &YuvFrame<'a>) -> (&'a [u8], usize, u32, u32) {
-        let (w, h) = (frame.width / 2, frame.height / 2);
-        match self {
-            Plane::Y => (frame.y, frame.y_stride, frame.width, frame.height),
-            Plane::U => (frame.u, frame.uv_stride, w, h),
-            Plane::V => (frame.v, frame.uv_stride, w, h),
+        if share == 0 {
+            continue;
         }
+        let cam = &cameras[camera];
+        let nearest = samples_per_mosaic_px(layout, cam, pixel, raw) >= 1.0;
+        let at = if chroma {
+            let at = PixelPoint::new((raw.0.x - 0.5) * 0.5, (raw.0.y - 0.5) * 0.5);
+            position_q4(at, cam.width_px() / 2, cam.height_px() / 2, nearest)
+        } else {
+            position_q4(raw, cam.width_px(), cam.height_px(), nearest)
+        };
+        built.push((camera as u8, share, at));
     }
+    pack(&built)
 }
 
-/// The bilinear tap at plane position `at` of a `w` x `h` plane, clamped
-/// to the edge samples.
-fn bilinear_tap(camera: u8, weight: u16, at: PixelPoint, w: u32, h: u32) -> Tap {
-    let split = |v: f64, n: u32| -> (u16, u8) {
-        let v = v.clamp(0.0, (n - 1) as f64);
-        let whole = v.floor();
-        let frac = ((v - whole) * 256.0).round() as u32;
-        // A fraction that rounds to 256 is the next sample, exactly.
-        let (whole, frac) = if frac == 256 { (whole + 1.0, 0) } else { (whole, frac) };
-        ((whole as u32).min(n - 1) as u16, frac as u8)
+/// How many of the camera's samples one mosaic pixel spans around mosaic
+/// pixel `pixel` (seen at raw pixel `raw`): the shorter of the steps to
+/// the next column and the next row, in raw pixels.
+fn samples_per_mosaic_px(
+    layout: &MosaicLayout,
+    cam: &MosaicCamera,
+    pixel: MosaicPixel,
+    raw: PixelPoint,
+) -> f64 {
+    let step = |dc: f64, dr: f64| {
+        let next = MosaicPixel::new(pixel.0.x + dc, pixel.0.y + dr);
+        cam.mosaic_to_pixel(layout, next).map_or(0.0, |p| (p.0.x - raw.0.x).hypot(p.0.y - raw.0.y))
     };
-    let (x, fx) = split(at.0.x, w);
-    let (y, fy) = split(at.0.y, h);
-    Tap { camera, weight, x, y, fx, fy }
+    step(1.0, 0.0).min(step(0.0, 1.0))
 }
 
-/// The bilinear sample of a tap, in 1/256 levels.
-#[inline]
-fn sample_q8(plane: &[u8], stride: usize, width: u32, height: u32, tap: &Tap) -> u32 {
-    let (x, y) = (tap.x as usize, tap.y as usize);
-    let x1 = if (tap.x as u32) + 1 < width { x + 1 } else { x };
-    let y1 = if (tap.y as u32) + 1 < height { y + 1 } else { y };
-    let (fx, fy) = (tap.fx as u32, tap.fy as u32);
-    let at = |x: usize, y: usize| plane[y * stride + x] as u32;
-    let top = at(x, y) * (256 - fx) + at(x1, y) * fx;
-    let bottom = at(x, y1) * (256 - fx) + at(x1, y1) * fx;
-    (top * (256 - fy) + bottom * fy + 128) >> 8
+/// Plane position `at` of a `w` x `h` plane in 1/16 sample, clamped to the
+/// plane: x in the low 16 bits, y in the high. `nearest` rounds it to the
+/// nearest whole sample: where the camera's samples are at least as dense
+/// as the mosaic's, bilinear weights would only blur what a mosaic pixel
+/// skips anyway, at four reads instead of one.
+fn position_q4(at: PixelPoint, w: u32, h: u32, nearest: bool) -> u32 {
+    let q4 = |v: f64, n: u32| {
+        let v = v.clamp(0.0, (n - 1) as f64);
+        let v = if nearest { v.round() } else { v };
+        (v * 16.0).round() as u32
+    };
+    q4(at.0.x, w) | q4(at.0.y, h) << 16
+}
+
+/// The bilinear sample at 1/16-sample position `at` of a plane, in 1/256
+/// levels. A zero fraction reads no neighbour, so the plane's last row and
+/// column are never passed.
+#[inline(always)]
+fn sample_q8(plane: &[u8], stride: usize, at: u32) -> u32 {
+    let (x, y) = ((at & 0xffff) as usize, (at >> 16) as usize);
+    if at & 0x000f_000f == 0 {
+        // A whole sample (most of a mosaic coarser than its cameras).
+        return (plane[(y >> 4) * stride + (x >> 4)] as u32) << 8;
+    }
+    let (fx, fy) = ((x & 15) as u32, (y & 15) as u32);
+    let i = (y >> 4) * stride + (x >> 4);
+    let right = (fx != 0) as usize;
+    let down = if fy != 0 { stride } else { 0 };
+    let at = |k: usize| plane[k] as u32;
+    let top = at(i) * (16 - fx) + at(i + right) * fx;
+    let bottom = at(i + down) * (16 - fx) + at(i + down + right) * fx;
+    top * (16 - fy) + bottom * fy
 }
 
 /// Luma through a camera's gain about black, 1/256 levels.
-#[inline]
+#[inline(always)]
 fn luma_gain(gain: CameraGains, v_q8: u32) -> u32 {
     let black = 16 * 256;
     // (65280 - 4096) * 512 fits an i32.
@@ -343,51 +620,36 @@ fn luma_gain(gain: CameraGains, v_q8: u32) -> u32 {
 }
 
 /// Chroma with a camera's offset, 1/256 levels.
-#[inline]
+#[inline(always)]
 fn chroma_offset(offset: i8, v_q8: u32) -> u32 {
     (v_q8 as i32 + offset as i32 * 256).clamp(0, 255 * 256) as u32
 }
 
-/// The blended value of one sample, `None` if no present camera sees it.
-#[inline]
-fn blend(
-    taps: &[Tap; TAPS],
-    frames: &[Option<YuvFrame<'_>>],
-    plane: Plane,
-    correct: impl Fn(usize, u32) -> u32,
-) -> Option<u8> {
-    let mut sum = 0u32;
-    let mut weights = 0u32;
-    for tap in taps.iter().filter(|t| t.weight > 0) {
-        let camera = tap.camera as usize;
-        let Some(frame) = &frames[camera] else { continue };
-        let (data, stride, w, h) = plane.of(frame);
-        let value = correct(camera, sample_q8(data, stride, w, h, tap));
-        sum += value * tap.weight as u32;
-        weights += tap.weight as u32;
-    }
-    if weights == 0 {
-        return None;
-    }
-    // A missing camera's share goes to the others.
-    Some(((sum / weights + 128) >> 8).min(255) as u8)
+/// The blended value of one sample from tap A's and tap B's corrected
+/// samples (`None`: no such camera, or no frame), `None` if neither.
+#[inline(always)]
+fn blend(a: Option<u32>, b: Option<u32>, weight_a: u32) -> Option<u8> {
+    let value = match (a, b) {
+        (Some(a), Some(b)) => (a * weight_a + b * (256 - weight_a) + 32768) >> 16,
+        (Some(v), None) | (None, Some(v)) => (v + 128) >> 8,
+        (None, None) => return None,
+    };
+    Some(value as u8)
 }
 
 /// Both cameras' samples where two present cameras overlap, levels q8.
 fn overlap(
-    taps: &[Tap; TAPS],
+    taps: &SampleTaps,
     frames: &[Option<YuvFrame<'_>>],
-    plane: Plane,
+    sample: impl Fn(&YuvFrame<'_>, u32) -> u32,
 ) -> Option<[(usize, u32); 2]> {
-    let [a, b] = taps;
-    if a.weight == 0 || b.weight == 0 {
+    let [ca, cb] = taps.cameras();
+    if ca == NO_CAMERA || cb == NO_CAMERA {
         return None;
     }
-    let sample = |tap: &Tap| -> Option<(usize, u32)> {
-        let (data, stride, w, h) = plane.of(frames[tap.camera as usize].as_ref()?);
-        Some((tap.camera as usize, sample_q8(data, stride, w, h, tap)))
-    };
-    Some([sample(a)?, sample(b)?])
+    let a = frames.get(ca as usize)?.as_ref()?;
+    let b = frames.get(cb as usize)?.as_ref()?;
+    Some([(ca as usize, sample(a, taps.a)), (cb as usize, sample(b, taps.b))])
 }
 
 /// Overlap statistics of one frame set: per channel and camera pair, the
@@ -580,7 +842,7 @@ mod tests {
         let w = out.width as usize;
         let (mut only_0, mut only_1) = (Vec::new(), Vec::new());
         for (index, taps) in table.luma.iter().enumerate() {
-            let seen = |c: u8| taps.iter().any(|t| t.weight > 0 && t.camera == c);
+            let seen = |c: u8| taps.sees(c);
             let value = out.y[index] as f64;
             match (seen(0), seen(1)) {
                 (true, false) if index % w > 0 => only_0.push(value),
@@ -622,18 +884,13 @@ mod tests {
             // A footprint's border is at least its perimeter's worth of samples.
             assert!(mine.len() > 2 * 60, "camera {camera}: {}", mine.len());
             for &&(index, _) in &mine {
-                assert!(table.luma[index].iter().any(|t| t.weight > 0 && t.camera == camera));
+                assert!(table.luma[index].sees(camera));
             }
         }
         // The seam: camera 1's samples whose left neighbour camera 0 leads.
         let seam = outlines
             .iter()
-            .filter(|&&(i, c)| {
-                c == 1
-                    && i % w > 0
-                    && table.luma[i - 1][0].camera == 0
-                    && table.luma[i - 1][0].weight > 0
-            })
+            .filter(|&&(i, c)| c == 1 && i % w > 0 && table.luma[i - 1].leading() == Some(0))
             .count();
         assert!(seam > 10, "{seam} seam samples");
     }
@@ -651,7 +908,7 @@ mod tests {
         let (w, h) = (out.width as usize, out.height as usize);
         assert_eq!((w % 2, h % 2), (0, 0));
         for (index, taps) in table.luma.iter().enumerate() {
-            let by_0 = taps.iter().any(|t| t.weight > 0 && t.camera == 0);
+            let by_0 = taps.sees(0);
             let v = out.y[index];
             if by_0 {
                 assert!(v > 180, "sample {index}: {v}");

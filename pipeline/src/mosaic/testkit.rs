@@ -5,10 +5,8 @@
 use std::sync::OnceLock;
 
 use nadir_stitching::camera::{CameraPose, Intrinsics, PlumbBob};
-use nadir_stitching::mosaic::MosaicPixel;
-use nadir_stitching::{Camera, FloorPoint, MosaicCamera, MosaicLayout, PixelPoint, WorldPoint};
+use nadir_stitching::{Camera, FloorPoint, PixelPoint, WorldPoint};
 
-use super::MosaicImage;
 use crate::frame::OwnedYuvFrame;
 #[cfg(feature = "gpu")]
 use crate::gpu::GpuContext;
@@ -51,20 +49,6 @@ pub fn camera(
 /// A mild barrel lens.
 pub fn barrel() -> PlumbBob {
     PlumbBob { k1: -0.08, k2: 0.012, p1: 0.0006, p2: -0.0004, k3: 0.0 }
-}
-
-/// The four 1280 x 720 cameras over a 6 m x 4.5 m floor, 2 x 2, with
-/// about 20 % overlap.
-pub fn four_cameras_720p() -> Vec<(String, Camera)> {
-    let spots = [(1.5, 1.125, 0.02), (4.5, 1.125, -0.03), (1.5, 3.375, 0.01), (4.5, 3.375, 0.04)];
-    spots
-        .iter()
-        .enumerate()
-        .map(|(i, &(x, y, yaw))| {
-            let tilt = [0.01 * i as f64, -0.008 * i as f64];
-            (format!("cam{i}"), camera([x, y, 3.0], yaw, tilt, [1280, 720], 900.0, barrel()))
-        })
-        .collect()
 }
 
 /// The floor as a map: 0.5 m tiles in two greys with dark joints, a
@@ -131,53 +115,4 @@ pub fn noise_frame(width: u32, height: u32, seed: u64) -> OwnedYuvFrame {
         *byte = next();
     }
     frame
-}
-
-/// How far GPU and CPU mosaics differ.
-#[derive(Debug, Default)]
-pub struct Agreement {
-    /// Pixels both render as seen.
-    pub both_seen: usize,
-    /// Largest channel difference over those, levels.
-    pub max_level_diff: u8,
-    /// Pixels seen by one backend only, all within 1e-3 px of a border.
-    pub coverage_mismatches: usize,
-}
-
-/// Compares the mosaics pixel by pixel; panics on a channel more than one
-/// level apart, or a coverage difference not explained by f32 rounding at
-/// an image border.
-pub fn compare(
-    gpu: &MosaicImage,
-    cpu: &MosaicImage,
-    layout: &MosaicLayout,
-    cameras: &[MosaicCamera],
-) -> Agreement {
-    assert_eq!((gpu.width, gpu.height), (cpu.width, cpu.height));
-    let mut agreement = Agreement::default();
-    for row in 0..gpu.height {
-        for col in 0..gpu.width {
-            let (g, c) = (gpu.get(col, row).unwrap(), cpu.get(col, row).unwrap());
-            if g[3] == 255 && c[3] == 255 {
-                agreement.both_seen += 1;
-                let diff = (0..3).map(|i| g[i].abs_diff(c[i])).max().unwrap();
-                assert!(diff <= 1, "pixel ({col}, {row}): GPU {g:?} vs CPU {c:?}");
-                agreement.max_level_diff = agreement.max_level_diff.max(diff);
-            } else if g != c {
-                let pixel = MosaicPixel::new(col as f64, row as f64);
-                let margin = cameras
-                    .iter()
-                    .filter_map(|cam| {
-                        cam.mosaic_to_pixel(layout, pixel).map(|p| cam.border_distance_px(p))
-                    })
-                    .fold(f64::NEG_INFINITY, f64::max);
-                assert!(
-                    margin.abs() < 1e-3,
-                    "pixel ({col}, {row}): GPU {g:?} vs CPU {c:?}, {margin} px inside a border"
-                );
-                agreement.coverage_mismatches += 1;
-            }
-        }
-    }
-    agreement
 }

@@ -13,8 +13,10 @@ use crossbeam_channel::{bounded, Sender, TrySendError};
 use nadir_stitching::{MosaicCamera, MosaicLayout};
 use nadir_tracking::PoseLine;
 
+use super::cache::{load_or_build, TableOrigin};
 use super::draw::TrackOverlay;
 use super::table::{CameraGains, WarpTable};
+use crate::detect::backend::HostDevice;
 use crate::error::Error;
 use crate::frame::OwnedYuvFrame;
 use crate::ingest::DecodedFrame;
@@ -41,6 +43,9 @@ pub struct MosaicSettings {
     pub lossless: bool,
     /// Draw each camera's footprint border and the seams between cameras.
     pub outlines: bool,
+    /// Where the warp table is cached ([`super::cache`]); `None`: built at
+    /// each start.
+    pub cache_dir: Option<PathBuf>,
 }
 
 impl Default for MosaicSettings {
@@ -54,6 +59,7 @@ impl Default for MosaicSettings {
             overlays: true,
             lossless: false,
             outlines: false,
+            cache_dir: None,
         }
     }
 }
@@ -84,6 +90,10 @@ pub struct MosaicStats {
     pub snapshots: u64,
     /// Frame sets drawn.
     pub drawn: u64,
+    /// Of those, warped on the GPU (the run's device).
+    pub gpu_warps: u64,
+    /// Whether the warp table was read from the cache.
+    pub table_cached: bool,
     /// Seconds spent warping (gains included), drawing the overlays, and
     /// encoding (video and PNG), on the view's thread.
     pub warp_s: f64,
@@ -124,18 +134,38 @@ pub struct MosaicRecorder {
 }
 
 impl MosaicRecorder {
-    /// Builds the table (once: the calibration does not change) and opens
-    /// the outputs; the work runs in a thread named `mosaic`.
-    pub fn start(settings: MosaicSettings, cameras: Vec<MosaicCamera>) -> Result<Self, Error> {
+    /// Builds the table (once: the calibration does not change), or reads
+    /// it from the cache, and opens the outputs; the work runs in a thread
+    /// named `mosaic`, warping on `device` if one is given (the run's GPU:
+    /// all cameras in one dispatch) and on the CPU otherwise, or if the
+    /// device fails.
+    pub fn start(
+        settings: MosaicSettings,
+        cameras: Vec<MosaicCamera>,
+        device: Option<HostDevice>,
+    ) -> Result<Self, Error> {
         let layout = MosaicLayout::around_cameras(&cameras, settings.metres_per_px, 0.1)?;
-        let table = WarpTable::new(&layout, &cameras)?;
+        let built = std::time::Instant::now();
+        let (table, origin) = load_or_build(&layout, &cameras, settings.cache_dir.as_deref())?;
+        let elapsed_ms = built.elapsed().as_secs_f64() * 1e3;
+        match &origin {
+            TableOrigin::Cached(path) => {
+                tracing::info!("mosaic table read from {} in {elapsed_ms:.0} ms", path.display())
+            }
+            TableOrigin::BuiltAndCached(path) => tracing::info!(
+                "mosaic table built in {elapsed_ms:.0} ms, cached in {}",
+                path.display()
+            ),
+            TableOrigin::Built => tracing::info!("mosaic table built in {elapsed_ms:.0} ms"),
+        }
+        let warper = Warper::open(device, &table);
         let writer = match &settings.video {
             Some(path) => {
                 // superfast: a monitoring view, not an archive; a third of
                 // veryfast's time here.
                 let h264 = H264Settings {
                     fps: settings.fps.max(1),
-                    preset: "superfast".into(),
+                    preset: "ultrafast".into(),
                     ..H264Settings::default()
                 };
                 Some(H264Writer::create(path, table.width, table.height, &h264)?)
@@ -161,10 +191,15 @@ impl MosaicRecorder {
         let (sender, receiver) = bounded::<ViewMessage>(1);
         let outlines = if settings.outlines { table.outlines() } else { Vec::new() };
         let overlay = TrackOverlay::default();
-        let worker = ViewWorker { settings, layout, table, writer, overlay, outlines };
+        let table_cached = matches!(origin, TableOrigin::Cached(_));
+        let worker =
+            ViewWorker { settings, layout, table, warper, writer, overlay, outlines, table_cached };
         let thread = std::thread::Builder::new()
             .name("mosaic".into())
-            .spawn(move || worker.run(receiver))
+            .spawn(move || {
+                yield_to_the_pose_path();
+                worker.run(receiver)
+            })
             .map_err(|e| Error::Mosaic {
                 reason: format!("cannot start the mosaic thread: {e}"),
             })?;
@@ -245,11 +280,89 @@ impl MosaicRecorder {
     }
 }
 
+/// Lowers the calling thread's scheduling priority (nice 10), so that on
+/// busy cores the pose path's threads come first and the view drops
+/// pictures instead; with cores to spare (real time) it draws them all.
+fn yield_to_the_pose_path() {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: setpriority reads no memory of ours; on Linux, PRIO_PROCESS
+        // with who = 0 sets the nice value of the calling thread alone.
+        let status = unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, 10) };
+        if status != 0 {
+            let error = std::io::Error::last_os_error();
+            tracing::debug!("mosaic thread keeps its priority: {error}");
+        }
+    }
+}
+
+/// Where the view warps.
+enum Warper {
+    Cpu,
+    #[cfg(feature = "gpu")]
+    Gpu(Box<super::gpu::TableWarpKernel>),
+}
+
+impl Warper {
+    /// The GPU kernel on `device`, or the CPU (no device, or the kernel
+    /// cannot be built there: logged).
+    fn open(device: Option<HostDevice>, table: &WarpTable) -> Self {
+        let Some(device) = device else { return Self::Cpu };
+        #[cfg(feature = "gpu")]
+        match super::gpu::TableWarpKernel::new(&device, table) {
+            Ok(kernel) => {
+                tracing::info!("mosaic warp: gpu: {}", kernel.adapter_name());
+                Self::Gpu(Box::new(kernel))
+            }
+            Err(e) => {
+                tracing::warn!("mosaic warp: on the CPU, the GPU kernel cannot be built: {e}");
+                Self::Cpu
+            }
+        }
+        #[cfg(not(feature = "gpu"))]
+        match device {}
+    }
+
+    /// Warps one set; a failing GPU is given up for the CPU (logged), so
+    /// that the view goes on.
+    fn warp(
+        &mut self,
+        table: &WarpTable,
+        frames: &[Option<crate::frame::YuvFrame<'_>>],
+        gains: &[CameraGains],
+        out: &mut OwnedYuvFrame,
+        stats: &mut MosaicStats,
+    ) -> Result<(), Error> {
+        #[cfg(feature = "gpu")]
+        if let Self::Gpu(kernel) = self {
+            match kernel.warp(frames, gains, out) {
+                Ok(()) => {
+                    stats.gpu_warps += 1;
+                    return Ok(());
+                }
+                Err(e @ (Error::ImageSize { .. } | Error::Frame { .. } | Error::Mosaic { .. })) => {
+                    return Err(e)
+                }
+                Err(e) => {
+                    tracing::warn!(
+                        "mosaic warp: the GPU failed ({e}); warping on the CPU from now"
+                    );
+                    *self = Self::Cpu;
+                }
+            }
+        }
+        let _ = &stats;
+        table.warp(frames, gains, out)
+    }
+}
+
 /// The view's thread: warp, draw, encode.
 struct ViewWorker {
     settings: MosaicSettings,
     layout: MosaicLayout,
     table: WarpTable,
+    warper: Warper,
+    table_cached: bool,
     writer: Option<H264Writer>,
     overlay: TrackOverlay,
     /// Footprint borders and seams to draw: (luma sample, camera).
@@ -265,7 +378,7 @@ impl ViewWorker {
         mut self,
         messages: crossbeam_channel::Receiver<ViewMessage>,
     ) -> Result<MosaicStats, Error> {
-        let mut stats = MosaicStats::default();
+        let mut stats = MosaicStats { table_cached: self.table_cached, ..Default::default() };
         let mut image = OwnedYuvFrame::filled(0, 0, [0; 3]);
         let mut gains: Vec<CameraGains> = Vec::new();
         let mut drawn = 0u64;
@@ -293,7 +406,7 @@ impl ViewWorker {
             if drawn % GAINS_EVERY == 0 && views.iter().all(Option::is_some) {
                 gains = self.table.measure_overlaps(&views)?.solve();
             }
-            self.table.warp(&views, &gains, &mut image)?;
+            self.warper.warp(&self.table, &views, &gains, &mut image, &mut stats)?;
             drop(views);
             let warped = std::time::Instant::now();
             stats.warp_s += (warped - started).as_secs_f64();

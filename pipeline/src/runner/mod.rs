@@ -274,7 +274,9 @@ pub fn run(
             let cameras = pipeline.mosaic_cameras()?;
             let rig_order = cameras.iter().map(|(camera, _)| *camera).collect();
             let models = cameras.into_iter().map(|(_, model)| model).collect();
-            (Some(MosaicRecorder::start(settings.clone(), models)?), rig_order)
+            // On the GPU backend the view warps on its device too.
+            let device = pipeline.backend()?.device();
+            (Some(MosaicRecorder::start(settings.clone(), models, device)?), rig_order)
         }
         None => (None, Vec::new()),
     };
