@@ -89,7 +89,7 @@ fn the_gpu_warp_gives_the_cpu_s_video_and_the_table_is_cached() {
     let run = |backend: &str| {
         let video = dir.join(format!("{backend}.mp4"));
         let args = ["mosaic", rig.to_str().unwrap(), "--out", video.to_str().unwrap()];
-        let output = crate::util::nadir_command(&[&args[..], &["--backend", backend]].concat())
+        let output = crate::util::nadir_command(&[&args[..], &["--warp", backend]].concat())
             .env("NADIR_CACHE_DIR", &cache)
             .output()
             .unwrap();

@@ -44,10 +44,14 @@ pub struct Args {
     /// Draw each camera's footprint border and the seams between cameras.
     #[arg(long)]
     pub outlines: bool,
-    /// Where to detect and warp: cpu, gpu (the warp too: all cameras in
-    /// one dispatch), auto (a real GPU if there is one, else cpu).
+    /// Where to detect: cpu, gpu, auto (a real GPU if there is one, else
+    /// cpu).
     #[arg(long, value_enum, default_value_t = super::run::Backend::Auto)]
     pub backend: super::run::Backend,
+    /// Where to warp: auto (the backend's GPU if it is a real one, else the
+    /// CPU), cpu, gpu (all cameras in one dispatch; lavapipe will do).
+    #[arg(long, value_enum, default_value_t = super::run::WarpChoice::Auto, value_name = "WHERE")]
+    pub warp: super::run::WarpChoice,
 }
 
 /// Runs `nadir mosaic`.

@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nadir::pipeline::detect::BackendChoice;
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
 use nadir::pipeline::ingest::SourceOptions;
-use nadir::pipeline::mosaic::view::MosaicSettings;
+use nadir::pipeline::mosaic::view::{MosaicSettings, WarpOn};
 use nadir::pipeline::runner::{self, CameraEnd, RunOptions, RunStats};
 use nadir::pipeline::sink::{PoseWriter, RotateLimit, SinkOptions};
 use signal_hook::consts::{SIGINT, SIGTERM};
@@ -136,6 +136,11 @@ pub struct Args {
     /// Seconds of stream time between --snapshot pictures.
     #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
     pub every: f64,
+    /// Where the mosaic view warps: auto (the run's GPU if the backend has
+    /// a real one, else the CPU), cpu, gpu (the run's, else one of its own;
+    /// lavapipe will do, slower than the CPU).
+    #[arg(long, value_enum, default_value_t = WarpChoice::Auto, value_name = "WHERE")]
+    pub mosaic_warp: WarpChoice,
     /// Draw each camera's footprint border and the seams on the mosaic view.
     #[arg(long)]
     pub mosaic_outlines: bool,
@@ -173,6 +178,7 @@ impl Args {
         args.view_only = Some(mosaic.tracks);
         args.mosaic_outlines = mosaic.outlines;
         args.backend = mosaic.backend;
+        args.mosaic_warp = mosaic.warp;
         args
     }
 
@@ -203,7 +209,29 @@ impl Args {
             lossless: self.view_only.is_some(),
             outlines: self.mosaic_outlines,
             cache_dir: nadir::pipeline::mosaic::cache::default_dir(),
+            warp: self.mosaic_warp.into(),
         }))
+    }
+}
+
+/// Where the mosaic view warps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WarpChoice {
+    /// The run's GPU if it is a real one, else the CPU.
+    Auto,
+    /// The CPU.
+    Cpu,
+    /// A GPU (the run's, else one of its own).
+    Gpu,
+}
+
+impl From<WarpChoice> for WarpOn {
+    fn from(choice: WarpChoice) -> Self {
+        match choice {
+            WarpChoice::Auto => WarpOn::Auto,
+            WarpChoice::Cpu => WarpOn::Cpu,
+            WarpChoice::Gpu => WarpOn::Gpu,
+        }
     }
 }
 

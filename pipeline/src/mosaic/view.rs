@@ -46,6 +46,21 @@ pub struct MosaicSettings {
     /// Where the warp table is cached ([`super::cache`]); `None`: built at
     /// each start.
     pub cache_dir: Option<PathBuf>,
+    /// Where the view warps.
+    pub warp: WarpOn,
+}
+
+/// Where the view warps its frame sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WarpOn {
+    /// On the run's GPU if the detection backend has one and it is a real
+    /// GPU, else the CPU.
+    #[default]
+    Auto,
+    /// The CPU.
+    Cpu,
+    /// A GPU: the run's, else one of its own (lavapipe will do).
+    Gpu,
 }
 
 impl Default for MosaicSettings {
@@ -60,6 +75,7 @@ impl Default for MosaicSettings {
             lossless: false,
             outlines: false,
             cache_dir: None,
+            warp: WarpOn::Auto,
         }
     }
 }
@@ -158,7 +174,7 @@ impl MosaicRecorder {
             ),
             TableOrigin::Built => tracing::info!("mosaic table built in {elapsed_ms:.0} ms"),
         }
-        let warper = Warper::open(device, &table);
+        let warper = Warper::open(settings.warp, device, &table)?;
         let writer = match &settings.video {
             Some(path) => {
                 // superfast: a monitoring view, not an archive; a third of
@@ -304,23 +320,47 @@ enum Warper {
 }
 
 impl Warper {
-    /// The GPU kernel on `device`, or the CPU (no device, or the kernel
-    /// cannot be built there: logged).
-    fn open(device: Option<HostDevice>, table: &WarpTable) -> Self {
-        let Some(device) = device else { return Self::Cpu };
+    /// Where `choice` says: `Auto` the GPU kernel on `device` if it is a
+    /// real GPU (on lavapipe the CPU warp is several times faster), `Gpu`
+    /// on `device` or else a device of its own (an error if none can be
+    /// had), `Cpu` the CPU. An `Auto` kernel that cannot be built is the
+    /// CPU, logged.
+    fn open(choice: WarpOn, device: Option<HostDevice>, table: &WarpTable) -> Result<Self, Error> {
+        let device = match (choice, device) {
+            (WarpOn::Cpu, _) | (WarpOn::Auto, None) => return Ok(Self::Cpu),
+            (_, Some(device)) => Some(device),
+            (WarpOn::Gpu, None) => None,
+        };
         #[cfg(feature = "gpu")]
-        match super::gpu::TableWarpKernel::new(&device, table) {
-            Ok(kernel) => {
-                tracing::info!("mosaic warp: gpu: {}", kernel.adapter_name());
-                Self::Gpu(Box::new(kernel))
+        {
+            let device = match device {
+                Some(device) => device,
+                None => crate::gpu::GpuContext::new()?,
+            };
+            if choice == WarpOn::Auto && device.adapter_kind().is_cpu() {
+                tracing::info!(
+                    "mosaic warp: cpu ({} is a CPU adapter; --mosaic-warp gpu warps there)",
+                    device.adapter_name()
+                );
+                return Ok(Self::Cpu);
             }
-            Err(e) => {
-                tracing::warn!("mosaic warp: on the CPU, the GPU kernel cannot be built: {e}");
-                Self::Cpu
+            match super::gpu::TableWarpKernel::new(&device, table) {
+                Ok(kernel) => {
+                    tracing::info!("mosaic warp: gpu: {}", kernel.adapter_name());
+                    Ok(Self::Gpu(Box::new(kernel)))
+                }
+                Err(e) if choice == WarpOn::Auto => {
+                    tracing::warn!("mosaic warp: on the CPU, the GPU kernel cannot be built: {e}");
+                    Ok(Self::Cpu)
+                }
+                Err(e) => Err(e),
             }
         }
         #[cfg(not(feature = "gpu"))]
-        match device {}
+        {
+            let _ = (device, table);
+            Err(Error::Mosaic { reason: "a GPU warp needs a build with the `gpu` feature".into() })
+        }
     }
 
     /// Warps one set; a failing GPU is given up for the CPU (logged), so

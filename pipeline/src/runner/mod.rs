@@ -269,17 +269,6 @@ pub fn run(
     let detect_in_cameras = pipeline.detects_singly()?;
     let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
     let period_s = 1.0 / file_fps.unwrap_or(30.0);
-    let (recorder, view_cameras) = match &options.mosaic {
-        Some(settings) => {
-            let cameras = pipeline.mosaic_cameras()?;
-            let rig_order = cameras.iter().map(|(camera, _)| *camera).collect();
-            let models = cameras.into_iter().map(|(_, model)| model).collect();
-            // On the GPU backend the view warps on its device too.
-            let device = pipeline.backend()?.device();
-            (Some(MosaicRecorder::start(settings.clone(), models, device)?), rig_order)
-        }
-        None => (None, Vec::new()),
-    };
     let plan = CameraPlan {
         sources,
         live: &live,
@@ -296,6 +285,18 @@ pub fn run(
         let first = first_error.expect("at least one camera failed");
         return Err(Error::NoCamera { first: Box::new(first) });
     }
+    // The view starts (its table read or built, its encoder opened) while
+    // the cameras decode their first frames; the cameras stop if it fails.
+    let mut view = || -> Result<_, Error> {
+        let Some(settings) = &options.mosaic else { return Ok((None, Vec::new())) };
+        let cameras = pipeline.mosaic_cameras()?;
+        let rig_order = cameras.iter().map(|(camera, _)| *camera).collect();
+        let models = cameras.into_iter().map(|(_, model)| model).collect();
+        // On the GPU backend the view may warp on its device too.
+        let device = pipeline.backend()?.device();
+        Ok((Some(MosaicRecorder::start(settings.clone(), models, device)?), rig_order))
+    };
+    let (recorder, view_cameras) = view().inspect_err(|_| stop.store(true, Ordering::SeqCst))?;
     pipeline.set_frame_period(period_s);
     // GPU sets in flight: files keep the device busy while the next set is
     // assembled; live and paced runs collect each set at once (latency).
