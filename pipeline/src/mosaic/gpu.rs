@@ -545,7 +545,11 @@ mod tests {
                 })
                 .collect();
             let mosaic = mosaic_cameras(&cameras);
-            let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05).unwrap();
+            // A strong barrel lens can stretch a footprint past what a
+            // layout takes (hundreds of metres): such rigs are not drawn.
+            let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05);
+            prop_assume!(layout.is_ok(), "layout refused: {:?}", layout.err());
+            let layout = layout.unwrap();
             let table = WarpTable::new(&layout, &mosaic).unwrap();
             let owned: Vec<OwnedYuvFrame> = cameras
                 .iter()
