@@ -95,6 +95,11 @@ struct PoseRecord {
     y: f64,
     heading: Option<f64>,
     cameras: Vec<String>,
+    /// Absent in lines of nadir before `sigma` (read as 0: unknown).
+    #[serde(default)]
+    sigma: f64,
+    /// Absent in older lines: then a line without cameras coasts.
+    coasting: Option<bool>,
 }
 
 /// A file's text, or an error naming it.
@@ -140,7 +145,9 @@ pub fn read_poses(path: &Path) -> Result<Vec<PoseLine>> {
                 x_m: r.x,
                 y_m: r.y,
                 heading_rad: r.heading,
+                coasting: r.coasting.unwrap_or(r.cameras.is_empty()),
                 cameras: r.cameras,
+                sigma_m: r.sigma,
             })
         })
         .collect()
@@ -223,9 +230,25 @@ pub struct Score {
     pub gap_mean_error_m: f64,
     /// Largest position error of a gap frame's line, metres.
     pub gap_max_error_m: f64,
+    /// Lines scored against their `sigma` (matched and gap lines with a
+    /// sigma above 0; lines of older nadir versions have none).
+    pub sigma_lines: u64,
+    /// Of those, lines whose position error is at most their sigma.
+    pub within_sigma: u64,
+    /// Of those, lines whose position error is at most twice their sigma.
+    pub within_2_sigma: u64,
 }
 
 impl Score {
+    /// Counts a line's `error` against its `sigma_m`.
+    fn against_sigma(&mut self, error: f64, sigma_m: f64) {
+        if sigma_m > 0.0 {
+            self.sigma_lines += 1;
+            self.within_sigma += (error <= sigma_m) as u64;
+            self.within_2_sigma += (error <= 2.0 * sigma_m) as u64;
+        }
+    }
+
     /// Hits over visible robot-frames.
     pub fn recall(&self) -> f64 {
         if self.visible_robot_frames == 0 {
@@ -279,6 +302,16 @@ impl std::fmt::Display for Score {
                 100.0 * self.gap_max_error_m,
             )?;
         }
+        if self.sigma_lines > 0 {
+            let share = |n: u64| 100.0 * n as f64 / self.sigma_lines as f64;
+            write!(
+                f,
+                "; error within sigma in {:.1} % of {} lines, within 2 sigma in {:.1} %",
+                share(self.within_sigma),
+                self.sigma_lines,
+                share(self.within_2_sigma),
+            )?;
+        }
         Ok(())
     }
 }
@@ -312,6 +345,7 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
                 score.gap_robot_frames += 1;
                 if let Some(line) = line {
                     let error = error_of(line);
+                    score.against_sigma(error, line.sigma_m);
                     score.gap_frames_with_line += 1;
                     score.gap_hits += (error <= HIT_RADIUS_M) as u64;
                     score.gap_max_error_m = score.gap_max_error_m.max(error);
@@ -323,6 +357,7 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
         score.visible_robot_frames += 1;
         let Some(line) = line else { continue };
         let error = error_of(line);
+        score.against_sigma(error, line.sigma_m);
         score.matched += 1;
         score.matched_max_error_m = score.matched_max_error_m.max(error);
         matched_errors.push(error);
@@ -401,6 +436,8 @@ mod tests {
             y_m: 0.0,
             heading_rad: Some(0.1),
             cameras: vec![],
+            sigma_m: 0.01,
+            coasting: true,
         }
     }
 

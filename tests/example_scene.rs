@@ -69,7 +69,10 @@ fn csv_output_and_a_missing_video_named_in_the_error() {
     let poses = dir.join("poses.csv");
     run_rig_ok(&rig, &poses, &[]);
     let text = std::fs::read_to_string(&poses).unwrap();
-    assert!(text.starts_with("t,frame,track,id,code,x,y,heading,cameras\n"), "{text}");
+    assert!(
+        text.starts_with("t,frame,track,id,code,x,y,heading,cameras,sigma,coasting\n"),
+        "{text}"
+    );
     assert_eq!(text.lines().count(), 61);
 
     // cam1's video vanishes: cam0 carries on, the summary names cam1 and its file.
@@ -82,7 +85,8 @@ fn csv_output_and_a_missing_video_named_in_the_error() {
     // amr-01 lives in cam0 and is still tracked in every frame set; amr-02
     // is seen only where it enters cam0's view.
     assert_eq!(text.lines().filter(|l| l.contains("amr-01")).count(), 30, "{text}");
-    assert!(text.lines().skip(1).all(|l| l.ends_with(",cam0")), "{text}");
+    // The cameras column: cam0 alone.
+    assert!(text.lines().skip(1).all(|l| l.split(',').nth(8) == Some("cam0")), "{text}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -291,9 +295,11 @@ fn csv_round_trips_ids_with_commas_and_quotes_through_a_csv_reader() {
     let json = read_poses(&json_path).unwrap();
     assert_eq!(records.len(), 60);
     assert_eq!(records.len(), json.len());
-    // Nine fields each, the same values as the JSON lines.
+    // Eleven fields each, the same values as the JSON lines.
     for (record, line) in records.iter().zip(&json) {
-        assert_eq!(record.len(), 9, "{record:?}");
+        assert_eq!(record.len(), 11, "{record:?}");
+        assert_eq!(record[9].parse::<f64>().unwrap(), line.sigma_m);
+        assert_eq!(record[10].parse::<bool>().unwrap(), line.coasting);
         assert_eq!(Some(&record[3]), line.id.as_deref(), "{record:?}");
         assert_eq!(record[1].parse::<u64>().unwrap(), line.frame);
         assert_eq!(record[5].parse::<f64>().unwrap(), line.x_m);

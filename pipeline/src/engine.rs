@@ -253,6 +253,12 @@ impl Pipeline {
         self.image_sizes.get(camera).copied().flatten()
     }
 
+    /// Lines the tracker did not write so far because their `sigma` was
+    /// above [`TrackerConfig::max_sigma_m`].
+    pub fn withheld_lines(&self) -> u64 {
+        self.tracker.withheld_lines()
+    }
+
     /// The colour table every backend classifies with.
     pub fn colours(&self) -> &ColourTable {
         &self.colours

@@ -27,15 +27,16 @@ use crate::error::Error;
 pub enum PoseFormat {
     /// One JSON object per line, exactly markers.md's "Pose output".
     JsonLines,
-    /// CSV (RFC 4180) with a header: `t,frame,track,id,code,x,y,heading,cameras`;
-    /// empty fields for nulls, cameras joined by `;`, numbers rounded as
-    /// in the JSON line.
+    /// CSV (RFC 4180) with a header:
+    /// `t,frame,track,id,code,x,y,heading,cameras,sigma,coasting`; empty
+    /// fields for nulls, cameras joined by `;`, numbers rounded as in the
+    /// JSON line, `coasting` `true` or `false`.
     Csv,
 }
 
 /// The CSV header's fields, in column order.
-pub const CSV_HEADER: [&str; 9] =
-    ["t", "frame", "track", "id", "code", "x", "y", "heading", "cameras"];
+pub const CSV_HEADER: [&str; 11] =
+    ["t", "frame", "track", "id", "code", "x", "y", "heading", "cameras", "sigma", "coasting"];
 
 /// When a rotating file sink closes its file and starts a new one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -347,7 +348,7 @@ fn check_csv_header(path: &Path) -> io::Result<()> {
 }
 
 /// The CSV fields of a line, numbers rounded as in its JSON line.
-fn csv_fields(line: &PoseLine) -> [String; 9] {
+fn csv_fields(line: &PoseLine) -> [String; 11] {
     // Same rounding as the JSON line: reuse its serialisation of numbers.
     let value = serde_json::to_value(line).unwrap_or_default();
     let field = |name: &str| match &value[name] {
@@ -365,6 +366,8 @@ fn csv_fields(line: &PoseLine) -> [String; 9] {
         field("y"),
         field("heading"),
         line.cameras.join(";"),
+        field("sigma"),
+        field("coasting"),
     ]
 }
 
@@ -436,6 +439,8 @@ mod tests {
             y_m: 0.567_1,
             heading_rad: id.map(|_| 1.2345),
             cameras: vec!["cam0".into(), "cam1".into()],
+            sigma_m: 0.004_24,
+            coasting: false,
         }
     }
 
@@ -450,7 +455,7 @@ mod tests {
         assert_eq!(lines.len(), 2);
         assert_eq!(
             lines[0],
-            r#"{"t":12.366666,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.2345,"cameras":["cam0","cam1"]}"#
+            r#"{"t":12.366666,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.2345,"cameras":["cam0","cam1"],"sigma":0.0042,"coasting":false}"#
         );
         assert!(
             lines[1].contains(r#""id":null,"code":null"#) && lines[1].contains(r#""heading":null"#)
@@ -467,9 +472,9 @@ mod tests {
         let text = String::from_utf8(shared.0.lock().unwrap().clone()).unwrap();
         assert_eq!(
             text,
-            "t,frame,track,id,code,x,y,heading,cameras\n\
-             12.366666,371,4,amr-07,RGB,1.234,0.5671,1.2345,cam0;cam1\n\
-             12.366666,371,5,,,1.234,0.5671,,cam0;cam1\n"
+            "t,frame,track,id,code,x,y,heading,cameras,sigma,coasting\n\
+             12.366666,371,4,amr-07,RGB,1.234,0.5671,1.2345,cam0;cam1,0.0042,false\n\
+             12.366666,371,5,,,1.234,0.5671,,cam0;cam1,0.0042,false\n"
         );
     }
 
@@ -487,7 +492,7 @@ mod tests {
         assert_eq!(reader.headers().unwrap(), CSV_HEADER.as_slice());
         let records: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
         assert_eq!(records.len(), 2);
-        assert!(records.iter().all(|r| r.len() == 9), "{records:?}");
+        assert!(records.iter().all(|r| r.len() == 11), "{records:?}");
         assert_eq!(&records[0][3], "amr,01");
         assert_eq!(&records[0][4], "say \"RGB\"");
         assert_eq!(&records[0][8], "cam,0;cam 1");
@@ -632,10 +637,12 @@ mod tests {
                 assert!(stem_ext, "{name}");
                 let mut body = text.as_str();
                 if format == PoseFormat::Csv {
-                    body =
-                        body.strip_prefix("t,frame,track,id,code,x,y,heading,cameras\n").unwrap();
+                    body = body
+                        .strip_prefix("t,frame,track,id,code,x,y,heading,cameras,sigma,coasting\n")
+                        .unwrap();
                     if joined.is_empty() {
-                        joined.push_str("t,frame,track,id,code,x,y,heading,cameras\n");
+                        joined
+                            .push_str("t,frame,track,id,code,x,y,heading,cameras,sigma,coasting\n");
                     }
                 }
                 // Whole frame sets: an even number of lines, two per frame.

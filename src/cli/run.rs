@@ -14,6 +14,7 @@ use nadir::pipeline::ingest::SourceOptions;
 use nadir::pipeline::mosaic::view::{MosaicSettings, WarpOn};
 use nadir::pipeline::runner::{self, CameraEnd, RunOptions, RunStats};
 use nadir::pipeline::sink::{PoseWriter, RotateLimit, SinkOptions};
+use nadir::tracking::TrackerConfig;
 use signal_hook::consts::{SIGINT, SIGTERM};
 
 /// Track every robot of a rig's cameras; write one pose line per robot per frame set.
@@ -43,8 +44,10 @@ use signal_hook::consts::{SIGINT, SIGTERM};
 /// summary's last column); 130 / 143 stopped by SIGINT / SIGTERM.
 ///
 /// Pose lines (markers.md): {"t", "frame", "track", "id", "code", "x", "y",
-/// "heading", "cameras"}; x, y in floor metres of the marker centre; a
-/// track that no camera sees coasts for up to 2 s with "cameras": [].
+/// "heading", "cameras", "sigma", "coasting"}; x, y in floor metres of the
+/// marker centre; sigma the line's 1-sigma position uncertainty, metres; a
+/// track that no camera sees coasts for up to 2 s with "cameras": [] and
+/// "coasting": true, its sigma growing (lines above --max-sigma withheld).
 /// The summary (stderr) gives frames, frame sets/s, time per stage, drops,
 /// tracks and latency.
 #[derive(Debug, clap::Args)]
@@ -65,6 +68,11 @@ pub struct Args {
     /// and a new file of the --out name begins, CSV with its header.
     #[arg(long, value_name = "SIZE|DURATION")]
     pub out_rotate: Option<RotateLimit>,
+    /// Lines whose sigma (1-sigma position uncertainty) is above this many
+    /// metres are not written; their tracks go on and are written again
+    /// once measured. A robot's controller must not act on a guess.
+    #[arg(long, default_value_t = 0.25, value_name = "METRES")]
+    pub max_sigma: f64,
     /// Detection backend: cpu (Rust, in each camera's thread), gpu (wgpu
     /// compute shaders, one batch per frame set), auto (a real GPU if there
     /// is one, else cpu: on lavapipe, Mesa's CPU Vulkan, the CPU backend is
@@ -275,9 +283,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
+    if !(args.max_sigma.is_finite() && args.max_sigma > 0.0) {
+        anyhow::bail!("--max-sigma must be a positive number of metres, got {}", args.max_sigma);
+    }
     let options = PipelineOptions {
         accept_flagged_calibration: args.accept_flagged,
         backend: args.backend.into(),
+        tracker: TrackerConfig { max_sigma_m: args.max_sigma, ..Default::default() },
         ..Default::default()
     };
     let mut pipeline = Pipeline::open(&args.rig, options)?;
@@ -491,6 +503,12 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
     }
     if stats.out_of_order > 0 {
         eprintln!("  {} frames dropped for arriving after a later frame set", stats.out_of_order);
+    }
+    if stats.withheld_lines > 0 {
+        eprintln!(
+            "  {} pose lines withheld: sigma above --max-sigma (their tracks went on)",
+            stats.withheld_lines
+        );
     }
     let latency = |p: f64| {
         stats.latency_percentile_s(p).map_or("-".to_string(), |s| format!("{:.1}", 1e3 * s))

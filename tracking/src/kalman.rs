@@ -117,9 +117,12 @@ impl PoseFilter {
         wrap_angle(self.state[HEADING])
     }
 
-    /// Standard deviation of the position, metres (the larger axis' bound).
+    /// Standard deviation of the position along its least certain
+    /// direction (the major semi-axis of the 1-sigma ellipse), metres.
     pub fn position_sigma_m(&self) -> f64 {
-        self.covariance[(0, 0)].max(self.covariance[(1, 1)]).sqrt()
+        let (a, b, c) = (self.covariance[(0, 0)], self.covariance[(0, 1)], self.covariance[(1, 1)]);
+        let major = 0.5 * (a + c) + (0.25 * (a - c) * (a - c) + b * b).sqrt();
+        major.max(0.0).sqrt()
     }
 }
 

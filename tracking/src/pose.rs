@@ -2,10 +2,10 @@
 //!
 //! Serialised with serde, a [`PoseLine`] is exactly the JSON object of the
 //! contract, fields in its order: `t`, `frame`, `track`, `id`, `code`,
-//! `x`, `y`, `heading`, `cameras`; `id`, `code` and `heading` are `null`
-//! where absent. Numbers are rounded for the line, not in the struct:
-//! `t` to the microsecond, `x` and `y` to 0.1 mm, `heading` to 1e-4 rad
-//! and kept inside (-pi, pi].
+//! `x`, `y`, `heading`, `cameras`, then `sigma` and `coasting`; `id`,
+//! `code` and `heading` are `null` where absent. Numbers are rounded for
+//! the line, not in the struct: `t` to the microsecond, `x`, `y` and
+//! `sigma` to 0.1 mm, `heading` to 1e-4 rad and kept inside (-pi, pi].
 
 use serde::{Serialize, Serializer};
 
@@ -37,6 +37,12 @@ pub struct PoseLine {
     /// Names of the cameras that saw it in this frame set, in rig order;
     /// empty while the track coasts.
     pub cameras: Vec<String>,
+    /// The line's 1-sigma position uncertainty, metres: the track filter's
+    /// along its least certain direction, after this set's measurements.
+    #[serde(rename = "sigma", serialize_with = "tenth_mm")]
+    pub sigma_m: f64,
+    /// True while no camera measures the track (then `cameras` is empty).
+    pub coasting: bool,
 }
 
 fn round_to(value: f64, scale: f64) -> f64 {
@@ -83,6 +89,8 @@ mod tests {
             y_m: 0.567149,
             heading_rad: Some(std::f64::consts::FRAC_PI_2),
             cameras: vec!["cam0".into(), "cam1".into()],
+            sigma_m: 0.00312,
+            coasting: false,
         }
     }
 
@@ -90,17 +98,24 @@ mod tests {
     fn serialises_to_the_markers_md_line() {
         assert_eq!(
             serde_json::to_string(&line()).unwrap(),
-            r#"{"t":12.366667,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.5708,"cameras":["cam0","cam1"]}"#
+            r#"{"t":12.366667,"frame":371,"track":4,"id":"amr-07","code":"RGB","x":1.234,"y":0.5671,"heading":1.5708,"cameras":["cam0","cam1"],"sigma":0.0031,"coasting":false}"#
         );
     }
 
     #[test]
     fn absent_fields_are_null_and_coasting_has_no_cameras() {
-        let coasting =
-            PoseLine { id: None, code: None, heading_rad: None, cameras: vec![], ..line() };
+        let coasting = PoseLine {
+            id: None,
+            code: None,
+            heading_rad: None,
+            cameras: vec![],
+            sigma_m: 0.0421,
+            coasting: true,
+            ..line()
+        };
         assert_eq!(
             serde_json::to_string(&coasting).unwrap(),
-            r#"{"t":12.366667,"frame":371,"track":4,"id":null,"code":null,"x":1.234,"y":0.5671,"heading":null,"cameras":[]}"#
+            r#"{"t":12.366667,"frame":371,"track":4,"id":null,"code":null,"x":1.234,"y":0.5671,"heading":null,"cameras":[],"sigma":0.0421,"coasting":true}"#
         );
     }
 

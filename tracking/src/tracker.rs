@@ -66,6 +66,9 @@ pub struct TrackerConfig {
     pub association_gate_m: f64,
     /// A decode farther than this from the prediction restarts the filter, metres.
     pub reacquire_jump_m: f64,
+    /// A line whose `sigma` is above this is not written (its track goes
+    /// on), metres: a robot's controller must not act on a guess.
+    pub max_sigma_m: f64,
 }
 
 impl Default for TrackerConfig {
@@ -79,6 +82,7 @@ impl Default for TrackerConfig {
             fusion_gate_m: 0.25,
             association_gate_m: 0.1,
             reacquire_jump_m: 0.5,
+            max_sigma_m: 0.25,
         }
     }
 }
@@ -94,6 +98,7 @@ impl TrackerConfig {
             ("fusion_gate_m", self.fusion_gate_m, false),
             ("association_gate_m", self.association_gate_m, true),
             ("reacquire_jump_m", self.reacquire_jump_m, false),
+            ("max_sigma_m", self.max_sigma_m, false),
         ];
         for (field, value, zero_ok) in fields {
             if !value.is_finite() || value < 0.0 || (value == 0.0 && !zero_ok) {
@@ -155,6 +160,8 @@ pub struct Tracker {
     tracks: Vec<Track>,
     next_track: u64,
     last_t_s: Option<f64>,
+    /// Lines not written for a `sigma` above `max_sigma_m`.
+    withheld_lines: u64,
 }
 
 impl Tracker {
@@ -197,13 +204,21 @@ impl Tracker {
             precision,
             tracks: Vec::new(),
             next_track: 0,
+            withheld_lines: 0,
             last_t_s: None,
         })
     }
 
-    /// Processes one frame set: one line per live track, ascending track
-    /// number. Errors (a table for an unknown camera, twice the same camera,
-    /// an inconsistent table, time going backwards) leave the tracker as it was.
+    /// Lines not written so far because their `sigma` was above
+    /// [`TrackerConfig::max_sigma_m`].
+    pub fn withheld_lines(&self) -> u64 {
+        self.withheld_lines
+    }
+
+    /// Processes one frame set: one line per live track whose `sigma` is
+    /// at most [`TrackerConfig::max_sigma_m`], ascending track number.
+    /// Errors (a table for an unknown camera, twice the same camera, an
+    /// inconsistent table, time going backwards) leave the tracker as it was.
     pub fn process(&mut self, frame_set: &FrameSet) -> Result<Vec<PoseLine>, Error> {
         self.check(frame_set)?;
         for table in &frame_set.tables {
@@ -319,6 +334,12 @@ impl Tracker {
             cameras.dedup();
             let robot = &self.fleet.robots[track.robot];
             let position = track.filter.position();
+            let sigma_m = track.filter.position_sigma_m();
+            if sigma_m > self.config.max_sigma_m {
+                self.withheld_lines += 1;
+                kept.push(track);
+                continue;
+            }
             lines.push(PoseLine {
                 t_s,
                 frame: frame_set.frame,
@@ -328,7 +349,9 @@ impl Tracker {
                 x_m: position.0.x,
                 y_m: position.0.y,
                 heading_rad: track.has_heading.then(|| track.filter.heading_rad()),
+                coasting: cameras.is_empty(),
                 cameras: cameras.iter().map(|&c| self.cameras[c].name.clone()).collect(),
+                sigma_m,
             });
             kept.push(track);
         }

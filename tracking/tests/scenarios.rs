@@ -256,7 +256,9 @@ fn an_uncovered_gap_is_coasted_through_on_the_same_track() {
 #[test]
 fn a_track_left_unseen_longer_than_coast_s_is_dropped_and_a_new_one_starts() {
     let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
-    let mut tracker = scene.tracker();
+    // Every line written, however unsure (withholding has its own test).
+    let config = TrackerConfig { max_sigma_m: 1e6, ..TrackerConfig::default() };
+    let mut tracker = Tracker::new(scene.rig(), config).unwrap();
     let here = [Truth { robot: 0, x: 0.3, y: 0.1, heading: 1.0 }];
     let first = tracker.process(&scene.frame_set(0, &here)).unwrap();
     let mut coasting = 0;
@@ -275,6 +277,39 @@ fn a_track_left_unseen_longer_than_coast_s_is_dropped_and_a_new_one_starts() {
     let again = tracker.process(&scene.frame_set(91, &here)).unwrap();
     assert_eq!(again.len(), 1);
     assert!(again[0].track > first[0].track);
+}
+
+#[test]
+fn sigma_grows_while_a_track_coasts_and_unsure_lines_are_withheld() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let mut tracker = scene.tracker();
+    // Seen for a second at rest: the filter learns it stands still.
+    let here = [Truth { robot: 0, x: 0.3, y: 0.1, heading: 1.0 }];
+    let mut seen_sigma = 0.0;
+    for k in 0..30 {
+        let lines = tracker.process(&scene.frame_set(k, &here)).unwrap();
+        assert_eq!(lines.len(), 1);
+        assert!(!lines[0].coasting && !lines[0].cameras.is_empty());
+        seen_sigma = lines[0].sigma_m;
+    }
+    assert!(seen_sigma > 0.0 && seen_sigma < 0.01, "a measured robot: sigma {seen_sigma} m");
+    // Then unseen: lines say they coast, their sigma rises every set, and
+    // once it passes max_sigma_m (0.25 m) no line is written, counted.
+    let mut last = seen_sigma;
+    let mut written = 0;
+    for k in 30..90 {
+        let lines = tracker.process(&scene.frame_set(k, &[])).unwrap();
+        if let Some(line) = lines.first() {
+            assert!(line.coasting && line.cameras.is_empty(), "{line:?}");
+            assert!(line.sigma_m > last, "frame {k}: sigma {} after {last}", line.sigma_m);
+            assert!(line.sigma_m <= 0.25);
+            last = line.sigma_m;
+            written += 1;
+        }
+    }
+    let withheld = tracker.withheld_lines();
+    assert_eq!(written + withheld, 60, "{written} written, {withheld} withheld");
+    assert!(written > 0 && withheld > 0, "{written} written, {withheld} withheld");
 }
 
 #[test]

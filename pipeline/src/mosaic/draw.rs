@@ -290,6 +290,8 @@ mod tests {
             y_m: 1.0,
             heading_rad: Some(0.0),
             cameras: vec!["cam0".into()],
+            sigma_m: 0.01,
+            coasting: false,
         };
         TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
         let colour = track_colour(2);
@@ -337,6 +339,8 @@ mod tests {
             y_m: 1.0,
             heading_rad: Some(0.0),
             cameras: vec![],
+            sigma_m: 0.01,
+            coasting: true,
         };
         TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
         let colour = track_colour(3);

@@ -141,6 +141,9 @@ pub struct RunStats {
     pub stopped: bool,
     /// Frames dropped because they came after a later frame set was tracked.
     pub out_of_order: u64,
+    /// Lines not written because their `sigma` was above the tracker's
+    /// `max_sigma_m` (their tracks went on).
+    pub withheld_lines: u64,
     /// What the mosaic view wrote and dropped, when there was one.
     pub mosaic: Option<MosaicStats>,
 }
@@ -565,6 +568,7 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
             self.writer.write(self.stats, tracked)?;
         }
         self.stats.out_of_order = self.assembler.late();
+        self.stats.withheld_lines = pipeline.withheld_lines();
         Ok(())
     }
 
