@@ -413,3 +413,44 @@ fn score_refuses_bad_truth_frames_and_non_finite_poses_by_file_and_line() {
     assert!(stderr.contains(&format!("{}: line 5: x is NaN", bad.display())), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_camera_s_time_offset_moves_its_frames_to_the_frame_sets_of_its_corrected_time() {
+    let (dir, rig) = example_copy("example-time-offset");
+    // cam1's clock said to run one frame period (1/15 s) behind: its frame
+    // k is taken at (k + 1) / 15, so it joins frame set k + 1.
+    let mut rig_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rig).unwrap()).unwrap();
+    rig_json["cameras"][1]["time_offset_s"] = serde_json::json!(1.0 / 15.0);
+    std::fs::write(&rig, serde_json::to_string_pretty(&rig_json).unwrap()).unwrap();
+    let poses = dir.join("poses.jsonl");
+    let output = run_rig_ok(&rig, &poses, &[]);
+    let summary = String::from_utf8_lossy(&output.stderr);
+    assert!(summary.contains("31 frame sets"), "{summary}");
+    let lines = read_poses(&poses).unwrap();
+    let cameras_at = |frame: u64| -> Vec<String> {
+        let mut seen: Vec<String> =
+            lines.iter().filter(|l| l.frame == frame).flat_map(|l| l.cameras.clone()).collect();
+        seen.sort();
+        seen.dedup();
+        seen
+    };
+    assert!(!cameras_at(0).contains(&"cam1".to_string()), "{:?}", cameras_at(0));
+    assert!(!cameras_at(30).contains(&"cam0".to_string()), "{:?}", cameras_at(30));
+    let last = lines.iter().filter(|l| l.frame == 30).map(|l| l.t_s).next().unwrap();
+    assert!((last - 30.0 / 15.0).abs() < 1e-6, "{last}");
+    // A TOML rig's NaN offset is refused, naming the camera and the field.
+    let toml_rig = dir.join("bad.toml");
+    std::fs::write(
+        &toml_rig,
+        "[[cameras]]\nname = \"cam0\"\nvideo = \"cam0.mp4\"\ntime_offset_s = nan\n\
+         floor_points = [{world = [0, 0], pixel = [0, 0]}, {world = [1, 0], pixel = [10, 0]},\n\
+         {world = [1, 1], pixel = [10, 10]}, {world = [0, 1], pixel = [0, 10]}]\n",
+    )
+    .unwrap();
+    let output = run_rig(&toml_rig, &poses, &[]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(stderr.contains("cam0") && stderr.contains("time_offset_s"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -78,6 +78,8 @@ impl Default for PipelineOptions {
 #[derive(Debug)]
 pub struct Pipeline {
     camera_names: Vec<String>,
+    /// Per camera, rig.md's `time_offset_s` (0 when absent).
+    time_offsets_s: Vec<f64>,
     /// Each camera's `video` from the rig.
     camera_videos: Vec<String>,
     /// The ceiling cameras' calibrations (rig index), for the mosaic view.
@@ -108,7 +110,8 @@ enum Backend {
 #[derive(Debug)]
 enum Pushed {
     Table(BlobTable),
-    Frame(OwnedYuvFrame),
+    /// A copy for the GPU backend, with its capture time.
+    Frame(OwnedYuvFrame, f64),
 }
 
 /// A frame set between assembly and tracking.
@@ -201,6 +204,7 @@ impl Pipeline {
             camera_videos: rig.cameras.iter().map(|c| c.video.clone()).collect(),
             image_sizes,
             assembler: FrameSetAssembler::new(camera_names.len(), 1.0 / 30.0),
+            time_offsets_s: rig.cameras.iter().map(|c| c.time_offset_s).collect(),
             camera_names,
             colours: options.colours.unwrap_or_default(),
             backend: Backend::Opening(Some(opening)),
@@ -309,27 +313,40 @@ impl Pipeline {
         self.assembler.late()
     }
 
-    /// Pushes camera `camera`'s frame taken at stream time `t_s`.
+    /// Camera `camera`'s rig.md `time_offset_s` (0 when absent), seconds.
+    pub fn time_offset_s(&self, camera: usize) -> f64 {
+        self.time_offsets_s.get(camera).copied().unwrap_or(0.0)
+    }
+
+    /// Pushes camera `camera`'s frame taken at its own stream time `t_s`
+    /// (the camera's `time_offset_s` is added): it joins the frame set
+    /// nearest in time, and its observations are moved to the set's time
+    /// by the tracks' motion.
     pub fn push(&mut self, camera: usize, t_s: f64, frame: &YuvFrame<'_>) -> Result<(), Error> {
         self.check_frame(camera, frame)?;
+        let t_s = t_s + self.time_offset_s(camera);
         let pushed = if self.backend()?.detects_singly() {
             let backend = self.backend()?;
-            backend.submit(&[CameraFrame { camera, frame: *frame }])?;
+            backend.submit(&[CameraFrame { camera, frame: *frame, capture_t_s: Some(t_s) }])?;
             let table = backend.collect(true)?.and_then(|mut t| t.pop());
             Pushed::Table(table.expect("a CPU set is done when submitted"))
         } else {
             let mut copy =
                 self.frame_pool.pop().unwrap_or_else(|| OwnedYuvFrame::filled(0, 0, [0; 3]));
             copy.copy_from(frame);
-            Pushed::Frame(copy)
+            Pushed::Frame(copy, t_s)
         };
         self.assembler.offer(camera, t_s, pushed);
         self.submit_assembled(|_| true)
     }
 
-    /// Pushes a blob table made elsewhere (an edge node, a GPU batch).
-    pub fn push_table(&mut self, table: BlobTable, t_s: f64) -> Result<(), Error> {
+    /// Pushes a blob table made elsewhere (an edge node, a GPU batch),
+    /// taken at the camera's own stream time `t_s` (its `time_offset_s`
+    /// is added; the table's capture time is set to the result).
+    pub fn push_table(&mut self, mut table: BlobTable, t_s: f64) -> Result<(), Error> {
         self.check_camera(table.camera)?;
+        let t_s = t_s + self.time_offset_s(table.camera);
+        table.capture_t_s = Some(t_s);
         self.assembler.offer(table.camera, t_s, Pushed::Table(table));
         self.submit_assembled(|_| true)
     }
@@ -342,16 +359,20 @@ impl Pipeline {
             for (camera, member) in set.members.into_iter().enumerate() {
                 match member {
                     Some(Pushed::Table(table)) => tables.push(table),
-                    Some(Pushed::Frame(frame)) => copies.push((camera, frame)),
+                    Some(Pushed::Frame(frame, t_s)) => copies.push((camera, frame, t_s)),
                     None => {}
                 }
             }
             let frames: Vec<_> = copies
                 .iter()
-                .map(|(camera, f)| CameraFrame { camera: *camera, frame: f.as_frame() })
+                .map(|(camera, f, t_s)| CameraFrame {
+                    camera: *camera,
+                    frame: f.as_frame(),
+                    capture_t_s: Some(*t_s),
+                })
                 .collect();
             self.submit_set(set.t_s, tables, &frames)?;
-            self.frame_pool.extend(copies.into_iter().map(|(_, frame)| frame));
+            self.frame_pool.extend(copies.into_iter().map(|(_, frame, _)| frame));
         }
         Ok(())
     }
@@ -368,7 +389,8 @@ impl Pipeline {
         for (camera, frame) in frames.iter().enumerate() {
             if let Some(frame) = frame {
                 self.check_frame(camera, frame)?;
-                present.push(CameraFrame { camera, frame: *frame });
+                // A whole set at once: every frame at the set's time.
+                present.push(CameraFrame { camera, frame: *frame, capture_t_s: None });
             }
         }
         self.submit_set(t_s, Vec::new(), &present)?;

@@ -101,6 +101,9 @@ pub struct VideoSource {
     stream_index: usize,
     time_base: Rational,
     start_pts: Option<i64>,
+    /// A regular file's time origin, seconds of its PTS: its stream's
+    /// start, or a rig-wide one ([`VideoSource::set_origin_s`]).
+    file_origin_s: Option<f64>,
     scaler: Option<(scaling::Context, format::Pixel, u32, u32)>,
     decoded: frame::Video,
     delivered: u64,
@@ -187,6 +190,15 @@ impl VideoSource {
         let declared_frames = u64::try_from(stream.frames()).ok().filter(|&n| n > 0);
         // Only a regular file has an end that can come too soon.
         let regular_file = is_path && std::fs::metadata(source_name).is_ok_and(|m| m.is_file());
+        // AV_NOPTS_VALUE (i64::MIN) when the container does not say.
+        let start = stream.start_time();
+        let file_origin_s = regular_file.then(|| {
+            if start == i64::MIN {
+                0.0
+            } else {
+                start as f64 * f64::from(time_base)
+            }
+        });
         let mut context = codec::context::Context::from_parameters(stream.parameters())
             .map_err(|e| stream_error(format!("unsupported codec parameters: {e}")))?;
         context.set_threading(codec::threading::Config {
@@ -210,6 +222,7 @@ impl VideoSource {
             stream_index,
             time_base,
             start_pts: None,
+            file_origin_s,
             scaler: None,
             decoded: frame::Video::empty(),
             delivered: 0,
@@ -225,6 +238,21 @@ impl VideoSource {
     /// The camera's name.
     pub fn camera(&self) -> &str {
         &self.camera
+    }
+
+    /// A regular file's time origin: its stream's start, seconds of its
+    /// PTS (`None` for live sources, which count from their first frame).
+    pub fn origin_s(&self) -> Option<f64> {
+        self.file_origin_s
+    }
+
+    /// Puts a regular file's frames on another origin (seconds of its
+    /// PTS): files of one rig recorded on a common clock keep their offsets
+    /// on the earliest file's origin. No effect on live sources.
+    pub fn set_origin_s(&mut self, origin_s: f64) {
+        if self.file_origin_s.is_some() {
+            self.file_origin_s = Some(origin_s);
+        }
     }
 
     /// Frames per second the container declares, if it does.
@@ -321,12 +349,15 @@ impl VideoSource {
 
     fn deliver(&mut self) -> Result<DecodedFrame, Error> {
         let index = self.delivered;
-        let t_s = match self.decoded.pts().or(self.decoded.timestamp()) {
-            Some(pts) => {
+        let t_s = match (self.decoded.pts().or(self.decoded.timestamp()), self.file_origin_s) {
+            // A file: its PTS, from its origin (files on a common clock line up).
+            (Some(pts), Some(origin_s)) => pts as f64 * f64::from(self.time_base) - origin_s,
+            // Live: from the first frame (the runner stamps them on its clock).
+            (Some(pts), None) => {
                 let start = *self.start_pts.get_or_insert(pts);
                 (pts - start) as f64 * f64::from(self.time_base)
             }
-            None => index as f64 / self.stamp_fps(),
+            (None, _) => index as f64 / self.stamp_fps(),
         };
         self.delivered += 1;
         let frame = self.take_as_yuv420p()?;

@@ -134,6 +134,7 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
                 camera_info: Some(PathBuf::from(format!("{}.yaml", cam.name))),
                 floor_points,
                 mount: None,
+                time_offset_s: None,
             }
         })
         .collect();

@@ -378,6 +378,7 @@ mod tests {
                     camera_info_path: Some(dir.join("cam0.yaml")),
                     intrinsics: Some(camera.intrinsics.clone()),
                     mount: Mount::Ceiling { floor_points: points.clone() },
+                    time_offset_s: 0.0,
                 },
                 RigCamera {
                     name: "cam1".into(),
@@ -385,6 +386,7 @@ mod tests {
                     camera_info_path: None,
                     intrinsics: None,
                     mount: Mount::Ceiling { floor_points: points },
+                    time_offset_s: 0.0,
                 },
                 RigCamera {
                     name: "up".into(),
@@ -392,6 +394,7 @@ mod tests {
                     camera_info_path: None,
                     intrinsics: None,
                     mount: Mount::Robot { robot_id: "amr-01".into(), height_m: 0.3 },
+                    time_offset_s: 0.0,
                 },
             ],
             fleet: vec![],

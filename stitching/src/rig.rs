@@ -121,6 +121,10 @@ pub struct CameraEntry {
     /// Present for a camera carried by a robot, looking up.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mount: Option<MountEntry>,
+    /// Seconds added to this camera's timestamps (a clock known to run
+    /// offset).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_offset_s: Option<f64>,
 }
 
 /// One floor reference point: world (x, y) metres seen at raw pixel (u, v).
@@ -395,6 +399,9 @@ pub struct RigCamera {
     pub intrinsics: Option<Intrinsics>,
     /// Ceiling or robot mount.
     pub mount: Mount,
+    /// Seconds added to the camera's timestamps (rig.md `time_offset_s`;
+    /// 0 when absent).
+    pub time_offset_s: f64,
 }
 
 /// A validated rig.

@@ -83,6 +83,11 @@ pub struct BlobTable {
     pub height_cells: u32,
     /// The blobs, in any order.
     pub blobs: Vec<Blob>,
+    /// When the camera took the frame, seconds on the frame set's clock
+    /// (its own timestamp, `time_offset_s` added); `None`: at the set's
+    /// time. An observation is moved to the set's time by its track's
+    /// motion before it is fused.
+    pub capture_t_s: Option<f64>,
 }
 
 impl Blob {
@@ -278,6 +283,7 @@ mod tests {
             width_cells: 10,
             height_cells: 10,
             blobs: vec![good],
+            capture_t_s: None,
         };
         assert_eq!(table.check(), Ok(()));
         table.blobs[0].area_px = 5;
@@ -304,6 +310,7 @@ mod tests {
             width_cells: grid,
             height_cells: grid,
             blobs: vec![good],
+            capture_t_s: None,
         };
         let whole_grid = CellBox { min_i: 0, min_j: 0, max_i: grid - 1, max_j: grid - 1 };
         // m00 * cell_size_px^2 overflows u64.

@@ -10,6 +10,8 @@
 use nadir_stitching::FloorPoint;
 use nalgebra::{SMatrix, SVector};
 
+use crate::fusion::Observation;
+
 type State = SVector<f64, 6>;
 type Covariance = SMatrix<f64, 6, 6>;
 
@@ -115,6 +117,25 @@ impl PoseFilter {
     /// Estimated heading in (-pi, pi].
     pub fn heading_rad(&self) -> f64 {
         wrap_angle(self.state[HEADING])
+    }
+
+    /// `observation`, made `lead_s` before the filter's time, moved to it
+    /// by the estimated velocity and turn rate; its error grows by their
+    /// uncertainty over that time.
+    pub fn carry_forward(&self, observation: &Observation, lead_s: f64) -> Observation {
+        let (vx, vy, omega) = (self.state[3], self.state[4], self.state[5]);
+        let speed_var = self.covariance[(3, 3)].max(self.covariance[(4, 4)]);
+        let lead2 = lead_s * lead_s;
+        let centre = FloorPoint::new(
+            observation.centre.0.x + vx * lead_s,
+            observation.centre.0.y + vy * lead_s,
+        );
+        let sigma_m = (observation.sigma_m.powi(2) + speed_var * lead2).sqrt();
+        let heading = observation.heading.map(|(heading_rad, sigma_rad)| {
+            let sigma = (sigma_rad * sigma_rad + self.covariance[(5, 5)] * lead2).sqrt();
+            (wrap_angle(heading_rad + omega * lead_s), sigma)
+        });
+        Observation { centre, sigma_m, heading, ..observation.clone() }
     }
 
     /// Standard deviation of the position along its least certain

@@ -106,6 +106,7 @@ mod tests {
             camera_info_path: None,
             intrinsics,
             mount,
+            time_offset_s: 0.0,
         };
         Rig {
             path: "/rigs/rig.json".into(),

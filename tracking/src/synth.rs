@@ -149,6 +149,7 @@ impl CellCanvas {
             width_cells: w,
             height_cells: h,
             blobs,
+            capture_t_s: None,
         }
     }
 }

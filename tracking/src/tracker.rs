@@ -44,6 +44,11 @@ pub struct FrameSet {
     pub tables: Vec<BlobTable>,
 }
 
+/// The farthest a table's capture time may lie from its frame set's,
+/// seconds: observations are moved by their track's motion over at most
+/// this (a frame set holds frames within half a period of its time).
+pub const MAX_CAPTURE_LEAD_S: f64 = 0.5;
+
 /// Tracker settings; every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -270,6 +275,15 @@ impl Tracker {
             }
         }
 
+        // How long before the set each camera took its frame (cameras not
+        // in sync): their observations are moved by the track's motion.
+        let mut leads_s = vec![0.0; self.cameras.len()];
+        for table in &frame_set.tables {
+            if let Some(capture_t_s) = table.capture_t_s {
+                leads_s[table.camera] = t_s - capture_t_s;
+            }
+        }
+
         // Decoded observations: one fused measurement per robot.
         let mut by_robot: BTreeMap<usize, Vec<&Observation>> = BTreeMap::new();
         for observation in &observations {
@@ -279,6 +293,18 @@ impl Tracker {
         let mut decoded = vec![false; self.tracks.len()];
         for (robot, robot_observations) in by_robot {
             let index = self.tracks.iter().position(|t| t.robot == robot);
+            let moved: Vec<Observation>;
+            let robot_observations = match index {
+                Some(i) if robot_observations.iter().any(|o| leads_s[o.camera] != 0.0) => {
+                    let filter = &self.tracks[i].filter;
+                    moved = robot_observations
+                        .iter()
+                        .map(|o| filter.carry_forward(o, leads_s[o.camera]))
+                        .collect();
+                    moved.iter().collect()
+                }
+                _ => robot_observations,
+            };
             let anchor = index.map(|i| self.tracks[i].filter.position());
             let Some(fused) = fuse(&robot_observations, anchor, self.config.fusion_gate_m) else {
                 continue;
@@ -381,6 +407,16 @@ impl Tracker {
             }
             let bad = |reason: String| Error::BadTable { frame, camera: view.name.clone(), reason };
             table.check().map_err(bad)?;
+            if let Some(capture_t_s) = table.capture_t_s {
+                let lead_s = frame_set.t_s - capture_t_s;
+                if !(lead_s.abs() <= MAX_CAPTURE_LEAD_S) {
+                    return Err(bad(format!(
+                        "capture time {capture_t_s} s is not within {MAX_CAPTURE_LEAD_S} s of the \
+                         frame set's {} s",
+                        frame_set.t_s
+                    )));
+                }
+            }
             let size = match &view.mount {
                 CameraMount::Ceiling(camera) => camera.image_size(),
                 CameraMount::Carried { intrinsics, .. } => {

@@ -85,16 +85,27 @@ impl Scene {
     }
 
     fn frame_set(&self, frame: u64, robots: &[Truth]) -> FrameSet {
+        self.frame_set_per_camera(frame, |_| (robots.to_vec(), None))
+    }
+
+    /// A frame set whose camera `c` sees `robots_of(c).0`, its table taken
+    /// at `robots_of(c).1` (None: the set's time).
+    fn frame_set_per_camera(
+        &self,
+        frame: u64,
+        robots_of: impl Fn(usize) -> (Vec<Truth>, Option<f64>),
+    ) -> FrameSet {
         let tables = self
             .cameras
             .iter()
             .enumerate()
             .map(|(index, (_, camera))| {
+                let (robots, capture_t_s) = robots_of(index);
                 let mut canvas = CellCanvas::for_camera(camera, 2);
                 for (polygon, colour) in &self.floor {
                     paint_plane_polygon(&mut canvas, camera, polygon, 0.0, Some(*colour));
                 }
-                for truth in robots {
+                for truth in &robots {
                     let centre = FloorPoint::new(truth.x, truth.y);
                     let marker = &self.fleet[truth.robot].marker;
                     paint_marker(&mut canvas, camera, marker, centre, truth.heading);
@@ -102,7 +113,9 @@ impl Scene {
                 for polygon in &self.occluders {
                     paint_plane_polygon(&mut canvas, camera, polygon, 0.25, None);
                 }
-                canvas.blob_table(index)
+                let mut table = canvas.blob_table(index);
+                table.capture_t_s = capture_t_s;
+                table
             })
             .collect();
         FrameSet { t_s: frame as f64 / FPS, frame, tables }
@@ -736,4 +749,82 @@ fn a_grid_larger_than_any_image_is_an_error_for_a_camera_without_camera_info() {
     let frame_set =
         FrameSet { tables: vec![CellCanvas::for_camera(&camera, 2).blob_table(0)], ..frame_set };
     assert!(tracker.process(&frame_set).is_ok());
+}
+
+/// Errors (metres) of the lines of frames both cameras see, a robot
+/// crossing the seam of two overlapping cameras at 1.5 m/s, camera 1
+/// taking its frames `lead_s` before the set's time; `told`: its tables
+/// say so (capture_t_s).
+fn seam_errors(lead_s: f64, told: bool) -> Vec<f64> {
+    let scene = Scene::new(
+        vec![ceiling(0.0, 0.0, 0.0), ceiling(2.0, 0.0, 0.0)],
+        vec![strip("amr-01", "RGB")],
+    );
+    let speed = 1.5;
+    let at = |t_s: f64| Truth { robot: 0, x: -0.6 + speed * t_s, y: 0.1, heading: 0.0 };
+    let mut tracker = scene.tracker();
+    let mut errors = Vec::new();
+    for k in 0..75u64 {
+        let t_s = k as f64 / FPS;
+        let set = scene.frame_set_per_camera(k, |camera| match camera {
+            1 => (vec![at(t_s - lead_s)], told.then_some(t_s - lead_s)),
+            _ => (vec![at(t_s)], None),
+        });
+        let lines = tracker.process(&set).unwrap();
+        let line = line_for(&lines, "amr-01").expect("tracked throughout");
+        // After a second the velocity is learnt; count frames both see.
+        if k >= 20 && line.cameras.len() == 2 {
+            let truth = at(t_s);
+            errors.push((line.x_m - truth.x).hypot(line.y_m - truth.y));
+        }
+    }
+    errors
+}
+
+fn p95(mut errors: Vec<f64>) -> f64 {
+    errors.sort_by(f64::total_cmp);
+    errors[((errors.len() - 1) as f64 * 0.95).round() as usize]
+}
+
+#[test]
+fn a_camera_half_a_period_late_fuses_at_the_seam_as_if_in_sync() {
+    let half_period = 0.5 / FPS;
+    let in_sync = seam_errors(0.0, false);
+    let told = seam_errors(half_period, true);
+    let untold = seam_errors(half_period, false);
+    assert!(in_sync.len() >= 10 && told.len() == in_sync.len(), "{} {}", in_sync.len(), told.len());
+    let mean = |e: &[f64]| e.iter().sum::<f64>() / e.len() as f64;
+    eprintln!(
+        "means mm: {:.2} {:.2} {:.2}, n {}",
+        mean(&in_sync) * 1e3,
+        mean(&told) * 1e3,
+        mean(&untold) * 1e3,
+        in_sync.len()
+    );
+    let (sync, told, untold) = (p95(in_sync), p95(told), p95(untold));
+    eprintln!(
+        "seam p95: in sync {:.2} mm, late and told {:.2} mm, late untold {:.2} mm",
+        sync * 1e3,
+        told * 1e3,
+        untold * 1e3
+    );
+    // Within 10 % of the synchronised scene's (or half a millimetre).
+    assert!(told <= sync * 1.1 + 0.0005, "told {told} against in sync {sync}");
+    // Untold, the late camera's view drags the fused position back.
+    assert!(untold > sync + 0.004, "untold {untold} against in sync {sync}");
+}
+
+#[test]
+fn a_capture_time_far_from_the_set_is_an_error_naming_the_camera() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let mut tracker = scene.tracker();
+    let here = vec![Truth { robot: 0, x: 0.3, y: 0.1, heading: 0.0 }];
+    for capture in [Some(-1.0), Some(f64::NAN)] {
+        let set = scene.frame_set_per_camera(3, |_| (here.clone(), capture));
+        let err = tracker.process(&set).unwrap_err();
+        assert!(
+            err.to_string().contains("cam0") && err.to_string().contains("capture time"),
+            "{err}"
+        );
+    }
 }

@@ -15,7 +15,7 @@
 //!
 //! let mut backend = CpuBackend::new(ColourTable::default(), 1);
 //! let grey = OwnedYuvFrame::filled(64, 48, [126, 128, 128]);
-//! backend.submit(&[CameraFrame { camera: 3, frame: grey.as_frame() }]).unwrap();
+//! backend.submit(&[CameraFrame { camera: 3, frame: grey.as_frame(), capture_t_s: None }]).unwrap();
 //! let tables = backend.collect(true).unwrap().expect("the CPU is done at once");
 //! assert_eq!((tables[0].camera, tables[0].blobs.len()), (3, 0));
 //! ```
@@ -67,6 +67,9 @@ pub struct CameraFrame<'a> {
     pub camera: usize,
     /// Its frame.
     pub frame: YuvFrame<'a>,
+    /// When the camera took it, on the frame set's clock, if not at the
+    /// set's time: its table's [`BlobTable::capture_t_s`].
+    pub capture_t_s: Option<f64>,
 }
 
 /// A detection backend: frame sets in, blob tables out, in order.
@@ -114,6 +117,7 @@ pub fn to_blob_table(
         width_cells,
         height_cells,
         blobs: blobs.iter().filter_map(Blob::to_tracking).collect(),
+        capture_t_s: None,
     }
 }
 
@@ -164,7 +168,10 @@ impl DetectionBackend for CpuBackend {
         let tables = frames
             .iter()
             .zip(&raw)
-            .map(|(f, blobs)| to_blob_table(f.camera, f.frame.cell_grid(), blobs))
+            .map(|(f, blobs)| BlobTable {
+                capture_t_s: f.capture_t_s,
+                ..to_blob_table(f.camera, f.frame.cell_grid(), blobs)
+            })
             .collect();
         self.scratch = raw;
         self.done.push_back(tables);
@@ -182,7 +189,8 @@ impl DetectionBackend for CpuBackend {
 #[derive(Debug)]
 pub struct GpuBackend {
     detector: GpuDetector,
-    in_flight: VecDeque<(Ticket, Vec<(usize, (u32, u32))>)>,
+    /// Each set's ticket and, per frame: camera, cell grid, capture time.
+    in_flight: VecDeque<(Ticket, Vec<(usize, (u32, u32), Option<f64>)>)>,
 }
 
 #[cfg(feature = "gpu")]
@@ -224,7 +232,7 @@ impl DetectionBackend for GpuBackend {
     fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error> {
         let views: Vec<_> = frames.iter().map(|f| f.frame).collect();
         let ticket = self.detector.submit(&views)?;
-        let grids = frames.iter().map(|f| (f.camera, f.frame.cell_grid())).collect();
+        let grids = frames.iter().map(|f| (f.camera, f.frame.cell_grid(), f.capture_t_s)).collect();
         self.in_flight.push_back((ticket, grids));
         Ok(())
     }
@@ -245,7 +253,10 @@ impl DetectionBackend for GpuBackend {
         let tables = grids
             .iter()
             .zip(&blobs)
-            .map(|(&(camera, grid), blobs)| to_blob_table(camera, grid, blobs))
+            .map(|(&(camera, grid, capture_t_s), blobs)| BlobTable {
+                capture_t_s,
+                ..to_blob_table(camera, grid, blobs)
+            })
             .collect();
         Ok(Some(tables))
     }
@@ -366,18 +377,24 @@ mod tests {
         let mut backend = CpuBackend::new(ColourTable::default(), 2);
         let grey = OwnedYuvFrame::filled(32, 16, [126, 128, 128]);
         let frame = grey.as_frame();
-        backend.submit(&[CameraFrame { camera: 1, frame }]).unwrap();
+        backend.submit(&[CameraFrame { camera: 1, frame, capture_t_s: Some(0.5) }]).unwrap();
         backend.submit(&[]).unwrap();
         backend
-            .submit(&[CameraFrame { camera: 0, frame }, CameraFrame { camera: 2, frame }])
+            .submit(&[
+                CameraFrame { camera: 0, frame, capture_t_s: None },
+                CameraFrame { camera: 2, frame, capture_t_s: Some(0.25) },
+            ])
             .unwrap();
         assert_eq!(backend.in_flight(), 3);
         let cameras =
             |tables: Vec<BlobTable>| -> Vec<usize> { tables.iter().map(|t| t.camera).collect() };
-        assert_eq!(cameras(backend.collect(false).unwrap().unwrap()), [1]);
+        let first = backend.collect(false).unwrap().unwrap();
+        assert_eq!(first[0].capture_t_s, Some(0.5), "the frame's capture time is its table's");
+        assert_eq!(cameras(first), [1]);
         assert_eq!(cameras(backend.collect(false).unwrap().unwrap()), Vec::<usize>::new());
         let last = backend.collect(true).unwrap().unwrap();
         assert_eq!((last[1].camera, last[1].width_cells, last[1].height_cells), (2, 16, 8));
+        assert_eq!((last[0].capture_t_s, last[1].capture_t_s), (None, Some(0.25)));
         assert!(backend.collect(true).unwrap().is_none());
     }
 }

@@ -137,6 +137,8 @@ pub(super) struct CameraSetup {
     /// Where a live camera posts its declared frame rate (f64 bits) on
     /// connecting.
     pub(super) fps_slot: Arc<AtomicU64>,
+    /// Seconds added to its timestamps (rig.md `time_offset_s`).
+    pub(super) time_offset_s: f64,
 }
 
 /// What a live camera needs to connect again.
@@ -346,7 +348,7 @@ impl CameraWorker {
         stop: &AtomicBool,
     ) -> Result<Option<(CameraMessage, f64)>, CameraEnd> {
         let decode_started = Instant::now();
-        let Some(frame) = self.decode(stop)? else { return Ok(None) };
+        let Some(mut frame) = self.decode(stop)? else { return Ok(None) };
         self.check_size(&frame)?;
         let file_t_s = frame.t_s + self.replay_offset_s;
         if let Some(arrival) = &mut self.pace_arrival {
@@ -368,6 +370,9 @@ impl CameraWorker {
         } else {
             *self.last_file_t_s.insert(file_t_s)
         };
+        // The camera's time on the run's clock: its table's capture time.
+        let t_s = t_s + self.setup.time_offset_s;
+        frame.t_s = t_s;
         let for_view = self.mosaic_tick(t_s);
         let payload = self.payload(frame, for_view)?;
         let detect_s = delivered.elapsed().as_secs_f64();
@@ -401,9 +406,13 @@ impl CameraWorker {
             (Ok(None), None) => {
                 // In a loop: the file starts over, its times running on.
                 let Some(replay) = &self.setup.replay else { return Err(CameraEnd::EndOfStream) };
-                let again =
+                let mut again =
                     VideoSource::open(&replay.camera_name, &replay.source_name, &replay.options)
                         .map_err(|e| CameraEnd::Failed(e.to_string()))?;
+                // On the rig's origin again, as the first pass was.
+                if let Some(origin_s) = self.source.origin_s() {
+                    again.set_origin_s(origin_s);
+                }
                 self.replay_offset_s = self.last_file_t_s.map_or(0.0, |t| t + self.frame_period_s);
                 self.source = again;
                 Ok(None)
@@ -445,7 +454,8 @@ impl CameraWorker {
         let _span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         Ok(match &mut self.setup.detect {
             Some(detector) => {
-                let table = detector.detect_frame(camera, &frame.as_yuv());
+                let mut table = detector.detect_frame(camera, &frame.as_yuv());
+                table.capture_t_s = Some(frame.t_s);
                 Payload::Table(table, for_view.then_some(frame))
             }
             None => Payload::Frame(frame),

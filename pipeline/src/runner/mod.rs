@@ -267,10 +267,19 @@ pub fn run(
     // A stop also breaks off blocking network reads and connects.
     let source_options = SourceOptions { interrupt: Some(stop.clone()), ..options.source.clone() };
     let live: Vec<bool> = sources.iter().map(|(_, video)| streams_live(video)).collect();
-    let (opened, first_error) = open_files(sources, &live, &source_options, &mut stats);
+    let (mut opened, first_error) = open_files(sources, &live, &source_options, &mut stats);
     // The backend was opened (its adapter probe) while the files opened.
     let detect_in_cameras = pipeline.detects_singly()?;
     let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
+    // Files on the earliest one's origin: a file that starts later (its PTS
+    // says so) keeps its offset instead of counting from 0 itself.
+    let origin_s =
+        opened.iter().flatten().flatten().filter_map(VideoSource::origin_s).reduce(f64::min);
+    if let Some(origin_s) = origin_s {
+        for source in opened.iter_mut().flatten().flatten() {
+            source.set_origin_s(origin_s);
+        }
+    }
     let period_s = 1.0 / file_fps.unwrap_or(30.0);
     let plan = CameraPlan {
         sources,
@@ -282,6 +291,7 @@ pub fn run(
         queue_depth: live_queue_depth(options, period_s),
         stop: &stop,
         mosaic_period_s: options.mosaic.as_ref().map(|m| 1.0 / f64::from(m.fps.max(1))),
+        time_offsets_s: (0..sources.len()).map(|c| pipeline.time_offset_s(c)).collect(),
     };
     let mut cameras = plan.spawn(opened);
     if cameras.receivers.iter().all(Option::is_none) {
@@ -411,6 +421,8 @@ struct CameraPlan<'a> {
     queue_depth: usize,
     stop: &'a Arc<AtomicBool>,
     mosaic_period_s: Option<f64>,
+    /// Per camera, rig.md's `time_offset_s`.
+    time_offsets_s: Vec<f64>,
 }
 
 /// The camera threads of a run and what the coordinator reads of them.
@@ -475,6 +487,7 @@ impl CameraPlan<'_> {
                 clock_origin,
                 fps_slot: threads.live_fps[camera].clone(),
                 mosaic_period_s: self.mosaic_period_s,
+                time_offset_s: self.time_offsets_s[camera],
             };
             let (stop, oldest) = (self.stop.clone(), receiver.clone());
             let dropped = threads.drop_counters[camera].clone();
@@ -688,7 +701,11 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
         self.writer.deliveries.push_back((oldest_delivery, frames.iter().map(|f| f.0).collect()));
         let views: Vec<_> = frames
             .iter()
-            .map(|(camera, f)| CameraFrame { camera: *camera, frame: f.as_yuv() })
+            .map(|(camera, f)| CameraFrame {
+                camera: *camera,
+                frame: f.as_yuv(),
+                capture_t_s: Some(f.t_s),
+            })
             .collect();
         // The planes are on the device once this returns: the frames can go,
         // or on to the mosaic view.

@@ -168,6 +168,7 @@ const CAMERA_FIELDS: &[Field] = &[
     ("camera_info", Kind::Path, false),
     ("floor_points", Kind::FloorPoints, false),
     ("mount", Kind::Mount, false),
+    ("time_offset_s", Kind::Number, false),
 ];
 const FLOOR_POINT_FIELDS: &[Field] = &[("world", Kind::Pair, true), ("pixel", Kind::Pair, true)];
 const MOUNT_FIELDS: &[Field] = &[("robot", Kind::Text, true), ("height", Kind::Number, true)];

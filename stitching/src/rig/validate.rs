@@ -285,12 +285,22 @@ impl Check<'_> {
                 });
             }
         }
+        let time_offset_s = entry.time_offset_s.unwrap_or(0.0);
+        if !time_offset_s.is_finite() {
+            return Err(Error::NonFiniteCoordinate {
+                rig: self.rig(),
+                entry: format!("camera {camera:?}"),
+                field: "time_offset_s",
+                value: time_offset_s,
+            });
+        }
         Ok(RigCamera {
             video: self.video(&entry.video, &camera)?,
             name: camera,
             camera_info_path,
             intrinsics,
             mount,
+            time_offset_s,
         })
     }
 
@@ -409,6 +419,7 @@ mod tests {
                 .map(|&(world, pixel)| FloorPointEntry { world, pixel })
                 .collect(),
             mount: None,
+            time_offset_s: None,
         }
     }
 
@@ -436,6 +447,7 @@ mod tests {
             camera_info: Some(example_camera_info()),
             floor_points: Vec::new(),
             mount: Some(MountEntry { robot: "amr-03".into(), height: 0.3 }),
+            time_offset_s: None,
         };
         RigFile {
             cameras: vec![ceiling_camera("cam0"), ceiling_camera("cam1"), up],
