@@ -275,24 +275,30 @@ mod tests {
         OwnedYuvFrame::filled(width, height, [126, 128, 128])
     }
 
+    /// Track `track`'s line at floor (1, 1) heading +x, seen by `cameras`
+    /// (none: coasting).
+    fn pose_at(track: u64, id: &str, cameras: Vec<String>) -> PoseLine {
+        PoseLine {
+            t_s: 1.0,
+            frame: 30,
+            track,
+            id: Some(id.into()),
+            code: None,
+            x_m: 1.0,
+            y_m: 1.0,
+            heading_rad: Some(0.0),
+            coasting: cameras.is_empty(),
+            cameras,
+            sigma_m: 0.01,
+        }
+    }
+
     #[test]
     fn a_track_is_drawn_at_its_pose_ring_arrow_and_label() {
         // 1 cm per pixel, the floor's (0, 2) at the top-left pixel.
         let layout = MosaicLayout::new(FloorPoint::new(0.0, 2.0), 0.01, 300, 200).unwrap();
         let mut image = grey(300, 200);
-        let pose = PoseLine {
-            t_s: 1.0,
-            frame: 30,
-            track: 2,
-            id: Some("amr-07".into()),
-            code: None,
-            x_m: 1.0,
-            y_m: 1.0,
-            heading_rad: Some(0.0),
-            cameras: vec!["cam0".into()],
-            sigma_m: 0.01,
-            coasting: false,
-        };
+        let pose = pose_at(2, "amr-07", vec!["cam0".into()]);
         TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
         let colour = track_colour(2);
         let at = |col: usize, row: usize| image.y[row * 300 + col];
@@ -329,19 +335,7 @@ mod tests {
     fn a_coasting_track_is_drawn_dashed_without_the_arrow_head() {
         let layout = MosaicLayout::new(FloorPoint::new(0.0, 2.0), 0.01, 300, 200).unwrap();
         let mut image = grey(300, 200);
-        let pose = PoseLine {
-            t_s: 1.0,
-            frame: 30,
-            track: 3,
-            id: Some("amr-08".into()),
-            code: None,
-            x_m: 1.0,
-            y_m: 1.0,
-            heading_rad: Some(0.0),
-            cameras: vec![],
-            sigma_m: 0.01,
-            coasting: true,
-        };
+        let pose = pose_at(3, "amr-08", vec![]);
         TrackOverlay::default().draw(&mut image, &layout, 1.0, &[pose], &[]);
         let colour = track_colour(3);
         let coverage = ring_coverage(&image, colour);
