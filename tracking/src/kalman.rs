@@ -57,13 +57,30 @@ impl PoseFilter {
     }
 
     /// Moves the state `dt_s` ahead.
-    pub fn predict(&mut self, dt_s: f64, acceleration_sigma_mps2: f64, angular_sigma_radps2: f64) {
+    ///
+    /// `turn_decay_s`: for a track nothing measures, the turn rate decays
+    /// with this time constant (robots stop turning; a heading is not
+    /// extrapolated at the last turn rate for ever): over `dt` the heading
+    /// advances by `omega tau (1 - e^(-dt/tau))` and omega shrinks by
+    /// `e^(-dt/tau)`.
+    pub fn predict(
+        &mut self,
+        dt_s: f64,
+        acceleration_sigma_mps2: f64,
+        angular_sigma_radps2: f64,
+        turn_decay_s: Option<f64>,
+    ) {
         if dt_s <= 0.0 {
             return;
         }
         let mut transition = Covariance::identity();
         for axis in 0..3 {
             transition[(axis, axis + 3)] = dt_s;
+        }
+        if let Some(tau) = turn_decay_s.filter(|tau| *tau > 0.0) {
+            let kept = (-dt_s / tau).exp();
+            transition[(HEADING, HEADING + 3)] = tau * (1.0 - kept);
+            transition[(HEADING + 3, HEADING + 3)] = kept;
         }
         self.state = transition * self.state;
         self.state[HEADING] = wrap_angle(self.state[HEADING]);
@@ -78,6 +95,17 @@ impl PoseFilter {
             noise[(axis + 3, axis + 3)] = q * dt_s;
         }
         self.covariance = transition * self.covariance * transition.transpose() + noise;
+    }
+
+    /// Keeps the heading within `max_rad` of `reference` (its last
+    /// measurement): beyond it, the heading stops there and so does the
+    /// turn.
+    pub fn hold_heading_within(&mut self, reference_rad: f64, max_rad: f64) {
+        let off = wrap_angle(self.state[HEADING] - reference_rad);
+        if off.abs() > max_rad {
+            self.state[HEADING] = wrap_angle(reference_rad + max_rad.copysign(off));
+            self.state[HEADING + 3] = 0.0;
+        }
     }
 
     /// Applies a position measurement.
@@ -165,7 +193,7 @@ mod tests {
     fn a_heading_at_pi_measured_on_both_sides_stays_at_pi() {
         let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((PI, 0.05)));
         for k in 0..100 {
-            filter.predict(1.0 / 30.0, 1.0, 3.0);
+            filter.predict(1.0 / 30.0, 1.0, 3.0, None);
             let measured = if k % 2 == 0 { PI - 0.02 } else { -PI + 0.02 };
             filter.update_heading(measured, 0.05);
             assert!(
@@ -182,7 +210,7 @@ mod tests {
         let dt = 1.0 / 30.0;
         for k in 1..=90 {
             let t = k as f64 * dt;
-            filter.predict(dt, 1.0, 3.0);
+            filter.predict(dt, 1.0, 3.0, None);
             filter.update_position(FloorPoint::new(0.5 * t, -0.2 * t), 0.002);
             // A noisy heading (the gain stays well below 1, so an unwrapped
             // innovation of -2 pi would show).
@@ -193,7 +221,7 @@ mod tests {
             assert!(wrap_angle(heading - (3.0 + 0.4 * t)).abs() < 0.03, "t = {t}: {heading}");
         }
         // After 3 s, one more second of coasting follows the learnt velocity.
-        filter.predict(1.0, 1.0, 3.0);
+        filter.predict(1.0, 1.0, 3.0, None);
         let p = filter.position();
         assert!((p.0.x - 2.0).abs() < 0.01 && (p.0.y + 0.8).abs() < 0.01, "{p:?}");
         assert!(filter.position_sigma_m() > 0.002);

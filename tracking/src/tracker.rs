@@ -74,6 +74,12 @@ pub struct TrackerConfig {
     /// A line whose `sigma` is above this is not written (its track goes
     /// on), metres: a robot's controller must not act on a guess.
     pub max_sigma_m: f64,
+    /// While a track coasts, its turn rate decays with this time
+    /// constant, seconds (robots stop and turn in place).
+    pub coast_turn_decay_s: f64,
+    /// While a track coasts, its heading stays within this angle of its
+    /// last measured heading, radians.
+    pub coast_max_turn_rad: f64,
 }
 
 impl Default for TrackerConfig {
@@ -88,6 +94,8 @@ impl Default for TrackerConfig {
             association_gate_m: 0.1,
             reacquire_jump_m: 0.5,
             max_sigma_m: 0.25,
+            coast_turn_decay_s: 0.5,
+            coast_max_turn_rad: 0.5,
         }
     }
 }
@@ -104,6 +112,8 @@ impl TrackerConfig {
             ("association_gate_m", self.association_gate_m, true),
             ("reacquire_jump_m", self.reacquire_jump_m, false),
             ("max_sigma_m", self.max_sigma_m, false),
+            ("coast_turn_decay_s", self.coast_turn_decay_s, false),
+            ("coast_max_turn_rad", self.coast_max_turn_rad, true),
         ];
         for (field, value, zero_ok) in fields {
             if !value.is_finite() || value < 0.0 || (value == 0.0 && !zero_ok) {
@@ -126,6 +136,8 @@ struct Track {
     last_seen_t_s: f64,
     marker_decoded: bool,
     has_heading: bool,
+    /// The heading right after its last measurement.
+    measured_heading_rad: Option<f64>,
 }
 
 /// Turns frame sets of blob tables into pose lines.
@@ -238,14 +250,22 @@ impl Tracker {
             }
         }
         let t_s = frame_set.t_s;
-        let dt_s = self.last_t_s.map_or(0.0, |previous| t_s - previous);
+        let previous_t_s = self.last_t_s;
+        let dt_s = previous_t_s.map_or(0.0, |previous| t_s - previous);
         self.last_t_s = Some(t_s);
         for track in &mut self.tracks {
+            // Unseen since before the last set: coasting, its turn dies
+            // down and its heading stays near the last measured one.
+            let coasting = previous_t_s.is_some_and(|previous| track.last_seen_t_s < previous);
             track.filter.predict(
                 dt_s,
                 self.config.acceleration_sigma_mps2,
                 self.config.angular_acceleration_sigma_radps2,
+                coasting.then_some(self.config.coast_turn_decay_s),
             );
+            if let (true, Some(measured)) = (coasting, track.measured_heading_rad) {
+                track.filter.hold_heading_within(measured, self.config.coast_max_turn_rad);
+            }
         }
 
         let mut observations = Vec::new();
@@ -322,6 +342,9 @@ impl Tracker {
                             track.filter.update_heading(heading_rad, sigma_rad);
                         }
                     }
+                    if fused.heading.is_some() {
+                        track.measured_heading_rad = Some(track.filter.heading_rad());
+                    }
                     i
                 }
                 None => {
@@ -332,6 +355,7 @@ impl Tracker {
                         last_seen_t_s: t_s,
                         marker_decoded: false,
                         has_heading: false,
+                        measured_heading_rad: fused.heading.map(|(heading_rad, _)| heading_rad),
                     });
                     self.next_track += 1;
                     seen_by.push(Vec::new());
@@ -620,6 +644,7 @@ impl Tracker {
             track.filter.update_position(fix.centre, fix.sigma_m);
             if let Some((heading_rad, sigma_rad)) = fix.heading {
                 track.filter.update_heading(heading_rad, sigma_rad);
+                track.measured_heading_rad = Some(track.filter.heading_rad());
             }
             track.last_seen_t_s = t_s;
         }

@@ -828,3 +828,35 @@ fn a_capture_time_far_from_the_set_is_an_error_naming_the_camera() {
         );
     }
 }
+
+#[test]
+fn a_coasting_track_stops_turning_within_a_bounded_angle_of_its_last_heading() {
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    // Every coasted line written, however unsure its position.
+    let config = TrackerConfig { max_sigma_m: 1e6, ..TrackerConfig::default() };
+    let mut tracker = Tracker::new(scene.rig(), config).unwrap();
+    // Turning in place at 2 rad/s for a second, seen; then unseen.
+    let turn = 2.0;
+    let mut measured = 0.0;
+    for k in 0..30u64 {
+        let heading = wrap(turn * k as f64 / FPS);
+        let here = [Truth { robot: 0, x: 0.3, y: 0.1, heading }];
+        let lines = tracker.process(&scene.frame_set(k, &here)).unwrap();
+        measured = lines[0].heading_rad.unwrap();
+    }
+    let limit = TrackerConfig::default().coast_max_turn_rad;
+    let mut coasted = 0;
+    let mut largest: f64 = 0.0;
+    for k in 30..75u64 {
+        let lines = tracker.process(&scene.frame_set(k, &[])).unwrap();
+        let Some(line) = lines.first() else { continue };
+        assert!(line.coasting);
+        let off = wrap(line.heading_rad.unwrap() - measured).abs();
+        largest = largest.max(off);
+        assert!(off <= limit + 1e-9, "frame {k}: {off} rad from the last measured heading");
+        coasted += 1;
+    }
+    // At the old constant turn rate it would have turned 3 rad in 1.5 s.
+    assert!(coasted >= 40, "{coasted} coasted lines");
+    assert!(largest > 0.1, "it does go on turning a little first: {largest}");
+}
