@@ -454,3 +454,42 @@ fn a_camera_s_time_offset_moves_its_frames_to_the_frame_sets_of_its_corrected_ti
     assert!(stderr.contains("cam0") && stderr.contains("time_offset_s"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn record_then_replay_gives_the_same_pose_file_and_bad_records_are_counted() {
+    let (dir, rig) = example_copy("example-record");
+    let (poses, record) = (dir.join("poses.jsonl"), dir.join("obs.bin"));
+    let output = run_rig_ok(&rig, &poses, &["--record", record.to_str().unwrap()]);
+    let summary = String::from_utf8_lossy(&output.stderr);
+    assert!(summary.contains("recorded 60 observations"), "{summary}");
+    let replay = |record: &Path, out: &Path| {
+        nadir_command(&["replay", rig.to_str().unwrap(), record.to_str().unwrap()])
+            .args(["--out", out.to_str().unwrap()])
+            .output()
+            .unwrap()
+    };
+    let again = dir.join("again.jsonl");
+    let output = replay(&record, &again);
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert_eq!(std::fs::read(&again).unwrap(), std::fs::read(&poses).unwrap());
+    // Corrupt bytes in the middle of a message and a cut-off end: counted
+    // and named, the rest replayed, never a panic.
+    let mut bytes = std::fs::read(&record).unwrap();
+    let middle = bytes.len() / 2;
+    for b in &mut bytes[middle..middle + 3] {
+        *b ^= 0xff;
+    }
+    bytes.truncate(bytes.len() - 7);
+    let bad = dir.join("bad.bin");
+    std::fs::write(&bad, &bytes).unwrap();
+    let output = replay(&bad, &dir.join("bad.jsonl"));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert!(stderr.contains("messages dropped"), "{stderr}");
+    // Not a record at all: an error naming the file.
+    let output = replay(&dir.join("cam0.mp4"), &dir.join("x.jsonl"));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("cam0.mp4"), "{stderr}");
+    assert!(stderr.contains("not a nadir record"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -97,6 +97,8 @@ pub struct Pipeline {
     tracker: Tracker,
     next_frame: u64,
     tracked: VecDeque<TrackedSet>,
+    /// Where every tracked table is recorded, with each camera's count.
+    record: Option<(crate::wire::RecordWriter, Vec<u64>)>,
 }
 
 /// The detection backend, or its opening still under way.
@@ -212,6 +214,7 @@ impl Pipeline {
             sets_in_flight: options.sets_in_flight.max(1),
             frame_pool: Vec::new(),
             tracker,
+            record: None,
             next_frame: 0,
             tracked: VecDeque::new(),
         })
@@ -459,10 +462,40 @@ impl Pipeline {
         Ok(())
     }
 
+    /// Records every table tracked from now on to `writer` (the wire
+    /// format: [`crate::wire`]); [`Pipeline::finish_record`] flushes it.
+    pub fn record_to(&mut self, writer: crate::wire::RecordWriter) {
+        self.record = Some((writer, vec![0; self.camera_names.len()]));
+    }
+
+    /// Flushes and closes the record, if there is one: (messages, bytes).
+    pub fn finish_record(&mut self) -> Result<Option<(u64, u64)>, Error> {
+        self.record.take().map(|(writer, _)| writer.finish()).transpose()
+    }
+
     fn track(&mut self, mut set: SetInFlight) -> Result<(), Error> {
         let started = Instant::now();
         let _span = tracing::info_span!("track", frame_set = self.next_frame).entered();
         set.tables.sort_by_key(|table| table.camera);
+        if let Some((writer, sequences)) = &mut self.record {
+            for table in &set.tables {
+                let camera = table.camera;
+                let size = self.image_sizes.get(camera).copied().flatten().unwrap_or((
+                    table.width_cells.saturating_mul(table.cell_size_px),
+                    table.height_cells.saturating_mul(table.cell_size_px),
+                ));
+                let message = crate::wire::Observation::of_table(
+                    table,
+                    &self.camera_names[camera],
+                    size,
+                    sequences[camera],
+                    self.next_frame,
+                    set.t_s,
+                );
+                sequences[camera] += 1;
+                writer.write(&message)?;
+            }
+        }
         let frame_set = FrameSet { t_s: set.t_s, frame: self.next_frame, tables: set.tables };
         let lines = self.tracker.process(&frame_set)?;
         self.tracked.push_back(TrackedSet {

@@ -34,3 +34,4 @@ pub mod mosaic;
 pub mod runner;
 pub mod sink;
 pub mod video;
+pub mod wire;

@@ -9,6 +9,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod mosaic;
+pub mod replay;
 pub mod run;
 pub mod sim;
 
@@ -45,6 +46,7 @@ pub enum Command {
     Calibrate(calibrate::Args),
     Run(run::Args),
     Mosaic(mosaic::Args),
+    Replay(replay::Args),
     Demo(demo::Args),
     Bench(bench::Args),
     Score(demo::ScoreArgs),
@@ -63,6 +65,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Calibrate(args) => calibrate::run(args),
         Command::Run(args) => run::run(args),
         Command::Mosaic(args) => mosaic::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Score(args) => demo::score_command(args),
         Command::Bench(args) => bench::run(args),

@@ -68,6 +68,11 @@ pub struct Args {
     /// and a new file of the --out name begins, CSV with its header.
     #[arg(long, value_name = "SIZE|DURATION")]
     pub out_rotate: Option<RotateLimit>,
+    /// Record every camera frame's observations (its blob table, capture
+    /// time, camera) to FILE: `nadir replay RIG FILE` tracks them again,
+    /// without the videos, to the same pose lines.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
     /// Lines whose sigma (1-sigma position uncertainty) is above this many
     /// metres are not written; their tracks go on and are written again
     /// once measured. A robot's controller must not act on a guess.
@@ -293,6 +298,9 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         ..Default::default()
     };
     let mut pipeline = Pipeline::open(&args.rig, options)?;
+    if let Some(path) = &args.record {
+        pipeline.record_to(nadir::pipeline::wire::RecordWriter::create(path)?);
+    }
     let sources = pipeline.sources();
     let format = PoseWriter::format_for(args.out.as_ref());
     let sink_options = SinkOptions { append: args.append, rotate: args.out_rotate };
@@ -364,11 +372,19 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
     })
     .with_context(|| format!("running {}", args.rig.display()))?;
     bar.finish_and_clear();
+    let recorded = pipeline.finish_record()?;
     let signal = match signal.load(Ordering::Relaxed) {
         0 => None,
         number => Some(number as i32),
     };
     print_summary(&stats, signal);
+    if let (Some((messages, bytes)), Some(path)) = (recorded, &args.record) {
+        eprintln!(
+            "  recorded {messages} observations to {} ({bytes} bytes, {:.0} per table)",
+            path.display(),
+            bytes as f64 / messages.max(1) as f64
+        );
+    }
     Ok((stats, args.out.clone(), signal))
 }
 

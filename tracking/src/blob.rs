@@ -27,7 +27,7 @@ use nadir_stitching::PixelPoint;
 use nalgebra::Matrix2;
 
 /// A bounding box in cell units, both ends inclusive.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct CellBox {
     /// Smallest column i.
     pub min_i: u32,
@@ -48,7 +48,7 @@ impl CellBox {
 
 /// One connected blob of one colour class; integer fields in cell units
 /// (module doc).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct Blob {
     /// The colour class of its cells.
     pub class: Colour,
