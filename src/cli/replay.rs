@@ -45,11 +45,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ..Default::default()
     };
     let mut pipeline = Pipeline::open(&args.rig, options)?;
-    let reader = RecordReader::open(&args.record)?;
+    let mut reader = RecordReader::open(&args.record)?;
     let format = PoseWriter::format_for(args.out.as_ref());
     let mut sink = PoseWriter::open(args.out.as_deref(), format, &SinkOptions::default())?;
     let cameras = pipeline.camera_names().len();
-    let mut reader = reader;
     let mut pending: Option<(u64, f64, Vec<Option<nadir::tracking::BlobTable>>)> = None;
     let (mut sets, mut lines, mut unknown) = (0u64, 0u64, 0u64);
     let mut flush = |pending: Option<(u64, f64, Vec<Option<nadir::tracking::BlobTable>>)>,
