@@ -158,6 +158,33 @@ mod tests {
     }
 
     #[test]
+    fn cameras_at_30_and_25_fps_use_every_frame_once_in_as_many_sets_as_the_faster_has() {
+        let mut sets = FrameSetAssembler::new(2, 1.0 / 30.0);
+        for k in 0..=30 {
+            sets.offer(0, k as f64 / 30.0, (0, k));
+        }
+        for k in 0..=25 {
+            sets.offer(1, k as f64 / 25.0, (1, k));
+        }
+        let mut used = [Vec::new(), Vec::new()];
+        let mut count = 0;
+        while let Some(set) = sets.drain() {
+            count += 1;
+            // Every set has the 30 fps camera's frame, at most half a period off.
+            assert!(set.members[0].is_some(), "set at {}: {:?}", set.t_s, set.members);
+            for (camera, k) in set.members.into_iter().flatten() {
+                let fps = [30.0, 25.0][camera];
+                assert!((k as f64 / fps - set.t_s).abs() < 0.5 / 30.0 + 1e-9);
+                used[camera].push(k);
+            }
+        }
+        assert_eq!(count, 31);
+        assert_eq!(used[0], (0..=30).collect::<Vec<_>>(), "each frame once, in order");
+        assert_eq!(used[1], (0..=25).collect::<Vec<_>>());
+        assert_eq!(sets.late(), 0);
+    }
+
+    #[test]
     fn late_frames_are_dropped_and_counted_never_tracked_back_in_time() {
         let mut sets = FrameSetAssembler::new(2, 0.1);
         sets.offer(0, 1.0, 'a');
