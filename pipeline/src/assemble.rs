@@ -2,7 +2,10 @@
 //! [`Pipeline`](crate::Pipeline) and the runner of `nadir run` both use.
 //!
 //! A frame set holds at most one frame per camera, all within half a frame
-//! period of the earliest, whose time is the set's. A set is decided once
+//! period of the set's time: the time of the fastest camera's frame among
+//! those within half a period of the earliest (the earliest's when the
+//! cameras run at one rate), so that sets follow the fastest camera and a
+//! slower one's frames join them. A set is decided once
 //! every camera has a frame queued, is not waited for (it ended, or it
 //! stalled), or another camera has queued a frame past the set's window
 //! (so the missing camera's frame for it is not coming in order). Sets go
@@ -30,6 +33,8 @@ use std::collections::VecDeque;
 #[derive(Debug)]
 pub struct FrameSetAssembler<T> {
     period_s: f64,
+    /// Each camera's own frame period, where known.
+    camera_periods_s: Vec<Option<f64>>,
     queues: Vec<VecDeque<(f64, T)>>,
     last_t_s: Option<f64>,
     late: u64,
@@ -38,7 +43,7 @@ pub struct FrameSetAssembler<T> {
 /// One assembled frame set.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AssembledSet<T> {
-    /// The set's time: its earliest frame's.
+    /// The set's time: its fastest camera's frame's (see the module doc).
     pub t_s: f64,
     /// Per camera (rig order), its frame in the set or `None`.
     pub members: Vec<Option<T>>,
@@ -48,8 +53,13 @@ impl<T> FrameSetAssembler<T> {
     /// An assembler for `cameras` cameras of nominal frame period
     /// `period_s` (frames within half of it belong together).
     pub fn new(cameras: usize, period_s: f64) -> Self {
-        let mut assembler =
-            Self { period_s: 1.0 / 30.0, queues: Vec::new(), last_t_s: None, late: 0 };
+        let mut assembler = Self {
+            period_s: 1.0 / 30.0,
+            camera_periods_s: vec![None; cameras],
+            queues: Vec::new(),
+            last_t_s: None,
+            late: 0,
+        };
         assembler.queues.resize_with(cameras, VecDeque::new);
         assembler.set_period(period_s);
         assembler
@@ -60,6 +70,18 @@ impl<T> FrameSetAssembler<T> {
     pub fn set_period(&mut self, period_s: f64) {
         if period_s.is_finite() && period_s > 0.0 {
             self.period_s = period_s;
+        }
+    }
+
+    /// Sets camera `camera`'s own frame period (its declared rate), which
+    /// decides the fastest camera of a set; others count at the nominal
+    /// period. A value that is not a positive number, or a camera out of
+    /// range, is ignored.
+    pub fn set_camera_period(&mut self, camera: usize, period_s: f64) {
+        if let Some(slot) = self.camera_periods_s.get_mut(camera) {
+            if period_s.is_finite() && period_s > 0.0 {
+                *slot = Some(period_s);
+            }
         }
     }
 
@@ -98,7 +120,16 @@ impl<T> FrameSetAssembler<T> {
     /// The next frame set, if it can be decided: `waits_for(camera)` says
     /// whether a camera with nothing queued may still deliver for it.
     pub fn next_set(&mut self, waits_for: impl Fn(usize) -> bool) -> Option<AssembledSet<T>> {
-        let t_s = self.queues.iter().filter_map(|q| q.front()).map(|(t, _)| *t).reduce(f64::min)?;
+        let earliest =
+            self.queues.iter().filter_map(|q| q.front()).map(|(t, _)| *t).reduce(f64::min)?;
+        // The set's time: the fastest camera's head within half a period of
+        // the earliest (ties: the earliest head).
+        let period_of = |camera: usize| self.camera_periods_s[camera].unwrap_or(self.period_s);
+        let t_s = (0..self.queues.len())
+            .filter_map(|c| self.queues[c].front().map(|(t, _)| (period_of(c), *t)))
+            .filter(|&(_, t)| t < earliest + 0.5 * self.period_s)
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+            .map_or(earliest, |(_, t)| t);
         let window_end = t_s + 0.5 * self.period_s;
         let moved_on = self.queues.iter().any(|q| q.iter().any(|(t, _)| *t >= window_end));
         let waiting = (0..self.queues.len()).any(|c| self.queues[c].is_empty() && waits_for(c));
@@ -160,6 +191,8 @@ mod tests {
     #[test]
     fn cameras_at_30_and_25_fps_use_every_frame_once_in_as_many_sets_as_the_faster_has() {
         let mut sets = FrameSetAssembler::new(2, 1.0 / 30.0);
+        sets.set_camera_period(0, 1.0 / 30.0);
+        sets.set_camera_period(1, 1.0 / 25.0);
         for k in 0..=30 {
             sets.offer(0, k as f64 / 30.0, (0, k));
         }
@@ -170,8 +203,10 @@ mod tests {
         let mut count = 0;
         while let Some(set) = sets.drain() {
             count += 1;
-            // Every set has the 30 fps camera's frame, at most half a period off.
+            // Every set is at a frame of the 30 fps camera, and has it.
             assert!(set.members[0].is_some(), "set at {}: {:?}", set.t_s, set.members);
+            let on_grid = (set.t_s * 30.0 - (set.t_s * 30.0).round()).abs() < 1e-9;
+            assert!(on_grid, "set at {} s, off the 30 fps camera's frames", set.t_s);
             for (camera, k) in set.members.into_iter().flatten() {
                 let fps = [30.0, 25.0][camera];
                 assert!((k as f64 / fps - set.t_s).abs() < 0.5 / 30.0 + 1e-9);

@@ -277,6 +277,13 @@ impl Pipeline {
         self.assembler.set_period(period_s);
     }
 
+    /// Sets camera `camera`'s own frame period (cameras at several rates):
+    /// frame sets follow the fastest camera, and set the nominal period to
+    /// the fastest's with [`Pipeline::set_frame_period`].
+    pub fn set_camera_frame_period(&mut self, camera: usize, period_s: f64) {
+        self.assembler.set_camera_period(camera, period_s);
+    }
+
     /// The nominal frame period, seconds.
     pub fn frame_period_s(&self) -> f64 {
         self.assembler.period_s()

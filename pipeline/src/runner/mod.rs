@@ -270,7 +270,13 @@ pub fn run(
     let (mut opened, first_error) = open_files(sources, &live, &source_options, &mut stats);
     // The backend was opened (its adapter probe) while the files opened.
     let detect_in_cameras = pipeline.detects_singly()?;
-    let file_fps = opened.iter().flatten().flatten().find_map(VideoSource::declared_fps);
+    // Each file's declared rate; the nominal period is the fastest's (sets
+    // follow the fastest camera, a slower one's frames join them).
+    let camera_fps: Vec<Option<f64>> = opened
+        .iter()
+        .map(|o| o.as_ref().and_then(Option::as_ref).and_then(VideoSource::declared_fps))
+        .collect();
+    let file_fps = camera_fps.iter().flatten().copied().reduce(f64::max);
     // Files on the earliest one's origin: a file that starts later (its PTS
     // says so) keeps its offset instead of counting from 0 itself.
     let origin_s =
@@ -319,8 +325,14 @@ pub fn run(
         options.gpu_sets_in_flight.max(1)
     };
     pipeline.set_sets_in_flight(depth);
+    let mut assembler = FrameSetAssembler::new(sources.len(), period_s);
+    for (camera, fps) in camera_fps.iter().enumerate() {
+        if let Some(fps) = fps {
+            assembler.set_camera_period(camera, 1.0 / fps);
+        }
+    }
     let mut coordinator = Coordinator {
-        assembler: FrameSetAssembler::new(sources.len(), period_s),
+        assembler,
         stalled: vec![false; sources.len()],
         period_known: file_fps.is_some(),
         writer: SetWriter {
