@@ -365,6 +365,7 @@ impl Warper {
 
     /// Warps one set; a failing GPU is given up for the CPU (logged), so
     /// that the view goes on.
+    #[cfg_attr(not(feature = "gpu"), allow(unused_variables))]
     fn warp(
         &mut self,
         table: &WarpTable,
@@ -391,7 +392,6 @@ impl Warper {
                 }
             }
         }
-        let _ = &stats;
         table.warp(frames, gains, out)
     }
 }
