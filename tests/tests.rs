@@ -8,5 +8,7 @@ mod embedding;
 mod example_scene;
 mod inputs;
 mod mosaic;
+#[cfg(feature = "zenoh")]
+mod network;
 mod rtsp;
 mod sim;

@@ -97,8 +97,17 @@ pub struct Pipeline {
     tracker: Tracker,
     next_frame: u64,
     tracked: VecDeque<TrackedSet>,
-    /// Where every tracked table is recorded, with each camera's count.
-    record: Option<(crate::wire::RecordWriter, Vec<u64>)>,
+    /// Where every tracked table is recorded.
+    record: Option<crate::wire::RecordWriter>,
+    /// Where every tracked table's message goes besides (an edge node's
+    /// publisher).
+    observers: Vec<Box<dyn crate::wire::ObservationSink>>,
+    /// Per camera: tables sent to the record and observers so far.
+    sequences: Vec<u64>,
+    /// Per camera: its declared frame rate, 0 when unknown (in its messages).
+    frame_rates_hz: Vec<f32>,
+    /// Whether tables are tracked; an edge node only detects and sends them.
+    tracking: bool,
 }
 
 /// The detection backend, or its opening still under way.
@@ -190,6 +199,7 @@ impl Pipeline {
         let view = RigView::from_rig(rig, &ceiling_cameras(rig, calibration))?;
         let tracker = Tracker::new(view, options.tracker)?;
         let camera_names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
+        let cameras = camera_names.len();
         let image_sizes = rig
             .cameras
             .iter()
@@ -215,6 +225,10 @@ impl Pipeline {
             frame_pool: Vec::new(),
             tracker,
             record: None,
+            observers: Vec::new(),
+            sequences: vec![0; cameras],
+            frame_rates_hz: vec![0.0; cameras],
+            tracking: true,
             next_frame: 0,
             tracked: VecDeque::new(),
         })
@@ -282,6 +296,9 @@ impl Pipeline {
     /// the fastest's with [`Pipeline::set_frame_period`].
     pub fn set_camera_frame_period(&mut self, camera: usize, period_s: f64) {
         self.assembler.set_camera_period(camera, period_s);
+        if let Some(rate) = self.frame_rates_hz.get_mut(camera) {
+            *rate = (1.0 / period_s) as f32;
+        }
     }
 
     /// The nominal frame period, seconds.
@@ -472,39 +489,70 @@ impl Pipeline {
     /// Records every table tracked from now on to `writer` (the wire
     /// format: [`crate::wire`]); [`Pipeline::finish_record`] flushes it.
     pub fn record_to(&mut self, writer: crate::wire::RecordWriter) {
-        self.record = Some((writer, vec![0; self.camera_names.len()]));
+        self.record = Some(writer);
     }
 
     /// Flushes and closes the record, if there is one: (messages, bytes).
     pub fn finish_record(&mut self) -> Result<Option<(u64, u64)>, Error> {
-        self.record.take().map(|(writer, _)| writer.finish()).transpose()
+        self.record.take().map(|writer| writer.finish()).transpose()
+    }
+
+    /// Hands every table from now on, as its wire message, to `sink` too
+    /// (an edge node's publisher).
+    pub fn observe_to(&mut self, sink: Box<dyn crate::wire::ObservationSink>) {
+        self.observers.push(sink);
+    }
+
+    /// Detects and hands tables to the record and observers, but tracks
+    /// nothing (an edge node: fusion and tracking run elsewhere). Frame sets
+    /// are still counted and come out of [`Pipeline::next_tracked`], empty.
+    pub fn detect_only(&mut self) {
+        self.tracking = false;
+    }
+
+    /// Sends `tables` (tracked in the next frame set, at `t_s`) to the
+    /// record and the observers.
+    fn send_observations(&mut self, t_s: f64, tables: &[BlobTable]) -> Result<(), Error> {
+        if self.record.is_none() && self.observers.is_empty() {
+            return Ok(());
+        }
+        for table in tables {
+            let camera = table.camera;
+            let size = self.image_sizes.get(camera).copied().flatten().unwrap_or((
+                table.width_cells.saturating_mul(table.cell_size_px),
+                table.height_cells.saturating_mul(table.cell_size_px),
+            ));
+            let mut message = crate::wire::Observation::of_table(
+                table,
+                &self.camera_names[camera],
+                size,
+                self.sequences[camera],
+                self.next_frame,
+                t_s,
+            );
+            message.frame_rate_hz = self.frame_rates_hz[camera];
+            self.sequences[camera] += 1;
+            if let Some(writer) = &mut self.record {
+                writer.write(&message)?;
+            }
+            for observer in &mut self.observers {
+                observer.send(&message)?;
+            }
+        }
+        Ok(())
     }
 
     fn track(&mut self, mut set: SetInFlight) -> Result<(), Error> {
         let started = Instant::now();
         let _span = tracing::info_span!("track", frame_set = self.next_frame).entered();
         set.tables.sort_by_key(|table| table.camera);
-        if let Some((writer, sequences)) = &mut self.record {
-            for table in &set.tables {
-                let camera = table.camera;
-                let size = self.image_sizes.get(camera).copied().flatten().unwrap_or((
-                    table.width_cells.saturating_mul(table.cell_size_px),
-                    table.height_cells.saturating_mul(table.cell_size_px),
-                ));
-                let message = crate::wire::Observation::of_table(
-                    table,
-                    &self.camera_names[camera],
-                    size,
-                    sequences[camera],
-                    self.next_frame,
-                    set.t_s,
-                );
-                sequences[camera] += 1;
-                writer.write(&message)?;
-            }
-        }
-        let frame_set = FrameSet { t_s: set.t_s, frame: self.next_frame, tables: set.tables };
-        let lines = self.tracker.process(&frame_set)?;
+        self.send_observations(set.t_s, &set.tables)?;
+        let lines = if self.tracking {
+            let frame_set = FrameSet { t_s: set.t_s, frame: self.next_frame, tables: set.tables };
+            self.tracker.process(&frame_set)?
+        } else {
+            Vec::new()
+        };
         self.tracked.push_back(TrackedSet {
             frame: self.next_frame,
             t_s: set.t_s,

@@ -277,4 +277,19 @@ pub enum Error {
         /// What is wrong, naming the camera.
         reason: String,
     },
+
+    // Runs and nodes.
+    /// A run set up so that it cannot work (no camera to run here, a view
+    /// without frames).
+    #[error("{0}")]
+    Setup(String),
+
+    /// The network (zenoh): what failed, and why.
+    #[error("zenoh: {what}: {reason}")]
+    Network {
+        /// What was being done (opening a session, declaring a key).
+        what: String,
+        /// Why it failed.
+        reason: String,
+    },
 }

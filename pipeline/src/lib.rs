@@ -7,6 +7,10 @@
 //! - [`engine`]: the synchronous [`Pipeline`] for embedding: push frames, pull poses.
 //! - [`runner`]: the threaded runner of `nadir run`: a thread per camera, bounded channels.
 //! - [`sink`]: pose lines to files or stdout (JSON lines, CSV).
+//! - [`wire`]: the observation wire format (a camera frame's blob table),
+//!   for records and edge nodes.
+//! - `net` (feature `zenoh`): poses, status and observations on the
+//!   network; edge and fuse nodes.
 //! - [`video`]: BT.601 limited-range RGB <-> YUV 4:2:0 and the H.264 MP4
 //!   writer [`video::H264Writer`] (libx264), frame k at t = k / fps.
 //!
@@ -30,6 +34,8 @@ pub mod gpu;
 #[cfg(feature = "video")]
 pub mod ingest;
 pub mod mosaic;
+#[cfg(feature = "zenoh")]
+pub mod net;
 #[cfg(feature = "video")]
 pub mod runner;
 pub mod sink;

@@ -126,8 +126,17 @@ struct FileState {
     rotations: u64,
 }
 
+/// Where a [`PoseWriter`] hands each frame set's lines once they are
+/// written (a network publisher). A tap logs and counts its own failures:
+/// the pose file never waits on it or fails for it.
+pub trait PoseTap: Send {
+    /// Takes one frame set's lines (possibly none).
+    fn frame_set(&mut self, lines: &[PoseLine]);
+}
+
 /// Writes pose lines to a file or stdout, flushed per frame set.
 pub struct PoseWriter {
+    taps: Vec<Box<dyn PoseTap>>,
     out: Box<dyn Write + Send>,
     destination: String,
     format: PoseFormat,
@@ -204,6 +213,7 @@ impl PoseWriter {
     /// A writer to any `Write`, named `destination` in errors.
     pub fn new(out: Box<dyn Write + Send>, destination: String, format: PoseFormat) -> Self {
         Self {
+            taps: Vec::new(),
             out,
             destination,
             format,
@@ -220,6 +230,11 @@ impl PoseWriter {
             Some(ext) if ext.eq_ignore_ascii_case("csv") => PoseFormat::Csv,
             _ => PoseFormat::JsonLines,
         }
+    }
+
+    /// Hands every frame set's lines, once written, to `tap` too.
+    pub fn add_tap(&mut self, tap: Box<dyn PoseTap>) {
+        self.taps.push(tap);
     }
 
     /// Lines written so far.
@@ -253,6 +268,11 @@ impl PoseWriter {
             }
         }
         self.buffer = buffer;
+        if result.is_ok() {
+            for tap in &mut self.taps {
+                tap.frame_set(lines);
+            }
+        }
         result
     }
 

@@ -30,7 +30,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::Error;
 
 /// The format's version: the first field of every message.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 
 /// A record file's first bytes, then the version (u16, little-endian).
 pub const RECORD_MAGIC: &[u8; 8] = b"NADIROBS";
@@ -50,6 +50,9 @@ pub struct Observation {
     pub camera_index: u32,
     /// Image width and height, pixels.
     pub image_size: (u32, u32),
+    /// The camera's declared frame rate, frames per second (0 when its
+    /// source declares none): a fuse node's frame sets follow the fastest.
+    pub frame_rate_hz: f32,
     /// The camera's frame sequence number (its tables in order, from 0).
     pub sequence: u64,
     /// When the camera took the frame, seconds on the run's clock (its own
@@ -85,6 +88,7 @@ impl Observation {
             camera: camera.to_string(),
             camera_index: table.camera as u32,
             image_size,
+            frame_rate_hz: 0.0,
             sequence,
             capture_t_s: table.capture_t_s.unwrap_or(set_t_s),
             frame_set,
@@ -106,6 +110,14 @@ impl Observation {
             capture_t_s: Some(self.capture_t_s),
         }
     }
+}
+
+/// Where a pipeline hands every tracked table's message (an edge node's
+/// publisher), besides a record file.
+pub trait ObservationSink: Send + std::fmt::Debug {
+    /// Takes one message; an error ends the run (a sink that only logs
+    /// and counts its failures returns `Ok`).
+    fn send(&mut self, message: &Observation) -> Result<(), Error>;
 }
 
 /// The bytes of one message.

@@ -9,6 +9,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod mosaic;
+pub mod net;
 pub mod replay;
 pub mod run;
 pub mod sim;
@@ -47,6 +48,9 @@ pub enum Command {
     Run(run::Args),
     Mosaic(mosaic::Args),
     Replay(replay::Args),
+    Edge(net::EdgeArgs),
+    Fuse(net::FuseArgs),
+    Subscribe(net::SubscribeArgs),
     Demo(demo::Args),
     Bench(bench::Args),
     Score(demo::ScoreArgs),
@@ -66,6 +70,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Run(args) => run::run(args),
         Command::Mosaic(args) => mosaic::run(args),
         Command::Replay(args) => replay::run(args),
+        Command::Edge(args) => net::edge(args),
+        Command::Fuse(args) => net::fuse(args),
+        Command::Subscribe(args) => net::subscribe(args),
         Command::Demo(args) => demo::run(args),
         Command::Score(args) => demo::score_command(args),
         Command::Bench(args) => bench::run(args),
@@ -80,6 +87,15 @@ fn init_logging(
     use tracing_subscriber::util::SubscriberInitExt as _;
     use tracing_subscriber::Layer as _;
 
+    // zenoh's own info lines (its id, its endpoints, sessions closing) are
+    // noise beside nadir's, unless asked for by name.
+    let quiet_zenoh;
+    let filter = if filter.contains("zenoh") {
+        filter
+    } else {
+        quiet_zenoh = format!("{filter},zenoh=warn,zenoh_transport=warn,zenoh_link_tcp=warn");
+        &quiet_zenoh
+    };
     let filter = tracing_subscriber::EnvFilter::try_new(filter)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     // Logs go to stderr so that stdout stays clean for poses and tables.

@@ -157,9 +157,23 @@ pub struct Args {
     /// Draw each camera's footprint border and the seams on the mosaic view.
     #[arg(long)]
     pub mosaic_outlines: bool,
+    /// Publish every pose line on nadir/<site>/pose/<id> (its JSON) and
+    /// the run's status on nadir/<site>/status once a second (per camera
+    /// fps, drops, up or down; latency p50/p99), through zenoh: peer mode
+    /// by default, or as --zenoh-config says. `nadir subscribe` prints them.
+    #[arg(long)]
+    pub publish: bool,
+    #[command(flatten)]
+    pub net: super::net::NetArgs,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Set by `nadir edge` and `nadir fuse`: the part of the graph to run.
+    #[arg(skip)]
+    pub node: super::net::Node,
+    /// Set by `nadir edge --clock auto`: UNIX time if a camera is live.
+    #[arg(skip)]
+    pub edge_clock_auto: bool,
     /// Set by `nadir mosaic`: the view alone, every frame set drawn (none
     /// skipped), its tracks drawn if true.
     #[arg(skip)]
@@ -301,10 +315,12 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
     if let Some(path) = &args.record {
         pipeline.record_to(nadir::pipeline::wire::RecordWriter::create(path)?);
     }
+    let mut network = super::net::Network::open(args, &mut pipeline)?;
     let sources = pipeline.sources();
     let format = PoseWriter::format_for(args.out.as_ref());
     let sink_options = SinkOptions { append: args.append, rotate: args.out_rotate };
     let mut sink = PoseWriter::open(args.out.as_deref(), format, &sink_options)?;
+    network.attach(&mut sink);
     let options = RunOptions {
         realtime: args.realtime,
         source: SourceOptions {
@@ -318,6 +334,8 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         gpu_sets_in_flight: args.gpu_sets_in_flight,
         loop_files: args.loop_files,
         mosaic: args.mosaic_settings()?,
+        only_cameras: network.only_cameras(),
+        wall_clock: network.wall_clock(),
         ..RunOptions::default()
     };
     if let Some(seconds) = args.status_interval {
@@ -338,7 +356,9 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
             .context("installing the signal handlers")?;
     }
 
-    let live = sources.iter().any(|(_, video)| runner::streams_live(video));
+    let here = |camera: usize| options.only_cameras.as_ref().is_none_or(|c| c.contains(&camera));
+    let live = matches!(args.node, super::net::Node::Fuse { .. })
+        || sources.iter().enumerate().any(|(c, (_, video))| here(c) && runner::streams_live(video));
     // Pose lines on stdout must stay clean: no bar then, unless live (the
     // status line goes to stderr, which a terminal shows apart).
     let bar = if args.quiet || (args.out.is_none() && !live) {
@@ -357,7 +377,9 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         bar
     };
     let mut status = LiveStatus::default();
-    let stats = runner::run(&mut pipeline, &sources, &mut sink, &options, stop, |p| {
+    let remote = network.take_remote();
+    let progress = |p: runner::Progress<'_>| {
+        network.progress(&p);
         bar.set_position(p.frame_sets);
         if let Some(line) = interval_status.as_mut().and_then(|s| s.update(&p)) {
             bar.suspend(|| eprintln!("{line}"));
@@ -369,15 +391,23 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         } else if p.frame_sets % 16 == 0 {
             bar.set_message(format!("{:.1}", p.t_s));
         }
-    })
-    .with_context(|| format!("running {}", args.rig.display()))?;
+    };
+    let stats =
+        super::net::run_node(remote, &mut pipeline, &sources, &mut sink, &options, stop, progress)
+            .with_context(|| format!("running {}", args.rig.display()))?;
     bar.finish_and_clear();
     let recorded = pipeline.finish_record()?;
     let signal = match signal.load(Ordering::Relaxed) {
         0 => None,
         number => Some(number as i32),
     };
-    print_summary(&stats, signal);
+    let command = match args.node {
+        super::net::Node::Whole => "nadir run",
+        super::net::Node::Edge { .. } => "nadir edge",
+        super::net::Node::Fuse { .. } => "nadir fuse",
+    };
+    print_summary(command, &stats, signal, options.only_cameras.as_deref());
+    network.finish(&stats);
     if let (Some((messages, bytes)), Some(path)) = (recorded, &args.record) {
         eprintln!(
             "  recorded {messages} observations to {} ({bytes} bytes, {:.0} per table)",
@@ -477,7 +507,12 @@ impl LiveStatus {
     }
 }
 
-fn print_summary(stats: &RunStats, signal: Option<i32>) {
+fn print_summary(
+    command: &str,
+    stats: &RunStats,
+    signal: Option<i32>,
+    only_cameras: Option<&[usize]>,
+) {
     let stopped_by = match signal {
         Some(SIGINT) => ", interrupted (SIGINT)",
         Some(_) => ", interrupted (SIGTERM)",
@@ -487,7 +522,7 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
     let sets_per_s = stats.frame_sets as f64 / stats.wall_s.max(1e-9);
     let frames: u64 = stats.cameras.iter().map(|c| c.frames).sum();
     eprintln!(
-        "nadir run: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} track{}{stopped_by}",
+        "{command}: {} frame sets in {:.2} s ({:.1} sets/s, {:.1} camera frames/s), {} pose lines, {} track{}{stopped_by}",
         stats.frame_sets,
         stats.wall_s,
         sets_per_s,
@@ -499,7 +534,10 @@ fn print_summary(stats: &RunStats, signal: Option<i32>) {
     eprintln!(
         "  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended"
     );
-    for camera in &stats.cameras {
+    for (index, camera) in stats.cameras.iter().enumerate() {
+        if only_cameras.is_some_and(|here| !here.contains(&index)) {
+            continue;
+        }
         let per = |s: f64| 1e3 * s / camera.frames.max(1) as f64;
         eprintln!(
             "  {:<10} {:>7} {:>8} {:>12} {:>16.3} {:>16.3}  {}",

@@ -139,6 +139,9 @@ pub(super) struct CameraSetup {
     pub(super) fps_slot: Arc<AtomicU64>,
     /// Seconds added to its timestamps (rig.md `time_offset_s`).
     pub(super) time_offset_s: f64,
+    /// The UNIX time of `clock_origin` when the run's clock is UNIX time
+    /// ([`super::RunOptions::wall_clock`]).
+    pub(super) wall_clock_origin_s: Option<f64>,
 }
 
 /// What a live camera needs to connect again.
@@ -301,6 +304,9 @@ struct CameraWorker {
     last_file_t_s: Option<f64>,
     /// The mosaic view's period of the last frame kept for it.
     last_mosaic_tick: Option<i64>,
+    /// What the last frame's time was moved by onto UNIX time (0 unless
+    /// the run's clock is UNIX time).
+    wall_shift_s: f64,
 }
 
 impl CameraWorker {
@@ -324,6 +330,7 @@ impl CameraWorker {
             replay_offset_s: 0.0,
             last_file_t_s: None,
             last_mosaic_tick: None,
+            wall_shift_s: 0.0,
         };
         worker.connected();
         Some(worker)
@@ -371,12 +378,27 @@ impl CameraWorker {
             *self.last_file_t_s.insert(file_t_s)
         };
         // The camera's time on the run's clock: its table's capture time.
-        let t_s = t_s + self.setup.time_offset_s;
+        self.wall_shift_s = self.wall_clock_shift_s();
+        let t_s = t_s + self.setup.time_offset_s + self.wall_shift_s;
         frame.t_s = t_s;
         let for_view = self.mosaic_tick(t_s);
         let payload = self.payload(frame, for_view)?;
         let detect_s = delivered.elapsed().as_secs_f64();
         Ok(Some((CameraMessage::Frame { t_s, payload, delivered, decode_s, detect_s }, t_s)))
+    }
+
+    /// What moves this camera's times onto UNIX time, when the run's clock
+    /// is: live frames are stamped from the run's start, paced files from
+    /// their common start, other files from the run's start.
+    fn wall_clock_shift_s(&mut self) -> f64 {
+        let Some(origin_s) = self.setup.wall_clock_origin_s else { return 0.0 };
+        match (&mut self.pace_arrival, self.setup.live) {
+            (Some(arrival), false) => {
+                let start = arrival.origin();
+                origin_s + start.saturating_duration_since(self.setup.clock_origin).as_secs_f64()
+            }
+            _ => origin_s,
+        }
     }
 
     /// The next decoded frame; `None` after reconnecting a live source or
@@ -476,18 +498,7 @@ impl CameraWorker {
         stop: &AtomicBool,
     ) -> bool {
         if self.setup.live {
-            loop {
-                match sender.try_send(message) {
-                    Ok(()) => return true,
-                    Err(TrySendError::Full(back)) => {
-                        if oldest.try_recv().is_ok() {
-                            dropped.fetch_add(1, Ordering::Relaxed);
-                        }
-                        message = back;
-                    }
-                    Err(TrySendError::Disconnected(_)) => return false,
-                }
-            }
+            return send_dropping_oldest(sender, oldest, message, dropped);
         }
         loop {
             match sender.send_timeout(message, Duration::from_millis(100)) {
@@ -508,10 +519,34 @@ impl CameraWorker {
             // tracking of the frames just due (measured: p50 latency 15 ->
             // 4 ms at 12 cameras, 24 -> 5 ms at 20).
             let half_period = Duration::from_secs_f64(0.5 * self.frame_period_s);
-            let due = arrival.origin() + Duration::from_secs_f64(t_s.max(0.0));
+            let due_s = t_s - self.wall_shift_s;
+            let due = arrival.origin() + Duration::from_secs_f64(due_s.max(0.0));
             pacing.written.wait_for(t_s - 0.5 * self.frame_period_s, due + half_period);
         }
         true
+    }
+}
+
+/// Sends `message`, dropping (and counting) the oldest queued one while
+/// the queue is full: a live source's latency stays bounded. False once
+/// nobody listens.
+pub(super) fn send_dropping_oldest(
+    sender: &Sender<CameraMessage>,
+    oldest: &Receiver<CameraMessage>,
+    mut message: CameraMessage,
+    dropped: &AtomicU64,
+) -> bool {
+    loop {
+        match sender.try_send(message) {
+            Ok(()) => return true,
+            Err(TrySendError::Full(back)) => {
+                if oldest.try_recv().is_ok() {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                }
+                message = back;
+            }
+            Err(TrySendError::Disconnected(_)) => return false,
+        }
     }
 }
 

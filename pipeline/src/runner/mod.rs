@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError};
 use nadir_stitching::rig::{is_live_source, redact_credentials};
+use nadir_tracking::BlobTable;
 
 use crate::assemble::{AssembledSet, FrameSetAssembler};
 use crate::detect::backend::CameraFrame;
@@ -59,6 +60,13 @@ pub struct RunOptions {
     pub loop_files: bool,
     /// The mosaic view (video, snapshots), if any.
     pub mosaic: Option<MosaicSettings>,
+    /// Run only these cameras (rig indices; an edge node's share): the
+    /// others are not opened, and sets never wait for them.
+    pub only_cameras: Option<Vec<usize>>,
+    /// The run's clock is UNIX time (edge nodes on several machines): live
+    /// frames are stamped with it on arrival, paced files at their due
+    /// time, other files from the run's start plus their PTS.
+    pub wall_clock: bool,
 }
 
 impl Default for RunOptions {
@@ -72,6 +80,8 @@ impl Default for RunOptions {
             gpu_sets_in_flight: 3,
             loop_files: false,
             mosaic: None,
+            only_cameras: None,
+            wall_clock: false,
         }
     }
 }
@@ -149,6 +159,12 @@ pub struct RunStats {
 }
 
 impl RunStats {
+    /// Empty stats of cameras `names`.
+    fn for_cameras(names: &[String]) -> Self {
+        let camera = |name: &String| CameraStats { name: name.clone(), ..Default::default() };
+        Self { cameras: names.iter().map(camera).collect(), ..Default::default() }
+    }
+
     /// The p-th percentile (0..=100) of the latencies, seconds.
     pub fn latency_percentile_s(&self, p: f64) -> Option<f64> {
         self.latency.percentile_s(p)
@@ -254,20 +270,16 @@ pub fn run(
     sink: &mut PoseWriter,
     options: &RunOptions,
     stop: Arc<AtomicBool>,
-    mut progress: impl FnMut(Progress<'_>),
+    progress: impl FnMut(Progress<'_>),
 ) -> Result<RunStats, Error> {
     let started = Instant::now();
-    let mut stats = RunStats {
-        cameras: sources
-            .iter()
-            .map(|(name, _)| CameraStats { name: name.clone(), ..Default::default() })
-            .collect(),
-        ..Default::default()
-    };
+    let names: Vec<String> = sources.iter().map(|(name, _)| name.clone()).collect();
+    let mut stats = RunStats::for_cameras(&names);
     // A stop also breaks off blocking network reads and connects.
     let source_options = SourceOptions { interrupt: Some(stop.clone()), ..options.source.clone() };
     let live: Vec<bool> = sources.iter().map(|(_, video)| streams_live(video)).collect();
-    let (mut opened, first_error) = open_files(sources, &live, &source_options, &mut stats);
+    let (mut opened, first_error) =
+        open_files(sources, &live, &source_options, options, &mut stats);
     // The backend was opened (its adapter probe) while the files opened.
     let detect_in_cameras = pipeline.detects_singly()?;
     // Each file's declared rate; the nominal period is the fastest's (sets
@@ -299,11 +311,188 @@ pub fn run(
         mosaic_period_s: options.mosaic.as_ref().map(|m| 1.0 / f64::from(m.fps.max(1))),
         time_offsets_s: (0..sources.len()).map(|c| pipeline.time_offset_s(c)).collect(),
     };
-    let mut cameras = plan.spawn(opened);
+    let cameras = plan.spawn(opened);
     if cameras.receivers.iter().all(Option::is_none) {
-        let first = first_error.expect("at least one camera failed");
+        let first = first_error
+            .unwrap_or_else(|| Error::Setup("none of the rig's cameras is to run here".into()));
         return Err(Error::NoCamera { first: Box::new(first) });
     }
+    let timing = Timing {
+        camera_fps,
+        period_s,
+        period_known: file_fps.is_some(),
+        collect_at_once: options.realtime || live.contains(&true),
+    };
+    drive(pipeline, cameras, timing, sink, options, &stop, progress, stats, started)
+}
+
+/// Cameras whose blob tables come from elsewhere (a fuse node's edge
+/// nodes): each [`RemoteFeed`] takes one camera's tables as they arrive,
+/// and [`run_remote`] assembles, tracks and writes them as [`run`] does
+/// for its own cameras (the same coordinator: stalls, drops, latency).
+#[derive(Debug)]
+pub struct RemoteCameras {
+    names: Vec<String>,
+    feeds: Vec<RemoteFeed>,
+    receivers: Vec<Receiver<CameraMessage>>,
+}
+
+/// One remote camera's way in; clones feed the same camera.
+#[derive(Clone)]
+pub struct RemoteFeed {
+    sender: crossbeam_channel::Sender<CameraMessage>,
+    oldest: Receiver<CameraMessage>,
+    dropped: Arc<AtomicU64>,
+    fps_slot: Arc<AtomicU64>,
+}
+
+impl std::fmt::Debug for RemoteFeed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RemoteFeed").field("queued", &self.sender.len()).finish()
+    }
+}
+
+impl RemoteFeed {
+    /// Takes a table (its `capture_t_s` the camera's capture time on the
+    /// run's clock, else `t_s`), from a camera that declares
+    /// `frame_rate_hz` (0: none). When tracking falls behind the oldest
+    /// queued table is dropped and counted, as for a live camera.
+    pub fn offer(&self, mut table: BlobTable, t_s: f64, frame_rate_hz: f64) {
+        let t_s = table.capture_t_s.unwrap_or(t_s);
+        table.capture_t_s = Some(t_s);
+        if frame_rate_hz > 0.0 && self.fps_slot.load(Ordering::Relaxed) == 0 {
+            self.fps_slot.store(frame_rate_hz.to_bits(), Ordering::Relaxed);
+        }
+        let message = CameraMessage::Frame {
+            t_s,
+            payload: Payload::Table(table, None),
+            delivered: Instant::now(),
+            decode_s: 0.0,
+            detect_s: 0.0,
+        };
+        camera::send_dropping_oldest(&self.sender, &self.oldest, message, &self.dropped);
+    }
+
+    /// The camera's stream has ended (`EndOfStream`) or failed: the run
+    /// goes on without it, and ends once every camera has.
+    pub fn end(&self, end: CameraEnd) {
+        let _ = self.sender.send_timeout(CameraMessage::End(end), Duration::from_secs(1));
+    }
+
+    /// Tables dropped so far because tracking fell behind.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+impl RemoteCameras {
+    /// Remote cameras `names` (rig order), each queueing up to `depth` tables.
+    pub fn new(names: &[String], depth: usize) -> Self {
+        let (feeds, receivers) = names
+            .iter()
+            .map(|_| {
+                let (sender, receiver) = bounded(depth.max(1));
+                let feed = RemoteFeed {
+                    sender,
+                    oldest: receiver.clone(),
+                    dropped: Arc::default(),
+                    fps_slot: Arc::default(),
+                };
+                (feed, receiver)
+            })
+            .unzip();
+        Self { names: names.to_vec(), feeds, receivers }
+    }
+
+    /// Camera `camera`'s feed.
+    pub fn feed(&self, camera: usize) -> RemoteFeed {
+        self.feeds[camera].clone()
+    }
+
+    /// Waits until every camera has a table queued (or has ended), `limit`
+    /// passes or `stop` is set; returns the cameras still silent. Frame
+    /// sets assembled before a camera's first table would go on without it.
+    pub fn wait_for_all(&self, limit: Duration, stop: &AtomicBool) -> Vec<String> {
+        let until = Instant::now() + limit;
+        loop {
+            let silent: Vec<String> = self
+                .receivers
+                .iter()
+                .zip(&self.names)
+                .filter(|(receiver, _)| receiver.is_empty())
+                .map(|(_, name)| name.clone())
+                .collect();
+            if silent.is_empty() || Instant::now() >= until || stop.load(Ordering::Relaxed) {
+                return silent;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+/// Runs `pipeline` over remote cameras' tables into `sink` (a fuse node):
+/// as [`run`], with the tables arriving through `cameras`' feeds. It ends
+/// on a stop, at `max_frame_sets`, or once every camera has ended.
+pub fn run_remote(
+    pipeline: &mut Pipeline,
+    cameras: RemoteCameras,
+    sink: &mut PoseWriter,
+    options: &RunOptions,
+    stop: Arc<AtomicBool>,
+    progress: impl FnMut(Progress<'_>),
+) -> Result<RunStats, Error> {
+    if options.mosaic.is_some() {
+        return Err(Error::Setup(
+            "the mosaic view needs the cameras' frames: a node that receives only their \
+             observations cannot draw it"
+                .into(),
+        ));
+    }
+    let started = Instant::now();
+    let stats = RunStats::for_cameras(&cameras.names);
+    let threads = CameraThreads {
+        drop_counters: cameras.feeds.iter().map(|f| f.dropped.clone()).collect(),
+        live_fps: cameras.feeds.iter().map(|f| f.fps_slot.clone()).collect(),
+        receivers: cameras.receivers.into_iter().map(Some).collect(),
+        handles: Vec::new(),
+        written: Arc::new(WrittenUpTo::default()),
+    };
+    let timing = Timing {
+        camera_fps: vec![None; cameras.names.len()],
+        period_s: 1.0 / 30.0,
+        period_known: false,
+        collect_at_once: true,
+    };
+    drive(pipeline, threads, timing, sink, options, &stop, progress, stats, started)
+}
+
+/// What a run knows of its cameras' timing before it starts.
+struct Timing {
+    /// Per camera, its declared frame rate.
+    camera_fps: Vec<Option<f64>>,
+    /// The nominal frame period (the fastest camera's).
+    period_s: f64,
+    /// Whether that is known, or to be learnt from a live camera.
+    period_known: bool,
+    /// Whether each GPU set is collected at once (live, paced, remote).
+    collect_at_once: bool,
+}
+
+/// The run's coordination once its cameras deliver: the mosaic view,
+/// assembly, tracking and writing, then the cameras' end.
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    pipeline: &mut Pipeline,
+    mut cameras: CameraThreads,
+    timing: Timing,
+    sink: &mut PoseWriter,
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+    mut progress: impl FnMut(Progress<'_>),
+    mut stats: RunStats,
+    started: Instant,
+) -> Result<RunStats, Error> {
+    let names: Vec<String> = stats.cameras.iter().map(|c| c.name.clone()).collect();
     // The view starts (its table read or built, its encoder opened) while
     // the cameras decode their first frames; the cameras stop if it fails.
     let mut view = || -> Result<_, Error> {
@@ -316,25 +505,22 @@ pub fn run(
         Ok((Some(MosaicRecorder::start(settings.clone(), models, device)?), rig_order))
     };
     let (recorder, view_cameras) = view().inspect_err(|_| stop.store(true, Ordering::SeqCst))?;
-    pipeline.set_frame_period(period_s);
+    pipeline.set_frame_period(timing.period_s);
     // GPU sets in flight: files keep the device busy while the next set is
     // assembled; live and paced runs collect each set at once (latency).
-    let depth = if options.realtime || live.contains(&true) {
-        1
-    } else {
-        options.gpu_sets_in_flight.max(1)
-    };
+    let depth = if timing.collect_at_once { 1 } else { options.gpu_sets_in_flight.max(1) };
     pipeline.set_sets_in_flight(depth);
-    let mut assembler = FrameSetAssembler::new(sources.len(), period_s);
-    for (camera, fps) in camera_fps.iter().enumerate() {
+    let mut assembler = FrameSetAssembler::new(names.len(), timing.period_s);
+    for (camera, fps) in timing.camera_fps.iter().enumerate() {
         if let Some(fps) = fps {
             assembler.set_camera_period(camera, 1.0 / fps);
+            pipeline.set_camera_frame_period(camera, 1.0 / fps);
         }
     }
     let mut coordinator = Coordinator {
         assembler,
-        stalled: vec![false; sources.len()],
-        period_known: file_fps.is_some(),
+        stalled: vec![false; names.len()],
+        period_known: timing.period_known,
         writer: SetWriter {
             sink,
             drop_counters: cameras.drop_counters.clone(),
@@ -351,7 +537,7 @@ pub fn run(
         },
         cameras: &mut cameras,
         options,
-        stop: &stop,
+        stop,
         stats: &mut stats,
         stopping: None,
         submitted: 0,
@@ -361,7 +547,7 @@ pub fn run(
     let view = coordinator.writer.view.take();
     stats.stopped = stop.load(Ordering::Relaxed);
     stop.store(true, Ordering::Relaxed);
-    cameras.join(sources, stopping.unwrap_or_else(Instant::now) + CAMERA_STOP_GRACE);
+    cameras.join(stopping.unwrap_or_else(Instant::now) + CAMERA_STOP_GRACE);
     for (camera, counter) in cameras.drop_counters.iter().enumerate() {
         stats.cameras[camera].dropped = counter.load(Ordering::Relaxed);
     }
@@ -383,6 +569,7 @@ fn open_files(
     sources: &[(String, String)],
     live: &[bool],
     source_options: &SourceOptions,
+    options: &RunOptions,
     stats: &mut RunStats,
 ) -> (Vec<Option<Option<VideoSource>>>, Option<Error>) {
     // Files are opened first, so that paced (realtime) cameras share one
@@ -394,6 +581,9 @@ fn open_files(
         .iter()
         .enumerate()
         .map(|(camera, (name, video))| {
+            if options.only_cameras.as_ref().is_some_and(|here| !here.contains(&camera)) {
+                return None;
+            }
             if live[camera] {
                 return Some(None);
             }
@@ -440,7 +630,8 @@ struct CameraPlan<'a> {
 /// The camera threads of a run and what the coordinator reads of them.
 struct CameraThreads {
     receivers: Vec<Option<Receiver<CameraMessage>>>,
-    handles: Vec<(usize, std::thread::JoinHandle<()>)>,
+    /// Each thread, with its camera named for the log if it is stuck.
+    handles: Vec<(String, std::thread::JoinHandle<()>)>,
     /// Live drops, counted by the camera threads, read for progress.
     drop_counters: Vec<Arc<AtomicU64>>,
     /// Where live cameras post their declared frame rates on connecting.
@@ -466,6 +657,10 @@ impl CameraPlan<'_> {
         };
         let pace_start = Arc::new(PaceStart::new(paced_cameras));
         let clock_origin = Instant::now();
+        let wall_clock_origin_s = self.options.wall_clock.then(|| {
+            let since_epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH);
+            since_epoch.unwrap_or_default().as_secs_f64()
+        });
         for (camera, source) in opened.into_iter().enumerate() {
             let Some(source) = source else {
                 threads.receivers.push(None);
@@ -500,6 +695,7 @@ impl CameraPlan<'_> {
                 fps_slot: threads.live_fps[camera].clone(),
                 mosaic_period_s: self.mosaic_period_s,
                 time_offset_s: self.time_offsets_s[camera],
+                wall_clock_origin_s,
             };
             let (stop, oldest) = (self.stop.clone(), receiver.clone());
             let dropped = threads.drop_counters[camera].clone();
@@ -507,7 +703,9 @@ impl CameraPlan<'_> {
                 .name(format!("camera-{name}"))
                 .spawn(move || camera_thread(setup, source, sender, oldest, &dropped, &stop))
                 .expect("spawning a camera thread");
-            threads.handles.push((camera, handle));
+            let label =
+                format!("{name:?} (blocked opening or reading {})", redact_credentials(video));
+            threads.handles.push((label, handle));
             threads.receivers.push(Some(receiver));
         }
         threads
@@ -517,20 +715,16 @@ impl CameraPlan<'_> {
 impl CameraThreads {
     /// Unblocks camera threads waiting on a full queue and joins them until
     /// `grace_ends`; one still stuck then is left behind, logged.
-    fn join(&mut self, sources: &[(String, String)], grace_ends: Instant) {
+    fn join(&mut self, grace_ends: Instant) {
         self.receivers.clear();
-        for (camera, handle) in self.handles.drain(..) {
+        for (label, handle) in self.handles.drain(..) {
             while !handle.is_finished() && Instant::now() < grace_ends {
                 std::thread::sleep(Duration::from_millis(5));
             }
             if handle.is_finished() {
                 let _ = handle.join();
             } else {
-                tracing::warn!(
-                    "camera {:?} did not stop (blocked opening or reading {}): left behind",
-                    sources[camera].0,
-                    redact_credentials(&sources[camera].1)
-                );
+                tracing::warn!("camera {label} did not stop: left behind");
             }
         }
     }

@@ -1,0 +1,437 @@
+//! Poses and observations on the network (zenoh), on 127.0.0.1 only:
+//! multicast scouting off, explicit TCP endpoints on free ports.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+use std::time::{Duration, Instant};
+
+use nadir::pipeline::net::{open_session, subscribe_poses, NetOptions, Status};
+use nadir::pipeline::wire::{encode, Observation};
+use nadir::tracking::BlobTable;
+use zenoh::Wait as _;
+
+use crate::util::{copy_dir, example_dir, nadir, nadir_command, temp_dir};
+
+/// A port nobody listens on now.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// A zenoh configuration: peer mode, no multicast, `endpoints` to listen
+/// on or connect to, and `extra` JSON5 members.
+fn zenoh_config(
+    dir: &Path,
+    name: &str,
+    listen: Option<u16>,
+    connect: Option<u16>,
+    extra: &str,
+) -> PathBuf {
+    let endpoints =
+        |port: Option<u16>| port.map_or("[]".to_string(), |p| format!("[\"tcp/127.0.0.1:{p}\"]"));
+    let text = format!(
+        "{{ mode: \"peer\", scouting: {{ multicast: {{ enabled: false }} }},\n  listen: {{ endpoints: {} }},\n  connect: {{ endpoints: {} }},\n  {extra} }}\n",
+        endpoints(listen),
+        endpoints(connect)
+    );
+    let path = dir.join(format!("{name}.json5"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn example_copy(name: &str) -> (PathBuf, PathBuf) {
+    let dir = temp_dir(name);
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    (dir, rig)
+}
+
+fn spawn(args: &[&str]) -> Child {
+    nadir_command(args).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn finish(child: Child, what: &str) -> String {
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "{what} failed ({}):\n{stderr}", output.status);
+    stderr
+}
+
+fn lines(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// A session of the test itself, connected to `port`.
+fn session(port: u16) -> zenoh::Session {
+    let options = NetOptions {
+        site: "test".into(),
+        config_file: None,
+        overrides: vec![
+            ("scouting/multicast/enabled".into(), "false".into()),
+            ("connect/endpoints".into(), format!("[\"tcp/127.0.0.1:{port}\"]")),
+        ],
+    };
+    open_session(&options).unwrap()
+}
+
+#[test]
+fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
+    let (dir, rig) = example_copy("net-fuse");
+    let rig_arg = rig.to_str().unwrap();
+    let single = dir.join("single.jsonl");
+    nadir(&["run", rig_arg, "--out", single.to_str().unwrap(), "-q"]);
+
+    let port = free_port();
+    let fuse_config = zenoh_config(&dir, "fuse", Some(port), None, "");
+    let edge_config = zenoh_config(&dir, "edge", None, Some(port), "");
+    let fused = dir.join("fused.jsonl");
+    let fuse = spawn(&[
+        "fuse",
+        rig_arg,
+        "--site",
+        "test",
+        "--out",
+        fused.to_str().unwrap(),
+        "-q",
+        "--zenoh-config",
+        fuse_config.to_str().unwrap(),
+        "--stall-timeout-ms",
+        "2000",
+    ]);
+    // Bad messages first: malformed, another format version, a camera not
+    // in the rig. Each is counted and dropped; none stops the fuse node.
+    let test = session(port);
+    let cam0 = test.declare_publisher("nadir/test/obs/cam0").wait().unwrap();
+    let until = Instant::now() + Duration::from_secs(20);
+    while !cam0.matching_status().wait().unwrap().matching() {
+        assert!(Instant::now() < until, "the fuse node never subscribed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let table = BlobTable {
+        camera: 0,
+        cell_size_px: 2,
+        width_cells: 160,
+        height_cells: 120,
+        blobs: vec![],
+        capture_t_s: Some(0.0),
+    };
+    let mut other_version = Observation::of_table(&table, "cam0", (320, 240), 0, 0, 0.0);
+    other_version.version = 99;
+    let stranger = Observation::of_table(&table, "cam9", (320, 240), 0, 0, 0.0);
+    for payload in [b"not a message".to_vec(), encode(&other_version), encode(&stranger)] {
+        cam0.put(payload).wait().unwrap();
+    }
+    let edge_args = |camera: &'static str| {
+        vec![
+            "edge",
+            rig_arg,
+            "--cameras",
+            camera,
+            "--site",
+            "test",
+            "--realtime",
+            "-q",
+            "--zenoh-config",
+            edge_config.to_str().unwrap(),
+        ]
+    };
+    let edges = [spawn(&edge_args("cam0")), spawn(&edge_args("cam1"))];
+    for (edge, name) in edges.into_iter().zip(["cam0", "cam1"]) {
+        let stderr = finish(edge, name);
+        assert!(stderr.contains("published 30 observations"), "{stderr}");
+    }
+    let stderr = finish(fuse, "fuse");
+    assert!(stderr.contains("3 dropped as malformed"), "{stderr}");
+    let (single, fused) = (lines(&single), lines(&fused));
+    assert_eq!(single.len(), fused.len(), "{stderr}");
+    for (a, b) in single.iter().zip(&fused) {
+        for field in ["frame", "track", "id", "cameras", "coasting"] {
+            assert_eq!(a[field], b[field], "{field}: {a} vs {b}");
+        }
+        for field in ["x", "y"] {
+            let d = (a[field].as_f64().unwrap() - b[field].as_f64().unwrap()).abs();
+            assert!(d <= 1e-3, "{field} off by {d} m: {a} vs {b}");
+        }
+    }
+    drop(cam0);
+    drop(test);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The status messages and pose lines a session receives, with when.
+fn listen(
+    session: &zenoh::Session,
+) -> (Vec<zenoh::pubsub::Subscriber<()>>, crossbeam_channel::Receiver<(String, String)>) {
+    subscribe_poses(session, "test", true).unwrap()
+}
+
+/// Waits up to `limit` for a status that `wanted` accepts; its arrival.
+fn await_status(
+    received: &crossbeam_channel::Receiver<(String, String)>,
+    limit: Duration,
+    mut wanted: impl FnMut(&Status) -> bool,
+) -> Option<Instant> {
+    let until = Instant::now() + limit;
+    while let Some(left) = until.checked_duration_since(Instant::now()) {
+        let Ok((key, text)) = received.recv_timeout(left) else { break };
+        if key.ends_with("/status") && wanted(&serde_json::from_str(&text).unwrap()) {
+            return Some(Instant::now());
+        }
+    }
+    None
+}
+
+fn camera_up(status: &Status, camera: &str) -> bool {
+    status.cameras.iter().any(|c| c.name == camera && c.up)
+}
+
+#[test]
+fn an_edge_node_that_dies_is_reported_down_within_a_second_and_taken_back() {
+    let (dir, rig) = example_copy("net-kill");
+    let rig_arg = rig.to_str().unwrap();
+    let port = free_port();
+    let fuse_config = zenoh_config(&dir, "fuse", Some(port), None, "");
+    let edge_config = zenoh_config(&dir, "edge", None, Some(port), "");
+    let fused = dir.join("fused.jsonl");
+    let fuse = spawn(&[
+        "fuse",
+        rig_arg,
+        "--site",
+        "test",
+        "--out",
+        fused.to_str().unwrap(),
+        "-q",
+        "--zenoh-config",
+        fuse_config.to_str().unwrap(),
+    ]);
+    let edge = |camera: &str| {
+        spawn(&[
+            "edge",
+            rig_arg,
+            "--cameras",
+            camera,
+            "--site",
+            "test",
+            "--realtime",
+            "--loop",
+            "--clock",
+            "wall",
+            "-q",
+            "--zenoh-config",
+            edge_config.to_str().unwrap(),
+        ])
+    };
+    let test = session(port);
+    let (_subscribers, received) = listen(&test);
+    let mut edge0 = edge("cam0");
+    let mut edge1 = edge("cam1");
+    let both_up = |s: &Status| camera_up(s, "cam0") && camera_up(s, "cam1");
+    assert!(await_status(&received, Duration::from_secs(20), both_up).is_some(), "never both up");
+    std::thread::sleep(Duration::from_millis(1500));
+    edge1.kill().unwrap();
+    let killed = Instant::now();
+    edge1.wait().unwrap();
+    let down = await_status(&received, Duration::from_secs(5), |s| {
+        camera_up(s, "cam0") && !camera_up(s, "cam1")
+    })
+    .expect("cam1 never reported down");
+    let after = down - killed;
+    assert!(after < Duration::from_secs(1), "cam1 reported down after {after:?}");
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut edge1 = edge("cam1");
+    assert!(await_status(&received, Duration::from_secs(20), both_up).is_some(), "cam1 not back");
+    std::thread::sleep(Duration::from_millis(1000));
+    for child in [&mut edge0, &mut edge1] {
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
+    // The fuse node stops on SIGTERM, its lines written.
+    let pid = fuse.id().to_string();
+    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let output = fuse.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    assert!(stderr.contains("camera \"cam1\" down: its edge node vanished"), "{stderr}");
+    let lines = lines(&fused);
+    // cam1's robot came back with cam1: lines measured by it after the restart.
+    let killed_t = lines
+        .iter()
+        .filter(|l| l["cameras"].as_array().unwrap().iter().any(|c| c == "cam1"))
+        .map(|l| l["t"].as_f64().unwrap())
+        .collect::<Vec<_>>();
+    let gap = killed_t.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(gap > 1.0, "cam1 measured without a gap: it was never down ({gap} s)");
+    // amr-01, seen by cam0 alone, kept its track through it all: a new
+    // track only where the looped file starts over (the robot jumps).
+    let amr01: Vec<&serde_json::Value> = lines.iter().filter(|l| l["id"] == "amr-01").collect();
+    assert!(amr01.len() > 60, "{} lines of amr-01", amr01.len());
+    for pair in amr01.windows(2) {
+        if pair[0]["track"] != pair[1]["track"] {
+            let dx = pair[1]["x"].as_f64().unwrap() - pair[0]["x"].as_f64().unwrap();
+            let dy = pair[1]["y"].as_f64().unwrap() - pair[0]["y"].as_f64().unwrap();
+            assert!(dx.hypot(dy) > 0.2, "amr-01 changed track without a jump: {pair:?}");
+        }
+    }
+    drop(test);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Pose lines a subscriber configured as `config` receives within `wait`.
+fn poses_received(config: &Path, wait: f64) -> Vec<String> {
+    let output = nadir_command(&[
+        "subscribe",
+        "--site",
+        "test",
+        "--zenoh-config",
+        config.to_str().unwrap(),
+        "--timeout",
+        &wait.to_string(),
+    ])
+    .output()
+    .unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    String::from_utf8_lossy(&output.stdout).lines().map(str::to_string).collect()
+}
+
+#[test]
+fn only_subscribers_with_the_right_credentials_receive_the_poses() {
+    let (dir, rig) = example_copy("net-auth");
+    let port = free_port();
+    let users = dir.join("users.txt");
+    std::fs::write(&users, "robot:right-password\nintruder:its-own-password\n").unwrap();
+    // The publisher: password login required, and only "robot" may
+    // receive (access control, the default deny).
+    let acl = r#"access_control: {
+    enabled: true,
+    default_permission: "deny",
+    rules: [{ id: "poses", permission: "allow", flows: ["egress", "ingress"],
+              messages: ["put", "declare_subscriber", "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"],
+              key_exprs: ["nadir/**"] }],
+    subjects: [{ id: "robots", usernames: ["robot"] }],
+    policies: [{ rules: ["poses"], subjects: ["robots"] }],
+  },"#;
+    let auth = |user: &str, password: &str, dictionary: Option<&Path>| {
+        let dictionary =
+            dictionary.map_or(String::new(), |d| format!(", dictionary_file: \"{}\"", d.display()));
+        format!("transport: {{ auth: {{ usrpwd: {{ user: \"{user}\", password: \"{password}\"{dictionary} }} }} }},")
+    };
+    let publisher = zenoh_config(
+        &dir,
+        "publisher",
+        Some(port),
+        None,
+        &format!("{}\n  {acl}", auth("nadir", "publisher-password", Some(&users))),
+    );
+    let config = |name: &str, user: &str, password: &str| {
+        zenoh_config(&dir, name, None, Some(port), &auth(user, password, None))
+    };
+    let (right, wrong, denied) = (
+        config("right", "robot", "right-password"),
+        config("wrong", "robot", "not-the-password"),
+        config("denied", "intruder", "its-own-password"),
+    );
+    let run = spawn(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        dir.join("poses.jsonl").to_str().unwrap(),
+        "--publish",
+        "--site",
+        "test",
+        "--zenoh-config",
+        publisher.to_str().unwrap(),
+        "--realtime",
+        "--loop",
+        "-q",
+    ]);
+    let subscribers: Vec<_> = [right, wrong, denied]
+        .into_iter()
+        .map(|config| std::thread::spawn(move || poses_received(&config, 4.0)))
+        .collect();
+    let received: Vec<Vec<String>> = subscribers.into_iter().map(|s| s.join().unwrap()).collect();
+    let pid = run.id().to_string();
+    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let output = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    assert!(
+        received[0].len() > 30,
+        "the right credentials got {} lines: {stderr}",
+        received[0].len()
+    );
+    let line: serde_json::Value = serde_json::from_str(&received[0][0]).unwrap();
+    assert!(line["id"].is_string() && line["x"].is_f64(), "{line}");
+    assert!(received[1].is_empty(), "a wrong password got {} lines", received[1].len());
+    assert!(received[2].is_empty(), "a denied user got {} lines", received[2].len());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_python_example_prints_the_poses_of_a_publishing_run() {
+    let venv = std::env::temp_dir().join("nadir-e2e-python-zenoh");
+    let python = venv.join("bin/python");
+    if !python.exists() {
+        let made = std::process::Command::new("python3")
+            .args(["-m", "venv", venv.to_str().unwrap()])
+            .output()
+            .is_ok_and(|o| o.status.success())
+            && std::process::Command::new(venv.join("bin/pip"))
+                .args(["install", "--quiet", "eclipse-zenoh==1.10.2"])
+                .output()
+                .is_ok_and(|o| o.status.success());
+        if !made {
+            let _ = std::fs::remove_dir_all(&venv);
+            eprintln!("SKIPPED: eclipse-zenoh 1.10.2 could not be installed from PyPI (python3 -m venv, pip)");
+            return;
+        }
+    }
+    let (dir, rig) = example_copy("net-python");
+    let port = free_port();
+    let publisher = zenoh_config(&dir, "publisher", Some(port), None, "");
+    let subscriber = zenoh_config(&dir, "subscriber", None, Some(port), "");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/subscribe.py");
+    let mut python = std::process::Command::new(python)
+        .arg(script)
+        .args([
+            "--site",
+            "test",
+            "--config",
+            subscriber.to_str().unwrap(),
+            "--count",
+            "20",
+            "--timeout",
+            "30",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run = spawn(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        dir.join("poses.jsonl").to_str().unwrap(),
+        "--publish",
+        "--site",
+        "test",
+        "--zenoh-config",
+        publisher.to_str().unwrap(),
+        "--realtime",
+        "--loop",
+        "-q",
+    ]);
+    let stdout = python.stdout.take().unwrap();
+    let printed: Vec<String> = BufReader::new(stdout).lines().map_while(Result::ok).collect();
+    let status = python.wait().unwrap();
+    let pid = run.id().to_string();
+    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let _ = run.wait_with_output();
+    assert!(status.success(), "the python example failed: {printed:?}");
+    assert_eq!(printed.len(), 20, "{printed:?}");
+    assert!(printed.iter().all(|l| l.contains("amr-0")), "{printed:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
