@@ -8,7 +8,8 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 
 APT_PACKAGES := pkg-config clang libclang-dev mesa-vulkan-drivers libvulkan1 \
-	libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libavdevice-dev libavfilter-dev
+	libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libavdevice-dev libavfilter-dev \
+	python3-venv
 # The demo scene and its outputs.
 SCENE_DIR ?= $(CURDIR)/demo-scene
 # lavapipe and the Vulkan loader warn without a private runtime folder.

@@ -13,10 +13,12 @@
 //! bench of every stage, and `score` scores pose lines against it (cargo
 //! feature `sim`).
 //!
-//! Cargo features, all on by default: `gpu` (the wgpu detection backend),
+//! Cargo features, on by default: `gpu` (the wgpu detection backend),
 //! `video` (FFmpeg sources, the threaded runner, video out), `sim` (the
-//! simulator and the scorer; needs `video`). The `nadir` binary needs
-//! `video` and `sim`. With `default-features = false` the facade is the
+//! simulator and the scorer; needs `video`), `png` (mosaic snapshots),
+//! `zenoh` (poses, status and observations on the network: edge and fuse
+//! nodes, `pipeline::net`); off: `tls` (zenoh's TLS transport). The
+//! `nadir` binary needs `video` and `sim`. With `default-features = false` the facade is the
 //! push-frames-in, poses-out [`pipeline::Pipeline`] on the CPU backend,
 //! with neither FFmpeg nor wgpu.
 #![deny(missing_docs)]

@@ -435,3 +435,142 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
     assert!(printed.iter().all(|l| l.contains("amr-0")), "{printed:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Runs openssl in `dir`.
+#[cfg(feature = "tls")]
+fn openssl(dir: &Path, args: &[&str]) {
+    let output =
+        std::process::Command::new("openssl").args(args).current_dir(dir).output().unwrap();
+    assert!(
+        output.status.success(),
+        "openssl {args:?}: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+/// A certificate authority `name` and a "localhost" certificate it signs.
+#[cfg(feature = "tls")]
+fn certificates(dir: &Path, name: &str) {
+    let (ca_key, ca) = (format!("{name}-ca.key"), format!("{name}-ca.crt"));
+    let (key, request, cert) =
+        (format!("{name}.key"), format!("{name}.csr"), format!("{name}.crt"));
+    openssl(
+        dir,
+        &[
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-days",
+            "2",
+            "-subj",
+            "/CN=nadir test CA",
+            "-keyout",
+            &ca_key,
+            "-out",
+            &ca,
+        ],
+    );
+    openssl(
+        dir,
+        &[
+            "req",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-subj",
+            "/CN=localhost",
+            "-keyout",
+            &key,
+            "-out",
+            &request,
+        ],
+    );
+    std::fs::write(dir.join("san.ext"), "subjectAltName=DNS:localhost\n").unwrap();
+    openssl(
+        dir,
+        &[
+            "x509",
+            "-req",
+            "-in",
+            &request,
+            "-CA",
+            &ca,
+            "-CAkey",
+            &ca_key,
+            "-CAcreateserial",
+            "-days",
+            "2",
+            "-extfile",
+            "san.ext",
+            "-out",
+            &cert,
+        ],
+    );
+}
+
+#[cfg(feature = "tls")]
+#[test]
+fn over_tls_only_a_subscriber_that_trusts_the_certificate_receives_the_poses() {
+    let (dir, rig) = example_copy("net-tls");
+    certificates(&dir, "site");
+    certificates(&dir, "other");
+    let port = free_port();
+    let file = |name: &str| dir.join(name).display().to_string();
+    let config = |name: &str, text: String| {
+        let path = dir.join(format!("{name}.json5"));
+        std::fs::write(&path, text).unwrap();
+        path
+    };
+    let publisher = config(
+        "publisher",
+        format!(
+            "{{ mode: \"peer\", scouting: {{ multicast: {{ enabled: false }} }}, listen: {{ endpoints: [\"tls/localhost:{port}\"] }},\n  transport: {{ link: {{ tls: {{ listen_private_key: \"{}\", listen_certificate: \"{}\" }} }} }} }}",
+            file("site.key"),
+            file("site.crt")
+        ),
+    );
+    let subscriber = |name: &str, ca: &str| {
+        config(
+            name,
+            format!(
+                "{{ mode: \"peer\", scouting: {{ multicast: {{ enabled: false }} }}, connect: {{ endpoints: [\"tls/localhost:{port}\"] }},\n  transport: {{ link: {{ tls: {{ root_ca_certificate: \"{}\" }} }} }} }}",
+                file(ca)
+            ),
+        )
+    };
+    let (trusting, other) =
+        (subscriber("trusting", "site-ca.crt"), subscriber("other", "other-ca.crt"));
+    let run = spawn(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        dir.join("poses.jsonl").to_str().unwrap(),
+        "--publish",
+        "--site",
+        "test",
+        "--zenoh-config",
+        publisher.to_str().unwrap(),
+        "--realtime",
+        "--loop",
+        "-q",
+    ]);
+    let subscribers: Vec<_> = [trusting, other]
+        .into_iter()
+        .map(|config| std::thread::spawn(move || poses_received(&config, 4.0)))
+        .collect();
+    let received: Vec<Vec<String>> = subscribers.into_iter().map(|s| s.join().unwrap()).collect();
+    let pid = run.id().to_string();
+    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let output = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    assert!(
+        received[0].len() > 30,
+        "the trusting subscriber got {} lines: {stderr}",
+        received[0].len()
+    );
+    assert!(received[1].is_empty(), "a subscriber of another CA got {} lines", received[1].len());
+    std::fs::remove_dir_all(&dir).ok();
+}

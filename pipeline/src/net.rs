@@ -529,11 +529,12 @@ impl Board {
     }
 }
 
-/// A fuse node's way in: subscribes to every camera's observations,
-/// end notices and liveliness, and hands each camera's tables to its
-/// [`RemoteFeed`]. Malformed messages, messages of another format version
-/// and of cameras not in the rig (or of another image size) are counted
-/// and dropped, the first of each kind logged.
+/// A fuse node's way in: subscribes to each rig camera's observations,
+/// and to the end notices and liveliness of the site's cameras, and hands
+/// each camera's tables to its [`RemoteFeed`]. Malformed messages,
+/// messages of another format version, of another camera than their key's
+/// or of another image size are counted and dropped, the first of each
+/// kind logged.
 pub struct FuseInput {
     _subscribers: Vec<Subscriber<()>>,
     counters: Arc<FuseCounters>,
@@ -578,57 +579,60 @@ impl FuseInput {
         let by_name: Arc<HashMap<String, (usize, FuseCamera)>> = Arc::new(
             cameras.into_iter().enumerate().map(|(i, c)| (chunk(&c.name), (i, c))).collect(),
         );
-        let sequences = Arc::new(Mutex::new(vec![None::<u64>; by_name.len()]));
         let logged = Arc::new(Mutex::new(Vec::<String>::new()));
         let mut subscribers = Vec::new();
 
-        let (names, count, seen, log_keys) =
-            (by_name.clone(), counters.clone(), sequences.clone(), logged.clone());
-        let observations = session
-            .declare_subscriber(keys.observations("*"))
-            .callback(move |sample| {
-                let bytes = sample.payload().to_bytes();
-                count.messages.fetch_add(1, Ordering::Relaxed);
-                count.bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
-                let bad = |why: String| {
-                    count.bad.fetch_add(1, Ordering::Relaxed);
-                    log_once(&log_keys, why);
-                };
-                let message = match wire::decode(&bytes) {
-                    Ok(message) => message,
-                    Err(why) => return bad(format!("{}: {why}", sample.key_expr())),
-                };
-                let Some((index, camera)) = names.get(&chunk(&message.camera)) else {
-                    return bad(format!(
-                        "observations of camera {:?}, not in the rig",
-                        message.camera
-                    ));
-                };
-                if camera.image_size.is_some_and(|size| size != message.image_size) {
-                    return bad(format!(
-                        "camera {:?}: observations of {}x{} frames, its calibration is for {:?}",
-                        message.camera,
-                        message.image_size.0,
-                        message.image_size.1,
-                        camera.image_size
-                    ));
-                }
-                {
-                    let mut seen = lock(&seen);
-                    if let Some(last) = seen[*index] {
-                        if message.sequence > last + 1 {
-                            count.gaps.fetch_add(message.sequence - last - 1, Ordering::Relaxed);
-                        }
+        // A subscriber per camera of the rig: a fuse node of one zone of a
+        // site never receives the other zones' cameras.
+        for (index, camera) in by_name.values() {
+            let (index, camera) = (*index, camera.clone());
+            let (count, log_keys) = (counters.clone(), logged.clone());
+            // The last sequence number taken (u64::MAX: none yet).
+            let last_sequence = AtomicU64::new(u64::MAX);
+            let key = keys.observations(&camera.name);
+            let observations = session
+                .declare_subscriber(key.clone())
+                .callback(move |sample| {
+                    let bytes = sample.payload().to_bytes();
+                    count.messages.fetch_add(1, Ordering::Relaxed);
+                    count.bytes.fetch_add(bytes.len() as u64, Ordering::Relaxed);
+                    let bad = |why: String| {
+                        count.bad.fetch_add(1, Ordering::Relaxed);
+                        log_once(&log_keys, why);
+                    };
+                    let message = match wire::decode(&bytes) {
+                        Ok(message) => message,
+                        Err(why) => return bad(format!("{}: {why}", sample.key_expr())),
+                    };
+                    if message.camera != camera.name {
+                        return bad(format!(
+                            "{}: observations of camera {:?}, not of {:?}",
+                            sample.key_expr(),
+                            message.camera,
+                            camera.name
+                        ));
                     }
-                    seen[*index] = Some(message.sequence);
-                }
-                let mut table = message.to_table();
-                table.camera = *index;
-                camera.feed.offer(table, message.capture_t_s, f64::from(message.frame_rate_hz));
-            })
-            .wait()
-            .map_err(network(format!("subscribing to {}", keys.observations("*"))))?;
-        subscribers.push(observations);
+                    if camera.image_size.is_some_and(|size| size != message.image_size) {
+                        return bad(format!(
+                            "camera {:?}: observations of {}x{} frames, its calibration is for {:?}",
+                            message.camera,
+                            message.image_size.0,
+                            message.image_size.1,
+                            camera.image_size
+                        ));
+                    }
+                    let last = last_sequence.swap(message.sequence, Ordering::Relaxed);
+                    if last != u64::MAX && message.sequence > last + 1 {
+                        count.gaps.fetch_add(message.sequence - last - 1, Ordering::Relaxed);
+                    }
+                    let mut table = message.to_table();
+                    table.camera = index;
+                    camera.feed.offer(table, message.capture_t_s, f64::from(message.frame_rate_hz));
+                })
+                .wait()
+                .map_err(network(format!("subscribing to {key}")))?;
+            subscribers.push(observations);
+        }
 
         let (names, end_keys) = (by_name.clone(), keys.clone());
         let ends = session

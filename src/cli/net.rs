@@ -515,7 +515,7 @@ mod with_zenoh {
         let load = |c: &std::sync::atomic::AtomicU64| c.load(Ordering::Relaxed);
         let (messages, bytes) = (load(&counters.messages), load(&counters.bytes));
         eprintln!(
-            "nadir fuse: {messages} observation messages taken in ({bytes} bytes, {:.0} per message), {} dropped as malformed, of another version or an unknown camera, {} missing by sequence number",
+            "nadir fuse: {messages} observation messages taken in ({bytes} bytes, {:.0} per message), {} dropped as malformed, of another version, camera or image size, {} missing by sequence number",
             bytes as f64 / messages.max(1) as f64,
             load(&counters.bad),
             load(&counters.gaps)
