@@ -53,6 +53,7 @@ features:
 	cargo check --locked -p nadir-pipeline --no-default-features
 	cargo check --locked -p nadir-pipeline --no-default-features --features gpu
 	cargo check --locked -p nadir-pipeline --no-default-features --features video
+	cargo check --locked -p nadir-pipeline --no-default-features --features zenoh
 	cargo check --locked -p nadir --no-default-features
 	cargo check --locked -p nadir --no-default-features --features gpu
 	cargo check --locked -p nadir --no-default-features --features video

@@ -240,6 +240,7 @@ fn an_edge_node_that_dies_is_reported_down_within_a_second_and_taken_back() {
     })
     .expect("cam1 never reported down");
     let after = down - killed;
+    eprintln!("cam1 reported down on the status topic {after:?} after its edge node was killed");
     assert!(after < Duration::from_secs(1), "cam1 reported down after {after:?}");
     std::thread::sleep(Duration::from_millis(1500));
     let mut edge1 = edge("cam1");
@@ -392,7 +393,10 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
     let (dir, rig) = example_copy("net-python");
     let port = free_port();
     let publisher = zenoh_config(&dir, "publisher", Some(port), None, "");
+    // A client (the mode of a site with routers), connected to the run.
     let subscriber = zenoh_config(&dir, "subscriber", None, Some(port), "");
+    let text = std::fs::read_to_string(&subscriber).unwrap().replace("mode: \"peer\"", "mode: \"client\"");
+    std::fs::write(&subscriber, text).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/subscribe.py");
     let mut python = std::process::Command::new(python)
         .arg(script)
