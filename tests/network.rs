@@ -395,7 +395,8 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
     let publisher = zenoh_config(&dir, "publisher", Some(port), None, "");
     // A client (the mode of a site with routers), connected to the run.
     let subscriber = zenoh_config(&dir, "subscriber", None, Some(port), "");
-    let text = std::fs::read_to_string(&subscriber).unwrap().replace("mode: \"peer\"", "mode: \"client\"");
+    let text =
+        std::fs::read_to_string(&subscriber).unwrap().replace("mode: \"peer\"", "mode: \"client\"");
     std::fs::write(&subscriber, text).unwrap();
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/subscribe.py");
     let mut python = std::process::Command::new(python)

@@ -190,15 +190,34 @@ impl Intrinsics {
             return Err(format!("camera_matrix.data has {} values, need 9", k.len()));
         }
         let model = info.distortion_model.as_deref().unwrap_or("plumb_bob");
-        if model != "plumb_bob" {
-            return Err(format!("distortion_model {model:?} is not supported (plumb_bob only)"));
-        }
         let d = info.distortion_coefficients.map(|m| m.data).unwrap_or_default();
-        if d.len() > 5 {
+        // OpenCV's order: k1, k2, p1, p2, k3, then the rational model's
+        // k4, k5, k6. Calibration tools write plumb_bob with trailing
+        // zeros, and a rational model whose k4..k6 are zero is plumb_bob.
+        if !matches!(model, "plumb_bob" | "rational_polynomial") {
             return Err(format!(
-                "distortion_coefficients.data has {} values, need at most 5",
+                "distortion_model {model:?} is not supported (plumb_bob, or rational_polynomial with k4 = k5 = k6 = 0)"
+            ));
+        }
+        if d.len() > 8 {
+            return Err(format!(
+                "distortion_coefficients.data has {} values, need at most 8 (k1, k2, p1, p2, k3, k4, k5, k6)",
                 d.len()
             ));
+        }
+        if let Some(extra) = d.iter().skip(5).position(|&c| c != 0.0) {
+            let value = d[5 + extra];
+            return Err(if model == "plumb_bob" {
+                format!(
+                    "distortion_coefficients.data[{}] = {value}: plumb_bob has 5 coefficients (k1, k2, p1, p2, k3), any after them must be zero",
+                    5 + extra
+                )
+            } else {
+                format!(
+                    "distortion_coefficients: k{} = {value} is not zero; of the rational_polynomial model only k4 = k5 = k6 = 0 (plumb_bob) is supported so far",
+                    4 + extra
+                )
+            });
         }
         let coeff = |i: usize| d.get(i).copied().unwrap_or(0.0);
         let intrinsics = Self {
@@ -512,6 +531,34 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.contains("equidistant"), "{err}");
+    }
+
+    #[test]
+    fn eight_coefficients_are_read_where_the_extra_ones_are_zero() {
+        let info = |model: &str, d: &str| {
+            format!(
+                "image_width: 640\nimage_height: 480\ncamera_matrix: {{rows: 3, cols: 3, data: [500,0,319.5,0,500,239.5,0,0,1]}}\ndistortion_model: {model}\ndistortion_coefficients: {{rows: 1, cols: 8, data: [{d}]}}\n"
+            )
+        };
+        for model in ["plumb_bob", "rational_polynomial"] {
+            let read = Intrinsics::from_camera_info_str(&info(
+                model,
+                "-0.1,0.02,0.001,-0.002,0.003,0,0,0",
+            ))
+            .unwrap();
+            assert_eq!(
+                read.distortion,
+                PlumbBob { k1: -0.1, k2: 0.02, p1: 0.001, p2: -0.002, k3: 0.003 },
+                "{model}"
+            );
+        }
+        let err = Intrinsics::from_camera_info_str(&info("plumb_bob", "-0.1,0,0,0,0,0.5,0,0"))
+            .unwrap_err();
+        assert!(err.contains("data[5] = 0.5") && err.contains("plumb_bob has 5"), "{err}");
+        let err =
+            Intrinsics::from_camera_info_str(&info("rational_polynomial", "-0.1,0,0,0,0,0,0.25,0"))
+                .unwrap_err();
+        assert!(err.contains("k5 = 0.25"), "{err}");
     }
 
     #[test]

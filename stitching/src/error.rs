@@ -200,16 +200,6 @@ pub enum Error {
         /// The robot its mount names.
         robot: String,
     },
-    /// A mount naming a robot that is not in the fleet.
-    #[error("{}: camera {camera:?}: mount.robot {robot:?} is not in the fleet", .rig.display())]
-    UnknownMountRobot {
-        /// The rig file.
-        rig: PathBuf,
-        /// The camera.
-        camera: String,
-        /// The robot id it names.
-        robot: String,
-    },
     /// A robot-carried camera without camera_info: beacons cannot be
     /// turned into directions without a camera matrix.
     #[error(

@@ -55,8 +55,9 @@
 //!   cameras, robots by ceiling cameras, and position tells repeats apart.
 //! - At least one camera. Per camera in file order: the name is non-empty
 //!   and unique; `video` is non-empty (its file is not opened here).
-//! - A camera with a `mount`: no floor points; `mount.robot` is in the
-//!   fleet; `mount.height` positive and finite; camera_info is required
+//! - A camera with a `mount`: no floor points; `mount.robot` is not empty
+//!   (it need not be in the fleet: a robot that wears no marker);
+//!   `mount.height` positive and finite; camera_info is required
 //!   (without floor points there is nothing else to give a camera matrix).
 //!   Several cameras may ride one robot.
 //! - A camera without a mount is a ceiling camera: floor points present

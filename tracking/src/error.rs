@@ -23,14 +23,6 @@ pub enum Error {
         /// The name.
         camera: String,
     },
-    /// A robot-carried camera names a robot that is not in the fleet.
-    #[error("camera {camera:?}: mount.robot {robot:?} is not in the fleet")]
-    UnknownMountRobot {
-        /// The camera's name.
-        camera: String,
-        /// The robot id it names.
-        robot: String,
-    },
     /// A fleet entry breaks a rule of markers.md.
     #[error("fleet robot {id:?}: {reason}")]
     Fleet {

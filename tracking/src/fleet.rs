@@ -67,6 +67,9 @@ pub(crate) struct FleetIndex {
     pub robots: Vec<Robot>,
     pub strips: Vec<StripGroup>,
     pub rings: Vec<RingsGroup>,
+    /// Robots that wear no marker, named only by the cameras they carry
+    /// (rig.md `mount`): robot index `robots.len() + i` is `markerless[i]`.
+    pub markerless: Vec<String>,
 }
 
 impl FleetIndex {
@@ -184,12 +187,33 @@ impl FleetIndex {
                 }
             }
         }
-        Ok(Self { robots: robots.to_vec(), strips, rings })
+        Ok(Self { robots: robots.to_vec(), strips, rings, markerless: Vec::new() })
     }
 
     /// Index of the robot with this id.
     pub fn robot_index(&self, id: &str) -> Option<usize> {
         self.robots.iter().position(|r| r.id == id)
+    }
+
+    /// Index of the robot with this id, taking it in as a robot without
+    /// a marker if the fleet does not have it.
+    pub fn carrier_index(&mut self, id: &str) -> usize {
+        if let Some(index) = self.robot_index(id) {
+            return index;
+        }
+        let at = self.markerless.iter().position(|m| m == id).unwrap_or_else(|| {
+            self.markerless.push(id.to_string());
+            self.markerless.len() - 1
+        });
+        self.robots.len() + at
+    }
+
+    /// The id of robot `index`.
+    pub fn id(&self, index: usize) -> &str {
+        match self.robots.get(index) {
+            Some(robot) => &robot.id,
+            None => &self.markerless[index - self.robots.len()],
+        }
     }
 }
 

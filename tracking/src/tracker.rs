@@ -186,7 +186,7 @@ impl Tracker {
     /// setting at fault.
     pub fn new(rig: RigView, config: TrackerConfig) -> Result<Self, Error> {
         config.check()?;
-        let fleet = FleetIndex::new(&rig.fleet)?;
+        let mut fleet = FleetIndex::new(&rig.fleet)?;
         let mut carried_by = Vec::with_capacity(rig.cameras.len());
         for (index, camera) in rig.cameras.iter().enumerate() {
             if rig.cameras[..index].iter().any(|c| c.name == camera.name) {
@@ -194,12 +194,9 @@ impl Tracker {
             }
             carried_by.push(match &camera.mount {
                 CameraMount::Ceiling(_) => None,
-                CameraMount::Carried { robot_id, .. } => {
-                    Some(fleet.robot_index(robot_id).ok_or_else(|| Error::UnknownMountRobot {
-                        camera: camera.name.clone(),
-                        robot: robot_id.clone(),
-                    })?)
-                }
+                // A robot not in the fleet wears no marker: its own camera
+                // alone localises it.
+                CameraMount::Carried { robot_id, .. } => Some(fleet.carrier_index(robot_id)),
             });
         }
         for (second, beacon) in rig.beacons.iter().enumerate() {
@@ -382,7 +379,7 @@ impl Tracker {
             }
             cameras.sort_unstable();
             cameras.dedup();
-            let robot = &self.fleet.robots[track.robot];
+            let marker = self.fleet.robots.get(track.robot).map(|robot| &robot.marker);
             let position = track.filter.position();
             let sigma_m = track.filter.position_sigma_m();
             if sigma_m > self.config.max_sigma_m {
@@ -394,8 +391,8 @@ impl Tracker {
                 t_s,
                 frame: frame_set.frame,
                 track: track.number,
-                id: Some(robot.id.clone()),
-                code: track.marker_decoded.then(|| robot.marker.code_string()),
+                id: Some(self.fleet.id(track.robot).to_string()),
+                code: marker.filter(|_| track.marker_decoded).map(Marker::code_string),
                 x_m: position.0.x,
                 y_m: position.0.y,
                 heading_rad: track.has_heading.then(|| track.filter.heading_rad()),
@@ -605,8 +602,8 @@ impl Tracker {
         let mut layouts = Vec::new();
         let mut layout_track = Vec::new();
         for (index, track) in self.tracks.iter().enumerate() {
-            let Marker::Strip { code, side_m, pitch_m, height_m } =
-                &self.fleet.robots[track.robot].marker
+            let Some(Marker::Strip { code, side_m, pitch_m, height_m }) =
+                self.fleet.robots.get(track.robot).map(|robot| &robot.marker)
             else {
                 continue;
             };

@@ -544,6 +544,19 @@ fn a_rings_robot_has_a_code_and_no_heading() {
 
 #[test]
 fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
+    located_from_the_beacons(vec![strip("amr-09", "RGB")]);
+}
+
+#[test]
+fn a_robot_that_wears_no_marker_is_located_by_its_own_camera() {
+    // rig.md: a mounted camera's robot need not be in the fleet.
+    located_from_the_beacons(vec![strip("amr-01", "CBG")]);
+    located_from_the_beacons(Vec::new());
+}
+
+/// amr-09 carries camera "up0" round a circle under four beacons; the
+/// fleet is `fleet`, with or without it.
+fn located_from_the_beacons(fleet: Vec<Robot>) {
     let intrinsics = Intrinsics {
         width: 640,
         height: 480,
@@ -573,7 +586,7 @@ fn a_robot_with_an_upward_camera_is_located_from_the_beacons() {
                 intrinsics: intrinsics.clone(),
             },
         }],
-        fleet: vec![strip("amr-09", "RGB")],
+        fleet,
         beacons: beacons.clone(),
     };
     let mut tracker = Tracker::new(rig, TrackerConfig::default()).unwrap();

@@ -1,6 +1,6 @@
 //! [`RigFile`] to [`Rig`]: every rule of the module doc of [`crate::rig`],
-//! checked in file order (fleet, beacons, then cameras, so that a mount can
-//! be checked against the fleet), the first broken rule returned.
+//! checked in file order (fleet, beacons, then cameras), the first broken
+//! rule returned.
 
 use std::path::{Path, PathBuf};
 
@@ -44,7 +44,7 @@ pub(super) fn validate(file: RigFile, rig_path: &Path) -> Result<Rig, Error> {
                 camera: entry.name.clone(),
             });
         }
-        cameras.push(check.camera(entry, &fleet)?);
+        cameras.push(check.camera(entry)?);
     }
     Ok(Rig { path: rig_path.to_path_buf(), cameras, fleet, beacons })
 }
@@ -224,7 +224,7 @@ impl Check<'_> {
         Ok(Beacon { code, centre: WorldPoint::new(entry.x, entry.y, entry.z), radius_m })
     }
 
-    fn camera(&self, entry: &CameraEntry, fleet: &[Robot]) -> Result<RigCamera, Error> {
+    fn camera(&self, entry: &CameraEntry) -> Result<RigCamera, Error> {
         let camera = entry.name.clone();
         if entry.video.is_empty() {
             return Err(Error::EmptyRigField {
@@ -242,11 +242,13 @@ impl Check<'_> {
                         robot: mount.robot.clone(),
                     });
                 }
-                if !fleet.iter().any(|robot| robot.id == mount.robot) {
-                    return Err(Error::UnknownMountRobot {
+                // The robot need not be in the fleet (rig.md): one that
+                // wears no marker is localised by its own camera alone.
+                if mount.robot.trim().is_empty() {
+                    return Err(Error::EmptyRigField {
                         rig: self.rig(),
-                        camera,
-                        robot: mount.robot.clone(),
+                        entry: format!("camera {camera:?} mount"),
+                        field: "robot",
                     });
                 }
                 let height_m =
@@ -458,6 +460,17 @@ mod tests {
     }
 
     #[test]
+    fn a_mounted_camera_may_carry_a_robot_that_is_not_in_the_fleet() {
+        let mut file = base();
+        file.cameras[2].mount.as_mut().unwrap().robot = "amr-99".into();
+        let rig = validate(file, Path::new(RIG)).unwrap();
+        assert!(
+            matches!(&rig.cameras[2].mount, Mount::Robot { robot_id, .. } if robot_id == "amr-99")
+        );
+        assert!(rig.robot("amr-99").is_none());
+    }
+
+    #[test]
     fn base_rig_is_valid_with_defaults_and_resolved_paths() {
         let rig = validate(base(), Path::new(RIG)).unwrap();
         assert_eq!(rig.cameras[0].video, "/rigs/site/cam0.mp4");
@@ -616,8 +629,8 @@ mod tests {
             => Error::RigCameraInfo { .. }, ["camera \"cam1\"", "bad.yaml", "camera_info"];
         mount_with_floor_points: |file| file.cameras[2].floor_points = ceiling_camera("x").floor_points
             => Error::MountWithFloorPoints { .. }, ["camera \"up\"", "amr-03", "floor_points"];
-        mount_robot_not_in_fleet: |file| file.cameras[2].mount.as_mut().unwrap().robot = "amr-99".into()
-            => Error::UnknownMountRobot { .. }, ["camera \"up\"", "\"amr-99\""];
+        mount_robot_empty: |file| file.cameras[2].mount.as_mut().unwrap().robot = " ".into()
+            => Error::EmptyRigField { field: "robot", .. }, ["camera \"up\" mount", "\"robot\""];
         mount_height_not_positive: |file| file.cameras[2].mount.as_mut().unwrap().height = 0.0
             => Error::NonPositiveSize { field: "height", .. }, ["camera \"up\" mount", "height = 0"];
         mount_without_camera_info: |file| file.cameras[2].camera_info = None
