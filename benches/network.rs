@@ -19,6 +19,8 @@
 //!   (camera frames) per second: divided by 30, the 30 fps cameras one
 //!   fuse node keeps up with.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -30,23 +32,12 @@ use nadir::pipeline::runner::{self, RunOptions};
 use nadir::pipeline::sink::{PoseFormat, PoseWriter};
 use nadir::pipeline::wire::{decode, encode, Observation, RecordReader, RecordWriter};
 use nadir::pipeline::{Pipeline, PipelineOptions};
-use nadir::sim::{simulate, Scene, SimModel, SimOptions};
 use nadir::stitching::rig::{Colour, RigFile};
 use zenoh::Wait as _;
 
 const SECONDS: f64 = 4.0;
 /// Metres between the copies of the default scene's floor (it is 6 m wide).
 const COPY_PITCH_M: f64 = 10.0;
-
-fn render_scene() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nadir-bench-network-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp folder");
-    let mut scene = Scene::default_scene();
-    scene.duration_s = SECONDS;
-    let model = SimModel::new(&scene, 1, Path::new("<default>")).expect("default scene");
-    simulate(&model, &SimOptions { calib_noise: true }, &dir, &|_| {}).expect("rendering");
-    dir
-}
 
 /// Every camera frame's observation of the scene, by frame set.
 fn record(dir: &Path) -> Vec<Vec<Observation>> {
@@ -326,7 +317,7 @@ fn fuse(c: &mut Criterion, dir: &Path, sets: &[Vec<Observation>]) {
 }
 
 fn network(c: &mut Criterion) {
-    let dir = render_scene();
+    let dir = common::render_default_scene("network", SECONDS);
     let sets = record(&dir);
     let busiest = sets.iter().flatten().max_by_key(|m| m.blobs.len()).expect("observations");
     loopback(c, busiest);

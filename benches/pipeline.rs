@@ -13,6 +13,8 @@
 //! nadir_run / decode_skipping is what detection, tracking and scheduling
 //! cost; nadir_run / decode_plain compares with a plain decoder.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -22,20 +24,9 @@ use nadir::pipeline::ingest::{decode_to_end, SourceOptions};
 use nadir::pipeline::runner::{self, RunOptions};
 use nadir::pipeline::sink::{PoseFormat, PoseWriter};
 use nadir::pipeline::{Pipeline, PipelineOptions};
-use nadir::sim::{simulate, Scene, SimModel, SimOptions};
 use nadir::stitching::rig::RigFile;
 
 const SECONDS: f64 = 4.0;
-
-fn render_scene() -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nadir-bench-pipeline-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp folder");
-    let mut scene = Scene::default_scene();
-    scene.duration_s = SECONDS;
-    let model = SimModel::new(&scene, 1, Path::new("<default>")).expect("default scene");
-    simulate(&model, &SimOptions { calib_noise: true }, &dir, &|_| {}).expect("rendering");
-    dir
-}
 
 /// A rig of `cameras` cameras cycling through the scene's four.
 fn rig_with(dir: &Path, cameras: usize) -> PathBuf {
@@ -59,7 +50,7 @@ fn sources(rig: &Path) -> Vec<(String, String)> {
 }
 
 fn pipeline(c: &mut Criterion) {
-    let dir = render_scene();
+    let dir = common::render_default_scene("pipeline", SECONDS);
     let frames_per_camera = (SECONDS * 30.0).round() as u64;
     let mut group = c.benchmark_group("end_to_end_720p");
     group.sample_size(10);

@@ -78,6 +78,38 @@ fn session(port: u16) -> zenoh::Session {
     open_session(&options).unwrap()
 }
 
+/// A `nadir fuse` of site "test" listening on a free port, with the
+/// configuration its edge nodes connect with.
+struct FuseNode {
+    child: Child,
+    port: u16,
+    edge_config: PathBuf,
+    poses: PathBuf,
+}
+
+impl FuseNode {
+    fn start(dir: &Path, rig: &Path, extra: &[&str]) -> Self {
+        let port = free_port();
+        let config = zenoh_config(dir, "fuse", Some(port), None, "");
+        let poses = dir.join("fused.jsonl");
+        let mut args = vec![
+            "fuse",
+            rig.to_str().unwrap(),
+            "--site",
+            "test",
+            "--out",
+            poses.to_str().unwrap(),
+            "-q",
+            "--zenoh-config",
+            config.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let child = spawn(&args);
+        let edge_config = zenoh_config(dir, "edge", None, Some(port), "");
+        Self { child, port, edge_config, poses }
+    }
+}
+
 #[test]
 fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     let (dir, rig) = example_copy("net-fuse");
@@ -85,23 +117,8 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     let single = dir.join("single.jsonl");
     nadir(&["run", rig_arg, "--out", single.to_str().unwrap(), "-q"]);
 
-    let port = free_port();
-    let fuse_config = zenoh_config(&dir, "fuse", Some(port), None, "");
-    let edge_config = zenoh_config(&dir, "edge", None, Some(port), "");
-    let fused = dir.join("fused.jsonl");
-    let fuse = spawn(&[
-        "fuse",
-        rig_arg,
-        "--site",
-        "test",
-        "--out",
-        fused.to_str().unwrap(),
-        "-q",
-        "--zenoh-config",
-        fuse_config.to_str().unwrap(),
-        "--stall-timeout-ms",
-        "2000",
-    ]);
+    let FuseNode { child: fuse, port, edge_config, poses: fused } =
+        FuseNode::start(&dir, &rig, &["--stall-timeout-ms", "2000"]);
     // Bad messages first: malformed, another format version, a camera not
     // in the rig. Each is counted and dropped; none stops the fuse node.
     let test = session(port);
@@ -193,21 +210,8 @@ fn camera_up(status: &Status, camera: &str) -> bool {
 fn an_edge_node_that_dies_is_reported_down_within_a_second_and_taken_back() {
     let (dir, rig) = example_copy("net-kill");
     let rig_arg = rig.to_str().unwrap();
-    let port = free_port();
-    let fuse_config = zenoh_config(&dir, "fuse", Some(port), None, "");
-    let edge_config = zenoh_config(&dir, "edge", None, Some(port), "");
-    let fused = dir.join("fused.jsonl");
-    let fuse = spawn(&[
-        "fuse",
-        rig_arg,
-        "--site",
-        "test",
-        "--out",
-        fused.to_str().unwrap(),
-        "-q",
-        "--zenoh-config",
-        fuse_config.to_str().unwrap(),
-    ]);
+    let FuseNode { child: fuse, port, edge_config, poses: fused } =
+        FuseNode::start(&dir, &rig, &[]);
     let edge = |camera: &str| {
         spawn(&[
             "edge",
@@ -372,6 +376,54 @@ fn only_subscribers_with_the_right_credentials_receive_the_poses() {
 }
 
 #[test]
+fn clients_of_a_router_receive_the_poses_through_it() {
+    // The router is a zenoh session of the test in router mode (as zenohd
+    // runs); nadir and the subscriber are its clients, as the README's
+    // router example configures them.
+    let (dir, rig) = example_copy("net-router");
+    let port = free_port();
+    let router = open_session(&NetOptions {
+        site: "test".into(),
+        config_file: None,
+        overrides: vec![
+            ("mode".into(), "\"router\"".into()),
+            ("scouting/multicast/enabled".into(), "false".into()),
+            ("listen/endpoints".into(), format!("[\"tcp/127.0.0.1:{port}\"]")),
+        ],
+    })
+    .unwrap();
+    let client = |name: &str| {
+        let config = zenoh_config(&dir, name, None, Some(port), "");
+        let text = std::fs::read_to_string(&config).unwrap();
+        std::fs::write(&config, text.replace("mode: \"peer\"", "mode: \"client\"")).unwrap();
+        config
+    };
+    let (publisher, subscriber) = (client("publisher"), client("subscriber"));
+    let run = spawn(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        dir.join("poses.jsonl").to_str().unwrap(),
+        "--publish",
+        "--site",
+        "test",
+        "--zenoh-config",
+        publisher.to_str().unwrap(),
+        "--realtime",
+        "--loop",
+        "-q",
+    ]);
+    let received = poses_received(&subscriber, 4.0);
+    let pid = run.id().to_string();
+    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let output = run.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(143), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(received.len() > 30, "{} lines through the router", received.len());
+    drop(router);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn the_python_example_prints_the_poses_of_a_publishing_run() {
     let venv = std::env::temp_dir().join("nadir-e2e-python-zenoh");
     let python = venv.join("bin/python");
@@ -398,6 +450,26 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
     let text =
         std::fs::read_to_string(&subscriber).unwrap().replace("mode: \"peer\"", "mode: \"client\"");
     std::fs::write(&subscriber, text).unwrap();
+    let run = spawn(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        dir.join("poses.jsonl").to_str().unwrap(),
+        "--publish",
+        "--site",
+        "test",
+        "--zenoh-config",
+        publisher.to_str().unwrap(),
+        "--realtime",
+        "--loop",
+        "-q",
+    ]);
+    // A client gives up if nothing listens yet: it starts once the run does.
+    let until = Instant::now() + Duration::from_secs(20);
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(Instant::now() < until, "the run never listened on {port}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/subscribe.py");
     let mut python = std::process::Command::new(python)
         .arg(script)
@@ -415,27 +487,15 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let run = spawn(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        dir.join("poses.jsonl").to_str().unwrap(),
-        "--publish",
-        "--site",
-        "test",
-        "--zenoh-config",
-        publisher.to_str().unwrap(),
-        "--realtime",
-        "--loop",
-        "-q",
-    ]);
     let stdout = python.stdout.take().unwrap();
     let printed: Vec<String> = BufReader::new(stdout).lines().map_while(Result::ok).collect();
+    let mut python_errors = String::new();
+    std::io::Read::read_to_string(&mut python.stderr.take().unwrap(), &mut python_errors).unwrap();
     let status = python.wait().unwrap();
     let pid = run.id().to_string();
     std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
     let _ = run.wait_with_output();
-    assert!(status.success(), "the python example failed: {printed:?}");
+    assert!(status.success(), "the python example failed: {printed:?}\n{python_errors}");
     assert_eq!(printed.len(), 20, "{printed:?}");
     assert!(printed.iter().all(|l| l.contains("amr-0")), "{printed:?}");
     std::fs::remove_dir_all(&dir).ok();
