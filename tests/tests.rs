@@ -12,3 +12,4 @@ mod mosaic;
 mod network;
 mod rtsp;
 mod sim;
+mod site;

@@ -7,6 +7,8 @@
 //! - [`engine`]: the synchronous [`Pipeline`] for embedding: push frames, pull poses.
 //! - [`runner`]: the threaded runner of `nadir run`: a thread per camera, bounded channels.
 //! - [`sink`]: pose lines to files or stdout (JSON lines, CSV).
+//! - [`site`]: the rig's optional `site` section (colour ranges, tracker,
+//!   calibration).
 //! - [`wire`]: the observation wire format (a camera frame's blob table),
 //!   for records and edge nodes.
 //! - `net` (feature `zenoh`): poses, status and observations on the
@@ -39,5 +41,6 @@ pub mod net;
 #[cfg(feature = "video")]
 pub mod runner;
 pub mod sink;
+pub mod site;
 pub mod video;
 pub mod wire;

@@ -25,12 +25,14 @@ pub struct Args {
     /// How camera_info's focal length and k1 are treated: map (refined with
     /// Gaussian priors of 0.5 % on f and 0.01 on k1), pose-only (taken as
     /// given), or free (unconstrained; overfits, for comparison only).
-    #[arg(long, value_enum, default_value_t = Refinement::Map)]
-    pub intrinsics: Refinement,
+    /// Default: the rig's site.calibration.refinement, else map.
+    #[arg(long, value_enum)]
+    pub intrinsics: Option<Refinement>,
     /// Assumed pixel noise of the floor points, px per axis: weighs the
-    /// image residuals against the priors.
-    #[arg(long, default_value_t = 1.0, value_name = "PX")]
-    pub pixel_noise_px: f64,
+    /// image residuals against the priors. Default: the rig's
+    /// site.calibration.pixel_noise_px, else 1.0.
+    #[arg(long, value_name = "PX")]
+    pub pixel_noise_px: Option<f64>,
     /// Print the table only; write no cache.
     #[arg(long)]
     pub dry_run: bool,
@@ -95,17 +97,27 @@ impl From<Refinement> for IntrinsicsRefinement {
     }
 }
 
+/// The fit options: the rig's site section's, then the flags given.
+pub fn fit_options(args: &Args) -> anyhow::Result<FitOptions> {
+    let mut options = nadir::pipeline::PipelineOptions::default();
+    nadir::pipeline::site::SiteConfig::load(&args.rig)?.apply(&mut options);
+    let mut fit = options.fit;
+    if let Some(refinement) = args.intrinsics {
+        fit.refinement = refinement.into();
+    }
+    if let Some(noise) = args.pixel_noise_px {
+        if !(noise > 0.0 && noise.is_finite()) {
+            anyhow::bail!("--pixel-noise-px must be positive, got {noise}");
+        }
+        fit.pixel_noise_px = noise;
+    }
+    Ok(fit)
+}
+
 /// Runs `nadir calibrate`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    if !(args.pixel_noise_px > 0.0 && args.pixel_noise_px.is_finite()) {
-        anyhow::bail!("--pixel-noise-px must be positive, got {}", args.pixel_noise_px);
-    }
     let rig = Rig::load(&args.rig)?;
-    let options = FitOptions {
-        refinement: args.intrinsics.into(),
-        pixel_noise_px: args.pixel_noise_px,
-        ..FitOptions::default()
-    };
+    let options = fit_options(&args)?;
     let reuse = if args.force { Reuse::Never } else { Reuse::IfFresh };
     let report = cache::calibrate_rig(&rig, &options, reuse);
     let table = render_table(&report);
@@ -278,7 +290,7 @@ mod tests {
     }
 
     fn args(rig: PathBuf) -> Args {
-        Args { rig, force: false, intrinsics: Refinement::Map, pixel_noise_px: 1.0, dry_run: false }
+        Args { rig, force: false, intrinsics: None, pixel_noise_px: None, dry_run: false }
     }
 
     #[test]

@@ -56,8 +56,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let calibration = calibrate::run(calibrate::Args {
         rig: rig.clone(),
         force: false,
-        intrinsics: calibrate::Refinement::Map,
-        pixel_noise_px: 1.0,
+        intrinsics: None,
+        pixel_noise_px: None,
         dry_run: false,
     })?;
     let poses = args.dir.join("poses.jsonl");

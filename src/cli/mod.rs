@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod calibrate;
+pub mod config;
 pub mod demo;
 pub mod mosaic;
 pub mod net;
@@ -45,6 +46,7 @@ pub struct Cli {
 pub enum Command {
     Sim(sim::Args),
     Calibrate(calibrate::Args),
+    Config(config::Args),
     Run(run::Args),
     Mosaic(mosaic::Args),
     Replay(replay::Args),
@@ -67,6 +69,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Sim(args) => sim::run(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Config(args) => config::run(args),
         Command::Run(args) => run::run(args),
         Command::Mosaic(args) => mosaic::run(args),
         Command::Replay(args) => replay::run(args),

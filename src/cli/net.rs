@@ -143,8 +143,8 @@ pub struct FuseArgs {
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
     /// As `nadir run --max-sigma`.
-    #[arg(long, default_value_t = 0.25, value_name = "METRES")]
-    pub max_sigma: f64,
+    #[arg(long, value_name = "METRES")]
+    pub max_sigma: Option<f64>,
     /// Longest wait for a camera's observation before a frame set goes on
     /// without it, ms (the network's jitter and the edge nodes' skew).
     #[arg(long, default_value_t = 500, value_name = "MS")]

@@ -7,7 +7,6 @@ use anyhow::Context as _;
 use nadir::pipeline::engine::{Pipeline, PipelineOptions};
 use nadir::pipeline::sink::{PoseWriter, SinkOptions};
 use nadir::pipeline::wire::{Observation, RecordReader};
-use nadir::tracking::TrackerConfig;
 
 /// Track again from observations recorded by `nadir run --record`.
 ///
@@ -31,19 +30,14 @@ pub struct Args {
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// As `nadir run --max-sigma`.
-    #[arg(long, default_value_t = 0.25, value_name = "METRES")]
-    pub max_sigma: f64,
+    #[arg(long, value_name = "METRES")]
+    pub max_sigma: Option<f64>,
 }
 
 /// Runs `nadir replay`.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    if !(args.max_sigma.is_finite() && args.max_sigma > 0.0) {
-        anyhow::bail!("--max-sigma must be a positive number of metres, got {}", args.max_sigma);
-    }
-    let options = PipelineOptions {
-        tracker: TrackerConfig { max_sigma_m: args.max_sigma, ..Default::default() },
-        ..Default::default()
-    };
+    let mut options = PipelineOptions::default();
+    super::run::site_options(&args.rig, args.max_sigma, &mut options)?;
     let mut pipeline = Pipeline::open(&args.rig, options)?;
     let mut reader = RecordReader::open(&args.record)?;
     let format = PoseWriter::format_for(args.out.as_ref());

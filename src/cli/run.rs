@@ -14,7 +14,6 @@ use nadir::pipeline::ingest::SourceOptions;
 use nadir::pipeline::mosaic::view::{MosaicSettings, WarpOn};
 use nadir::pipeline::runner::{self, CameraEnd, RunOptions, RunStats};
 use nadir::pipeline::sink::{PoseWriter, RotateLimit, SinkOptions};
-use nadir::tracking::TrackerConfig;
 use signal_hook::consts::{SIGINT, SIGTERM};
 
 /// Track every robot of a rig's cameras; write one pose line per robot per frame set.
@@ -76,8 +75,9 @@ pub struct Args {
     /// Lines whose sigma (1-sigma position uncertainty) is above this many
     /// metres are not written; their tracks go on and are written again
     /// once measured. A robot's controller must not act on a guess.
-    #[arg(long, default_value_t = 0.25, value_name = "METRES")]
-    pub max_sigma: f64,
+    /// Default: the rig's site.tracker.max_sigma_m, else 0.25.
+    #[arg(long, value_name = "METRES")]
+    pub max_sigma: Option<f64>,
     /// Detection backend: cpu (Rust, in each camera's thread), gpu (wgpu
     /// compute shaders, one batch per frame set), auto (a real GPU if there
     /// is one, else cpu: on lavapipe, Mesa's CPU Vulkan, the CPU backend is
@@ -302,15 +302,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
-    if !(args.max_sigma.is_finite() && args.max_sigma > 0.0) {
-        anyhow::bail!("--max-sigma must be a positive number of metres, got {}", args.max_sigma);
-    }
-    let options = PipelineOptions {
+    let mut options = PipelineOptions {
         accept_flagged_calibration: args.accept_flagged,
         backend: args.backend.into(),
-        tracker: TrackerConfig { max_sigma_m: args.max_sigma, ..Default::default() },
         ..Default::default()
     };
+    site_options(&args.rig, args.max_sigma, &mut options)?;
     let mut pipeline = Pipeline::open(&args.rig, options)?;
     if let Some(path) = &args.record {
         pipeline.record_to(nadir::pipeline::wire::RecordWriter::create(path)?);
@@ -416,6 +413,22 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         );
     }
     Ok((stats, args.out.clone(), signal))
+}
+
+/// Puts the rig's site section into `options`, then `--max-sigma` if given.
+pub fn site_options(
+    rig: &std::path::Path,
+    max_sigma: Option<f64>,
+    options: &mut PipelineOptions,
+) -> anyhow::Result<()> {
+    nadir::pipeline::site::SiteConfig::load(rig)?.apply(options);
+    if let Some(max_sigma) = max_sigma {
+        if !(max_sigma.is_finite() && max_sigma > 0.0) {
+            anyhow::bail!("--max-sigma must be a positive number of metres, got {max_sigma}");
+        }
+        options.tracker.max_sigma_m = max_sigma;
+    }
+    Ok(())
 }
 
 /// The status line of `--status-interval`: figures over the interval.

@@ -155,7 +155,7 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
             }
         })
         .collect();
-    RigFile { cameras, fleet, beacons: Vec::new(), fps: Some(model.scene.fps as f64) }
+    RigFile { cameras, fleet, beacons: Vec::new(), fps: Some(model.scene.fps as f64), site: None }
 }
 
 fn round_to(x: f64, decimals: i32) -> f64 {

@@ -103,6 +103,10 @@ pub struct RigFile {
     /// Frame rate of a recorded scene; informational only.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fps: Option<f64>,
+    /// The site's own settings (colour ranges, tracker, calibration), as
+    /// written; `nadir_pipeline::site` reads and checks them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub site: Option<serde_json::Value>,
 }
 
 /// One `cameras[]` entry.

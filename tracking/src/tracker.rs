@@ -101,7 +101,9 @@ impl Default for TrackerConfig {
 }
 
 impl TrackerConfig {
-    fn check(&self) -> Result<(), Error> {
+    /// Checks every setting (finite, positive or non-negative as each
+    /// needs); the error names the field.
+    pub fn check(&self) -> Result<(), Error> {
         let fields = [
             ("coast_s", self.coast_s, true),
             ("centroid_sigma_px", self.centroid_sigma_px, false),

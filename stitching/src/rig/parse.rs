@@ -231,8 +231,13 @@ fn from_tree<V: Tree>(tree: &V, rig: &Path) -> Result<RigFile, Error> {
         None => Vec::new(),
     };
 
-    let mut file =
-        RigFile { cameras: Vec::new(), fleet: Vec::new(), beacons: Vec::new(), fps: None };
+    let mut file = RigFile {
+        cameras: Vec::new(),
+        fleet: Vec::new(),
+        beacons: Vec::new(),
+        fps: None,
+        site: None,
+    };
     for (entry, camera) in cameras {
         checker.entry(camera, CAMERA_FIELDS, &entry)?;
         file.cameras.push(checker.decode::<CameraEntry, V>(camera, &entry)?);
@@ -248,6 +253,13 @@ fn from_tree<V: Tree>(tree: &V, rig: &Path) -> Result<RigFile, Error> {
     // rig.md: other top-level keys, the frame rate among them, are ignored;
     // so an fps that is not a number is ignored too rather than an error.
     file.fps = tree.field("fps").and_then(|fps| fps.decode::<f64>().ok());
+    // The site section is read as it is written; nadir_pipeline::site checks it.
+    if let Some(site) = tree.field("site") {
+        file.site = Some(
+            site.decode::<serde_json::Value>()
+                .map_err(|reason| checker.field_error(TOP_LEVEL, "site", reason))?,
+        );
+    }
     Ok(file)
 }
 

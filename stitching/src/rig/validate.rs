@@ -456,6 +456,7 @@ mod tests {
             fleet: vec![strip("amr-01", "RGB"), strip("amr-02", "CM"), rings("amr-03", "RGR")],
             beacons: vec![BeaconEntry { code: "YBY".into(), x: 1.0, y: 2.0, z: 3.0, r: 0.1 }],
             fps: None,
+            site: None,
         }
     }
 
