@@ -119,8 +119,9 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
 
     let FuseNode { child: fuse, port, edge_config, poses: fused } =
         FuseNode::start(&dir, &rig, &["--stall-timeout-ms", "2000"]);
-    // Bad messages first: malformed, another format version, a camera not
-    // in the rig. Each is counted and dropped; none stops the fuse node.
+    // Bad messages first: malformed, another format version, another
+    // camera on cam0's key, a grid that does not cover the image. Each is
+    // counted and dropped; none stops the fuse node.
     let test = session(port);
     let cam0 = test.declare_publisher("nadir/test/obs/cam0").wait().unwrap();
     let until = Instant::now() + Duration::from_secs(20);
@@ -139,7 +140,10 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     let mut other_version = Observation::of_table(&table, "cam0", (320, 240), 0, 0, 0.0);
     other_version.version = 99;
     let stranger = Observation::of_table(&table, "cam9", (320, 240), 0, 0, 0.0);
-    for payload in [b"not a message".to_vec(), encode(&other_version), encode(&stranger)] {
+    let mut impossible = Observation::of_table(&table, "cam0", (320, 240), 0, 0, 0.0);
+    impossible.grid_cells = (16, 12);
+    let bad = [b"not a message".to_vec(), encode(&other_version), encode(&stranger)];
+    for payload in bad.into_iter().chain([encode(&impossible)]) {
         cam0.put(payload).wait().unwrap();
     }
     let edge_args = |camera: &'static str| {
@@ -162,7 +166,7 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
         assert!(stderr.contains("published 30 observations"), "{stderr}");
     }
     let stderr = finish(fuse, "fuse");
-    assert!(stderr.contains("3 dropped as malformed"), "{stderr}");
+    assert!(stderr.contains("4 dropped as malformed"), "{stderr}");
     let (single, fused) = (lines(&single), lines(&fused));
     assert_eq!(single.len(), fused.len(), "{stderr}");
     for (a, b) in single.iter().zip(&fused) {

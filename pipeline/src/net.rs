@@ -35,6 +35,7 @@ use nadir_tracking::PoseLine;
 use serde::{Deserialize, Serialize};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
@@ -94,12 +95,19 @@ pub fn open_session(options: &NetOptions) -> Result<Session, Error> {
 }
 
 /// A key chunk for `text`: characters zenoh reserves (`/ * $ # ?` and
-/// blanks) become `_`.
+/// blanks) become `_`, and so does a leading `@` (a verbatim chunk, which
+/// wildcards never match).
 fn chunk(text: &str) -> String {
     text.chars()
-        .map(
-            |c| if matches!(c, '/' | '*' | '$' | '#' | '?') || c.is_whitespace() { '_' } else { c },
-        )
+        .enumerate()
+        .map(|(i, c)| {
+            let reserved = matches!(c, '/' | '*' | '$' | '#' | '?') || (i == 0 && c == '@');
+            if reserved || c.is_whitespace() {
+                '_'
+            } else {
+                c
+            }
+        })
         .collect()
 }
 
@@ -192,12 +200,16 @@ impl PosePublisher {
 
     fn put(&mut self, line: &PoseLine) -> Result<(), zenoh::Error> {
         let key = self.keys.pose(line);
+        self.buffer.clear();
+        serde_json::to_writer(&mut self.buffer, line)?;
+        if line.id.is_none() {
+            // Id-less tracks come and go for ever: no publisher kept for each.
+            return self.session.put(key, self.buffer.as_slice()).wait();
+        }
         if !self.publishers.contains_key(&key) {
             let publisher = self.session.declare_publisher(key.clone()).wait()?;
             self.publishers.insert(key.clone(), publisher);
         }
-        self.buffer.clear();
-        serde_json::to_writer(&mut self.buffer, line)?;
         self.publishers[&key].put(self.buffer.as_slice()).wait()
     }
 }
@@ -268,7 +280,9 @@ impl ObservationPublisher {
             CameraEnd::EndOfStream | CameraEnd::Stopped => "end of stream".to_string(),
         };
         let key = Keys::new(site).end(camera);
-        if let Err(e) = session.put(key.clone(), notice).wait() {
+        // Blocking, not dropped under congestion: the fuse node waits for it.
+        let put = session.put(key.clone(), notice).congestion_control(CongestionControl::Block);
+        if let Err(e) = put.wait() {
             tracing::warn!("announcing the end of camera {camera:?} on {key}: {e}");
         }
     }
@@ -329,7 +343,7 @@ pub struct Status {
     /// Per camera, rig order.
     pub cameras: Vec<CameraStatus>,
     /// Observation messages dropped as malformed, of another format
-    /// version or of an unknown camera (fuse node).
+    /// version, of another camera than their key, or impossible (fuse node).
     pub bad_messages: u64,
 }
 
@@ -529,7 +543,8 @@ impl Board {
     }
 }
 
-/// A fuse node's way in: subscribes to each rig camera's observations,
+/// A fuse node's way in: subscribes to each rig camera's observations
+/// (so other zones' cameras never arrive),
 /// and to the end notices and liveliness of the site's cameras, and hands
 /// each camera's tables to its [`RemoteFeed`]. Malformed messages,
 /// messages of another format version, of another camera than their key's
@@ -547,7 +562,8 @@ pub struct FuseCounters {
     pub messages: AtomicU64,
     /// Their bytes.
     pub bytes: AtomicU64,
-    /// Messages dropped (malformed, another version, an unknown camera).
+    /// Messages dropped (malformed, another version, another camera than
+    /// their key's, another image size, an impossible table).
     pub bad: AtomicU64,
     /// Messages missing by their sequence numbers (lost, or dropped on
     /// the way under congestion).
@@ -576,9 +592,18 @@ impl FuseInput {
     ) -> Result<Self, Error> {
         let keys = Keys::new(site);
         let counters = Arc::new(FuseCounters::default());
-        let by_name: Arc<HashMap<String, (usize, FuseCamera)>> = Arc::new(
-            cameras.into_iter().enumerate().map(|(i, c)| (chunk(&c.name), (i, c))).collect(),
-        );
+        let mut by_name: HashMap<String, (usize, FuseCamera)> = HashMap::new();
+        for (index, camera) in cameras.into_iter().enumerate() {
+            let key = chunk(&camera.name);
+            if let Some((_, other)) = by_name.get(&key) {
+                return Err(Error::Setup(format!(
+                    "cameras {:?} and {:?} have one key chunk, {key:?}: rename one",
+                    other.name, camera.name
+                )));
+            }
+            by_name.insert(key, (index, camera));
+        }
+        let by_name = Arc::new(by_name);
         let logged = Arc::new(Mutex::new(Vec::<String>::new()));
         let mut subscribers = Vec::new();
 
@@ -621,8 +646,11 @@ impl FuseInput {
                             camera.image_size
                         ));
                     }
-                    let last = last_sequence.swap(message.sequence, Ordering::Relaxed);
-                    if last != u64::MAX && message.sequence > last + 1 {
+                    let last = last_sequence.load(Ordering::Relaxed);
+                    if last == u64::MAX || message.sequence > last {
+                        last_sequence.store(message.sequence, Ordering::Relaxed);
+                    }
+                    if last != u64::MAX && message.sequence > last.saturating_add(1) {
                         count.gaps.fetch_add(message.sequence - last - 1, Ordering::Relaxed);
                     }
                     let mut table = message.to_table();
@@ -762,6 +790,7 @@ mod tests {
         assert_eq!(keys.observations("*"), "nadir/lab/obs/*");
         assert_eq!(keys.alive("a/b*c"), "nadir/lab/alive/a_b_c");
         assert_eq!(keys.camera_of("nadir/lab/end/cam1"), "cam1");
+        assert_eq!(keys.alive("@cam"), "nadir/lab/alive/_cam");
         assert!(check_site("hall-2.east").is_ok());
         let err = check_site("a/b").unwrap_err().to_string();
         assert!(err.contains("\"a/b\""), "{err}");

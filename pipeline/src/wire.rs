@@ -135,10 +135,34 @@ pub fn decode(bytes: &[u8]) -> Result<Observation, String> {
     }
     let message: Observation =
         postcard::from_bytes(bytes).map_err(|e| format!("a malformed observation: {e}"))?;
-    if !(message.capture_t_s.is_finite() && message.set_t_s.is_finite()) {
-        return Err("an observation with a time that is not finite".into());
-    }
+    message.check()?;
     Ok(message)
+}
+
+impl Observation {
+    /// Whether the message could come from a camera: finite times, a
+    /// plausible frame rate, a grid that covers its image, blobs inside it
+    /// (a table the tracker would refuse, and stop for, never gets in).
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.capture_t_s.is_finite() && self.set_t_s.is_finite()) {
+            return Err("an observation with a time that is not finite".into());
+        }
+        let rate = self.frame_rate_hz;
+        if !(rate == 0.0 || (1.0..=1000.0).contains(&rate)) {
+            return Err(format!("a frame rate of {rate} Hz (0, or 1 to 1000)"));
+        }
+        let table = self.to_table();
+        table.check()?;
+        let (width, height) = self.image_size;
+        let cell = self.cell_size_px;
+        if (width.div_ceil(cell), height.div_ceil(cell)) != self.grid_cells {
+            return Err(format!(
+                "a grid of {}x{} cells of {cell} px for a {width}x{height} image",
+                self.grid_cells.0, self.grid_cells.1
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Writes a record file: the header, then each message after its length
@@ -331,6 +355,29 @@ mod tests {
             let mut bad = good.clone();
             bad[i] ^= 0xa5;
             let _ = decode(&bad);
+        }
+    }
+
+    #[test]
+    fn impossible_tables_and_rates_are_refused_at_decoding() {
+        let good = message(3);
+        assert_eq!(good.check(), Ok(()));
+        let mut outside = good.clone();
+        outside.blobs[0].bbox.max_i = 700; // the grid is 640 cells wide
+        let mut grid = good.clone();
+        grid.grid_cells = (100, 100);
+        let mut rate = good.clone();
+        rate.frame_rate_hz = f32::INFINITY;
+        let mut empty = good.clone();
+        empty.blobs[1].m00 = 0;
+        for (bad, says) in [
+            (outside, "blob 0"),
+            (grid, "grid of 100x100"),
+            (rate, "frame rate"),
+            (empty, "blob 1"),
+        ] {
+            let err = decode(&encode(&bad)).unwrap_err();
+            assert!(err.contains(says), "{err}");
         }
     }
 

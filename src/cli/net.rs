@@ -62,9 +62,9 @@ pub enum Node {
 /// Clocks: frame sets are assembled by the capture times of the edge
 /// nodes' cameras, so they must share a clock. Files recorded on a common
 /// clock share their PTS (--clock stream); live cameras (and files played
-/// --realtime as if live) are stamped with UNIX time (--clock wall: keep the
-/// machines' clocks in step with NTP or PTP). auto: wall if a camera is
-/// live, else stream.
+/// --realtime as if live, with --clock wall) are stamped with UNIX time
+/// (keep the machines' clocks in step with NTP or PTP). auto: wall if a
+/// camera of this node is live, else stream.
 #[derive(Debug, clap::Args)]
 #[command(verbatim_doc_comment)]
 pub struct EdgeArgs {
@@ -114,14 +114,16 @@ pub enum Clock {
 ///
 ///   nadir fuse rig.json --out poses.jsonl
 ///
-/// Subscribes to nadir/<site>/obs/* and assembles frame sets by the
+/// Subscribes to nadir/<site>/obs/<camera> for each camera of its rig (a
+/// fuse node of one zone of a site hears only that zone's cameras) and assembles frame sets by the
 /// cameras' capture times, as `nadir run` does with its own cameras; the
 /// poses go to --out (or stdout) and to nadir/<site>/pose/<id>, the status
 /// to nadir/<site>/status once a second. A camera whose edge node vanishes
 /// (its liveliness token goes) is reported down at once, and frame sets go
 /// on without it after --stall-timeout-ms; when its node comes back it is
 /// taken in again. Messages that do not decode, are of another format
-/// version or name a camera not in the rig are counted and dropped.
+/// version, name another camera than their key or hold an impossible
+/// table are counted and dropped.
 ///
 /// It starts once every camera has sent its first observation (or after
 /// --startup-wait), and ends when every camera's stream has ended (their
@@ -207,8 +209,8 @@ pub fn edge(args: EdgeArgs) -> anyhow::Result<ExitCode> {
 
 /// Runs `nadir fuse`.
 pub fn fuse(args: FuseArgs) -> anyhow::Result<ExitCode> {
-    if !(args.startup_wait.is_finite() && args.startup_wait >= 0.0) {
-        anyhow::bail!("--startup-wait must be a number of seconds, got {}", args.startup_wait);
+    if !(0.0..=86_400.0).contains(&args.startup_wait) {
+        anyhow::bail!("--startup-wait must be 0 to 86400 seconds, got {}", args.startup_wait);
     }
     let mut run = run_cli::Args::defaults(&args.rig);
     run.out = args.out.clone();
@@ -538,7 +540,10 @@ mod with_zenoh {
             signal_hook::flag::register(number, stop.clone())
                 .context("installing the signal handlers")?;
         }
-        let until = args.timeout.map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+        if let Some(seconds) = args.timeout.filter(|s| !(0.0..=1e7).contains(s)) {
+            anyhow::bail!("--timeout must be 0 to 1e7 seconds, got {seconds}");
+        }
+        let until = args.timeout.map(|s| Instant::now() + Duration::from_secs_f64(s));
         let mut printed = 0u64;
         let mut out = std::io::stdout().lock();
         while !stop.load(Ordering::Relaxed)

@@ -376,7 +376,14 @@ impl RemoteFeed {
     /// The camera's stream has ended (`EndOfStream`) or failed: the run
     /// goes on without it, and ends once every camera has.
     pub fn end(&self, end: CameraEnd) {
-        let _ = self.sender.send_timeout(CameraMessage::End(end), Duration::from_secs(1));
+        // Never blocks the caller (a network callback): a full queue gives
+        // up its oldest table for it.
+        camera::send_dropping_oldest(
+            &self.sender,
+            &self.oldest,
+            CameraMessage::End(end),
+            &self.dropped,
+        );
     }
 
     /// Tables dropped so far because tracking fell behind.
@@ -521,6 +528,8 @@ fn drive(
         assembler,
         stalled: vec![false; names.len()],
         period_known: timing.period_known,
+        learned_fps: vec![false; names.len()],
+        fastest_fps: None,
         writer: SetWriter {
             sink,
             drop_counters: cameras.drop_counters.clone(),
@@ -743,6 +752,10 @@ struct Coordinator<'a, P: FnMut(Progress<'_>)> {
     assembler: FrameSetAssembler<Arrival>,
     stalled: Vec<bool>,
     period_known: bool,
+    /// Per live or remote camera: whether its posted rate was taken.
+    learned_fps: Vec<bool>,
+    /// The fastest rate posted so far.
+    fastest_fps: Option<f64>,
     writer: SetWriter<'a, P>,
     cameras: &'a mut CameraThreads,
     options: &'a RunOptions,
@@ -795,6 +808,15 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
     /// ended is stuck where FFmpeg cannot break off: the run ends without it.
     fn leave_stuck_cameras(&mut self) {
         let stopped = self.stop.load(Ordering::Relaxed);
+        if stopped && self.cameras.handles.is_empty() {
+            // Remote cameras never end by themselves, and their queues may
+            // never empty under load: a stop ends them at once (what their
+            // queues still hold is dropped).
+            for receiver in &mut self.cameras.receivers {
+                *receiver = None;
+            }
+            return;
+        }
         if stopped && self.stopping.get_or_insert_with(Instant::now).elapsed() >= CAMERA_STOP_GRACE
         {
             for receiver in &mut self.cameras.receivers {
@@ -849,22 +871,28 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
         }
     }
 
-    /// The frame period: the files' declared rate, else the first live
-    /// camera's once it has connected (30 fps until then).
+    /// The frame periods of live and remote cameras, as each posts its
+    /// declared rate: its own period, and the nominal one the fastest's
+    /// (30 fps until one posts). Files' are known from the start.
     fn learn_live_period(&mut self, pipeline: &mut Pipeline) {
         if self.period_known {
             return;
         }
-        let fps = self
-            .cameras
-            .live_fps
-            .iter()
-            .map(|f| f64::from_bits(f.load(Ordering::Relaxed)))
-            .find(|&f| f > 0.0);
-        if let Some(fps) = fps {
-            self.period_known = true;
-            self.assembler.set_period(1.0 / fps);
-            pipeline.set_frame_period(1.0 / fps);
+        for (camera, slot) in self.cameras.live_fps.iter().enumerate() {
+            if self.learned_fps[camera] {
+                continue;
+            }
+            let fps = f64::from_bits(slot.load(Ordering::Relaxed));
+            if fps > 0.0 {
+                self.learned_fps[camera] = true;
+                self.assembler.set_camera_period(camera, 1.0 / fps);
+                pipeline.set_camera_frame_period(camera, 1.0 / fps);
+                if self.fastest_fps.is_none_or(|fastest| fps > fastest) {
+                    self.fastest_fps = Some(fps);
+                    self.assembler.set_period(1.0 / fps);
+                    pipeline.set_frame_period(1.0 / fps);
+                }
+            }
         }
     }
 
