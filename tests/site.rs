@@ -47,6 +47,16 @@ fn a_narrower_colour_range_in_the_site_section_loses_the_robot_that_wears_it() {
     nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "-q"]);
     assert_eq!(ids(&poses), ["amr-02"]);
     std::fs::remove_dir_all(&dir).ok();
+    // The decoder's tolerances: tags must be 1.6 times their area, and
+    // none is read.
+    let (dir, rig) = example_with_site(
+        "site-decoder",
+        serde_json::json!({"decoder": {"tag_area_ratio_min": 1.6}}),
+    );
+    let poses = dir.join("poses.jsonl");
+    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "-q"]);
+    assert!(ids(&poses).is_empty(), "{:?}", ids(&poses));
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -5,6 +5,8 @@
 //! hue_tolerance_deg = 20.0  # any of hue_deg, hue_tolerance_deg, min_saturation, min_value
 //! [site.tracker]            # any field of nadir_tracking::TrackerConfig
 //! coast_s = 3.0
+//! [site.decoder]            # the strip decoder's tolerances (nadir_tracking::DecoderTolerances)
+//! pitch_tolerance = 0.3
 //! [site.calibration]        # refinement, pixel_noise_px, focal_prior_sigma_ratio, k1_prior_sigma
 //! pixel_noise_px = 2.0
 //! ```
@@ -29,7 +31,7 @@ use std::path::Path;
 
 use nadir_stitching::calibration::{FitOptions, IntrinsicsRefinement};
 use nadir_stitching::rig::{Colour, RigFile};
-use nadir_tracking::TrackerConfig;
+use nadir_tracking::{DecoderTolerances, TrackerConfig};
 use serde::Deserialize;
 use serde_json::Value;
 
@@ -44,6 +46,7 @@ pub struct SiteConfig {
     /// Per colour, its range (defaults where the section says nothing).
     colours: Option<Vec<HsvRange>>,
     tracker: Option<TrackerConfig>,
+    decoder: Option<DecoderTolerances>,
     fit: Option<FitOptions>,
 }
 
@@ -130,11 +133,12 @@ impl SiteConfig {
                 "colours" => config.colours = Some(colours(value, &fail)?),
                 "tracker" => config.tracker = Some(tracker(value, &fail)?),
                 "calibration" => config.fit = Some(calibration(value, &fail)?),
+                "decoder" => config.decoder = Some(decoder(value, &fail)?),
                 other => {
                     return Err(fail(
                         "site",
                         format!(
-                            "unknown key {other:?} (known keys: colours, tracker, calibration)"
+                            "unknown key {other:?} (known keys: colours, tracker, decoder, calibration)"
                         ),
                     ))
                 }
@@ -150,6 +154,9 @@ impl SiteConfig {
         }
         if let Some(tracker) = &self.tracker {
             options.tracker = tracker.clone();
+        }
+        if let Some(decoder) = self.decoder {
+            options.tracker.decoder = decoder;
         }
         if let Some(fit) = self.fit {
             options.fit = fit;
@@ -226,6 +233,29 @@ fn tracker(value: &Value, fail: Fail<'_>) -> Result<TrackerConfig, Error> {
     Ok(config)
 }
 
+fn decoder(value: &Value, fail: Fail<'_>) -> Result<DecoderTolerances, Error> {
+    let Value::Object(entries) = value else {
+        return Err(fail("site.decoder", "must be a table of settings".into()));
+    };
+    let mut tolerances = DecoderTolerances::default();
+    for (name, value) in entries {
+        let mut fields = tolerances.fields_mut();
+        let known: Vec<&str> = fields.iter().map(|(n, _)| *n).collect();
+        let Some((_, slot)) = fields.iter_mut().find(|(n, _)| n == name) else {
+            return Err(fail(
+                "site.decoder",
+                format!("unknown key {name:?} (known keys: {})", known.join(", ")),
+            ));
+        };
+        let Some(number) = value.as_f64() else {
+            return Err(fail(&format!("site.decoder.{name}"), format!("{value} is not a number")));
+        };
+        **slot = number;
+    }
+    tolerances.check().map_err(|(field, reason)| fail(&format!("site.decoder.{field}"), reason))?;
+    Ok(tolerances)
+}
+
 fn calibration(value: &Value, fail: Fail<'_>) -> Result<FitOptions, Error> {
     let entry: CalibrationEntry = serde_json::from_value(value.clone())
         .map_err(|e| fail("site.calibration", e.to_string()))?;
@@ -289,6 +319,15 @@ pub fn defaults_toml() -> String {
     for (name, meaning, field) in TRACKER_FIELDS {
         out.push_str(&format!("{name} = {:?}  # {meaning}\n", *field(&mut tracker)));
     }
+    out.push_str(
+        "\n# The strip decoder's tolerances: how far a blob may be from a perfect tag\n\
+         # (area relative to s^2 on the marker's plane, aspect, squareness, fill of its\n\
+         # bounding box) and neighbouring tags from the pitch (relative error).\n[site.decoder]\n",
+    );
+    let mut decoder = DecoderTolerances::default();
+    for (name, value) in decoder.fields_mut() {
+        out.push_str(&format!("{name} = {value:?}\n"));
+    }
     let fit = FitOptions::default();
     out.push_str(&format!(
         "\n# Calibration: how each camera is fitted to its floor points (a change refits).\n[site.calibration]\n\
@@ -318,6 +357,7 @@ mod tests {
             "colours": {"red": {"hue_tolerance_deg": 10.0}},
             "tracker": {"coast_s": 5.0},
             "calibration": {"refinement": "pose-only", "pixel_noise_px": 2.0},
+            "decoder": {"pitch_tolerance": 0.1},
         }))
         .unwrap();
         let mut options = PipelineOptions::default();
@@ -325,7 +365,8 @@ mod tests {
         let ranges = options.colours.as_ref().unwrap().ranges();
         assert_eq!(ranges[0].hue_tolerance_deg, 10.0);
         assert_eq!(ranges[1], HsvRange::default_for(Colour::Yellow));
-        assert_eq!(options.tracker, TrackerConfig { coast_s: 5.0, ..Default::default() });
+        let decoder = DecoderTolerances { pitch_tolerance: 0.1, ..Default::default() };
+        assert_eq!(options.tracker, TrackerConfig { coast_s: 5.0, decoder, ..Default::default() });
         assert_eq!(options.fit.refinement, IntrinsicsRefinement::PoseOnly);
         assert_eq!(options.fit.pixel_noise_px, 2.0);
         assert_eq!(site(Value::Null).unwrap_err(), "rig.json: site: must be a table of sections");
@@ -368,6 +409,14 @@ mod tests {
             (
                 serde_json::json!({"calibration": {"noise": 1}}),
                 ["site.calibration", "`noise`", "pixel_noise_px"],
+            ),
+            (
+                serde_json::json!({"decoder": {"pitch": 0.1}}),
+                ["site.decoder", "\"pitch\"", "pitch_tolerance"],
+            ),
+            (
+                serde_json::json!({"decoder": {"tag_min_fill": 1.5}}),
+                ["site.decoder.tag_min_fill", "at most 1", "rig.json"],
             ),
         ] {
             let err = site(json.clone()).unwrap_err();

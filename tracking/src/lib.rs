@@ -80,4 +80,5 @@ pub use error::Error;
 pub use kalman::wrap_angle;
 pub use pose::PoseLine;
 pub use rig_view::{CameraMount, CameraView, RigView};
+pub use strip::DecoderTolerances;
 pub use tracker::{FrameSet, Tracker, TrackerConfig, MAX_CAPTURE_LEAD_S};

@@ -4,11 +4,11 @@
 //! 1. Candidate tags: blobs of a colour the group uses whose area, carried
 //!    onto the plane z = h, is near s^2, whose second moments are those of
 //!    a square (aspect near 1, `squareness` near 1), that fill at least
-//!    [`MIN_FILL`] of their bounding box and that do not touch the image
+//!    [`DecoderTolerances::tag_min_fill`] of their bounding box and that do not touch the image
 //!    border (a cut tag has a wrong centroid). Tape lanes fail on aspect
 //!    and area; clutter on shape.
 //! 2. Neighbours: candidate pairs of different colours whose centres are
-//!    the pitch p apart, within [`PITCH_TOLERANCE`].
+//!    the pitch p apart, within [`DecoderTolerances::pitch_tolerance`].
 //! 3. Chains of N collinear neighbours at an even pitch, for each N the
 //!    group's codes have, looked up in the fleet in both directions.
 //! 4. A chain is accepted only when nothing makes it ambiguous:
@@ -34,17 +34,92 @@ use crate::fleet::StripGroup;
 use crate::observe::FloorBlob;
 use crate::CeilingCamera;
 
-/// Accepted tag area on the plane, relative to s^2 (quantisation of small
-/// tags at chroma resolution is coarse).
-pub(crate) const AREA_RATIO: (f64, f64) = (0.5, 1.7);
-/// Largest accepted sqrt(eigenvalue ratio) of a tag.
-pub(crate) const MAX_ASPECT: f64 = 1.6;
-/// Accepted squareness of a tag (1 for a square).
-pub(crate) const SQUARENESS: (f64, f64) = (0.75, 1.3);
-/// Least fraction of its bounding box a tag fills (0.5 for a square at 45 degrees).
-pub(crate) const MIN_FILL: f64 = 0.4;
-/// Accepted relative error of the pitch between neighbours.
-pub(crate) const PITCH_TOLERANCE: f64 = 0.25;
+/// How far a blob may be from a perfect tag, and neighbouring tags from
+/// the pitch, for the strip decoder to read them (a site's `decoder`
+/// settings). Looser reads more of a poorly lit or blurred floor and risks
+/// clutter read as tags; tighter the reverse.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DecoderTolerances {
+    /// Least tag area on the marker's plane, relative to s^2 (quantisation
+    /// of small tags at chroma resolution is coarse).
+    pub tag_area_ratio_min: f64,
+    /// Largest tag area, relative to s^2.
+    pub tag_area_ratio_max: f64,
+    /// Largest sqrt(eigenvalue ratio) of a tag's second moments.
+    pub tag_max_aspect: f64,
+    /// Least squareness of a tag (1 for a square).
+    pub tag_squareness_min: f64,
+    /// Largest squareness.
+    pub tag_squareness_max: f64,
+    /// Least fraction of its bounding box a tag fills (0.5 for a square at
+    /// 45 degrees).
+    pub tag_min_fill: f64,
+    /// Accepted relative error of the pitch between neighbouring tags.
+    pub pitch_tolerance: f64,
+}
+
+impl Default for DecoderTolerances {
+    fn default() -> Self {
+        Self {
+            tag_area_ratio_min: 0.5,
+            tag_area_ratio_max: 1.7,
+            tag_max_aspect: 1.6,
+            tag_squareness_min: 0.75,
+            tag_squareness_max: 1.3,
+            tag_min_fill: 0.4,
+            pitch_tolerance: 0.25,
+        }
+    }
+}
+
+impl DecoderTolerances {
+    /// The settings by name, for checks and configuration files.
+    pub fn fields_mut(&mut self) -> [(&'static str, &mut f64); 7] {
+        [
+            ("tag_area_ratio_min", &mut self.tag_area_ratio_min),
+            ("tag_area_ratio_max", &mut self.tag_area_ratio_max),
+            ("tag_max_aspect", &mut self.tag_max_aspect),
+            ("tag_squareness_min", &mut self.tag_squareness_min),
+            ("tag_squareness_max", &mut self.tag_squareness_max),
+            ("tag_min_fill", &mut self.tag_min_fill),
+            ("pitch_tolerance", &mut self.pitch_tolerance),
+        ]
+    }
+
+    /// Checks the settings: positive and finite, each minimum at most its
+    /// maximum, the fill at most 1, the aspect at least 1, the pitch
+    /// tolerance below 1. The error names the field.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        let mut copy = *self;
+        for (field, value) in copy.fields_mut() {
+            if !(value.is_finite() && *value > 0.0) {
+                return Err((field, format!("{value} is not a finite value > 0")));
+            }
+        }
+        let rules = [
+            (
+                "tag_area_ratio_max",
+                self.tag_area_ratio_min <= self.tag_area_ratio_max,
+                "at least tag_area_ratio_min",
+            ),
+            (
+                "tag_squareness_max",
+                self.tag_squareness_min <= self.tag_squareness_max,
+                "at least tag_squareness_min",
+            ),
+            ("tag_min_fill", self.tag_min_fill <= 1.0, "at most 1"),
+            ("tag_max_aspect", self.tag_max_aspect >= 1.0, "at least 1"),
+            ("pitch_tolerance", self.pitch_tolerance < 1.0, "below 1"),
+        ];
+        for (field, holds, need) in rules {
+            if !holds {
+                return Err((field, format!("must be {need}")));
+            }
+        }
+        Ok(())
+    }
+}
 /// Largest bend between successive steps of a chain, radians.
 const MAX_BEND_RAD: f64 = 0.35;
 /// A candidate this close (fraction of p) to a chain's extension continues it.
@@ -77,19 +152,27 @@ pub(crate) fn is_tag(
     index: usize,
     floor: &FloorBlob,
     group: &StripGroup,
+    tolerances: &DecoderTolerances,
 ) -> bool {
-    group.uses(table.blobs[index].class) && is_tag_shaped(table, index, floor, group)
+    group.uses(table.blobs[index].class) && is_tag_shaped(table, index, floor, group, tolerances)
 }
 
 /// Whether a blob has a whole tag's size and shape, whatever its colour.
-fn is_tag_shaped(table: &BlobTable, index: usize, floor: &FloorBlob, group: &StripGroup) -> bool {
+fn is_tag_shaped(
+    table: &BlobTable,
+    index: usize,
+    floor: &FloorBlob,
+    group: &StripGroup,
+    tolerances: &DecoderTolerances,
+) -> bool {
+    let t = tolerances;
     let blob = &table.blobs[index];
     let area_ratio = floor.area_m2 / (group.side_m * group.side_m);
     let squareness = floor.squareness();
-    (AREA_RATIO.0..=AREA_RATIO.1).contains(&area_ratio)
-        && floor.aspect() <= MAX_ASPECT
-        && (SQUARENESS.0..=SQUARENESS.1).contains(&squareness)
-        && blob.fill_ratio() >= MIN_FILL
+    (t.tag_area_ratio_min..=t.tag_area_ratio_max).contains(&area_ratio)
+        && floor.aspect() <= t.tag_max_aspect
+        && (t.tag_squareness_min..=t.tag_squareness_max).contains(&squareness)
+        && blob.fill_ratio() >= t.tag_min_fill
         && !blob.touches_border(table.width_cells, table.height_cells)
 }
 
@@ -109,6 +192,7 @@ pub(crate) fn decode_strips(
     group: &StripGroup,
     floor: &[Option<FloorBlob>],
     taken: &[bool],
+    tolerances: &DecoderTolerances,
 ) -> Vec<StripObservation> {
     let mut candidates: Vec<Candidate> = Vec::new();
     // Tag-shaped blobs of any colour: one that continues a chain's line
@@ -116,7 +200,7 @@ pub(crate) fn decode_strips(
     let mut tag_shaped: Vec<(usize, Vector2<f64>)> = Vec::new();
     for (index, seen) in floor.iter().enumerate() {
         let Some(seen) = seen else { continue };
-        if taken[index] || !is_tag_shaped(table, index, seen, group) {
+        if taken[index] || !is_tag_shaped(table, index, seen, group, tolerances) {
             continue;
         }
         tag_shaped.push((index, seen.centre.0.coords));
@@ -133,7 +217,8 @@ pub(crate) fn decode_strips(
     // Neighbour lists by a sweep along x: candidates sorted by x.
     candidates.sort_by(|a, b| a.centre.x.total_cmp(&b.centre.x));
     let p = group.pitch_m;
-    let (near, far) = (p * (1.0 - PITCH_TOLERANCE), p * (1.0 + PITCH_TOLERANCE));
+    let tolerance = tolerances.pitch_tolerance;
+    let (near, far) = (p * (1.0 - tolerance), p * (1.0 + tolerance));
     let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); candidates.len()];
     for a in 0..candidates.len() {
         for b in a + 1..candidates.len() {
@@ -328,10 +413,17 @@ mod tests {
         let floor: Vec<_> =
             table.blobs.iter().map(|b| floor_blob(b, 2, &ceiling, 0.2, &precision)).collect();
         let taken = vec![false; table.blobs.len()];
-        decode_strips(&table, &ceiling, &fleet.strips[0], &floor, &taken)
-            .into_iter()
-            .map(|o| (o.robot, o.centre, o.heading_rad))
-            .collect()
+        decode_strips(
+            &table,
+            &ceiling,
+            &fleet.strips[0],
+            &floor,
+            &taken,
+            &DecoderTolerances::default(),
+        )
+        .into_iter()
+        .map(|o| (o.robot, o.centre, o.heading_rad))
+        .collect()
     }
 
     #[test]
@@ -377,6 +469,6 @@ mod tests {
         let precision = Precision { centroid_sigma_px: 0.5, edge_sigma_gain: 1.0 };
         let lane_blob =
             floor_blob(&table.blobs[0], 2, &camera.clone().into(), 0.2, &precision).unwrap();
-        assert!(!is_tag(&table, 0, &lane_blob, &fleet.strips[0]));
+        assert!(!is_tag(&table, 0, &lane_blob, &fleet.strips[0], &DecoderTolerances::default()));
     }
 }

@@ -23,7 +23,7 @@ use crate::observe::{eigenvalues, floor_blob, FloorBlob, Precision};
 use crate::pose::PoseLine;
 use crate::rig_view::{CameraMount, CameraView, RigView};
 use crate::rings::find_rings;
-use crate::strip::{decode_strips, is_tag};
+use crate::strip::{decode_strips, is_tag, DecoderTolerances};
 use crate::{CeilingCamera, Error};
 
 /// Accepted ratio of a rings sighting's inner radius to the marker's r/3.
@@ -80,6 +80,8 @@ pub struct TrackerConfig {
     /// While a track coasts, its heading stays within this angle of its
     /// last measured heading, radians.
     pub coast_max_turn_rad: f64,
+    /// The strip decoder's tolerances.
+    pub decoder: DecoderTolerances,
 }
 
 impl Default for TrackerConfig {
@@ -96,6 +98,7 @@ impl Default for TrackerConfig {
             max_sigma_m: 0.25,
             coast_turn_decay_s: 0.5,
             coast_max_turn_rad: 0.5,
+            decoder: DecoderTolerances::default(),
         }
     }
 }
@@ -126,7 +129,10 @@ impl TrackerConfig {
                 });
             }
         }
-        Ok(())
+        self.decoder.check().map_err(|(field, reason)| Error::Config {
+            field,
+            reason: format!("decoder: {reason}"),
+        })
     }
 }
 
@@ -547,7 +553,9 @@ impl Tracker {
                 }
             };
             plane_of_group.push(plane);
-            for strip in decode_strips(table, camera, group, &planes[plane].1, &taken) {
+            let tolerances = self.config.decoder;
+            for strip in decode_strips(table, camera, group, &planes[plane].1, &taken, &tolerances)
+            {
                 for &blob in &strip.blobs {
                     taken[blob] = true;
                 }
@@ -581,7 +589,7 @@ impl Tracker {
                         class: blob.class,
                         centre: seen.centre,
                         sigma_m: seen.sigma_m,
-                        whole: is_tag(table, index, seen, group),
+                        whole: is_tag(table, index, seen, group, &self.config.decoder),
                     });
                 }
             }
