@@ -259,11 +259,7 @@ fn an_edge_node_that_dies_is_reported_down_within_a_second_and_taken_back() {
         child.wait().unwrap();
     }
     // The fuse node stops on SIGTERM, its lines written.
-    let pid = fuse.id().to_string();
-    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-    let output = fuse.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    let stderr = stop(fuse);
     assert!(stderr.contains("camera \"cam1\" down: its edge node vanished"), "{stderr}");
     let lines = lines(&fused);
     // cam1's robot came back with cam1: lines measured by it after the restart.
@@ -287,6 +283,44 @@ fn an_edge_node_that_dies_is_reported_down_within_a_second_and_taken_back() {
     }
     drop(test);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `nadir run --publish` of the example in `dir` at recorded speed, in a
+/// loop, configured by `config`.
+fn publishing_run(dir: &Path, rig: &Path, config: &Path) -> Child {
+    spawn(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        dir.join("poses.jsonl").to_str().unwrap(),
+        "--publish",
+        "--site",
+        "test",
+        "--zenoh-config",
+        config.to_str().unwrap(),
+        "--realtime",
+        "--loop",
+        "-q",
+    ])
+}
+
+/// What each of `configs`' subscribers receives within `wait`, side by side.
+fn poses_received_by(configs: Vec<PathBuf>, wait: f64) -> Vec<Vec<String>> {
+    let subscribers: Vec<_> = configs
+        .into_iter()
+        .map(|config| std::thread::spawn(move || poses_received(&config, wait)))
+        .collect();
+    subscribers.into_iter().map(|s| s.join().unwrap()).collect()
+}
+
+/// Stops a run with SIGTERM; its stderr, once it has exited with 143.
+fn stop(run: Child) -> String {
+    let pid = run.id().to_string();
+    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    let output = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    stderr
 }
 
 /// Pose lines a subscriber configured as `config` receives within `wait`.
@@ -343,30 +377,9 @@ fn only_subscribers_with_the_right_credentials_receive_the_poses() {
         config("wrong", "robot", "not-the-password"),
         config("denied", "intruder", "its-own-password"),
     );
-    let run = spawn(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        dir.join("poses.jsonl").to_str().unwrap(),
-        "--publish",
-        "--site",
-        "test",
-        "--zenoh-config",
-        publisher.to_str().unwrap(),
-        "--realtime",
-        "--loop",
-        "-q",
-    ]);
-    let subscribers: Vec<_> = [right, wrong, denied]
-        .into_iter()
-        .map(|config| std::thread::spawn(move || poses_received(&config, 4.0)))
-        .collect();
-    let received: Vec<Vec<String>> = subscribers.into_iter().map(|s| s.join().unwrap()).collect();
-    let pid = run.id().to_string();
-    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-    let output = run.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    let run = publishing_run(&dir, &rig, &publisher);
+    let received = poses_received_by([right, wrong, denied].into(), 4.0);
+    let stderr = stop(run);
     assert!(
         received[0].len() > 30,
         "the right credentials got {} lines: {stderr}",
@@ -403,25 +416,9 @@ fn clients_of_a_router_receive_the_poses_through_it() {
         config
     };
     let (publisher, subscriber) = (client("publisher"), client("subscriber"));
-    let run = spawn(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        dir.join("poses.jsonl").to_str().unwrap(),
-        "--publish",
-        "--site",
-        "test",
-        "--zenoh-config",
-        publisher.to_str().unwrap(),
-        "--realtime",
-        "--loop",
-        "-q",
-    ]);
+    let run = publishing_run(&dir, &rig, &publisher);
     let received = poses_received(&subscriber, 4.0);
-    let pid = run.id().to_string();
-    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-    let output = run.wait_with_output().unwrap();
-    assert_eq!(output.status.code(), Some(143), "{}", String::from_utf8_lossy(&output.stderr));
+    stop(run);
     assert!(received.len() > 30, "{} lines through the router", received.len());
     drop(router);
     std::fs::remove_dir_all(&dir).ok();
@@ -454,20 +451,7 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
     let text =
         std::fs::read_to_string(&subscriber).unwrap().replace("mode: \"peer\"", "mode: \"client\"");
     std::fs::write(&subscriber, text).unwrap();
-    let run = spawn(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        dir.join("poses.jsonl").to_str().unwrap(),
-        "--publish",
-        "--site",
-        "test",
-        "--zenoh-config",
-        publisher.to_str().unwrap(),
-        "--realtime",
-        "--loop",
-        "-q",
-    ]);
+    let run = publishing_run(&dir, &rig, &publisher);
     // A client gives up if nothing listens yet: it starts once the run does.
     let until = Instant::now() + Duration::from_secs(20);
     while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
@@ -496,9 +480,7 @@ fn the_python_example_prints_the_poses_of_a_publishing_run() {
     let mut python_errors = String::new();
     std::io::Read::read_to_string(&mut python.stderr.take().unwrap(), &mut python_errors).unwrap();
     let status = python.wait().unwrap();
-    let pid = run.id().to_string();
-    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-    let _ = run.wait_with_output();
+    stop(run);
     assert!(status.success(), "the python example failed: {printed:?}\n{python_errors}");
     assert_eq!(printed.len(), 20, "{printed:?}");
     assert!(printed.iter().all(|l| l.contains("amr-0")), "{printed:?}");
@@ -611,30 +593,9 @@ fn over_tls_only_a_subscriber_that_trusts_the_certificate_receives_the_poses() {
     };
     let (trusting, other) =
         (subscriber("trusting", "site-ca.crt"), subscriber("other", "other-ca.crt"));
-    let run = spawn(&[
-        "run",
-        rig.to_str().unwrap(),
-        "--out",
-        dir.join("poses.jsonl").to_str().unwrap(),
-        "--publish",
-        "--site",
-        "test",
-        "--zenoh-config",
-        publisher.to_str().unwrap(),
-        "--realtime",
-        "--loop",
-        "-q",
-    ]);
-    let subscribers: Vec<_> = [trusting, other]
-        .into_iter()
-        .map(|config| std::thread::spawn(move || poses_received(&config, 4.0)))
-        .collect();
-    let received: Vec<Vec<String>> = subscribers.into_iter().map(|s| s.join().unwrap()).collect();
-    let pid = run.id().to_string();
-    std::process::Command::new("kill").args(["-TERM", &pid]).status().unwrap();
-    let output = run.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(143), "{stderr}");
+    let run = publishing_run(&dir, &rig, &publisher);
+    let received = poses_received_by([trusting, other].into(), 4.0);
+    let stderr = stop(run);
     assert!(
         received[0].len() > 30,
         "the trusting subscriber got {} lines: {stderr}",
