@@ -155,7 +155,9 @@ fn end_to_end(
     source_options: &SourceOptions,
     backend: super::run::Backend,
 ) -> anyhow::Result<runner::RunStats> {
-    let options = PipelineOptions { backend: backend.into(), ..PipelineOptions::default() };
+    let mut options = PipelineOptions { backend: backend.into(), ..PipelineOptions::default() };
+    // As `nadir run` would track this rig: its site section applies.
+    super::run::site_options(rig_path, None, &mut options)?;
     let mut pipeline = Pipeline::open(rig_path, options)?;
     let mut sink = PoseWriter::new(Box::new(std::io::sink()), "null".into(), PoseFormat::JsonLines);
     let options = RunOptions { source: source_options.clone(), ..RunOptions::default() };
