@@ -110,6 +110,25 @@ impl FuseNode {
     }
 }
 
+/// `nadir edge` of site "test" for `camera`, at recorded speed, connecting
+/// as `config` says, with `extra` arguments.
+fn spawn_edge(rig: &Path, camera: &str, config: &Path, extra: &[&str]) -> Child {
+    let mut args = vec![
+        "edge",
+        rig.to_str().unwrap(),
+        "--cameras",
+        camera,
+        "--site",
+        "test",
+        "--realtime",
+        "-q",
+        "--zenoh-config",
+        config.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    spawn(&args)
+}
+
 #[test]
 fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     let (dir, rig) = example_copy("net-fuse");
@@ -146,21 +165,7 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     for payload in bad.into_iter().chain([encode(&impossible)]) {
         cam0.put(payload).wait().unwrap();
     }
-    let edge_args = |camera: &'static str| {
-        vec![
-            "edge",
-            rig_arg,
-            "--cameras",
-            camera,
-            "--site",
-            "test",
-            "--realtime",
-            "-q",
-            "--zenoh-config",
-            edge_config.to_str().unwrap(),
-        ]
-    };
-    let edges = [spawn(&edge_args("cam0")), spawn(&edge_args("cam1"))];
+    let edges = ["cam0", "cam1"].map(|camera| spawn_edge(&rig, camera, &edge_config, &[]));
     for (edge, name) in edges.into_iter().zip(["cam0", "cam1"]) {
         let stderr = finish(edge, name);
         assert!(stderr.contains("published 30 observations"), "{stderr}");
@@ -213,26 +218,10 @@ fn camera_up(status: &Status, camera: &str) -> bool {
 #[test]
 fn an_edge_node_that_dies_is_reported_down_within_a_second_and_taken_back() {
     let (dir, rig) = example_copy("net-kill");
-    let rig_arg = rig.to_str().unwrap();
     let FuseNode { child: fuse, port, edge_config, poses: fused } =
         FuseNode::start(&dir, &rig, &[]);
-    let edge = |camera: &str| {
-        spawn(&[
-            "edge",
-            rig_arg,
-            "--cameras",
-            camera,
-            "--site",
-            "test",
-            "--realtime",
-            "--loop",
-            "--clock",
-            "wall",
-            "-q",
-            "--zenoh-config",
-            edge_config.to_str().unwrap(),
-        ])
-    };
+    let edge =
+        |camera: &str| spawn_edge(&rig, camera, &edge_config, &["--loop", "--clock", "wall"]);
     let test = session(port);
     let (_subscribers, received) = listen(&test);
     let mut edge0 = edge("cam0");

@@ -211,47 +211,54 @@ fn colours(value: &Value, fail: Fail<'_>) -> Result<Vec<HsvRange>, Error> {
     Ok(ranges)
 }
 
-fn tracker(value: &Value, fail: Fail<'_>) -> Result<TrackerConfig, Error> {
+/// Reads a section that is a table of numbers, each named in `known`,
+/// handing each to `set`; an unknown name or a value that is not a number
+/// is named.
+fn numbers(
+    value: &Value,
+    section: &str,
+    known: &[&str],
+    fail: Fail<'_>,
+    mut set: impl FnMut(&str, f64),
+) -> Result<(), Error> {
     let Value::Object(entries) = value else {
-        return Err(fail("site.tracker", "must be a table of settings".into()));
+        return Err(fail(section, "must be a table of settings".into()));
     };
-    let mut config = TrackerConfig::default();
     for (name, value) in entries {
-        let Some((_, _, field)) = TRACKER_FIELDS.iter().find(|(n, _, _)| n == name) else {
-            let known: Vec<&str> = TRACKER_FIELDS.iter().map(|(n, _, _)| *n).collect();
+        if !known.contains(&name.as_str()) {
             return Err(fail(
-                "site.tracker",
+                section,
                 format!("unknown key {name:?} (known keys: {})", known.join(", ")),
             ));
-        };
+        }
         let Some(number) = value.as_f64() else {
-            return Err(fail(&format!("site.tracker.{name}"), format!("{value} is not a number")));
+            return Err(fail(&format!("{section}.{name}"), format!("{value} is not a number")));
         };
-        *field(&mut config) = number;
+        set(name, number);
     }
+    Ok(())
+}
+
+fn tracker(value: &Value, fail: Fail<'_>) -> Result<TrackerConfig, Error> {
+    let mut config = TrackerConfig::default();
+    let known: Vec<&str> = TRACKER_FIELDS.iter().map(|(n, _, _)| *n).collect();
+    numbers(value, "site.tracker", &known, fail, |name, number| {
+        if let Some((_, _, field)) = TRACKER_FIELDS.iter().find(|(n, _, _)| *n == name) {
+            *field(&mut config) = number;
+        }
+    })?;
     config.check().map_err(|e| fail("site.tracker", e.to_string()))?;
     Ok(config)
 }
 
 fn decoder(value: &Value, fail: Fail<'_>) -> Result<DecoderTolerances, Error> {
-    let Value::Object(entries) = value else {
-        return Err(fail("site.decoder", "must be a table of settings".into()));
-    };
     let mut tolerances = DecoderTolerances::default();
-    for (name, value) in entries {
-        let mut fields = tolerances.fields_mut();
-        let known: Vec<&str> = fields.iter().map(|(n, _)| *n).collect();
-        let Some((_, slot)) = fields.iter_mut().find(|(n, _)| n == name) else {
-            return Err(fail(
-                "site.decoder",
-                format!("unknown key {name:?} (known keys: {})", known.join(", ")),
-            ));
-        };
-        let Some(number) = value.as_f64() else {
-            return Err(fail(&format!("site.decoder.{name}"), format!("{value} is not a number")));
-        };
-        **slot = number;
-    }
+    let known: Vec<&str> = DecoderTolerances::default().fields_mut().map(|(n, _)| n).to_vec();
+    numbers(value, "site.decoder", &known, fail, |name, number| {
+        if let Some((_, slot)) = tolerances.fields_mut().into_iter().find(|(n, _)| *n == name) {
+            *slot = number;
+        }
+    })?;
     tolerances.check().map_err(|(field, reason)| fail(&format!("site.decoder.{field}"), reason))?;
     Ok(tolerances)
 }
