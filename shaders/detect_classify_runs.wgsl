@@ -13,16 +13,20 @@
 @group(0) @binding(2) var<storage, read_write> runs: array<vec2<u32>>;
 @group(0) @binding(3) var<storage, read_write> parent: array<u32>;
 @group(0) @binding(4) var<storage, read_write> chunk_runs: array<u32>;
-// The ColourTable's bytes, four per word, little-endian.
+// The ColourTables' bytes, one table per colour standard in
+// ColourStandard::index order, four bytes per word, little-endian.
 @group(0) @binding(5) var<storage, read> table: array<u32>;
+
+// Bytes (entries) of one table: lut::TABLE_LEN.
+const TABLE_BYTES: u32 = 131072u;
 
 // lut::table_index: (Y >> 3) << 12 | (U >> 2) << 6 | V >> 2.
 const TABLE_Y_SHIFT: u32 = 3u;
 const TABLE_UV_SHIFT: u32 = 2u;
 const TABLE_UV_BITS: u32 = 6u;
 
-fn cell_class(luma: u32, u: u32, v: u32) -> u32 {
-    let index = ((luma >> TABLE_Y_SHIFT) << (2u * TABLE_UV_BITS))
+fn cell_class(table_base: u32, luma: u32, u: u32, v: u32) -> u32 {
+    let index = table_base + ((luma >> TABLE_Y_SHIFT) << (2u * TABLE_UV_BITS))
         | ((u >> TABLE_UV_SHIFT) << TABLE_UV_BITS)
         | (v >> TABLE_UV_SHIFT);
     return (table[index >> 2u] >> ((index & 3u) * 8u)) & 0xFFu;
@@ -39,13 +43,13 @@ fn pair_luma(top: u32, bottom: u32) -> u32 {
 
 // Classes of four cells as four nibbles: chroma words `u`, `v`, luma words
 // `top_a`/`bottom_a` for the first two cells, `top_b`/`bottom_b` for the rest.
-fn quad_classes(u: u32, v: u32, top_a: u32, bottom_a: u32, top_b: u32, bottom_b: u32) -> u32 {
+fn quad_classes(table_base: u32, u: u32, v: u32, top_a: u32, bottom_a: u32, top_b: u32, bottom_b: u32) -> u32 {
     let luma_a = pair_luma(top_a, bottom_a);
     let luma_b = pair_luma(top_b, bottom_b);
-    let c0 = cell_class(luma_a & 0xFFu, u & 0xFFu, v & 0xFFu);
-    let c1 = cell_class(luma_a >> 16u, (u >> 8u) & 0xFFu, (v >> 8u) & 0xFFu);
-    let c2 = cell_class(luma_b & 0xFFu, (u >> 16u) & 0xFFu, (v >> 16u) & 0xFFu);
-    let c3 = cell_class(luma_b >> 16u, u >> 24u, v >> 24u);
+    let c0 = cell_class(table_base, luma_a & 0xFFu, u & 0xFFu, v & 0xFFu);
+    let c1 = cell_class(table_base, luma_a >> 16u, (u >> 8u) & 0xFFu, (v >> 8u) & 0xFFu);
+    let c2 = cell_class(table_base, luma_b & 0xFFu, (u >> 16u) & 0xFFu, (v >> 16u) & 0xFFu);
+    let c3 = cell_class(table_base, luma_b >> 16u, u >> 24u, v >> 24u);
     return c0 | (c1 << 4u) | (c2 << 8u) | (c3 << 12u);
 }
 
@@ -78,6 +82,7 @@ fn classify_runs(
     }
     let base = 1u + entry * ENTRY_VEC4S;
     let chunk = chunk_of(planes[base]);
+    let table_base = chunk.table * TABLE_BYTES;
     let u = planes[base + 1u];
     let v = planes[base + 2u];
     let top_lo = planes[base + 3u];
@@ -86,11 +91,11 @@ fn classify_runs(
     let bottom_hi = planes[base + 6u];
     // Cells past the row's end (row padding) are no cells: class 0.
     let valid = chunk.cells;
-    let lo = (quad_classes(u.x, v.x, top_lo.x, bottom_lo.x, top_lo.y, bottom_lo.y)
-        | (quad_classes(u.y, v.y, top_lo.z, bottom_lo.z, top_lo.w, bottom_lo.w) << 16u))
+    let lo = (quad_classes(table_base, u.x, v.x, top_lo.x, bottom_lo.x, top_lo.y, bottom_lo.y)
+        | (quad_classes(table_base, u.y, v.y, top_lo.z, bottom_lo.z, top_lo.w, bottom_lo.w) << 16u))
         & nibble_mask(min(valid, 8u));
-    let hi = (quad_classes(u.z, v.z, top_hi.x, bottom_hi.x, top_hi.y, bottom_hi.y)
-        | (quad_classes(u.w, v.w, top_hi.z, bottom_hi.z, top_hi.w, bottom_hi.w) << 16u))
+    let hi = (quad_classes(table_base, u.z, v.z, top_hi.x, bottom_hi.x, top_hi.y, bottom_hi.y)
+        | (quad_classes(table_base, u.w, v.w, top_hi.z, bottom_hi.z, top_hi.w, bottom_hi.w) << 16u))
         & nibble_mask(max(valid, 8u) - 8u);
     // Nibble k differs from nibble k - 1 (before the first: class 0, as
     // runs start afresh in each chunk).

@@ -30,13 +30,15 @@ struct Camera {
 // uploaded chunk: header, U, V, the top luma row's two, the bottom's two.
 // The header (layout.rs's chunk_entry) is the chunk's first run slot, its
 // index in `chunk_runs`, row | column << 16 | (cells - 1) << 28 and its
-// camera, so that most kernels need not read `cameras` at all (on a CPU
+// camera | colour table << 28 (the camera's colour standard's table), so that most kernels need not read `cameras` at all (on a CPU
 // driver every load of every invocation costs).
 const ENTRY_VEC4S: u32 = 7u;
 
 // An uploaded chunk: where it is, and its first run slot.
 struct Chunk {
     camera: u32,
+    // Which of the colour tables classifies it.
+    table: u32,
     row: u32,
     column: u32,
     // Cells of the chunk inside the row: 16 but at a short row end.
@@ -60,7 +62,7 @@ fn entry_index(group: vec3<u32>, groups: vec3<u32>, lane: u32) -> u32 {
 fn chunk_of(header: vec4<u32>) -> Chunk {
     let column = (header.z >> 16u) & 0xFFFu;
     let cells = (header.z >> 28u) + 1u;
-    return Chunk(header.w, header.z & 0xFFFFu, column, cells, header.y, column * CELLS_PER_CHUNK, header.x);
+    return Chunk(header.w & 0x0FFFFFFFu, header.w >> 28u, header.z & 0xFFFFu, column, cells, header.y, column * CELLS_PER_CHUNK, header.x);
 }
 
 // A run: x_first | x_last << 16, class.

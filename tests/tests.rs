@@ -4,6 +4,7 @@ mod util;
 
 mod acceptance;
 mod cli;
+mod colour;
 mod embedding;
 mod example_scene;
 mod inputs;

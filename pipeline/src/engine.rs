@@ -21,6 +21,7 @@ use crate::detect::backend::{
 use crate::detect::ColourTable;
 use crate::error::Error;
 use crate::frame::{OwnedYuvFrame, YuvFrame};
+use crate::video::yuv::{ColourMatrix, ColourRange, ColourStandard};
 
 /// Settings of a [`Pipeline`].
 #[derive(Debug, Clone)]
@@ -88,6 +89,10 @@ pub struct Pipeline {
     /// size would be mapped through the wrong model.
     image_sizes: Vec<Option<(u32, u32)>>,
     colours: ColourTable,
+    /// Per camera, the colour standard its frames are read in.
+    colour_standards: Vec<ColourStandard>,
+    /// Per camera, the rig's `colour_matrix` and `colour_range`.
+    colour_overrides: Vec<(Option<ColourMatrix>, Option<ColourRange>)>,
     backend: Backend,
     assembler: FrameSetAssembler<Pushed>,
     in_flight: VecDeque<SetInFlight>,
@@ -219,6 +224,16 @@ impl Pipeline {
             time_offsets_s: rig.cameras.iter().map(|c| c.time_offset_s).collect(),
             camera_names,
             colours: options.colours.unwrap_or_default(),
+            colour_standards: rig
+                .cameras
+                .iter()
+                .map(|c| ColourStandard::BT601_LIMITED.overridden(c.colour_matrix, c.colour_range))
+                .collect(),
+            colour_overrides: rig
+                .cameras
+                .iter()
+                .map(|c| (c.colour_matrix, c.colour_range))
+                .collect(),
             backend: Backend::Opening(Some(opening)),
             in_flight: VecDeque::new(),
             sets_in_flight: options.sets_in_flight.max(1),
@@ -283,6 +298,33 @@ impl Pipeline {
     /// The colour table every backend classifies with.
     pub fn colours(&self) -> &ColourTable {
         &self.colours
+    }
+
+    /// Camera `camera`'s frames are read in `standard` from now on (what its
+    /// stream says, with the rig's override applied: see
+    /// [`Pipeline::colour_of_stream`]). Until set, a camera's standard is
+    /// BT.601 limited range with the rig's override applied.
+    pub fn set_camera_colour(&mut self, camera: usize, standard: ColourStandard) {
+        if let Some(slot) = self.colour_standards.get_mut(camera) {
+            *slot = standard;
+        }
+    }
+
+    /// The colour standard camera `camera`'s frames are read in.
+    pub fn camera_colour(&self, camera: usize) -> ColourStandard {
+        self.colour_standards.get(camera).copied().unwrap_or_default()
+    }
+
+    /// What camera `camera`'s frames are to be read in when its stream
+    /// says `stream`: the rig's `colour_matrix` and `colour_range` win.
+    pub fn colour_of_stream(&self, camera: usize, stream: ColourStandard) -> ColourStandard {
+        let (matrix, range) = self.colour_override(camera);
+        stream.overridden(matrix, range)
+    }
+
+    /// The rig's `colour_matrix` and `colour_range` of camera `camera`.
+    pub fn colour_override(&self, camera: usize) -> (Option<ColourMatrix>, Option<ColourRange>) {
+        self.colour_overrides.get(camera).copied().unwrap_or_default()
     }
 
     /// Sets the nominal frame period, used to tell timestamps of one frame
@@ -353,8 +395,14 @@ impl Pipeline {
         self.check_frame(camera, frame)?;
         let t_s = t_s + self.time_offset_s(camera);
         let pushed = if self.backend()?.detects_singly() {
+            let colour = self.camera_colour(camera);
             let backend = self.backend()?;
-            backend.submit(&[CameraFrame { camera, frame: *frame, capture_t_s: Some(t_s) }])?;
+            backend.submit(&[CameraFrame {
+                camera,
+                frame: *frame,
+                capture_t_s: Some(t_s),
+                colour,
+            }])?;
             let table = backend.collect(true)?.and_then(|mut t| t.pop());
             Pushed::Table(table.expect("a CPU set is done when submitted"))
         } else {
@@ -396,6 +444,7 @@ impl Pipeline {
                     camera: *camera,
                     frame: f.as_frame(),
                     capture_t_s: Some(*t_s),
+                    colour: self.camera_colour(*camera),
                 })
                 .collect();
             self.submit_set(set.t_s, tables, &frames)?;
@@ -417,7 +466,8 @@ impl Pipeline {
             if let Some(frame) = frame {
                 self.check_frame(camera, frame)?;
                 // A whole set at once: every frame at the set's time.
-                present.push(CameraFrame { camera, frame: *frame, capture_t_s: None });
+                let colour = self.camera_colour(camera);
+                present.push(CameraFrame { camera, frame: *frame, capture_t_s: None, colour });
             }
         }
         self.submit_set(t_s, Vec::new(), &present)?;

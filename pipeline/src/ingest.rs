@@ -4,9 +4,11 @@
 //! Files, `rtsp://` URLs (TCP transport, socket timeout), V4L2 devices
 //! (`/dev/videoN`, FFmpeg's video4linux2 input) and anything else FFmpeg
 //! opens by name. Timestamps come from each frame's PTS in seconds
-//! of stream time. Streams in another pixel format (a webcam's YUYV or
-//! MJPEG's yuvj420p) are converted once per frame with swscale; yuv420p
-//! frames pass through untouched.
+//! of stream time. yuv420p and yuvj420p (MJPEG webcams' full range) frames
+//! pass through untouched; streams in another pixel format (a webcam's
+//! YUYV) are converted once per frame with swscale. Each frame says the
+//! colour matrix and range its stream reports ([`DecodedFrame::colour`]),
+//! which select the colour table (markers.md, Palette).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -20,6 +22,7 @@ use nadir_stitching::rig::redact_credentials;
 use crate::error::Error;
 use crate::frame::YuvFrame;
 use crate::video::encode::init_ffmpeg;
+use crate::video::yuv::{ColourMatrix, ColourRange, ColourStandard};
 
 /// How to open and decode a source.
 #[derive(Debug, Clone)]
@@ -51,12 +54,16 @@ impl Default for SourceOptions {
     }
 }
 
-/// A decoded frame, owned (FFmpeg's buffer), in yuv420p.
+/// A decoded frame, owned (FFmpeg's buffer), in yuv420p layout (or
+/// yuvj420p, the same planes in full range).
 pub struct DecodedFrame {
     /// Stream time, seconds from the stream's start.
     pub t_s: f64,
     /// Index of the frame in its stream, from 0.
     pub index: u64,
+    /// What its stream says its YUV means (BT.601 limited range where it
+    /// says nothing); a rig's per-camera override is applied by the caller.
+    pub colour: ColourStandard,
     frame: frame::Video,
 }
 
@@ -105,6 +112,8 @@ pub struct VideoSource {
     /// start, or a rig-wide one ([`VideoSource::set_origin_s`]).
     file_origin_s: Option<f64>,
     scaler: Option<(scaling::Context, format::Pixel, u32, u32)>,
+    /// Whether an unsupported colour matrix was logged.
+    warned_matrix: bool,
     decoded: frame::Video,
     delivered: u64,
     draining: bool,
@@ -224,6 +233,7 @@ impl VideoSource {
             start_pts: None,
             file_origin_s,
             scaler: None,
+            warned_matrix: false,
             decoded: frame::Video::empty(),
             delivered: 0,
             draining: false,
@@ -360,8 +370,8 @@ impl VideoSource {
             (None, _) => index as f64 / self.stamp_fps(),
         };
         self.delivered += 1;
-        let frame = self.take_as_yuv420p()?;
-        Ok(DecodedFrame { t_s, index, frame })
+        let (frame, colour) = self.take_as_yuv420p()?;
+        Ok(DecodedFrame { t_s, index, colour, frame })
     }
 
     /// The frame rate that frames without a timestamp are stamped from,
@@ -392,17 +402,25 @@ impl VideoSource {
         *self.stamp_fps.insert(fps)
     }
 
-    fn take_as_yuv420p(&mut self) -> Result<frame::Video, Error> {
+    /// The decoded frame in yuv420p layout and its colour standard.
+    /// yuv420p and yuvj420p (full range, MJPEG webcams) are handed on as
+    /// they are; other layouts go through swscale, which keeps the matrix
+    /// and puts full range into limited.
+    fn take_as_yuv420p(&mut self) -> Result<(frame::Video, ColourStandard), Error> {
         let (format, width, height) =
             (self.decoded.format(), self.decoded.width(), self.decoded.height());
         if let Some(reason) = colourless(format) {
             return Err(self.decode_error(reason));
         }
-        if format == format::Pixel::YUV420P {
+        let matrix = self.matrix_of_stream();
+        if matches!(format, format::Pixel::YUV420P | format::Pixel::YUVJ420P) {
+            let full = format == format::Pixel::YUVJ420P
+                || self.decoded.color_range() == ffmpeg::color::Range::JPEG;
+            let range = if full { ColourRange::Full } else { ColourRange::Limited };
             let mut out = frame::Video::empty();
             // Moves FFmpeg's reference: no pixel is copied.
             std::mem::swap(&mut out, &mut self.decoded);
-            return Ok(out);
+            return Ok((out, ColourStandard { matrix, range }));
         }
         let stale = !matches!(&self.scaler, Some((_, f, w, h)) if *f == format && *w == width && *h == height);
         if stale {
@@ -426,7 +444,34 @@ impl VideoSource {
             frame: self.delivered,
             reason: format!("pixel format conversion: {e}"),
         })?;
-        Ok(out)
+        Ok((out, ColourStandard { matrix, range: ColourRange::Limited }))
+    }
+
+    /// The matrix the decoded frame's stream says it has: BT.709 (or SMPTE
+    /// 240M, within a few thousandths of it) or BT.601. A matrix nadir has
+    /// no table for (BT.2020, YCgCo) is read as BT.601 and said once.
+    fn matrix_of_stream(&mut self) -> ColourMatrix {
+        use ffmpeg::color::Space;
+        match self.decoded.color_space() {
+            Space::BT709 | Space::SMPTE240M => ColourMatrix::Bt709,
+            Space::Unspecified
+            | Space::BT470BG
+            | Space::SMPTE170M
+            | Space::FCC
+            | Space::RGB
+            | Space::Reserved => ColourMatrix::Bt601,
+            other => {
+                if !self.warned_matrix {
+                    self.warned_matrix = true;
+                    tracing::warn!(
+                        "camera {:?}: {} says colour matrix {other:?}, which nadir has no colour table for: read as BT.601 (set the camera's colour_matrix in the rig to choose)",
+                        self.camera,
+                        self.source_name
+                    );
+                }
+                ColourMatrix::Bt601
+            }
+        }
     }
 
     fn decode_error(&self, reason: String) -> Error {
@@ -584,6 +629,63 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+#[cfg(test)]
+mod colour_standards {
+    use super::{SourceOptions, VideoSource};
+    use crate::video::yuv::{ColourMatrix, ColourRange, ColourStandard};
+    use crate::video::{H264Settings, H264Writer, Yuv420Image};
+
+    /// A short video of one flat colour, tagged `colour`.
+    fn write_flat(path: &std::path::Path, yuv: [u8; 3], colour: ColourStandard) {
+        let settings = H264Settings { crf: 0.0, colour, ..H264Settings::default() };
+        let mut writer = H264Writer::create(path, 64, 48, &settings).unwrap();
+        let mut image = Yuv420Image::new(64, 48);
+        image.y.fill(yuv[0]);
+        image.u.fill(yuv[1]);
+        image.v.fill(yuv[2]);
+        for _ in 0..3 {
+            writer.write(&image).unwrap();
+        }
+        writer.finish().unwrap();
+    }
+
+    #[test]
+    fn each_frame_says_its_streams_standard_and_full_range_is_handed_on_unconverted() {
+        let dir = std::env::temp_dir().join(format!("nadir-colour-ingest-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for colour in ColourStandard::ALL {
+            let path = dir.join(format!("{}.mp4", colour.index()));
+            // Levels outside limited range: a range conversion would move them.
+            write_flat(&path, [6, 250, 8], colour);
+            let mut source =
+                VideoSource::open("cam", path.to_str().unwrap(), &SourceOptions::default())
+                    .unwrap();
+            let mut frames = 0;
+            while let Some(frame) = source.next_frame().unwrap() {
+                assert_eq!(frame.colour, colour, "frame {}", frame.index);
+                let planes = frame.as_yuv();
+                let (y, u, v) = (planes.y[0], planes.u[0], planes.v[0]);
+                if colour.range == ColourRange::Full {
+                    assert!(
+                        y.abs_diff(6) <= 1 && u.abs_diff(250) <= 1 && v.abs_diff(8) <= 1,
+                        "{colour}: {y} {u} {v}"
+                    );
+                }
+                frames += 1;
+            }
+            assert_eq!(frames, 3, "{colour}");
+            // yuv420p and yuvj420p take no conversion: no scaler was made.
+            assert!(source.scaler.is_none(), "{colour}");
+        }
+        // A stream tagged with nothing is BT.601 limited range.
+        assert_eq!(
+            ColourStandard::default(),
+            ColourStandard { matrix: ColourMatrix::Bt601, range: ColourRange::Limited }
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
 #[cfg(test)]
 mod other_pixel_formats {
     use ffmpeg::{codec, encoder, format, frame, Packet, Rational};

@@ -307,7 +307,7 @@ pub fn defaults_toml() -> String {
          # In rig.toml put it as is; in rig.json as \"site\": {\"colours\": {...}, ...}.\n\
          # Leave out what you do not change.\n\n",
     );
-    out.push_str("# Marker colour classes (markers.md, Palette): hue centre and tolerance in\n# degrees, minimum saturation and value 0 to 1, of the BT.601 RGB of a pixel.\n");
+    out.push_str("# Marker colour classes (markers.md, Palette): hue centre and tolerance in\n# degrees, minimum saturation and value 0 to 1, of the RGB of a pixel through\n# its camera's colour matrix and range (cameras[].colour_matrix, colour_range).\n");
     let defaults: BTreeMap<&str, HsvRange> = COLOUR_NAMES
         .iter()
         .map(|(name, colour)| {

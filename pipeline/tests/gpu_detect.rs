@@ -10,6 +10,7 @@ use nadir_pipeline::detect::oracle::{self, frame_from_classes};
 use nadir_pipeline::detect::{normalize, Blob, ColourTable, CpuLabeller};
 use nadir_pipeline::frame::{OwnedYuvFrame, YuvFrame};
 use nadir_pipeline::gpu::{GpuContext, GpuOptions};
+use nadir_pipeline::video::yuv::ColourStandard;
 use nadir_pipeline::Error;
 use proptest::prelude::*;
 
@@ -381,6 +382,64 @@ proptest! {
             .lock()
             .unwrap_or_else(|e| e.into_inner());
         assert_gpu_equals_cpu(&mut detector, &images);
+    }
+}
+
+/// A frame of coloured patches on grey whose YUV values are drawn at
+/// random, so that standards disagree about many of its cells.
+fn patchy_frame(width: u32, height: u32, seed: u64) -> OwnedYuvFrame {
+    let mut frame = OwnedYuvFrame::filled(width, height, [110, 128, 128]);
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let cw = width as usize / 2;
+    for patch in 0..12 {
+        let (x0, y0) = ((next() % cw as u64) as usize, (next() % (height as u64 / 2)) as usize);
+        let (u, v, y) = ((next() % 256) as u8, (next() % 256) as u8, (next() % 256) as u8);
+        for dy in 0..3 + patch % 4 {
+            for dx in 0..3 + patch % 5 {
+                let (x, row) = (x0 + dx, y0 + dy);
+                if x < cw && row < height as usize / 2 {
+                    frame.u[row * cw + x] = u;
+                    frame.v[row * cw + x] = v;
+                    for (px, py) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        frame.y[(2 * row + py) * width as usize + 2 * x + px] = y;
+                    }
+                }
+            }
+        }
+    }
+    frame
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(16))]
+
+    #[test]
+    fn cameras_in_different_colour_standards_match_in_one_set(
+        cameras in proptest::collection::vec((0usize..4, any::<u64>()), 1..=4),
+    ) {
+        static DETECTOR: std::sync::OnceLock<std::sync::Mutex<GpuDetector>> = std::sync::OnceLock::new();
+        let mut detector = DETECTOR
+            .get_or_init(|| std::sync::Mutex::new(detector()))
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let frames: Vec<OwnedYuvFrame> =
+            cameras.iter().map(|&(_, seed)| patchy_frame(64, 48, seed)).collect();
+        let standards: Vec<ColourStandard> =
+            cameras.iter().map(|&(standard, _)| ColourStandard::ALL[standard]).collect();
+        let views: Vec<YuvFrame<'_>> = frames.iter().map(|f| f.as_frame()).collect();
+        let ticket = detector.submit_in(&views, &standards).expect("GPU submit");
+        let gpu = detector.collect(ticket).expect("GPU detection");
+        let base = ColourTable::default();
+        for (camera, ((frame, standard), gpu_blobs)) in views.iter().zip(&standards).zip(gpu).enumerate() {
+            let cpu = cpu_blobs(&base.for_standard(*standard), frame);
+            prop_assert_eq!(gpu_blobs, cpu, "camera {} in {}", camera, standard);
+        }
     }
 }
 

@@ -45,6 +45,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             calib_noise: true,
             duration: None,
             fps: None,
+            colour_matrix: None,
+            colour_range: None,
         };
         sim::run(sim_args)?;
     } else {

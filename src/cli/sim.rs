@@ -8,6 +8,7 @@ use anyhow::{bail, Context as _};
 use indicatif::{ProgressBar, ProgressStyle};
 use nadir::sim::scene::default_scene_origin;
 use nadir::sim::{simulate, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
+use nadir::stitching::rig::{ColourMatrix, ColourRange};
 
 /// Render a scene into videos, camera files, a rig and its ground truth.
 ///
@@ -16,7 +17,8 @@ use nadir::sim::{simulate, Scene, SimModel, SimOptions, DEFAULT_SCENE_TOML};
 ///   nadir sim --write-default FILE   write the default scene's TOML to edit ('-': stdout)
 ///
 /// OUTDIR gets the layout of tests/data/example/: <cam>.mp4 (H.264
-/// yuv420p, BT.601 limited range, frame k at t = k / fps), <cam>.yaml (ROS
+/// yuv420p, BT.601 limited range unless the scene's [video] or
+/// --colour-matrix/--colour-range say otherwise, frame k at t = k / fps), <cam>.yaml (ROS
 /// camera_info), rig.json (cameras with 3x3 floor points, fleet, fps) and
 /// truth.csv (frame,t,id,code,x,y,heading,visible_cams).
 ///
@@ -51,6 +53,12 @@ pub struct Args {
     /// Override the scene's frame rate, frames per second.
     #[arg(long)]
     pub fps: Option<u32>,
+    /// Override the videos' colour matrix (as HD IP cameras send BT.709).
+    #[arg(long, value_name = "MATRIX", value_parser = ["bt601", "bt709"])]
+    pub colour_matrix: Option<String>,
+    /// Override the videos' YUV range (full: yuvj420p, as MJPEG webcams).
+    #[arg(long, value_name = "RANGE", value_parser = ["limited", "full"])]
+    pub colour_range: Option<String>,
 }
 
 /// Runs `nadir sim`.
@@ -79,6 +87,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     if let Some(fps) = args.fps {
         scene.fps = fps;
+    }
+    if let Some(matrix) = &args.colour_matrix {
+        scene.video.colour_matrix =
+            if matrix == "bt709" { ColourMatrix::Bt709 } else { ColourMatrix::Bt601 };
+    }
+    if let Some(range) = &args.colour_range {
+        scene.video.colour_range =
+            if range == "full" { ColourRange::Full } else { ColourRange::Limited };
     }
     // Overrides are checked like the file's own values.
     scene.validate(&origin)?;

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
+use crate::pipeline::video::yuv::ColourStandard;
 use crate::pipeline::video::{H264Settings, H264Writer, RgbImage, Yuv420Image};
 use crate::sim::model::{stream, SimModel};
 use crate::sim::noise::{stream_seed, Rng};
@@ -135,6 +136,8 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
                 floor_points,
                 mount: None,
                 time_offset_s: None,
+                colour_matrix: None,
+                colour_range: None,
             }
         })
         .collect();
@@ -238,6 +241,7 @@ fn write_video(
         preset: video.preset.clone(),
         threads: 1,
         gop: video.gop,
+        colour: ColourStandard { matrix: video.colour_matrix, range: video.colour_range },
     };
     let mut renderer = CameraRenderer::new(model, camera);
     let (width, height) = renderer.size();
@@ -253,7 +257,7 @@ fn write_video(
         }
         renderer.render_frame(frame, &mut rgb);
         // Sizes are even (validated) and fixed per camera.
-        yuv.set_from_rgb_bt601(&rgb);
+        yuv.set_from_rgb(&rgb, settings.colour);
         writer.write(&yuv).map_err(video_err)?;
         progress(1);
     }

@@ -12,7 +12,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::stitching::rig::{Colour, MarkerFamily, DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M};
+use crate::stitching::rig::{
+    Colour, ColourMatrix, ColourRange, MarkerFamily, DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M,
+};
 use crate::Error;
 
 /// A whole scene: floor, lighting, cameras, robots, timing.
@@ -174,11 +176,21 @@ pub struct VideoSpec {
     pub crf: f32,
     /// Keyframe interval, frames.
     pub gop: u32,
+    /// Colour matrix of the videos (`bt601` or `bt709`), as tagged.
+    pub colour_matrix: ColourMatrix,
+    /// YUV range of the videos (`limited`, or `full`: written as yuvj420p).
+    pub colour_range: ColourRange,
 }
 
 impl Default for VideoSpec {
     fn default() -> Self {
-        Self { preset: "veryfast".into(), crf: 27.0, gop: 60 }
+        Self {
+            preset: "veryfast".into(),
+            crf: 27.0,
+            gop: 60,
+            colour_matrix: ColourMatrix::Bt601,
+            colour_range: ColourRange::Limited,
+        }
     }
 }
 

@@ -379,6 +379,8 @@ mod tests {
                     intrinsics: Some(camera.intrinsics.clone()),
                     mount: Mount::Ceiling { floor_points: points.clone() },
                     time_offset_s: 0.0,
+                    colour_matrix: None,
+                    colour_range: None,
                 },
                 RigCamera {
                     name: "cam1".into(),
@@ -387,6 +389,8 @@ mod tests {
                     intrinsics: None,
                     mount: Mount::Ceiling { floor_points: points },
                     time_offset_s: 0.0,
+                    colour_matrix: None,
+                    colour_range: None,
                 },
                 RigCamera {
                     name: "up".into(),
@@ -395,6 +399,8 @@ mod tests {
                     intrinsics: None,
                     mount: Mount::Robot { robot_id: "amr-01".into(), height_m: 0.3 },
                     time_offset_s: 0.0,
+                    colour_matrix: None,
+                    colour_range: None,
                 },
             ],
             fleet: vec![],

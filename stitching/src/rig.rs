@@ -130,6 +130,36 @@ pub struct CameraEntry {
     /// offset).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_offset_s: Option<f64>,
+    /// The colour matrix of the camera's video where its stream says none
+    /// or says it wrongly; absent: what the stream says (BT.601 if nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub colour_matrix: Option<ColourMatrix>,
+    /// The camera's YUV range, likewise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub colour_range: Option<ColourRange>,
+}
+
+/// The YUV -> RGB matrix of a video (markers.md, Palette: the stream's own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ColourMatrix {
+    /// ITU-R BT.601 (SD video, most webcams; also what a stream that says
+    /// nothing is taken to be).
+    #[default]
+    Bt601,
+    /// ITU-R BT.709 (HD video, most IP cameras).
+    Bt709,
+}
+
+/// The range of a video's YUV values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ColourRange {
+    /// "TV" or MPEG range: Y 16..=235, U and V 16..=240.
+    #[default]
+    Limited,
+    /// "PC" or JPEG range: 0..=255 (MJPEG webcams' yuvj420p).
+    Full,
 }
 
 /// One floor reference point: world (x, y) metres seen at raw pixel (u, v).
@@ -407,6 +437,10 @@ pub struct RigCamera {
     /// Seconds added to the camera's timestamps (rig.md `time_offset_s`;
     /// 0 when absent).
     pub time_offset_s: f64,
+    /// The rig's colour matrix for this camera, overriding its stream's.
+    pub colour_matrix: Option<ColourMatrix>,
+    /// The rig's YUV range for this camera, overriding its stream's.
+    pub colour_range: Option<ColourRange>,
 }
 
 /// A validated rig.

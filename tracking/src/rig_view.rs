@@ -107,6 +107,8 @@ mod tests {
             intrinsics,
             mount,
             time_offset_s: 0.0,
+            colour_matrix: None,
+            colour_range: None,
         };
         Rig {
             path: "/rigs/rig.json".into(),

@@ -15,7 +15,7 @@
 //!
 //! let mut backend = CpuBackend::new(ColourTable::default(), 1);
 //! let grey = OwnedYuvFrame::filled(64, 48, [126, 128, 128]);
-//! backend.submit(&[CameraFrame { camera: 3, frame: grey.as_frame(), capture_t_s: None }]).unwrap();
+//! backend.submit(&[CameraFrame { camera: 3, frame: grey.as_frame(), capture_t_s: None, colour: Default::default() }]).unwrap();
 //! let tables = backend.collect(true).unwrap().expect("the CPU is done at once");
 //! assert_eq!((tables[0].camera, tables[0].blobs.len()), (3, 0));
 //! ```
@@ -33,6 +33,7 @@ use crate::error::Error;
 use crate::frame::YuvFrame;
 #[cfg(feature = "gpu")]
 use crate::gpu::GpuContext;
+use crate::video::yuv::ColourStandard;
 
 /// A host application's own GPU device, lent to nadir's GPU stages
 /// ([`GpuContext::from_host`](crate::gpu::GpuContext::from_host)).
@@ -70,6 +71,9 @@ pub struct CameraFrame<'a> {
     /// When the camera took it, on the frame set's clock, if not at the
     /// set's time: its table's [`BlobTable::capture_t_s`].
     pub capture_t_s: Option<f64>,
+    /// What its YUV values mean: the backend classifies it through the
+    /// colour table of this standard.
+    pub colour: ColourStandard,
 }
 
 /// A detection backend: frame sets in, blob tables out, in order.
@@ -163,8 +167,9 @@ impl DetectionBackend for CpuBackend {
 
     fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error> {
         let views: Vec<_> = frames.iter().map(|f| Some(f.frame)).collect();
+        let standards: Vec<_> = frames.iter().map(|f| f.colour).collect();
         let mut raw = std::mem::take(&mut self.scratch);
-        self.detect(&views, &mut raw);
+        self.detect_in(&views, &standards, &mut raw);
         let tables = frames
             .iter()
             .zip(&raw)
@@ -231,7 +236,8 @@ impl DetectionBackend for GpuBackend {
 
     fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error> {
         let views: Vec<_> = frames.iter().map(|f| f.frame).collect();
-        let ticket = self.detector.submit(&views)?;
+        let standards: Vec<_> = frames.iter().map(|f| f.colour).collect();
+        let ticket = self.detector.submit_in(&views, &standards)?;
         let grids = frames.iter().map(|f| (f.camera, f.frame.cell_grid(), f.capture_t_s)).collect();
         self.in_flight.push_back((ticket, grids));
         Ok(())
@@ -377,12 +383,24 @@ mod tests {
         let mut backend = CpuBackend::new(ColourTable::default(), 2);
         let grey = OwnedYuvFrame::filled(32, 16, [126, 128, 128]);
         let frame = grey.as_frame();
-        backend.submit(&[CameraFrame { camera: 1, frame, capture_t_s: Some(0.5) }]).unwrap();
+        backend
+            .submit(&[CameraFrame {
+                camera: 1,
+                frame,
+                capture_t_s: Some(0.5),
+                colour: Default::default(),
+            }])
+            .unwrap();
         backend.submit(&[]).unwrap();
         backend
             .submit(&[
-                CameraFrame { camera: 0, frame, capture_t_s: None },
-                CameraFrame { camera: 2, frame, capture_t_s: Some(0.25) },
+                CameraFrame { camera: 0, frame, capture_t_s: None, colour: Default::default() },
+                CameraFrame {
+                    camera: 2,
+                    frame,
+                    capture_t_s: Some(0.25),
+                    colour: Default::default(),
+                },
             ])
             .unwrap();
         assert_eq!(backend.in_flight(), 3);

@@ -11,6 +11,7 @@
 use super::lut::ColourTable;
 use super::Blob;
 use crate::frame::YuvFrame;
+use crate::video::yuv::ColourStandard;
 
 /// A horizontal run of cells of one class.
 #[derive(Debug, Clone, Copy)]
@@ -240,6 +241,9 @@ impl Blob {
 #[derive(Debug)]
 pub struct CpuBackend {
     table: ColourTable,
+    /// The same ranges for other colour standards, by
+    /// [`ColourStandard::index`], built when a frame first needs one.
+    other_standards: [Option<ColourTable>; 4],
     labellers: Vec<CpuLabeller>,
     threads: usize,
     /// Sets detected by `submit` and not yet collected (the trait's queue).
@@ -259,6 +263,7 @@ impl CpuBackend {
         };
         Self {
             table,
+            other_standards: Default::default(),
             labellers: Vec::new(),
             threads,
             done: Default::default(),
@@ -266,18 +271,25 @@ impl CpuBackend {
         }
     }
 
-    /// Camera `camera`'s blob table of one frame, on the caller's thread
-    /// (the runner's camera threads detect this way).
+    /// Camera `camera`'s blob table of one frame read in `colour`, on the
+    /// caller's thread (the runner's camera threads detect this way).
     pub fn detect_frame(
         &mut self,
         camera: usize,
         frame: &YuvFrame<'_>,
+        colour: ColourStandard,
     ) -> nadir_tracking::BlobTable {
         if self.labellers.is_empty() {
             self.labellers.push(CpuLabeller::new());
         }
         let mut blobs = self.scratch.pop().unwrap_or_default();
-        self.labellers[0].label(&self.table, frame, &mut blobs);
+        let table = if colour == self.table.standard() {
+            &self.table
+        } else {
+            let base = &self.table;
+            &*self.other_standards[colour.index()].get_or_insert_with(|| base.for_standard(colour))
+        };
+        self.labellers[0].label(table, frame, &mut blobs);
         let table = super::backend::to_blob_table(camera, frame.cell_grid(), &blobs);
         self.scratch.push(blobs);
         table
@@ -291,20 +303,44 @@ impl CpuBackend {
     /// Labels every present frame of a frame set; `tables[i]` receives
     /// camera i's blobs (cleared first; left empty for a missing frame).
     pub fn detect(&mut self, frames: &[Option<YuvFrame<'_>>], tables: &mut Vec<Vec<Blob>>) {
+        let standard = self.table.standard();
+        self.detect_in(frames, &vec![standard; frames.len()], tables);
+    }
+
+    /// Like [`CpuBackend::detect`], frame i read in `standards[i]`.
+    pub(super) fn detect_in(
+        &mut self,
+        frames: &[Option<YuvFrame<'_>>],
+        standards: &[ColourStandard],
+        tables: &mut Vec<Vec<Blob>>,
+    ) {
         tables.resize_with(frames.len(), Vec::new);
         if self.labellers.len() < frames.len() {
             self.labellers.resize_with(frames.len(), CpuLabeller::new);
         }
-        let table = &self.table;
+        for &standard in standards {
+            if standard != self.table.standard() {
+                self.other_standards[standard.index()]
+                    .get_or_insert_with(|| self.table.for_standard(standard));
+            }
+        }
+        let (base, others) = (&self.table, &self.other_standards);
+        let table_of = |standard: ColourStandard| match &others[standard.index()] {
+            Some(table) if standard != base.standard() => table,
+            _ => base,
+        };
         let mut work: Vec<_> = frames
             .iter()
+            .zip(standards)
             .zip(self.labellers.iter_mut())
             .zip(tables.iter_mut())
-            .map(|((frame, labeller), blobs)| (frame, labeller, blobs))
+            .map(|(((frame, &standard), labeller), blobs)| {
+                (frame, table_of(standard), labeller, blobs)
+            })
             .collect();
         let threads = self.threads.min(work.len()).max(1);
         if threads == 1 {
-            for (frame, labeller, blobs) in work {
+            for (frame, table, labeller, blobs) in work {
                 label_or_clear(table, frame.as_ref(), labeller, blobs);
             }
             return;
@@ -314,7 +350,7 @@ impl CpuBackend {
         std::thread::scope(|scope| {
             for chunk in work.chunks_mut(per_thread) {
                 scope.spawn(move || {
-                    for (frame, labeller, blobs) in chunk.iter_mut() {
+                    for (frame, table, labeller, blobs) in chunk.iter_mut() {
                         label_or_clear(table, frame.as_ref(), labeller, blobs);
                     }
                 });

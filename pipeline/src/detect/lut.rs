@@ -5,14 +5,16 @@
 //! entries, one byte each (128 KiB). Every backend, CPU or GPU, classifies
 //! through this same table, so their class images are identical by
 //! construction. Each entry holds the class of its bin's centre, converted
-//! to 8-bit RGB with BT.601 limited range (what H.264 streams carry when
-//! they say nothing) and then to HSV.
+//! to 8-bit RGB with the camera's [`ColourStandard`] (matrix and range, as
+//! its stream says; BT.601 limited range, what H.264 streams carry when
+//! they say nothing, by default) and then to HSV. A rig whose cameras
+//! differ has one table per standard in use.
 //!
 //! Class 0 is "no colour"; classes 1..=6 are [`Colour::ALL`] in hue order.
 
 use nadir_stitching::rig::Colour;
 
-use crate::video::yuv::ycbcr_to_rgb;
+use crate::video::yuv::ColourStandard;
 
 /// Bits of Y kept in the table index.
 pub const Y_BITS: u32 = 5;
@@ -102,6 +104,7 @@ pub struct ColourTable {
     chroma_may_colour: Box<[bool]>,
     grey_box: Option<GreyBox>,
     ranges: Vec<HsvRange>,
+    standard: ColourStandard,
 }
 
 /// A box of chroma around the neutral U = V = 128 where every luma
@@ -172,7 +175,10 @@ impl GreyBox {
 
 impl std::fmt::Debug for ColourTable {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ColourTable").field("ranges", &self.ranges).finish_non_exhaustive()
+        f.debug_struct("ColourTable")
+            .field("ranges", &self.ranges)
+            .field("standard", &self.standard)
+            .finish_non_exhaustive()
     }
 }
 
@@ -183,13 +189,18 @@ impl Default for ColourTable {
 }
 
 impl ColourTable {
-    /// Builds the table from HSV ranges. Where ranges overlap, the first
-    /// listed wins.
+    /// Builds the table from HSV ranges for BT.601 limited-range video.
+    /// Where ranges overlap, the first listed wins.
     pub fn new(ranges: &[HsvRange]) -> Self {
+        Self::with_standard(ranges, ColourStandard::BT601_LIMITED)
+    }
+
+    /// Builds the table from HSV ranges for video in `standard`.
+    pub fn with_standard(ranges: &[HsvRange], standard: ColourStandard) -> Self {
         let mut classes = vec![0u8; TABLE_LEN].into_boxed_slice();
         for (index, class) in classes.iter_mut().enumerate() {
             let (y, u, v) = bin_centre(index);
-            *class = classify_hsv(ranges, rgb_to_hsv(ycbcr_to_rgb(y, u, v)));
+            *class = classify_hsv(ranges, rgb_to_hsv(standard.ycbcr_to_rgb(y, u, v)));
         }
         let chroma_bins = 1 << (2 * UV_BITS);
         let mut chroma_may_colour = vec![false; chroma_bins].into_boxed_slice();
@@ -197,7 +208,21 @@ impl ColourTable {
             chroma_may_colour[index & (chroma_bins - 1)] |= class != 0;
         }
         let grey_box = GreyBox::of_table(&classes);
-        Self { classes, chroma_may_colour, grey_box, ranges: ranges.to_vec() }
+        Self { classes, chroma_may_colour, grey_box, ranges: ranges.to_vec(), standard }
+    }
+
+    /// The same ranges for video in `standard` (this table if it is).
+    pub fn for_standard(&self, standard: ColourStandard) -> Self {
+        if standard == self.standard {
+            self.clone()
+        } else {
+            Self::with_standard(&self.ranges, standard)
+        }
+    }
+
+    /// The colour standard the table reads.
+    pub fn standard(&self) -> ColourStandard {
+        self.standard
     }
 
     /// The table's [`GreyBox`], if the neutral chroma has no colour.
@@ -266,6 +291,7 @@ pub fn colour_of(class: u8) -> Option<Colour> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::video::yuv::{ColourMatrix, ColourRange};
 
     /// What a camera makes of a print colour: gain and white balance per
     /// channel, then BT.601 limited-range YUV, rounded.
@@ -292,6 +318,76 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The print colour's HSV after encoding in `written` and reading back
+    /// in `read`.
+    fn read_back(colour: Colour, written: ColourStandard, read: ColourStandard) -> Hsv {
+        let yuv = written.rgb_to_ycbcr(colour.print_srgb().map(f64::from)).map(|x| x.round());
+        rgb_to_hsv(read.ycbcr_to_rgb(yuv[0], yuv[1], yuv[2]))
+    }
+
+    fn hue_distance(a: f64, b: f64) -> f64 {
+        let diff = (a - b).rem_euclid(360.0);
+        diff.min(360.0 - diff)
+    }
+
+    #[test]
+    fn each_standard_reads_its_own_video_back_and_the_wrong_one_moves_the_palette() {
+        for standard in ColourStandard::ALL {
+            let table = ColourTable::with_standard(&default_ranges(), standard);
+            assert_eq!(table.standard(), standard);
+            for colour in Colour::ALL {
+                let print = rgb_to_hsv(colour.print_srgb());
+                let back = read_back(colour, standard, standard);
+                // One 8-bit level of rounding on each side.
+                assert!(hue_distance(back.hue_deg, print.hue_deg) < 1.5, "{colour:?} {standard}");
+                assert!((back.saturation - print.saturation).abs() < 0.02, "{colour:?} {standard}");
+                let yuv = standard.rgb_to_ycbcr(colour.print_srgb().map(f64::from));
+                let [y, u, v] = yuv.map(|x| x.round() as u8);
+                assert_eq!(colour_of(table.classify(y, u, v)), Some(colour), "{standard}");
+            }
+        }
+        // What a table that ignored the stream would make of it (the
+        // issue's measurement: hues 2.4 to 6.8 degrees off for BT.709).
+        let bt709 = ColourStandard { matrix: ColourMatrix::Bt709, ..ColourStandard::BT601_LIMITED };
+        let worst_hue = Colour::ALL
+            .iter()
+            .map(|&c| {
+                let wrong = read_back(c, bt709, ColourStandard::BT601_LIMITED);
+                hue_distance(wrong.hue_deg, rgb_to_hsv(c.print_srgb()).hue_deg)
+            })
+            .fold(0.0, f64::max);
+        assert!(worst_hue > 4.0, "BT.709 read as BT.601 moves hues by at most {worst_hue}");
+        let full = ColourStandard { range: ColourRange::Full, ..ColourStandard::BT601_LIMITED };
+        let worst_saturation = Colour::ALL
+            .iter()
+            .map(|&c| {
+                let wrong = read_back(c, ColourStandard::BT601_LIMITED, full);
+                (wrong.saturation - rgb_to_hsv(c.print_srgb()).saturation).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(worst_saturation > 0.05, "limited read as full: {worst_saturation}");
+    }
+
+    #[test]
+    fn bt601_limited_is_the_table_it_always_was() {
+        // The conversion the table had before standards were chosen.
+        let old = |y: f64, cb: f64, cr: f64| -> [u8; 3] {
+            let c = 255.0 / 219.0 * (y - 16.0);
+            let d = 255.0 / 224.0 * (cb - 128.0);
+            let e = 255.0 / 224.0 * (cr - 128.0);
+            let r = c + 1.402 * e;
+            let g = c - (1.772 * 0.114 / 0.587 * d + 1.402 * 0.299 / 0.587 * e);
+            let b = c + 1.772 * d;
+            [r, g, b].map(|x| (x + 0.5).floor().clamp(0.0, 255.0) as u8)
+        };
+        let table = ColourTable::default();
+        for index in (0..TABLE_LEN).step_by(7) {
+            let (y, u, v) = bin_centre(index);
+            let class = classify_hsv(table.ranges(), rgb_to_hsv(old(y, u, v)));
+            assert_eq!(table.as_bytes()[index], class, "bin {index}");
         }
     }
 

@@ -13,6 +13,7 @@ use nadir_tracking::BlobTable;
 use super::CameraEnd;
 use crate::detect::CpuBackend;
 use crate::ingest::{DecodedFrame, SourceOptions, VideoSource};
+use crate::video::yuv::{ColourMatrix, ColourRange, ColourStandard};
 
 /// What a camera thread sends.
 pub(super) enum CameraMessage {
@@ -116,6 +117,10 @@ impl WrittenUpTo {
 /// How a camera thread works.
 pub(super) struct CameraSetup {
     pub(super) camera: usize,
+    /// Its name, for the log.
+    pub(super) name: String,
+    /// The rig's `colour_matrix` and `colour_range` for it.
+    pub(super) colour_override: (Option<ColourMatrix>, Option<ColourRange>),
     /// Detect in this thread (a backend that detects singly), or hand
     /// frames on.
     pub(super) detect: Option<CpuBackend>,
@@ -307,6 +312,8 @@ struct CameraWorker {
     /// What the last frame's time was moved by onto UNIX time (0 unless
     /// the run's clock is UNIX time).
     wall_shift_s: f64,
+    /// The colour standard its frames were last read in.
+    colour: Option<ColourStandard>,
 }
 
 impl CameraWorker {
@@ -331,6 +338,7 @@ impl CameraWorker {
             last_file_t_s: None,
             last_mosaic_tick: None,
             wall_shift_s: 0.0,
+            colour: None,
         };
         worker.connected();
         Some(worker)
@@ -468,20 +476,43 @@ impl CameraWorker {
         self.last_mosaic_tick.replace(tick) != Some(tick)
     }
 
-    fn payload(&mut self, frame: DecodedFrame, for_view: bool) -> Result<Payload, CameraEnd> {
+    fn payload(&mut self, mut frame: DecodedFrame, for_view: bool) -> Result<Payload, CameraEnd> {
         if let Err(e) = frame.as_yuv().validate() {
             return Err(CameraEnd::Failed(format!("frame {}: {e}", frame.index)));
         }
+        self.take_colour(&mut frame);
         let camera = self.setup.camera;
         let _span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         Ok(match &mut self.setup.detect {
             Some(detector) => {
-                let mut table = detector.detect_frame(camera, &frame.as_yuv());
+                let mut table = detector.detect_frame(camera, &frame.as_yuv(), frame.colour);
                 table.capture_t_s = Some(frame.t_s);
                 Payload::Table(table, for_view.then_some(frame))
             }
             None => Payload::Frame(frame),
         })
+    }
+
+    /// Puts the rig's override into the frame's colour standard, saying
+    /// in the log what the camera's frames are read in when that is new.
+    fn take_colour(&mut self, frame: &mut DecodedFrame) {
+        let stream = frame.colour;
+        let (matrix, range) = self.setup.colour_override;
+        frame.colour = stream.overridden(matrix, range);
+        if self.colour.replace(frame.colour) == Some(frame.colour) {
+            return;
+        }
+        let why = match (matrix, range) {
+            (None, None) => "as its stream says".to_string(),
+            _ if frame.colour == stream => "as its stream says and the rig agrees".to_string(),
+            _ => format!("the rig's colour_matrix/colour_range over the stream's {stream}"),
+        };
+        tracing::info!(
+            "camera {:?}: colours read as {} ({why}), frame {}",
+            self.setup.name,
+            frame.colour,
+            frame.index
+        );
     }
 
     /// Sends a frame's message: live, dropping the oldest queued one when

@@ -30,6 +30,7 @@ use crate::ingest::{DecodedFrame, SourceOptions, VideoSource};
 use crate::mosaic::draw::Trails;
 use crate::mosaic::view::{MosaicJob, MosaicRecorder, MosaicSettings, MosaicStats};
 use crate::sink::PoseWriter;
+use crate::video::yuv::{ColourMatrix, ColourRange};
 
 mod camera;
 
@@ -310,6 +311,7 @@ pub fn run(
         stop: &stop,
         mosaic_period_s: options.mosaic.as_ref().map(|m| 1.0 / f64::from(m.fps.max(1))),
         time_offsets_s: (0..sources.len()).map(|c| pipeline.time_offset_s(c)).collect(),
+        colour_overrides: (0..sources.len()).map(|c| pipeline.colour_override(c)).collect(),
     };
     let cameras = plan.spawn(opened);
     if cameras.receivers.iter().all(Option::is_none) {
@@ -634,6 +636,8 @@ struct CameraPlan<'a> {
     mosaic_period_s: Option<f64>,
     /// Per camera, rig.md's `time_offset_s`.
     time_offsets_s: Vec<f64>,
+    /// Per camera, the rig's `colour_matrix` and `colour_range`.
+    colour_overrides: Vec<(Option<ColourMatrix>, Option<ColourRange>)>,
 }
 
 /// The camera threads of a run and what the coordinator reads of them.
@@ -691,6 +695,8 @@ impl CameraPlan<'_> {
             };
             let setup = CameraSetup {
                 camera,
+                name: name.clone(),
+                colour_override: self.colour_overrides[camera],
                 detect: self.detect_with.as_deref().map(|table| CpuBackend::new(table.clone(), 1)),
                 expected_size: self.expected_sizes[camera],
                 live,
@@ -939,6 +945,7 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
                 camera: *camera,
                 frame: f.as_yuv(),
                 capture_t_s: Some(f.t_s),
+                colour: f.colour,
             })
             .collect();
         // The planes are on the device once this returns: the frames can go,

@@ -2,9 +2,12 @@
 //! libx264.
 //!
 //! Contract: frame k gets pts k in time base 1/fps, so its stream time is
-//! exactly k / fps; the stream is yuv420p and tagged BT.601 (SMPTE 170M
-//! matrix, primaries and transfer) in limited range, the colour of
-//! [`Yuv420Image::from_rgb_bt601`](super::Yuv420Image::from_rgb_bt601).
+//! exactly k / fps; the stream is tagged with [`H264Settings::colour`]:
+//! by default BT.601 (SMPTE 170M matrix, primaries and transfer) in
+//! limited range, yuv420p, the colour of
+//! [`Yuv420Image::from_rgb_bt601`](super::Yuv420Image::from_rgb_bt601);
+//! BT.709 is tagged BT.709 throughout, and full range is written as
+//! yuvj420p (what MJPEG webcams deliver) with the JPEG range flag.
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -12,6 +15,7 @@ use std::sync::Once;
 use ffmpeg::{codec, color, encoder, format, frame, Dictionary, Packet, Rational};
 use ffmpeg_next as ffmpeg;
 
+use super::yuv::{ColourMatrix, ColourRange, ColourStandard};
 use super::Yuv420Image;
 use crate::error::Error;
 
@@ -30,12 +34,21 @@ pub struct H264Settings {
     pub threads: u32,
     /// Keyframe interval, frames.
     pub gop: u32,
+    /// What the frames' YUV values mean, as the stream is tagged.
+    pub colour: ColourStandard,
 }
 
 impl Default for H264Settings {
     /// 30 fps, `veryfast`, crf 26, one thread, a keyframe every 2 s.
     fn default() -> Self {
-        Self { fps: 30, crf: 26.0, preset: "veryfast".into(), threads: 1, gop: 60 }
+        Self {
+            fps: 30,
+            crf: 26.0,
+            preset: "veryfast".into(),
+            threads: 1,
+            gop: 60,
+            colour: ColourStandard::BT601_LIMITED,
+        }
     }
 }
 
@@ -50,6 +63,7 @@ pub struct H264Writer {
     stream_time_base: Rational,
     width: u32,
     height: u32,
+    colour: ColourStandard,
     frames_written: u64,
     /// The next frame's presentation index (frames at 1/fps).
     next_pts: u64,
@@ -122,14 +136,15 @@ impl H264Writer {
             .map_err(ffmpeg_err("creating the encoder"))?;
         context.set_width(width);
         context.set_height(height);
-        context.set_format(format::Pixel::YUV420P);
+        let tags = ColourTags::of(settings.colour);
+        context.set_format(tags.format);
         context.set_time_base(encoder_time_base);
         context.set_frame_rate(Some(Rational(settings.fps as i32, 1)));
         context.set_gop(settings.gop.max(1));
-        context.set_colorspace(color::Space::SMPTE170M);
-        context.set_color_range(color::Range::MPEG);
-        context.set_color_primaries(color::Primaries::SMPTE170M);
-        context.set_color_transfer_characteristic(color::TransferCharacteristic::SMPTE170M);
+        context.set_colorspace(tags.space);
+        context.set_color_range(tags.range);
+        context.set_color_primaries(tags.primaries);
+        context.set_color_transfer_characteristic(tags.transfer);
         if global_header {
             context.set_flags(codec::Flags::GLOBAL_HEADER);
         }
@@ -159,6 +174,7 @@ impl H264Writer {
             stream_time_base,
             width,
             height,
+            colour: settings.colour,
             frames_written: 0,
             next_pts: 0,
         })
@@ -198,15 +214,16 @@ impl H264Writer {
         }
         // A fresh frame each time: the encoder may still hold a reference to
         // the last one, so its buffers are not ours to overwrite.
-        let mut frame = frame::Video::new(format::Pixel::YUV420P, self.width, self.height);
+        let tags = ColourTags::of(self.colour);
+        let mut frame = frame::Video::new(tags.format, self.width, self.height);
         copy_plane(&mut frame, 0, &image.y, self.width as usize, self.height as usize);
         let (cw, ch) = (self.width as usize / 2, self.height as usize / 2);
         copy_plane(&mut frame, 1, &image.u, cw, ch);
         copy_plane(&mut frame, 2, &image.v, cw, ch);
-        frame.set_color_space(color::Space::SMPTE170M);
-        frame.set_color_range(color::Range::MPEG);
-        frame.set_color_primaries(color::Primaries::SMPTE170M);
-        frame.set_color_transfer_characteristic(color::TransferCharacteristic::SMPTE170M);
+        frame.set_color_space(tags.space);
+        frame.set_color_range(tags.range);
+        frame.set_color_primaries(tags.primaries);
+        frame.set_color_transfer_characteristic(tags.transfer);
         frame.set_pts(Some(pts as i64));
         let frame_index = self.frames_written;
         self.encoder.send_frame(&frame).map_err(|e| Error::Encode {
@@ -250,6 +267,35 @@ impl H264Writer {
             })?;
         }
         Ok(())
+    }
+}
+
+/// How a [`ColourStandard`] is tagged in the stream.
+struct ColourTags {
+    format: format::Pixel,
+    space: color::Space,
+    range: color::Range,
+    primaries: color::Primaries,
+    transfer: color::TransferCharacteristic,
+}
+
+impl ColourTags {
+    fn of(standard: ColourStandard) -> Self {
+        let (format, range) = match standard.range {
+            ColourRange::Limited => (format::Pixel::YUV420P, color::Range::MPEG),
+            ColourRange::Full => (format::Pixel::YUVJ420P, color::Range::JPEG),
+        };
+        let (space, primaries, transfer) = match standard.matrix {
+            ColourMatrix::Bt601 => (
+                color::Space::SMPTE170M,
+                color::Primaries::SMPTE170M,
+                color::TransferCharacteristic::SMPTE170M,
+            ),
+            ColourMatrix::Bt709 => {
+                (color::Space::BT709, color::Primaries::BT709, color::TransferCharacteristic::BT709)
+            }
+        };
+        Self { format, space, range, primaries, transfer }
     }
 }
 

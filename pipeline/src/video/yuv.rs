@@ -7,6 +7,8 @@
 //! 8-bit one (`(66 R + 129 G + 25 B + 128) >> 8) + 16` ...), accurate to one
 //! level against the exact BT.601 coefficients.
 
+pub use nadir_stitching::rig::{ColourMatrix, ColourRange};
+
 /// An 8-bit RGB image, rows top to bottom, 3 bytes per pixel, no padding.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RgbImage {
@@ -121,24 +123,152 @@ pub fn luma_bt601(r: i32, g: i32, b: i32) -> u8 {
 /// YCbCr -> RGB conversion of nadir (the colour table, the mosaic's CPU
 /// reference, pictures; `shaders/mosaic.wgsl` follows it on the GPU).
 pub fn ycbcr_to_rgb(y: f64, cb: f64, cr: f64) -> [u8; 3] {
-    let c = 255.0 / 219.0 * (y - 16.0);
-    let d = 255.0 / 224.0 * (cb - 128.0);
-    let e = 255.0 / 224.0 * (cr - 128.0);
-    let r = c + 1.402 * e;
-    let g = c - (1.772 * 0.114 / 0.587 * d + 1.402 * 0.299 / 0.587 * e);
-    let b = c + 1.772 * d;
-    [r, g, b].map(|x| (x + 0.5).floor().clamp(0.0, 255.0) as u8)
+    ColourStandard::BT601_LIMITED.ycbcr_to_rgb(y, cb, cr)
 }
 
 /// 8-bit RGB to BT.601 limited-range Y, Cb, Cr, exact (unrounded): the
 /// inverse of [`ycbcr_to_rgb`] before its rounding, and the oracle of the
 /// integer path of [`Yuv420Image::from_rgb_bt601`].
 pub fn rgb_to_ycbcr(rgb: [f64; 3]) -> [f64; 3] {
-    let [r, g, b] = rgb;
-    let y = 0.299 * r + 0.587 * g + 0.114 * b;
-    let u = (b - y) / 1.772;
-    let v = (r - y) / 1.402;
-    [16.0 + 219.0 / 255.0 * y, 128.0 + 224.0 / 255.0 * u, 128.0 + 224.0 / 255.0 * v]
+    ColourStandard::BT601_LIMITED.rgb_to_ycbcr(rgb)
+}
+
+/// How a video's YUV values mean RGB: matrix and range (markers.md,
+/// Palette: HSV is taken of the RGB the stream's own matrix and range
+/// give). The default, BT.601 limited range, is what a stream that says
+/// nothing is taken to be.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct ColourStandard {
+    /// The YCbCr matrix.
+    pub matrix: ColourMatrix,
+    /// The value range.
+    pub range: ColourRange,
+}
+
+impl ColourStandard {
+    /// BT.601 limited range: nadir's own videos, and streams that say nothing.
+    pub const BT601_LIMITED: Self =
+        Self { matrix: ColourMatrix::Bt601, range: ColourRange::Limited };
+
+    /// Every standard, in [`ColourStandard::index`] order.
+    pub const ALL: [Self; 4] = [
+        Self::BT601_LIMITED,
+        Self { matrix: ColourMatrix::Bt601, range: ColourRange::Full },
+        Self { matrix: ColourMatrix::Bt709, range: ColourRange::Limited },
+        Self { matrix: ColourMatrix::Bt709, range: ColourRange::Full },
+    ];
+
+    /// This standard with a rig's `colour_matrix` and `colour_range`
+    /// (each where given) in place of its own.
+    pub fn overridden(self, matrix: Option<ColourMatrix>, range: Option<ColourRange>) -> Self {
+        Self { matrix: matrix.unwrap_or(self.matrix), range: range.unwrap_or(self.range) }
+    }
+
+    /// Position in [`ColourStandard::ALL`] (a table slot).
+    pub fn index(self) -> usize {
+        2 * (self.matrix == ColourMatrix::Bt709) as usize
+            + (self.range == ColourRange::Full) as usize
+    }
+
+    /// (Kr, Kg, Kb, 2 (1 - Kr), 2 (1 - Kb)) as literals, so that BT.601's
+    /// conversion is bit for bit the one the colour table always had.
+    fn coefficients(self) -> [f64; 5] {
+        match self.matrix {
+            ColourMatrix::Bt601 => [0.299, 0.587, 0.114, 1.402, 1.772],
+            ColourMatrix::Bt709 => [0.2126, 0.7152, 0.0722, 1.5748, 1.8556],
+        }
+    }
+
+    /// (luma scale, chroma scale, black level) from code values to [0,
+    /// 255], and the inverse scales (literals too, for the same reason).
+    fn scales(self) -> (f64, f64, f64, [f64; 2]) {
+        match self.range {
+            ColourRange::Limited => {
+                (255.0 / 219.0, 255.0 / 224.0, 16.0, [219.0 / 255.0, 224.0 / 255.0])
+            }
+            ColourRange::Full => (1.0, 1.0, 0.0, [1.0, 1.0]),
+        }
+    }
+
+    /// Y, Cb, Cr (any real values) to 8-bit RGB, rounded half up and
+    /// clamped.
+    pub fn ycbcr_to_rgb(self, y: f64, cb: f64, cr: f64) -> [u8; 3] {
+        let [kr, kg, kb, cr_to_r, cb_to_b] = self.coefficients();
+        let (luma_scale, chroma_scale, black, _) = self.scales();
+        let c = luma_scale * (y - black);
+        let d = chroma_scale * (cb - 128.0);
+        let e = chroma_scale * (cr - 128.0);
+        let r = c + cr_to_r * e;
+        let g = c - (cb_to_b * kb / kg * d + cr_to_r * kr / kg * e);
+        let b = c + cb_to_b * d;
+        [r, g, b].map(|x| (x + 0.5).floor().clamp(0.0, 255.0) as u8)
+    }
+
+    /// 8-bit RGB (as reals) to exact, unrounded Y, Cb, Cr.
+    pub fn rgb_to_ycbcr(self, rgb: [f64; 3]) -> [f64; 3] {
+        let [kr, kg, kb, cr_to_r, cb_to_b] = self.coefficients();
+        let (.., black, [to_luma, to_chroma]) = self.scales();
+        let [r, g, b] = rgb;
+        let y = kr * r + kg * g + kb * b;
+        let u = (b - y) / cb_to_b;
+        let v = (r - y) / cr_to_r;
+        [black + to_luma * y, 128.0 + to_chroma * u, 128.0 + to_chroma * v]
+    }
+
+    /// "BT.709 full range", for logs.
+    pub fn describe(self) -> String {
+        let matrix = match self.matrix {
+            ColourMatrix::Bt601 => "BT.601",
+            ColourMatrix::Bt709 => "BT.709",
+        };
+        let range = match self.range {
+            ColourRange::Limited => "limited",
+            ColourRange::Full => "full",
+        };
+        format!("{matrix} {range} range")
+    }
+}
+
+impl std::fmt::Display for ColourStandard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.describe())
+    }
+}
+
+impl Yuv420Image {
+    /// Converts RGB to 4:2:0 in `standard` (exact conversion, rounded; the
+    /// chroma of each 2x2 block's mean RGB). BT.601 limited range takes the
+    /// integer path of [`Yuv420Image::set_from_rgb_bt601`]. Returns false
+    /// as that does on a size mismatch.
+    pub fn set_from_rgb(&mut self, rgb: &RgbImage, standard: ColourStandard) -> bool {
+        if standard == ColourStandard::BT601_LIMITED {
+            return self.set_from_rgb_bt601(rgb);
+        }
+        let (w, h) = (rgb.width as usize, rgb.height as usize);
+        if w % 2 != 0 || h % 2 != 0 || rgb.width != self.width || rgb.height != self.height {
+            return false;
+        }
+        let level = |x: f64| x.round().clamp(0.0, 255.0) as u8;
+        let cw = w / 2;
+        for by in 0..h / 2 {
+            for bx in 0..cw {
+                let mut sum = [0.0f64; 3];
+                for (dy, dx) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                    let (row, col) = (2 * by + dy, 2 * bx + dx);
+                    let i = (row * w + col) * 3;
+                    let px = [0, 1, 2].map(|k| f64::from(rgb.data[i + k]));
+                    self.y[row * w + col] = level(standard.rgb_to_ycbcr(px)[0]);
+                    for k in 0..3 {
+                        sum[k] += px[k];
+                    }
+                }
+                let [_, u, v] = standard.rgb_to_ycbcr(sum.map(|x| x / 4.0));
+                self.u[by * cw + bx] = level(u);
+                self.v[by * cw + bx] = level(v);
+            }
+        }
+        true
+    }
 }
 
 #[cfg(test)]

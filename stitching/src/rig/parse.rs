@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
-use super::{BeaconEntry, CameraEntry, FleetEntry, MarkerFamily, RigFile};
+use super::{
+    BeaconEntry, CameraEntry, ColourMatrix, ColourRange, FleetEntry, MarkerFamily, RigFile,
+};
 use crate::Error;
 
 /// Parses rig text: JSON for `.json`, TOML for `.toml` (any case); for any
@@ -153,6 +155,10 @@ enum Kind {
     Pair,
     Path,
     Family,
+    /// `bt601` or `bt709`.
+    Matrix,
+    /// `limited` or `full`.
+    Range,
     /// A list of floor point tables.
     FloorPoints,
     /// A mount table.
@@ -169,6 +175,8 @@ const CAMERA_FIELDS: &[Field] = &[
     ("floor_points", Kind::FloorPoints, false),
     ("mount", Kind::Mount, false),
     ("time_offset_s", Kind::Number, false),
+    ("colour_matrix", Kind::Matrix, false),
+    ("colour_range", Kind::Range, false),
 ];
 const FLOOR_POINT_FIELDS: &[Field] = &[("world", Kind::Pair, true), ("pixel", Kind::Pair, true)];
 const MOUNT_FIELDS: &[Field] = &[("robot", Kind::Text, true), ("height", Kind::Number, true)];
@@ -337,6 +345,8 @@ impl Checker<'_> {
             Kind::Pair => value.decode::<[f64; 2]>().map(drop),
             Kind::Path => value.decode::<PathBuf>().map(drop),
             Kind::Family => value.decode::<MarkerFamily>().map(drop),
+            Kind::Matrix => value.decode::<ColourMatrix>().map(drop),
+            Kind::Range => value.decode::<ColourRange>().map(drop),
             Kind::FloorPoints => {
                 let points =
                     self.list(value, entry, name, |i, _: &V| format!("{entry} {name}[{i}]"))?;

@@ -303,6 +303,8 @@ impl Check<'_> {
             intrinsics,
             mount,
             time_offset_s,
+            colour_matrix: entry.colour_matrix,
+            colour_range: entry.colour_range,
         })
     }
 
@@ -422,6 +424,8 @@ mod tests {
                 .collect(),
             mount: None,
             time_offset_s: None,
+            colour_matrix: None,
+            colour_range: None,
         }
     }
 
@@ -450,6 +454,8 @@ mod tests {
             floor_points: Vec::new(),
             mount: Some(MountEntry { robot: "amr-03".into(), height: 0.3 }),
             time_offset_s: None,
+            colour_matrix: None,
+            colour_range: None,
         };
         RigFile {
             cameras: vec![ceiling_camera("cam0"), ceiling_camera("cam1"), up],

@@ -9,9 +9,11 @@ use std::sync::{Arc, Mutex};
 
 use super::kernels::{KernelBindGroups, KernelBuffers, Kernels};
 use super::layout::{FrameSetLayout, GpuCamera, TableParams, RECORD_BYTES};
+use crate::detect::lut::{ColourTable, TABLE_LEN};
 use crate::error::Error;
 use crate::frame::YuvFrame;
 use crate::gpu::GpuContext;
+use crate::video::yuv::ColourStandard;
 
 /// Bytes at the start of a read-back buffer holding the record count;
 /// records follow (16 keeps them aligned for any copy).
@@ -48,9 +50,12 @@ fn check_size(what: &'static str, bytes: u64, limits: &wgpu::Limits) -> Result<(
 /// Work buffers every frame set reuses.
 #[derive(Debug)]
 pub(crate) struct SharedBuffers {
+    /// One colour table per colour standard, in [`ColourStandard::index`]
+    /// order; a slot is written when a frame first needs it.
     pub table: wgpu::Buffer,
-    /// The table's grey box, for the host's choice of chunks to upload.
-    pub params: TableParams,
+    /// Each written table's grey box, for the host's choice of chunks to
+    /// upload; `None` for a slot not written yet.
+    pub params: [Option<TableParams>; 4],
     pub runs: wgpu::Buffer,
     pub parent: wgpu::Buffer,
     pub chunk_runs: wgpu::Buffer,
@@ -73,24 +78,21 @@ const BLOB_USAGE: wgpu::BufferUsages =
     wgpu::BufferUsages::STORAGE.union(wgpu::BufferUsages::COPY_SRC);
 
 impl SharedBuffers {
-    /// `table`: the colour table's bytes (WGSL reads them as little-endian
-    /// words), uploaded once; `params`: its grey box.
+    /// `table`: the first colour table, uploaded at once (WGSL reads the
+    /// bytes as little-endian words).
     pub fn new(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
-        table: &[u8],
-        params: &TableParams,
+        table: &ColourTable,
         blob_capacity: u64,
     ) -> Self {
         let copy_dst = wgpu::BufferUsages::COPY_DST;
-        // The table's length is a multiple of 4 (TABLE_LEN is a power of 2).
-        let table_bytes = table;
-        let table =
-            buffer(device, "detect colour table", table_bytes.len() as u64, STORAGE | copy_dst);
-        queue.write_buffer(&table, 0, table_bytes);
-        Self {
-            table,
-            params: *params,
+        let all_tables = (TABLE_LEN * ColourStandard::ALL.len()) as u64;
+        let buffer_of_tables =
+            buffer(device, "detect colour tables", all_tables, STORAGE | copy_dst);
+        let mut shared = Self {
+            table: buffer_of_tables,
+            params: [None; 4],
             runs: buffer(device, "detect runs", 0, STORAGE),
             parent: buffer(device, "detect run parents", 0, STORAGE),
             chunk_runs: buffer(device, "detect runs per chunk", 0, STORAGE | copy_dst),
@@ -101,7 +103,18 @@ impl SharedBuffers {
             blob_capacity,
             recent_blobs: 0,
             generation: 0,
-        }
+        };
+        shared.upload_table(queue, table);
+        shared
+    }
+
+    /// Writes `table` into its standard's slot (the buffer stays bound:
+    /// no rebinding needed).
+    pub fn upload_table(&mut self, queue: &wgpu::Queue, table: &ColourTable) {
+        let slot = table.standard().index();
+        // TABLE_LEN is a multiple of 4, as write_buffer needs.
+        queue.write_buffer(&self.table, (slot * TABLE_LEN) as u64, table.as_bytes());
+        self.params[slot] = Some(TableParams::from_table(table.as_bytes()));
     }
 
     /// Grows the run and chunk buffers to hold `layout`.

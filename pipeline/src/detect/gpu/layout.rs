@@ -144,6 +144,10 @@ pub(crate) struct FrameSetLayout {
     pub cells: u64,
     /// Chunks of all cameras.
     pub chunks: u64,
+    /// Per camera, the slot of its colour table (its standard's
+    /// [`ColourStandard::index`](crate::video::yuv::ColourStandard::index)),
+    /// after [`select_chunks`](Self::select_chunks).
+    pub table_slots: Vec<u32>,
 }
 
 impl FrameSetLayout {
@@ -155,6 +159,7 @@ impl FrameSetLayout {
             entries: 0,
             plane_bytes: HEADER_BYTES as u64,
             cells: 0,
+            table_slots: Vec::new(),
             chunks: 0,
         };
         for (camera, frame) in frames.iter().enumerate() {
@@ -190,16 +195,18 @@ impl FrameSetLayout {
     }
 
     /// Lists in `selected` (ascending frame-set chunk indices) the chunks
-    /// whose chroma may colour a cell under `params`, the only ones
-    /// uploaded and run: the others are floor, class 0 throughout.
+    /// whose chroma may colour a cell under their camera's table (`tables`:
+    /// per frame, its table's slot and grey box), the only ones uploaded
+    /// and run: the others are floor, class 0 throughout.
     pub fn select_chunks(
         &mut self,
         frames: &[YuvFrame<'_>],
-        params: &TableParams,
+        tables: &[(u32, TableParams)],
         selected: &mut Vec<u32>,
     ) {
         selected.clear();
-        for (camera, frame) in self.cameras.iter().zip(frames) {
+        self.table_slots = tables.iter().map(|&(slot, _)| slot).collect();
+        for ((camera, frame), (_, params)) in self.cameras.iter().zip(frames).zip(tables) {
             let width = camera.cell_width as usize;
             for row in 0..camera.cell_height as usize {
                 let u = &frame.u[row * frame.uv_stride..][..width];
@@ -245,7 +252,8 @@ impl FrameSetLayout {
             let end = camera.chunk_offset as u64 + camera.chunks();
             let count = selected[next..].partition_point(|&chunk| (chunk as u64) < end);
             for (k, &chunk) in selected[next..next + count].iter().enumerate() {
-                let entry = chunk_entry(index as u32, camera, frame, chunk);
+                let table = self.table_slots.get(index).copied().unwrap_or(0);
+                let entry = chunk_entry(index as u32 | table << 28, camera, frame, chunk);
                 let start = HEADER_BYTES + (next + k) * ENTRY_BYTES;
                 out.slice(start..start + ENTRY_BYTES).copy_from_slice(&entry);
             }
@@ -302,8 +310,8 @@ impl FrameSetLayout {
     }
 }
 
-/// The upload of frame-set chunk `chunk` of `camera` (frame-set camera
-/// `index`): chroma padded grey, luma padded black, so that padding never
+/// The upload of frame-set chunk `chunk` of `camera` (`index`: its
+/// frame-set camera | its colour table's slot << 28): chroma padded grey, luma padded black, so that padding never
 /// looks coloured (the kernel masks padding cells out regardless).
 fn chunk_entry(
     index: u32,
@@ -377,7 +385,7 @@ mod tests {
         let params = TableParams::from_table(crate::detect::ColourTable::default().as_bytes());
         let mut layout = FrameSetLayout::new(frames).unwrap();
         let mut chunks = Vec::new();
-        layout.select_chunks(frames, &params, &mut chunks);
+        layout.select_chunks(frames, &vec![(0, params); frames.len()], &mut chunks);
         (layout, chunks)
     }
 
@@ -416,7 +424,7 @@ mod tests {
         let mut all = Vec::new();
         FrameSetLayout::new(&[frame.as_frame()]).unwrap().select_chunks(
             &[frame.as_frame()],
-            &params,
+            &[(0, params)],
             &mut all,
         );
         assert_eq!(all, (0..6).collect::<Vec<_>>());

@@ -40,12 +40,13 @@ mod layout;
 
 use buffers::{map_readback, words_of, Job, SharedBuffers, Slot, COUNT_BYTES};
 use kernels::Kernels;
-use layout::{FrameSetLayout, TableParams, RECORD_BYTES, RECORD_WORDS};
+use layout::{FrameSetLayout, RECORD_BYTES, RECORD_WORDS};
 
 use super::{Blob, ColourTable};
 use crate::error::Error;
 use crate::frame::YuvFrame;
 use crate::gpu::GpuContext;
+use crate::video::yuv::ColourStandard;
 
 /// Frame sets that may be in flight at once, each holding one slot.
 pub const MAX_IN_FLIGHT: usize = 8;
@@ -74,6 +75,9 @@ pub struct GpuDetector {
     shared: SharedBuffers,
     slots: Vec<Slot>,
     next_serial: u64,
+    /// The table it was made with: other standards' tables are built from
+    /// its ranges when a frame first needs one.
+    base_table: ColourTable,
 }
 
 impl GpuDetector {
@@ -85,11 +89,10 @@ impl GpuDetector {
         }
         let device = context.device();
         let kernels = Kernels::new(device);
-        let params = TableParams::from_table(bytes);
-        let shared =
-            SharedBuffers::new(device, context.queue(), bytes, &params, INITIAL_BLOBS_PER_CAMERA);
+        let shared = SharedBuffers::new(device, context.queue(), table, INITIAL_BLOBS_PER_CAMERA);
         context.check()?;
         Ok(Self {
+            base_table: table.clone(),
             detector_id: NEXT_DETECTOR_ID.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
             context,
             kernels,
@@ -114,9 +117,36 @@ impl GpuDetector {
     /// Uploads a frame set (one frame per camera, any sizes) and queues its
     /// detection; returns at once.
     pub fn submit(&mut self, frames: &[YuvFrame<'_>]) -> Result<Ticket, Error> {
+        let standard = self.base_table.standard();
+        self.submit_in(frames, &vec![standard; frames.len()])
+    }
+
+    /// Like [`GpuDetector::submit`], frame i read in `standards[i]`.
+    pub fn submit_in(
+        &mut self,
+        frames: &[YuvFrame<'_>],
+        standards: &[ColourStandard],
+    ) -> Result<Ticket, Error> {
         self.context.check()?;
         let mut layout = FrameSetLayout::new(frames)?;
-        layout.select_chunks(frames, &self.shared.params, &mut self.shared.selected);
+        let mut tables = Vec::with_capacity(frames.len());
+        for &standard in standards
+            .iter()
+            .chain(std::iter::repeat(&self.base_table.standard()))
+            .take(frames.len())
+        {
+            let slot = standard.index();
+            let params = match self.shared.params[slot] {
+                Some(params) => params,
+                None => {
+                    let table = self.base_table.for_standard(standard);
+                    self.shared.upload_table(self.context.queue(), &table);
+                    self.shared.params[slot].expect("set by upload_table")
+                }
+            };
+            tables.push((slot as u32, params));
+        }
+        layout.select_chunks(frames, &tables, &mut self.shared.selected);
         let limits = self.context.limits();
         let device = self.context.device();
         self.shared.fit(device, &layout, &limits)?;
