@@ -5,6 +5,7 @@ mod util;
 mod acceptance;
 mod cli;
 mod colour;
+mod colours;
 mod embedding;
 mod example_scene;
 mod inputs;

@@ -678,7 +678,10 @@ impl Pipeline {
 }
 
 /// Each calibrated camera's model for the tracker.
-fn ceiling_cameras(rig: &Rig, calibration: &RigCalibration) -> Vec<(String, CeilingCamera)> {
+pub(crate) fn ceiling_cameras(
+    rig: &Rig,
+    calibration: &RigCalibration,
+) -> Vec<(String, CeilingCamera)> {
     let mut calibrated = Vec::new();
     for camera in &rig.cameras {
         let Some(fit) = calibration.calibration(&camera.name) else { continue };

@@ -42,5 +42,6 @@ pub mod net;
 pub mod runner;
 pub mod sink;
 pub mod site;
+pub mod survey;
 pub mod video;
 pub mod wire;

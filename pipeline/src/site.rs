@@ -80,6 +80,11 @@ const COLOUR_NAMES: [(&str, Colour); 6] = [
     ("magenta", Colour::Magenta),
 ];
 
+/// A colour class's name in the section (`red`, ...).
+pub fn colour_name(colour: Colour) -> &'static str {
+    COLOUR_NAMES.iter().find(|(_, c)| *c == colour).map_or("?", |(name, _)| name)
+}
+
 /// The tracker's settings by name, with what each means (for the
 /// defaults file) and how to reach it.
 type TrackerField = (&'static str, &'static str, fn(&mut TrackerConfig) -> &mut f64);
@@ -161,6 +166,12 @@ impl SiteConfig {
         if let Some(fit) = self.fit {
             options.fit = fit;
         }
+    }
+
+    /// The colour ranges in force: the section's, markers.md's defaults
+    /// for what it does not set.
+    pub fn colour_ranges(&self) -> Vec<HsvRange> {
+        self.colours.clone().unwrap_or_else(default_ranges)
     }
 
     /// The tracker settings the section gives, if it has a tracker entry.

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod calibrate;
+pub mod colours;
 pub mod config;
 pub mod demo;
 pub mod mosaic;
@@ -47,6 +48,7 @@ pub enum Command {
     Sim(sim::Args),
     Calibrate(calibrate::Args),
     Config(config::Args),
+    Colours(colours::Args),
     Run(run::Args),
     Mosaic(mosaic::Args),
     Replay(replay::Args),
@@ -70,6 +72,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Sim(args) => sim::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Config(args) => config::run(args),
+        Command::Colours(args) => colours::run(args),
         Command::Run(args) => run::run(args),
         Command::Mosaic(args) => mosaic::run(args),
         Command::Replay(args) => replay::run(args),
