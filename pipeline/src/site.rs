@@ -88,7 +88,7 @@ pub fn colour_name(colour: Colour) -> &'static str {
 /// The tracker's settings by name, with what each means (for the
 /// defaults file) and how to reach it.
 type TrackerField = (&'static str, &'static str, fn(&mut TrackerConfig) -> &mut f64);
-const TRACKER_FIELDS: [TrackerField; 11] = [
+const TRACKER_FIELDS: [TrackerField; 12] = [
     ("coast_s", "seconds a track is kept unseen", |c| &mut c.coast_s),
     ("centroid_sigma_px", "a tag centroid's error, pixels", |c| &mut c.centroid_sigma_px),
     ("edge_sigma_gain", "growth of that error towards the image corners", |c| {
@@ -115,6 +115,9 @@ const TRACKER_FIELDS: [TrackerField; 11] = [
     }),
     ("coast_max_turn_rad", "a coasting track turns at most this far, rad", |c| {
         &mut c.coast_max_turn_rad
+    }),
+    ("unseen_coast_s", "seconds a track is kept where no camera sees its marker, s", |c| {
+        &mut c.unseen_coast_s
     }),
 ];
 

@@ -20,6 +20,9 @@ const HEADING: usize = 2;
 const INITIAL_SPEED_SIGMA_MPS: f64 = 1.0;
 /// Initial turn-rate uncertainty, rad/s.
 const INITIAL_TURN_SIGMA_RADPS: f64 = 2.0;
+/// Speed and turn uncertainty of a track held at rest, m/s and rad/s.
+const HELD_SPEED_SIGMA_MPS: f64 = 0.3;
+const HELD_TURN_SIGMA_RADPS: f64 = 1.0;
 
 /// Wraps an angle to (-pi, pi].
 pub fn wrap_angle(angle_rad: f64) -> f64 {
@@ -135,6 +138,34 @@ impl PoseFilter {
         self.covariance -= gain * row;
         // Keep it symmetric against rounding.
         self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
+    }
+
+    /// Stops the estimate at `at` (negative information: the robot is
+    /// somewhere in the unseen floor around it): no velocity, no turn,
+    /// position sigma `sigma_along_m` along the direction `along_rad` and
+    /// no more than that across it; the heading keeps its estimate.
+    pub fn hold_at(&mut self, at: FloorPoint, along_rad: f64, sigma_along_m: f64) {
+        self.state[0] = at.0.x;
+        self.state[1] = at.0.y;
+        for axis in 3..6 {
+            self.state[axis] = 0.0;
+        }
+        let across_var = self.position_sigma_m().min(sigma_along_m).powi(2);
+        let (c, s) = (along_rad.cos(), along_rad.sin());
+        let along_var = sigma_along_m * sigma_along_m;
+        let heading_var = self.covariance[(HEADING, HEADING)];
+        let mut covariance = Covariance::zeros();
+        covariance[(0, 0)] = along_var * c * c + across_var * s * s;
+        covariance[(1, 1)] = along_var * s * s + across_var * c * c;
+        covariance[(0, 1)] = (along_var - across_var) * c * s;
+        covariance[(1, 0)] = covariance[(0, 1)];
+        covariance[(HEADING, HEADING)] = heading_var;
+        // Held means at rest: a small speed and turn uncertainty, so that
+        // the next measurement moves it there rather than sets it moving.
+        covariance[(3, 3)] = HELD_SPEED_SIGMA_MPS.powi(2);
+        covariance[(4, 4)] = HELD_SPEED_SIGMA_MPS.powi(2);
+        covariance[(5, 5)] = HELD_TURN_SIGMA_RADPS.powi(2);
+        self.covariance = covariance;
     }
 
     /// Estimated position.

@@ -11,6 +11,7 @@
 use std::collections::BTreeMap;
 
 use nadir_stitching::rig::Marker;
+use nadir_stitching::{FloorPoint, PixelPoint};
 use serde::{Deserialize, Serialize};
 
 use crate::blob::BlobTable;
@@ -80,6 +81,10 @@ pub struct TrackerConfig {
     /// While a track coasts, its heading stays within this angle of its
     /// last measured heading, radians.
     pub coast_max_turn_rad: f64,
+    /// How long a track coasts while its estimate lies where no ceiling
+    /// camera could see its marker (a robot parked in an uncovered strip
+    /// between cameras), seconds; `coast_s` applies where one could.
+    pub unseen_coast_s: f64,
     /// The strip decoder's tolerances.
     pub decoder: DecoderTolerances,
 }
@@ -98,6 +103,7 @@ impl Default for TrackerConfig {
             max_sigma_m: 0.25,
             coast_turn_decay_s: 0.5,
             coast_max_turn_rad: 0.5,
+            unseen_coast_s: 30.0,
             decoder: DecoderTolerances::default(),
         }
     }
@@ -119,6 +125,7 @@ impl TrackerConfig {
             ("max_sigma_m", self.max_sigma_m, false),
             ("coast_turn_decay_s", self.coast_turn_decay_s, false),
             ("coast_max_turn_rad", self.coast_max_turn_rad, true),
+            ("unseen_coast_s", self.unseen_coast_s, true),
         ];
         for (field, value, zero_ok) in fields {
             if !value.is_finite() || value < 0.0 || (value == 0.0 && !zero_ok) {
@@ -146,6 +153,39 @@ struct Track {
     has_heading: bool,
     /// The heading right after its last measurement.
     measured_heading_rad: Option<f64>,
+    /// Where its last measurement put it.
+    last_seen_at: FloorPoint,
+    /// Held in the unseen floor: coasting on, it would have come into a
+    /// camera's view and not been seen, so it stopped short (negative
+    /// information); it stays until it is seen.
+    held: bool,
+}
+
+/// How far inside a camera's view (beyond the marker's own reach) a
+/// predicted marker must be for its absence to count, metres.
+const HOLD_MARGIN_M: f64 = 0.03;
+/// A held track's position sigma along the unseen stretch, at least.
+const MIN_HELD_SIGMA_M: f64 = 0.02;
+
+/// The first stretch of segment `start`..`end` that `in_view` says no
+/// camera sees, as its two ends, found in 1 cm steps; `None` if all of the
+/// segment is in view.
+fn unseen_stretch(
+    start: FloorPoint,
+    end: FloorPoint,
+    in_view: &dyn Fn(FloorPoint) -> bool,
+) -> Option<(FloorPoint, FloorPoint)> {
+    let steps = ((start.distance_m(end) / 0.01).ceil() as usize).clamp(1, 10_000);
+    let at = |k: usize| {
+        let f = k as f64 / steps as f64;
+        FloorPoint::new(
+            start.0.x + f * (end.0.x - start.0.x),
+            start.0.y + f * (end.0.y - start.0.y),
+        )
+    };
+    let first = (0..=steps).find(|&k| !in_view(at(k)))?;
+    let last = (first..=steps).take_while(|&k| !in_view(at(k))).last().unwrap_or(first);
+    Some((at(first), at(last)))
 }
 
 /// Turns frame sets of blob tables into pose lines.
@@ -259,6 +299,11 @@ impl Tracker {
         let dt_s = previous_t_s.map_or(0.0, |previous| t_s - previous);
         self.last_t_s = Some(t_s);
         for track in &mut self.tracks {
+            // Held in the unseen floor: it stays until it is seen (the
+            // unseen region, not the motion model, bounds where it is).
+            if track.held {
+                continue;
+            }
             // Unseen since before the last set: coasting, its turn dies
             // down and its heading stays near the last measured one.
             let coasting = previous_t_s.is_some_and(|previous| track.last_seen_t_s < previous);
@@ -361,6 +406,8 @@ impl Tracker {
                         marker_decoded: false,
                         has_heading: false,
                         measured_heading_rad: fused.heading.map(|(heading_rad, _)| heading_rad),
+                        last_seen_at: fused.centre,
+                        held: false,
                     });
                     self.next_track += 1;
                     seen_by.push(Vec::new());
@@ -370,6 +417,8 @@ impl Tracker {
             };
             let track = &mut self.tracks[index];
             track.last_seen_t_s = t_s;
+            track.last_seen_at = track.filter.position();
+            track.held = false;
             track.marker_decoded |= fused.from_marker;
             track.has_heading |= fused.heading.is_some();
             seen_by[index] = fused.cameras;
@@ -377,12 +426,21 @@ impl Tracker {
         }
 
         self.associate_loose(&loose, t_s, &decoded, &mut seen_by);
+        for (index, cameras) in seen_by.iter().enumerate() {
+            let seen_now = self.tracks[index].last_seen_t_s == t_s;
+            if cameras.is_empty() && !seen_now {
+                self.hold_if_it_would_be_seen(index);
+            }
+        }
 
         let coast_s = self.config.coast_s;
         let mut lines = Vec::with_capacity(self.tracks.len());
         let mut kept = Vec::with_capacity(self.tracks.len());
         for (track, mut cameras) in std::mem::take(&mut self.tracks).into_iter().zip(seen_by) {
-            if t_s - track.last_seen_t_s > coast_s {
+            let unseen_s = t_s - track.last_seen_t_s;
+            let may_be_unseen =
+                || track.held || self.in_unseen_floor(track.robot, track.filter.position());
+            if unseen_s > coast_s && (unseen_s > self.config.unseen_coast_s || !may_be_unseen()) {
                 continue;
             }
             cameras.sort_unstable();
@@ -413,6 +471,112 @@ impl Tracker {
         self.tracks = kept;
         lines.sort_by_key(|line| line.track);
         Ok(lines)
+    }
+
+    /// How far the marker of fleet robot `robot` reaches from its centre
+    /// (`whole`: all of it, else just its nearest tag or its outer ring's
+    /// near side: negative, the centre may be that far outside an image),
+    /// and its height; `None` for a robot without a marker.
+    fn marker_reach(&self, robot: usize, whole: bool) -> Option<(f64, f64)> {
+        Some(match &self.fleet.robots.get(robot)?.marker {
+            Marker::Strip { code, side_m, pitch_m, height_m } => {
+                let length = (code.len() as f64 - 1.0) * pitch_m + side_m;
+                if whole {
+                    // Half the diagonal of the strip's outline.
+                    ((length * length + side_m * side_m).sqrt() / 2.0, *height_m)
+                } else {
+                    // An end tag wholly inside, the strip across the border.
+                    (-(length / 2.0 - side_m), *height_m)
+                }
+            }
+            Marker::Rings { radius_m, height_m, .. } => {
+                (if whole { *radius_m } else { -radius_m / 3.0 }, *height_m)
+            }
+        })
+    }
+
+    /// Whether some ceiling camera would see the marker of `robot` (all
+    /// of it, or `whole` false: some of it) were it centred at `at`,
+    /// `margin_m` clear of the image border.
+    fn marker_in_view(&self, robot: usize, at: FloorPoint, margin_m: f64, whole: bool) -> bool {
+        let Some((reach_m, height_m)) = self.marker_reach(robot, whole) else { return false };
+        self.cameras.iter().any(|camera| {
+            let CameraMount::Ceiling(model) = &camera.mount else { return false };
+            let (Some((width, height)), Some(pixel)) =
+                (model.image_size(), model.plane_to_pixel(at, height_m))
+            else {
+                return false;
+            };
+            let Some(metres_per_px) = model.metres_per_pixel_at(pixel, height_m) else {
+                return false;
+            };
+            let inset = (reach_m + margin_m) / metres_per_px;
+            let (u, v) = (pixel.0.x, pixel.0.y);
+            u >= inset
+                && v >= inset
+                && u <= f64::from(width) - 1.0 - inset
+                && v <= f64::from(height) - 1.0 - inset
+        })
+    }
+
+    /// Whether `at` is floor the cameras cover around but none sees the
+    /// marker of `robot` on: inside the bounding box of the ceiling
+    /// cameras' views at the marker's height, in none of them.
+    fn in_unseen_floor(&self, robot: usize, at: FloorPoint) -> bool {
+        let Some((_, height_m)) = self.marker_reach(robot, false) else { return false };
+        if self.marker_in_view(robot, at, 0.0, false) {
+            return false;
+        }
+        let (mut low, mut high) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for camera in &self.cameras {
+            let CameraMount::Ceiling(model) = &camera.mount else { continue };
+            let Some((width, height)) = model.image_size() else { continue };
+            let (w, h) = (f64::from(width) - 1.0, f64::from(height) - 1.0);
+            for (u, v) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {
+                if let Some(corner) = model.pixel_to_plane(PixelPoint::new(u, v), height_m) {
+                    for axis in 0..2 {
+                        low[axis] = low[axis].min(corner.0[axis]);
+                        high[axis] = high[axis].max(corner.0[axis]);
+                    }
+                }
+            }
+        }
+        (0..2).all(|axis| at.0[axis] >= low[axis] && at.0[axis] <= high[axis])
+    }
+
+    /// Negative information for track `index`, unseen this set: if its
+    /// prediction has come well into a camera's view through floor no
+    /// camera sees, the robot is not there: it stopped in the unseen
+    /// floor between where it vanished and where it would have been seen.
+    /// It is held at the middle of that stretch, its position's sigma
+    /// along it half the stretch's length, until it is seen again.
+    fn hold_if_it_would_be_seen(&mut self, index: usize) {
+        let track = &self.tracks[index];
+        if track.held {
+            return;
+        }
+        let (robot, predicted) = (track.robot, track.filter.position());
+        // Some of it would have been in view there (a crossing robot that
+        // is really there is seen in part at once: its loose blobs keep
+        // the track measured).
+        if !self.marker_in_view(robot, predicted, HOLD_MARGIN_M, false) {
+            return;
+        }
+        // The stretch of its way (from where it was last seen to the
+        // prediction) where no camera sees any of it: from where it left
+        // the last view to where it would enter the next. None: the way
+        // is in view all along (a missed detection, not a hidden robot).
+        let in_view = |at: FloorPoint| self.marker_in_view(robot, at, 0.0, false);
+        let Some((from, until)) = unseen_stretch(track.last_seen_at, predicted, &in_view) else {
+            return;
+        };
+        let middle = FloorPoint::new((from.0.x + until.0.x) / 2.0, (from.0.y + until.0.y) / 2.0);
+        let half_stretch_m = from.distance_m(until) / 2.0;
+        let direction = until.0 - from.0;
+        let along_rad = direction.y.atan2(direction.x);
+        let track = &mut self.tracks[index];
+        track.filter.hold_at(middle, along_rad, half_stretch_m.max(MIN_HELD_SIGMA_M));
+        track.held = true;
     }
 
     fn check(&self, frame_set: &FrameSet) -> Result<(), Error> {
@@ -654,6 +818,8 @@ impl Tracker {
                 track.measured_heading_rad = Some(track.filter.heading_rad());
             }
             track.last_seen_t_s = t_s;
+            track.last_seen_at = track.filter.position();
+            track.held = false;
         }
     }
 }

@@ -266,6 +266,89 @@ fn an_uncovered_gap_is_coasted_through_on_the_same_track() {
     assert_eq!(after.cameras, ["cam1"]);
 }
 
+/// Cameras 4.6 m apart: on the marker plane (0.2 m up) cam0 sees x up
+/// to 1.98 m and cam1 from 2.62 m, so an RGB strip (0.24 m long) along x
+/// is seen by neither, not even in part, between x = 2.10 and 2.50 m.
+fn parked_in_the_gap(park_s: f64) -> (Scene, Vec<(Vec<Truth>, Vec<PoseLine>)>, [u64; 2]) {
+    let scene = Scene::new(
+        vec![ceiling(0.0, 0.0, 0.0), ceiling(4.6, 0.0, 0.0)],
+        vec![strip("amr-01", "RGB")],
+    );
+    let speed = 1.0;
+    let (arrive_x, park_x) = (1.3, 2.3);
+    let drive_s = (park_x - arrive_x) / speed;
+    let park = [(drive_s * FPS) as u64, ((drive_s + park_s) * FPS) as u64];
+    let truth = move |k: u64| {
+        let t = k as f64 / FPS;
+        let x = if t < drive_s {
+            arrive_x + speed * t
+        } else if t < drive_s + park_s {
+            park_x
+        } else {
+            park_x + speed * (t - drive_s - park_s)
+        };
+        vec![Truth { robot: 0, x, y: 0.1, heading: 0.0 }]
+    };
+    let frames = ((drive_s + park_s + 1.0) * FPS) as u64;
+    let run = scene.run(frames, truth);
+    (scene, run, park)
+}
+
+#[test]
+fn a_robot_parked_where_no_camera_sees_is_held_there_on_its_track() {
+    let (_, run, [park_start, park_end]) = parked_in_the_gap(5.0);
+    let first_track = run[0].1[0].track;
+    let (mut coasted, mut covered) = (0, 0);
+    for (k, (truth, lines)) in run.iter().enumerate() {
+        // A line in every frame, on the one track.
+        assert_eq!(lines.len(), 1, "frame {k}: {lines:?}");
+        let line = &lines[0];
+        assert_eq!(line.track, first_track, "frame {k}");
+        if line.coasting {
+            coasted += 1;
+            // Every coasted line is in the unseen stretch (2.10 to 2.50 m
+            // for the marker centre), and sure of no more than it knows.
+            assert!((2.05..=2.55).contains(&line.x_m), "frame {k}: {line:?}");
+            let error = (line.x_m - truth[0].x).hypot(line.y_m - truth[0].y);
+            covered += (error <= line.sigma_m) as usize;
+        }
+    }
+    let park_frames = (park_end - park_start) as usize;
+    eprintln!("{coasted} coasted lines over {park_frames} parked frames, sigma covers {covered}");
+    assert!(coasted >= park_frames - 10, "{coasted} coasted lines for {park_frames} parked frames");
+    assert!(covered as f64 >= 0.95 * coasted as f64, "sigma covers {covered} of {coasted}");
+    // Out of the gap, it is measured again where it is.
+    let (truth, lines) = run.last().unwrap();
+    assert_eq!(lines[0].cameras, ["cam1"]);
+    assert!((lines[0].x_m - truth[0].x).abs() < 0.02, "{:?} {:?}", lines[0], truth[0]);
+}
+
+#[test]
+fn a_robot_unseen_in_the_gap_longer_than_the_unseen_limit_is_dropped() {
+    let scene = Scene::new(
+        vec![ceiling(0.0, 0.0, 0.0), ceiling(4.6, 0.0, 0.0)],
+        vec![strip("amr-01", "RGB")],
+    );
+    let config = TrackerConfig { unseen_coast_s: 4.0, ..TrackerConfig::default() };
+    let mut tracker = Tracker::new(scene.rig(), config).unwrap();
+    let mut last_line = 0;
+    for k in 0..(8.0 * FPS) as u64 {
+        let t = k as f64 / FPS;
+        let robots = if t < 1.0 {
+            vec![Truth { robot: 0, x: 1.3 + t, y: 0.1, heading: 0.0 }]
+        } else {
+            vec![]
+        };
+        if !tracker.process(&scene.frame_set(k, &robots)).unwrap().is_empty() {
+            last_line = k;
+        }
+    }
+    // Seen up to about x = 2.1 m (1 s): kept 4 s past it, not 2 s (coast_s)
+    // and not for ever.
+    let last_s = last_line as f64 / FPS;
+    assert!((4.5..=5.2).contains(&last_s), "last line at {last_s} s");
+}
+
 #[test]
 fn a_track_left_unseen_longer_than_coast_s_is_dropped_and_a_new_one_starts() {
     let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
