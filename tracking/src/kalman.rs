@@ -10,6 +10,7 @@
 use nadir_stitching::FloorPoint;
 use nalgebra::{SMatrix, SVector};
 
+use crate::fragments::LooseBlob;
 use crate::fusion::Observation;
 
 type State = SVector<f64, 6>;
@@ -195,6 +196,21 @@ impl PoseFilter {
             (wrap_angle(heading_rad + omega * lead_s), sigma)
         });
         Observation { centre, sigma_m, heading, ..observation.clone() }
+    }
+
+    /// A loose blob seen `lead_s` before the filter's time, moved to it by
+    /// the estimated velocity; its error grows by the velocity's.
+    pub fn carry_blob_forward(&self, blob: &LooseBlob, lead_s: f64) -> LooseBlob {
+        if lead_s == 0.0 {
+            return *blob;
+        }
+        let speed_var = self.covariance[(3, 3)].max(self.covariance[(4, 4)]);
+        let centre = FloorPoint::new(
+            blob.centre.0.x + self.state[3] * lead_s,
+            blob.centre.0.y + self.state[4] * lead_s,
+        );
+        let sigma_m = (blob.sigma_m.powi(2) + speed_var * lead_s * lead_s).sqrt();
+        LooseBlob { centre, sigma_m, ..*blob }
     }
 
     /// Standard deviation of the position along its least certain

@@ -425,7 +425,7 @@ impl Tracker {
             decoded[index] = true;
         }
 
-        self.associate_loose(&loose, t_s, &decoded, &mut seen_by);
+        self.associate_loose(&loose, &leads_s, t_s, &decoded, &mut seen_by);
         for (index, cameras) in seen_by.iter().enumerate() {
             let seen_now = self.tracks[index].last_seen_t_s == t_s;
             if cameras.is_empty() && !seen_now {
@@ -765,6 +765,7 @@ impl Tracker {
     fn associate_loose(
         &mut self,
         loose: &[LooseBlob],
+        leads_s: &[f64],
         t_s: f64,
         decoded: &[bool],
         seen_by: &mut [Vec<usize>],
@@ -810,7 +811,20 @@ impl Tracker {
             if decoded[index] {
                 continue;
             }
-            let Some(fix) = fragment_fix(layout, loose, matches) else { continue };
+            // Blobs of a camera that took its frame before the set's time
+            // are moved to it by the track's motion, as decoded ones are.
+            let moved: Vec<LooseBlob>;
+            let blobs = if matches.iter().any(|&(b, _)| leads_s[loose[b].camera] != 0.0) {
+                let filter = &self.tracks[index].filter;
+                moved = loose
+                    .iter()
+                    .map(|blob| filter.carry_blob_forward(blob, leads_s[blob.camera]))
+                    .collect();
+                &moved[..]
+            } else {
+                loose
+            };
+            let Some(fix) = fragment_fix(layout, blobs, matches) else { continue };
             let track = &mut self.tracks[index];
             track.filter.update_position(fix.centre, fix.sigma_m);
             if let Some((heading_rad, sigma_rad)) = fix.heading {

@@ -852,8 +852,13 @@ fn a_grid_larger_than_any_image_is_an_error_for_a_camera_without_camera_info() {
 /// taking its frames `lead_s` before the set's time; `told`: its tables
 /// say so (capture_t_s).
 fn seam_errors(lead_s: f64, told: bool) -> Vec<f64> {
+    seam_errors_at(2.0, lead_s, told)
+}
+
+/// As [`seam_errors`], the cameras `spacing_m` apart.
+fn seam_errors_at(spacing_m: f64, lead_s: f64, told: bool) -> Vec<f64> {
     let scene = Scene::new(
-        vec![ceiling(0.0, 0.0, 0.0), ceiling(2.0, 0.0, 0.0)],
+        vec![ceiling(0.0, 0.0, 0.0), ceiling(spacing_m, 0.0, 0.0)],
         vec![strip("amr-01", "RGB")],
     );
     let speed = 1.5;
@@ -908,6 +913,26 @@ fn a_camera_half_a_period_late_fuses_at_the_seam_as_if_in_sync() {
     assert!(told <= sync * 1.1 + 0.0005, "told {told} against in sync {sync}");
     // Untold, the late camera's view drags the fused position back.
     assert!(untold > sync + 0.004, "untold {untold} against in sync {sync}");
+}
+
+#[test]
+fn a_late_cameras_loose_blobs_are_moved_to_the_sets_time_too() {
+    // 3.88 m apart: at the seam each camera sees only part of the strip,
+    // so the lines there come from loose blobs (fragments), not decodes.
+    let half_period = 0.5 / FPS;
+    let in_sync = seam_errors_at(3.88, 0.0, false);
+    let told = seam_errors_at(3.88, half_period, true);
+    let untold = seam_errors_at(3.88, half_period, false);
+    assert!(in_sync.len() >= 3 && told.len() == in_sync.len(), "{} {}", in_sync.len(), told.len());
+    let (sync, told, untold) = (p95(in_sync), p95(told), p95(untold));
+    eprintln!(
+        "fragment seam p95: in sync {:.2} mm, late and told {:.2} mm, late untold {:.2} mm",
+        sync * 1e3,
+        told * 1e3,
+        untold * 1e3
+    );
+    assert!(told <= sync * 1.1 + 0.0005, "told {told} against in sync {sync}");
+    assert!(untold > told + 0.002, "untold {untold} against told {told}");
 }
 
 #[test]
