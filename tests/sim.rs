@@ -274,7 +274,7 @@ fn default_scene_rig_validates_and_calibration_noise_is_realistic() {
         let path = noisy_dir.join(format!("{}.yaml", cam.name));
         let written = Intrinsics::from_camera_info_file(&path).unwrap();
         let focal = written.fx / cam.focal_px[0] - 1.0;
-        let dk1 = written.distortion.k1 - cam.distortion[0];
+        let dk1 = written.distortion.k1() - cam.distortion[0];
         assert!(focal.abs() < 0.02 && focal != 0.0, "{}: focal {focal}", cam.name);
         assert!(dk1.abs() < 0.04 && dk1 != 0.0, "{}: k1 {dk1}", cam.name);
     }

@@ -277,7 +277,7 @@ fn ceiling_camera(x_m: f64, yaw_rad: f64, distortion: PlumbBob) -> Camera {
             cx: 159.5,
             cy: 119.5,
             skew: 0.0,
-            distortion,
+            distortion: distortion.into(),
         },
         pose: CameraPose::looking_down(WorldPoint::new(x_m, 0.0, 2.8), yaw_rad),
     }

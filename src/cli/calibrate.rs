@@ -241,7 +241,7 @@ mod tests {
             cx: 321.0,
             cy: 238.5,
             skew: 0.0,
-            distortion: PlumbBob { k1: -0.12, k2: 0.03, p1: 0.0004, p2: -0.0002, k3: 0.0 },
+            distortion: PlumbBob { k1: -0.12, k2: 0.03, p1: 0.0004, p2: -0.0002, k3: 0.0 }.into(),
         };
         let pose =
             CameraPose::looking_down_tilted(WorldPoint::new(1.5, 1.0, 2.8), 0.2, 0.02, -0.01);

@@ -10,7 +10,7 @@ use crate::sim::noise::{stream_seed, Rng};
 use crate::sim::robot::RobotLook;
 use crate::sim::scene::{RobotSpec, Scene};
 use crate::stitching::rig::{Colour, MarkerFamily};
-use crate::stitching::{Camera, CameraPose, Intrinsics, PixelPoint, PlumbBob, WorldPoint};
+use crate::stitching::{Camera, CameraPose, Distortion, Intrinsics, PixelPoint, WorldPoint};
 use crate::Error;
 
 /// Stream labels of [`stream_seed`], one per use of randomness.
@@ -34,8 +34,9 @@ pub struct SimCamera {
     pub name: String,
     /// The true model the images are rendered with.
     pub camera: Camera,
-    /// Normalised radius up to which the lens distortion is monotonic;
-    /// projections beyond it fold back and are not trusted.
+    /// Normalised radius up to which the lens model opens out
+    /// ([`Distortion::fold_radius`], infinite for most lenses); projections
+    /// beyond it fold back and are not trusted.
     pub fold_radius: f64,
     /// Overall gain.
     pub gain: f64,
@@ -185,7 +186,20 @@ impl SimModel {
         let spread = scene.lighting.gain_spread;
         let mut cameras = Vec::with_capacity(scene.cameras.len());
         for (i, spec) in scene.cameras.iter().enumerate() {
-            let [k1, k2, p1, p2, k3] = spec.distortion;
+            let lens_field = || format!("cameras[{i}] ({}).distortion", spec.name);
+            // Validated counts: only a plumb_bob lens may leave them out.
+            let distortion = if spec.distortion.is_empty() {
+                Some(Distortion::NONE)
+            } else {
+                Distortion::from_coefficients(spec.lens, &spec.distortion)
+            };
+            let Some(distortion) = distortion else {
+                return Err(Error::SceneField {
+                    path: origin.to_path_buf(),
+                    field: lens_field(),
+                    reason: format!("lens {} takes {}", spec.lens.ros_name(), spec.lens.takes()),
+                });
+            };
             let intrinsics = Intrinsics {
                 width: spec.size_px[0],
                 height: spec.size_px[1],
@@ -194,7 +208,7 @@ impl SimModel {
                 cx: spec.principal_px[0],
                 cy: spec.principal_px[1],
                 skew: 0.0,
-                distortion: PlumbBob { k1, k2, p1, p2, k3 },
+                distortion,
             };
             let [x, y, z] = spec.position_m;
             let pose = CameraPose::looking_down_tilted(
@@ -203,17 +217,16 @@ impl SimModel {
                 spec.tilt_deg[0].to_radians(),
                 spec.tilt_deg[1].to_radians(),
             );
-            let fold_radius = fold_radius(&intrinsics.distortion);
-            let image_radius = image_radius(&intrinsics);
-            if !image_radius.is_finite() || image_radius >= fold_radius {
+            // Every pixel corner is traced: the whole image, out to its
+            // outer pixel edges, must lie on the lens model's domain.
+            if let Some(reason) = intrinsics.lens_domain_problem() {
                 return Err(Error::SceneField {
                     path: origin.to_path_buf(),
-                    field: format!("cameras[{i}] ({}).distortion", spec.name),
-                    reason: format!(
-                        "the lens folds back at normalised radius {fold_radius:.3}, inside the image (radius {image_radius:.3})"
-                    ),
+                    field: lens_field(),
+                    reason,
                 });
             }
+            let fold_radius = intrinsics.distortion.fold_radius();
             let mut rng = Rng::new(stream_seed(seed, &[stream::GAIN, i as u64]));
             let drawn_gain = 1.0 + rng.range(-spread, spread);
             let drawn_wb =
@@ -243,56 +256,5 @@ impl SimModel {
     /// Time of frame k, seconds.
     pub fn frame_time_s(&self, frame: u64) -> f64 {
         frame as f64 / self.scene.fps as f64
-    }
-}
-
-/// The normalised radius where `r * (1 + k1 r^2 + k2 r^4 + k3 r^6)` stops
-/// growing (searched to r = 4; tangential terms are small and ignored).
-fn fold_radius(d: &PlumbBob) -> f64 {
-    let distorted = |r: f64| {
-        let r2 = r * r;
-        r * (1.0 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))
-    };
-    let step = 1e-3;
-    let mut r = step;
-    while r < 4.0 {
-        if distorted(r + step) <= distorted(r) {
-            return r;
-        }
-        r += step;
-    }
-    4.0
-}
-
-/// Largest normalised (undistorted) radius of the image border.
-fn image_radius(intrinsics: &Intrinsics) -> f64 {
-    let (w, h) = (intrinsics.width as f64, intrinsics.height as f64);
-    let mut worst: f64 = 0.0;
-    let n = 64;
-    for k in 0..=n {
-        let f = k as f64 / n as f64;
-        for (u, v) in [
-            (f * w - 0.5, -0.5),
-            (f * w - 0.5, h - 0.5),
-            (-0.5, f * h - 0.5),
-            (w - 0.5, f * h - 0.5),
-        ] {
-            let p = intrinsics.pixel_to_normalized(PixelPoint::new(u, v)).0;
-            worst = worst.max(p.coords.norm());
-        }
-    }
-    worst
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn fold_radius_of_barrel_distortion() {
-        // r (1 + k1 r^2) peaks at r = 1 / sqrt(-3 k1).
-        let d = PlumbBob { k1: -0.08, ..PlumbBob::NONE };
-        assert!((fold_radius(&d) - 1.0 / (0.24f64).sqrt()).abs() < 2e-3);
-        assert_eq!(fold_radius(&PlumbBob::NONE), 4.0);
     }
 }

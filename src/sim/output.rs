@@ -75,8 +75,9 @@ pub fn written_intrinsics(model: &SimModel, camera: usize, options: &SimOptions)
         intrinsics.fx = round_to(intrinsics.fx * focal, 2);
         intrinsics.fy =
             round_to(intrinsics.fy * focal * (1.0 + 0.1 * FOCAL_NOISE_REL * rng.gaussian()), 2);
-        intrinsics.distortion.k1 =
-            round_to(intrinsics.distortion.k1 + K1_NOISE * rng.gaussian(), 5);
+        // k1 is the first radial coefficient of every lens model.
+        let k1 = round_to(intrinsics.distortion.k1() + K1_NOISE * rng.gaussian(), 5);
+        *intrinsics.distortion.k1_mut() = k1;
     }
     intrinsics
 }

@@ -13,6 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::stitching::rig::{Colour, MarkerFamily, DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M};
+use crate::stitching::LensModel;
 use crate::Error;
 
 /// A whole scene: floor, lighting, cameras, robots, timing.
@@ -194,9 +195,16 @@ pub struct CameraSpec {
     pub focal_px: [f64; 2],
     /// Principal point cx, cy, pixels.
     pub principal_px: [f64; 2],
-    /// plumb_bob k1, k2, p1, p2, k3.
+    /// Lens model of `distortion`, camera_info's names: `plumb_bob` (the
+    /// default), `rational_polynomial` or `equidistant` (fisheye).
     #[serde(default)]
-    pub distortion: [f64; 5],
+    pub lens: LensModel,
+    /// The lens model's coefficients, OpenCV and ROS order: plumb_bob k1,
+    /// k2, p1, p2, k3; rational_polynomial k1, k2, p1, p2, k3, k4, k5, k6;
+    /// equidistant k1, k2, k3, k4. Absent: a plumb_bob lens without
+    /// distortion.
+    #[serde(default)]
+    pub distortion: Vec<f64>,
     /// Optical centre, world x, y, z metres.
     pub position_m: [f64; 3],
     /// Direction of image +u on the floor, counter-clockwise from world +x.
@@ -494,6 +502,19 @@ impl Scene {
             }
             if !cam.focal_px.iter().all(|f| f.is_finite() && *f > 1.0) {
                 return Err(bad(field("focal_px"), "need finite values > 1".into()));
+            }
+            let takes = cam.lens.coefficient_names().len();
+            let plain = cam.lens == LensModel::PlumbBob && cam.distortion.is_empty();
+            if !plain && cam.distortion.len() != takes {
+                return Err(bad(
+                    field("distortion"),
+                    format!(
+                        "{} values, but lens {} takes {}",
+                        cam.distortion.len(),
+                        cam.lens.ros_name(),
+                        cam.lens.takes()
+                    ),
+                ));
             }
             let finite = cam.principal_px.iter().chain(&cam.distortion).chain(&cam.position_m);
             if !finite.chain(&cam.tilt_deg).chain([&cam.yaw_deg]).all(|x| x.is_finite()) {

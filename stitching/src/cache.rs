@@ -24,8 +24,9 @@ use crate::calibration::{calibrate_camera, CameraCalibration, FitOptions};
 use crate::rig::{FloorReference, Mount, Rig, RigCamera};
 use crate::Error;
 
-/// The `format` value of cache files this version reads and writes.
-pub const CACHE_FORMAT: &str = "nadir-calibration/1";
+/// The `format` value of cache files this version reads and writes (2:
+/// intrinsics name their lens model, `distortion.model`).
+pub const CACHE_FORMAT: &str = "nadir-calibration/2";
 
 /// The cache file of a rig file: same folder, `<stem>.calib.json`.
 pub fn cache_path(rig_path: &Path) -> PathBuf {
@@ -471,7 +472,7 @@ mod tests {
             fingerprint(&rig.cameras[0], &pose_only)
         );
         let mut retuned = rig.cameras[0].clone();
-        retuned.intrinsics.as_mut().unwrap().distortion.k1 += 1e-9;
+        *retuned.intrinsics.as_mut().unwrap().distortion.k1_mut() += 1e-9;
         assert_ne!(fingerprint(&rig.cameras[0], &options), fingerprint(&retuned, &options));
         assert_eq!(fingerprint(&rig.cameras[2], &options), None);
         std::fs::remove_dir_all(&dir).unwrap();

@@ -408,7 +408,7 @@ mod tests {
     #[test]
     fn without_camera_info_only_the_homography_exists() {
         let camera = ceiling_camera(
-            crate::Intrinsics { distortion: crate::PlumbBob::NONE, ..lens_1280x720(0.0) },
+            crate::Intrinsics { distortion: crate::Distortion::NONE, ..lens_1280x720(0.0) },
             3.0,
         );
         let points = grid_floor_points(&camera, 3, 3, 0.08, 0.0, &mut SplitMix64::new(4));

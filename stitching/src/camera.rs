@@ -1,5 +1,6 @@
-//! The camera model: pinhole with OpenCV/ROS `plumb_bob` distortion, and the
-//! camera's pose above the floor.
+//! The camera model: pinhole with one of the lens models of [`crate::lens`]
+//! (`plumb_bob`, `rational_polynomial`, `equidistant`), and the camera's
+//! pose above the floor.
 //!
 //! Conventions (markers.md):
 //! - camera frame: OpenCV, x right, y down, z along the optical axis;
@@ -12,83 +13,12 @@
 
 use std::path::Path;
 
-use nalgebra::{Isometry3, Matrix2, Matrix3, Point2, Point3, Vector2, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point2, Point3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+pub use crate::lens::{Distortion, Equidistant, LensModel, PlumbBob, RationalPolynomial};
 use crate::points::{FloorPoint, NormalizedPoint, PixelPoint, UndistortedPixel, WorldPoint};
 use crate::Error;
-
-/// `plumb_bob` distortion coefficients (k1, k2, p1, p2, k3), OpenCV order.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct PlumbBob {
-    /// Radial r^2 coefficient.
-    pub k1: f64,
-    /// Radial r^4 coefficient.
-    pub k2: f64,
-    /// Tangential coefficient p1.
-    pub p1: f64,
-    /// Tangential coefficient p2.
-    pub p2: f64,
-    /// Radial r^6 coefficient.
-    pub k3: f64,
-}
-
-impl PlumbBob {
-    /// No distortion.
-    pub const NONE: PlumbBob = PlumbBob { k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 };
-
-    /// Whether every coefficient is zero.
-    pub fn is_none(&self) -> bool {
-        *self == Self::NONE
-    }
-
-    /// Applies the distortion to a normalised point.
-    pub fn distort(&self, p: Point2<f64>) -> Point2<f64> {
-        let (x, y) = (p.x, p.y);
-        let r2 = x * x + y * y;
-        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-        Point2::new(
-            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
-            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
-        )
-    }
-
-    /// Jacobian of [`PlumbBob::distort`] at `p`.
-    fn distort_jacobian(&self, p: Point2<f64>) -> Matrix2<f64> {
-        let (x, y) = (p.x, p.y);
-        let r2 = x * x + y * y;
-        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-        // d(radial)/d(r2)
-        let dradial = self.k1 + r2 * (2.0 * self.k2 + 3.0 * r2 * self.k3);
-        let dxd_dx = radial + 2.0 * x * x * dradial + 2.0 * self.p1 * y + 6.0 * self.p2 * x;
-        let dxd_dy = 2.0 * x * y * dradial + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
-        let dyd_dx = 2.0 * x * y * dradial + 2.0 * self.p1 * x + 2.0 * self.p2 * y;
-        let dyd_dy = radial + 2.0 * y * y * dradial + 6.0 * self.p1 * y + 2.0 * self.p2 * x;
-        Matrix2::new(dxd_dx, dxd_dy, dyd_dx, dyd_dy)
-    }
-
-    /// Inverts [`PlumbBob::distort`] by Newton's method, which converges to
-    /// machine precision in a few steps where OpenCV's fixed-point iteration
-    /// leaves hundredths of a pixel at strong distortion.
-    pub fn undistort(&self, distorted: Point2<f64>) -> Point2<f64> {
-        if self.is_none() {
-            return distorted;
-        }
-        let mut p = distorted;
-        for _ in 0..50 {
-            let residual = self.distort(p) - distorted;
-            if residual.norm_squared() < 1e-26 {
-                break;
-            }
-            let Some(inverse) = self.distort_jacobian(p).try_inverse() else {
-                break;
-            };
-            let step = inverse * residual;
-            p -= step;
-        }
-        p
-    }
-}
 
 /// Intrinsics of one camera: image size, camera matrix and distortion.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -107,8 +37,8 @@ pub struct Intrinsics {
     pub cy: f64,
     /// Skew (`K[0][1]`); zero for every real camera but kept for round trips.
     pub skew: f64,
-    /// Lens distortion.
-    pub distortion: PlumbBob,
+    /// Lens model and its coefficients.
+    pub distortion: Distortion,
 }
 
 impl Intrinsics {
@@ -127,7 +57,7 @@ impl Intrinsics {
             cx: k[(0, 2)],
             cy: k[(1, 2)],
             skew: k[(0, 1)],
-            distortion: PlumbBob::NONE,
+            distortion: Distortion::NONE,
         }
     }
 
@@ -190,36 +120,8 @@ impl Intrinsics {
             return Err(format!("camera_matrix.data has {} values, need 9", k.len()));
         }
         let model = info.distortion_model.as_deref().unwrap_or("plumb_bob");
-        let d = info.distortion_coefficients.map(|m| m.data).unwrap_or_default();
-        // OpenCV's order: k1, k2, p1, p2, k3, then the rational model's
-        // k4, k5, k6. Calibration tools write plumb_bob with trailing
-        // zeros, and a rational model whose k4..k6 are zero is plumb_bob.
-        if !matches!(model, "plumb_bob" | "rational_polynomial") {
-            return Err(format!(
-                "distortion_model {model:?} is not supported (plumb_bob, or rational_polynomial with k4 = k5 = k6 = 0)"
-            ));
-        }
-        if d.len() > 8 {
-            return Err(format!(
-                "distortion_coefficients.data has {} values, need at most 8 (k1, k2, p1, p2, k3, k4, k5, k6)",
-                d.len()
-            ));
-        }
-        if let Some(extra) = d.iter().skip(5).position(|&c| c != 0.0) {
-            let value = d[5 + extra];
-            return Err(if model == "plumb_bob" {
-                format!(
-                    "distortion_coefficients.data[{}] = {value}: plumb_bob has 5 coefficients (k1, k2, p1, p2, k3), any after them must be zero",
-                    5 + extra
-                )
-            } else {
-                format!(
-                    "distortion_coefficients: k{} = {value} is not zero; of the rational_polynomial model only k4 = k5 = k6 = 0 (plumb_bob) is supported so far",
-                    4 + extra
-                )
-            });
-        }
-        let coeff = |i: usize| d.get(i).copied().unwrap_or(0.0);
+        let data = info.distortion_coefficients.map(|m| m.data);
+        let distortion = Distortion::from_ros(model, data.as_deref())?;
         let intrinsics = Self {
             width: info.image_width,
             height: info.image_height,
@@ -228,13 +130,7 @@ impl Intrinsics {
             cx: k[2],
             cy: k[5],
             skew: k[1],
-            distortion: PlumbBob {
-                k1: coeff(0),
-                k2: coeff(1),
-                p1: coeff(2),
-                p2: coeff(3),
-                k3: coeff(4),
-            },
+            distortion,
         };
         if intrinsics.fx <= 0.0 || intrinsics.fy <= 0.0 {
             return Err(format!(
@@ -245,24 +141,22 @@ impl Intrinsics {
         if intrinsics.width == 0 || intrinsics.height == 0 {
             return Err("image_width and image_height must be positive".into());
         }
-        if let Some(pixel) = intrinsics.first_pixel_without_undistortion() {
-            return Err(format!(
-                "distortion_coefficients fold back inside the image: no undistorted point maps to pixel ({:.0}, {:.0}), so pixels there could not be placed on the floor",
-                pixel.0.x, pixel.0.y
-            ));
+        if let Some(reason) = intrinsics.lens_domain_problem() {
+            return Err(format!("distortion_coefficients: {reason}"));
         }
         Ok(intrinsics)
     }
 
     /// Writes ROS `camera_info` YAML, the layout OpenCV and ROS tools write.
     pub fn to_camera_info_string(&self, camera_name: &str) -> String {
-        let d = &self.distortion;
         let g = |x: f64| format_number(x);
+        let coefficients = self.distortion.coefficients();
+        let data: Vec<String> = coefficients.iter().map(|&c| g(c)).collect();
         format!(
             "image_width: {w}\nimage_height: {h}\ncamera_name: {camera_name}\n\
              camera_matrix:\n  rows: 3\n  cols: 3\n  data: [{fx}, {s}, {cx}, 0, {fy}, {cy}, 0, 0, 1]\n\
-             distortion_model: plumb_bob\n\
-             distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{k1}, {k2}, {p1}, {p2}, {k3}]\n\
+             distortion_model: {model}\n\
+             distortion_coefficients:\n  rows: 1\n  cols: {n}\n  data: [{data}]\n\
              rectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n\
              projection_matrix:\n  rows: 3\n  cols: 4\n  data: [{fx}, {s}, {cx}, 0, 0, {fy}, {cy}, 0, 0, 0, 1, 0]\n",
             w = self.width,
@@ -272,31 +166,59 @@ impl Intrinsics {
             cx = g(self.cx),
             cy = g(self.cy),
             s = g(self.skew),
-            k1 = g(d.k1),
-            k2 = g(d.k2),
-            p1 = g(d.p1),
-            p2 = g(d.p2),
-            k3 = g(d.k3),
+            model = self.distortion.model_name(),
+            n = coefficients.len(),
+            data = data.join(", "),
         )
     }
 
-    /// A border pixel that no undistorted point distorts to (the lens
-    /// model folds back inside the image), if there is one. Checked along
-    /// the whole image border, where distortion is strongest.
+    /// A pixel on the image's outer border (the pixel edges, u = -0.5 and
+    /// u = width - 0.5, v likewise: where footprints run and the simulator
+    /// traces its corner rays) that the lens model gives no place on the
+    /// normalised plane, if there is one: no undistortion distorts back to
+    /// it within 0.01 px, or the one found lies beyond the model's
+    /// [`Distortion::fold_radius`] (on a branch of the model past its
+    /// fold). Distortion is strongest on the border, so 64 samples per
+    /// side are checked there.
     pub fn first_pixel_without_undistortion(&self) -> Option<PixelPoint> {
-        let (w, h) = (self.width as f64 - 1.0, self.height as f64 - 1.0);
+        let (w, h) = (self.width as f64, self.height as f64);
+        let fold_radius = self.distortion.fold_radius();
         let steps = 64;
         (0..=steps)
             .flat_map(|k| {
                 let f = k as f64 / steps as f64;
-                [(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)]
+                let (u, v) = (f * w - 0.5, f * h - 0.5);
+                [(u, -0.5), (u, h - 0.5), (-0.5, v), (w - 0.5, v)]
             })
             .map(|(u, v)| PixelPoint::new(u, v))
             .find(|&pixel| {
-                let error_px = (self.distort_pixel(self.undistort_pixel(pixel)).0 - pixel.0).norm();
+                let normalized = self.pixel_to_normalized(pixel);
+                let back = self.normalized_to_pixel(normalized);
+                let error_px = (back.0 - pixel.0).norm();
                 // NaN (no convergence at all) counts as a fold too.
-                error_px.is_nan() || error_px >= 0.01
+                error_px.is_nan() || error_px >= 0.01 || normalized.0.coords.norm() >= fold_radius
             })
+    }
+
+    /// Why some border pixel has no place on the normalised plane (see
+    /// [`Intrinsics::first_pixel_without_undistortion`]), naming the pixel;
+    /// `None` when every pixel has one.
+    pub fn lens_domain_problem(&self) -> Option<String> {
+        let pixel = self.first_pixel_without_undistortion()?;
+        let (u, v) = (pixel.0.x, pixel.0.y);
+        let model = self.distortion.model_name();
+        if let Distortion::Equidistant(fisheye) = self.distortion {
+            let distorted_radius = self.apply_k_inverse(pixel.0).coords.norm();
+            let widest = fisheye.theta_d(std::f64::consts::FRAC_PI_2);
+            if self.distortion.fold_radius().is_infinite() && distorted_radius >= widest {
+                return Some(format!(
+                    "pixel ({u:.1}, {v:.1}) would look 90 degrees or more off the optical axis (distorted radius {distorted_radius:.4}, 90 degrees is {widest:.4}): the camera model ends at 90 degrees, which a ceiling camera's view of the floor never reaches; check camera_matrix (the focal lengths) and the coefficients"
+                ));
+            }
+        }
+        Some(format!(
+            "the {model} model folds back inside the image: no undistorted point maps to pixel ({u:.1}, {v:.1}), so pixels there could not be placed on the floor"
+        ))
     }
 }
 
@@ -474,7 +396,7 @@ mod tests {
             cx: 641.3,
             cy: 358.2,
             skew: 0.0,
-            distortion: PlumbBob { k1: -0.3, k2: 0.09, p1: 0.001, p2: -0.0007, k3: -0.01 },
+            distortion: PlumbBob { k1: -0.3, k2: 0.09, p1: 0.001, p2: -0.0007, k3: -0.01 }.into(),
         }
     }
 
@@ -492,8 +414,11 @@ mod tests {
         let intrinsics = Intrinsics::from_camera_info_str(text).unwrap();
         assert_eq!((intrinsics.width, intrinsics.height), (320, 240));
         assert_eq!(intrinsics.cx, 162.6);
-        assert_eq!(intrinsics.distortion.k1, -0.06);
-        assert_eq!(intrinsics.distortion.p1, 0.0005);
+        assert_eq!(
+            intrinsics.distortion,
+            PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 }.into()
+        );
+        assert_eq!(intrinsics.distortion.k1(), -0.06);
     }
 
     #[test]
@@ -526,39 +451,131 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.contains("focal"), "{err}");
-        let err = Intrinsics::from_camera_info_str(
-            "image_width: 3\nimage_height: 2\ncamera_matrix: {data: [1,0,1,0,1,1,0,0,1]}\ndistortion_model: equidistant\n",
-        )
-        .unwrap_err();
-        assert!(err.contains("equidistant"), "{err}");
+        let model = |name: &str| {
+            format!("image_width: 3\nimage_height: 2\ncamera_matrix: {{data: [1,0,1,0,1,1,0,0,1]}}\ndistortion_model: {name}\n")
+        };
+        let err = Intrinsics::from_camera_info_str(&model("fisheye")).unwrap_err();
+        assert_eq!(
+            err,
+            "distortion_model \"fisheye\" is not supported: use plumb_bob, rational_polynomial or equidistant"
+        );
+        let err = Intrinsics::from_camera_info_str(&model("equidistant")).unwrap_err();
+        assert_eq!(err, "distortion_coefficients is missing: equidistant takes 4 (k1, k2, k3, k4)");
     }
 
     #[test]
-    fn eight_coefficients_are_read_where_the_extra_ones_are_zero() {
+    fn each_model_reads_its_coefficients_and_a_wrong_count_is_named() {
         let info = |model: &str, d: &str| {
+            let cols = d.split(',').count();
             format!(
-                "image_width: 640\nimage_height: 480\ncamera_matrix: {{rows: 3, cols: 3, data: [500,0,319.5,0,500,239.5,0,0,1]}}\ndistortion_model: {model}\ndistortion_coefficients: {{rows: 1, cols: 8, data: [{d}]}}\n"
+                "image_width: 640\nimage_height: 480\ncamera_matrix: {{rows: 3, cols: 3, data: [500,0,319.5,0,500,239.5,0,0,1]}}\ndistortion_model: {model}\ndistortion_coefficients: {{rows: 1, cols: {cols}, data: [{d}]}}\n"
             )
         };
-        for model in ["plumb_bob", "rational_polynomial"] {
-            let read = Intrinsics::from_camera_info_str(&info(
-                model,
-                "-0.1,0.02,0.001,-0.002,0.003,0,0,0",
-            ))
-            .unwrap();
-            assert_eq!(
-                read.distortion,
-                PlumbBob { k1: -0.1, k2: 0.02, p1: 0.001, p2: -0.002, k3: 0.003 },
-                "{model}"
-            );
+        let read = |model: &str, d: &str| Intrinsics::from_camera_info_str(&info(model, d));
+        let plumb_bob = PlumbBob { k1: -0.1, k2: 0.02, p1: 0.001, p2: -0.002, k3: 0.003 };
+        // plumb_bob with trailing zeros (some tools write 8), or 4 without k3.
+        for d in ["-0.1,0.02,0.001,-0.002,0.003", "-0.1,0.02,0.001,-0.002,0.003,0,0,0"] {
+            assert_eq!(read("plumb_bob", d).unwrap().distortion, plumb_bob.into(), "{d}");
         }
-        let err = Intrinsics::from_camera_info_str(&info("plumb_bob", "-0.1,0,0,0,0,0.5,0,0"))
-            .unwrap_err();
+        assert_eq!(
+            read("plumb_bob", "-0.1,0.02,0.001,-0.002").unwrap().distortion,
+            PlumbBob { k3: 0.0, ..plumb_bob }.into()
+        );
+        assert_eq!(
+            read("rational_polynomial", "-0.1,0.02,0.001,-0.002,0.003,0.05,0.001,0.0002")
+                .unwrap()
+                .distortion,
+            RationalPolynomial {
+                k1: -0.1,
+                k2: 0.02,
+                p1: 0.001,
+                p2: -0.002,
+                k3: 0.003,
+                k4: 0.05,
+                k5: 0.001,
+                k6: 0.0002
+            }
+            .into()
+        );
+        assert_eq!(
+            read("equidistant", "0.05,-0.01,0.002,-0.0003").unwrap().distortion,
+            Equidistant { k1: 0.05, k2: -0.01, k3: 0.002, k4: -0.0003 }.into()
+        );
+        let err = read("plumb_bob", "-0.1,0,0,0,0,0.5,0,0").unwrap_err();
         assert!(err.contains("data[5] = 0.5") && err.contains("plumb_bob has 5"), "{err}");
+        let err = read("plumb_bob", "-0.1,0,0").unwrap_err();
+        assert!(
+            err.starts_with("distortion_coefficients has 3 values: plumb_bob takes 5"),
+            "{err}"
+        );
+        let err = read("rational_polynomial", "-0.1,0,0,0,0").unwrap_err();
+        assert_eq!(
+            err,
+            "distortion_coefficients has 5 values: rational_polynomial takes 8 (k1, k2, p1, p2, k3, k4, k5, k6)"
+        );
+        let err = read("equidistant", "-0.1,0,0,0,0").unwrap_err();
+        assert_eq!(
+            err,
+            "distortion_coefficients has 5 values: equidistant takes 4 (k1, k2, k3, k4)"
+        );
+    }
+
+    #[test]
+    fn camera_info_round_trips_every_model() {
+        let models: [Distortion; 3] = [
+            PlumbBob { k1: -0.3, k2: 0.09, p1: 0.001, p2: -0.0007, k3: -0.01 }.into(),
+            RationalPolynomial {
+                k1: 0.6,
+                k2: 0.05,
+                p1: 0.0008,
+                p2: -0.0004,
+                k3: 0.0015,
+                k4: 0.95,
+                k5: 0.15,
+                k6: 0.006,
+            }
+            .into(),
+            Equidistant { k1: 0.02, k2: -0.004, k3: 0.0007, k4: -0.0001 }.into(),
+        ];
+        for distortion in models {
+            let intrinsics = Intrinsics { distortion, ..strong_lens() };
+            let text = intrinsics.to_camera_info_string("cam7");
+            assert!(text.contains(&format!("distortion_model: {}\n", distortion.model_name())));
+            assert_eq!(Intrinsics::from_camera_info_str(&text).unwrap(), intrinsics, "{text}");
+        }
+    }
+
+    #[test]
+    fn a_fisheye_that_would_need_90_degrees_off_axis_is_refused_saying_so() {
+        // Ideal equidistant, f = 300 px: the corner of a 1280x960 image is
+        // 800 px = 2.67 rad off axis, far past 90 degrees.
+        let too_wide = Intrinsics {
+            width: 1280,
+            height: 960,
+            fx: 300.0,
+            fy: 300.0,
+            cx: 639.5,
+            cy: 479.5,
+            skew: 0.0,
+            distortion: Equidistant::default().into(),
+        };
         let err =
-            Intrinsics::from_camera_info_str(&info("rational_polynomial", "-0.1,0,0,0,0,0,0.25,0"))
-                .unwrap_err();
-        assert!(err.contains("k5 = 0.25"), "{err}");
+            Intrinsics::from_camera_info_str(&too_wide.to_camera_info_string("c")).unwrap_err();
+        assert!(
+            err.starts_with("distortion_coefficients: pixel (") && err.contains("90 degrees"),
+            "{err}"
+        );
+        // 600 px: the corner at 1.33 rad = 76 degrees is fine.
+        let fine = Intrinsics { fx: 600.0, fy: 600.0, ..too_wide };
+        assert!(Intrinsics::from_camera_info_str(&fine.to_camera_info_string("c")).is_ok());
+        // A fisheye polynomial that turns back at 60 degrees is a fold.
+        let folding = Intrinsics {
+            distortion: Equidistant { k1: -0.3, k2: 0.0, k3: 0.0, k4: 0.0 }.into(),
+            ..fine
+        };
+        let err =
+            Intrinsics::from_camera_info_str(&folding.to_camera_info_string("c")).unwrap_err();
+        assert!(err.contains("equidistant model folds back"), "{err}");
     }
 
     #[test]
@@ -573,7 +590,7 @@ mod tests {
             cx: 320.0,
             cy: 240.0,
             skew: 0.0,
-            distortion: PlumbBob { k1: -0.3, k2: 0.09, p1: 0.0, p2: 0.0, k3: -0.012 },
+            distortion: PlumbBob { k1: -0.3, k2: 0.09, p1: 0.0, p2: 0.0, k3: -0.012 }.into(),
         };
         assert!(folding.first_pixel_without_undistortion().is_some());
         let err =
@@ -581,7 +598,7 @@ mod tests {
         assert!(err.contains("distortion_coefficients") && err.contains("fold"), "{err}");
         // The same k1 with a monotonic polynomial is fine.
         let fine = Intrinsics {
-            distortion: PlumbBob { k1: -0.3, k2: 0.08, p1: 0.0, p2: 0.0, k3: 0.0 },
+            distortion: PlumbBob { k1: -0.3, k2: 0.08, p1: 0.0, p2: 0.0, k3: 0.0 }.into(),
             ..folding
         };
         assert_eq!(fine.first_pixel_without_undistortion(), None);
@@ -593,7 +610,8 @@ mod tests {
         for intrinsics in [
             strong_lens(),
             Intrinsics {
-                distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 },
+                distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 }
+                    .into(),
                 ..strong_lens()
             },
         ] {
@@ -643,7 +661,7 @@ mod tests {
     #[test]
     fn looking_down_maps_world_axes_as_documented() {
         let camera = Camera {
-            intrinsics: Intrinsics { distortion: PlumbBob::NONE, ..strong_lens() },
+            intrinsics: Intrinsics { distortion: Distortion::NONE, ..strong_lens() },
             pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 3.0), 0.0),
         };
         let origin = camera.world_to_pixel(WorldPoint::new(0.0, 0.0, 0.0)).unwrap();

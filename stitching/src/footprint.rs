@@ -351,7 +351,7 @@ pub fn covered_fractions(footprints: &[Footprint], row_step_m: f64) -> Vec<Vec<f
 mod tests {
     use super::*;
     use crate::calibration::testkit::{ceiling_camera, lens_1280x720};
-    use crate::camera::{CameraPose, Intrinsics, PlumbBob};
+    use crate::camera::{CameraPose, Distortion, Intrinsics};
     use crate::points::WorldPoint;
 
     /// A distortion-free 640x480, f = 400 camera straight down at (x, y, 3):
@@ -365,7 +365,7 @@ mod tests {
             cx: 319.5,
             cy: 239.5,
             skew: 0.0,
-            distortion: PlumbBob::NONE,
+            distortion: Distortion::NONE,
         };
         Camera { intrinsics, pose: CameraPose::looking_down(WorldPoint::new(x_m, y_m, 3.0), 0.0) }
     }

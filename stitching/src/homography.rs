@@ -467,7 +467,7 @@ mod tests {
     use crate::calibration::testkit::{
         ceiling_camera, grid_floor_points, lens_1280x720, SplitMix64,
     };
-    use crate::camera::PlumbBob;
+    use crate::camera::Distortion;
 
     fn check_grid_error_px(h: &FloorHomography, camera: &crate::Camera) -> f64 {
         // Independent check points between the fitted ones.
@@ -500,7 +500,7 @@ mod tests {
 
     #[test]
     fn without_camera_info_fits_the_plain_pixel_homography() {
-        let intrinsics = crate::Intrinsics { distortion: PlumbBob::NONE, ..lens_1280x720(0.0) };
+        let intrinsics = crate::Intrinsics { distortion: Distortion::NONE, ..lens_1280x720(0.0) };
         let camera = ceiling_camera(intrinsics, 2.5);
         let points = grid_floor_points(&camera, 4, 3, 0.1, 0.0, &mut SplitMix64::new(2));
         let h = FloorHomography::fit("cam0", None, &points).unwrap();

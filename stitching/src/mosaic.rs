@@ -18,11 +18,12 @@
 //!
 //! A camera maps the floor to its raw pixels through the floor ->
 //! normalised-image homography (`[r1 r2 t]` of its pose for a posed
-//! camera, `K^-1 H` for a fitted floor homography), then `plumb_bob`
-//! distortion and K; this equals [`Camera::world_to_pixel`] of (x, y, 0).
-//! The polynomial lens model folds back far outside the image (a floor
-//! point well beyond the border can land inside it), so points beyond the
-//! lens domain ([`MosaicCamera::max_normalized_radius2`]) are not seen.
+//! camera, `K^-1 H` for a fitted floor homography), then the lens model
+//! (any of [`crate::lens`]) and K; this equals [`Camera::world_to_pixel`]
+//! of (x, y, 0). A polynomial lens model folds back far outside the image
+//! (a floor point well beyond the border can land inside it), so points
+//! beyond the lens domain ([`MosaicCamera::max_normalized_radius2`]) are
+//! not seen.
 //!
 //! ```
 //! use nadir_stitching::mosaic::{MosaicLayout, MosaicPixel};
@@ -36,9 +37,10 @@
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 
 use crate::calibration::CameraCalibration;
-use crate::camera::{Camera, Intrinsics, PlumbBob};
+use crate::camera::{Camera, Intrinsics};
 use crate::footprint::{FloorBox, Footprint};
 use crate::homography::{FloorHomography, Homography, PlanePoint};
+use crate::lens::Distortion;
 use crate::points::{FloorPoint, NormalizedPoint, PixelPoint};
 use crate::Error;
 
@@ -400,8 +402,8 @@ impl MosaicCamera {
         &self.intrinsics
     }
 
-    /// The lens distortion.
-    pub fn distortion(&self) -> &PlumbBob {
+    /// The lens model.
+    pub fn distortion(&self) -> &Distortion {
         &self.intrinsics.distortion
     }
 
@@ -479,28 +481,20 @@ fn lens_domain_radius2(intrinsics: &Intrinsics) -> f64 {
         }
     }
     let wanted = border_radius2 * LENS_DOMAIN_MARGIN * LENS_DOMAIN_MARGIN;
-    // First radius where d(r * radial(r))/dr = 1 + 3 k1 r^2 + 5 k2 r^4 +
-    // 7 k3 r^6 reaches zero: beyond it the lens model folds back.
-    let d = &intrinsics.distortion;
-    let slope = |r2: f64| 1.0 + r2 * (3.0 * d.k1 + r2 * (5.0 * d.k2 + r2 * 7.0 * d.k3));
-    let scan = 4096;
-    for i in 1..=scan {
-        let r2 = wanted * i as f64 / scan as f64;
-        if slope(r2) <= 0.0 {
-            return wanted * (i - 1) as f64 / scan as f64;
-        }
-    }
-    wanted
+    // Beyond the fold radius the lens model turns back.
+    let fold_radius = intrinsics.distortion.fold_radius();
+    wanted.min(fold_radius * fold_radius)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::camera::CameraPose;
+    use crate::lens::PlumbBob;
     use crate::points::WorldPoint;
     use proptest::prelude::*;
 
-    fn lens(width: u32, height: u32, f: f64, distortion: PlumbBob) -> Intrinsics {
+    fn lens(width: u32, height: u32, f: f64, distortion: impl Into<Distortion>) -> Intrinsics {
         Intrinsics {
             width,
             height,
@@ -509,7 +503,7 @@ mod tests {
             cx: width as f64 / 2.0 + 3.0,
             cy: height as f64 / 2.0 - 2.0,
             skew: 0.0,
-            distortion,
+            distortion: distortion.into(),
         }
     }
 

@@ -52,7 +52,7 @@ fn camera(x_m: f64, y_m: f64) -> Camera {
             cx: 639.5,
             cy: 359.5,
             skew: 0.0,
-            distortion: PlumbBob { k1: -0.08, k2: 0.01, p1: 0.0, p2: 0.0, k3: 0.0 },
+            distortion: PlumbBob { k1: -0.08, k2: 0.01, p1: 0.0, p2: 0.0, k3: 0.0 }.into(),
         },
         pose: CameraPose::looking_down(WorldPoint::new(x_m, y_m, 3.0), 0.0),
     }

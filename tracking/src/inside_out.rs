@@ -239,7 +239,7 @@ mod tests {
             cx: 320.0,
             cy: 240.0,
             skew: 0.0,
-            distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 },
+            distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 }.into(),
         }
     }
 

@@ -25,7 +25,7 @@
 //! let camera = Camera {
 //!     intrinsics: Intrinsics {
 //!         width: 640, height: 480, fx: 420.0, fy: 420.0, cx: 320.0, cy: 240.0,
-//!         skew: 0.0, distortion: PlumbBob::NONE,
+//!         skew: 0.0, distortion: PlumbBob::NONE.into(),
 //!     },
 //!     pose: CameraPose::looking_down(WorldPoint::new(1.0, 1.0, 2.8), 0.0),
 //! };

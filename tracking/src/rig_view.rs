@@ -95,7 +95,7 @@ mod tests {
             cx: 160.0,
             cy: 120.0,
             skew: 0.0,
-            distortion: PlumbBob::NONE,
+            distortion: PlumbBob::NONE.into(),
         }
     }
 

@@ -12,7 +12,7 @@
 //! distortion bends long edges as it would in a real image.
 
 use nadir_stitching::rig::{Beacon, Colour, Marker};
-use nadir_stitching::{Camera, FloorPoint, Intrinsics, PixelPoint, PlumbBob, WorldPoint};
+use nadir_stitching::{Camera, Distortion, FloorPoint, Intrinsics, PixelPoint, WorldPoint};
 use nalgebra::Vector3;
 
 use crate::blob::{Blob, BlobTable};
@@ -157,7 +157,7 @@ impl CellCanvas {
 /// The tests' ceiling camera intrinsics: 640x480, f = 420 px, principal
 /// point at the image centre, with `distortion` (6.2 mm per pixel on a
 /// marker plane 2.6 m away). Override fields with `..` where a test needs.
-pub fn test_intrinsics(distortion: PlumbBob) -> Intrinsics {
+pub fn test_intrinsics(distortion: impl Into<Distortion>) -> Intrinsics {
     Intrinsics {
         width: 640,
         height: 480,
@@ -166,7 +166,7 @@ pub fn test_intrinsics(distortion: PlumbBob) -> Intrinsics {
         cx: 319.5,
         cy: 239.5,
         skew: 0.0,
-        distortion,
+        distortion: distortion.into(),
     }
 }
 
@@ -303,7 +303,7 @@ mod tests {
                 cx: 159.5,
                 cy: 119.5,
                 skew: 0.0,
-                distortion: PlumbBob::NONE,
+                distortion: PlumbBob::NONE.into(),
             },
             pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.2), 0.0),
         }

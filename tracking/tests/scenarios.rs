@@ -565,7 +565,7 @@ fn located_from_the_beacons(fleet: Vec<Robot>) {
         cx: 319.5,
         cy: 239.5,
         skew: 0.0,
-        distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 },
+        distortion: PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 }.into(),
     };
     let beacons: Vec<Beacon> =
         [("RGB", 0.0, 0.0), ("CMY", 1.2, 0.0), ("BYR", 0.0, 1.2), ("GCM", 1.2, 1.2)]
@@ -629,7 +629,7 @@ fn small_tags_as_in_the_example_scene_are_tracked() {
             cx: 162.6,
             cy: 117.1,
             skew: 0.0,
-            distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 },
+            distortion: PlumbBob { k1: -0.06, k2: 0.01, p1: 0.0005, p2: -0.0003, k3: 0.0 }.into(),
         },
         pose: CameraPose::looking_down(WorldPoint::new(x_m, 1.25, 1.64), 0.0),
     };
@@ -703,7 +703,7 @@ fn homography_only_tracker(floor_points: &[FloorReference]) -> Tracker {
 fn a_camera_without_camera_info_maps_markers_through_its_floor_homography() {
     // Distortion-free, slightly tilted: the homography is all the rig gives.
     let mut camera = ceiling(1.0, 1.0, 0.3);
-    camera.intrinsics.distortion = PlumbBob::NONE;
+    camera.intrinsics.distortion = PlumbBob::NONE.into();
     camera.pose = CameraPose::looking_down_tilted(WorldPoint::new(1.0, 1.0, 2.8), 0.3, 0.04, -0.03);
     let floor_points: Vec<FloorReference> = [-1.0, 0.0, 1.0]
         .iter()

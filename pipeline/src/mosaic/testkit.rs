@@ -39,7 +39,7 @@ pub fn camera(
         cx: size[0] as f64 / 2.0 - 0.7,
         cy: size[1] as f64 / 2.0 + 1.3,
         skew: 0.0,
-        distortion,
+        distortion: distortion.into(),
     };
     let centre = WorldPoint::new(centre[0], centre[1], centre[2]);
     let pose = CameraPose::looking_down_tilted(centre, yaw_rad, tilt_rad[0], tilt_rad[1]);

@@ -191,7 +191,7 @@ impl Model<'_> {
         let mut intrinsics = self.base.clone();
         intrinsics.fx *= 1.0 + x[6];
         intrinsics.fy *= 1.0 + x[6];
-        intrinsics.distortion.k1 += x[7];
+        *intrinsics.distortion.k1_mut() += x[7];
         Camera {
             intrinsics,
             pose: CameraPose {
@@ -350,7 +350,7 @@ mod tests {
             let focal = 1.0 + perturbation * 0.005 * sign(&mut rng);
             given.fx *= focal;
             given.fy *= focal;
-            given.distortion.k1 += perturbation * 0.01 * sign(&mut rng);
+            *given.distortion.k1_mut() += perturbation * 0.01 * sign(&mut rng);
             let points = grid_floor_points(&truth, cols, rows, 0.08, 1.0, &mut rng);
             let methods = [
                 IntrinsicsRefinement::PoseOnly,

@@ -47,7 +47,7 @@ pub(crate) fn lens_1280x720(k1: f64) -> Intrinsics {
         cx: 641.3,
         cy: 358.2,
         skew: 0.0,
-        distortion: PlumbBob { k1, k2: -0.3 * k1, p1: 0.0004, p2: -0.0003, k3: 0.0 },
+        distortion: PlumbBob { k1, k2: -0.3 * k1, p1: 0.0004, p2: -0.0003, k3: 0.0 }.into(),
     }
 }
 
