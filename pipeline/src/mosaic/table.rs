@@ -755,7 +755,7 @@ fn solve_least_squares(
 
 #[cfg(test)]
 mod tests {
-    use nadir_stitching::camera::PlumbBob;
+    use nadir_stitching::camera::{Equidistant, PlumbBob};
     use nadir_stitching::{Camera, FloorPoint};
 
     use super::*;
@@ -787,14 +787,41 @@ mod tests {
 
     #[test]
     fn floor_points_land_within_a_mosaic_pixel_of_their_world_position() {
-        let cameras = two_cameras();
-        let mosaic = mosaic_cameras(&cameras);
-        let layout = MosaicLayout::around_cameras(&mosaic, 0.01, 0.05).unwrap();
-        let table = WarpTable::new(&layout, &mosaic).unwrap();
         // White discs of 3 cm radius on a dark floor, one in the overlap.
         let spots = [(0.5, 0.4), (1.7, 0.8), (2.9, 1.1), (1.2, 1.3)];
+        assert_spots_in_place(&two_cameras(), 0.01, 0.03, &spots);
+    }
+
+    #[test]
+    fn a_fisheye_places_floor_points_within_a_mosaic_pixel_out_to_60_degrees_off_axis() {
+        // 640 x 480 equidistant, about 150 degrees across the diagonal
+        // (f = 305 px), 2 m up; spots seen from the image centre out to
+        // about 60 degrees off axis, where a camera pixel spans 3 cm radially.
+        let fisheye = Equidistant { k1: 0.02, k2: -0.007, k3: 0.001, k4: -0.0001 };
+        let cameras = [camera([3.0, 3.0, 2.0], 0.3, [0.01, -0.01], [640, 480], 305.0, fisheye)];
+        let spots: Vec<(f64, f64)> = [(330.0, 230.0), (600.0, 250.0), (40.0, 60.0), (560.0, 420.0)]
+            .into_iter()
+            .map(|(u, v)| cameras[0].pixel_to_plane(PixelPoint::new(u, v), 0.0).unwrap())
+            .map(|p| (p.0.x, p.0.y))
+            .collect();
+        assert_spots_in_place(&cameras, 0.02, 0.07, &spots);
+    }
+
+    /// Renders white discs of `radius_m` at `spots` on a dark floor
+    /// through `cameras`, warps them into a mosaic of `metres_per_px` and
+    /// checks that each disc's centroid lies within a mosaic pixel of
+    /// where the layout puts its centre.
+    fn assert_spots_in_place(
+        cameras: &[Camera],
+        metres_per_px: f64,
+        radius_m: f64,
+        spots: &[(f64, f64)],
+    ) {
+        let mosaic = mosaic_cameras(cameras);
+        let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05).unwrap();
+        let table = WarpTable::new(&layout, &mosaic).unwrap();
         let floor = |p: FloorPoint| -> [u8; 3] {
-            let near = spots.iter().any(|&(x, y)| (p.0.x - x).hypot(p.0.y - y) < 0.03);
+            let near = spots.iter().any(|&(x, y)| (p.0.x - x).hypot(p.0.y - y) < radius_m);
             if near {
                 [250, 250, 250]
             } else {
@@ -803,7 +830,7 @@ mod tests {
         };
         let frames: Vec<_> = cameras.iter().map(|c| render_frame(c, floor)).collect();
         let out = warp(&table, &frames, &[]);
-        for (x, y) in spots {
+        for &(x, y) in spots {
             let want = layout.floor_to_pixel(FloorPoint::new(x, y));
             let (mut sum, mut at) = (0.0, (0.0, 0.0));
             let (c0, r0) = (want.0.x.round() as i64, want.0.y.round() as i64);

@@ -4,7 +4,7 @@
 
 use std::sync::OnceLock;
 
-use nadir_stitching::camera::{CameraPose, Intrinsics, PlumbBob};
+use nadir_stitching::camera::{CameraPose, Distortion, Intrinsics, PlumbBob};
 use nadir_stitching::{Camera, FloorPoint, PixelPoint, WorldPoint};
 
 use crate::frame::OwnedYuvFrame;
@@ -29,7 +29,7 @@ pub fn camera(
     tilt_rad: [f64; 2],
     size: [u32; 2],
     focal_px: f64,
-    distortion: PlumbBob,
+    distortion: impl Into<Distortion>,
 ) -> Camera {
     let intrinsics = Intrinsics {
         width: size[0],

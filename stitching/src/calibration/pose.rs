@@ -244,7 +244,7 @@ impl Model<'_> {
 mod tests {
     use super::*;
     use crate::calibration::testkit::{
-        ceiling_camera, grid_floor_points, lens_1280x720, SplitMix64,
+        ceiling_camera, fisheye_1280x960, grid_floor_points, lens_1280x720, SplitMix64,
     };
     use crate::points::{FloorPoint, PixelPoint};
 
@@ -273,6 +273,51 @@ mod tests {
                 assert!(fitted.focal_change_ratio.abs() < 1e-5 && fitted.k1_change.abs() < 1e-4);
             }
         }
+    }
+
+    #[test]
+    fn a_fisheye_is_fitted_through_its_own_model_and_its_k1_refined() {
+        let truth = ceiling_camera(fisheye_1280x960(0.021), 2.8);
+        let points = grid_floor_points(&truth, 4, 3, 0.08, 0.0, &mut SplitMix64::new(21));
+        for how in
+            [IntrinsicsRefinement::PoseOnly, IntrinsicsRefinement::Map, IntrinsicsRefinement::Free]
+        {
+            let fitted = fit(&truth.intrinsics, &points, how);
+            assert_eq!(fitted.camera.intrinsics.distortion.model_name(), "equidistant");
+            let centre_error =
+                (fitted.camera.pose.centre_in_world().0 - truth.pose.centre_in_world().0).norm();
+            assert!(centre_error < 1e-4, "{how:?}: centre off by {centre_error} m");
+            assert!(fitted.residuals.rms_px < 0.01, "{:?}", fitted.residuals);
+        }
+        // camera_info off by +0.5 % in f and +0.01 in k1 (the first
+        // radial coefficient, the theta^3 term here), 1 px point noise:
+        // the MAP fit must win back most of what that costs on the floor.
+        let (mut pose_cm, mut map_cm, mut k1_error) = (0.0, 0.0, 0.0);
+        let trials = 16;
+        for seed in 0..trials {
+            let mut rng = SplitMix64::new(2100 + seed);
+            let mut given = truth.intrinsics.clone();
+            given.fx *= 1.005;
+            given.fy *= 1.005;
+            *given.distortion.k1_mut() += 0.01;
+            let points = grid_floor_points(&truth, 4, 3, 0.08, 1.0, &mut rng);
+            pose_cm += mean_floor_error_cm(
+                &truth,
+                &fit(&given, &points, IntrinsicsRefinement::PoseOnly).camera,
+                0.2,
+            );
+            let map = fit(&given, &points, IntrinsicsRefinement::Map);
+            map_cm += mean_floor_error_cm(&truth, &map.camera, 0.2);
+            k1_error += (map.camera.intrinsics.distortion.k1() - 0.021).abs();
+        }
+        let (pose_cm, map_cm, k1_error) =
+            (pose_cm / trials as f64, map_cm / trials as f64, k1_error / trials as f64);
+        eprintln!(
+            "fisheye, h = 0.2 m floor error: pose-only {pose_cm:.3} cm, MAP {map_cm:.3} cm; \
+             MAP k1 error {k1_error:.4} (given 0.01 off)"
+        );
+        assert!(map_cm < 0.7 * pose_cm, "MAP {map_cm} cm vs pose-only {pose_cm} cm");
+        assert!(k1_error < 0.006, "k1 still {k1_error} off");
     }
 
     #[test]

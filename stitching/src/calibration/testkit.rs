@@ -1,7 +1,7 @@
 //! Test helpers shared by the geometry tests: a deterministic RNG and
 //! simulated ceiling cameras with their floor reference points.
 
-use crate::camera::{Camera, CameraPose, Intrinsics, PlumbBob};
+use crate::camera::{Camera, CameraPose, Equidistant, Intrinsics, PlumbBob};
 use crate::points::{PixelPoint, WorldPoint};
 use crate::rig::FloorReference;
 
@@ -48,6 +48,22 @@ pub(crate) fn lens_1280x720(k1: f64) -> Intrinsics {
         cy: 358.2,
         skew: 0.0,
         distortion: PlumbBob { k1, k2: -0.3 * k1, p1: 0.0004, p2: -0.0003, k3: 0.0 }.into(),
+    }
+}
+
+/// A 1280x960 equidistant fisheye of about 147 degrees diagonal field of
+/// view (f = 611 px; the lens of `tests/lens_reference.rs`) with first
+/// radial coefficient `k1`.
+pub(crate) fn fisheye_1280x960(k1: f64) -> Intrinsics {
+    Intrinsics {
+        width: 1280,
+        height: 960,
+        fx: 611.4,
+        fy: 610.9,
+        cx: 642.3,
+        cy: 477.8,
+        skew: 0.0,
+        distortion: Equidistant { k1, k2: -0.0074, k3: 0.0011, k4: -0.00013 }.into(),
     }
 }
 
