@@ -258,3 +258,51 @@ impl SimModel {
         frame as f64 / self.scene.fps as f64
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stitching::{Equidistant, LensModel};
+
+    fn fisheye_scene(focal_px: f64) -> Scene {
+        let text = format!(
+            "duration_s = 1.0\nfps = 10\n[[cameras]]\nname = \"fish\"\nsize_px = [640, 480]\n\
+             focal_px = [{focal_px}, {focal_px}]\nprincipal_px = [320.0, 240.0]\n\
+             position_m = [2.0, 2.0, 2.5]\nlens = \"equidistant\"\n\
+             distortion = [0.02, -0.007, 0.001, -0.0001]\n[[robots]]\nid = \"amr-01\"\n\
+             marker = {{ family = \"strip\", code = \"RGB\" }}\n\
+             path = {{ kind = \"still\", at_m = [2.0, 2.0] }}\n"
+        );
+        Scene::from_toml_str(&text, Path::new("fish.toml")).unwrap()
+    }
+
+    #[test]
+    fn a_fisheye_camera_is_modelled_with_its_lens_and_written_with_it() {
+        let model = SimModel::new(&fisheye_scene(305.0), 1, Path::new("fish.toml")).unwrap();
+        let camera = &model.cameras[0];
+        let want = Equidistant { k1: 0.02, k2: -0.007, k3: 0.001, k4: -0.0001 };
+        assert_eq!(camera.camera.intrinsics.distortion, want.into());
+        assert_eq!(camera.camera.intrinsics.distortion.model(), LensModel::Equidistant);
+        assert_eq!(camera.fold_radius, f64::INFINITY);
+        // 55 degrees off axis, along image +u, is inside the image (296 of
+        // the 320 px from the centre to the border at f = 305).
+        let off_axis = WorldPoint::new(2.0 + 2.3 * 55f64.to_radians().tan(), 2.0, 0.2);
+        assert!(camera.pixel_if_visible(off_axis).is_some());
+        let text = camera.camera.intrinsics.to_camera_info_string("fish");
+        assert!(text.contains("distortion_model: equidistant\n"), "{text}");
+        assert!(text.contains("data: [0.02, -0.007, 0.001, -0.0001]"), "{text}");
+    }
+
+    #[test]
+    fn a_fisheye_that_would_see_past_90_degrees_is_refused_naming_the_field() {
+        // f = 150 px: the corners would be 400 / 150 = 2.7 rad off axis.
+        let err = SimModel::new(&fisheye_scene(150.0), 1, Path::new("fish.toml")).unwrap_err();
+        let err = err.to_string();
+        assert!(
+            err.contains("fish.toml")
+                && err.contains("cameras[0] (fish).distortion")
+                && err.contains("90 degrees"),
+            "{err}"
+        );
+    }
+}

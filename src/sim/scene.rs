@@ -863,6 +863,44 @@ path = { kind = "still", at_m = [1.0, 1.0] }
     }
 
     #[test]
+    fn each_lens_model_takes_its_own_number_of_coefficients() {
+        let with = |lens: &str| {
+            MINIMAL.replace(
+                "position_m = [1.0, 1.0, 3.0]",
+                &format!("position_m = [1.0, 1.0, 3.0]\n{lens}"),
+            )
+        };
+        let scene =
+            parse(&with("lens = \"equidistant\"\ndistortion = [0.02, -0.007, 0.001, -0.0001]"))
+                .unwrap();
+        assert_eq!(scene.cameras[0].lens, LensModel::Equidistant);
+        assert_eq!(parse(MINIMAL).unwrap().cameras[0].lens, LensModel::PlumbBob);
+        for (lens, needle) in [
+            (
+                "lens = \"equidistant\"\ndistortion = [0.02, 0.0, 0.0, 0.0, 0.0]",
+                "5 values, but lens equidistant takes 4 (k1, k2, k3, k4)",
+            ),
+            ("lens = \"equidistant\"", "0 values, but lens equidistant takes 4"),
+            (
+                "lens = \"rational_polynomial\"\ndistortion = [0.1, 0.0, 0.0, 0.0, 0.0]",
+                "lens rational_polynomial takes 8 (k1, k2, p1, p2, k3, k4, k5, k6)",
+            ),
+            ("distortion = [-0.1, 0.0, 0.0, 0.0]", "4 values, but lens plumb_bob takes 5"),
+        ] {
+            let err = parse(&with(lens)).unwrap_err().to_string();
+            assert!(
+                err.contains("cameras[0] (cam0).distortion") && err.contains(needle),
+                "{lens}: {err}"
+            );
+        }
+        let err = parse(&with("lens = \"fisheye\"")).unwrap_err().to_string();
+        assert!(
+            err.contains("fisheye") && err.contains("equidistant") && err.contains("line"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn a_code_and_its_reverse_cannot_both_be_used() {
         let second = "\n[[robots]]\nid = \"amr-02\"\nmarker = { family = \"strip\", code = \"BGR\" }\npath = { kind = \"still\", at_m = [2.0, 1.0] }\n";
         let err = parse(&format!("{MINIMAL}{second}")).unwrap_err().to_string();
