@@ -1,8 +1,9 @@
-//! Issue 5's acceptance scenes, rendered with `nadir sim --calib-noise`,
-//! run with `nadir run` and scored against their truth: recall >= 99 % of
-//! visible robot-frames, mean error <= 1 cm, no wrong ids, no id switches,
-//! every frame of an uncovered gap still has a (coasted) line, and that
-//! line is near the robot (mean <= 3 cm, max <= 6 cm).
+//! Issue 5's acceptance scenes and issue 14's fisheye scene, rendered
+//! with `nadir sim --calib-noise`, run with `nadir run` and scored against
+//! their truth: recall >= 99 % of visible robot-frames, mean error <= 1 cm,
+//! no wrong ids, no id switches, every frame of an uncovered gap still has
+//! a (coasted) line, and that line is near the robot (mean <= 3 cm, max
+//! <= 6 cm).
 
 use std::path::{Path, PathBuf};
 
@@ -75,4 +76,16 @@ fn d_the_default_four_camera_scene() {
     // at 1.5 m/s at t ~ 1.7 s; seams are crossed throughout.
     let result = render_run_score("default", &["--default", "--duration", "5"]);
     assert_accepted("default", &result, true);
+}
+
+#[test]
+fn e_a_150_degree_fisheye_with_robots_near_the_image_edges() {
+    // Issue 14: an equidistant lens (149.6 degrees across the diagonal),
+    // robots out to 57 degrees off axis, the calibration's k1 perturbed as
+    // for every scene (the theta^3 term here). Measured (seed 7): recall
+    // 100 % of 300, mean 0.37 cm; seeds 1 to 5: 0.28 to 0.85 cm; 0.14 cm
+    // with exact calibration.
+    let scene = scene_file("fisheye.toml");
+    let result = render_run_score("fisheye", &[scene.to_str().unwrap()]);
+    assert_accepted("fisheye", &result, false);
 }
