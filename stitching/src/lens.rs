@@ -266,7 +266,8 @@ impl Equidistant {
         // degrees brackets it; a lens that folds back before 90 degrees
         // may cross and come back, so look for the crossing coarsely then.
         let mut hi = FRAC_PI_2;
-        if !(f(hi) > 0.0) {
+        let at_90_deg = f(hi);
+        if at_90_deg.is_nan() || at_90_deg <= 0.0 {
             let steps = 64;
             hi = (1..steps)
                 .map(|i| FRAC_PI_2 * i as f64 / steps as f64)
@@ -565,15 +566,15 @@ impl Distortion {
         // Sampled over the angle off axis, so that one scan covers the
         // narrow lens and the 150-degree fisheye alike.
         let radius = |i: usize| (FRAC_PI_2 * i as f64 / FOLD_SCAN_STEPS as f64).tan();
-        let Some(first_bad) = (1..FOLD_SCAN_STEPS).find(|&i| !(self.radial_slope(radius(i)) > 0.0))
-        else {
+        let opens_out = |r: f64| self.radial_slope(r) > 0.0;
+        let Some(first_bad) = (1..FOLD_SCAN_STEPS).find(|&i| !opens_out(radius(i))) else {
             return f64::INFINITY;
         };
         // Bisect between the last good sample and the first bad one.
         let (mut good, mut bad) = (radius(first_bad - 1), radius(first_bad));
         for _ in 0..60 {
             let mid = 0.5 * (good + bad);
-            if self.radial_slope(mid) > 0.0 {
+            if opens_out(mid) {
                 good = mid;
             } else {
                 bad = mid;
@@ -619,7 +620,7 @@ fn newton_undistort(
     let mut residual2 = (value - distorted).norm_squared();
     let mut residual = value - distorted;
     for _ in 0..NEWTON_STEPS {
-        if !(residual2 >= NEWTON_RESIDUAL2) {
+        if residual2.is_nan() || residual2 < NEWTON_RESIDUAL2 {
             // Converged, or NaN: nothing more to do either way.
             break;
         }
@@ -730,8 +731,8 @@ mod tests {
     fn the_equidistant_model_has_no_inverse_at_90_degrees_or_more() {
         let d = Equidistant::default();
         // theta_d = theta: a distorted radius of pi / 2 is 90 degrees.
-        assert!(d.undistort(Point2::new(1.5707, 0.0)).x > 1e3);
-        assert!(d.undistort(Point2::new(1.5709, 0.0)).x.is_nan());
+        assert!(d.undistort(Point2::new(FRAC_PI_2 - 1e-4, 0.0)).x > 1e3);
+        assert!(d.undistort(Point2::new(FRAC_PI_2 + 1e-4, 0.0)).x.is_nan());
         assert!(d.undistort(Point2::new(0.0, 3.0)).y.is_nan());
     }
 
