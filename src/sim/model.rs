@@ -294,6 +294,78 @@ mod tests {
     }
 
     #[test]
+    fn every_lens_model_renders_each_tag_where_its_model_projects_it() {
+        use crate::pipeline::video::RgbImage;
+        use crate::sim::render::CameraRenderer;
+        use crate::sim::truth::truth_rows;
+        // One 320x240 camera 1.8 m up; focal lengths that put the image
+        // corners about 44 (plumb_bob), 68 (rational) and 73 degrees off axis.
+        for (lens, focal_px, distortion) in [
+            ("plumb_bob", 220.0, "[-0.06, 0.01, 0.0005, -0.0003, 0.0]"),
+            (
+                "rational_polynomial",
+                160.0,
+                "[0.6, 0.05, 0.0008, -0.0004, 0.0015, 0.95, 0.15, 0.006]",
+            ),
+            ("equidistant", 153.0, "[0.02, -0.007, 0.001, -0.0001]"),
+        ] {
+            let text = format!(
+                "duration_s = 0.2\nfps = 10\n[floor]\nsize_m = [6.0, 5.0]\n[[cameras]]\n\
+                 name = \"cam0\"\nsize_px = [320, 240]\nfocal_px = [{focal_px}, {focal_px}]\n\
+                 principal_px = [161.3, 118.2]\nlens = \"{lens}\"\ndistortion = {distortion}\n\
+                 position_m = [3.0, 2.5, 1.8]\ntilt_deg = [1.0, -0.5]\n\
+                 [[robots]]\nid = \"a\"\nmarker = {{ family = \"strip\", code = \"RGB\", s = 0.12 }}\n\
+                 body = {{ shape = \"cylinder\", radius_m = 0.26 }}\n\
+                 path = {{ kind = \"still\", at_m = [3.1, 2.4], heading_deg = 30.0 }}\n\
+                 [[robots]]\nid = \"b\"\nmarker = {{ family = \"strip\", code = \"CMY\", s = 0.12 }}\n\
+                 body = {{ shape = \"cylinder\", radius_m = 0.26 }}\n\
+                 path = {{ kind = \"still\", at_m = [2.2, 2.9], heading_deg = 100.0 }}\n\
+                 [[robots]]\nid = \"c\"\nmarker = {{ family = \"strip\", code = \"BMG\", s = 0.12 }}\n\
+                 body = {{ shape = \"cylinder\", radius_m = 0.26 }}\n\
+                 path = {{ kind = \"still\", at_m = [4.3, 1.9], heading_deg = 0.0 }}\n"
+            );
+            let scene = Scene::from_toml_str(&text, Path::new("lens.toml")).unwrap();
+            let model = SimModel::new(&scene, 5, Path::new("lens.toml")).unwrap();
+            assert_eq!(model.cameras[0].camera.intrinsics.distortion.model_name(), lens);
+            let rows = truth_rows(&model);
+            let camera = &model.cameras[0];
+            let mut image = RgbImage::new(1, 1);
+            CameraRenderer::new(&model, 0).render_frame(0, &mut image);
+            let mut checked = 0;
+            for robot in &model.robots {
+                let row = rows.iter().find(|r| r.frame == 0 && r.id == robot.spec.id).unwrap();
+                if !row.visible_cams.contains(&"cam0".to_string()) {
+                    continue;
+                }
+                for (centre, colour) in robot.tag_centres(&robot.trajectory.pose_at(0.0)) {
+                    let pixel = camera.pixel_if_visible(centre).unwrap();
+                    let rgb =
+                        image.get(pixel.0.x.round() as u32, pixel.0.y.round() as u32).unwrap();
+                    // The tag's hue, saturated: not its neighbour's, nor the margin.
+                    let [r, g, b] = rgb.map(f64::from);
+                    let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+                    let hue = match max {
+                        m if m == r => 60.0 * ((g - b) / (max - min)).rem_euclid(6.0),
+                        m if m == g => 60.0 * ((b - r) / (max - min) + 2.0),
+                        _ => 60.0 * ((r - g) / (max - min) + 4.0),
+                    };
+                    let off_deg = (hue - colour.hue_deg()).rem_euclid(360.0);
+                    assert!(
+                        off_deg.min(360.0 - off_deg) <= 20.0 && (max - min) / max >= 0.6,
+                        "{lens} {} {colour:?} at {pixel:?}: {rgb:?}",
+                        robot.spec.id
+                    );
+                    checked += 1;
+                }
+            }
+            // The fisheye and the rational lens see all three robots.
+            let want = if lens == "plumb_bob" { 6 } else { 9 };
+            eprintln!("{lens}: {checked} tags in place");
+            assert!(checked >= want, "{lens}: {checked} tags checked");
+        }
+    }
+
+    #[test]
     fn a_fisheye_that_would_see_past_90_degrees_is_refused_naming_the_field() {
         // f = 150 px: the corners would be 400 / 150 = 2.7 rad off axis.
         let err = SimModel::new(&fisheye_scene(150.0), 1, Path::new("fish.toml")).unwrap_err();

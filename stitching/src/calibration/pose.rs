@@ -276,6 +276,37 @@ mod tests {
     }
 
     #[test]
+    fn every_lens_model_is_fitted_exactly_from_noise_free_points() {
+        use crate::lens::{Distortion, RationalPolynomial};
+        let rational: Distortion = RationalPolynomial {
+            k1: 0.6,
+            k2: 0.05,
+            p1: 0.0008,
+            p2: -0.0004,
+            k3: 0.0015,
+            k4: 0.95,
+            k5: 0.15,
+            k6: 0.006,
+        }
+        .into();
+        for intrinsics in [
+            lens_1280x720(-0.3),
+            Intrinsics { fx: 640.0, fy: 640.0, distortion: rational, ..fisheye_1280x960(0.0) },
+            fisheye_1280x960(0.021),
+        ] {
+            let model = intrinsics.distortion.model_name();
+            let truth = ceiling_camera(intrinsics, 2.8);
+            let points = grid_floor_points(&truth, 4, 3, 0.08, 0.0, &mut SplitMix64::new(22));
+            let fitted = fit(&truth.intrinsics, &points, IntrinsicsRefinement::Map);
+            let centre_error =
+                (fitted.camera.pose.centre_in_world().0 - truth.pose.centre_in_world().0).norm();
+            assert!(centre_error < 1e-4, "{model}: centre off by {centre_error} m");
+            assert!(fitted.residuals.rms_px < 0.01, "{model}: {:?}", fitted.residuals);
+            assert!(fitted.k1_change.abs() < 1e-4, "{model}: k1 moved {}", fitted.k1_change);
+        }
+    }
+
+    #[test]
     fn a_fisheye_is_fitted_through_its_own_model_and_its_k1_refined() {
         let truth = ceiling_camera(fisheye_1280x960(0.021), 2.8);
         let points = grid_floor_points(&truth, 4, 3, 0.08, 0.0, &mut SplitMix64::new(21));
