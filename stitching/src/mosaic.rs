@@ -614,8 +614,8 @@ mod tests {
     #[test]
     fn a_fisheye_maps_like_its_camera_over_the_whole_image_and_its_footprint() {
         use crate::lens::Equidistant;
-        // The 147-degree lens of tests/lens_reference.rs, 2.8 m up.
-        let fisheye = Intrinsics {
+        // The 147-degree lens of tests/lens_reference.rs.
+        let mosaic_cam = assert_maps_like_its_camera(Intrinsics {
             width: 1280,
             height: 960,
             fx: 611.4,
@@ -624,24 +624,56 @@ mod tests {
             cy: 477.8,
             skew: 0.0,
             distortion: Equidistant { k1: 0.021, k2: -0.0074, k3: 0.0011, k4: -0.00013 }.into(),
-        };
-        let cam = camera(1.0, 2.0, 2.8, 0.3, [0.02, -0.01], fisheye);
-        let mosaic_cam = MosaicCamera::from_camera("f", &cam).unwrap();
+        });
         // The corners are 74 degrees off axis (normalised radius 3.4): the
         // domain is 25 % beyond, and finite, since a fisheye is no identity.
         let r2 = mosaic_cam.max_normalized_radius2();
         assert!(r2.is_finite() && r2 > (1.2 * 3.4f64).powi(2), "{r2}");
+    }
+
+    #[test]
+    fn a_rational_wide_angle_lens_maps_like_its_camera_over_the_whole_image() {
+        use crate::lens::RationalPolynomial;
+        // The 136-degree lens of tests/lens_reference.rs.
+        assert_maps_like_its_camera(Intrinsics {
+            width: 1280,
+            height: 960,
+            fx: 640.25,
+            fy: 639.5,
+            cx: 643.7,
+            cy: 476.1,
+            skew: 0.0,
+            distortion: RationalPolynomial {
+                k1: 0.6,
+                k2: 0.05,
+                p1: 0.0008,
+                p2: -0.0004,
+                k3: 0.0015,
+                k4: 0.95,
+                k5: 0.15,
+                k6: 0.006,
+            }
+            .into(),
+        });
+    }
+
+    /// A camera of `intrinsics` 2.8 m up: its mosaic camera maps the floor
+    /// point of every 32nd pixel (outer edges included) back to it within
+    /// 1e-6 px, and its footprint's bounding box holds them all.
+    fn assert_maps_like_its_camera(intrinsics: Intrinsics) -> MosaicCamera {
+        let (w, h) = (intrinsics.width, intrinsics.height);
+        let cam = camera(1.0, 2.0, 2.8, 0.3, [0.02, -0.01], intrinsics);
+        let mosaic_cam = MosaicCamera::from_camera("c", &cam).unwrap();
         let footprint = mosaic_cam.footprint().unwrap();
+        let b = footprint.bbox();
         let mut worst: f64 = 0.0;
-        for v in (0..=960).step_by(32) {
-            for u in (0..=1280).step_by(32) {
+        for v in (0..=h).step_by(32) {
+            for u in (0..=w).step_by(32) {
                 let pixel = PixelPoint::new(u as f64 - 0.5, v as f64 - 0.5);
                 let floor = cam.pixel_to_plane(pixel, 0.0).unwrap();
                 let got = mosaic_cam.floor_to_pixel(floor).unwrap();
                 worst = worst.max((got.0 - pixel.0).norm());
-                let b = footprint.bbox();
-                // The footprint's bounding box holds every pixel's floor point
-                // (to a centimetre: its polygon is straight between samples).
+                // To a centimetre: the polygon is straight between samples.
                 assert!(
                     floor.0.x > b.min.0.x - 0.01
                         && floor.0.x < b.max.0.x + 0.01
@@ -652,6 +684,7 @@ mod tests {
             }
         }
         assert!(worst < 1e-6, "mosaic camera vs camera: {worst} px");
+        mosaic_cam
     }
 
     #[test]
