@@ -13,7 +13,6 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::stitching::rig::{Colour, MarkerFamily, DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M};
-use crate::stitching::LensModel;
 use crate::Error;
 
 /// A whole scene: floor, lighting, cameras, robots, timing.
@@ -198,7 +197,7 @@ pub struct CameraSpec {
     /// Lens model of `distortion`, camera_info's names: `plumb_bob` (the
     /// default), `rational_polynomial` or `equidistant` (fisheye).
     #[serde(default)]
-    pub lens: LensModel,
+    pub lens: crate::stitching::LensModel,
     /// The lens model's coefficients, OpenCV and ROS order: plumb_bob k1,
     /// k2, p1, p2, k3; rational_polynomial k1, k2, p1, p2, k3, k4, k5, k6;
     /// equidistant k1, k2, k3, k4. Absent: a plumb_bob lens without
@@ -504,7 +503,8 @@ impl Scene {
                 return Err(bad(field("focal_px"), "need finite values > 1".into()));
             }
             let takes = cam.lens.coefficient_names().len();
-            let plain = cam.lens == LensModel::PlumbBob && cam.distortion.is_empty();
+            let plain =
+                cam.lens == crate::stitching::LensModel::PlumbBob && cam.distortion.is_empty();
             if !plain && cam.distortion.len() != takes {
                 return Err(bad(
                     field("distortion"),
@@ -803,6 +803,7 @@ pub fn default_scene_origin() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stitching::LensModel;
 
     const MINIMAL: &str = r#"
 duration_s = 1.0
