@@ -10,7 +10,7 @@ use crate::sim::noise::{stream_seed, Rng};
 use crate::sim::robot::RobotLook;
 use crate::sim::scene::{RobotSpec, Scene};
 use crate::stitching::rig::{Colour, MarkerFamily};
-use crate::stitching::{Camera, CameraPose, Intrinsics, PixelPoint, PlumbBob, WorldPoint};
+use crate::stitching::{Camera, CameraPose, Distortion, Intrinsics, PixelPoint, WorldPoint};
 use crate::Error;
 
 /// Stream labels of [`stream_seed`], one per use of randomness.
@@ -34,8 +34,9 @@ pub struct SimCamera {
     pub name: String,
     /// The true model the images are rendered with.
     pub camera: Camera,
-    /// Normalised radius up to which the lens distortion is monotonic;
-    /// projections beyond it fold back and are not trusted.
+    /// Normalised radius up to which the lens model opens out
+    /// ([`Distortion::fold_radius`], infinite for most lenses); projections
+    /// beyond it fold back and are not trusted.
     pub fold_radius: f64,
     /// Overall gain.
     pub gain: f64,
@@ -185,7 +186,20 @@ impl SimModel {
         let spread = scene.lighting.gain_spread;
         let mut cameras = Vec::with_capacity(scene.cameras.len());
         for (i, spec) in scene.cameras.iter().enumerate() {
-            let [k1, k2, p1, p2, k3] = spec.distortion;
+            let lens_field = || format!("cameras[{i}] ({}).distortion", spec.name);
+            // Validated counts: only a plumb_bob lens may leave them out.
+            let distortion = if spec.distortion.is_empty() {
+                Some(Distortion::NONE)
+            } else {
+                Distortion::from_coefficients(spec.lens, &spec.distortion)
+            };
+            let Some(distortion) = distortion else {
+                return Err(Error::SceneField {
+                    path: origin.to_path_buf(),
+                    field: lens_field(),
+                    reason: format!("lens {} takes {}", spec.lens.ros_name(), spec.lens.takes()),
+                });
+            };
             let intrinsics = Intrinsics {
                 width: spec.size_px[0],
                 height: spec.size_px[1],
@@ -194,7 +208,7 @@ impl SimModel {
                 cx: spec.principal_px[0],
                 cy: spec.principal_px[1],
                 skew: 0.0,
-                distortion: PlumbBob { k1, k2, p1, p2, k3 },
+                distortion,
             };
             let [x, y, z] = spec.position_m;
             let pose = CameraPose::looking_down_tilted(
@@ -203,17 +217,16 @@ impl SimModel {
                 spec.tilt_deg[0].to_radians(),
                 spec.tilt_deg[1].to_radians(),
             );
-            let fold_radius = fold_radius(&intrinsics.distortion);
-            let image_radius = image_radius(&intrinsics);
-            if !image_radius.is_finite() || image_radius >= fold_radius {
+            // Every pixel corner is traced: the whole image, out to its
+            // outer pixel edges, must lie on the lens model's domain.
+            if let Some(reason) = intrinsics.lens_domain_problem() {
                 return Err(Error::SceneField {
                     path: origin.to_path_buf(),
-                    field: format!("cameras[{i}] ({}).distortion", spec.name),
-                    reason: format!(
-                        "the lens folds back at normalised radius {fold_radius:.3}, inside the image (radius {image_radius:.3})"
-                    ),
+                    field: lens_field(),
+                    reason,
                 });
             }
+            let fold_radius = intrinsics.distortion.fold_radius();
             let mut rng = Rng::new(stream_seed(seed, &[stream::GAIN, i as u64]));
             let drawn_gain = 1.0 + rng.range(-spread, spread);
             let drawn_wb =
@@ -246,53 +259,122 @@ impl SimModel {
     }
 }
 
-/// The normalised radius where `r * (1 + k1 r^2 + k2 r^4 + k3 r^6)` stops
-/// growing (searched to r = 4; tangential terms are small and ignored).
-fn fold_radius(d: &PlumbBob) -> f64 {
-    let distorted = |r: f64| {
-        let r2 = r * r;
-        r * (1.0 + r2 * (d.k1 + r2 * (d.k2 + r2 * d.k3)))
-    };
-    let step = 1e-3;
-    let mut r = step;
-    while r < 4.0 {
-        if distorted(r + step) <= distorted(r) {
-            return r;
-        }
-        r += step;
-    }
-    4.0
-}
-
-/// Largest normalised (undistorted) radius of the image border.
-fn image_radius(intrinsics: &Intrinsics) -> f64 {
-    let (w, h) = (intrinsics.width as f64, intrinsics.height as f64);
-    let mut worst: f64 = 0.0;
-    let n = 64;
-    for k in 0..=n {
-        let f = k as f64 / n as f64;
-        for (u, v) in [
-            (f * w - 0.5, -0.5),
-            (f * w - 0.5, h - 0.5),
-            (-0.5, f * h - 0.5),
-            (w - 0.5, f * h - 0.5),
-        ] {
-            let p = intrinsics.pixel_to_normalized(PixelPoint::new(u, v)).0;
-            worst = worst.max(p.coords.norm());
-        }
-    }
-    worst
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stitching::{Equidistant, LensModel};
+
+    fn fisheye_scene(focal_px: f64) -> Scene {
+        let text = format!(
+            "duration_s = 1.0\nfps = 10\n[[cameras]]\nname = \"fish\"\nsize_px = [640, 480]\n\
+             focal_px = [{focal_px}, {focal_px}]\nprincipal_px = [320.0, 240.0]\n\
+             position_m = [2.0, 2.0, 2.5]\nlens = \"equidistant\"\n\
+             distortion = [0.02, -0.007, 0.001, -0.0001]\n[[robots]]\nid = \"amr-01\"\n\
+             marker = {{ family = \"strip\", code = \"RGB\" }}\n\
+             path = {{ kind = \"still\", at_m = [2.0, 2.0] }}\n"
+        );
+        Scene::from_toml_str(&text, Path::new("fish.toml")).unwrap()
+    }
 
     #[test]
-    fn fold_radius_of_barrel_distortion() {
-        // r (1 + k1 r^2) peaks at r = 1 / sqrt(-3 k1).
-        let d = PlumbBob { k1: -0.08, ..PlumbBob::NONE };
-        assert!((fold_radius(&d) - 1.0 / (0.24f64).sqrt()).abs() < 2e-3);
-        assert_eq!(fold_radius(&PlumbBob::NONE), 4.0);
+    fn a_fisheye_camera_is_modelled_with_its_lens_and_written_with_it() {
+        let model = SimModel::new(&fisheye_scene(305.0), 1, Path::new("fish.toml")).unwrap();
+        let camera = &model.cameras[0];
+        let want = Equidistant { k1: 0.02, k2: -0.007, k3: 0.001, k4: -0.0001 };
+        assert_eq!(camera.camera.intrinsics.distortion, want.into());
+        assert_eq!(camera.camera.intrinsics.distortion.model(), LensModel::Equidistant);
+        assert_eq!(camera.fold_radius, f64::INFINITY);
+        // 55 degrees off axis, along image +u, is inside the image (296 of
+        // the 320 px from the centre to the border at f = 305).
+        let off_axis = WorldPoint::new(2.0 + 2.3 * 55f64.to_radians().tan(), 2.0, 0.2);
+        assert!(camera.pixel_if_visible(off_axis).is_some());
+        let text = camera.camera.intrinsics.to_camera_info_string("fish");
+        assert!(text.contains("distortion_model: equidistant\n"), "{text}");
+        assert!(text.contains("data: [0.02, -0.007, 0.001, -0.0001]"), "{text}");
+    }
+
+    #[test]
+    fn every_lens_model_renders_each_tag_where_its_model_projects_it() {
+        use crate::pipeline::video::RgbImage;
+        use crate::sim::render::CameraRenderer;
+        use crate::sim::truth::truth_rows;
+        // One 320x240 camera 1.8 m up; focal lengths that put the image
+        // corners about 44 (plumb_bob), 68 (rational) and 73 degrees off axis.
+        for (lens, focal_px, distortion) in [
+            ("plumb_bob", 220.0, "[-0.06, 0.01, 0.0005, -0.0003, 0.0]"),
+            (
+                "rational_polynomial",
+                160.0,
+                "[0.6, 0.05, 0.0008, -0.0004, 0.0015, 0.95, 0.15, 0.006]",
+            ),
+            ("equidistant", 153.0, "[0.02, -0.007, 0.001, -0.0001]"),
+        ] {
+            let text = format!(
+                "duration_s = 0.2\nfps = 10\n[floor]\nsize_m = [6.0, 5.0]\n[[cameras]]\n\
+                 name = \"cam0\"\nsize_px = [320, 240]\nfocal_px = [{focal_px}, {focal_px}]\n\
+                 principal_px = [161.3, 118.2]\nlens = \"{lens}\"\ndistortion = {distortion}\n\
+                 position_m = [3.0, 2.5, 1.8]\ntilt_deg = [1.0, -0.5]\n\
+                 [[robots]]\nid = \"a\"\nmarker = {{ family = \"strip\", code = \"RGB\", s = 0.12 }}\n\
+                 body = {{ shape = \"cylinder\", radius_m = 0.26 }}\n\
+                 path = {{ kind = \"still\", at_m = [3.1, 2.4], heading_deg = 30.0 }}\n\
+                 [[robots]]\nid = \"b\"\nmarker = {{ family = \"strip\", code = \"CMY\", s = 0.12 }}\n\
+                 body = {{ shape = \"cylinder\", radius_m = 0.26 }}\n\
+                 path = {{ kind = \"still\", at_m = [2.2, 2.9], heading_deg = 100.0 }}\n\
+                 [[robots]]\nid = \"c\"\nmarker = {{ family = \"strip\", code = \"BMG\", s = 0.12 }}\n\
+                 body = {{ shape = \"cylinder\", radius_m = 0.26 }}\n\
+                 path = {{ kind = \"still\", at_m = [4.3, 1.9], heading_deg = 0.0 }}\n"
+            );
+            let scene = Scene::from_toml_str(&text, Path::new("lens.toml")).unwrap();
+            let model = SimModel::new(&scene, 5, Path::new("lens.toml")).unwrap();
+            assert_eq!(model.cameras[0].camera.intrinsics.distortion.model_name(), lens);
+            let rows = truth_rows(&model);
+            let camera = &model.cameras[0];
+            let mut image = RgbImage::new(1, 1);
+            CameraRenderer::new(&model, 0).render_frame(0, &mut image);
+            let mut checked = 0;
+            for robot in &model.robots {
+                let row = rows.iter().find(|r| r.frame == 0 && r.id == robot.spec.id).unwrap();
+                if !row.visible_cams.contains(&"cam0".to_string()) {
+                    continue;
+                }
+                for (centre, colour) in robot.tag_centres(&robot.trajectory.pose_at(0.0)) {
+                    let pixel = camera.pixel_if_visible(centre).unwrap();
+                    let rgb =
+                        image.get(pixel.0.x.round() as u32, pixel.0.y.round() as u32).unwrap();
+                    // The tag's hue, saturated: not its neighbour's, nor the margin.
+                    let [r, g, b] = rgb.map(f64::from);
+                    let (max, min) = (r.max(g).max(b), r.min(g).min(b));
+                    let hue = match max {
+                        m if m == r => 60.0 * ((g - b) / (max - min)).rem_euclid(6.0),
+                        m if m == g => 60.0 * ((b - r) / (max - min) + 2.0),
+                        _ => 60.0 * ((r - g) / (max - min) + 4.0),
+                    };
+                    let off_deg = (hue - colour.hue_deg()).rem_euclid(360.0);
+                    assert!(
+                        off_deg.min(360.0 - off_deg) <= 20.0 && (max - min) / max >= 0.6,
+                        "{lens} {} {colour:?} at {pixel:?}: {rgb:?}",
+                        robot.spec.id
+                    );
+                    checked += 1;
+                }
+            }
+            // The fisheye and the rational lens see all three robots.
+            let want = if lens == "plumb_bob" { 6 } else { 9 };
+            eprintln!("{lens}: {checked} tags in place");
+            assert!(checked >= want, "{lens}: {checked} tags checked");
+        }
+    }
+
+    #[test]
+    fn a_fisheye_that_would_see_past_90_degrees_is_refused_naming_the_field() {
+        // f = 150 px: the corners would be 400 / 150 = 2.7 rad off axis.
+        let err = SimModel::new(&fisheye_scene(150.0), 1, Path::new("fish.toml")).unwrap_err();
+        let err = err.to_string();
+        assert!(
+            err.contains("fish.toml")
+                && err.contains("cameras[0] (fish).distortion")
+                && err.contains("90 degrees"),
+            "{err}"
+        );
     }
 }

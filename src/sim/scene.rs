@@ -206,9 +206,16 @@ pub struct CameraSpec {
     pub focal_px: [f64; 2],
     /// Principal point cx, cy, pixels.
     pub principal_px: [f64; 2],
-    /// plumb_bob k1, k2, p1, p2, k3.
+    /// Lens model of `distortion`, camera_info's names: `plumb_bob` (the
+    /// default), `rational_polynomial` or `equidistant` (fisheye).
     #[serde(default)]
-    pub distortion: [f64; 5],
+    pub lens: crate::stitching::LensModel,
+    /// The lens model's coefficients, OpenCV and ROS order: plumb_bob k1,
+    /// k2, p1, p2, k3; rational_polynomial k1, k2, p1, p2, k3, k4, k5, k6;
+    /// equidistant k1, k2, k3, k4. Absent: a plumb_bob lens without
+    /// distortion.
+    #[serde(default)]
+    pub distortion: Vec<f64>,
     /// Optical centre, world x, y, z metres.
     pub position_m: [f64; 3],
     /// Direction of image +u on the floor, counter-clockwise from world +x.
@@ -507,6 +514,20 @@ impl Scene {
             if !cam.focal_px.iter().all(|f| f.is_finite() && *f > 1.0) {
                 return Err(bad(field("focal_px"), "need finite values > 1".into()));
             }
+            let takes = cam.lens.coefficient_names().len();
+            let plain =
+                cam.lens == crate::stitching::LensModel::PlumbBob && cam.distortion.is_empty();
+            if !plain && cam.distortion.len() != takes {
+                return Err(bad(
+                    field("distortion"),
+                    format!(
+                        "{} values, but lens {} takes {}",
+                        cam.distortion.len(),
+                        cam.lens.ros_name(),
+                        cam.lens.takes()
+                    ),
+                ));
+            }
             let finite = cam.principal_px.iter().chain(&cam.distortion).chain(&cam.position_m);
             if !finite.chain(&cam.tilt_deg).chain([&cam.yaw_deg]).all(|x| x.is_finite()) {
                 return Err(bad(
@@ -794,6 +815,7 @@ pub fn default_scene_origin() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stitching::LensModel;
 
     const MINIMAL: &str = r#"
 duration_s = 1.0
@@ -851,6 +873,44 @@ path = { kind = "still", at_m = [1.0, 1.0] }
             let err = parse(&MINIMAL.replace(from, to)).unwrap_err().to_string();
             assert!(err.contains(needle) && err.contains("scene.toml"), "{to}: {err}");
         }
+    }
+
+    #[test]
+    fn each_lens_model_takes_its_own_number_of_coefficients() {
+        let with = |lens: &str| {
+            MINIMAL.replace(
+                "position_m = [1.0, 1.0, 3.0]",
+                &format!("position_m = [1.0, 1.0, 3.0]\n{lens}"),
+            )
+        };
+        let scene =
+            parse(&with("lens = \"equidistant\"\ndistortion = [0.02, -0.007, 0.001, -0.0001]"))
+                .unwrap();
+        assert_eq!(scene.cameras[0].lens, LensModel::Equidistant);
+        assert_eq!(parse(MINIMAL).unwrap().cameras[0].lens, LensModel::PlumbBob);
+        for (lens, needle) in [
+            (
+                "lens = \"equidistant\"\ndistortion = [0.02, 0.0, 0.0, 0.0, 0.0]",
+                "5 values, but lens equidistant takes 4 (k1, k2, k3, k4)",
+            ),
+            ("lens = \"equidistant\"", "0 values, but lens equidistant takes 4"),
+            (
+                "lens = \"rational_polynomial\"\ndistortion = [0.1, 0.0, 0.0, 0.0, 0.0]",
+                "lens rational_polynomial takes 8 (k1, k2, p1, p2, k3, k4, k5, k6)",
+            ),
+            ("distortion = [-0.1, 0.0, 0.0, 0.0]", "4 values, but lens plumb_bob takes 5"),
+        ] {
+            let err = parse(&with(lens)).unwrap_err().to_string();
+            assert!(
+                err.contains("cameras[0] (cam0).distortion") && err.contains(needle),
+                "{lens}: {err}"
+            );
+        }
+        let err = parse(&with("lens = \"fisheye\"")).unwrap_err().to_string();
+        assert!(
+            err.contains("fisheye") && err.contains("equidistant") && err.contains("line"),
+            "{err}"
+        );
     }
 
     #[test]

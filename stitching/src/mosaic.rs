@@ -18,11 +18,12 @@
 //!
 //! A camera maps the floor to its raw pixels through the floor ->
 //! normalised-image homography (`[r1 r2 t]` of its pose for a posed
-//! camera, `K^-1 H` for a fitted floor homography), then `plumb_bob`
-//! distortion and K; this equals [`Camera::world_to_pixel`] of (x, y, 0).
-//! The polynomial lens model folds back far outside the image (a floor
-//! point well beyond the border can land inside it), so points beyond the
-//! lens domain ([`MosaicCamera::max_normalized_radius2`]) are not seen.
+//! camera, `K^-1 H` for a fitted floor homography), then the lens model
+//! (any of [`crate::lens`]) and K; this equals [`Camera::world_to_pixel`]
+//! of (x, y, 0). A polynomial lens model folds back far outside the image
+//! (a floor point well beyond the border can land inside it), so points
+//! beyond the lens domain ([`MosaicCamera::max_normalized_radius2`]) are
+//! not seen.
 //!
 //! ```
 //! use nadir_stitching::mosaic::{MosaicLayout, MosaicPixel};
@@ -36,9 +37,10 @@
 use nalgebra::{Matrix3, Point2, Vector2, Vector3};
 
 use crate::calibration::CameraCalibration;
-use crate::camera::{Camera, Intrinsics, PlumbBob};
+use crate::camera::{Camera, Intrinsics};
 use crate::footprint::{FloorBox, Footprint};
 use crate::homography::{FloorHomography, Homography, PlanePoint};
+use crate::lens::Distortion;
 use crate::points::{FloorPoint, NormalizedPoint, PixelPoint};
 use crate::Error;
 
@@ -400,8 +402,8 @@ impl MosaicCamera {
         &self.intrinsics
     }
 
-    /// The lens distortion.
-    pub fn distortion(&self) -> &PlumbBob {
+    /// The lens model.
+    pub fn distortion(&self) -> &Distortion {
         &self.intrinsics.distortion
     }
 
@@ -479,28 +481,20 @@ fn lens_domain_radius2(intrinsics: &Intrinsics) -> f64 {
         }
     }
     let wanted = border_radius2 * LENS_DOMAIN_MARGIN * LENS_DOMAIN_MARGIN;
-    // First radius where d(r * radial(r))/dr = 1 + 3 k1 r^2 + 5 k2 r^4 +
-    // 7 k3 r^6 reaches zero: beyond it the lens model folds back.
-    let d = &intrinsics.distortion;
-    let slope = |r2: f64| 1.0 + r2 * (3.0 * d.k1 + r2 * (5.0 * d.k2 + r2 * 7.0 * d.k3));
-    let scan = 4096;
-    for i in 1..=scan {
-        let r2 = wanted * i as f64 / scan as f64;
-        if slope(r2) <= 0.0 {
-            return wanted * (i - 1) as f64 / scan as f64;
-        }
-    }
-    wanted
+    // Beyond the fold radius the lens model turns back.
+    let fold_radius = intrinsics.distortion.fold_radius();
+    wanted.min(fold_radius * fold_radius)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::camera::CameraPose;
+    use crate::lens::PlumbBob;
     use crate::points::WorldPoint;
     use proptest::prelude::*;
 
-    fn lens(width: u32, height: u32, f: f64, distortion: PlumbBob) -> Intrinsics {
+    fn lens(width: u32, height: u32, f: f64, distortion: impl Into<Distortion>) -> Intrinsics {
         Intrinsics {
             width,
             height,
@@ -509,7 +503,7 @@ mod tests {
             cx: width as f64 / 2.0 + 3.0,
             cy: height as f64 / 2.0 - 2.0,
             skew: 0.0,
-            distortion,
+            distortion: distortion.into(),
         }
     }
 
@@ -615,6 +609,82 @@ mod tests {
         assert!(cam.intrinsics().contains(folded), "test premise: {folded:?}");
         assert_eq!(cam.floor_to_pixel(far), None);
         assert!(cam.floor_to_pixel(FloorPoint::new(0.0, 0.0)).is_some());
+    }
+
+    #[test]
+    fn a_fisheye_maps_like_its_camera_over_the_whole_image_and_its_footprint() {
+        use crate::lens::Equidistant;
+        // The 147-degree lens of tests/lens_reference.rs.
+        let mosaic_cam = assert_maps_like_its_camera(Intrinsics {
+            width: 1280,
+            height: 960,
+            fx: 611.4,
+            fy: 610.9,
+            cx: 642.3,
+            cy: 477.8,
+            skew: 0.0,
+            distortion: Equidistant { k1: 0.021, k2: -0.0074, k3: 0.0011, k4: -0.00013 }.into(),
+        });
+        // The corners are 74 degrees off axis (normalised radius 3.4): the
+        // domain is 25 % beyond, and finite, since a fisheye is no identity.
+        let r2 = mosaic_cam.max_normalized_radius2();
+        assert!(r2.is_finite() && r2 > (1.2 * 3.4f64).powi(2), "{r2}");
+    }
+
+    #[test]
+    fn a_rational_wide_angle_lens_maps_like_its_camera_over_the_whole_image() {
+        use crate::lens::RationalPolynomial;
+        // The 136-degree lens of tests/lens_reference.rs.
+        assert_maps_like_its_camera(Intrinsics {
+            width: 1280,
+            height: 960,
+            fx: 640.25,
+            fy: 639.5,
+            cx: 643.7,
+            cy: 476.1,
+            skew: 0.0,
+            distortion: RationalPolynomial {
+                k1: 0.6,
+                k2: 0.05,
+                p1: 0.0008,
+                p2: -0.0004,
+                k3: 0.0015,
+                k4: 0.95,
+                k5: 0.15,
+                k6: 0.006,
+            }
+            .into(),
+        });
+    }
+
+    /// A camera of `intrinsics` 2.8 m up: its mosaic camera maps the floor
+    /// point of every 32nd pixel (outer edges included) back to it within
+    /// 1e-6 px, and its footprint's bounding box holds them all.
+    fn assert_maps_like_its_camera(intrinsics: Intrinsics) -> MosaicCamera {
+        let (w, h) = (intrinsics.width, intrinsics.height);
+        let cam = camera(1.0, 2.0, 2.8, 0.3, [0.02, -0.01], intrinsics);
+        let mosaic_cam = MosaicCamera::from_camera("c", &cam).unwrap();
+        let footprint = mosaic_cam.footprint().unwrap();
+        let b = footprint.bbox();
+        let mut worst: f64 = 0.0;
+        for v in (0..=h).step_by(32) {
+            for u in (0..=w).step_by(32) {
+                let pixel = PixelPoint::new(u as f64 - 0.5, v as f64 - 0.5);
+                let floor = cam.pixel_to_plane(pixel, 0.0).unwrap();
+                let got = mosaic_cam.floor_to_pixel(floor).unwrap();
+                worst = worst.max((got.0 - pixel.0).norm());
+                // To a centimetre: the polygon is straight between samples.
+                assert!(
+                    floor.0.x > b.min.0.x - 0.01
+                        && floor.0.x < b.max.0.x + 0.01
+                        && floor.0.y > b.min.0.y - 0.01
+                        && floor.0.y < b.max.0.y + 0.01,
+                    "{floor:?} outside {b:?}"
+                );
+            }
+        }
+        assert!(worst < 1e-6, "mosaic camera vs camera: {worst} px");
+        mosaic_cam
     }
 
     #[test]
