@@ -18,6 +18,11 @@ use nadir_stitching::FloorPoint;
 use nalgebra::Vector2;
 
 use crate::assign::assign;
+use crate::kalman::wrap_angle;
+
+/// A heading from cut tags is used once the track's heading sigma is this
+/// share of the cut heading's.
+const WEAK_HEADING_GATE: f64 = 0.5;
 
 /// Cost standing for "not allowed" in the assignment.
 const FORBIDDEN: f64 = 1e9;
@@ -43,6 +48,8 @@ pub(crate) struct Layout {
     pub code: Vec<Colour>,
     pub centre: FloorPoint,
     pub heading_rad: f64,
+    /// The track's heading uncertainty, radians.
+    pub heading_sigma_rad: f64,
     pub side_m: f64,
     pub pitch_m: f64,
     /// Largest blob to slot distance, metres.
@@ -122,8 +129,24 @@ pub(crate) struct FragmentFix {
     pub heading: Option<(f64, f64)>,
 }
 
-/// The robot's centre (and heading, from two whole tags) that the matched
-/// blobs imply.
+/// The heading of the line through tag centroids `(offset along the
+/// strip, position, sigma)`, with its sigma; `None` without two distinct
+/// offsets.
+fn line_heading(tags: &[(f64, Vector2<f64>, f64)]) -> Option<(f64, f64)> {
+    let mean_offset = tags.iter().map(|w| w.0).sum::<f64>() / tags.len().max(1) as f64;
+    let spread: f64 = tags.iter().map(|w| (w.0 - mean_offset).powi(2)).sum();
+    if tags.len() < 2 || spread <= 0.0 {
+        return None;
+    }
+    let mean_position = tags.iter().map(|w| w.1).sum::<Vector2<f64>>() / tags.len() as f64;
+    let direction: Vector2<f64> =
+        tags.iter().map(|w| (w.1 - mean_position) * (w.0 - mean_offset)).sum();
+    let sigma_tag = (tags.iter().map(|w| w.2 * w.2).sum::<f64>() / tags.len() as f64).sqrt();
+    Some((direction.y.atan2(direction.x), sigma_tag / spread.sqrt()))
+}
+
+/// The robot's centre (and heading, from two whole tags, else weakly from
+/// whole and cut ones) that the matched blobs imply.
 pub(crate) fn fragment_fix(
     layout: &Layout,
     loose: &[LooseBlob],
@@ -135,18 +158,40 @@ pub(crate) fn fragment_fix(
         .filter(|(b, _)| loose[*b].whole)
         .map(|&(b, tag)| (layout.offset_m(tag), loose[b].centre.0.coords, loose[b].sigma_m))
         .collect();
-    let mut heading = None;
-    let mean_offset = whole.iter().map(|w| w.0).sum::<f64>() / whole.len().max(1) as f64;
-    let spread: f64 = whole.iter().map(|w| (w.0 - mean_offset).powi(2)).sum();
-    if whole.len() >= 2 && spread > 0.0 {
-        let mean_position = whole.iter().map(|w| w.1).sum::<Vector2<f64>>() / whole.len() as f64;
-        let direction: Vector2<f64> =
-            whole.iter().map(|w| (w.1 - mean_position) * (w.0 - mean_offset)).sum();
-        let sigma_tag = whole.iter().map(|w| w.2).sum::<f64>() / whole.len() as f64;
-        heading = Some((direction.y.atan2(direction.x), sigma_tag / spread.sqrt()));
+    let mut heading = line_heading(&whole);
+    // The direction the tags' offsets are taken along: the measured one,
+    // or with only the weak heading below, that fused with the track's
+    // (a track that knows its heading keeps it; one turning unmeasured at
+    // the border follows the tags).
+    let mut forward_rad = heading.map(|(h, _)| h);
+    if heading.is_none() {
+        // Fewer than two whole tags: a cut tag's centroid still lies on
+        // the strip's line, up to half a side off along it and less across
+        // it, so whole and cut tags together give a heading, a weak one:
+        // enough that a robot turning at the border is followed rather
+        // than extrapolated.
+        let partial_sigma_m = layout.side_m / 2.0;
+        let all: Vec<(f64, Vector2<f64>, f64)> = matches
+            .iter()
+            .map(|&(b, tag)| {
+                let blob = &loose[b];
+                let sigma =
+                    if blob.whole { blob.sigma_m } else { blob.sigma_m.hypot(partial_sigma_m) };
+                (layout.offset_m(tag), blob.centre.0.coords, sigma)
+            })
+            .collect();
+        // Cut centroids are biased towards the image's inside: only where
+        // the track's own heading has become about as unsure is it taken.
+        heading = line_heading(&all)
+            .filter(|&(_, weak_sigma)| layout.heading_sigma_rad >= WEAK_HEADING_GATE * weak_sigma);
+        forward_rad = heading.map(|(weak_rad, weak_sigma)| {
+            let (track_var, weak_var) = (layout.heading_sigma_rad.powi(2), weak_sigma.powi(2));
+            let towards = wrap_angle(weak_rad - layout.heading_rad);
+            layout.heading_rad + towards * track_var / (track_var + weak_var).max(f64::MIN_POSITIVE)
+        });
     }
-    let forward = match heading {
-        Some((h, _)) => Vector2::new(h.cos(), h.sin()),
+    let forward = match forward_rad {
+        Some(h) => Vector2::new(h.cos(), h.sin()),
         None => layout.forward(),
     };
     // A cut tag's centroid sits in its visible part, up to half a side off:
@@ -184,6 +229,7 @@ mod tests {
             code: vec![Colour::Red, Colour::Green, Colour::Blue],
             centre: FloorPoint::new(x, 0.0),
             heading_rad,
+            heading_sigma_rad: 0.05,
             side_m: 0.08,
             pitch_m: 0.08,
             gate_m: 0.1,

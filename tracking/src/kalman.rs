@@ -174,6 +174,11 @@ impl PoseFilter {
         FloorPoint::new(self.state[0], self.state[1])
     }
 
+    /// Standard deviation of the heading, radians.
+    pub fn heading_sigma_rad(&self) -> f64 {
+        self.covariance[(HEADING, HEADING)].max(0.0).sqrt()
+    }
+
     /// Estimated heading in (-pi, pi].
     pub fn heading_rad(&self) -> f64 {
         wrap_angle(self.state[HEADING])

@@ -795,6 +795,7 @@ impl Tracker {
                 code: code.clone(),
                 centre: track.filter.position(),
                 heading_rad: track.filter.heading_rad(),
+                heading_sigma_rad: track.filter.heading_sigma_rad(),
                 side_m: *side_m,
                 pitch_m: *pitch_m,
                 // Wider while the estimate is uncertain (coasting), at most twice.

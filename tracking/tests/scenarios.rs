@@ -981,3 +981,89 @@ fn a_coasting_track_stops_turning_within_a_bounded_angle_of_its_last_heading() {
     assert!(coasted >= 40, "{coasted} coasted lines");
     assert!(largest > 0.1, "it does go on turning a little first: {largest}");
 }
+
+/// Whole tags of `marker` at `centre`/`heading` inside `camera`'s image.
+fn whole_tags_in_view(camera: &Camera, marker: &Marker, centre: FloorPoint, heading: f64) -> usize {
+    let Marker::Strip { code, side_m, pitch_m, height_m } = marker else { return 0 };
+    let n = code.len() as f64;
+    let (w, h) = (camera.intrinsics.width as f64 - 0.5, camera.intrinsics.height as f64 - 0.5);
+    let forward = nalgebra::Vector2::new(heading.cos(), heading.sin());
+    (0..code.len())
+        .filter(|&k| {
+            let offset = ((n - 1.0) / 2.0 - k as f64) * pitch_m;
+            let tag = FloorPoint(centre.0 + forward * offset);
+            rectangle(tag, heading, *side_m, *side_m).iter().all(|corner| {
+                camera
+                    .plane_to_pixel(*corner, *height_m)
+                    .is_some_and(|p| p.0.x >= -0.5 && p.0.y >= -0.5 && p.0.x <= w && p.0.y <= h)
+            })
+        })
+        .count()
+}
+
+/// A robot that drives 1 s towards the image end (x = 1.98 m on the
+/// marker plane) and turns in place for 5 s at `turn_rate` with its centre
+/// at `park_x`: per number of whole tags in view, the worst position and
+/// heading errors of its lines and the frames without one.
+fn parked_at_the_edge(park_x: f64, turn_rate: f64) -> [(f64, f64, usize); 4] {
+    let camera = ceiling(0.0, 0.0, 0.0);
+    let scene = Scene::new(vec![camera.clone()], vec![strip("amr-01", "RGB")]);
+    let marker = scene.fleet[0].marker.clone();
+    let (y, drive_s) = (0.4, 1.0);
+    let at = move |t: f64| {
+        if t < drive_s {
+            Truth { robot: 0, x: park_x - 0.8 * (drive_s - t), y, heading: 0.0 }
+        } else {
+            Truth { robot: 0, x: park_x, y, heading: wrap(turn_rate * (t - drive_s)) }
+        }
+    };
+    let mut tracker = scene.tracker();
+    let mut worst = [(0.0f64, 0.0f64, 0usize); 4];
+    for k in 0..((drive_s + 5.0) * FPS) as u64 {
+        let t = k as f64 / FPS;
+        let truth = at(t);
+        let lines = tracker.process(&scene.frame_set(k, &[truth])).unwrap();
+        if t < drive_s {
+            continue;
+        }
+        let centre = FloorPoint::new(truth.x, truth.y);
+        let tags = whole_tags_in_view(&camera, &marker, centre, truth.heading);
+        let Some(line) = line_for(&lines, "amr-01") else {
+            worst[tags.min(3)].2 += 1;
+            continue;
+        };
+        let error = position_error(line, &truth);
+        let heading_error = line.heading_rad.map_or(PI, |h| wrap(h - truth.heading).abs());
+        let slot = &mut worst[tags.min(3)];
+        slot.0 = slot.0.max(error);
+        slot.1 = slot.1.max(heading_error.to_degrees());
+    }
+    worst
+}
+
+#[test]
+fn a_robot_parked_half_outside_the_image_turning_in_place_is_placed_by_the_tags_it_shows() {
+    // Parked with its centre 6 cm inside, at and 4 cm beyond the image
+    // end, turning at 0.6 and 1.25 rad/s: at 2.02 m it shows one whole tag
+    // or none (the others cut) for much of each turn.
+    for park_x in [1.92, 1.98, 2.02] {
+        for turn_rate in [0.6, 1.25] {
+            let worst = parked_at_the_edge(park_x, turn_rate);
+            for (tags, (error, heading, missing)) in worst.iter().enumerate() {
+                eprintln!(
+                    "x {park_x} turn {turn_rate}: {tags} whole tags: worst {:.1} cm, heading {heading:.1} deg, {missing} frames without a line",
+                    error * 100.0
+                );
+                assert_eq!(*missing, 0, "x {park_x} turn {turn_rate}: {tags} tags");
+            }
+            let [none, one, two, three] = worst;
+            // Measured (2 px cells): 1.0, 2.1, 0.7 and 0.5 cm; before cut
+            // tags gave a heading, 11 cm with none and 17 cm with one.
+            assert!(none.0 <= 0.02 && one.0 <= 0.04, "{park_x} {turn_rate}: {none:?} {one:?}");
+            assert!(two.0 <= 0.02 && three.0 <= 0.02, "{park_x} {turn_rate}: {two:?} {three:?}");
+            // Headings, measured at most 3.8 degrees from two whole tags
+            // (a tag's centroid on 2 px cells) and 3.1 from three.
+            assert!(two.1 <= 4.5 && three.1 <= 3.5, "{park_x} {turn_rate}: {two:?} {three:?}");
+        }
+    }
+}
