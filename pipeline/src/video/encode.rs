@@ -2,7 +2,10 @@
 //! libx264.
 //!
 //! Contract: frame k gets pts k in time base 1/fps, so its stream time is
-//! exactly k / fps; the stream is tagged with [`H264Settings::colour`]:
+//! exactly k / fps (with [`H264Settings::timescale`] and
+//! [`H264Settings::first_pts`]: pts `first_pts + k * timescale / fps` in
+//! time base 1/timescale, a stream that starts late by a fraction of a
+//! frame, as a camera on a shared clock whose first capture is not at 0); the stream is tagged with [`H264Settings::colour`]:
 //! by default BT.601 (SMPTE 170M matrix, primaries and transfer) in
 //! limited range, yuv420p, the colour of
 //! [`Yuv420Image::from_rgb_bt601`](super::Yuv420Image::from_rgb_bt601);
@@ -36,6 +39,13 @@ pub struct H264Settings {
     pub gop: u32,
     /// What the frames' YUV values mean, as the stream is tagged.
     pub colour: ColourStandard,
+    /// Ticks per second of the stream's time base; 0 for `fps` itself.
+    /// Otherwise a multiple of `fps`, so that every frame period is whole
+    /// ticks (90 kHz, the MPEG clock, fits the usual rates).
+    pub timescale: u32,
+    /// The first frame's pts, in ticks of the time base: the stream time
+    /// `first_pts / timescale` it starts at.
+    pub first_pts: u64,
 }
 
 impl Default for H264Settings {
@@ -48,6 +58,8 @@ impl Default for H264Settings {
             threads: 1,
             gop: 60,
             colour: ColourStandard::BT601_LIMITED,
+            timescale: 0,
+            first_pts: 0,
         }
     }
 }
@@ -67,6 +79,9 @@ pub struct H264Writer {
     frames_written: u64,
     /// The next frame's presentation index (frames at 1/fps).
     next_pts: u64,
+    /// Ticks of the time base per frame, and frame 0's tick.
+    ticks_per_frame: u64,
+    first_pts: u64,
 }
 
 impl std::fmt::Debug for H264Writer {
@@ -123,12 +138,23 @@ impl H264Writer {
                 reason: format!("fps {} must be positive", settings.fps),
             });
         }
+        let timescale = if settings.timescale == 0 { settings.fps } else { settings.timescale };
+        if timescale > i32::MAX as u32 || !timescale.is_multiple_of(settings.fps) {
+            return Err(Error::VideoSettings {
+                path: path_buf,
+                reason: format!(
+                    "timescale {timescale} must be a multiple of fps {} (whole ticks per frame)",
+                    settings.fps
+                ),
+            });
+        }
+        let ticks_per_frame = u64::from(timescale / settings.fps);
         init_ffmpeg();
         let codec = encoder::find_by_name("libx264")
             .ok_or_else(|| Error::NoEncoder { name: "libx264".into() })?;
         let mut output = format::output(&path).map_err(ffmpeg_err("opening the output"))?;
         let global_header = output.format().flags().contains(format::Flags::GLOBAL_HEADER);
-        let encoder_time_base = Rational(1, settings.fps as i32);
+        let encoder_time_base = Rational(1, timescale as i32);
 
         let mut context = codec::context::Context::new_with_codec(codec)
             .encoder()
@@ -161,7 +187,16 @@ impl H264Writer {
             stream.set_avg_frame_rate(Rational(settings.fps as i32, 1));
             stream.index()
         };
-        output.write_header().map_err(ffmpeg_err("writing the header"))?;
+        if settings.first_pts > 0 {
+            // MP4 says where a late stream starts in an edit list counted in
+            // the movie's timescale (ms by default): in the stream's own
+            // ticks the start is exact. Other containers ignore the option.
+            let mut options = Dictionary::new();
+            options.set("movie_timescale", &timescale.to_string());
+            output.write_header_with(options).map_err(ffmpeg_err("writing the header"))?;
+        } else {
+            output.write_header().map_err(ffmpeg_err("writing the header"))?;
+        }
         // The muxer may pick its own time base (MP4: a multiple of fps).
         let stream_time_base =
             output.stream(stream_index).map(|s| s.time_base()).unwrap_or(encoder_time_base);
@@ -177,6 +212,8 @@ impl H264Writer {
             colour: settings.colour,
             frames_written: 0,
             next_pts: 0,
+            ticks_per_frame,
+            first_pts: settings.first_pts,
         })
     }
 
@@ -200,8 +237,9 @@ impl H264Writer {
         self.next_pts
     }
 
-    /// Encodes a frame shown at `pts / fps` (at or after the next index:
-    /// a gap holds the last frame, a variable frame rate that MP4 and every
+    /// Encodes a frame shown at `pts / fps` (plus the stream's start,
+    /// [`H264Settings::first_pts`]) (at or after the next index: a gap
+    /// holds the last frame, a variable frame rate that MP4 and every
     /// player take).
     pub fn write_at(&mut self, image: &Yuv420Image, pts: u64) -> Result<(), Error> {
         let pts = pts.max(self.next_pts);
@@ -224,7 +262,8 @@ impl H264Writer {
         frame.set_color_range(tags.range);
         frame.set_color_primaries(tags.primaries);
         frame.set_color_transfer_characteristic(tags.transfer);
-        frame.set_pts(Some(pts as i64));
+        let ticks = pts.saturating_mul(self.ticks_per_frame).saturating_add(self.first_pts);
+        frame.set_pts(Some(i64::try_from(ticks).unwrap_or(i64::MAX)));
         let frame_index = self.frames_written;
         self.encoder.send_frame(&frame).map_err(|e| Error::Encode {
             path: self.path.clone(),
@@ -379,6 +418,38 @@ mod tests {
             assert_eq!(*range, color::Range::MPEG);
             assert_eq!(*space, color::Space::SMPTE170M);
         }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_fine_time_base_and_a_first_pts_start_the_stream_late_by_a_fraction_of_a_frame() {
+        let dir = std::env::temp_dir().join(format!("nadir-h264-late-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("late.mp4");
+        // Half a frame of 30 fps late: 1/60 s = 1500 ticks of 90 kHz.
+        let settings =
+            H264Settings { fps: 30, timescale: 90_000, first_pts: 1500, ..H264Settings::default() };
+        let mut writer = H264Writer::create(&path, 64, 48, &settings).unwrap();
+        let grey = Yuv420Image::from_rgb_bt601(&RgbImage::filled(64, 48, [90, 120, 150])).unwrap();
+        for _ in 0..12 {
+            writer.write(&grey).unwrap();
+        }
+        assert_eq!(writer.finish().unwrap(), 12);
+        let frames = decode(&path);
+        assert_eq!(frames.len(), 12);
+        for (k, frame) in frames.iter().enumerate() {
+            let want = 1.0 / 60.0 + k as f64 / 30.0;
+            assert!((frame.0 - want).abs() < 1e-6, "frame {k} at {} s, want {want}", frame.0);
+        }
+        // The stream's start, which readers take as the file's origin.
+        let input = format::input(&path).unwrap();
+        let stream = input.streams().best(ffmpeg::media::Type::Video).unwrap();
+        let start = stream.start_time() as f64 * f64::from(stream.time_base());
+        assert!((start - 1.0 / 60.0).abs() < 1e-6, "stream starts at {start} s");
+
+        let settings = H264Settings { fps: 30, timescale: 1000, ..H264Settings::default() };
+        let err = H264Writer::create(&path, 64, 48, &settings).unwrap_err();
+        assert!(err.to_string().contains("multiple of fps"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
