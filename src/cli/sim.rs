@@ -18,7 +18,8 @@ use nadir::stitching::rig::{ColourMatrix, ColourRange};
 ///
 /// OUTDIR gets the layout of tests/data/example/: <cam>.mp4 (H.264
 /// yuv420p, BT.601 limited range unless the scene's [video] or
-/// --colour-matrix/--colour-range say otherwise, frame k at t = k / fps), <cam>.yaml (ROS
+/// --colour-matrix/--colour-range say otherwise, frame k at t = k / fps,
+/// or at the camera's own time_offset_s + k / fps), <cam>.yaml (ROS
 /// camera_info), rig.json (cameras with 3x3 floor points, fleet, fps) and
 /// truth.csv (frame,t,id,code,x,y,heading,visible_cams).
 ///
@@ -50,7 +51,8 @@ pub struct Args {
     /// Override the scene's duration, seconds.
     #[arg(long, value_name = "S")]
     pub duration: Option<f64>,
-    /// Override the scene's frame rate, frames per second.
+    /// Override the scene's frame rate, frames per second (a camera with
+    /// its own `fps` keeps it).
     #[arg(long)]
     pub fps: Option<u32>,
     /// Override the videos' colour matrix (as HD IP cameras send BT.709).
@@ -101,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let model = SimModel::new(&scene, args.seed, &origin)?;
     let options = SimOptions { calib_noise: args.calib_noise };
 
-    let frames = scene.frame_count() * scene.cameras.len() as u64;
+    let frames: u64 = (0..scene.cameras.len()).map(|c| scene.camera_frame_count(c)).sum();
     let bar = ProgressBar::new(frames);
     bar.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {per_sec}, eta {eta}")
@@ -109,11 +111,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     let summary = simulate(&model, &options, &out_dir, &|n| bar.inc(n))?;
     bar.finish_and_clear();
+    let one_rate = summary.camera_frames.iter().min() == summary.camera_frames.iter().max();
+    let per_camera = if one_rate {
+        summary.frames_per_camera.to_string()
+    } else {
+        // Cameras at their own rates: each one's count.
+        summary.camera_frames.iter().map(u64::to_string).collect::<Vec<_>>().join("/")
+    };
     println!(
         "nadir sim: {} frames ({} cameras x {}) in {:.1} s: {:.1} frames/s; video {:.2} Mbit/s per camera; wrote {}",
         summary.frames_total(),
         summary.videos.len(),
-        summary.frames_per_camera,
+        per_camera,
         summary.elapsed.as_secs_f64(),
         summary.frames_per_second(),
         summary.mean_bitrate_bps() / 1e6,

@@ -9,6 +9,8 @@
 //! - [`CameraRenderer`]: one camera's frames, traced through the true
 //!   model (distortion, marker height, parallax of robot sides, motion
 //!   blur, anti-aliasing, gain, vignetting, flicker, noise).
+//! - [`timing`]: each camera's clock (its frame rate and start) and the
+//!   PTS that say it.
 //! - [`truth`]: `truth.csv`; [`simulate`] writes everything.
 //!
 //! Contract: for a scene and seed every output byte of the truth, the rig
@@ -31,6 +33,7 @@ mod output;
 pub mod render;
 pub mod robot;
 pub mod scene;
+pub mod timing;
 pub mod truth;
 
 pub use default_scene::DEFAULT_SCENE_TOML;

@@ -5,6 +5,11 @@
 //! rounded by circular arcs, so position and heading are continuous; a
 //! reversal (a ping-pong end, or a corner sharper than 179 degrees) is a
 //! turn on the spot at the path's turn rate.
+//!
+//! A park path is driven once: in along a line, parked (turning in place,
+//! then holding), turned on the spot to face the way out, out along a
+//! line, then parked for good; before t = 0 it is already driving in along
+//! the line's extension. Position and heading are continuous throughout.
 
 use std::f64::consts::PI;
 
@@ -50,6 +55,12 @@ enum Kind {
         period_s: f64,
         offset_s: f64,
     },
+    /// Pieces driven once from t = 0, the last one's end held after them;
+    /// before t = 0 the first line, extended back, at `speed_mps`.
+    Once {
+        pieces: Vec<(Piece, f64)>,
+        speed_mps: f64,
+    },
 }
 
 impl Trajectory {
@@ -84,6 +95,7 @@ impl Trajectory {
                 turn_rate_dps.to_radians(),
                 start_m,
             ),
+            PathSpec::Park { .. } => park(path),
         }
     }
 
@@ -115,6 +127,28 @@ impl Trajectory {
                         last.pose_at(1.0)
                     })
             }
+            Kind::Once { pieces, speed_mps } => {
+                let mut tau = t_s;
+                if tau < 0.0 {
+                    // Already driving in: the first line, extended back.
+                    if let Some((Piece::Line { from, to, heading_rad }, _)) = pieces.first() {
+                        let along = (to - from).normalize() * (speed_mps * tau);
+                        return Pose { position_m: from + along, heading_rad: *heading_rad };
+                    }
+                    tau = 0.0;
+                }
+                for (piece, duration) in pieces {
+                    if tau <= *duration {
+                        return piece.pose_at(if *duration > 0.0 { tau / duration } else { 0.0 });
+                    }
+                    tau -= duration;
+                }
+                pieces
+                    .last()
+                    .map_or(Pose { position_m: Point2::origin(), heading_rad: 0.0 }, |(last, _)| {
+                        last.pose_at(1.0)
+                    })
+            }
         }
     }
 
@@ -123,7 +157,7 @@ impl Trajectory {
         match &self.0 {
             Kind::Still(_) => true,
             Kind::Circle { rate_rad_s, .. } => *rate_rad_s == 0.0,
-            Kind::Pieces { .. } => false,
+            Kind::Pieces { .. } | Kind::Once { .. } => false,
         }
     }
 
@@ -132,7 +166,7 @@ impl Trajectory {
     pub fn period_s(&self) -> Option<f64> {
         match &self.0 {
             Kind::Pieces { period_s, .. } => Some(*period_s),
-            Kind::Still(_) | Kind::Circle { .. } => None,
+            Kind::Still(_) | Kind::Circle { .. } | Kind::Once { .. } => None,
         }
     }
 }
@@ -262,6 +296,65 @@ fn waypoints(
     })
 }
 
+/// The pieces of a validated park path.
+fn park(path: &PathSpec) -> Trajectory {
+    let PathSpec::Park {
+        from_m,
+        at_m,
+        to_m,
+        speed_mps,
+        heading_deg,
+        dwell_s,
+        turn_rate_dps,
+        turn_deg,
+        align_rate_dps,
+    } = *path
+    else {
+        return Trajectory(Kind::Still(Pose { position_m: Point2::origin(), heading_rad: 0.0 }));
+    };
+    let at = Point2::new(at_m[0], at_m[1]);
+    let heading_of = |d: Vector2<f64>| wrap_angle(d.y.atan2(d.x));
+    let mut pieces = Vec::new();
+    let mut heading = wrap_angle(heading_deg.unwrap_or(0.0).to_radians());
+    if let Some(from_m) = from_m {
+        let from = Point2::new(from_m[0], from_m[1]);
+        heading = heading_of(at - from);
+        pieces.push((
+            Piece::Line { from, to: at, heading_rad: heading },
+            (at - from).norm() / speed_mps,
+        ));
+    }
+    // Parked: turning at the rate until the angle (or the dwell) is used
+    // up, then holding for what is left of the dwell.
+    let rate = turn_rate_dps.to_radians();
+    let turning_s = match turn_deg {
+        Some(angle) if rate != 0.0 => (angle.to_radians() / rate.abs()).min(dwell_s),
+        Some(_) => 0.0,
+        None => dwell_s,
+    };
+    let sweep = rate * turning_s;
+    pieces.push((Piece::Turn { at, from_heading_rad: heading, sweep_rad: sweep }, turning_s));
+    heading = wrap_angle(heading + sweep);
+    pieces
+        .push((Piece::Turn { at, from_heading_rad: heading, sweep_rad: 0.0 }, dwell_s - turning_s));
+    if let Some(to_m) = to_m {
+        let to = Point2::new(to_m[0], to_m[1]);
+        let out = heading_of(to - at);
+        // The shorter way round to face the way out.
+        let align = wrap_angle(out - heading);
+        pieces.push((
+            Piece::Turn { at, from_heading_rad: heading, sweep_rad: align },
+            align.abs() / align_rate_dps.to_radians(),
+        ));
+        pieces.push((Piece::Line { from: at, to, heading_rad: out }, (to - at).norm() / speed_mps));
+    }
+    let moves = from_m.is_some() || to_m.is_some() || sweep != 0.0;
+    if !moves {
+        return Trajectory(Kind::Still(Pose { position_m: at, heading_rad: heading }));
+    }
+    Trajectory(Kind::Once { pieces, speed_mps })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -336,6 +429,94 @@ mod tests {
         let back = trajectory.pose_at(4.0);
         assert!((back.position_m - Point2::new(1.5, 0.0)).norm() < 1e-9);
         assert!((back.heading_rad - PI).abs() < 1e-9);
+    }
+
+    fn park_path(to_m: Option<[f64; 2]>, turn_deg: Option<f64>) -> PathSpec {
+        PathSpec::Park {
+            from_m: Some([0.0, 0.0]),
+            at_m: [1.5, 0.0],
+            to_m,
+            speed_mps: 1.5,
+            heading_deg: None,
+            dwell_s: 5.0,
+            turn_rate_dps: 40.0,
+            turn_deg,
+            align_rate_dps: 90.0,
+        }
+    }
+
+    #[test]
+    fn a_parked_robot_holds_its_place_while_it_turns_at_the_rate() {
+        let trajectory = Trajectory::new(&park_path(Some([1.5, 2.0]), None));
+        let at = Point2::new(1.5, 0.0);
+        // In at 1.5 m/s: there after 1 s, heading +x.
+        let arriving = trajectory.pose_at(0.5);
+        assert!((arriving.position_m - Point2::new(0.75, 0.0)).norm() < 1e-12);
+        assert_eq!(arriving.heading_rad, 0.0);
+        for k in 0..=500 {
+            let t = 1.0 + k as f64 * 0.01;
+            let pose = trajectory.pose_at(t);
+            assert!((pose.position_m - at).norm() < 1e-3, "moved at {t}: {pose:?}");
+            let want = wrap_angle(40f64.to_radians() * (t - 1.0));
+            assert!(wrap_angle(pose.heading_rad - want).abs() < 1e-9, "heading at {t}");
+        }
+        // 200 degrees turned, then 110 degrees back (the short way) to
+        // face +y, the way out: 110 / 90 s on the spot, then 2 m at 1.5 m/s.
+        let align_s = 110.0 / 90.0;
+        let facing = trajectory.pose_at(6.0 + align_s);
+        assert!((facing.position_m - at).norm() < 1e-12);
+        assert!((facing.heading_rad - PI / 2.0).abs() < 1e-9, "{facing:?}");
+        let gone = trajectory.pose_at(6.0 + align_s + 2.0 / 1.5 + 3.0);
+        assert!((gone.position_m - Point2::new(1.5, 2.0)).norm() < 1e-12, "stays at the end");
+        // Before t = 0 it is already driving in.
+        let before = trajectory.pose_at(-0.1);
+        assert!((before.position_m - Point2::new(-0.15, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_park_path_is_continuous_at_every_joint() {
+        for path in [
+            park_path(Some([1.5, 2.0]), None),
+            park_path(None, Some(90.0)),
+            park_path(Some([0.0, 0.0]), Some(0.0)),
+        ] {
+            let trajectory = Trajectory::new(&path);
+            let dt = 0.001;
+            let mut last = trajectory.pose_at(-0.5);
+            for k in 1..12_000 {
+                let t = -0.5 + k as f64 * dt;
+                let pose = trajectory.pose_at(t);
+                let step = (pose.position_m - last.position_m).norm();
+                assert!(step <= 1.5 * dt * 1.001, "position jumps {step} m at {t} ({path:?})");
+                let turn = wrap_angle(pose.heading_rad - last.heading_rad).abs();
+                assert!(turn <= 90f64.to_radians() * dt * 1.001, "heading jumps {turn} at {t}");
+                last = pose;
+            }
+        }
+    }
+
+    #[test]
+    fn a_park_turns_through_turn_deg_then_holds_and_parks_for_good_without_to_m() {
+        let trajectory = Trajectory::new(&park_path(None, Some(90.0)));
+        // 90 degrees at 40 deg/s: 2.25 s of turning, then still.
+        for t in [3.25, 4.0, 6.0, 60.0] {
+            let pose = trajectory.pose_at(t);
+            assert!((pose.position_m - Point2::new(1.5, 0.0)).norm() < 1e-12);
+            assert!((pose.heading_rad - PI / 2.0).abs() < 1e-9, "{t}: {pose:?}");
+        }
+        let still = Trajectory::new(&PathSpec::Park {
+            from_m: None,
+            at_m: [2.0, 1.0],
+            to_m: None,
+            speed_mps: 1.0,
+            heading_deg: Some(30.0),
+            dwell_s: 5.0,
+            turn_rate_dps: 0.0,
+            turn_deg: None,
+            align_rate_dps: 120.0,
+        });
+        assert!(still.is_still());
+        assert!((still.pose_at(3.0).heading_rad - 30f64.to_radians()).abs() < 1e-12);
     }
 
     #[test]

@@ -38,8 +38,11 @@ pub struct SimOptions {
 /// What [`simulate`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimSummary {
-    /// Frames per camera.
+    /// Frames of the reference camera (every camera's, when they share
+    /// the scene's rate).
     pub frames_per_camera: u64,
+    /// Per camera (scene order), frames rendered.
+    pub camera_frames: Vec<u64>,
     /// Per camera: name and size of its video file, bytes.
     pub videos: Vec<(String, u64)>,
     /// Wall time of rendering and encoding.
@@ -51,7 +54,7 @@ pub struct SimSummary {
 impl SimSummary {
     /// Frames rendered over all cameras.
     pub fn frames_total(&self) -> u64 {
-        self.frames_per_camera * self.videos.len() as u64
+        self.camera_frames.iter().sum()
     }
 
     /// Frames rendered (and encoded) per second of wall time.
@@ -84,7 +87,8 @@ pub fn written_intrinsics(model: &SimModel, camera: usize, options: &SimOptions)
 
 /// The rig file: per camera its files and a grid of floor points
 /// (world rounded to the centimetre, pixel through the true model;
-/// perturbed with calibration noise), the fleet, and the scene's fps.
+/// perturbed with calibration noise), the fleet, and the reference
+/// camera's fps (the scene's, unless a camera runs faster).
 pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
     let cameras = model
         .cameras
@@ -158,7 +162,8 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
             }
         })
         .collect();
-    RigFile { cameras, fleet, beacons: Vec::new(), fps: Some(model.scene.fps as f64), site: None }
+    let fps = model.scene.camera_fps(model.scene.reference_camera());
+    RigFile { cameras, fleet, beacons: Vec::new(), fps: Some(fps as f64), site: None }
 }
 
 fn round_to(x: f64, decimals: i32) -> f64 {
@@ -235,13 +240,17 @@ fn write_video(
 ) -> Result<(), Error> {
     let name = &model.cameras[camera].name;
     let video = &model.scene.video;
+    // The PTS say this camera's capture times on the rig's shared clock.
+    let pts = model.scene.pts_plan(camera);
     let settings = H264Settings {
-        fps: model.scene.fps,
+        fps: model.scene.camera_fps(camera),
         crf: video.crf,
         preset: video.preset.clone(),
         threads: 1,
         gop: video.gop,
         colour: ColourStandard { matrix: video.colour_matrix, range: video.colour_range },
+        timescale: pts.timescale,
+        first_pts: pts.first_pts,
     };
     let mut renderer = CameraRenderer::new(model, camera);
     let (width, height) = renderer.size();
@@ -251,7 +260,7 @@ fn write_video(
             .map_err(video_err)?;
     let mut rgb = RgbImage::new(width, height);
     let mut yuv = Yuv420Image::new(width, height);
-    for frame in 0..model.scene.frame_count() {
+    for frame in 0..model.scene.camera_frame_count(camera) {
         if failed.load(Ordering::Relaxed) {
             break;
         }
@@ -288,10 +297,13 @@ pub fn simulate(
             Ok((cam.name.clone(), bytes))
         })
         .collect::<Result<_, Error>>()?;
+    let scene = &model.scene;
+    let reference = scene.reference_camera();
     Ok(SimSummary {
-        frames_per_camera: model.scene.frame_count(),
+        frames_per_camera: scene.camera_frame_count(reference),
+        camera_frames: (0..scene.cameras.len()).map(|c| scene.camera_frame_count(c)).collect(),
         videos,
         elapsed,
-        duration_s: model.scene.frame_count() as f64 / model.scene.fps as f64,
+        duration_s: scene.camera_frame_count(reference) as f64 / scene.camera_fps(reference) as f64,
     })
 }

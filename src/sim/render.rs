@@ -146,11 +146,13 @@ impl<'m> CameraRenderer<'m> {
         RgbImage { width: self.width as u32, height: self.height as u32, data: self.floor.clone() }
     }
 
-    /// Draws frame `frame` (at t = frame / fps) into `out`, which is resized
-    /// as needed. The result depends only on the model (scene and seed),
-    /// the camera and the frame index.
+    /// Draws frame `frame` (captured at this camera's time of it,
+    /// [`Scene::capture_time_s`](crate::sim::Scene::capture_time_s): k / fps
+    /// without a clock of its own) into `out`, which is resized as needed.
+    /// The result depends only on the model (scene and seed), the camera
+    /// and the frame index.
     pub fn render_frame(&mut self, frame: u64, out: &mut RgbImage) {
-        let t = self.model.frame_time_s(frame);
+        let t = self.model.scene.capture_time_s(self.camera, frame);
         self.scene_buffer.copy_from_slice(&self.floor);
         let robots = self.robots_in_frame(t);
         for robot in &robots {

@@ -227,7 +227,22 @@ pub struct CameraSpec {
     /// the rig (rig.md: usually 6 to 12 points); 2 to 8 each.
     #[serde(default = "default_floor_point_grid")]
     pub floor_point_grid: [u32; 2],
+    /// This camera's own frame rate; the scene's `fps` when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fps: Option<u32>,
+    /// This camera's clock: its frame k is captured at scene time
+    /// `time_offset_s + k / fps` and its PTS say so. May be negative or a
+    /// fraction of a frame (see [`Scene::pts_zero_s`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub time_offset_s: f64,
 }
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// Largest |time_offset_s| a camera may have, seconds.
+pub const MAX_TIME_OFFSET_S: f64 = 60.0;
 
 fn default_floor_point_grid() -> [u32; 2] {
     [3, 3]
@@ -403,6 +418,43 @@ pub enum PathSpec {
         #[serde(default)]
         start_deg: f64,
     },
+    /// Drives straight from `from_m` to `at_m`, parks there `dwell_s`
+    /// seconds turning in place, then turns to face `to_m` and drives
+    /// there and stays; without `from_m` it is parked from the start,
+    /// without `to_m` it stays parked after the dwell. It does not repeat.
+    Park {
+        /// Start, world x, y metres (absent: parked at `at_m` from t = 0).
+        #[serde(default)]
+        from_m: Option<[f64; 2]>,
+        /// Where it parks.
+        at_m: [f64; 2],
+        /// Where it drives after the dwell (absent: it stays at `at_m`).
+        #[serde(default)]
+        to_m: Option<[f64; 2]>,
+        /// Driving speed, metres per second.
+        #[serde(default = "default_park_speed")]
+        speed_mps: f64,
+        /// Heading on arrival when there is no `from_m` to arrive along,
+        /// degrees counter-clockwise from +x (default 0; with `from_m` the
+        /// arrival's direction).
+        #[serde(default)]
+        heading_deg: Option<f64>,
+        /// Seconds parked (turning included).
+        dwell_s: f64,
+        /// Turning rate while parked, degrees per second, + counter-clockwise;
+        /// 0 keeps the heading.
+        #[serde(default)]
+        turn_rate_dps: f64,
+        /// Total angle turned while parked, degrees (>= 0, in the rate's
+        /// sense); then still for the rest of the dwell. Absent: turning
+        /// the whole dwell.
+        #[serde(default)]
+        turn_deg: Option<f64>,
+        /// Turning rate on the spot to face `to_m` after the dwell,
+        /// degrees per second.
+        #[serde(default = "default_turn_rate")]
+        align_rate_dps: f64,
+    },
 }
 
 fn default_turn_radius() -> f64 {
@@ -411,6 +463,10 @@ fn default_turn_radius() -> f64 {
 
 fn default_turn_rate() -> f64 {
     120.0
+}
+
+fn default_park_speed() -> f64 {
+    1.0
 }
 
 /// How a waypoint path repeats.
@@ -527,6 +583,21 @@ impl Scene {
                     format!("z = {lowest} m: must be above 0.5 m"),
                 ));
             }
+            if cam.fps.is_some_and(|fps| !(1..=1000).contains(&fps)) {
+                return Err(bad(
+                    field("fps"),
+                    format!("{}: need 1..=1000 (absent: the scene's fps)", cam.fps.unwrap_or(0)),
+                ));
+            }
+            if !(cam.time_offset_s.is_finite() && cam.time_offset_s.abs() <= MAX_TIME_OFFSET_S) {
+                return Err(bad(
+                    field("time_offset_s"),
+                    format!(
+                        "{}: need a finite offset within +-{MAX_TIME_OFFSET_S} s",
+                        cam.time_offset_s
+                    ),
+                ));
+            }
             let gains = cam.gain.into_iter().chain(cam.white_balance.into_iter().flatten());
             if gains.into_iter().any(|g| !(g.is_finite() && (0.2..=5.0).contains(&g))) {
                 return Err(bad(field("gain/white_balance"), "need values in 0.2..=5".into()));
@@ -636,10 +707,17 @@ impl Scene {
         if !in_range(r.noise_sigma, 64.0) {
             return Err(bad("render.noise_sigma".into(), "need 0..=64 levels".into()));
         }
-        if !in_range(r.exposure_s, 1.0 / self.fps as f64) {
+        // Up to the fastest camera's period (camera rates are checked later:
+        // a bad one is left out here so that its own error is the one told).
+        let fastest = self
+            .cameras
+            .iter()
+            .filter_map(|cam| cam.fps.filter(|fps| (1..=1000).contains(fps)))
+            .fold(self.fps, u32::max);
+        if !in_range(r.exposure_s, 1.0 / fastest as f64) {
             return Err(bad(
                 "render.exposure_s".into(),
-                format!("{} s: need 0 up to a frame period (1/{} s)", r.exposure_s, self.fps),
+                format!("{} s: need 0 up to a frame period (1/{} s)", r.exposure_s, fastest),
             ));
         }
         if !(1..=16).contains(&r.time_samples) || !(1..=8).contains(&r.supersample) {
@@ -770,6 +848,55 @@ fn check_path(path: &PathSpec) -> Result<(), String> {
                 );
             }
         }
+        PathSpec::Park {
+            from_m,
+            at_m,
+            to_m,
+            speed_mps,
+            heading_deg,
+            dwell_s,
+            turn_rate_dps,
+            turn_deg,
+            align_rate_dps,
+        } => {
+            let ends = from_m.iter().chain(to_m);
+            if !finite2(at_m) || !ends.clone().all(finite2) {
+                return Err("park: at_m, from_m and to_m must be finite".into());
+            }
+            if ends.clone().any(|p| (p[0] - at_m[0]).hypot(p[1] - at_m[1]) < 1e-6) {
+                return Err("park: from_m and to_m must differ from at_m".into());
+            }
+            if ends.count() > 0
+                && !(speed_mps.is_finite() && *speed_mps > 0.0 && *speed_mps <= 20.0)
+            {
+                return Err(format!("park: speed_mps = {speed_mps}: need (0, 20] to drive"));
+            }
+            match heading_deg {
+                Some(_) if from_m.is_some() => return Err(
+                    "park: heading_deg is the arrival's direction with from_m; give one of them"
+                        .into(),
+                ),
+                Some(h) if !h.is_finite() => return Err("park: heading_deg must be finite".into()),
+                _ => {}
+            }
+            if !(dwell_s.is_finite() && (0.0..=86_400.0).contains(dwell_s)) {
+                return Err(format!("park: dwell_s = {dwell_s}: need 0..=86400"));
+            }
+            if !(turn_rate_dps.is_finite() && turn_rate_dps.abs() <= 3600.0) {
+                return Err(format!("park: turn_rate_dps = {turn_rate_dps}: need -3600..=3600"));
+            }
+            if let Some(angle) = turn_deg {
+                if !(angle.is_finite() && *angle >= 0.0) {
+                    return Err(format!("park: turn_deg = {angle}: need a finite angle >= 0"));
+                }
+                if *angle > 0.0 && *turn_rate_dps == 0.0 {
+                    return Err("park: turn_deg needs a turn_rate_dps other than 0".into());
+                }
+            }
+            if !(align_rate_dps.is_finite() && *align_rate_dps > 0.0) {
+                return Err(format!("park: align_rate_dps = {align_rate_dps}: need > 0"));
+            }
+        }
         PathSpec::Circle { centre_m, radius_m, speed_mps, start_deg, .. } => {
             let ok = finite2(centre_m)
                 && start_deg.is_finite()
@@ -851,6 +978,36 @@ path = { kind = "still", at_m = [1.0, 1.0] }
             let err = parse(&MINIMAL.replace(from, to)).unwrap_err().to_string();
             assert!(err.contains(needle) && err.contains("scene.toml"), "{to}: {err}");
         }
+    }
+
+    #[test]
+    fn camera_clocks_and_park_paths_are_checked_naming_the_field() {
+        let at = "position_m = [1.0, 1.0, 3.0]";
+        let still = "path = { kind = \"still\", at_m = [1.0, 1.0] }";
+        let park = |rest: &str| format!("path = {{ kind = \"park\", at_m = [1.0, 1.0], {rest} }}");
+        for (from, to, needle) in [
+            (at, format!("{at}\nfps = 0"), "cameras[0] (cam0).fps"),
+            (at, format!("{at}\nfps = 2000"), "cameras[0] (cam0).fps"),
+            (at, format!("{at}\ntime_offset_s = 90.0"), "cameras[0] (cam0).time_offset_s"),
+            (at, format!("{at}\ntime_offset_s = nan"), "cameras[0] (cam0).time_offset_s"),
+            // The default 8 ms exposure is longer than a 200 fps frame.
+            (at, format!("{at}\nfps = 200"), "render.exposure_s"),
+            (still, park("dwell_s = -1.0"), "robots[0] (amr-01).path"),
+            (still, park("dwell_s = 5.0, from_m = [1.0, 1.0]"), "differ"),
+            (still, park("dwell_s = 5.0, from_m = [0.0, 1.0], heading_deg = 10.0"), "heading_deg"),
+            (still, park("dwell_s = 5.0, turn_deg = 90.0"), "turn_deg"),
+            (still, park("dwell_s = 5.0, to_m = [2.0, 1.0], speed_mps = 0.0"), "speed_mps"),
+        ] {
+            let err = parse(&MINIMAL.replace(from, &to)).unwrap_err().to_string();
+            assert!(err.contains(needle) && err.contains("scene.toml"), "{to}: {err}");
+        }
+        let text = MINIMAL.replace(at, &format!("{at}\nfps = 25\ntime_offset_s = -0.02")).replace(
+            still,
+            &park("from_m = [0.0, 1.0], to_m = [2.0, 1.5], dwell_s = 5.0, turn_rate_dps = -30.0, turn_deg = 90.0"),
+        );
+        let scene = parse(&text).unwrap();
+        assert_eq!((scene.cameras[0].fps, scene.cameras[0].time_offset_s), (Some(25), -0.02));
+        assert!(matches!(scene.robots[0].path, PathSpec::Park { dwell_s: 5.0, .. }));
     }
 
     #[test]

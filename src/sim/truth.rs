@@ -3,17 +3,26 @@
 //!
 //! `frame,t,id,code,x,y,heading,visible_cams`
 //!
-//! - `t`: k / fps, 6 decimals; `x`, `y`: the marker centre (strip
-//!   midpoint; the robot's reference point) projected to the floor,
-//!   metres, 5 decimals; `heading`: from the last tag to the first, in
-//!   (-pi, pi], 5 decimals, empty for rings (no heading).
+//! - Rows follow the reference camera (the highest frame rate, ties the
+//!   first: [`Scene::reference_camera`](crate::sim::Scene::reference_camera)),
+//!   as the runner's frame sets follow the fastest camera: `frame` is its
+//!   frame index, `t` its capture time in scene time (k / fps when no
+//!   camera has a clock of its own), 6 decimals.
+//! - `x`, `y`: the marker centre (strip midpoint; the robot's reference
+//!   point) at `t` projected to the floor, metres, 5 decimals;
+//!   `heading`: from the last tag to the first, in (-pi, pi], 5 decimals,
+//!   empty for rings (no heading).
 //! - `visible_cams`: the cameras whose image fully contains every tag
-//!   corner (rings: the outer circle) through the true camera model,
-//!   joined by `;`, empty when none.
+//!   corner (rings: the outer circle) through the true camera model, in
+//!   that camera's frame nearest `t` (at its own capture time), counted
+//!   only when that frame is within half the reference camera's period of
+//!   `t` (a frame set's window; exactly half counts), joined by `;`,
+//!   empty when none.
 
 use std::fmt::Write as _;
 
 use crate::sim::model::SimModel;
+use crate::sim::scene::Scene;
 use crate::stitching::rig::MarkerFamily;
 
 /// The header line of `truth.csv`.
@@ -24,7 +33,8 @@ pub const TRUTH_HEADER: &str = "frame,t,id,code,x,y,heading,visible_cams";
 pub struct TruthRow {
     /// Frame index from 0.
     pub frame: u64,
-    /// Stream time, seconds (frame / fps).
+    /// Scene time, seconds: the reference camera's capture of `frame`
+    /// (frame / fps when no camera has a clock of its own).
     pub t_s: f64,
     /// Robot id.
     pub id: String,
@@ -79,20 +89,54 @@ fn fixed5(x: f64) -> String {
     }
 }
 
-/// The truth of every frame, frame by frame, robots in scene order.
+/// Slack on "within half a period": a frame exactly half a period away
+/// counts, whatever the rounding of its offset and PTS (a 90 kHz tick is 11 us).
+const WINDOW_SLACK_S: f64 = 1e-5;
+
+/// Capture time of camera `camera`'s frame nearest `t_s`, if it is within
+/// `half_window_s` of it.
+fn nearest_capture_s(scene: &Scene, camera: usize, t_s: f64, half_window_s: f64) -> Option<f64> {
+    let frames = scene.camera_frame_count(camera);
+    let fps = scene.camera_fps(camera) as f64;
+    let k = ((t_s - scene.camera_time_offset_s(camera)) * fps).round();
+    let k = k.clamp(0.0, frames.checked_sub(1)? as f64) as u64;
+    let capture_s = scene.capture_time_s(camera, k);
+    ((capture_s - t_s).abs() <= half_window_s + WINDOW_SLACK_S).then_some(capture_s)
+}
+
+/// The truth of every frame of the reference camera, frame by frame,
+/// robots in scene order.
 pub fn truth_rows(model: &SimModel) -> Vec<TruthRow> {
-    let frames = model.scene.frame_count();
+    let scene = &model.scene;
+    let reference = scene.reference_camera();
+    let frames = scene.camera_frame_count(reference);
+    let half_window_s = 0.5 / scene.camera_fps(reference) as f64;
     let mut rows = Vec::with_capacity(frames as usize * model.robots.len());
     for frame in 0..frames {
-        let t_s = model.frame_time_s(frame);
+        let t_s = scene.capture_time_s(reference, frame);
+        let captures: Vec<Option<f64>> = (0..model.cameras.len())
+            .map(|camera| nearest_capture_s(scene, camera, t_s, half_window_s))
+            .collect();
         for robot in &model.robots {
             let pose = robot.trajectory.pose_at(t_s);
             let outline = robot.marker_outline(&pose);
             let visible_cams = model
                 .cameras
                 .iter()
-                .filter(|cam| outline.iter().all(|&p| cam.pixel_if_visible(p).is_some()))
-                .map(|cam| cam.name.clone())
+                .zip(&captures)
+                .filter(|(cam, capture)| {
+                    let inside =
+                        |points: &[_]| points.iter().all(|&p| cam.pixel_if_visible(p).is_some());
+                    // Each camera sees the robot where it is at its own capture.
+                    match **capture {
+                        Some(capture_s) if capture_s == t_s => inside(&outline),
+                        Some(capture_s) => {
+                            inside(&robot.marker_outline(&robot.trajectory.pose_at(capture_s)))
+                        }
+                        None => false,
+                    }
+                })
+                .map(|(cam, _)| cam.name.clone())
                 .collect();
             rows.push(TruthRow {
                 frame,
