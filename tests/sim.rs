@@ -307,3 +307,133 @@ fn cli_writes_the_default_scene_and_names_bad_fields() {
     assert!(stderr.contains("scene.toml") && stderr.contains("noise_sigme"), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Two to three 320x240 cameras side by side over robots crossing at
+/// 1.5 m/s; `clocks` adds each camera's own `fps` / `time_offset_s` lines.
+fn clocked_scene(fps: u32, duration_s: f64, clocks: &[&str]) -> Scene {
+    let mut text = format!(
+        "duration_s = {duration_s}\nfps = {fps}\n[floor]\nsize_m = [4.0, 2.0]\n[render]\nnoise_sigma = 0.0\nexposure_s = 0.004\n"
+    );
+    for (i, extra) in clocks.iter().enumerate() {
+        text.push_str(&format!(
+            "[[cameras]]\nname = \"cam{i}\"\nsize_px = [320, 240]\nfocal_px = [200.0, 200.0]\nprincipal_px = [160.0, 120.0]\nposition_m = [{}, 1.0, 3.0]\ngain = 1.0\nwhite_balance = [1.0, 1.0, 1.0]\n{extra}\n",
+            1.0 + 2.0 * i as f64
+        ));
+    }
+    text.push_str(
+        "[[robots]]\nid = \"amr-01\"\nmarker = { family = \"strip\", code = \"RGB\" }\npath = { kind = \"waypoints\", points_m = [[0.5, 1.0], [3.5, 1.0]], mode = \"pingpong\", speed_mps = 1.5 }\n",
+    );
+    Scene::from_toml_str(&text, Path::new("clocked.toml")).unwrap()
+}
+
+/// Every frame's `t_s` of each camera's video through the runner's reader,
+/// on the files' earliest origin as the runner puts them.
+fn decoded_times(dir: &Path, cameras: usize) -> (Vec<f64>, Vec<Vec<f64>>) {
+    use nadir::pipeline::ingest::{SourceOptions, VideoSource};
+    let mut sources: Vec<VideoSource> = (0..cameras)
+        .map(|c| {
+            let path = dir.join(format!("cam{c}.mp4"));
+            VideoSource::open(&format!("cam{c}"), path.to_str().unwrap(), &SourceOptions::default())
+                .unwrap()
+        })
+        .collect();
+    let origins: Vec<f64> = sources.iter().map(|s| s.origin_s().unwrap()).collect();
+    let earliest = origins.iter().copied().fold(f64::MAX, f64::min);
+    let times = sources
+        .iter_mut()
+        .map(|source| {
+            source.set_origin_s(earliest);
+            std::iter::from_fn(|| source.next_frame().unwrap().map(|frame| frame.t_s)).collect()
+        })
+        .collect();
+    (origins, times)
+}
+
+#[test]
+fn an_offset_camera_pts_decode_to_its_capture_times() {
+    let dir = temp_dir("sim-offset");
+    // Half a 30 fps frame late, and one camera 10 ms early (before t = 0).
+    let scene = clocked_scene(30, 0.5, &["", "time_offset_s = 0.0166667", "time_offset_s = -0.01"]);
+    let model = SimModel::new(&scene, 3, Path::new("clocked.toml")).unwrap();
+    simulate(&model, &SimOptions::default(), &dir, &|_| {}).unwrap();
+    let (origins, times) = decoded_times(&dir, 3);
+    // No negative PTS: the early camera starts the files' clock at 0.
+    assert!(origins[2].abs() < 1e-9, "{origins:?}");
+    assert!((origins[0] - 0.01).abs() < 1e-5 && (origins[1] - 0.0266667).abs() < 1e-5);
+    for (camera, times) in times.iter().enumerate() {
+        assert_eq!(times.len(), 15, "cam{camera}");
+        for (k, t) in times.iter().enumerate() {
+            // On the earliest file's origin: capture time less the earliest start.
+            let want = scene.capture_time_s(camera, k as u64) + 0.01;
+            // Well within the 1 ms asked for: the start is rounded to 11 us ticks.
+            assert!((t - want).abs() < 2e-5, "cam{camera} frame {k}: t {t}, want {want}");
+        }
+    }
+    // The late camera shows up half a frame after the first, frame by frame.
+    for k in 0..15 {
+        let late = times[1][k] - times[0][k];
+        assert!((late - 1.0 / 60.0).abs() < 2e-5, "frame {k}: {late}");
+    }
+    // The truth follows cam0 (ties go to the first camera): t = k / 30.
+    let truth = std::fs::read_to_string(dir.join("truth.csv")).unwrap();
+    assert_eq!(truth.lines().count(), 1 + 15);
+    assert!(truth.lines().nth(2).unwrap().starts_with("1,0.033333,amr-01,"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_25_fps_camera_writes_25_frames_a_second_and_the_truth_follows_the_30_fps_one() {
+    let dir = temp_dir("sim-rates");
+    let scene = clocked_scene(30, 1.0, &["fps = 25", ""]);
+    let model = SimModel::new(&scene, 3, Path::new("clocked.toml")).unwrap();
+    let summary = simulate(&model, &SimOptions::default(), &dir, &|_| {}).unwrap();
+    assert_eq!(summary.camera_frames, vec![25, 30]);
+    assert_eq!(summary.frames_total(), 55);
+    let (_, times) = decoded_times(&dir, 2);
+    assert_eq!(times[0].len(), 25);
+    for (k, t) in times[0].iter().enumerate() {
+        assert!((t - k as f64 / 25.0).abs() < 1e-6, "frame {k} at {t}");
+    }
+    assert_eq!(times[1].len(), 30);
+    let rig = nadir::stitching::RigFile::load(&dir.join("rig.json")).unwrap();
+    assert_eq!(rig.fps, Some(30.0), "the rig names the fastest camera's rate");
+    // One row per 30 fps frame; the 25 fps camera counts where its nearest
+    // frame is within half a 30 fps period: 25 of the 30 rows.
+    let truth = nadir::score::read_truth(&dir.join("truth.csv")).unwrap();
+    assert_eq!(truth.len(), 30);
+    for (k, row) in truth.iter().enumerate() {
+        assert_eq!(row.frame, k as u64);
+        assert!((row.t_s - k as f64 / 30.0).abs() < 1e-6);
+    }
+    let near_a_25_fps_frame = |t: f64| ((t * 25.0).round() / 25.0 - t).abs() <= 0.5 / 30.0;
+    assert_eq!(truth.iter().filter(|r| near_a_25_fps_frame(r.t_s)).count(), 25);
+    for row in &truth {
+        if row.visible_cams.iter().any(|c| c == "cam0") {
+            assert!(near_a_25_fps_frame(row.t_s), "{row:?}");
+        }
+    }
+    assert!(truth.iter().any(|r| r.visible_cams.iter().any(|c| c == "cam0")));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn each_camera_renders_the_scene_at_its_own_capture_times() {
+    // Two cameras in the same place with the same response: camera 1 at
+    // 15 fps half a 30 fps frame late captures the instants of camera 0's
+    // odd frames, so their images are the same pixel for pixel.
+    let mut scene = clocked_scene(30, 0.5, &["", "fps = 15"]);
+    scene.cameras[1].position_m = scene.cameras[0].position_m;
+    scene.cameras[1].time_offset_s = 1.0 / 30.0;
+    let model = SimModel::new(&scene, 5, Path::new("clocked.toml")).unwrap();
+    let mut a = nadir::sim::CameraRenderer::new(&model, 0);
+    let mut b = nadir::sim::CameraRenderer::new(&model, 1);
+    let (mut image_a, mut image_b) =
+        (nadir::pipeline::video::RgbImage::new(1, 1), nadir::pipeline::video::RgbImage::new(1, 1));
+    for k in 0..scene.camera_frame_count(1) {
+        b.render_frame(k, &mut image_b);
+        a.render_frame(2 * k + 1, &mut image_a);
+        assert!(image_a.data == image_b.data, "frame {k} differs");
+        a.render_frame(2 * k, &mut image_a);
+        assert!(image_a.data != image_b.data, "frame {k}: the robot did not move");
+    }
+}

@@ -141,6 +141,16 @@ mod tests {
     }
 
     #[test]
+    fn the_default_scene_is_stamped_as_before() {
+        // 1/fps from 0: the writer's settings, and so its bytes, unchanged.
+        let scene = Scene::default_scene();
+        for camera in 0..scene.cameras.len() {
+            assert_eq!(scene.pts_plan(camera), PtsPlan { timescale: scene.fps, first_pts: 0 });
+            assert_eq!(scene.camera_frame_count(camera), scene.frame_count());
+        }
+    }
+
+    #[test]
     fn offsets_and_rates_give_capture_times_frame_counts_and_pts() {
         let scene = two_cameras("fps = 25", "time_offset_s = 0.0166667");
         assert_eq!(scene.camera_frame_count(0), 50);

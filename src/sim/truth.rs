@@ -171,6 +171,40 @@ mod tests {
     use super::*;
 
     #[test]
+    fn without_camera_clocks_the_default_scene_keeps_its_truth() {
+        // The rule before cameras had clocks: frame k at k / fps, every
+        // camera judged at that instant.
+        let scene = Scene::default_scene();
+        let model = SimModel::new(&scene, 1, std::path::Path::new("<default>")).unwrap();
+        let mut old = Vec::new();
+        for frame in 0..scene.frame_count() {
+            let t_s = model.frame_time_s(frame);
+            for robot in &model.robots {
+                let pose = robot.trajectory.pose_at(t_s);
+                let outline = robot.marker_outline(&pose);
+                let visible_cams = model
+                    .cameras
+                    .iter()
+                    .filter(|cam| outline.iter().all(|&p| cam.pixel_if_visible(p).is_some()))
+                    .map(|cam| cam.name.clone())
+                    .collect();
+                old.push(TruthRow {
+                    frame,
+                    t_s,
+                    id: robot.spec.id.clone(),
+                    code: robot.spec.marker.code.clone(),
+                    x_m: pose.position_m.x,
+                    y_m: pose.position_m.y,
+                    heading_rad: (robot.spec.marker.family == MarkerFamily::Strip)
+                        .then_some(pose.heading_rad),
+                    visible_cams,
+                });
+            }
+        }
+        assert_eq!(truth_rows(&model), old);
+    }
+
+    #[test]
     fn csv_line_matches_the_example_layout() {
         let row = TruthRow {
             frame: 1,
