@@ -437,3 +437,54 @@ fn each_camera_renders_the_scene_at_its_own_capture_times() {
         assert!(image_a.data != image_b.data, "frame {k}: the robot did not move");
     }
 }
+
+#[test]
+fn the_issue_12_scenes_park_and_keep_time_as_their_comments_say() {
+    use nadir::sim::timing::PtsPlan;
+    use nadir::sim::truth::truth_rows;
+    let load = |name: &str| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes").join(name);
+        let scene = Scene::from_file(&path).unwrap();
+        SimModel::new(&scene, 7, &path).unwrap()
+    };
+    // amr-01 parks from `start` to `end` s, its marker whole in no image.
+    for (name, start, end, turn_dps) in
+        [("park_edge.toml", 1.0, 6.0, 54.0), ("park_gap.toml", 1.5, 6.5, 0.0)]
+    {
+        let model = load(name);
+        let rows = truth_rows(&model);
+        let parked: Vec<_> =
+            rows.iter().filter(|r| r.id == "amr-01" && r.t_s >= start && r.t_s <= end).collect();
+        // 5 s at 15 fps (park_edge's ends fall on frames, park_gap's not).
+        assert!((75..=76).contains(&parked.len()), "{name}: {} rows", parked.len());
+        let (first, last) = (parked[0], parked[parked.len() - 1]);
+        for row in &parked {
+            let moved = (row.x_m - first.x_m).hypot(row.y_m - first.y_m);
+            assert!(moved < 1e-3, "{name}: moved {moved} m at {}", row.t_s);
+            assert!(row.visible_cams.is_empty(), "{name}: {row:?}");
+        }
+        let turned = (last.heading_rad.unwrap() - first.heading_rad.unwrap()).to_degrees();
+        assert!(
+            (turned.rem_euclid(360.0) - (turn_dps * (end - start)).rem_euclid(360.0)).abs() < 0.01,
+            "{name}: turned {turned} degrees"
+        );
+        if name == "park_edge.toml" {
+            // Half outside the left image: part of its tag corners in, part out.
+            let robot = &model.robots[0];
+            for row in &parked {
+                let pose = robot.trajectory.pose_at(row.t_s);
+                let outline = robot.marker_outline(&pose);
+                let inside =
+                    outline.iter().filter(|&&p| model.cameras[0].pixel_if_visible(p).is_some());
+                let share = inside.count() as f64 / outline.len() as f64;
+                assert!((0.25..=0.75).contains(&share), "{} s: {share} inside", row.t_s);
+            }
+        }
+    }
+    // Half a 15 fps frame late: 3000 ticks of 90 kHz, 1/30 s exactly.
+    let offset = load("offset.toml");
+    assert_eq!(offset.scene.pts_plan(1), PtsPlan { timescale: 90_000, first_pts: 3000 });
+    let rates = load("rates.toml");
+    assert_eq!((rates.scene.camera_fps(0), rates.scene.camera_fps(1)), (25, 30));
+    assert_eq!(rates.scene.reference_camera(), 1);
+}
