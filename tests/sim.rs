@@ -370,8 +370,8 @@ fn an_offset_camera_pts_decode_to_its_capture_times() {
         }
     }
     // The late camera shows up half a frame after the first, frame by frame.
-    for k in 0..15 {
-        let late = times[1][k] - times[0][k];
+    for (k, (late, first)) in times[1].iter().zip(&times[0]).enumerate() {
+        let late = late - first;
         assert!((late - 1.0 / 60.0).abs() < 2e-5, "frame {k}: {late}");
     }
     // The truth follows cam0 (ties go to the first camera): t = k / 30.
