@@ -127,10 +127,14 @@ impl<T> FrameSetAssembler<T> {
         let period_of = |camera: usize| self.camera_periods_s[camera].unwrap_or(self.period_s);
         let t_s = (0..self.queues.len())
             .filter_map(|c| self.queues[c].front().map(|(t, _)| (period_of(c), *t)))
-            .filter(|&(_, t)| t < earliest + 0.5 * self.period_s)
+            .filter(|&(_, t)| t < earliest + 0.5 * self.period_s + TIE_SLACK_S)
             .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
             .map_or(earliest, |(_, t)| t);
-        let window_end = t_s + 0.5 * self.period_s;
+        // A frame exactly half a period after the set's time (a camera
+        // offset by half a period, as rig.md allows) joins this set, not
+        // the next: the slack keeps rounding of its time from choosing
+        // frame by frame.
+        let window_end = t_s + 0.5 * self.period_s + TIE_SLACK_S;
         let moved_on = self.queues.iter().any(|q| q.iter().any(|(t, _)| *t >= window_end));
         let waiting = (0..self.queues.len()).any(|c| self.queues[c].is_empty() && waits_for(c));
         if waiting && !moved_on {
@@ -161,6 +165,9 @@ impl<T> FrameSetAssembler<T> {
     }
 }
 
+/// Times within this of half a period count as half a period, seconds.
+const TIE_SLACK_S: f64 = 1e-6;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -177,15 +184,33 @@ mod tests {
     }
 
     #[test]
-    fn frames_half_a_period_apart_are_different_sets() {
+    fn frames_more_than_half_a_period_apart_are_different_sets() {
         let mut sets = FrameSetAssembler::new(2, 0.1);
         sets.offer(0, 0.0, 'a');
-        sets.offer(1, 0.05, 'b');
+        sets.offer(1, 0.051, 'b');
         let first = sets.next_set(|_| true).unwrap();
         assert_eq!(first.members, vec![Some('a'), None]);
         let second = sets.drain().unwrap();
-        assert_eq!((second.t_s, second.members), (0.05, vec![None, Some('b')]));
+        assert_eq!((second.t_s, second.members), (0.051, vec![None, Some('b')]));
         assert!(sets.drain().is_none());
+    }
+
+    #[test]
+    fn a_camera_exactly_half_a_period_late_joins_the_earlier_set_whatever_the_rounding() {
+        // 15 fps, the second camera 1/30 s late: its times land a hair
+        // either side of half a period; every frame still joins its set.
+        let period = 1.0 / 15.0;
+        let mut sets = FrameSetAssembler::new(2, period);
+        for k in 0..90 {
+            sets.offer(0, k as f64 / 15.0, (0, k));
+            sets.offer(1, k as f64 / 15.0 + 1.0 / 30.0, (1, k));
+        }
+        let mut count = 0;
+        while let Some(set) = sets.drain() {
+            assert_eq!(set.members, vec![Some((0, count)), Some((1, count))], "set {count}");
+            count += 1;
+        }
+        assert_eq!(count, 90);
     }
 
     #[test]
