@@ -524,17 +524,7 @@ mod tests {
     fn camera_info_round_trips_every_model() {
         let models: [Distortion; 3] = [
             PlumbBob { k1: -0.3, k2: 0.09, p1: 0.001, p2: -0.0007, k3: -0.01 }.into(),
-            RationalPolynomial {
-                k1: 0.6,
-                k2: 0.05,
-                p1: 0.0008,
-                p2: -0.0004,
-                k3: 0.0015,
-                k4: 0.95,
-                k5: 0.15,
-                k6: 0.006,
-            }
-            .into(),
+            RationalPolynomial::wide_test_lens().into(),
             Equidistant { k1: 0.02, k2: -0.004, k3: 0.0007, k4: -0.0001 }.into(),
         ];
         for distortion in models {

@@ -122,6 +122,22 @@ pub struct RationalPolynomial {
 }
 
 impl RationalPolynomial {
+    /// A wide-angle lens whose denominator matters (k4 = 0.95), shared
+    /// by the tests of the camera model, the fits and the mosaic.
+    #[cfg(test)]
+    pub(crate) fn wide_test_lens() -> Self {
+        Self {
+            k1: 0.6,
+            k2: 0.05,
+            p1: 0.0008,
+            p2: -0.0004,
+            k3: 0.0015,
+            k4: 0.95,
+            k5: 0.15,
+            k6: 0.006,
+        }
+    }
+
     /// Whether every coefficient is zero (no distortion).
     pub fn is_none(&self) -> bool {
         *self == Self::default()
@@ -665,17 +681,7 @@ mod tests {
     fn models() -> [Distortion; 3] {
         [
             PlumbBob { k1: -0.3, k2: 0.09, p1: 0.001, p2: -0.0007, k3: -0.01 }.into(),
-            RationalPolynomial {
-                k1: 0.6,
-                k2: 0.05,
-                p1: 0.0008,
-                p2: -0.0004,
-                k3: 0.0015,
-                k4: 0.95,
-                k5: 0.15,
-                k6: 0.006,
-            }
-            .into(),
+            RationalPolynomial::wide_test_lens().into(),
             Equidistant { k1: 0.021, k2: -0.0074, k3: 0.0011, k4: -0.00013 }.into(),
         ]
     }

@@ -643,17 +643,7 @@ mod tests {
             cx: 643.7,
             cy: 476.1,
             skew: 0.0,
-            distortion: RationalPolynomial {
-                k1: 0.6,
-                k2: 0.05,
-                p1: 0.0008,
-                p2: -0.0004,
-                k3: 0.0015,
-                k4: 0.95,
-                k5: 0.15,
-                k6: 0.006,
-            }
-            .into(),
+            distortion: RationalPolynomial::wide_test_lens().into(),
         });
     }
 

@@ -278,17 +278,7 @@ mod tests {
     #[test]
     fn every_lens_model_is_fitted_exactly_from_noise_free_points() {
         use crate::lens::{Distortion, RationalPolynomial};
-        let rational: Distortion = RationalPolynomial {
-            k1: 0.6,
-            k2: 0.05,
-            p1: 0.0008,
-            p2: -0.0004,
-            k3: 0.0015,
-            k4: 0.95,
-            k5: 0.15,
-            k6: 0.006,
-        }
-        .into();
+        let rational: Distortion = RationalPolynomial::wide_test_lens().into();
         for intrinsics in [
             lens_1280x720(-0.3),
             Intrinsics { fx: 640.0, fy: 640.0, distortion: rational, ..fisheye_1280x960(0.0) },
