@@ -269,7 +269,10 @@ fn an_uncovered_gap_is_coasted_through_on_the_same_track() {
 /// Cameras 4.6 m apart: on the marker plane (0.2 m up) cam0 sees x up
 /// to 1.98 m and cam1 from 2.62 m, so an RGB strip (0.24 m long) along x
 /// is seen by neither, not even in part, between x = 2.10 and 2.50 m.
-fn parked_in_the_gap(park_s: f64) -> (Scene, Vec<(Vec<Truth>, Vec<PoseLine>)>, [u64; 2]) {
+/// Each frame's truth and lines.
+type Run = Vec<(Vec<Truth>, Vec<PoseLine>)>;
+
+fn parked_in_the_gap(park_s: f64) -> (Scene, Run, [u64; 2]) {
     let scene = Scene::new(
         vec![ceiling(0.0, 0.0, 0.0), ceiling(4.6, 0.0, 0.0)],
         vec![strip("amr-01", "RGB")],
