@@ -42,6 +42,7 @@ pub mod net;
 pub mod runner;
 pub mod sink;
 pub mod site;
+#[cfg(feature = "video")]
 pub mod survey;
 pub mod video;
 pub mod wire;
