@@ -613,18 +613,9 @@ mod tests {
 
     #[test]
     fn a_fisheye_maps_like_its_camera_over_the_whole_image_and_its_footprint() {
-        use crate::lens::Equidistant;
         // The 147-degree lens of tests/lens_reference.rs.
-        let mosaic_cam = assert_maps_like_its_camera(Intrinsics {
-            width: 1280,
-            height: 960,
-            fx: 611.4,
-            fy: 610.9,
-            cx: 642.3,
-            cy: 477.8,
-            skew: 0.0,
-            distortion: Equidistant { k1: 0.021, k2: -0.0074, k3: 0.0011, k4: -0.00013 }.into(),
-        });
+        let mosaic_cam =
+            assert_maps_like_its_camera(crate::calibration::testkit::fisheye_1280x960(0.021));
         // The corners are 74 degrees off axis (normalised radius 3.4): the
         // domain is 25 % beyond, and finite, since a fisheye is no identity.
         let r2 = mosaic_cam.max_normalized_radius2();
