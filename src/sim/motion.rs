@@ -112,20 +112,7 @@ impl Trajectory {
                 }
             }
             Kind::Pieces { pieces, period_s, offset_s } => {
-                let mut tau = (t_s + offset_s).rem_euclid(*period_s);
-                for (piece, duration) in pieces {
-                    if tau <= *duration {
-                        return piece.pose_at(if *duration > 0.0 { tau / duration } else { 0.0 });
-                    }
-                    tau -= duration;
-                }
-                // Rounding can leave tau a hair past the last piece; a
-                // Pieces trajectory always has at least one line.
-                pieces
-                    .last()
-                    .map_or(Pose { position_m: Point2::origin(), heading_rad: 0.0 }, |(last, _)| {
-                        last.pose_at(1.0)
-                    })
+                pose_along(pieces, (t_s + offset_s).rem_euclid(*period_s))
             }
             Kind::Once { pieces, speed_mps } => {
                 let mut tau = t_s;
@@ -137,17 +124,7 @@ impl Trajectory {
                     }
                     tau = 0.0;
                 }
-                for (piece, duration) in pieces {
-                    if tau <= *duration {
-                        return piece.pose_at(if *duration > 0.0 { tau / duration } else { 0.0 });
-                    }
-                    tau -= duration;
-                }
-                pieces
-                    .last()
-                    .map_or(Pose { position_m: Point2::origin(), heading_rad: 0.0 }, |(last, _)| {
-                        last.pose_at(1.0)
-                    })
+                pose_along(pieces, tau)
             }
         }
     }
@@ -293,6 +270,20 @@ fn waypoints(
         pieces,
         period_s,
         offset_s: (start_m / speed_mps).rem_euclid(period_s),
+    })
+}
+
+/// The pose `tau` seconds into timed `pieces`; past their end (rounding
+/// can leave tau a hair beyond), the end of the last one.
+fn pose_along(pieces: &[(Piece, f64)], mut tau: f64) -> Pose {
+    for (piece, duration) in pieces {
+        if tau <= *duration {
+            return piece.pose_at(if *duration > 0.0 { tau / duration } else { 0.0 });
+        }
+        tau -= duration;
+    }
+    pieces.last().map_or(Pose { position_m: Point2::origin(), heading_rad: 0.0 }, |(last, _)| {
+        last.pose_at(1.0)
     })
 }
 
