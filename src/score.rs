@@ -214,6 +214,8 @@ pub struct Score {
     pub p95_error_m: f64,
     /// Mean absolute heading error of the hits with a heading, radians.
     pub mean_heading_error_rad: f64,
+    /// 95th percentile of the hits' absolute heading error, radians.
+    pub p95_heading_error_rad: f64,
     /// Lines naming a robot that is not within 10 cm of where the truth has it.
     pub wrong_ids: u64,
     /// Times a robot's lines changed track number.
@@ -271,13 +273,15 @@ impl std::fmt::Display for Score {
         write!(
             f,
             "recall {:.2} % ({} of {} visible robot-frames), mean error {:.2} cm (p95 {:.2} cm), \
-             mean heading error {:.2} deg, wrong ids {}, id switches {}, gap frames with a line {} of {}",
+             mean heading error {:.2} deg (p95 {:.2} deg), wrong ids {}, id switches {}, \
+             gap frames with a line {} of {}",
             100.0 * self.recall(),
             self.hits,
             self.visible_robot_frames,
             100.0 * self.mean_error_m,
             100.0 * self.p95_error_m,
             self.mean_heading_error_rad.to_degrees(),
+            self.p95_heading_error_rad.to_degrees(),
             self.wrong_ids,
             self.id_switches,
             self.gap_frames_with_line,
@@ -391,8 +395,7 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
     }
     if !errors.is_empty() {
         score.mean_error_m = errors.iter().sum::<f64>() / errors.len() as f64;
-        errors.sort_by(f64::total_cmp);
-        score.p95_error_m = errors[((errors.len() - 1) as f64 * 0.95).round() as usize];
+        score.p95_error_m = p95(&mut errors);
     }
     if !matched_errors.is_empty() {
         score.matched_mean_error_m =
@@ -404,8 +407,15 @@ pub fn score(truth: &[TruthRow], lines: &[PoseLine]) -> Score {
     if !heading_errors.is_empty() {
         score.mean_heading_error_rad =
             heading_errors.iter().sum::<f64>() / heading_errors.len() as f64;
+        score.p95_heading_error_rad = p95(&mut heading_errors);
     }
     score
+}
+
+/// The 95th percentile (nearest rank) of a non-empty list, which it sorts.
+fn p95(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[((values.len() - 1) as f64 * 0.95).round() as usize]
 }
 
 #[cfg(test)]

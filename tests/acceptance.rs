@@ -141,18 +141,20 @@ fn g_a_robot_parked_5_s_in_an_uncovered_strip_keeps_its_track_and_a_line_every_f
     assert!(covered as f64 >= 0.95 * coasted.len() as f64, "{covered} of {}", coasted.len());
 }
 
-/// p95 of the position errors and the mean heading error of `twin`
-/// against `scene`, printed, as (scene p95, twin p95).
+/// Scores `scene` and its `twin`, printing their position and heading
+/// p95 side by side, as (scene, twin).
 fn against_twin(name: &str, scene: &Path, twin: &Path) -> (Score, Score) {
     let result = render_run_score(name, &[scene.to_str().unwrap()]);
     let synchronised = render_run_score(&format!("{name}-synchronised"), &[twin.to_str().unwrap()]);
     eprintln!(
-        "{name}: p95 {:.2} cm against {:.2} cm synchronised ({:+.0} %), heading mean {:.2} against {:.2} deg",
+        "{name}: p95 {:.2} cm against {:.2} cm synchronised ({:+.0} %), heading p95 {:.2} \
+         against {:.2} deg ({:+.0} %)",
         100.0 * result.p95_error_m,
         100.0 * synchronised.p95_error_m,
         100.0 * (result.p95_error_m / synchronised.p95_error_m - 1.0),
-        result.mean_heading_error_rad.to_degrees(),
-        synchronised.mean_heading_error_rad.to_degrees()
+        result.p95_heading_error_rad.to_degrees(),
+        synchronised.p95_heading_error_rad.to_degrees(),
+        100.0 * (result.p95_heading_error_rad / synchronised.p95_heading_error_rad - 1.0),
     );
     (result, synchronised)
 }
@@ -167,7 +169,7 @@ fn h_two_cameras_half_a_frame_period_apart() {
     // 10 %), heading mean 0.59 against 0.60 degrees.
     assert!(result.p95_error_m <= 1.25 * synchronised.p95_error_m, "{result}\n{synchronised}");
     assert!(
-        result.mean_heading_error_rad <= 1.1 * synchronised.mean_heading_error_rad + 0.001,
+        result.p95_heading_error_rad <= 1.1 * synchronised.p95_heading_error_rad,
         "{result}\n{synchronised}"
     );
 }
@@ -180,7 +182,7 @@ fn i_a_25_fps_and_a_30_fps_camera_in_one_rig() {
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
     assert!(result.p95_error_m <= 1.1 * synchronised.p95_error_m, "{result}\n{synchronised}");
     assert!(
-        result.mean_heading_error_rad <= 1.1 * synchronised.mean_heading_error_rad + 0.001,
+        result.p95_heading_error_rad <= 1.1 * synchronised.p95_heading_error_rad,
         "{result}\n{synchronised}"
     );
 }
