@@ -36,6 +36,21 @@ pub fn wrap_angle(angle_rad: f64) -> f64 {
     }
 }
 
+/// Time constants with which an unmeasured track's rates die down,
+/// seconds; 0: that rate is kept.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct CoastDecay {
+    /// Of its speed.
+    pub speed_s: f64,
+    /// Of its turn rate.
+    pub turn_s: f64,
+}
+
+impl CoastDecay {
+    /// Every rate kept (a measured track).
+    pub const NONE: Self = Self { speed_s: 0.0, turn_s: 0.0 };
+}
+
 /// The filter of one track.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct PoseFilter {
@@ -62,17 +77,17 @@ impl PoseFilter {
 
     /// Moves the state `dt_s` ahead.
     ///
-    /// `turn_decay_s`: for a track nothing measures, the turn rate decays
-    /// with this time constant (robots stop turning; a heading is not
-    /// extrapolated at the last turn rate for ever): over `dt` the heading
-    /// advances by `omega tau (1 - e^(-dt/tau))` and omega shrinks by
-    /// `e^(-dt/tau)`.
+    /// `coast_decay`: for a track nothing measures, its speed and turn
+    /// rate decay with these time constants (robots stop and turn in
+    /// place; a pose is not extrapolated at the last speed and turn rate
+    /// for ever): over `dt` each axis advances by `rate tau (1 - e^(-dt/tau))`
+    /// and its rate shrinks by `e^(-dt/tau)`.
     pub fn predict(
         &mut self,
         dt_s: f64,
         acceleration_sigma_mps2: f64,
         angular_sigma_radps2: f64,
-        turn_decay_s: Option<f64>,
+        coast_decay: CoastDecay,
     ) {
         if dt_s <= 0.0 {
             return;
@@ -81,10 +96,18 @@ impl PoseFilter {
         for axis in 0..3 {
             transition[(axis, axis + 3)] = dt_s;
         }
-        if let Some(tau) = turn_decay_s.filter(|tau| *tau > 0.0) {
-            let kept = (-dt_s / tau).exp();
-            transition[(HEADING, HEADING + 3)] = tau * (1.0 - kept);
-            transition[(HEADING + 3, HEADING + 3)] = kept;
+        // The rate a decay takes away becomes uncertainty: the robot may
+        // have stopped or kept going, so mean^2 + variance of each rate
+        // stays what its mean^2 was (the decay is a mean-reverting walk).
+        let mut decay_noise = [0.0; 3];
+        let decay = coast_decay;
+        for (axis, tau) in [(0, decay.speed_s), (1, decay.speed_s), (HEADING, decay.turn_s)] {
+            if tau > 0.0 {
+                let kept = (-dt_s / tau).exp();
+                transition[(axis, axis + 3)] = tau * (1.0 - kept);
+                transition[(axis + 3, axis + 3)] = kept;
+                decay_noise[axis] = self.state[axis + 3].powi(2) * (1.0 - kept * kept);
+            }
         }
         self.state = transition * self.state;
         self.state[HEADING] = wrap_angle(self.state[HEADING]);
@@ -96,7 +119,7 @@ impl PoseFilter {
             noise[(axis, axis)] = q * dt_s.powi(3) / 3.0;
             noise[(axis, axis + 3)] = q * dt_s.powi(2) / 2.0;
             noise[(axis + 3, axis)] = q * dt_s.powi(2) / 2.0;
-            noise[(axis + 3, axis + 3)] = q * dt_s;
+            noise[(axis + 3, axis + 3)] = q * dt_s + decay_noise[axis];
         }
         self.covariance = transition * self.covariance * transition.transpose() + noise;
     }
@@ -245,7 +268,7 @@ mod tests {
     fn a_heading_at_pi_measured_on_both_sides_stays_at_pi() {
         let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((PI, 0.05)));
         for k in 0..100 {
-            filter.predict(1.0 / 30.0, 1.0, 3.0, None);
+            filter.predict(1.0 / 30.0, 1.0, 3.0, CoastDecay::NONE);
             let measured = if k % 2 == 0 { PI - 0.02 } else { -PI + 0.02 };
             filter.update_heading(measured, 0.05);
             assert!(
@@ -262,7 +285,7 @@ mod tests {
         let dt = 1.0 / 30.0;
         for k in 1..=90 {
             let t = k as f64 * dt;
-            filter.predict(dt, 1.0, 3.0, None);
+            filter.predict(dt, 1.0, 3.0, CoastDecay::NONE);
             filter.update_position(FloorPoint::new(0.5 * t, -0.2 * t), 0.002);
             // A noisy heading (the gain stays well below 1, so an unwrapped
             // innovation of -2 pi would show).
@@ -273,9 +296,27 @@ mod tests {
             assert!(wrap_angle(heading - (3.0 + 0.4 * t)).abs() < 0.03, "t = {t}: {heading}");
         }
         // After 3 s, one more second of coasting follows the learnt velocity.
-        filter.predict(1.0, 1.0, 3.0, None);
+        let learnt = filter.clone();
+        filter.predict(1.0, 1.0, 3.0, CoastDecay::NONE);
         let p = filter.position();
         assert!((p.0.x - 2.0).abs() < 0.01 && (p.0.y + 0.8).abs() < 0.01, "{p:?}");
         assert!(filter.position_sigma_m() > 0.002);
+
+        // Coasting, speed and turn die down: the same second covers
+        // tau (1 - 1/e) of it at tau = 1 s, and a long coast stops at
+        // speed times tau (0.5 m/s east: 0.5 m farther at most).
+        let mut coasting = learnt.clone();
+        let decay = CoastDecay { speed_s: 1.0, turn_s: 0.5 };
+        coasting.predict(1.0, 1.0, 3.0, decay);
+        let advanced = coasting.position().0.x - 1.5;
+        assert!((advanced - 0.5 * (1.0 - (-1.0f64).exp())).abs() < 0.005, "{advanced}");
+        for _ in 0..100 {
+            coasting.predict(1.0 / 3.0, 1.0, 3.0, decay);
+        }
+        let p = coasting.position();
+        assert!((p.0.x - 2.0).abs() < 0.01 && (p.0.y + 0.8).abs() < 0.01, "{p:?}");
+        // The heading stopped turning: 0.4 rad/s for 0.5 s at most.
+        let turned = wrap_angle(coasting.heading_rad() - learnt.heading_rad());
+        assert!((turned - 0.2).abs() < 0.01, "{turned}");
     }
 }

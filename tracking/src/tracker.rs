@@ -19,7 +19,7 @@ use crate::fleet::FleetIndex;
 use crate::fragments::{associate, fragment_fix, Layout, LooseBlob};
 use crate::fusion::{fuse, Observation};
 use crate::inside_out::BeaconIndex;
-use crate::kalman::PoseFilter;
+use crate::kalman::{CoastDecay, PoseFilter};
 use crate::observe::{eigenvalues, floor_blob, FloorBlob, Precision};
 use crate::pose::PoseLine;
 use crate::rig_view::{CameraMount, CameraView, RigView};
@@ -75,6 +75,14 @@ pub struct TrackerConfig {
     /// A line whose `sigma` is above this is not written (its track goes
     /// on), metres: a robot's controller must not act on a guess.
     pub max_sigma_m: f64,
+    /// A coasting track keeps its speed this long, seconds: long enough
+    /// to cross an uncovered strip between cameras at pace (0.4 s for
+    /// 0.6 m at 1.5 m/s) or to bridge missed frames.
+    pub coast_speed_hold_s: f64,
+    /// After that its speed decays with this time constant, seconds
+    /// (robots stop: a lost robot is not extrapolated on at its last
+    /// speed for ever).
+    pub coast_speed_decay_s: f64,
     /// While a track coasts, its turn rate decays with this time
     /// constant, seconds (robots stop and turn in place).
     pub coast_turn_decay_s: f64,
@@ -101,6 +109,8 @@ impl Default for TrackerConfig {
             association_gate_m: 0.1,
             reacquire_jump_m: 0.5,
             max_sigma_m: 0.25,
+            coast_speed_hold_s: 0.5,
+            coast_speed_decay_s: 1.0,
             coast_turn_decay_s: 0.5,
             coast_max_turn_rad: 0.5,
             unseen_coast_s: 30.0,
@@ -123,6 +133,8 @@ impl TrackerConfig {
             ("association_gate_m", self.association_gate_m, true),
             ("reacquire_jump_m", self.reacquire_jump_m, false),
             ("max_sigma_m", self.max_sigma_m, false),
+            ("coast_speed_hold_s", self.coast_speed_hold_s, true),
+            ("coast_speed_decay_s", self.coast_speed_decay_s, false),
             ("coast_turn_decay_s", self.coast_turn_decay_s, false),
             ("coast_max_turn_rad", self.coast_max_turn_rad, true),
             ("unseen_coast_s", self.unseen_coast_s, true),
@@ -305,14 +317,23 @@ impl Tracker {
                 continue;
             }
             // Unseen since before the last set: coasting, its turn dies
-            // down and its heading stays near the last measured one.
+            // down and its heading stays near the last measured one; after
+            // `coast_speed_hold_s` unseen its speed dies down too.
             let coasting = previous_t_s.is_some_and(|previous| track.last_seen_t_s < previous);
-            track.filter.predict(
-                dt_s,
+            let (acceleration, angular) = (
                 self.config.acceleration_sigma_mps2,
                 self.config.angular_acceleration_sigma_radps2,
-                coasting.then_some(self.config.coast_turn_decay_s),
             );
+            if coasting {
+                let turning = CoastDecay { speed_s: 0.0, turn_s: self.config.coast_turn_decay_s };
+                let stopping = CoastDecay { speed_s: self.config.coast_speed_decay_s, ..turning };
+                let hold_until_s = track.last_seen_t_s + self.config.coast_speed_hold_s;
+                let at_speed_s = (hold_until_s - (t_s - dt_s)).clamp(0.0, dt_s);
+                track.filter.predict(at_speed_s, acceleration, angular, turning);
+                track.filter.predict(dt_s - at_speed_s, acceleration, angular, stopping);
+            } else {
+                track.filter.predict(dt_s, acceleration, angular, CoastDecay::NONE);
+            }
             if let (true, Some(measured)) = (coasting, track.measured_heading_rad) {
                 track.filter.hold_heading_within(measured, self.config.coast_max_turn_rad);
             }

@@ -379,6 +379,47 @@ fn a_track_left_unseen_longer_than_coast_s_is_dropped_and_a_new_one_starts() {
 }
 
 #[test]
+fn a_driving_robot_that_vanishes_in_view_is_not_extrapolated_on_at_its_speed() {
+    // Seen for a second driving east at 1 m/s, then hidden (and stopped)
+    // in the middle of the view, where negative information cannot place
+    // it: the coast keeps its speed for coast_speed_hold_s (0.5 s), then
+    // the speed decays (1 s): 0.5 + 1 (1 - e^-1.5) = 1.28 m in the 2 s
+    // it coasts at most, against 2 m at constant speed.
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let config = TrackerConfig { max_sigma_m: 1e6, ..TrackerConfig::default() };
+    let mut tracker = Tracker::new(scene.rig(), config.clone()).unwrap();
+    let speed = 1.0;
+    let at = |k: u64| Truth { robot: 0, x: -1.0 + speed * k as f64 / FPS, y: 0.1, heading: 0.0 };
+    for k in 0..29 {
+        let lines = tracker.process(&scene.frame_set(k, &[at(k)])).unwrap();
+        assert_eq!(lines[0].cameras, ["cam0"], "frame {k}");
+    }
+    let vanished_x = tracker.process(&scene.frame_set(29, &[at(29)])).unwrap()[0].x_m;
+    let mut last = None;
+    for k in 30..=89 {
+        let lines = tracker.process(&scene.frame_set(k, &[])).unwrap();
+        assert!(lines[0].coasting, "frame {k}");
+        let t = (k - 29) as f64 / FPS;
+        let hold = config.coast_speed_hold_s;
+        let expected = if t <= hold {
+            speed * t
+        } else {
+            speed * (hold + config.coast_speed_decay_s * (1.0 - (-(t - hold) / 1.0).exp()))
+        };
+        let travelled = lines[0].x_m - vanished_x;
+        // The learnt speed is within a few per cent of the true one.
+        let slack = 0.01 + 0.06 * expected;
+        assert!((travelled - expected).abs() < slack, "frame {k}: {travelled} m, model {expected}");
+        last = Some(lines[0].clone());
+    }
+    let last = last.unwrap();
+    assert!(last.x_m - vanished_x < 1.45, "{last:?}");
+    // Its sigma says how unsure that is: the robot may have stopped where
+    // it vanished or driven on.
+    assert!(last.sigma_m > 0.5, "{last:?}");
+}
+
+#[test]
 fn sigma_grows_while_a_track_coasts_and_unsure_lines_are_withheld() {
     let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
     let mut tracker = scene.tracker();
