@@ -14,11 +14,13 @@
 //! tag side. Two whole tags of different slots also give a heading.
 
 use nadir_stitching::rig::Colour;
-use nadir_stitching::FloorPoint;
+use nadir_stitching::{FloorPoint, PixelPoint};
 use nalgebra::Vector2;
 
 use crate::assign::assign;
+use crate::clipped::{self, MarkerPose, Part};
 use crate::kalman::wrap_angle;
+use crate::CeilingCamera;
 
 /// A heading from cut tags is used once the track's heading sigma is this
 /// share of the cut heading's.
@@ -38,6 +40,12 @@ pub(crate) struct LooseBlob {
     pub sigma_m: f64,
     /// Passes the whole-tag tests.
     pub whole: bool,
+    /// Reaches the image border: what of a tag lies inside the image.
+    pub at_border: bool,
+    /// Centroid in its image, raw pixels (at its camera's capture time).
+    pub centroid_px: PixelPoint,
+    /// Expected error of that centroid, pixels.
+    pub sigma_px: f64,
 }
 
 /// A track's tag layout.
@@ -52,6 +60,8 @@ pub(crate) struct Layout {
     pub heading_sigma_rad: f64,
     pub side_m: f64,
     pub pitch_m: f64,
+    /// Height of the strip's plane, metres.
+    pub height_m: f64,
     /// Largest blob to slot distance, metres.
     pub gate_m: f64,
 }
@@ -145,13 +155,64 @@ fn line_heading(tags: &[(f64, Vector2<f64>, f64)]) -> Option<(f64, f64)> {
     Some((direction.y.atan2(direction.x), sigma_tag / spread.sqrt()))
 }
 
-/// The robot's centre (and heading, from two whole tags, else weakly from
-/// whole and cut ones) that the matched blobs imply.
+/// Where the cameras are for a fragment fix: each camera's model (`None`
+/// for one that is not a ceiling camera) and how far the robot moved
+/// between that camera's capture and the set's time, metres.
+pub(crate) struct FixCameras<'a> {
+    pub models: Vec<Option<&'a CeilingCamera>>,
+    pub moved_m: Vec<Vector2<f64>>,
+}
+
+/// The robot's centre and heading from tags cut by the image border and
+/// whole ones, fitted to their visible parts (clipped.rs): two tags give
+/// both, one the centre given the track's heading. `None` where no matched
+/// tag reaches a border, or the fit fails.
+fn border_fix(
+    layout: &Layout,
+    loose: &[LooseBlob],
+    matches: &[(usize, usize)],
+    cameras: &FixCameras,
+) -> Option<FragmentFix> {
+    if !matches.iter().any(|&(b, _)| loose[b].at_border) {
+        return None;
+    }
+    let parts: Vec<Part> = matches
+        .iter()
+        .filter(|&&(b, _)| loose[b].whole || loose[b].at_border)
+        .map(|&(b, tag)| {
+            let blob = &loose[b];
+            let camera = (*cameras.models.get(blob.camera)?)?;
+            Some(Part {
+                camera,
+                outline: clipped::square(layout.offset_m(tag), layout.side_m),
+                height_m: layout.height_m,
+                centroid_px: blob.centroid_px,
+                sigma_px: blob.sigma_px,
+                behind_m: cameras.moved_m.get(blob.camera).copied().unwrap_or_default(),
+            })
+        })
+        .collect::<Option<_>>()?;
+    let mut tags: Vec<usize> = matches.iter().map(|m| m.1).collect();
+    tags.sort_unstable();
+    tags.dedup();
+    let start = MarkerPose { centre: layout.centre, heading_rad: layout.heading_rad };
+    let fix = clipped::fit(&parts, start, tags.len() >= 2)?;
+    Some(FragmentFix { centre: fix.centre, sigma_m: fix.sigma_m, heading: fix.heading })
+}
+
+/// The robot's centre (and heading) that the matched blobs imply: fitted
+/// to the visible parts where tags are cut by an image border, else from
+/// the centroids (heading from two whole tags, else weakly from whole and
+/// cut ones).
 pub(crate) fn fragment_fix(
     layout: &Layout,
     loose: &[LooseBlob],
     matches: &[(usize, usize)],
+    cameras: &FixCameras,
 ) -> Option<FragmentFix> {
+    if let Some(fix) = border_fix(layout, loose, matches, cameras) {
+        return Some(fix);
+    }
     // Heading first, from whole tags: it then places the offsets of all.
     let whole: Vec<(f64, Vector2<f64>, f64)> = matches
         .iter()
@@ -232,12 +293,23 @@ mod tests {
             heading_sigma_rad: 0.05,
             side_m: 0.08,
             pitch_m: 0.08,
+            height_m: 0.2,
             gate_m: 0.1,
         }
     }
 
     fn blob(camera: usize, class: Colour, x: f64, y: f64, whole: bool) -> LooseBlob {
-        LooseBlob { camera, group: 0, class, centre: FloorPoint::new(x, y), sigma_m: 0.002, whole }
+        LooseBlob {
+            camera,
+            group: 0,
+            class,
+            centre: FloorPoint::new(x, y),
+            sigma_m: 0.002,
+            whole,
+            at_border: false,
+            centroid_px: PixelPoint::new(0.0, 0.0),
+            sigma_px: 0.5,
+        }
     }
 
     #[test]
@@ -267,7 +339,8 @@ mod tests {
             Layout { centre: FloorPoint::new(1.03, 0.0), heading_rad: 0.6, ..truth.clone() };
         let matched = associate(&loose, std::slice::from_ref(&predicted));
         assert_eq!(matched[0].len(), 3);
-        let fix = fragment_fix(&predicted, &loose, &matched[0]).unwrap();
+        let cameras = FixCameras { models: vec![None, None], moved_m: vec![Vector2::zeros(); 2] };
+        let fix = fragment_fix(&predicted, &loose, &matched[0], &cameras).unwrap();
         let (heading, _) = fix.heading.unwrap();
         assert!((heading - 0.5).abs() < 1e-9);
         // The cut tag is left out: whole ones were matched.

@@ -192,6 +192,11 @@ impl PoseFilter {
         self.covariance = covariance;
     }
 
+    /// Estimated velocity, metres per second.
+    pub fn velocity_mps(&self) -> nalgebra::Vector2<f64> {
+        nalgebra::Vector2::new(self.state[3], self.state[4])
+    }
+
     /// Estimated position.
     pub fn position(&self) -> FloorPoint {
         FloorPoint::new(self.state[0], self.state[1])

@@ -59,6 +59,7 @@
 mod assign;
 pub mod blob;
 mod ceiling;
+mod clipped;
 mod error;
 mod fleet;
 mod fragments;

@@ -15,8 +15,9 @@ use nadir_stitching::{FloorPoint, PixelPoint};
 use serde::{Deserialize, Serialize};
 
 use crate::blob::BlobTable;
+use crate::clipped::{self, MarkerPose, Part};
 use crate::fleet::FleetIndex;
-use crate::fragments::{associate, fragment_fix, Layout, LooseBlob};
+use crate::fragments::{associate, fragment_fix, FixCameras, Layout, LooseBlob};
 use crate::fusion::{fuse, Observation};
 use crate::inside_out::BeaconIndex;
 use crate::kalman::{CoastDecay, PoseFilter};
@@ -26,6 +27,11 @@ use crate::rig_view::{CameraMount, CameraView, RigView};
 use crate::rings::find_rings;
 use crate::strip::{decode_strips, is_tag, DecoderTolerances};
 use crate::{CeilingCamera, Error};
+
+/// Error of a border-cut part's centroid against a whole tag's, as a factor.
+const CUT_PART_SIGMA_FACTOR: f64 = 1.5;
+/// Accepted ratio of a cut rings marker's blobs' area to its visible disc's.
+const CUT_RINGS_AREA_RATIO: (f64, f64) = (0.6, 1.3);
 
 /// Accepted ratio of a rings sighting's inner radius to the marker's r/3.
 const RINGS_SIZE_RATIO: (f64, f64) = (0.6, 1.5);
@@ -713,6 +719,7 @@ impl Tracker {
                 }
             }
         }
+        self.observe_cut_rings(table, camera, &mut taken, observations);
         // Blobs on each group's plane; groups of one height share them.
         let mut planes: Vec<(f64, Vec<Option<FloorBlob>>)> = Vec::new();
         let mut plane_of_group = Vec::with_capacity(self.fleet.strips.len());
@@ -768,6 +775,11 @@ impl Tracker {
                 if (LOOSE_AREA_RATIO.0..=LOOSE_AREA_RATIO.1).contains(&area_ratio)
                     && extent <= LOOSE_MAX_EXTENT
                 {
+                    let centroid_px = blob.centroid_px(table.cell_size_px);
+                    let at_border = blob.touches_border(table.width_cells, table.height_cells);
+                    // A cut part's centroid also carries the model's
+                    // error (the lens bends its edges, colour bleeds).
+                    let model_factor = if at_border { CUT_PART_SIGMA_FACTOR } else { 1.0 };
                     loose.push(LooseBlob {
                         camera: table.camera,
                         group: g,
@@ -775,9 +787,111 @@ impl Tracker {
                         centre: seen.centre,
                         sigma_m: seen.sigma_m,
                         whole: is_tag(table, index, seen, group, &self.config.decoder),
+                        at_border,
+                        centroid_px,
+                        sigma_px: self.precision.sigma_m(camera, centroid_px, 1.0) * model_factor,
                     });
                 }
             }
+        }
+    }
+
+    /// Rings markers of tracked robots that reach this camera's image
+    /// border and so were not read whole: the blobs of their colours
+    /// around the prediction, one of them at the border, together are the
+    /// visible part of the marker's disc; its centre is fitted to their
+    /// joint centroid (clipped.rs). Only a track already decoded is
+    /// measured so: cut, the code cannot be read with certainty.
+    fn observe_cut_rings(
+        &self,
+        table: &BlobTable,
+        camera: &CeilingCamera,
+        taken: &mut [bool],
+        observations: &mut Vec<Observation>,
+    ) {
+        let c = table.cell_size_px;
+        for track in &self.tracks {
+            let Some(Marker::Rings { code, radius_m, height_m }) =
+                self.fleet.robots.get(track.robot).map(|robot| &robot.marker)
+            else {
+                continue;
+            };
+            if observations.iter().any(|o| o.robot == track.robot && o.camera == table.camera) {
+                continue;
+            }
+            let predicted = track.filter.position();
+            let (Some(pixel), Some((width, height))) =
+                (camera.plane_to_pixel(predicted, *height_m), camera.image_size())
+            else {
+                continue;
+            };
+            let Some(mpp) = camera.metres_per_pixel_at(pixel, *height_m) else { continue };
+            let gate_m = self.config.association_gate_m + track.filter.position_sigma_m();
+            let reach_px = (radius_m + gate_m) / mpp;
+            let (u, v) = (pixel.0.x, pixel.0.y);
+            let near_border = u < reach_px
+                || v < reach_px
+                || u > f64::from(width) - reach_px
+                || v > f64::from(height) - reach_px;
+            if !near_border {
+                continue;
+            }
+            let members: Vec<usize> = (0..table.blobs.len())
+                .filter(|&index| {
+                    let blob = &table.blobs[index];
+                    !taken[index]
+                        && code.contains(&blob.class)
+                        && (blob.centroid_px(c).0 - pixel.0).norm() <= reach_px
+                })
+                .collect();
+            let at_border = members
+                .iter()
+                .any(|&b| table.blobs[b].touches_border(table.width_cells, table.height_cells));
+            if members.is_empty() || !at_border {
+                continue;
+            }
+            let (mut m00, mut m10, mut m01) = (0u64, 0u64, 0u64);
+            for &b in &members {
+                let blob = &table.blobs[b];
+                (m00, m10, m01) = (m00 + blob.m00, m10 + blob.m10, m01 + blob.m01);
+            }
+            let (n, cf) = (m00 as f64, f64::from(c));
+            let offset = (cf - 1.0) / 2.0;
+            let centroid_px =
+                PixelPoint::new(cf * m10 as f64 / n + offset, cf * m01 as f64 / n + offset);
+            let part = Part {
+                camera,
+                outline: clipped::disc(*radius_m),
+                height_m: *height_m,
+                centroid_px,
+                sigma_px: self.precision.sigma_m(camera, centroid_px, 1.0) * CUT_PART_SIGMA_FACTOR,
+                behind_m: nalgebra::Vector2::zeros(),
+            };
+            let start = MarkerPose { centre: predicted, heading_rad: 0.0 };
+            let Some(fix) = clipped::fit(std::slice::from_ref(&part), start, false) else {
+                continue;
+            };
+            // The blobs must be about as large as the visible disc: not
+            // clutter of the marker's colours, not a marker half lost.
+            let expected_px2 = clipped::visible_area_px2(
+                &part,
+                MarkerPose { centre: fix.centre, heading_rad: 0.0 },
+            );
+            let ratio = m00 as f64 * cf * cf / expected_px2;
+            if !(CUT_RINGS_AREA_RATIO.0..=CUT_RINGS_AREA_RATIO.1).contains(&ratio) {
+                continue;
+            }
+            for &b in &members {
+                taken[b] = true;
+            }
+            observations.push(Observation {
+                robot: track.robot,
+                camera: table.camera,
+                centre: fix.centre,
+                sigma_m: fix.sigma_m,
+                heading: None,
+                from_marker: false,
+            });
         }
     }
 
@@ -819,6 +933,7 @@ impl Tracker {
                 heading_sigma_rad: track.filter.heading_sigma_rad(),
                 side_m: *side_m,
                 pitch_m: *pitch_m,
+                height_m: *height_m,
                 // Wider while the estimate is uncertain (coasting), at most twice.
                 gate_m: gate_m + (2.0 * track.filter.position_sigma_m()).min(gate_m),
             });
@@ -846,7 +961,19 @@ impl Tracker {
             } else {
                 loose
             };
-            let Some(fix) = fragment_fix(layout, blobs, matches) else { continue };
+            let filter = &self.tracks[index].filter;
+            let fix_cameras = FixCameras {
+                models: self
+                    .cameras
+                    .iter()
+                    .map(|camera| match &camera.mount {
+                        CameraMount::Ceiling(model) => Some(model),
+                        CameraMount::Carried { .. } => None,
+                    })
+                    .collect(),
+                moved_m: leads_s.iter().map(|&lead_s| filter.velocity_mps() * lead_s).collect(),
+            };
+            let Some(fix) = fragment_fix(layout, blobs, matches, &fix_cameras) else { continue };
             let track = &mut self.tracks[index];
             track.filter.update_position(fix.centre, fix.sigma_m);
             if let Some((heading_rad, sigma_rad)) = fix.heading {

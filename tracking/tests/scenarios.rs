@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 
 use nadir_stitching::rig::{Beacon, Colour, FloorReference, Marker, Robot};
 use nadir_stitching::{
-    Camera, CameraPose, FloorHomography, FloorPoint, Intrinsics, PlumbBob, WorldPoint,
+    Camera, CameraPose, FloorHomography, FloorPoint, Intrinsics, PixelPoint, PlumbBob, WorldPoint,
 };
 use nadir_tracking::inside_out::carried_camera_pose;
 use nadir_tracking::synth::{
@@ -667,6 +667,43 @@ fn a_rings_robot_has_a_code_and_no_heading() {
     assert_eq!(line.heading_rad, None);
     assert!(position_error(line, &robots[0]) < 0.005);
     assert!(line_for(&lines, "amr-01").is_some());
+}
+
+#[test]
+fn a_rings_robot_parked_across_the_image_border_is_measured_from_its_visible_part() {
+    // A rings marker (r = 0.1 m, 18 px) drives to the image's top edge
+    // and parks with its centre 5 px inside: two thirds of it outside,
+    // its rings cut, so it cannot be read whole. Its visible part still
+    // places it.
+    let rings = Robot {
+        id: "cart-1".into(),
+        marker: Marker::Rings { code: colours("RGB"), radius_m: 0.1, height_m: 0.5 },
+    };
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![rings]);
+    let model = CeilingCamera::from(scene.cameras[0].1.clone());
+    let park = model.pixel_to_plane(PixelPoint::new(300.0, 5.0), 0.5).unwrap();
+    let start = FloorPoint::new(0.0, 0.0);
+    let drive_frames = 30u64;
+    let truth = move |k: u64| {
+        let s = (k as f64 / drive_frames as f64).min(1.0);
+        let at = start.0 + (park.0 - start.0) * s;
+        vec![Truth { robot: 0, x: at.x, y: at.y, heading: 0.0 }]
+    };
+    let run = scene.run(drive_frames + 90, truth);
+    let mut worst = 0.0f64;
+    for (k, (robots, lines)) in run.iter().enumerate().skip(drive_frames as usize) {
+        assert_eq!(lines.len(), 1, "frame {k}");
+        let line = &lines[0];
+        // Measured, not coasted, and where it is.
+        assert_eq!(line.cameras, ["cam0"], "frame {k}: {line:?}");
+        let error = position_error(line, &robots[0]);
+        // The first frames parked settle a filter that saw 1.4 m/s.
+        let bound = if k < drive_frames as usize + 10 { 0.04 } else { 0.015 };
+        assert!(error < bound, "frame {k}: {error} m off: {line:?}");
+        assert!(line.sigma_m > 0.0 && line.sigma_m < 0.05, "{line:?}");
+        worst = worst.max(error);
+    }
+    eprintln!("a rings marker two thirds outside: worst error {:.2} cm", 100.0 * worst);
 }
 
 #[test]
