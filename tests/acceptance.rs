@@ -243,9 +243,11 @@ fn h_two_cameras_half_a_frame_period_apart() {
     let (result, synchronised) = against_twin("offset", &scene_file("offset.toml"), &twin);
     assert!(result.recall() >= 0.99, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
-    // Measured (seed 7): p95 0.97 cm against 0.85 (+14 %; the issue asks
-    // 10 %), heading mean 0.59 against 0.60 degrees.
-    assert!(result.p95_error_m <= 1.25 * synchronised.p95_error_m, "{result}\n{synchronised}");
+    // Measured (seed 7): p95 0.83 cm against 0.85 (-2 %), heading p95 1.59
+    // against 1.49 degrees (+6 %). Moving the late camera's observations
+    // by the filter's velocity alone gave +14 %, all of it where the
+    // robots stop dead at the path's ends (-3 % elsewhere).
+    assert!(result.p95_error_m <= 1.1 * synchronised.p95_error_m, "{result}\n{synchronised}");
     assert!(
         result.p95_heading_error_rad <= 1.1 * synchronised.p95_heading_error_rad,
         "{result}\n{synchronised}"

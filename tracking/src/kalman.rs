@@ -215,7 +215,27 @@ impl PoseFilter {
     /// `observation`, made `lead_s` before the filter's time, moved to it
     /// by the estimated velocity and turn rate; its error grows by their
     /// uncertainty over that time.
-    pub fn carry_forward(&self, observation: &Observation, lead_s: f64) -> Observation {
+    ///
+    /// An observation made after the filter's time (`lead_s` < 0) with
+    /// `anchor`, the track's measured estimate of an earlier time (how
+    /// long before the filter's time, where, sigma), is instead
+    /// interpolated between the two: the filter's velocity lags a robot
+    /// that stops or starts dead, a straight line between two measured
+    /// points does not.
+    pub fn carry_forward(
+        &self,
+        observation: &Observation,
+        lead_s: f64,
+        anchor: Option<(f64, FloorPoint, f64)>,
+    ) -> Observation {
+        if let Some((before_s, at, sigma_m)) = anchor.filter(|a| lead_s < 0.0 && a.0 > 0.0) {
+            // Weight of the observation at the filter's time.
+            let w = before_s / (before_s - lead_s);
+            let centre = FloorPoint(at.0 + (observation.centre.0 - at.0) * w);
+            let sigma_m = (w * observation.sigma_m).hypot((1.0 - w) * sigma_m);
+            let moved = self.carry_forward(observation, lead_s, None);
+            return Observation { centre, sigma_m, ..moved };
+        }
         let (vx, vy, omega) = (self.state[3], self.state[4], self.state[5]);
         let speed_var = self.covariance[(3, 3)].max(self.covariance[(4, 4)]);
         let lead2 = lead_s * lead_s;

@@ -177,6 +177,9 @@ struct Track {
     /// camera's view and not been seen, so it stopped short (negative
     /// information); it stays until it is seen.
     held: bool,
+    /// Time, position and sigma of its estimate after the last set that
+    /// measured it.
+    measured_estimate: Option<(f64, FloorPoint, f64)>,
 }
 
 /// How far inside a camera's view (beyond the marker's own reach) a
@@ -393,10 +396,15 @@ impl Tracker {
             let moved: Vec<Observation>;
             let robot_observations = match index {
                 Some(i) if robot_observations.iter().any(|o| leads_s[o.camera] != 0.0) => {
-                    let filter = &self.tracks[i].filter;
+                    let track = &self.tracks[i];
+                    // Its estimate of the last set, if that measured it.
+                    let anchor = track
+                        .measured_estimate
+                        .filter(|e| Some(e.0) == previous_t_s)
+                        .map(|(at_t_s, at, sigma_m)| (t_s - at_t_s, at, sigma_m));
                     moved = robot_observations
                         .iter()
-                        .map(|o| filter.carry_forward(o, leads_s[o.camera]))
+                        .map(|o| track.filter.carry_forward(o, leads_s[o.camera], anchor))
                         .collect();
                     moved.iter().collect()
                 }
@@ -435,6 +443,7 @@ impl Tracker {
                         measured_heading_rad: fused.heading.map(|(heading_rad, _)| heading_rad),
                         last_seen_at: fused.centre,
                         held: false,
+                        measured_estimate: None,
                     });
                     self.next_track += 1;
                     seen_by.push(Vec::new());
@@ -494,6 +503,12 @@ impl Tracker {
                 sigma_m,
             });
             kept.push(track);
+        }
+        for track in &mut kept {
+            if track.last_seen_t_s == t_s {
+                let filter = &track.filter;
+                track.measured_estimate = Some((t_s, filter.position(), filter.position_sigma_m()));
+            }
         }
         self.tracks = kept;
         lines.sort_by_key(|line| line.track);
