@@ -305,6 +305,39 @@ mod tests {
     }
 
     #[test]
+    fn a_late_observation_is_interpolated_from_the_last_measured_estimate() {
+        // The filter believes 1.5 m/s east; the robot stopped dead at
+        // x = 1.0 just after the last set (its estimate there: 1.0). An
+        // observation 1/30 s after this set's time (1/15 s on) says 1.0.
+        let mut filter = PoseFilter::new(FloorPoint::new(1.0, 0.0), 0.002, Some((0.0, 0.01)));
+        filter.state[3] = 1.5;
+        filter.predict(1.0 / 15.0, 0.5, 3.0, CoastDecay::NONE);
+        let seen = Observation {
+            robot: 0,
+            camera: 0,
+            centre: FloorPoint::new(1.0, 0.0),
+            sigma_m: 0.002,
+            heading: Some((0.0, 0.01)),
+            from_marker: true,
+        };
+        let lead_s = -1.0 / 30.0;
+        // By the filter's velocity: 5 cm back, where the robot never was.
+        let by_velocity = filter.carry_forward(&seen, lead_s, None);
+        assert!((by_velocity.centre.0.x - 0.95).abs() < 1e-9, "{by_velocity:?}");
+        // Between the two measured points: where it is.
+        let anchor = Some((1.0 / 15.0, FloorPoint::new(1.0, 0.0), 0.002));
+        let between = filter.carry_forward(&seen, lead_s, anchor);
+        assert!((between.centre.0.x - 1.0).abs() < 1e-9, "{between:?}");
+        assert!(between.sigma_m < 0.002 && between.sigma_m > 0.001, "{between:?}");
+        // At steady speed both agree: x = 1.0 + 1.5 t.
+        let moving = Observation { centre: FloorPoint::new(1.15, 0.0), ..seen };
+        let between = filter.carry_forward(&moving, lead_s, anchor);
+        let by_velocity = filter.carry_forward(&moving, lead_s, None);
+        assert!((between.centre.0.x - 1.1).abs() < 1e-9, "{between:?}");
+        assert!((by_velocity.centre.0.x - 1.1).abs() < 1e-9, "{by_velocity:?}");
+    }
+
+    #[test]
     fn learns_a_constant_velocity_and_turn_through_pi() {
         let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((3.0, 0.01)));
         let dt = 1.0 / 30.0;
