@@ -70,8 +70,10 @@ const RUN_X_MASK: u32 = 0xFFFFu;
 
 // A blob record, RECORD_WORDS u32 words (layout.rs reads them back):
 // first slot, class, x_min, x_max, y_min, y_max, then m00, m10, m01, m20,
-// m11, m02 as (low, high) word pairs.
-const RECORD_WORDS: u32 = 18u;
+// m11, m02 as (low, high) word pairs; then the sub-cell level sums (fg
+// sum, fg count, bg sum, bg count) and the six sub-cell corrections as
+// (low, high) pairs (detect_subcell.wgsl).
+const RECORD_WORDS: u32 = 34u;
 const RECORD_FIRST_SLOT: u32 = 0u;
 const RECORD_CLASS: u32 = 1u;
 const RECORD_X_MIN: u32 = 2u;
@@ -79,6 +81,8 @@ const RECORD_X_MAX: u32 = 3u;
 const RECORD_Y_MIN: u32 = 4u;
 const RECORD_Y_MAX: u32 = 5u;
 const RECORD_MOMENTS: u32 = 6u;
+const RECORD_LEVELS: u32 = 18u;
+const RECORD_FINE: u32 = 22u;
 
 fn run_x_first(run: vec2<u32>) -> u32 {
     return run.x & RUN_X_MASK;

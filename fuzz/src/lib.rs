@@ -153,6 +153,7 @@ impl BlobInput {
                         max_i: bbox[2],
                         max_j: bbox[3],
                     },
+                    fine: Default::default(),
                 });
             }
             BlobInput::Rect { i, j, w, h, .. } => {

@@ -30,7 +30,8 @@ use serde::{Deserialize, Serialize};
 use crate::error::Error;
 
 /// The format's version: the first field of every message.
-pub const WIRE_VERSION: u16 = 2;
+/// 3: blobs carry sub-cell moments (`Blob::fine`).
+pub const WIRE_VERSION: u16 = 3;
 
 /// A record file's first bytes, then the version (u16, little-endian).
 pub const RECORD_MAGIC: &[u8; 8] = b"NADIROBS";
@@ -314,6 +315,7 @@ mod tests {
             m11: 100_000,
             m02: 50_000,
             bbox: CellBox { min_i: 40, min_j: 15, max_i: 60, max_j: 25 },
+            fine: Default::default(),
         };
         let table = BlobTable {
             camera: 2,
@@ -331,8 +333,8 @@ mod tests {
         let m = message(9);
         let bytes = encode(&m);
         assert_eq!(decode(&bytes).unwrap(), m);
-        // Varints: three blobs in well under their 68 bytes each of u32/u64.
-        assert!(bytes.len() < 120, "{} bytes", bytes.len());
+        // Varints: three blobs in well under their 116 bytes each of u32/u64.
+        assert!(bytes.len() < 140, "{} bytes", bytes.len());
         let table = m.to_table();
         assert_eq!((table.camera, table.capture_t_s, table.blobs.len()), (2, Some(1.25), 3));
     }

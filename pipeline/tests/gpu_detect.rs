@@ -466,3 +466,70 @@ fn sparse_coloured_chunks_join_across_skipped_ones() {
     let stairs = Classes::new(70, 33, |x, y| ((x / 16 == y / 2) || x == 69) as u8 * 2);
     assert_gpu_equals_cpu(&mut detector, &[diagonal, stairs]);
 }
+
+/// Strips of 1 to 3 anti-aliased tags at random poses and sizes, some on
+/// chunk borders and frame edges, touching each other or not.
+fn rendered_strips(width: u32, height: u32, strips: usize, seed: u64) -> OwnedYuvFrame {
+    use nadir_pipeline::detect::fixtures::{render_strips, TagStrip};
+    use nadir_stitching::rig::Colour;
+    let mut state = seed | 1;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let strips: Vec<TagStrip> = (0..strips)
+        .map(|_| {
+            let side_px = 8.0 + 32.0 * uniform();
+            let tags = 1 + (uniform() * 3.0) as usize;
+            let first = (uniform() * 6.0) as usize;
+            TagStrip {
+                centre_px: (uniform() * f64::from(width), uniform() * f64::from(height)),
+                angle_rad: uniform() * std::f64::consts::TAU,
+                side_px,
+                margin_px: side_px / 4.0 + 4.0 * uniform(),
+                colours: (0..tags).map(|k| Colour::ALL[(first + 2 * k) % 6]).collect(),
+            }
+        })
+        .collect();
+    render_strips(width, height, &strips, 1.5, seed)
+}
+
+#[test]
+fn rendered_tags_refine_identically() {
+    let table = ColourTable::default();
+    let mut detector = detector();
+    let frames: Vec<OwnedYuvFrame> =
+        (0..3).map(|seed| rendered_strips(322, 198, 10, 100 + seed)).collect();
+    let refined: usize = frames
+        .iter()
+        .map(|frame| {
+            cpu_blobs(&table, &frame.as_frame()).iter().filter(|b| b.fine.is_some()).count()
+        })
+        .sum();
+    // Most of the ~40 tags have a black margin to measure against.
+    assert!(refined >= 20, "{refined} refined blobs");
+    assert_frames_equal(&mut detector, &table, &frames);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// GPU == CPU, sub-cell moments included, on rendered tags.
+    #[test]
+    fn random_rendered_tags_match(
+        width in 40u32..200,
+        height in 20u32..120,
+        strips in 1usize..12,
+        seed in any::<u64>(),
+    ) {
+        static DETECTOR: std::sync::OnceLock<std::sync::Mutex<GpuDetector>> = std::sync::OnceLock::new();
+        let mut detector = DETECTOR
+            .get_or_init(|| std::sync::Mutex::new(detector()))
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        let frame = rendered_strips(2 * width, 2 * height, strips, seed);
+        assert_frames_equal(&mut detector, &ColourTable::default(), &[frame]);
+    }
+}

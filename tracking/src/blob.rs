@@ -21,6 +21,13 @@
 //! the spread of the c x c pixels inside each cell ((c^2 - 1)/12 per axis),
 //! so it is the covariance of the blob's luma pixels, and a square of side
 //! L pixels gives (L^2 - 1)/12 on each axis whatever the cell size.
+//!
+//! A blob may also carry [`PixelMoments`] (`fine`): the same six moments
+//! over luma pixels at pixel coordinates, each pixel weighted by its
+//! fractional membership in fixed point ([`PixelMoments::WEIGHT_ONE`] =
+//! fully inside). The detection stage measures them where it can (its
+//! README section says how); when `fine.m00` is 0 there are none, and the
+//! helpers use the cell moments.
 
 use nadir_stitching::rig::Colour;
 use nadir_stitching::PixelPoint;
@@ -46,6 +53,49 @@ impl CellBox {
     }
 }
 
+/// Moments over luma pixels weighted by fractional membership: `m00` =
+/// sum of w, `m10` = sum of w*u, `m01` = sum of w*v, `m20` = sum of w*u^2,
+/// `m11` = sum of w*u*v, `m02` = sum of w*v^2, pixel (u, v) at its centre
+/// (markers.md), w in 0..=[`PixelMoments::WEIGHT_ONE`]. All zero: none.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+pub struct PixelMoments {
+    /// Sum of weights.
+    pub m00: u64,
+    /// Sum of w*u.
+    pub m10: u64,
+    /// Sum of w*v.
+    pub m01: u64,
+    /// Sum of w*u^2.
+    pub m20: u64,
+    /// Sum of w*u*v.
+    pub m11: u64,
+    /// Sum of w*v^2.
+    pub m02: u64,
+}
+
+impl PixelMoments {
+    /// The weight of a pixel wholly inside the blob: 6 bits of fraction,
+    /// finer than a luma step across any edge the stage refines.
+    pub const WEIGHT_ONE: u64 = 64;
+
+    /// Whether there are any (a blob without them has all zero).
+    pub fn is_some(&self) -> bool {
+        self.m00 > 0
+    }
+}
+
 /// One connected blob of one colour class; integer fields in cell units
 /// (module doc).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -68,6 +118,8 @@ pub struct Blob {
     pub m02: u64,
     /// Bounding box, cells, inclusive.
     pub bbox: CellBox,
+    /// Sub-cell moments, pixels; all zero when the stage measured none.
+    pub fine: PixelMoments,
 }
 
 /// All blobs one camera's detection stage found in one frame.
@@ -105,6 +157,7 @@ impl Blob {
             m11: 0,
             m02: 0,
             bbox: CellBox { min_i: i0, min_j: j0, max_i: i0, max_j: j0 },
+            fine: PixelMoments::default(),
         };
         for &(i, j) in cells {
             let (iu, ju) = (u64::from(i), u64::from(j));
@@ -124,16 +177,34 @@ impl Blob {
         Some(blob)
     }
 
-    /// Centroid in full-resolution raw pixels.
+    /// Centroid in full-resolution raw pixels: from the sub-cell moments
+    /// when there are some, else from the cells.
     pub fn centroid_px(&self, cell_size_px: u32) -> PixelPoint {
+        let f = &self.fine;
+        if f.is_some() {
+            let n = f.m00 as f64;
+            return PixelPoint::new(f.m10 as f64 / n, f.m01 as f64 / n);
+        }
         let c = f64::from(cell_size_px);
         let n = self.m00 as f64;
         let offset = (c - 1.0) / 2.0;
         PixelPoint::new(c * self.m10 as f64 / n + offset, c * self.m01 as f64 / n + offset)
     }
 
-    /// Covariance of the blob's luma pixels, pixels^2 (module doc).
+    /// Covariance of the blob's luma pixels, pixels^2 (module doc), from
+    /// the sub-cell moments when there are some.
     pub fn covariance_px2(&self, cell_size_px: u32) -> Matrix2<f64> {
+        let f = &self.fine;
+        if f.is_some() {
+            let central = |a: u64, b: u64, ab: u64| central_moment(f.m00, a, b, ab);
+            let xy = central(f.m10, f.m01, f.m11);
+            return Matrix2::new(
+                central(f.m10, f.m10, f.m20),
+                xy,
+                xy,
+                central(f.m01, f.m01, f.m02),
+            );
+        }
         // Central moments from exact integers: n*m20 - m10^2 never cancels.
         let n = i128::from(self.m00);
         let central = |a: u64, b: u64, ab: u64| -> f64 {
@@ -147,8 +218,12 @@ impl Blob {
         Matrix2::new(xx, xy, xy, yy)
     }
 
-    /// Area in full-resolution pixels, from `m00`.
+    /// Area in full-resolution pixels, from the sub-cell weights when there
+    /// are some, else from `m00`.
     pub fn area_px2(&self, cell_size_px: u32) -> f64 {
+        if self.fine.is_some() {
+            return self.fine.m00 as f64 / PixelMoments::WEIGHT_ONE as f64;
+        }
         self.m00 as f64 * f64::from(cell_size_px).powi(2)
     }
 
@@ -220,7 +295,51 @@ impl Blob {
         if (cov as f64).powi(2) > var_i as f64 * var_j as f64 * (1.0 + 1e-9) {
             return not_covariance();
         }
+        self.check_fine(cell_size_px)
+    }
+
+    /// Checks the sub-cell moments: a centroid within a cell of the box
+    /// (fringe cells lie just outside it) and a covariance.
+    fn check_fine(&self, cell_size_px: u32) -> Result<(), String> {
+        let f = &self.fine;
+        if !f.is_some() {
+            return if *f == PixelMoments::default() {
+                Ok(())
+            } else {
+                Err("fine moments without fine.m00".into())
+            };
+        }
+        let (b, c) = (self.bbox, f64::from(cell_size_px));
+        let n = f.m00 as f64;
+        let (u, v) = (f.m10 as f64 / n, f.m01 as f64 / n);
+        let span = |lo: u32, hi: u32| (c * (f64::from(lo) - 1.0), c * (f64::from(hi) + 2.0));
+        let ((u_lo, u_hi), (v_lo, v_hi)) = (span(b.min_i, b.max_i), span(b.min_j, b.max_j));
+        if !(u_lo..=u_hi).contains(&u) || !(v_lo..=v_hi).contains(&v) {
+            return Err("fine centroid lies outside the bbox".into());
+        }
+        let central = |a: u64, b: u64, ab: u64| central_moment(f.m00, a, b, ab);
+        let (xx, xy, yy) = (
+            central(f.m10, f.m10, f.m20),
+            central(f.m10, f.m01, f.m11),
+            central(f.m01, f.m01, f.m02),
+        );
+        if !(xx >= 0.0 && yy >= 0.0 && xy * xy <= xx * yy * (1.0 + 1e-9) + 1e-9) {
+            return Err("fine second moments are not a covariance".into());
+        }
         Ok(())
+    }
+}
+
+/// The central moment (n*ab - a*b) / n^2 of raw moments; exact integers
+/// first, so nothing cancels (NaN where a product overflows i128).
+fn central_moment(n: u64, a: u64, b: u64, ab: u64) -> f64 {
+    let n = i128::from(n);
+    match i128::from(a).checked_mul(i128::from(b)) {
+        Some(product) => match n.checked_mul(i128::from(ab)) {
+            Some(nab) => (nab - product) as f64 / (n as f64 * n as f64),
+            None => f64::NAN,
+        },
+        None => f64::NAN,
     }
 }
 

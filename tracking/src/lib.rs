@@ -74,7 +74,7 @@ mod strip;
 pub mod synth;
 mod tracker;
 
-pub use blob::{Blob, BlobTable, CellBox};
+pub use blob::{Blob, BlobTable, CellBox, PixelMoments};
 pub use ceiling::CeilingCamera;
 pub use error::Error;
 pub use kalman::wrap_angle;

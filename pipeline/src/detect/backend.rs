@@ -144,6 +144,7 @@ impl Blob {
                 max_i: self.bbox.x_max,
                 max_j: self.bbox.y_max,
             },
+            fine: self.fine,
         })
     }
 }

@@ -7,8 +7,13 @@
 //! run have closed forms, so statistics cost per run, not per cell: the work
 //! beyond classification scales with the foreground, a few percent of a
 //! floor.
+//!
+//! Then each small blob is refined ([`subcell`]): its box and a margin of
+//! cells around it, from its own runs, the frame's class image and the
+//! luma plane; only cells near blobs are visited.
 
 use super::lut::ColourTable;
+use super::subcell::{self, CellRole};
 use super::Blob;
 use crate::frame::YuvFrame;
 use crate::video::yuv::ColourStandard;
@@ -26,11 +31,22 @@ struct Run {
 /// grown as needed, never per frame once warm.
 #[derive(Debug, Default)]
 pub struct CpuLabeller {
-    row_classes: Vec<u8>,
+    /// The frame's class image, row by row.
+    classes: Vec<u8>,
     runs: Vec<Run>,
     parent: Vec<u32>,
     blob_of_root: Vec<u32>,
+    /// Blob of each run, then (refining) runs ordered by blob.
+    blob_of_run: Vec<u32>,
+    runs_by_blob: Vec<u32>,
+    first_run_of_blob: Vec<u32>,
+    /// Membership of the blob being refined, over its box and a margin.
+    window: Vec<bool>,
 }
+
+/// Cells of margin around a blob's box in its refinement window: the
+/// contract looks at most this far out.
+const WINDOW_MARGIN: u32 = 4;
 
 impl CpuLabeller {
     /// A labeller with empty buffers.
@@ -45,13 +61,14 @@ impl CpuLabeller {
         self.runs.clear();
         self.parent.clear();
         let cell_width = frame.cell_width();
-        self.row_classes.resize(cell_width, 0);
+        self.classes.resize(cell_width * frame.cell_height(), 0);
 
         let mut previous_row = 0..0;
         for row in 0..frame.cell_height() {
-            classify_row(table, frame, row, &mut self.row_classes);
+            let classes = &mut self.classes[row * cell_width..][..cell_width];
+            classify_row(table, frame, row, classes);
             let current_start = self.runs.len();
-            push_runs(&self.row_classes, row as u32, &mut self.runs);
+            push_runs(classes, row as u32, &mut self.runs);
             for index in current_start..self.runs.len() {
                 self.parent.push(index as u32);
             }
@@ -59,6 +76,64 @@ impl CpuLabeller {
             previous_row = current_start..self.runs.len();
         }
         self.collect(blobs);
+        self.refine(frame, blobs);
+    }
+
+    /// Fills each refinable blob's sub-cell moments ([`subcell`]).
+    fn refine(&mut self, frame: &YuvFrame<'_>, blobs: &mut [Blob]) {
+        // Runs grouped by blob (a counting sort), so each blob's window
+        // is painted from its own runs.
+        self.first_run_of_blob.clear();
+        self.first_run_of_blob.resize(blobs.len() + 1, 0);
+        for &blob in &self.blob_of_run {
+            self.first_run_of_blob[blob as usize + 1] += 1;
+        }
+        for index in 0..blobs.len() {
+            self.first_run_of_blob[index + 1] += self.first_run_of_blob[index];
+        }
+        self.runs_by_blob.clear();
+        self.runs_by_blob.resize(self.runs.len(), 0);
+        let mut next = self.first_run_of_blob.clone();
+        for (run, &blob) in self.blob_of_run.iter().enumerate() {
+            self.runs_by_blob[next[blob as usize] as usize] = run as u32;
+            next[blob as usize] += 1;
+        }
+        let (cell_width, cell_height) = (frame.cell_width() as i64, frame.cell_height() as i64);
+        for (index, blob) in blobs.iter_mut().enumerate() {
+            if !subcell::refinable(blob) {
+                continue;
+            }
+            let b = blob.bbox;
+            let margin = i64::from(WINDOW_MARGIN);
+            let (x0, y0) = (i64::from(b.x_min) - margin, i64::from(b.y_min) - margin);
+            let width = (b.x_max - b.x_min + 1 + 2 * WINDOW_MARGIN) as i64;
+            let height = (b.y_max - b.y_min + 1 + 2 * WINDOW_MARGIN) as i64;
+            self.window.clear();
+            self.window.resize((width * height) as usize, false);
+            let runs =
+                self.first_run_of_blob[index] as usize..self.first_run_of_blob[index + 1] as usize;
+            for &run in &self.runs_by_blob[runs] {
+                let run = self.runs[run as usize];
+                let row = (i64::from(run.row) - y0) * width - x0;
+                for x in run.x_first..=run.x_last {
+                    self.window[(row + i64::from(x)) as usize] = true;
+                }
+            }
+            let (window, classes) = (&self.window, &self.classes);
+            let role = |x: i64, y: i64| {
+                if x < 0 || y < 0 || x >= cell_width || y >= cell_height {
+                    CellRole::Other
+                } else if window[((y - y0) * width + x - x0) as usize] {
+                    CellRole::Member
+                } else if classes[(y * cell_width + x) as usize] == 0 {
+                    CellRole::Zero
+                } else {
+                    CellRole::Other
+                }
+            };
+            let luma = |u: u32, v: u32| frame.y[v as usize * frame.y_stride + u as usize];
+            blob.fine = subcell::refine_blob(blob, role, luma);
+        }
     }
 
     /// Unions each run of the current row with the touching runs of the
@@ -92,6 +167,7 @@ impl CpuLabeller {
         const UNASSIGNED: u32 = u32::MAX;
         self.blob_of_root.clear();
         self.blob_of_root.resize(self.runs.len(), UNASSIGNED);
+        self.blob_of_run.clear();
         for index in 0..self.runs.len() {
             let root = find(&mut self.parent, index as u32) as usize;
             let run = self.runs[index];
@@ -100,6 +176,7 @@ impl CpuLabeller {
                 blobs.push(Blob::empty(run.class, run.x_first, run.row));
             }
             blobs[self.blob_of_root[root] as usize].add_run(run.x_first, run.x_last, run.row);
+            self.blob_of_run.push(self.blob_of_root[root]);
         }
     }
 }
@@ -376,7 +453,7 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
-    use crate::detect::oracle::{flood_fill_blobs, frame_from_classes, spiral};
+    use crate::detect::oracle::{flood_fill_frame, frame_from_classes, spiral};
     use crate::detect::CellBox;
 
     fn label_classes(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
@@ -385,6 +462,11 @@ mod tests {
         let mut blobs = Vec::new();
         CpuLabeller::new().label(&table, &frame.as_frame(), &mut blobs);
         blobs
+    }
+
+    fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
+        let frame = frame_from_classes(&ColourTable::default(), classes, width, height);
+        flood_fill_frame(&frame.as_frame(), classes, width, height)
     }
 
     fn assert_matches_flood_fill(classes: &[u8], width: usize, height: usize) {

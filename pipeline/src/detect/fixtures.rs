@@ -101,6 +101,130 @@ impl FloorScene {
     }
 }
 
+/// A strip of touching square tags on a black margin, for the sub-cell
+/// tests: where it lies in the image, pixels (markers.md: the centre of the
+/// top-left pixel is (0, 0)).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TagStrip {
+    /// Centre of the strip, pixels.
+    pub centre_px: (f64, f64),
+    /// Direction from the last tag to the first, radians from the image's
+    /// +u axis towards +v.
+    pub angle_rad: f64,
+    /// Tag side, pixels.
+    pub side_px: f64,
+    /// Black margin around the strip, pixels.
+    pub margin_px: f64,
+    /// The tags' colours, first (front) to last.
+    pub colours: Vec<Colour>,
+}
+
+impl TagStrip {
+    /// The true centre of tag `index`, pixels.
+    pub fn tag_centre_px(&self, index: usize) -> (f64, f64) {
+        let along = ((self.colours.len() as f64 - 1.0) / 2.0 - index as f64) * self.side_px;
+        let (sin, cos) = self.angle_rad.sin_cos();
+        (self.centre_px.0 + along * cos, self.centre_px.1 + along * sin)
+    }
+
+    /// What covers image point (u, v): a tag's colour, the margin (black)
+    /// or nothing.
+    fn at(&self, u: f64, v: f64) -> Option<Option<Colour>> {
+        let (sin, cos) = self.angle_rad.sin_cos();
+        let (du, dv) = (u - self.centre_px.0, v - self.centre_px.1);
+        // Along from the back towards the front, across to the side.
+        let (along, across) = (du * cos + dv * sin, -du * sin + dv * cos);
+        let half_length = self.colours.len() as f64 * self.side_px / 2.0;
+        let half_width = self.side_px / 2.0;
+        if along.abs() < half_length && across.abs() < half_width {
+            let from_front = ((half_length - along) / self.side_px) as usize;
+            return Some(Some(self.colours[from_front.min(self.colours.len() - 1)]));
+        }
+        let m = self.margin_px;
+        (along.abs() < half_length + m && across.abs() < half_width + m).then_some(None)
+    }
+}
+
+/// Renders `strips` on a grey floor, anti-aliased (8 x 8 samples per
+/// pixel, mixed in Y'CbCr as a camera's box filter mixes its R'G'B'), with
+/// Gaussian-like luma noise of `noise_sigma` levels; chroma is each 2 x 2
+/// block's mean, as 4:2:0 subsampling takes it.
+pub fn render_strips(
+    width: u32,
+    height: u32,
+    strips: &[TagStrip],
+    noise_sigma: f64,
+    seed: u64,
+) -> OwnedYuvFrame {
+    const SAMPLES: usize = 8;
+    let ycbcr = |rgb: [u8; 3]| rgb_to_ycbcr(rgb.map(f64::from));
+    let floor = ycbcr([120, 120, 120]);
+    let black = ycbcr([20, 20, 20]);
+    let (w, h) = (width as usize, height as usize);
+    let mut pixels = vec![floor; w * h];
+    for strip in strips {
+        let reach = strip.colours.len() as f64 * strip.side_px + 2.0 * strip.margin_px + 2.0;
+        let lo = |c: f64| (c - reach).floor().max(0.0) as usize;
+        let (u0, v0) = (lo(strip.centre_px.0), lo(strip.centre_px.1));
+        let (u1, v1) = (
+            ((strip.centre_px.0 + reach) as usize).min(w),
+            ((strip.centre_px.1 + reach) as usize).min(h),
+        );
+        for v in v0..v1 {
+            for u in u0..u1 {
+                let mut sum = [0.0; 3];
+                let mut covered = 0;
+                for sv in 0..SAMPLES {
+                    for su in 0..SAMPLES {
+                        let offset = |s: usize| (s as f64 + 0.5) / SAMPLES as f64 - 0.5;
+                        let here = strip.at(u as f64 + offset(su), v as f64 + offset(sv));
+                        let colour = match here {
+                            Some(Some(colour)) => ycbcr(colour.print_srgb()),
+                            Some(None) => black,
+                            None => continue,
+                        };
+                        covered += 1;
+                        for k in 0..3 {
+                            sum[k] += colour[k];
+                        }
+                    }
+                }
+                let total = (SAMPLES * SAMPLES) as f64;
+                let rest = (total - covered as f64) / total;
+                let pixel = &mut pixels[v * w + u];
+                for k in 0..3 {
+                    pixel[k] = sum[k] / total + rest * pixel[k];
+                }
+            }
+        }
+    }
+    let mut random = XorShift(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut frame = OwnedYuvFrame::filled(width, height, [0, 128, 128]);
+    for (out, pixel) in frame.y.iter_mut().zip(&pixels) {
+        // Sum of four uniforms: variance 4/12 per unit of spread.
+        let noise =
+            (0..4).map(|_| random.below(1 << 20) as f64 / (1 << 20) as f64 - 0.5).sum::<f64>()
+                * noise_sigma
+                * 3f64.sqrt();
+        *out = (pixel[0] + noise).round().clamp(0.0, 255.0) as u8;
+    }
+    let cell_width = w / 2;
+    for cy in 0..h / 2 {
+        for cx in 0..cell_width {
+            let mean = |k: usize| {
+                [(0, 0), (1, 0), (0, 1), (1, 1)]
+                    .iter()
+                    .map(|(dx, dy)| pixels[(2 * cy + dy) * w + 2 * cx + dx][k])
+                    .sum::<f64>()
+                    / 4.0
+            };
+            frame.u[cy * cell_width + cx] = mean(1).round().clamp(0.0, 255.0) as u8;
+            frame.v[cy * cell_width + cx] = mean(2).round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    frame
+}
+
 /// Marsaglia's xorshift64: deterministic noise without a dependency.
 struct XorShift(u64);
 

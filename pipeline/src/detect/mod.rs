@@ -7,7 +7,8 @@
 //! - blobs are the 8-connected components of equal non-zero class;
 //! - each blob carries its class, exact integer raw moments over cell
 //!   coordinates (cell (i, j) at column i, row j; its centre is luma pixel
-//!   (2i + 0.5, 2j + 0.5)) and its inclusive cell bounding box;
+//!   (2i + 0.5, 2j + 0.5)), its inclusive cell bounding box and its
+//!   sub-cell moments over luma pixels ([`subcell`]);
 //! - this raw table (class as a number, GPU record layout) is converted to
 //!   the tracker's [`nadir_tracking::Blob`] at the stage boundary
 //!   ([`backend::to_blob_table`]);
@@ -26,6 +27,7 @@ pub mod gpu;
 pub mod lut;
 #[cfg(any(test, feature = "testkit"))]
 pub mod oracle;
+pub mod subcell;
 
 #[cfg(feature = "gpu")]
 pub use backend::GpuBackend;
@@ -65,6 +67,9 @@ pub struct Blob {
     pub m02: u64,
     /// Bounding box.
     pub bbox: CellBox,
+    /// Sub-cell moments over luma pixels ([`subcell`]); all zero when the
+    /// blob was not refined.
+    pub fine: nadir_tracking::PixelMoments,
 }
 
 impl Blob {
@@ -79,6 +84,7 @@ impl Blob {
             m11: 0,
             m02: 0,
             bbox: CellBox { x_min: x, y_min: row, x_max: x, y_max: row },
+            fine: Default::default(),
         }
     }
 }

@@ -4,14 +4,52 @@
 use std::collections::VecDeque;
 
 use super::lut::{table_index, ColourTable, TABLE_LEN};
+use super::subcell::{self, CellRole};
 use super::Blob;
-use crate::frame::OwnedYuvFrame;
+use crate::frame::{OwnedYuvFrame, YuvFrame};
 
 /// Connected components of a class image (`width * height` cells, 0 =
 /// background) by breadth-first flood fill, 8-connected, with the same
-/// statistics as the backends; raster order of first cells.
+/// cell statistics as the backends (no sub-cell moments: see
+/// [`flood_fill_frame`]); raster order of first cells.
 pub fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
+    flood_fill_labels(classes, width, height).0
+}
+
+/// [`flood_fill_blobs`] with each blob's sub-cell moments from `frame`'s
+/// luma (its cell grid `width` x `height`, classes `classes`), through a
+/// whole-frame label image: what the backends compute.
+pub fn flood_fill_frame(
+    frame: &YuvFrame<'_>,
+    classes: &[u8],
+    width: usize,
+    height: usize,
+) -> Vec<Blob> {
+    let (mut blobs, labels) = flood_fill_labels(classes, width, height);
+    for (index, blob) in blobs.iter_mut().enumerate() {
+        let role = |x: i64, y: i64| {
+            if x < 0 || y < 0 || x >= width as i64 || y >= height as i64 {
+                return CellRole::Other;
+            }
+            let cell = y as usize * width + x as usize;
+            if labels[cell] == index as u32 {
+                CellRole::Member
+            } else if classes[cell] == 0 {
+                CellRole::Zero
+            } else {
+                CellRole::Other
+            }
+        };
+        let luma = |u: u32, v: u32| frame.y[v as usize * frame.y_stride + u as usize];
+        blob.fine = subcell::refine_blob(blob, role, luma);
+    }
+    blobs
+}
+
+/// The blobs and each cell's blob index (`u32::MAX` for class 0).
+fn flood_fill_labels(classes: &[u8], width: usize, height: usize) -> (Vec<Blob>, Vec<u32>) {
     assert_eq!(classes.len(), width * height, "class image size");
+    let mut labels = vec![u32::MAX; classes.len()];
     let mut seen = vec![false; classes.len()];
     let mut blobs = Vec::new();
     let mut queue = VecDeque::new();
@@ -25,6 +63,7 @@ pub fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob
         seen[start] = true;
         queue.push_back(start);
         while let Some(cell) = queue.pop_front() {
+            labels[cell] = blobs.len() as u32;
             let (x, y) = ((cell % width) as u64, (cell / width) as u64);
             blob.m00 += 1;
             blob.m10 += x;
@@ -52,7 +91,7 @@ pub fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob
         }
         blobs.push(blob);
     }
-    blobs
+    (blobs, labels)
 }
 
 /// A (Y, U, V) sample that `table` classifies as `class`, for each class

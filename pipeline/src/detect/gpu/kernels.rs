@@ -1,4 +1,4 @@
-//! The four detection kernels, one struct each owning its pipeline and
+//! The six detection kernels, one struct each owning its pipeline and
 //! bind group layout, built once per device.
 
 use std::borrow::Cow;
@@ -20,6 +20,8 @@ pub(crate) const ROOTS_WGSL: &str = concat!(
 );
 /// Kernel 4: moments and bounding boxes.
 pub(crate) const ACCUMULATE_WGSL: &str = include_str!("../../../../shaders/detect_accumulate.wgsl");
+/// Kernels 5 and 6: sub-cell levels and edge weights.
+pub(crate) const SUBCELL_WGSL: &str = include_str!("../../../../shaders/detect_subcell.wgsl");
 
 /// The compiled source of a kernel: the shared declarations, then its own.
 pub(crate) fn kernel_source(kernel: &str) -> String {
@@ -222,18 +224,38 @@ impl AccumulateKernel {
     }
 }
 
-/// All four kernels, and their bind groups for one set of buffers.
+/// Kernels 5 (`levels`) and 6 (`fringe`): the sub-cell pass, bound as
+/// kernel 4 is.
+#[derive(Debug)]
+pub(crate) struct SubcellKernel(Compiled);
+
+impl SubcellKernel {
+    pub fn new(device: &wgpu::Device, entry_point: &'static str) -> Self {
+        let bindings = [Read, Read, Read, Read, Read, Read, ReadWrite];
+        Self(Compiled::new(device, entry_point, SUBCELL_WGSL, entry_point, &bindings))
+    }
+
+    pub fn bind_group(&self, device: &wgpu::Device, b: &KernelBuffers<'_>) -> wgpu::BindGroup {
+        let buffers =
+            [b.cameras, b.planes, b.runs, b.parent, b.chunk_runs, b.blob_of_slot, b.blobs];
+        self.0.bind_group(device, &buffers)
+    }
+}
+
+/// All six kernels, and their bind groups for one set of buffers.
 #[derive(Debug)]
 pub(crate) struct Kernels {
     classify_runs: ClassifyRunsKernel,
     merge_runs: MergeRunsKernel,
     roots: RootsKernel,
     accumulate: AccumulateKernel,
+    levels: SubcellKernel,
+    fringe: SubcellKernel,
 }
 
-/// Bind groups of the four kernels over one set of buffers.
+/// Bind groups of the six kernels over one set of buffers.
 #[derive(Debug)]
-pub(crate) struct KernelBindGroups([wgpu::BindGroup; 4]);
+pub(crate) struct KernelBindGroups([wgpu::BindGroup; 6]);
 
 impl Kernels {
     pub fn new(device: &wgpu::Device) -> Self {
@@ -242,6 +264,8 @@ impl Kernels {
             merge_runs: MergeRunsKernel::new(device),
             roots: RootsKernel::new(device),
             accumulate: AccumulateKernel::new(device),
+            levels: SubcellKernel::new(device, "levels"),
+            fringe: SubcellKernel::new(device, "fringe"),
         }
     }
 
@@ -255,21 +279,25 @@ impl Kernels {
             self.merge_runs.bind_group(device, buffers),
             self.roots.bind_group(device, buffers),
             self.accumulate.bind_group(device, buffers),
+            self.levels.bind_group(device, buffers),
+            self.fringe.bind_group(device, buffers),
         ])
     }
 
-    /// Records the four dispatches, `(x, y)` workgroups of chunks each.
+    /// Records the six dispatches, `(x, y)` workgroups of chunks each.
     pub fn encode(
         &self,
         pass: &mut wgpu::ComputePass<'_>,
         groups: &KernelBindGroups,
         (x, y): (u32, u32),
     ) {
-        let [classify, merge, roots, accumulate] = &groups.0;
+        let [classify, merge, roots, accumulate, levels, fringe] = &groups.0;
         self.classify_runs.0.dispatch(pass, classify, x, y);
         self.merge_runs.0.dispatch(pass, merge, x, y);
         self.roots.0.dispatch(pass, roots, x, y);
         self.accumulate.0.dispatch(pass, accumulate, x, y);
+        self.levels.0.dispatch(pass, levels, x, y);
+        self.fringe.0.dispatch(pass, fringe, x, y);
     }
 }
 
@@ -277,7 +305,7 @@ impl Kernels {
 mod tests {
     use super::*;
     use crate::detect::gpu::layout::{
-        CELLS_PER_CHUNK, CHUNKS_PER_WORKGROUP, ENTRY_VEC4S, RECORD_WORDS,
+        self, CELLS_PER_CHUNK, CHUNKS_PER_WORKGROUP, ENTRY_VEC4S, RECORD_WORDS,
     };
     use crate::detect::lut;
 
@@ -314,6 +342,8 @@ mod tests {
             ("merge_runs", MERGE_RUNS_WGSL, "merge_runs"),
             ("roots", ROOTS_WGSL, "roots"),
             ("accumulate", ACCUMULATE_WGSL, "accumulate"),
+            ("levels", SUBCELL_WGSL, "levels"),
+            ("fringe", SUBCELL_WGSL, "fringe"),
         ] {
             let module = parse_and_validate(name, kernel);
             let entry_point = module.entry_points.iter().find(|e| e.name == entry).expect(name);
@@ -331,6 +361,21 @@ mod tests {
         assert_eq!(u32_constant(&module, "TABLE_UV_SHIFT"), 8 - lut::UV_BITS);
         assert_eq!(u32_constant(&module, "TABLE_UV_BITS"), lut::UV_BITS);
         assert_eq!(u32_constant(&module, "CELLS_PER_CHUNK"), CELLS_PER_CHUNK as u32);
+        let module = parse_and_validate("subcell", SUBCELL_WGSL);
+        use crate::detect::subcell;
+        assert_eq!(u32_constant(&module, "MAX_REFINED_CELLS"), subcell::MAX_REFINED_CELLS);
+        assert_eq!(u32_constant(&module, "RECORD_LEVELS"), layout::RECORD_LEVELS as u32);
+        assert_eq!(u32_constant(&module, "RECORD_FINE"), layout::RECORD_FINE as u32);
+        let i32_constant = |name: &str| {
+            let (_, constant) =
+                module.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name)).expect(name);
+            match module.global_expressions[constant.init] {
+                naga::Expression::Literal(naga::Literal::I32(value)) => value,
+                ref other => panic!("{name} is {other:?}"),
+            }
+        };
+        assert_eq!(i32_constant("MIN_CONTRAST"), subcell::MIN_CONTRAST);
+        assert_eq!(i32_constant("WEIGHT_ONE"), subcell::WEIGHT_ONE as i32);
     }
 
     /// Size and member names of a struct of a module.

@@ -4,7 +4,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::detect::{lut, Blob, CellBox};
+use crate::detect::{lut, subcell, Blob, CellBox};
 use crate::error::Error;
 use crate::frame::YuvFrame;
 
@@ -28,7 +28,18 @@ const ENTRY_BYTES: usize = ENTRY_VEC4S * CHUNK_BYTES;
 /// Bytes before the first chunk: the chunk count, padded to a `vec4`.
 const HEADER_BYTES: usize = 16;
 /// u32 words per blob record; `RECORD_WORDS` in detect_common.wgsl.
-pub(crate) const RECORD_WORDS: usize = 18;
+pub(crate) const RECORD_WORDS: usize = 34;
+/// First word of a record's sub-cell level sums (fg sum, fg count, bg sum,
+/// bg count); `RECORD_LEVELS`.
+pub(crate) const RECORD_LEVELS: usize = 18;
+/// First word of a record's sub-cell corrections, six (low, high) pairs;
+/// `RECORD_FINE`.
+pub(crate) const RECORD_FINE: usize = 22;
+/// Chunk rows and chunk columns around a chunk that may be coloured that
+/// are uploaded too: the sub-cell kernels read the luma of a blob's margin
+/// cells, up to two cells from it.
+const MARGIN_CHUNK_ROWS: usize = 2;
+const MARGIN_CHUNK_COLUMNS: usize = 1;
 /// Bytes per blob record.
 pub(crate) const RECORD_BYTES: u64 = RECORD_WORDS as u64 * 4;
 /// Largest cell width or height: runs pack cell columns into 16 bits, and
@@ -196,8 +207,10 @@ impl FrameSetLayout {
 
     /// Lists in `selected` (ascending frame-set chunk indices) the chunks
     /// whose chroma may colour a cell under their camera's table (`tables`:
-    /// per frame, its table's slot and grey box), the only ones uploaded
-    /// and run: the others are floor, class 0 throughout.
+    /// per frame, its table's slot and grey box) and the chunks within
+    /// two rows and one column of those (the margins the sub-cell kernels
+    /// read), the only ones uploaded and run: the others are floor, class
+    /// 0 throughout, and no blob's margin.
     pub fn select_chunks(
         &mut self,
         frames: &[YuvFrame<'_>],
@@ -206,16 +219,37 @@ impl FrameSetLayout {
     ) {
         selected.clear();
         self.table_slots = tables.iter().map(|&(slot, _)| slot).collect();
+        let mut may = Vec::new();
+        let mut near = Vec::new();
         for ((camera, frame), (_, params)) in self.cameras.iter().zip(frames).zip(tables) {
             let width = camera.cell_width as usize;
-            for row in 0..camera.cell_height as usize {
+            let (columns, rows) = (camera.chunks_per_row as usize, camera.cell_height as usize);
+            may.clear();
+            for row in 0..rows {
                 let u = &frame.u[row * frame.uv_stride..][..width];
                 let v = &frame.v[row * frame.uv_stride..][..width];
-                let first = camera.chunk_offset + row as u32 * camera.chunks_per_row;
                 let chunks = u.chunks(CELLS_PER_CHUNK).zip(v.chunks(CELLS_PER_CHUNK));
-                for (chunk, (u, v)) in chunks.enumerate() {
-                    if params.may_colour(u, v) {
-                        selected.push(first + chunk as u32);
+                may.extend(chunks.map(|(u, v)| params.may_colour(u, v)));
+            }
+            // Dilated: along each row by MARGIN_CHUNK_COLUMNS, then down
+            // the columns by MARGIN_CHUNK_ROWS.
+            near.clear();
+            near.resize(may.len(), false);
+            for row in 0..rows {
+                for column in 0..columns {
+                    let lo = column.saturating_sub(MARGIN_CHUNK_COLUMNS);
+                    let hi = (column + MARGIN_CHUNK_COLUMNS).min(columns - 1);
+                    near[row * columns + column] =
+                        may[row * columns + lo..=row * columns + hi].contains(&true);
+                }
+            }
+            for row in 0..rows {
+                let lo = row.saturating_sub(MARGIN_CHUNK_ROWS);
+                let hi = (row + MARGIN_CHUNK_ROWS).min(rows - 1);
+                let first = camera.chunk_offset + (row * columns) as u32;
+                for column in 0..columns {
+                    if (lo..=hi).any(|r| near[r * columns + column]) {
+                        selected.push(first + column as u32);
                     }
                 }
             }
@@ -279,9 +313,9 @@ impl FrameSetLayout {
             let camera = self.camera_of_slot(first_slot).ok_or_else(|| {
                 format!("blob record names run slot {first_slot}, past every camera")
             })?;
-            let moment =
-                |index: usize| record[6 + 2 * index] as u64 | (record[7 + 2 * index] as u64) << 32;
-            let blob = Blob {
+            let pair = |word: usize| record[word] as u64 | (record[word + 1] as u64) << 32;
+            let moment = |index: usize| pair(6 + 2 * index);
+            let mut blob = Blob {
                 class: u8::try_from(record[1]).map_err(|_| format!("blob class {}", record[1]))?,
                 m00: moment(0),
                 m10: moment(1),
@@ -295,7 +329,26 @@ impl FrameSetLayout {
                     y_min: record[4],
                     y_max: record[5],
                 },
+                fine: Default::default(),
             };
+            let sums = subcell::LevelSums {
+                fg_sum: record[RECORD_LEVELS],
+                fg_count: record[RECORD_LEVELS + 1],
+                bg_sum: record[RECORD_LEVELS + 2],
+                bg_count: record[RECORD_LEVELS + 3],
+            };
+            if subcell::refinable(&blob) && sums.levels().is_some() {
+                let fine = |index: usize| pair(RECORD_FINE + 2 * index);
+                let correction = nadir_tracking::PixelMoments {
+                    m00: fine(0),
+                    m10: fine(1),
+                    m01: fine(2),
+                    m20: fine(3),
+                    m11: fine(4),
+                    m02: fine(5),
+                };
+                blob.fine = subcell::add_moments(subcell::full_cell_moments(&blob), correction);
+            }
             keyed[camera].push((first_slot, blob));
         }
         Ok(keyed
@@ -415,8 +468,17 @@ mod tests {
         frame.u[17] = 200;
         frame.v[40 + 39] = 20;
         let (layout, chunks) = selected(&[frame.as_frame()]);
-        assert_eq!(chunks, [1, 5]);
-        assert_eq!(layout.entries, 2);
+        // Both rows of 3 chunks lie within the margin of those two.
+        assert_eq!(chunks, [0, 1, 2, 3, 4, 5]);
+        assert_eq!(layout.entries, 6);
+        // On a taller and wider frame: two rows and one chunk around.
+        let mut larger = OwnedYuvFrame::filled(2 * 80, 2 * 8, grey);
+        larger.u[3 * 80 + 17] = 200;
+        let (_, chunks) = selected(&[larger.as_frame()]);
+        let rows_and_columns: Vec<_> = chunks.iter().map(|&c| (c / 5, c % 5)).collect();
+        let want: Vec<_> =
+            (1..=5).flat_map(|row| (0..=2).map(move |column| (row, column))).collect();
+        assert_eq!(rows_and_columns, want);
         // A table without a grey box uploads everything.
         let mut classes = vec![0u8; lut::TABLE_LEN];
         classes[lut::table_index(100, 128, 128)] = 1;
@@ -506,6 +568,9 @@ mod tests {
             for value in [m00, 1 << 40, 3, 4, 5, 6] {
                 words.extend([value as u32, (value >> 32) as u32]);
             }
+            // No levels measured: no sub-cell moments, whatever the rest says.
+            words.extend([0, 0, 0, 0]);
+            words.extend([7; 12]);
             words
         };
         // Camera 0 owns slots 0..8, camera 1 slots 8..12.
@@ -514,6 +579,7 @@ mod tests {
         assert_eq!(tables[0].iter().map(|b| b.class).collect::<Vec<_>>(), [3, 1]);
         assert_eq!(tables[1][0].m00, 1);
         assert_eq!(tables[1][0].m10, 1 << 40);
+        assert!(!tables[1][0].fine.is_some());
         assert_eq!(tables[0][0].bbox, CellBox { x_min: 1, x_max: 2, y_min: 0, y_max: 1 });
         assert!(layout.blobs_from_records(&record(12, 1, 1)).is_err());
     }
