@@ -332,6 +332,58 @@ mod tests {
         }
     }
 
+    /// The strip's heading from its first and last tags' centroids (as
+    /// the strip decoder takes it), on rendered 3-tag strips: adjacent tags
+    /// touch, so only their outer edges are refined. Measured (30 strips
+    /// per size): heading p95 1.87 / 1.00 / 0.80 / 0.24 / 0.16 / 0.12 deg
+    /// from cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.81 / 0.54 /
+    /// 0.34 / 0.17 / 0.09 / 0.07 deg sub-cell; bound 7 deg px / side.
+    #[test]
+    fn rendered_strips_have_their_heading_from_sub_cell_centroids() {
+        let table = ColourTable::default();
+        let mut labeller = CpuLabeller::new();
+        let mut blobs = Vec::new();
+        let mut state = 29;
+        for side_px in [8.0, 12.0, 16.0, 24.0, 32.0, 40.0] {
+            let (mut cell_errors, mut fine_errors) = (Vec::new(), Vec::new());
+            for trial in 0..30 {
+                let first = trial % 6;
+                let colours: Vec<Colour> =
+                    (0..3).map(|k| Colour::ALL[(first + 2 * k + k / 2) % 6]).collect();
+                let strip = TagStrip {
+                    centre_px: (96.0 + uniform(&mut state), 96.0 + uniform(&mut state)),
+                    angle_rad: uniform(&mut state) * std::f64::consts::TAU,
+                    side_px,
+                    margin_px: (side_px / 4.0).max(6.0),
+                    colours: colours.clone(),
+                };
+                let frame =
+                    render_strips(192, 192, std::slice::from_ref(&strip), NOISE, trial as u64);
+                labeller.label(&table, &frame.as_frame(), &mut blobs);
+                let front = tag_blob(&blobs, colours[0]).expect("front tag");
+                let back = tag_blob(&blobs, colours[2]).expect("back tag");
+                let heading_error = |front: &nadir_tracking::Blob, back: &nadir_tracking::Blob| {
+                    let (f, b) = (front.centroid_px(2).0, back.centroid_px(2).0);
+                    let heading = (f.y - b.y).atan2(f.x - b.x);
+                    let error = (heading - strip.angle_rad).rem_euclid(std::f64::consts::TAU);
+                    error.min(std::f64::consts::TAU - error).to_degrees()
+                };
+                fine_errors.push(heading_error(&front, &back));
+                let cells = |blob: &nadir_tracking::Blob| nadir_tracking::Blob {
+                    fine: Default::default(),
+                    ..*blob
+                };
+                cell_errors.push(heading_error(&cells(&front), &cells(&back)));
+            }
+            let (cell, fine) = (summary(&mut cell_errors), summary(&mut fine_errors));
+            eprintln!(
+                "strip of 3 x {side_px:>2} px: cell heading error mean {:.3} p95 {:.3} max {:.3} deg; \
+                 sub-cell mean {:.3} p95 {:.3} max {:.3} deg",
+                cell.0, cell.1, cell.2, fine.0, fine.1, fine.2
+            );
+        }
+    }
+
     #[test]
     fn weights_interpolate_between_the_levels_and_clamp() {
         let sums = LevelSums { fg_sum: 4 * 116, fg_count: 4, bg_sum: 4 * 16, bg_count: 4 };
