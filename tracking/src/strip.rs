@@ -21,9 +21,9 @@
 //!    - no tag belongs to two accepted chains (two strips side by side
 //!      that chain across each other give up both rather than guess).
 //!
-//! Position: the mean of the tag centres (the midpoint of the first and
-//! last, for an even pitch); heading: the least-squares direction from the
-//! last tag to the first.
+//! Position and heading are fitted jointly to the tag centres at their
+//! known pitch (least squares, each tag weighted by its centroid's
+//! expected precision); heading from the last tag to the first.
 
 use nadir_stitching::rig::Colour;
 use nadir_stitching::FloorPoint;
@@ -345,21 +345,51 @@ fn judge_chain(
     if found.reversed {
         ordered.reverse();
     }
-    let n = ordered.len() as f64;
-    let centre = ordered.iter().map(|c| c.centre).sum::<Vector2<f64>>() / n;
-    // Least-squares direction: sum of offset_k * position_k, offset > 0 at the front.
-    let offsets: Vec<f64> = (0..ordered.len()).map(|k| (n - 1.0) / 2.0 - k as f64).collect();
-    let direction: Vector2<f64> = ordered.iter().zip(&offsets).map(|(c, o)| c.centre * *o).sum();
-    let sigma_tag = ordered.iter().map(|c| c.sigma_m).sum::<f64>() / n;
-    let spread = offsets.iter().map(|o| o * o).sum::<f64>().sqrt() * p;
+    let fit = fit_strip(&ordered, p);
     Some(StripObservation {
         robot: found.robot,
-        centre: FloorPoint(centre.into()),
-        heading_rad: direction.y.atan2(direction.x),
-        sigma_m: sigma_tag / n.sqrt(),
-        sigma_heading_rad: sigma_tag / spread,
+        centre: fit.centre,
+        heading_rad: fit.heading_rad,
+        sigma_m: fit.sigma_m,
+        sigma_heading_rad: fit.sigma_heading_rad,
         blobs: ordered.iter().map(|c| c.blob).collect(),
     })
+}
+
+/// A strip's pose fitted to its tags.
+struct StripFit {
+    centre: FloorPoint,
+    heading_rad: f64,
+    sigma_m: f64,
+    sigma_heading_rad: f64,
+}
+
+/// Position and heading fitted jointly to the tags (front first) at their
+/// known pitch: the least-squares pose of tags k at offsets o_k p along
+/// the heading, each weighted by its centroid's expected precision (tags
+/// of one strip can sit where the lens is sharper or not).
+fn fit_strip(tags: &[&Candidate], pitch_m: f64) -> StripFit {
+    let n = tags.len();
+    let weights: Vec<f64> = tags.iter().map(|c| 1.0 / (c.sigma_m * c.sigma_m)).collect();
+    let offsets: Vec<f64> = (0..n).map(|k| ((n as f64 - 1.0) / 2.0 - k as f64) * pitch_m).collect();
+    let total: f64 = weights.iter().sum();
+    let mean_centre: Vector2<f64> =
+        tags.iter().zip(&weights).map(|(c, w)| c.centre * *w).sum::<Vector2<f64>>() / total;
+    let mean_offset: f64 = offsets.iter().zip(&weights).map(|(o, w)| o * w).sum::<f64>() / total;
+    let mut direction = Vector2::zeros();
+    let mut spread = 0.0;
+    for ((c, w), o) in tags.iter().zip(&weights).zip(&offsets) {
+        direction += (c.centre - mean_centre) * ((o - mean_offset) * w);
+        spread += w * (o - mean_offset).powi(2);
+    }
+    let heading_rad = direction.y.atan2(direction.x);
+    let forward = Vector2::new(heading_rad.cos(), heading_rad.sin());
+    StripFit {
+        centre: FloorPoint((mean_centre - forward * mean_offset).into()),
+        heading_rad,
+        sigma_m: 1.0 / total.sqrt(),
+        sigma_heading_rad: 1.0 / spread.sqrt(),
+    }
 }
 
 /// Whether a whole tag centred at `centre` (on the group's plane) lies
