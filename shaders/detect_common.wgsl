@@ -71,7 +71,8 @@ const RUN_X_MASK: u32 = 0xFFFFu;
 // A blob record, RECORD_WORDS u32 words (layout.rs reads them back):
 // first slot, class, x_min, x_max, y_min, y_max, then m00, m10, m01, m20,
 // m11, m02 as (low, high) word pairs; then the sub-cell level sums (fg
-// sum, fg count, bg sum, bg count) and the six sub-cell corrections as
+// sum, fg count, darkest and brightest margin sample: subcell.rs,
+// LevelSums) and the six sub-cell corrections as
 // (low, high) pairs (detect_subcell.wgsl).
 const RECORD_WORDS: u32 = 34u;
 const RECORD_FIRST_SLOT: u32 = 0u;

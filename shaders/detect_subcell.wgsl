@@ -25,8 +25,9 @@ const WINDOW_CELLS: u32 = 100u;
 // Window labels: 0 = class 0, OUTSIDE = outside the grid, else blob + 1.
 const OUTSIDE: u32 = 0xFFFFFFFFu;
 
-// subcell.rs: MAX_REFINED_CELLS, MIN_CONTRAST, WEIGHT_ONE.
+// subcell.rs: MAX_REFINED_CELLS, MIN_CONTRAST, WEIGHT_ONE, DARKEST_BASE.
 const MAX_REFINED_CELLS: u32 = 256u;
+const DARKEST_BASE: u32 = 1021u;
 const MIN_CONTRAST: i32 = 16;
 const WEIGHT_ONE: i32 = 64;
 
@@ -117,16 +118,21 @@ fn levels(
         let dx = i32(cell);
         let label = at(&window, dx, 0);
         if label == 0u {
-            // A margin sample for the blob two cells away along an axis,
-            // across a class-0 cell.
+            // A margin sample for each blob one cell away along an axis,
+            // or two across a class-0 cell (subcell.rs: the extremes, so
+            // a sample counted twice does no harm).
             let axes = array<vec2<i32>, 4>(vec2(1, 0), vec2(-1, 0), vec2(0, 1), vec2(0, -1));
+            let sum = sum4(base, cell);
             for (var a = 0u; a < 4u; a += 1u) {
                 let d = axes[a];
-                let blob = at(&window, dx - 2 * d.x, -2 * d.y);
-                if at(&window, dx - d.x, -d.y) == 0u && valid_record(blob) {
+                var blob = at(&window, dx - d.x, -d.y);
+                if blob == 0u {
+                    blob = at(&window, dx - 2 * d.x, -2 * d.y);
+                }
+                if valid_record(blob) {
                     let record = (blob - 1u) * RECORD_WORDS;
-                    atomicAdd(&blobs[record + RECORD_LEVELS + 2u], sum4(base, cell));
-                    atomicAdd(&blobs[record + RECORD_LEVELS + 3u], 4u);
+                    atomicMax(&blobs[record + RECORD_LEVELS + 2u], DARKEST_BASE - sum);
+                    atomicMax(&blobs[record + RECORD_LEVELS + 3u], sum + 1u);
                 }
             }
         } else if valid_record(label) {
@@ -149,13 +155,16 @@ fn levels_of(record: u32) -> vec2<i32> {
     let height = atomicLoad(&blobs[record + RECORD_Y_MAX]) - atomicLoad(&blobs[record + RECORD_Y_MIN]);
     let fg_sum = atomicLoad(&blobs[record + RECORD_LEVELS]);
     let fg_count = atomicLoad(&blobs[record + RECORD_LEVELS + 1u]);
-    let bg_sum = atomicLoad(&blobs[record + RECORD_LEVELS + 2u]);
-    let bg_count = atomicLoad(&blobs[record + RECORD_LEVELS + 3u]);
-    if width >= MAX_REFINED_CELLS || height >= MAX_REFINED_CELLS || fg_count == 0u || bg_count == 0u {
+    let darkest = atomicLoad(&blobs[record + RECORD_LEVELS + 2u]);
+    let brightest = atomicLoad(&blobs[record + RECORD_LEVELS + 3u]);
+    if width >= MAX_REFINED_CELLS || height >= MAX_REFINED_CELLS || fg_count == 0u || darkest == 0u
+        || brightest == 0u {
         return vec2<i32>(0, 0);
     }
     let fg4 = i32((fg_sum * 4u + fg_count / 2u) / fg_count);
-    let bg4 = i32((bg_sum * 4u + bg_count / 2u) / bg_count);
+    let dark4 = i32(DARKEST_BASE - darkest);
+    let bright4 = i32(brightest) - 1;
+    let bg4 = select(bright4, dark4, abs(fg4 - dark4) >= abs(fg4 - bright4));
     let contrast4 = fg4 - bg4;
     if abs(contrast4) < 4 * MIN_CONTRAST {
         return vec2<i32>(0, 0);
@@ -165,16 +174,23 @@ fn levels_of(record: u32) -> vec2<i32> {
 
 // subcell.rs: Levels::weight.
 fn weight(levels: vec2<i32>, y: u32) -> i32 {
-    var num = WEIGHT_ONE * (4 * i32(y) - levels.x);
+    var num = 4 * i32(y) - levels.x;
     var den = levels.y;
     if den < 0 {
         num = -num;
         den = -den;
     }
+    let beyond = num - den - den / 8;
+    if beyond > 0 {
+        return max(0, WEIGHT_ONE - 256 * beyond / den);
+    }
+    // The ramp starts a sixteenth of the contrast above the darkest sample.
+    num -= den / 16;
+    den -= den / 16;
     if num <= 0 {
         return 0;
     }
-    return min(WEIGHT_ONE, (2 * num + den) / (2 * den));
+    return min(WEIGHT_ONE, (2 * WEIGHT_ONE * num + den) / (2 * den));
 }
 
 // a * b as (low, high) words.
@@ -218,13 +234,31 @@ fn atomic_add_64(word: u32, value: vec2<u32>) {
 }
 
 // Per-pixel corrections of one cell for one blob: `offset` is -64 for a
-// member cell (its pixels are already counted at 64), 0 for a margin cell.
-fn add_cell(base: u32, chunk: Chunk, cell: u32, record: u32, levels: vec2<i32>, offset: i32) {
+// member cell (its pixels are already counted at 64), 0 for a margin cell,
+// whose pixels count only where they touch the blob (`label`): the cell
+// beside the pixel across the cell's side or corner is a member.
+fn add_cell(
+    window: ptr<function, array<u32, WINDOW_CELLS>>,
+    base: u32,
+    chunk: Chunk,
+    cell: u32,
+    label: u32,
+    levels: vec2<i32>,
+    offset: i32,
+) {
+    let record = (label - 1u) * RECORD_WORDS;
     var sums = array<vec2<u32>, 6>();
     var any = false;
     for (var p = 0u; p < 4u; p += 1u) {
         let du = p & 1u;
         let dv = p >> 1u;
+        let sx = i32(cell) + 2 * i32(du) - 1;
+        let sy = 2 * i32(dv) - 1;
+        let touches = at(window, sx, 0) == label || at(window, i32(cell), sy) == label
+            || at(window, sx, sy) == label;
+        if offset == 0 && !touches {
+            continue;
+        }
         let u = 2u * (chunk.first_cell + cell) + du;
         let v = 2u * chunk.row + dv;
         let w = weight(levels, luma_of(base, cell, du, dv)) + offset;
@@ -275,7 +309,7 @@ fn fringe(
                     let record = (blob - 1u) * RECORD_WORDS;
                     let levels = levels_of(record);
                     if levels.y != 0 {
-                        add_cell(base, chunk, cell, record, levels, 0);
+                        add_cell(&window, base, chunk, cell, blob, levels, 0);
                     }
                 }
             }
@@ -291,7 +325,7 @@ fn fringe(
                 let record = (label - 1u) * RECORD_WORDS;
                 let levels = levels_of(record);
                 if levels.y != 0 {
-                    add_cell(base, chunk, cell, record, levels, -WEIGHT_ONE);
+                    add_cell(&window, base, chunk, cell, label, levels, -WEIGHT_ONE);
                 }
             }
         }

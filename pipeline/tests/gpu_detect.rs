@@ -470,7 +470,7 @@ fn sparse_coloured_chunks_join_across_skipped_ones() {
 /// Strips of 1 to 3 anti-aliased tags at random poses and sizes, some on
 /// chunk borders and frame edges, touching each other or not.
 fn rendered_strips(width: u32, height: u32, strips: usize, seed: u64) -> OwnedYuvFrame {
-    use nadir_pipeline::detect::fixtures::{render_strips, TagStrip};
+    use nadir_pipeline::detect::fixtures::{render_strips, Surround, TagStrip};
     use nadir_stitching::rig::Colour;
     let mut state = seed | 1;
     let mut uniform = move || {
@@ -488,8 +488,15 @@ fn rendered_strips(width: u32, height: u32, strips: usize, seed: u64) -> OwnedYu
                 centre_px: (uniform() * f64::from(width), uniform() * f64::from(height)),
                 angle_rad: uniform() * std::f64::consts::TAU,
                 side_px,
-                margin_px: side_px / 4.0 + 4.0 * uniform(),
+                margin_px: side_px / 8.0 + 4.0 * uniform(),
                 colours: (0..tags).map(|k| Colour::ALL[(first + 2 * k) % 6]).collect(),
+                // Thin margins with the robot's top beyond some (a
+                // striped floor would cover the other strips).
+                surround: if uniform() < 0.5 {
+                    Surround::Floor
+                } else {
+                    Surround::RobotTop { width_px: 6.0 }
+                },
             }
         })
         .collect();

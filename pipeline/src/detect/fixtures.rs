@@ -117,6 +117,27 @@ pub struct TagStrip {
     pub margin_px: f64,
     /// The tags' colours, first (front) to last.
     pub colours: Vec<Colour>,
+    /// What lies beyond the margin: the floor, or the robot's top.
+    pub surround: Surround,
+}
+
+/// What lies around a strip's black margin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Surround {
+    /// The grey floor of [`render_strips`].
+    Floor,
+    /// The simulator's robot top (sRGB 62, 62, 65), `width_px` wide
+    /// beyond the margin, then the floor.
+    RobotTop {
+        /// Width of the top beyond the margin, pixels.
+        width_px: f64,
+    },
+    /// A textured floor: luma stripes of `period_px` across the strip's
+    /// length between sRGB grey 40 and 200.
+    Texture {
+        /// Period of the stripes, pixels.
+        period_px: f64,
+    },
 }
 
 impl TagStrip {
@@ -127,9 +148,9 @@ impl TagStrip {
         (self.centre_px.0 + along * cos, self.centre_px.1 + along * sin)
     }
 
-    /// What covers image point (u, v): a tag's colour, the margin (black)
-    /// or nothing.
-    fn at(&self, u: f64, v: f64) -> Option<Option<Colour>> {
+    /// What covers image point (u, v): a tag's colour, the margin (black),
+    /// or the surround's sRGB (`Err`), or nothing (the plain floor).
+    fn at(&self, u: f64, v: f64) -> Option<Result<Option<Colour>, [u8; 3]>> {
         let (sin, cos) = self.angle_rad.sin_cos();
         let (du, dv) = (u - self.centre_px.0, v - self.centre_px.1);
         // Along from the back towards the front, across to the side.
@@ -138,10 +159,35 @@ impl TagStrip {
         let half_width = self.side_px / 2.0;
         if along.abs() < half_length && across.abs() < half_width {
             let from_front = ((half_length - along) / self.side_px) as usize;
-            return Some(Some(self.colours[from_front.min(self.colours.len() - 1)]));
+            return Some(Ok(Some(self.colours[from_front.min(self.colours.len() - 1)])));
         }
         let m = self.margin_px;
-        (along.abs() < half_length + m && across.abs() < half_width + m).then_some(None)
+        if along.abs() < half_length + m && across.abs() < half_width + m {
+            return Some(Ok(None));
+        }
+        match self.surround {
+            Surround::Floor => None,
+            Surround::RobotTop { width_px } => {
+                let m = m + width_px;
+                (along.abs() < half_length + m && across.abs() < half_width + m)
+                    .then_some(Err([62, 62, 65]))
+            }
+            Surround::Texture { period_px } => {
+                let phase = (along / period_px).rem_euclid(1.0);
+                let grey = if phase < 0.5 { 40 } else { 200 };
+                Some(Err([grey; 3]))
+            }
+        }
+    }
+
+    /// How far from the centre [`TagStrip::at`] may cover, pixels.
+    fn reach_px(&self) -> f64 {
+        let extra = match self.surround {
+            Surround::Floor => 0.0,
+            Surround::RobotTop { width_px } => width_px,
+            Surround::Texture { .. } => f64::INFINITY,
+        };
+        self.colours.len() as f64 * self.side_px + 2.0 * (self.margin_px + extra) + 2.0
     }
 }
 
@@ -163,12 +209,12 @@ pub fn render_strips(
     let (w, h) = (width as usize, height as usize);
     let mut pixels = vec![floor; w * h];
     for strip in strips {
-        let reach = strip.colours.len() as f64 * strip.side_px + 2.0 * strip.margin_px + 2.0;
+        let reach = strip.reach_px().min((w + h) as f64);
         let lo = |c: f64| (c - reach).floor().max(0.0) as usize;
         let (u0, v0) = (lo(strip.centre_px.0), lo(strip.centre_px.1));
         let (u1, v1) = (
-            ((strip.centre_px.0 + reach) as usize).min(w),
-            ((strip.centre_px.1 + reach) as usize).min(h),
+            ((strip.centre_px.0 + reach).max(0.0) as usize).min(w),
+            ((strip.centre_px.1 + reach).max(0.0) as usize).min(h),
         );
         for v in v0..v1 {
             for u in u0..u1 {
@@ -179,8 +225,9 @@ pub fn render_strips(
                         let offset = |s: usize| (s as f64 + 0.5) / SAMPLES as f64 - 0.5;
                         let here = strip.at(u as f64 + offset(su), v as f64 + offset(sv));
                         let colour = match here {
-                            Some(Some(colour)) => ycbcr(colour.print_srgb()),
-                            Some(None) => black,
+                            Some(Ok(Some(colour))) => ycbcr(colour.print_srgb()),
+                            Some(Ok(None)) => black,
+                            Some(Err(rgb)) => ycbcr(rgb),
                             None => continue,
                         };
                         covered += 1;

@@ -9,17 +9,31 @@
 //! pixels.
 //! - Levels: `fg` = the mean luma of A's interior cells (M with its 4
 //!   axis neighbours M: all 8 would leave small rotated tags without
-//!   any); `bg` = the mean luma of the Z cells b with, for some
-//!   axis direction d, b - d Z and b - 2d M (two cells out from the blob
-//!   across class-0 cells: past the edge, on the margin), counted once per
-//!   such d. Both in quarter levels, rounded half up ([`Levels`]). They are
-//!   valid when both are measured and differ by at least [`MIN_CONTRAST`]
-//!   levels (either sign: a dark tag on a bright floor works too).
-//! - Pixel weight: `q = clamp(round(64 (4Y - bg4) / (fg4 - bg4)), 0, 64)`
-//!   ([`Levels::weight`]): 64 = wholly inside the blob, 0 = outside.
+//!   any), in quarter levels (4 x the mean), rounded half up. The margin
+//!   samples are the Z cells b with, for some axis direction d, b - d M,
+//!   or b - d Z and b - 2d M (one or two cells out from the blob across
+//!   class-0 cells); `bg` = `sum4` of the darkest of them, or of the
+//!   brightest where that lies farther from `fg` (a dark tag on a bright
+//!   floor). The extreme, not the mean: where the black margin is thinner
+//!   than two cells the samples also see what lies beyond it (the robot's
+//!   top, the floor), which a mean would average in ([`LevelSums`],
+//!   [`Levels`]). They are valid when both are measured and differ by at
+//!   least [`MIN_CONTRAST`] levels (either sign).
+//! - Pixel weight ([`Levels::weight`]), with `c4 = fg4 - bg4`, `n = 4Y -
+//!   bg4` (both negated when `c4 < 0`): `q = clamp(round(64 (n - c4 / 16)
+//!   / (c4 - c4 / 16)), 0, 64)`: 64 = wholly inside the blob, 0 = outside
+//!   (the ramp starts a sixteenth of the contrast above `bg`, as the
+//!   darkest sample lies below the margin's mean by about twice its
+//!   noise); but a pixel more than `|c4| / 8` beyond `fg` (away from
+//!   `bg`) is no mix of the blob and its margin, rather something beyond
+//!   a thin margin: its weight falls by `256 / |c4|` per quarter level
+//!   past that, to 0 at `3 |c4| / 8`.
 //! - Weighted cells: M cells with a non-M neighbour whose non-M neighbours
-//!   are all Z (the blob's edge against the margin) and Z cells with an M
-//!   neighbour (the margin side of the edge) weigh each pixel by q; every
+//!   are all Z (the blob's edge against the margin) weigh each pixel by q;
+//!   Z cells with an M neighbour (the margin side of the edge) weigh by q
+//!   the pixels that touch an M cell (the cell beside the pixel across
+//!   the cell's side, or across its corner, is M) and 0 the others, which
+//!   lie a pixel or more past the edge, where a thin margin ends; every
 //!   other M cell weighs its pixels 64 (interior, and edges against
 //!   another colour, which luma alone cannot split).
 //! - [`PixelMoments`]: sums of q, q u, q v, q u^2, q u v, q v^2 over those
@@ -47,19 +61,24 @@ pub const MIN_CONTRAST: i32 = 16;
 /// Weight of a pixel wholly inside a blob.
 pub const WEIGHT_ONE: u32 = PixelMoments::WEIGHT_ONE as u32;
 
-/// Sums the levels are measured from, per blob: pixel luma sums and pixel
-/// counts of the interior cells and of the margin samples.
+/// What the levels are measured from, per blob: the interior cells' luma
+/// sum and pixel count, and the margin samples' extremes.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LevelSums {
     /// Sum of the interior cells' luma pixels.
     pub fg_sum: u32,
     /// Their count.
     pub fg_count: u32,
-    /// Sum of the margin samples' luma pixels.
-    pub bg_sum: u32,
-    /// Their count.
-    pub bg_count: u32,
+    /// `DARKEST_BASE - sum4` of the darkest margin sample; 0: none. Kept
+    /// so that the GPU takes it with `atomicMax` from a zeroed record.
+    pub darkest: u32,
+    /// `1 + sum4` of the brightest margin sample; 0: none.
+    pub brightest: u32,
 }
+
+/// [`LevelSums::darkest`] of a sample whose `sum4` is 0: one more than
+/// the largest `sum4`, so that every sample is above 0.
+pub const DARKEST_BASE: u32 = 4 * 255 + 1;
 
 /// A blob's two luma levels, quarter levels, and their difference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,17 +88,25 @@ pub struct Levels {
 }
 
 impl LevelSums {
+    /// Adds a margin sample whose four pixels sum to `sum4`.
+    pub fn add_margin_sample(&mut self, sum4: u32) {
+        self.darkest = self.darkest.max(DARKEST_BASE - sum4);
+        self.brightest = self.brightest.max(sum4 + 1);
+    }
+
     /// The levels, if both were measured and differ enough.
     pub fn levels(&self) -> Option<Levels> {
-        if self.fg_count == 0 || self.bg_count == 0 {
+        if self.fg_count == 0 || self.darkest == 0 || self.brightest == 0 {
             return None;
         }
         // Quarter levels, rounded half up. 4 * sum fits u32 for refined
-        // blobs: at most 4 samples of 1020 per cell of a 260-cell square
-        // window, times 4, is below 2^30.
-        let mean4 =
-            |sum: u32, count: u32| (sum.wrapping_mul(4).wrapping_add(count / 2) / count) as i32;
-        let (fg4, bg4) = (mean4(self.fg_sum, self.fg_count), mean4(self.bg_sum, self.bg_count));
+        // blobs: at most 4 samples of 255 per cell of a 256-cell square
+        // box, times 4, is below 2^30.
+        let fg4 =
+            (self.fg_sum.wrapping_mul(4).wrapping_add(self.fg_count / 2) / self.fg_count) as i32;
+        let dark4 = (DARKEST_BASE - self.darkest) as i32;
+        let bright4 = self.brightest as i32 - 1;
+        let bg4 = if (fg4 - dark4).abs() >= (fg4 - bright4).abs() { dark4 } else { bright4 };
         let contrast4 = fg4 - bg4;
         (contrast4.abs() >= 4 * MIN_CONTRAST).then_some(Levels { bg4, contrast4 })
     }
@@ -89,16 +116,24 @@ impl Levels {
     /// The fixed-point membership of a pixel of luma `y`: 64 at the blob's
     /// level, 0 at the margin's, linear between and clamped to that range
     /// (a wider clamp, -32..=96, measured worse: it lets the noise of every
-    /// margin pixel in).
+    /// margin pixel in); falling back to 0 past the blob's level (module
+    /// doc).
     #[inline]
     pub fn weight(&self, y: u8) -> i32 {
-        let mut num = WEIGHT_ONE as i32 * (4 * i32::from(y) - self.bg4);
+        let mut num = 4 * i32::from(y) - self.bg4;
         let mut den = self.contrast4;
         if den < 0 {
             (num, den) = (-num, -den);
         }
+        let beyond = num - den - den / 8;
+        if beyond > 0 {
+            return (WEIGHT_MAX - 256 * beyond / den).max(WEIGHT_MIN);
+        }
+        // The darkest sample lies below the margin's level by about twice
+        // its noise: the ramp starts a sixteenth of the contrast above it.
+        let (num, den) = (num - den / 16, den - den / 16);
         // Rounded half up; floor division, as num may be negative.
-        (2 * num + den).div_euclid(2 * den).clamp(WEIGHT_MIN, WEIGHT_MAX)
+        (2 * WEIGHT_ONE as i32 * num + den).div_euclid(2 * den).clamp(WEIGHT_MIN, WEIGHT_MAX)
     }
 }
 
@@ -205,13 +240,13 @@ pub fn refine_blob(
                     }
                 }
                 CellRole::Zero => {
-                    for (dx, dy) in AXES {
-                        if role(x - dx, y - dy) == CellRole::Zero
-                            && role(x - 2 * dx, y - 2 * dy) == CellRole::Member
-                        {
-                            sums.bg_sum = sums.bg_sum.wrapping_add(sum4(x, y));
-                            sums.bg_count += 4;
-                        }
+                    let sample = AXES.iter().any(|&(dx, dy)| match role(x - dx, y - dy) {
+                        CellRole::Member => true,
+                        CellRole::Zero => role(x - 2 * dx, y - 2 * dy) == CellRole::Member,
+                        CellRole::Other => false,
+                    });
+                    if sample {
+                        sums.add_margin_sample(sum4(x, y));
                     }
                 }
                 CellRole::Other => {}
@@ -235,7 +270,17 @@ pub fn refine_blob(
                 _ => continue,
             };
             let (u0, v0) = (2 * x as u32, 2 * y as u32);
-            for (u, v) in [(u0, v0), (u0 + 1, v0), (u0, v0 + 1), (u0 + 1, v0 + 1)] {
+            for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                // A margin pixel counts only where it touches the blob.
+                let (sx, sy) = (x + 2 * du - 1, y + 2 * dv - 1);
+                if offset == 0
+                    && ![(sx, y), (x, sy), (sx, sy)]
+                        .iter()
+                        .any(|&(cx, cy)| role(cx, cy) == CellRole::Member)
+                {
+                    continue;
+                }
+                let (u, v) = (u0 + du as u32, v0 + dv as u32);
                 let q = i64::from(levels.weight(luma(u, v)));
                 add_pixel(&mut correction, u, v, q + offset);
             }
@@ -249,7 +294,7 @@ mod tests {
     use nadir_stitching::rig::Colour;
 
     use super::*;
-    use crate::detect::fixtures::{render_strips, TagStrip};
+    use crate::detect::fixtures::{render_strips, Surround, TagStrip};
     use crate::detect::{lut, CellBox, ColourTable, CpuLabeller};
 
     /// Uniform in [0, 1) from a 64-bit LCG: the poses of the rendered tags.
@@ -305,6 +350,7 @@ mod tests {
                     side_px,
                     margin_px: (side_px / 4.0).max(6.0),
                     colours: vec![colour],
+                    surround: Surround::Floor,
                 };
                 let frame =
                     render_strips(128, 128, std::slice::from_ref(&strip), NOISE, trial as u64);
@@ -356,6 +402,7 @@ mod tests {
                     side_px,
                     margin_px: (side_px / 4.0).max(6.0),
                     colours: colours.clone(),
+                    surround: Surround::Floor,
                 };
                 let frame =
                     render_strips(192, 192, std::slice::from_ref(&strip), NOISE, trial as u64);
@@ -384,23 +431,111 @@ mod tests {
         }
     }
 
+    /// Centroid errors of `trials` rendered single tags: the cell and the
+    /// sub-cell centroids' summaries, and how many tags were refined.
+    fn centroid_errors(
+        side_px: f64,
+        margin_px: f64,
+        surround: Surround,
+        trials: usize,
+        state: &mut u64,
+    ) -> ((f64, f64, f64), (f64, f64, f64), usize) {
+        let table = ColourTable::default();
+        let mut labeller = CpuLabeller::new();
+        let mut blobs = Vec::new();
+        let (mut cell_errors, mut fine_errors, mut refined) = (Vec::new(), Vec::new(), 0);
+        for trial in 0..trials {
+            let colour = Colour::ALL[trial % 6];
+            let strip = TagStrip {
+                centre_px: (64.0 + uniform(state), 64.0 + uniform(state)),
+                angle_rad: uniform(state) * std::f64::consts::TAU,
+                side_px,
+                margin_px,
+                colours: vec![colour],
+                surround,
+            };
+            let frame = render_strips(128, 128, std::slice::from_ref(&strip), NOISE, trial as u64);
+            labeller.label(&table, &frame.as_frame(), &mut blobs);
+            let blob = tag_blob(&blobs, colour).expect("the tag is found");
+            refined += usize::from(blob.fine.is_some());
+            let truth = strip.tag_centre_px(0);
+            let error = |blob: &nadir_tracking::Blob| {
+                let c = blob.centroid_px(2).0;
+                (c.x - truth.0).hypot(c.y - truth.1)
+            };
+            fine_errors.push(error(&blob));
+            cell_errors.push(error(&nadir_tracking::Blob { fine: Default::default(), ..blob }));
+        }
+        (summary(&mut cell_errors), summary(&mut fine_errors), refined)
+    }
+
+    /// Thin margins (2.5 and 4 px) with the robot's top, the floor or a
+    /// striped floor beyond (README, Detection backends). Measured (36
+    /// tags per case; 8, 12 and 24 px): sub-cell p95 0.03 to 0.12 px
+    /// against the cells' 0.3 to 0.45; before the extremes, the margin-
+    /// pixel rule and the fall-back beyond `fg`, up to 0.59 px.
     #[test]
-    fn weights_interpolate_between_the_levels_and_clamp() {
-        let sums = LevelSums { fg_sum: 4 * 116, fg_count: 4, bg_sum: 4 * 16, bg_count: 4 };
-        let levels = sums.levels().unwrap();
+    fn rendered_tags_on_thin_margins_beat_the_cells() {
+        let mut state = 17;
+        for surround in [
+            Surround::Floor,
+            Surround::RobotTop { width_px: 8.0 },
+            Surround::Texture { period_px: 3.0 },
+        ] {
+            for side_px in [8.0, 12.0, 24.0] {
+                for margin_px in [2.5, 4.0] {
+                    let (cell, fine, refined) =
+                        centroid_errors(side_px, margin_px, surround, 36, &mut state);
+                    eprintln!(
+                        "{surround:?} tag {side_px:>2} margin {margin_px}: cell p95 {:.3} max {:.3}; \
+                         sub-cell mean {:.3} p95 {:.3} max {:.3} px; refined {refined}",
+                        cell.1, cell.2, fine.0, fine.1, fine.2
+                    );
+                    assert!(refined >= 34, "{surround:?} {side_px} {margin_px}: {refined}");
+                    assert!(
+                        fine.1 <= 0.2 && fine.1 <= cell.1 / 2.0,
+                        "{surround:?} {side_px} {margin_px}: {fine:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// Level sums of one interior cell of luma `fg` and margin samples.
+    fn sums(fg: u32, margin: &[u32]) -> LevelSums {
+        let mut sums = LevelSums { fg_sum: 4 * fg, fg_count: 4, ..Default::default() };
+        for &sample in margin {
+            sums.add_margin_sample(4 * sample);
+        }
+        sums
+    }
+
+    #[test]
+    fn weights_interpolate_between_the_levels_clamp_and_fall_back_beyond() {
+        // The darkest sample is the margin: the robot's top (70) is not.
+        let levels = sums(116, &[70, 16, 40]).levels().unwrap();
         assert_eq!(levels.weight(16), 0);
         assert_eq!(levels.weight(10), 0);
-        assert_eq!(levels.weight(66), 32);
+        // The ramp starts a sixteenth of the contrast up (22.25).
+        assert_eq!(levels.weight(22), 0);
+        assert_eq!(levels.weight(69), 32);
         assert_eq!(levels.weight(116), 64);
-        assert_eq!(levels.weight(200), 64);
-        // A dark blob on a bright margin.
-        let dark = LevelSums { fg_sum: 16, fg_count: 1, bg_sum: 116, bg_count: 1 };
-        assert_eq!(dark.levels().unwrap().weight(66), 32);
-        assert_eq!(dark.levels().unwrap().weight(16), 64);
-        assert_eq!(dark.levels().unwrap().weight(255), 0);
+        // Up to an eighth of the contrast past the level: still 64.
+        assert_eq!(levels.weight(128), 64);
+        // Then down to 0 at three eighths past it.
+        assert_eq!(levels.weight(141), 32);
+        assert_eq!(levels.weight(154), 0);
+        assert_eq!(levels.weight(200), 0);
+        // A dark blob on a bright margin: the brightest sample, the
+        // farther from the blob's level.
+        let dark = sums(16, &[116, 20]).levels().unwrap();
+        assert_eq!(dark.weight(63), 32);
+        assert_eq!(dark.weight(16), 64);
+        assert_eq!(dark.weight(255), 0);
         // Too little contrast, or nothing measured: no levels.
-        assert_eq!(LevelSums { fg_sum: 30, fg_count: 1, bg_sum: 16, bg_count: 1 }.levels(), None);
-        assert_eq!(LevelSums { fg_count: 0, ..sums }.levels(), None);
+        assert_eq!(sums(30, &[16]).levels(), None);
+        assert_eq!(sums(116, &[]).levels(), None);
+        assert_eq!(LevelSums { fg_count: 0, ..sums(116, &[16]) }.levels(), None);
     }
 
     #[test]

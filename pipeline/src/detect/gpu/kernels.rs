@@ -364,6 +364,7 @@ mod tests {
         let module = parse_and_validate("subcell", SUBCELL_WGSL);
         use crate::detect::subcell;
         assert_eq!(u32_constant(&module, "MAX_REFINED_CELLS"), subcell::MAX_REFINED_CELLS);
+        assert_eq!(u32_constant(&module, "DARKEST_BASE"), subcell::DARKEST_BASE);
         assert_eq!(u32_constant(&module, "RECORD_LEVELS"), layout::RECORD_LEVELS as u32);
         assert_eq!(u32_constant(&module, "RECORD_FINE"), layout::RECORD_FINE as u32);
         let i32_constant = |name: &str| {

@@ -29,8 +29,9 @@ const ENTRY_BYTES: usize = ENTRY_VEC4S * CHUNK_BYTES;
 const HEADER_BYTES: usize = 16;
 /// u32 words per blob record; `RECORD_WORDS` in detect_common.wgsl.
 pub(crate) const RECORD_WORDS: usize = 34;
-/// First word of a record's sub-cell level sums (fg sum, fg count, bg sum,
-/// bg count); `RECORD_LEVELS`.
+/// First word of a record's sub-cell level sums (fg sum, fg count, the
+/// darkest and the brightest margin sample, `subcell::LevelSums`);
+/// `RECORD_LEVELS`.
 pub(crate) const RECORD_LEVELS: usize = 18;
 /// First word of a record's sub-cell corrections, six (low, high) pairs;
 /// `RECORD_FINE`.
@@ -334,8 +335,8 @@ impl FrameSetLayout {
             let sums = subcell::LevelSums {
                 fg_sum: record[RECORD_LEVELS],
                 fg_count: record[RECORD_LEVELS + 1],
-                bg_sum: record[RECORD_LEVELS + 2],
-                bg_count: record[RECORD_LEVELS + 3],
+                darkest: record[RECORD_LEVELS + 2],
+                brightest: record[RECORD_LEVELS + 3],
             };
             if subcell::refinable(&blob) && sums.levels().is_some() {
                 let fine = |index: usize| pair(RECORD_FINE + 2 * index);
