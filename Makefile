@@ -9,7 +9,7 @@ SHELL := /bin/bash
 
 APT_PACKAGES := pkg-config clang libclang-dev mesa-vulkan-drivers libvulkan1 \
 	libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libavdevice-dev libavfilter-dev \
-	python3-venv
+	python3-venv chromium
 # The demo scene and its outputs.
 SCENE_DIR ?= $(CURDIR)/demo-scene
 # lavapipe and the Vulkan loader warn without a private runtime folder.
@@ -54,10 +54,12 @@ features:
 	cargo check --locked -p nadir-pipeline --no-default-features --features gpu
 	cargo check --locked -p nadir-pipeline --no-default-features --features video
 	cargo check --locked -p nadir-pipeline --no-default-features --features zenoh
+	cargo check --locked -p nadir-pipeline --no-default-features --features web
 	cargo check --locked -p nadir --no-default-features
 	cargo check --locked -p nadir --no-default-features --features gpu
 	cargo check --locked -p nadir --no-default-features --features video
 	cargo check --locked -p nadir --no-default-features --features sim
+	cargo check --locked -p nadir --no-default-features --features web
 
 fmt-check:
 	cargo fmt --all --check

@@ -64,7 +64,7 @@ fn load_clip(path: &Path) -> Clip {
 
 /// What a served camera does on each connection.
 #[derive(Clone, Copy)]
-enum Behaviour {
+pub(crate) enum Behaviour {
     /// Streams until the client leaves.
     Steady,
     /// Closes the connection after this many frames.
@@ -74,10 +74,12 @@ enum Behaviour {
 }
 
 /// An RTSP server on 127.0.0.1 serving `rtsp://127.0.0.1:PORT/<name>`.
-struct RtspServer {
+pub(crate) struct RtspServer {
     port: u16,
     connections: Arc<Vec<(String, AtomicUsize)>>,
     stop: Arc<AtomicBool>,
+    /// (camera, when) each time a camera fell silent.
+    silences: Arc<std::sync::Mutex<Vec<(String, Instant)>>>,
 }
 
 impl RtspServer {
@@ -91,22 +93,31 @@ impl RtspServer {
             cameras.iter().map(|(name, ..)| (name.clone(), AtomicUsize::new(0))).collect(),
         );
         let cameras: Arc<Vec<(String, Clip, Behaviour)>> = Arc::new(cameras);
+        let silences = Arc::new(std::sync::Mutex::new(Vec::new()));
         let (accept_stop, accept_connections) = (stop.clone(), connections.clone());
+        let accept_silences = silences.clone();
         std::thread::spawn(move || {
             while !accept_stop.load(Ordering::Relaxed) {
                 match listener.accept() {
                     Ok((socket, _)) => {
                         let (cameras, connections, stop) =
                             (cameras.clone(), accept_connections.clone(), accept_stop.clone());
+                        let silences = accept_silences.clone();
                         std::thread::spawn(move || {
-                            serve(socket, &cameras, &connections, &stop);
+                            serve(socket, &cameras, &connections, &stop, &silences);
                         });
                     }
                     Err(_) => std::thread::sleep(Duration::from_millis(10)),
                 }
             }
         });
-        Self { port, connections, stop }
+        Self { port, connections, stop, silences }
+    }
+
+    /// When `name` first fell silent, if it has.
+    pub(crate) fn silent_since(&self, name: &str) -> Option<Instant> {
+        let silences = self.silences.lock().unwrap();
+        silences.iter().find(|(n, _)| n == name).map(|(_, at)| *at)
     }
 
     fn url(&self, name: &str) -> String {
@@ -186,6 +197,7 @@ fn serve(
     cameras: &[(String, Clip, Behaviour)],
     connections: &[(String, AtomicUsize)],
     stop: &AtomicBool,
+    silences: &std::sync::Mutex<Vec<(String, Instant)>>,
 ) {
     let mut reader = BufReader::new(socket.try_clone().unwrap());
     let mut writer = socket;
@@ -237,7 +249,8 @@ fn serve(
                 while matches!(reader.read(&mut sink), Ok(n) if n > 0) {}
                 reader_gone.store(true, Ordering::Relaxed);
             });
-            stream_rtp(&mut writer, clip, cameras[index].2, stop, &gone);
+            let fell_silent = || silences.lock().unwrap().push((name.clone(), Instant::now()));
+            stream_rtp(&mut writer, clip, cameras[index].2, stop, &gone, &fell_silent);
             return;
         }
     }
@@ -251,6 +264,7 @@ fn stream_rtp(
     behaviour: Behaviour,
     stop: &AtomicBool,
     client_gone: &AtomicBool,
+    fell_silent: &dyn Fn(),
 ) {
     const MAX_PAYLOAD: usize = 1400;
     let started = Instant::now();
@@ -277,6 +291,7 @@ fn stream_rtp(
                 return;
             }
             Behaviour::FallSilentAfter(n) if k >= n => {
+                fell_silent();
                 // Silent, connection held open, until the client leaves.
                 while !stop.load(Ordering::Relaxed) && !client_gone.load(Ordering::Relaxed) {
                     std::thread::sleep(Duration::from_millis(20));
@@ -323,7 +338,10 @@ fn stream_rtp(
 }
 
 /// The example scene with both cameras served over RTSP; (folder, rig, server).
-fn example_over_rtsp(name: &str, behaviours: [Behaviour; 2]) -> (std::path::PathBuf, RtspServer) {
+pub(crate) fn example_over_rtsp(
+    name: &str,
+    behaviours: [Behaviour; 2],
+) -> (std::path::PathBuf, RtspServer) {
     let dir = temp_dir(name);
     copy_dir(&example_dir(), &dir);
     let cameras = ["cam0", "cam1"]

@@ -15,3 +15,5 @@ mod network;
 mod rtsp;
 mod sim;
 mod site;
+#[cfg(feature = "web")]
+mod web;

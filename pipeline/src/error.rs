@@ -284,6 +284,16 @@ pub enum Error {
     #[error("{0}")]
     Setup(String),
 
+    /// The web view's server: the address it was to serve on, and why it
+    /// cannot.
+    #[error("web view on {addr}: {reason}")]
+    Web {
+        /// The address asked for (--web).
+        addr: String,
+        /// Why it failed.
+        reason: String,
+    },
+
     /// The network (zenoh): what failed, and why.
     #[error("zenoh: {what}: {reason}")]
     Network {

@@ -13,6 +13,8 @@
 //!   for records and edge nodes.
 //! - `net` (feature `zenoh`): poses, status and observations on the
 //!   network; edge and fuse nodes.
+//! - `web` (feature `web`): the live view in the browser, `/metrics` and
+//!   `/healthz` (axum, Server-Sent Events).
 //! - [`video`]: BT.601 limited-range RGB <-> YUV 4:2:0 and the H.264 MP4
 //!   writer [`video::H264Writer`] (libx264), frame k at t = k / fps.
 //!
@@ -45,4 +47,6 @@ pub mod site;
 #[cfg(feature = "video")]
 pub mod survey;
 pub mod video;
+#[cfg(feature = "web")]
+pub mod web;
 pub mod wire;

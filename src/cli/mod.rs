@@ -15,6 +15,7 @@ pub mod net;
 pub mod replay;
 pub mod run;
 pub mod sim;
+pub mod web;
 
 /// nadir: where every robot is, from cameras on the ceiling.
 ///
@@ -55,6 +56,7 @@ pub enum Command {
     Edge(net::EdgeArgs),
     Fuse(net::FuseArgs),
     Subscribe(net::SubscribeArgs),
+    View(web::ViewArgs),
     Demo(demo::Args),
     Bench(bench::Args),
     Score(demo::ScoreArgs),
@@ -79,6 +81,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Edge(args) => net::edge(args),
         Command::Fuse(args) => net::fuse(args),
         Command::Subscribe(args) => net::subscribe(args),
+        Command::View(args) => web::view(args),
         Command::Demo(args) => demo::run(args),
         Command::Score(args) => demo::score_command(args),
         Command::Bench(args) => bench::run(args),

@@ -165,6 +165,8 @@ pub struct Args {
     pub publish: bool,
     #[command(flatten)]
     pub net: super::net::NetArgs,
+    #[command(flatten)]
+    pub web: super::web::WebArgs,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -237,6 +239,7 @@ impl Args {
             outlines: self.mosaic_outlines,
             cache_dir: nadir::pipeline::mosaic::cache::default_dir(),
             warp: self.mosaic_warp.into(),
+            live: None,
         }))
     }
 }
@@ -313,11 +316,13 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         pipeline.record_to(nadir::pipeline::wire::RecordWriter::create(path)?);
     }
     let mut network = super::net::Network::open(args, &mut pipeline)?;
+    let web = super::web::Web::open(args, &pipeline)?;
     let sources = pipeline.sources();
     let format = PoseWriter::format_for(args.out.as_ref());
     let sink_options = SinkOptions { append: args.append, rotate: args.out_rotate };
     let mut sink = PoseWriter::open(args.out.as_deref(), format, &sink_options)?;
     network.attach(&mut sink);
+    web.attach(&mut sink);
     let options = RunOptions {
         realtime: args.realtime,
         source: SourceOptions {
@@ -330,7 +335,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
         max_frame_sets: args.max_frame_sets,
         gpu_sets_in_flight: args.gpu_sets_in_flight,
         loop_files: args.loop_files,
-        mosaic: args.mosaic_settings()?,
+        mosaic: web.mosaic(args.mosaic_settings()?),
         only_cameras: network.only_cameras(),
         wall_clock: network.wall_clock(),
         ..RunOptions::default()
@@ -377,6 +382,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
     let remote = network.take_remote();
     let progress = |p: runner::Progress<'_>| {
         network.progress(&p);
+        web.progress(&p);
         bar.set_position(p.frame_sets);
         if let Some(line) = interval_status.as_mut().and_then(|s| s.update(&p)) {
             bar.suspend(|| eprintln!("{line}"));
@@ -405,6 +411,7 @@ pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option
     };
     print_summary(command, &stats, signal, options.only_cameras.as_deref());
     network.finish(&stats);
+    web.finish();
     if let (Some((messages, bytes)), Some(path)) = (recorded, &args.record) {
         eprintln!(
             "  recorded {messages} observations to {} ({bytes} bytes, {:.0} per table)",

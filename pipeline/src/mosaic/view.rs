@@ -48,6 +48,63 @@ pub struct MosaicSettings {
     pub cache_dir: Option<PathBuf>,
     /// Where the view warps.
     pub warp: WarpOn,
+    /// Where the newest picture goes for a live view (the web page), if
+    /// anywhere: taken before the tracks are drawn on, which the page
+    /// draws itself.
+    pub live: Option<LiveMosaic>,
+}
+
+/// The newest mosaic picture of a run, for a live view: the view's thread
+/// puts each picture it draws here (a copy, no encoding: whoever shows it
+/// encodes it, and only if someone is watching).
+#[derive(Debug, Clone, Default)]
+pub struct LiveMosaic(std::sync::Arc<std::sync::Mutex<Option<LivePicture>>>);
+
+/// One picture of a [`LiveMosaic`].
+#[derive(Debug, Clone)]
+pub struct LivePicture {
+    /// Counts up with every picture, from 1.
+    pub seq: u64,
+    /// Its frame set's stream time, seconds.
+    pub t_s: f64,
+    /// Where it lies on the floor.
+    pub layout: MosaicLayout,
+    /// The picture, without tracks.
+    pub image: OwnedYuvFrame,
+}
+
+impl PartialEq for LiveMosaic {
+    fn eq(&self, other: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+impl LiveMosaic {
+    /// The newest picture, if there is one yet.
+    pub fn latest(&self) -> Option<LivePicture> {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+
+    /// The newest picture's number (0: none yet), without copying it.
+    pub fn seq(&self) -> u64 {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).as_ref().map_or(0, |p| p.seq)
+    }
+
+    /// Puts a picture in place of the last one.
+    pub fn put(&self, t_s: f64, layout: &MosaicLayout, image: &OwnedYuvFrame) {
+        let mut slot = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let seq = slot.as_ref().map_or(0, |p| p.seq) + 1;
+        match slot.as_mut() {
+            // The buffers are reused: the size never changes within a run.
+            Some(picture) => {
+                picture.seq = seq;
+                picture.t_s = t_s;
+                picture.layout = *layout;
+                picture.image.clone_from(image);
+            }
+            None => *slot = Some(LivePicture { seq, t_s, layout: *layout, image: image.clone() }),
+        }
+    }
 }
 
 /// Where the view warps its frame sets.
@@ -76,6 +133,7 @@ impl Default for MosaicSettings {
             outlines: false,
             cache_dir: None,
             warp: WarpOn::Auto,
+            live: None,
         }
     }
 }
@@ -453,6 +511,9 @@ impl ViewWorker {
             for &(index, camera) in &self.outlines {
                 // Each camera's outline a shade of its own, dark on the floor.
                 image.y[index] = 60 + 30 * (camera % 4);
+            }
+            if let Some(live) = &self.settings.live {
+                live.put(job.t_s, &self.layout, &image);
             }
             let (lines, trails) = if self.settings.overlays {
                 (&job.lines[..], &job.trails[..])
