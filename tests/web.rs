@@ -665,3 +665,78 @@ fn screenshot() {
     drop(browser);
     served.interrupt();
 }
+
+/// A run at full speed (files, unpaced, looped) with `clients` page
+/// streams open throughout; its frame sets per second.
+fn sets_per_s_with_page_streams(rig: &Path, clients: usize, sets: u64) -> f64 {
+    let sets = sets.to_string();
+    let served = Served::start(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--loop",
+        "--max-frame-sets",
+        &sets,
+        "--quiet",
+        "--out",
+        "/dev/null",
+        "--web",
+        "127.0.0.1:0",
+    ]);
+    let streams: Vec<_> = (0..clients)
+        .map(|_| {
+            let addr = served.addr.clone();
+            std::thread::spawn(move || {
+                let Ok(mut stream) = TcpStream::connect(&addr) else { return 0 };
+                let request = format!("GET /api/events HTTP/1.1\r\nHost: {addr}\r\n\r\n");
+                let _ = stream.write_all(request.as_bytes());
+                let (mut buffer, mut read) = ([0u8; 16384], 0usize);
+                while let Ok(n @ 1..) = stream.read(&mut buffer) {
+                    read += n;
+                }
+                read
+            })
+        })
+        .collect();
+    let mut served = served;
+    let started = Instant::now();
+    while served.child.try_wait().unwrap().is_none() {
+        assert!(started.elapsed() < 5 * PATIENCE, "the run did not end:\n{}", served.log());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let read: usize = streams.into_iter().map(|s| s.join().unwrap()).sum();
+    // The collector thread may still hold the last lines: wait for the summary.
+    let summary = loop {
+        let log = served.log();
+        if let Some(line) = log.lines().find(|l| l.starts_with("nadir run:") && l.contains("sets/s")) {
+            break line.to_string();
+        }
+        assert!(started.elapsed() < 5 * PATIENCE, "no summary:\n{log}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(clients == 0 || read > 0, "the page streams received nothing");
+    let rate = summary.split('(').nth(1).and_then(|s| s.split_whitespace().next()).unwrap();
+    eprintln!("{clients:>2} page streams: {summary} ({read} bytes streamed)");
+    rate.parse().unwrap()
+}
+
+/// The README's measurement ("Web view"): 20 page streams beside a run
+/// at full speed, side by side with none, interleaved 3 times; the
+/// median ratio of the frame rates within 5 %. Full speed is the hard
+/// case: a live run has the cores to spare that pacing leaves.
+#[test]
+#[ignore = "a measurement for the README: a few minutes of full-speed runs"]
+fn twenty_page_streams_change_the_frame_rate_by_less_than_5_percent() {
+    let dir = temp_dir("web-clients");
+    copy_dir(&example_dir(), &dir);
+    let rig = dir.join("rig.json");
+    let sets = std::env::var("NADIR_SETS").ok().and_then(|s| s.parse().ok()).unwrap_or(3000);
+    let mut ratios = Vec::new();
+    for _ in 0..3 {
+        let alone = sets_per_s_with_page_streams(&rig, 0, sets);
+        let watched = sets_per_s_with_page_streams(&rig, 20, sets);
+        ratios.push(watched / alone);
+    }
+    ratios.sort_by(f64::total_cmp);
+    eprintln!("frame rate with 20 page streams / with none: {ratios:?}");
+    assert!((ratios[1] - 1.0).abs() < 0.05, "median ratio {}", ratios[1]);
+}
