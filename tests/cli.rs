@@ -10,6 +10,8 @@ fn every_subcommand_help_teaches_beyond_its_summary() {
         ("run", "--network-timeout-ms"),
         ("run", "SIGTERM stops at once"),
         ("demo", "nadir demo"),
+        ("view", "nadir view DIR/rig.json --poses poses.jsonl"),
+        ("run", "a bearer token"),
         ("bench", "end to end against decoding with the same"),
         ("score", "nadir score DIR/truth.csv poses.jsonl"),
     ] {

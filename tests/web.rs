@@ -585,7 +585,17 @@ fn nadir_view_replays_a_pose_file_with_a_slider_over_its_frame_sets() {
     copy_dir(&example_dir(), &dir);
     let rig = dir.join("rig.json");
     let poses = dir.join("poses.jsonl");
-    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let video = dir.join("floor.mp4");
+    let video = video.to_str().unwrap();
+    nadir(&[
+        "run",
+        rig.to_str().unwrap(),
+        "--out",
+        poses.to_str().unwrap(),
+        "--quiet",
+        "--mosaic",
+        video,
+    ]);
     let lines = pose_lines(&poses);
     let mut frames: Vec<u64> = lines.iter().map(|l| l["frame"].as_u64().unwrap()).collect();
     frames.dedup();
@@ -603,11 +613,17 @@ fn nadir_view_replays_a_pose_file_with_a_slider_over_its_frame_sets() {
         rig.to_str().unwrap(),
         "--poses",
         poses.to_str().unwrap(),
+        "--mosaic",
+        video,
         "--web",
         "127.0.0.1:0",
         "--for-seconds",
         "120",
     ]);
+    // The mosaic video's picture at a time of the run (a JPEG's marker first).
+    let (status, picture) = http_get(&served.addr, "/api/mosaic.jpg?t=1.0", &[]);
+    assert_eq!(status, 200);
+    assert!(picture.contains("JFIF"), "a JPEG");
     let (status, replay) = http_get(&served.addr, "/api/replay", &[]);
     assert_eq!(status, 200);
     let replay: Vec<serde_json::Value> = serde_json::from_str(&replay).unwrap();
@@ -707,7 +723,9 @@ fn sets_per_s_with_page_streams(rig: &Path, clients: usize, sets: u64) -> f64 {
     // The collector thread may still hold the last lines: wait for the summary.
     let summary = loop {
         let log = served.log();
-        if let Some(line) = log.lines().find(|l| l.starts_with("nadir run:") && l.contains("sets/s")) {
+        if let Some(line) =
+            log.lines().find(|l| l.starts_with("nadir run:") && l.contains("sets/s"))
+        {
             break line.to_string();
         }
         assert!(started.elapsed() < 5 * PATIENCE, "no summary:\n{log}");

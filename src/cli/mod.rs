@@ -30,6 +30,7 @@ pub mod web;
 ///   nadir run /tmp/scene/rig.json --out poses.jsonl
 ///   nadir run /tmp/scene/rig.json --out poses.jsonl --mosaic floor.mp4
 ///                                         # and the stitched floor view, tracks drawn
+///   nadir run /tmp/scene/rig.json --web   # and the live view at http://127.0.0.1:8080/
 ///   nadir demo                            # all of it on the default scene, scored
 #[derive(Debug, Parser)]
 #[command(name = "nadir", version, about, long_about, verbatim_doc_comment)]

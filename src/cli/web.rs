@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use nadir::pipeline::engine::Pipeline;
-use nadir::pipeline::mosaic::view::{LiveMosaic, MosaicSettings};
+use nadir::pipeline::mosaic::view::MosaicSettings;
 use nadir::pipeline::runner::Progress;
 use nadir::pipeline::sink::PoseWriter;
 
@@ -98,6 +98,7 @@ mod imp {
     use std::time::Duration;
 
     use anyhow::Context as _;
+    use nadir::pipeline::mosaic::view::LiveMosaic;
     use nadir::pipeline::web::{Mode, ReplayFrame, Scene, WebOptions, WebServer};
     use nadir::stitching::footprint::FloorBox;
     use nadir::stitching::FloorPoint;

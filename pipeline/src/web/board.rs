@@ -227,7 +227,7 @@ impl Board {
             name.to_string()
         };
         let mut lines = Vec::new();
-        let per_camera: [(&str, &str, &str, fn(&Camera) -> f64); 5] = [
+        let per_camera: [(&str, &str, &str, CameraFigure); 5] = [
             ("nadir_camera_frames_total", "counter", "Frames decoded and tracked.", |c| {
                 c.frames as f64
             }),
@@ -313,6 +313,9 @@ impl Board {
         text
     }
 }
+
+/// A per-camera figure of the metrics.
+type CameraFigure = fn(&Camera) -> f64;
 
 /// A label value escaped as the exposition format asks.
 fn label(value: &str) -> String {
