@@ -15,6 +15,7 @@ pub mod net;
 pub mod replay;
 pub mod run;
 pub mod sim;
+pub mod web;
 
 /// nadir: where every robot is, from cameras on the ceiling.
 ///
@@ -29,6 +30,7 @@ pub mod sim;
 ///   nadir run /tmp/scene/rig.json --out poses.jsonl
 ///   nadir run /tmp/scene/rig.json --out poses.jsonl --mosaic floor.mp4
 ///                                         # and the stitched floor view, tracks drawn
+///   nadir run /tmp/scene/rig.json --web   # and the live view at http://127.0.0.1:8080/
 ///   nadir demo                            # all of it on the default scene, scored
 #[derive(Debug, Parser)]
 #[command(name = "nadir", version, about, long_about, verbatim_doc_comment)]
@@ -55,6 +57,7 @@ pub enum Command {
     Edge(net::EdgeArgs),
     Fuse(net::FuseArgs),
     Subscribe(net::SubscribeArgs),
+    View(web::ViewArgs),
     Demo(demo::Args),
     Bench(bench::Args),
     Score(demo::ScoreArgs),
@@ -79,6 +82,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Edge(args) => net::edge(args),
         Command::Fuse(args) => net::fuse(args),
         Command::Subscribe(args) => net::subscribe(args),
+        Command::View(args) => web::view(args),
         Command::Demo(args) => demo::run(args),
         Command::Score(args) => demo::score_command(args),
         Command::Bench(args) => bench::run(args),
