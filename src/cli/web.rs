@@ -106,6 +106,13 @@ mod imp {
     use super::*;
 
     /// The floor drawn when no camera has a footprint (no camera_info).
+    /// The fleet of the rig at `path` for the page's marker outlines (the
+    /// pipeline has read it already; a second read cannot fail differently,
+    /// and if it did the page draws rings).
+    fn fleet_of(path: &std::path::Path) -> Vec<nadir::stitching::rig::Robot> {
+        nadir::stitching::rig::Rig::load(path).map(|rig| rig.fleet).unwrap_or_default()
+    }
+
     fn fallback_floor() -> FloorBox {
         FloorBox { min: FloorPoint::new(-1.0, -1.0), max: FloorPoint::new(6.0, 6.0) }
     }
@@ -191,7 +198,8 @@ mod imp {
                 &cameras,
                 args.mosaic_scale,
                 fallback_floor(),
-            )?;
+            )?
+            .with_fleet(&fleet_of(&args.rig));
             let live = (!cameras.is_empty()).then(LiveMosaic::default);
             let server =
                 WebServer::start(&options, scene, Mode::Live { names, mosaic: live.clone() })?;
@@ -279,7 +287,8 @@ mod imp {
             &cameras,
             args.mosaic_scale,
             fallback_floor(),
-        )?;
+        )?
+        .with_fleet(&fleet_of(&args.rig));
         let first_t = frames.first().map_or(0.0, |f| f.t);
         let pictures = match &args.mosaic {
             Some(video) => mosaic_pictures(video, first_t)?,

@@ -98,8 +98,48 @@ pub struct Scene {
     pub cameras: Vec<SceneCamera>,
     /// Share of the floor drawn that no camera sees (0 to 1), if footprints are known.
     pub uncovered_fraction: Option<f64>,
-    /// Radius of the ring drawn for a marker, metres.
+    /// Radius of the ring drawn for a robot the fleet gives no outline, metres.
     pub marker_radius_m: f64,
+    /// Each fleet robot's marker as the page draws it, by robot id.
+    pub markers: std::collections::BTreeMap<String, MarkerOutline>,
+}
+
+/// A robot's marker in its own frame (x forward, y left), metres.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "family", rename_all = "lowercase")]
+pub enum MarkerOutline {
+    /// A strip's tags, front first.
+    Strip {
+        /// Each tag: its centre's offset ahead of the marker's centre,
+        /// its side, its colour letter.
+        tags: Vec<(f64, f64, char)>,
+    },
+    /// A rings marker's outer circle.
+    Rings {
+        /// Its radius.
+        radius_m: f64,
+    },
+}
+
+impl MarkerOutline {
+    /// The outline of a fleet marker.
+    pub fn of(marker: &nadir_stitching::rig::Marker) -> Self {
+        use nadir_stitching::rig::Marker;
+        match marker {
+            Marker::Strip { code, side_m, pitch_m, .. } => {
+                let n = code.len() as f64;
+                let tags = code
+                    .iter()
+                    .enumerate()
+                    .map(|(k, colour)| {
+                        ((((n - 1.0) / 2.0) - k as f64) * pitch_m, *side_m, colour.letter())
+                    })
+                    .collect();
+                Self::Strip { tags }
+            }
+            Marker::Rings { radius_m, .. } => Self::Rings { radius_m: *radius_m },
+        }
+    }
 }
 
 /// One camera of a [`Scene`].
@@ -153,7 +193,18 @@ impl Scene {
             cameras: scene_cameras,
             uncovered_fraction,
             marker_radius_m: 0.1,
+            markers: Default::default(),
         })
+    }
+
+    /// The same scene, drawing each robot of `fleet` with its marker's
+    /// outline (tags in their colours, or the rings' circle).
+    pub fn with_fleet(mut self, fleet: &[nadir_stitching::rig::Robot]) -> Self {
+        self.markers = fleet
+            .iter()
+            .map(|robot| (robot.id.clone(), MarkerOutline::of(&robot.marker)))
+            .collect();
+        self
     }
 }
 
