@@ -13,7 +13,9 @@
 //! luma plane; only cells near blobs are visited.
 
 use super::lut::ColourTable;
-use super::subcell::{self, CellRole};
+use nadir_tracking::PixelMoments;
+
+use super::subcell::{self, add_moments, add_pixel, full_cell_moments, LevelSums, WEIGHT_ONE};
 use super::Blob;
 use crate::frame::YuvFrame;
 use crate::video::yuv::ColourStandard;
@@ -40,13 +42,163 @@ pub struct CpuLabeller {
     blob_of_run: Vec<u32>,
     runs_by_blob: Vec<u32>,
     first_run_of_blob: Vec<u32>,
-    /// Membership of the blob being refined, over its box and a margin.
-    window: Vec<bool>,
+    /// Roles of the cells around the blob being refined, over its box
+    /// and a margin ([`MEMBER`], [`ZERO`], [`OTHER`]).
+    window: Vec<u8>,
+    /// The blob's weighted member cells, then its weighted class-0 cells
+    /// (window indices), while refining.
+    edges: Vec<u32>,
+    ring: Vec<u32>,
 }
 
 /// Cells of margin around a blob's box in its refinement window: the
-/// contract looks at most this far out.
-const WINDOW_MARGIN: u32 = 4;
+/// contract looks at most two cells out from the blob (its members lie in
+/// the box).
+const WINDOW_MARGIN: u32 = 2;
+
+/// Roles of a cell to the blob being refined, as bits, so that those of a
+/// neighbourhood OR together: a member of the blob ([`CellRole::Member`]),
+/// ...
+const MEMBER: u8 = 1;
+/// ... a class-0 cell ([`CellRole::Zero`]), ...
+const ZERO: u8 = 2;
+/// ... or another ([`CellRole::Other`]);
+const OTHER: u8 = 4;
+/// and, on a class-0 cell, that it is already listed as weighted.
+const LISTED: u8 = 8;
+
+/// Whether a blob may have an interior cell (a member whose 4 axis
+/// neighbours are members): without one it has no level, and no moments.
+fn may_have_interior(blob: &Blob) -> bool {
+    blob.m00 >= 5
+        && blob.bbox.x_max - blob.bbox.x_min >= 2
+        && blob.bbox.y_max - blob.bbox.y_min >= 2
+}
+
+/// One blob's refinement window: the cells of its box and
+/// [`WINDOW_MARGIN`] around it, row by row from cell (`x0`, `y0`), and the
+/// frame's luma (the roles apart). The contract of [`subcell`] ([`subcell::refine_blob`]
+/// states it plainly) in one pass over the blob's cells and one over its
+/// weighted cells.
+struct Window<'a> {
+    width: usize,
+    x0: i64,
+    y0: i64,
+    luma: &'a [u8],
+    stride: usize,
+}
+
+impl Window<'_> {
+    /// The refined moments of `blob`, whose runs are `runs` and roles
+    /// `roles`; `edges` and `ring` are scratch.
+    fn refine(
+        &self,
+        blob: &Blob,
+        runs: impl Iterator<Item = Run>,
+        roles: &mut [u8],
+        edges: &mut Vec<u32>,
+        ring: &mut Vec<u32>,
+    ) -> PixelMoments {
+        let w = self.width as isize;
+        let axes = [1, -1, w, -w];
+        let around = [-w - 1, -w, -w + 1, -1, 1, w - 1, w, w + 1];
+        let mut sums = LevelSums::default();
+        edges.clear();
+        ring.clear();
+        for run in runs {
+            let row = (i64::from(run.row) - self.y0) as usize * self.width;
+            for x in run.x_first..=run.x_last {
+                let cell = row + (i64::from(x) - self.x0) as usize;
+                let at = |offset: isize| roles[cell.wrapping_add_signed(offset)];
+                let neighbours = around.iter().fold(0, |all, &offset| all | at(offset));
+                if neighbours == MEMBER {
+                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(cell));
+                    sums.fg_count += 4;
+                    continue;
+                }
+                if axes.iter().all(|&offset| at(offset) == MEMBER) {
+                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(cell));
+                    sums.fg_count += 4;
+                } else {
+                    // Margin samples one or two cells out across class 0.
+                    for offset in axes {
+                        if at(offset) & ZERO != 0 {
+                            let next = cell.wrapping_add_signed(offset);
+                            sums.add_margin_sample(self.sum4(next));
+                            if roles[next.wrapping_add_signed(offset)] & ZERO != 0 {
+                                sums.add_margin_sample(self.sum4(next.wrapping_add_signed(offset)));
+                            }
+                        }
+                    }
+                }
+                if neighbours & ZERO == 0 {
+                    continue;
+                }
+                if neighbours & OTHER == 0 {
+                    edges.push(cell as u32);
+                }
+                for offset in around {
+                    let next = cell.wrapping_add_signed(offset);
+                    if roles[next] == ZERO {
+                        roles[next] = ZERO | LISTED;
+                        ring.push(next as u32);
+                    }
+                }
+            }
+        }
+        let Some(levels) = sums.levels() else {
+            return PixelMoments::default();
+        };
+        let mut correction = PixelMoments::default();
+        let one = WEIGHT_ONE as i64;
+        for &cell in edges.iter() {
+            let (u0, v0, base) = self.pixel_of(cell as usize);
+            for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let q = i64::from(
+                    levels.weight(self.luma[base + dv as usize * self.stride + du as usize]),
+                );
+                add_pixel(&mut correction, u0 + du, v0 + dv, q - one);
+            }
+        }
+        for &cell in ring.iter() {
+            let cell = cell as usize;
+            let (u0, v0, base) = self.pixel_of(cell);
+            for (du, dv) in [(0u32, 0u32), (1, 0), (0, 1), (1, 1)] {
+                // A margin pixel counts only where it touches the blob.
+                let (sx, sy) = (2 * du as isize - 1, (2 * dv as isize - 1) * w);
+                let touching = roles[cell.wrapping_add_signed(sx)]
+                    | roles[cell.wrapping_add_signed(sy)]
+                    | roles[cell.wrapping_add_signed(sx + sy)];
+                if touching & MEMBER == 0 {
+                    continue;
+                }
+                let q = i64::from(
+                    levels.weight(self.luma[base + dv as usize * self.stride + du as usize]),
+                );
+                add_pixel(&mut correction, u0 + du, v0 + dv, q);
+            }
+        }
+        add_moments(full_cell_moments(blob), correction)
+    }
+
+    /// The pixel coordinates of a window cell's top-left pixel and its
+    /// index in the luma plane.
+    #[inline]
+    fn pixel_of(&self, cell: usize) -> (u32, u32, usize) {
+        let x = (self.x0 + (cell % self.width) as i64) as u32;
+        let y = (self.y0 + (cell / self.width) as i64) as u32;
+        let (u, v) = (2 * x, 2 * y);
+        (u, v, v as usize * self.stride + u as usize)
+    }
+
+    /// The sum of a window cell's four luma pixels (a cell in the grid).
+    #[inline]
+    fn sum4(&self, cell: usize) -> u32 {
+        let (_, _, base) = self.pixel_of(cell);
+        let (top, bottom) = (&self.luma[base..base + 2], &self.luma[base + self.stride..][..2]);
+        u32::from(top[0]) + u32::from(top[1]) + u32::from(bottom[0]) + u32::from(bottom[1])
+    }
+}
 
 impl CpuLabeller {
     /// A labeller with empty buffers.
@@ -100,39 +252,44 @@ impl CpuLabeller {
         }
         let (cell_width, cell_height) = (frame.cell_width() as i64, frame.cell_height() as i64);
         for (index, blob) in blobs.iter_mut().enumerate() {
-            if !subcell::refinable(blob) {
+            if !subcell::refinable(blob) || !may_have_interior(blob) {
                 continue;
             }
             let b = blob.bbox;
             let margin = i64::from(WINDOW_MARGIN);
             let (x0, y0) = (i64::from(b.x_min) - margin, i64::from(b.y_min) - margin);
-            let width = (b.x_max - b.x_min + 1 + 2 * WINDOW_MARGIN) as i64;
-            let height = (b.y_max - b.y_min + 1 + 2 * WINDOW_MARGIN) as i64;
+            let width = (b.x_max - b.x_min + 1 + 2 * WINDOW_MARGIN) as usize;
+            let height = (b.y_max - b.y_min + 1 + 2 * WINDOW_MARGIN) as usize;
+            // Roles from the class image (outside the grid: other), then
+            // the blob's own runs painted over them.
             self.window.clear();
-            self.window.resize((width * height) as usize, false);
-            let runs =
-                self.first_run_of_blob[index] as usize..self.first_run_of_blob[index + 1] as usize;
-            for &run in &self.runs_by_blob[runs] {
-                let run = self.runs[run as usize];
-                let row = (i64::from(run.row) - y0) * width - x0;
-                for x in run.x_first..=run.x_last {
-                    self.window[(row + i64::from(x)) as usize] = true;
+            self.window.resize(width * height, OTHER);
+            let (gx0, gx1) = (x0.max(0), (x0 + width as i64).min(cell_width));
+            for (wy, row) in self.window.chunks_exact_mut(width).enumerate() {
+                let y = y0 + wy as i64;
+                if y < 0 || y >= cell_height || gx0 >= gx1 {
+                    continue;
+                }
+                let classes =
+                    &self.classes[(y * cell_width) as usize..][gx0 as usize..gx1 as usize];
+                let roles = &mut row[(gx0 - x0) as usize..(gx1 - x0) as usize];
+                for (role, &class) in roles.iter_mut().zip(classes) {
+                    *role = if class == 0 { ZERO } else { OTHER };
                 }
             }
-            let (window, classes) = (&self.window, &self.classes);
-            let role = |x: i64, y: i64| {
-                if x < 0 || y < 0 || x >= cell_width || y >= cell_height {
-                    CellRole::Other
-                } else if window[((y - y0) * width + x - x0) as usize] {
-                    CellRole::Member
-                } else if classes[(y * cell_width + x) as usize] == 0 {
-                    CellRole::Zero
-                } else {
-                    CellRole::Other
-                }
-            };
-            let luma = |u: u32, v: u32| frame.y[v as usize * frame.y_stride + u as usize];
-            blob.fine = subcell::refine_blob(blob, role, luma);
+            let runs =
+                self.first_run_of_blob[index] as usize..self.first_run_of_blob[index + 1] as usize;
+            for &run in &self.runs_by_blob[runs.clone()] {
+                let run = self.runs[run as usize];
+                let row = (i64::from(run.row) - y0) as usize * width;
+                let first = (i64::from(run.x_first) - x0) as usize;
+                let last = (i64::from(run.x_last) - x0) as usize;
+                self.window[row + first..=row + last].fill(MEMBER);
+            }
+            let window = Window { width, x0, y0, luma: frame.y, stride: frame.y_stride };
+            let runs = self.runs_by_blob[runs].iter().map(|&run| self.runs[run as usize]);
+            blob.fine =
+                window.refine(blob, runs, &mut self.window, &mut self.edges, &mut self.ring);
         }
     }
 
@@ -455,6 +612,7 @@ mod tests {
     use super::*;
     use crate::detect::oracle::{flood_fill_frame, frame_from_classes, spiral};
     use crate::detect::CellBox;
+    use crate::frame::OwnedYuvFrame;
 
     fn label_classes(classes: &[u8], width: usize, height: usize) -> Vec<Blob> {
         let table = ColourTable::default();
@@ -552,6 +710,79 @@ mod tests {
         labeller.label(&table, &frame.as_frame(), &mut first);
         labeller.label(&table, &frame.as_frame(), &mut second);
         assert_eq!(first, second);
+    }
+
+    /// Strips of 1 to 3 anti-aliased tags at random poses and sizes, on
+    /// margins thick and thin, the floor, the robot's top or stripes
+    /// beyond, some on the frame's edges.
+    fn rendered_strips(width: u32, height: u32, strips: usize, seed: u64) -> OwnedYuvFrame {
+        use crate::detect::fixtures::{render_strips, Surround, TagStrip};
+        use nadir_stitching::rig::Colour;
+        let mut state = seed | 1;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let strips: Vec<TagStrip> = (0..strips)
+            .map(|_| {
+                let side_px = 4.0 + 40.0 * uniform();
+                let tags = 1 + (uniform() * 3.0) as usize;
+                let first = (uniform() * 6.0) as usize;
+                let surround = match (uniform() * 3.0) as u32 {
+                    0 => Surround::Floor,
+                    1 => Surround::RobotTop { width_px: 6.0 },
+                    _ => Surround::Texture { period_px: 3.0 },
+                };
+                TagStrip {
+                    centre_px: (uniform() * f64::from(width), uniform() * f64::from(height)),
+                    angle_rad: uniform() * std::f64::consts::TAU,
+                    side_px,
+                    margin_px: side_px / 8.0 + 5.0 * uniform(),
+                    colours: (0..tags).map(|k| Colour::ALL[(first + 2 * k) % 6]).collect(),
+                    surround,
+                }
+            })
+            .collect();
+        render_strips(width, height, &strips, 1.5, seed)
+    }
+
+    /// The backend's blobs, sub-cell moments included, against the oracle's.
+    fn assert_frame_matches_the_oracle(frame: &YuvFrame<'_>) -> usize {
+        let table = ColourTable::default();
+        let mut classes = Vec::new();
+        classify_frame(&table, frame, &mut classes);
+        let oracle = flood_fill_frame(frame, &classes, frame.cell_width(), frame.cell_height());
+        let mut blobs = Vec::new();
+        CpuLabeller::new().label(&table, frame, &mut blobs);
+        assert_eq!(blobs, oracle);
+        blobs.iter().filter(|b| b.fine.is_some()).count()
+    }
+
+    #[test]
+    fn rendered_tags_refine_as_the_oracle_does() {
+        let refined: usize = (0..4)
+            .map(|seed| {
+                assert_frame_matches_the_oracle(&rendered_strips(322, 198, 10, seed).as_frame())
+            })
+            .sum();
+        assert!(refined >= 20, "{refined} refined blobs");
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// CPU == oracle, sub-cell moments included, on rendered tags.
+        #[test]
+        fn random_rendered_tags_match_the_oracle(
+            width in 8u32..160,
+            height in 8u32..100,
+            strips in 1usize..10,
+            seed in any::<u64>(),
+        ) {
+            assert_frame_matches_the_oracle(&rendered_strips(2 * width, 2 * height, strips, seed).as_frame());
+        }
     }
 
     proptest! {
