@@ -46,9 +46,9 @@ pub struct CpuLabeller {
     /// and a margin ([`MEMBER`], [`ZERO`], [`OTHER`]).
     window: Vec<u8>,
     /// The blob's weighted member cells, then its weighted class-0 cells
-    /// (window indices), while refining.
-    edges: Vec<u32>,
-    ring: Vec<u32>,
+    /// (window columns and rows), while refining.
+    edges: Vec<(u32, u32)>,
+    ring: Vec<(u32, u32)>,
 }
 
 /// Cells of margin around a blob's box in its refinement window: the
@@ -90,43 +90,46 @@ struct Window<'a> {
 
 impl Window<'_> {
     /// The refined moments of `blob`, whose runs are `runs` and roles
-    /// `roles`; `edges` and `ring` are scratch.
+    /// `roles`; `edges` and `ring` are scratch (window cells, x and y).
     fn refine(
         &self,
         blob: &Blob,
         runs: impl Iterator<Item = Run>,
         roles: &mut [u8],
-        edges: &mut Vec<u32>,
-        ring: &mut Vec<u32>,
+        edges: &mut Vec<(u32, u32)>,
+        ring: &mut Vec<(u32, u32)>,
     ) -> PixelMoments {
         let w = self.width as isize;
-        let axes = [1, -1, w, -w];
-        let around = [-w - 1, -w, -w + 1, -1, 1, w - 1, w, w + 1];
+        let axes = [(1, 0), (-1, 0), (0, 1), (0, -1)].map(|(dx, dy)| (dx, dy, dx + dy * w));
+        let around = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)]
+            .map(|(dx, dy)| (dx, dy, dx + dy * w));
         let mut sums = LevelSums::default();
         edges.clear();
         ring.clear();
         for run in runs {
-            let row = (i64::from(run.row) - self.y0) as usize * self.width;
-            for x in run.x_first..=run.x_last {
-                let cell = row + (i64::from(x) - self.x0) as usize;
+            let wy = (i64::from(run.row) - self.y0) as usize;
+            let first = (i64::from(run.x_first) - self.x0) as usize;
+            for wx in first..=first + (run.x_last - run.x_first) as usize {
+                let cell = wy * self.width + wx;
                 let at = |offset: isize| roles[cell.wrapping_add_signed(offset)];
-                let neighbours = around.iter().fold(0, |all, &offset| all | at(offset));
+                let neighbours = around.iter().fold(0, |all, &(_, _, offset)| all | at(offset));
                 if neighbours == MEMBER {
-                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(cell));
+                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(wx, wy));
                     sums.fg_count += 4;
                     continue;
                 }
-                if axes.iter().all(|&offset| at(offset) == MEMBER) {
-                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(cell));
+                if axes.iter().all(|&(_, _, offset)| at(offset) == MEMBER) {
+                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(wx, wy));
                     sums.fg_count += 4;
                 } else {
                     // Margin samples one or two cells out across class 0.
-                    for offset in axes {
+                    for (dx, dy, offset) in axes {
                         if at(offset) & ZERO != 0 {
-                            let next = cell.wrapping_add_signed(offset);
-                            sums.add_margin_sample(self.sum4(next));
-                            if roles[next.wrapping_add_signed(offset)] & ZERO != 0 {
-                                sums.add_margin_sample(self.sum4(next.wrapping_add_signed(offset)));
+                            let (x, y) = (wx.wrapping_add_signed(dx), wy.wrapping_add_signed(dy));
+                            sums.add_margin_sample(self.sum4(x, y));
+                            if at(2 * offset) & ZERO != 0 {
+                                let (x, y) = (x.wrapping_add_signed(dx), y.wrapping_add_signed(dy));
+                                sums.add_margin_sample(self.sum4(x, y));
                             }
                         }
                     }
@@ -135,13 +138,14 @@ impl Window<'_> {
                     continue;
                 }
                 if neighbours & OTHER == 0 {
-                    edges.push(cell as u32);
+                    edges.push((wx as u32, wy as u32));
                 }
-                for offset in around {
+                for (dx, dy, offset) in around {
                     let next = cell.wrapping_add_signed(offset);
                     if roles[next] == ZERO {
                         roles[next] = ZERO | LISTED;
-                        ring.push(next as u32);
+                        let (x, y) = (wx.wrapping_add_signed(dx), wy.wrapping_add_signed(dy));
+                        ring.push((x as u32, y as u32));
                     }
                 }
             }
@@ -149,20 +153,27 @@ impl Window<'_> {
         let Some(levels) = sums.levels() else {
             return PixelMoments::default();
         };
+        // Each luma level's weight, computed once (u8::MAX: not yet).
+        let mut weights = [u8::MAX; 256];
+        let mut weight = |y: u8| {
+            let q = &mut weights[usize::from(y)];
+            if *q == u8::MAX {
+                *q = levels.weight(y) as u8;
+            }
+            i64::from(*q)
+        };
         let mut correction = PixelMoments::default();
         let one = WEIGHT_ONE as i64;
-        for &cell in edges.iter() {
-            let (u0, v0, base) = self.pixel_of(cell as usize);
+        for &(wx, wy) in edges.iter() {
+            let (u0, v0, base) = self.pixel(wx as usize, wy as usize);
             for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                let q = i64::from(
-                    levels.weight(self.luma[base + dv as usize * self.stride + du as usize]),
-                );
+                let q = weight(self.luma[base + dv as usize * self.stride + du as usize]);
                 add_pixel(&mut correction, u0 + du, v0 + dv, q - one);
             }
         }
-        for &cell in ring.iter() {
-            let cell = cell as usize;
-            let (u0, v0, base) = self.pixel_of(cell);
+        for &(wx, wy) in ring.iter() {
+            let cell = wy as usize * self.width + wx as usize;
+            let (u0, v0, base) = self.pixel(wx as usize, wy as usize);
             for (du, dv) in [(0u32, 0u32), (1, 0), (0, 1), (1, 1)] {
                 // A margin pixel counts only where it touches the blob.
                 let (sx, sy) = (2 * du as isize - 1, (2 * dv as isize - 1) * w);
@@ -172,29 +183,27 @@ impl Window<'_> {
                 if touching & MEMBER == 0 {
                     continue;
                 }
-                let q = i64::from(
-                    levels.weight(self.luma[base + dv as usize * self.stride + du as usize]),
-                );
+                let q = weight(self.luma[base + dv as usize * self.stride + du as usize]);
                 add_pixel(&mut correction, u0 + du, v0 + dv, q);
             }
         }
         add_moments(full_cell_moments(blob), correction)
     }
 
-    /// The pixel coordinates of a window cell's top-left pixel and its
-    /// index in the luma plane.
+    /// The pixel coordinates of window cell (`wx`, `wy`)'s top-left pixel
+    /// and its index in the luma plane.
     #[inline]
-    fn pixel_of(&self, cell: usize) -> (u32, u32, usize) {
-        let x = (self.x0 + (cell % self.width) as i64) as u32;
-        let y = (self.y0 + (cell / self.width) as i64) as u32;
-        let (u, v) = (2 * x, 2 * y);
+    fn pixel(&self, wx: usize, wy: usize) -> (u32, u32, usize) {
+        let u = 2 * (self.x0 + wx as i64) as u32;
+        let v = 2 * (self.y0 + wy as i64) as u32;
         (u, v, v as usize * self.stride + u as usize)
     }
 
-    /// The sum of a window cell's four luma pixels (a cell in the grid).
+    /// The sum of window cell (`wx`, `wy`)'s four luma pixels (a cell in
+    /// the grid).
     #[inline]
-    fn sum4(&self, cell: usize) -> u32 {
-        let (_, _, base) = self.pixel_of(cell);
+    fn sum4(&self, wx: usize, wy: usize) -> u32 {
+        let (_, _, base) = self.pixel(wx, wy);
         let (top, bottom) = (&self.luma[base..base + 2], &self.luma[base + self.stride..][..2]);
         u32::from(top[0]) + u32::from(top[1]) + u32::from(bottom[0]) + u32::from(bottom[1])
     }
