@@ -205,7 +205,8 @@ pub enum CellRole {
 /// cell (x, y) is to the blob (any coordinates; outside the grid is
 /// `Other`), `luma(u, v)` reads a luma pixel of a cell inside the grid.
 /// Scans the cells within 2 of the box: the plain statement of the
-/// contract, shared by the CPU backend and the oracle.
+/// contract, which the oracle uses (the CPU backend has a faster
+/// equivalent, held equal to it by the CPU tests).
 pub fn refine_blob(
     blob: &Blob,
     role: impl Fn(i64, i64) -> CellRole,
@@ -325,10 +326,10 @@ mod tests {
     /// margin of a quarter side but at least 6 px, luma noise [`NOISE`])
     /// at random sub-pixel offsets and rotations, through the CPU backend.
     /// Measured (40 tags per size, the six colours in turn; README,
-    /// Detection backends): the cell centroid errs p95 0.18 to 0.39 px,
-    /// max 0.25 to 0.63 px; the sub-cell centroid p95 0.010 to 0.045 px,
-    /// max 0.015 to 0.041 px from 12 px up. The one exception is blue at
-    /// 8 px (its luma is only 31 levels above black): up to 0.083 px.
+    /// Detection backends): the cell centroid errs p95 0.21 to 0.39 px,
+    /// max 0.27 to 0.63 px; the sub-cell centroid p95 0.012 to 0.032 px,
+    /// max 0.017 to 0.042 px from 12 px up. The one exception is the 8 px
+    /// tags (blue's luma is only 31 levels above black): up to 0.094 px.
     /// Luma noise of the rendered tags, levels: the simulator's sensor
     /// noise (2 levels on each of R, G, B) in BT.601 luma.
     const NOISE: f64 = 1.2;
@@ -382,8 +383,8 @@ mod tests {
     /// the strip decoder takes it), on rendered 3-tag strips: adjacent tags
     /// touch, so only their outer edges are refined. Measured (30 strips
     /// per size): heading p95 1.87 / 1.00 / 0.80 / 0.24 / 0.16 / 0.12 deg
-    /// from cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.81 / 0.54 /
-    /// 0.34 / 0.17 / 0.09 / 0.07 deg sub-cell; bound 7 deg px / side.
+    /// from cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.82 / 0.48 /
+    /// 0.29 / 0.13 / 0.09 / 0.05 deg sub-cell; bound 7 deg px / side.
     #[test]
     fn rendered_strips_have_their_heading_from_sub_cell_centroids() {
         let table = ColourTable::default();
