@@ -19,30 +19,10 @@
 @group(0) @binding(5) var<storage, read> blob_of_slot: array<u32>;
 @group(0) @binding(6) var<storage, read_write> blobs: array<atomic<u32>>;
 
-// a * b as (low, high) words.
-fn mul_wide(a: u32, b: u32) -> vec2<u32> {
-    let a_lo = a & 0xFFFFu;
-    let a_hi = a >> 16u;
-    let b_lo = b & 0xFFFFu;
-    let b_hi = b >> 16u;
-    let ll = a_lo * b_lo;
-    let lh = a_lo * b_hi;
-    let hl = a_hi * b_lo;
-    let middle = (ll >> 16u) + (lh & 0xFFFFu) + (hl & 0xFFFFu);
-    let low = (ll & 0xFFFFu) | (middle << 16u);
-    let high = a_hi * b_hi + (lh >> 16u) + (hl >> 16u) + (middle >> 16u);
-    return vec2<u32>(low, high);
-}
-
 // x * b modulo 2^64, x as (low, high).
 fn mul_64_32(x: vec2<u32>, b: u32) -> vec2<u32> {
     let low = mul_wide(x.x, b);
     return vec2<u32>(low.x, low.y + x.y * b);
-}
-
-fn add_64(x: vec2<u32>, y: vec2<u32>) -> vec2<u32> {
-    let low = x.x + y.x;
-    return vec2<u32>(low, x.y + y.y + select(0u, 1u, low < x.x));
 }
 
 fn atomic_add_64(word: u32, value: vec2<u32>) {

@@ -164,13 +164,13 @@ fn f_a_robot_parked_half_outside_an_image_turning_in_place() {
                 1 => assert!(error <= 0.04, "one tag seen: {error} m off, {line:?}"),
                 _ => {
                     assert!(error <= 0.02, "{tags} tags seen: {error} m off, {line:?}");
-                    // The issue asks 3 degrees; measured (seed 7) 5.1 at
-                    // worst, 12 of the 115 lines with two or more tags
-                    // seen above 3: with one tag
-                    // whole and two cut, the cut parts' centroids are
-                    // biased by about half a pixel (also without
-                    // calibration noise), which sub-cell moments (issue
-                    // 13) are to remove.
+                    // The issue asks 3 degrees; measured (seed 7) 5.6 at
+                    // worst, 11 of the 115 lines with two or more tags
+                    // seen above 3, with one tag whole and two cut (or
+                    // touching the outermost cell row). On synthetic
+                    // cells the same case stays within 2.4 degrees, and
+                    // sub-cell moments did not change it: the cause is
+                    // in the rendered pixels, still open.
                     assert!(
                         heading_error <= 6.0,
                         "{tags} tags seen: {heading_error} deg, {line:?}"

@@ -18,10 +18,16 @@ pub(crate) const ROOTS_WGSL: &str = concat!(
     include_str!("../../../../shaders/detect_union_find.wgsl"),
     include_str!("../../../../shaders/detect_roots.wgsl")
 );
-/// Kernel 4: moments and bounding boxes.
-pub(crate) const ACCUMULATE_WGSL: &str = include_str!("../../../../shaders/detect_accumulate.wgsl");
-/// Kernels 5 and 6: sub-cell levels and edge weights.
-pub(crate) const SUBCELL_WGSL: &str = include_str!("../../../../shaders/detect_subcell.wgsl");
+/// Kernel 4: moments and bounding boxes (with the shared 64-bit words).
+pub(crate) const ACCUMULATE_WGSL: &str = concat!(
+    include_str!("../../../../shaders/detect_wide.wgsl"),
+    include_str!("../../../../shaders/detect_accumulate.wgsl")
+);
+/// Kernels 5 and 6: sub-cell levels and edge weights (likewise).
+pub(crate) const SUBCELL_WGSL: &str = concat!(
+    include_str!("../../../../shaders/detect_wide.wgsl"),
+    include_str!("../../../../shaders/detect_subcell.wgsl")
+);
 
 /// The compiled source of a kernel: the shared declarations, then its own.
 pub(crate) fn kernel_source(kernel: &str) -> String {
