@@ -467,40 +467,13 @@ fn sparse_coloured_chunks_join_across_skipped_ones() {
     assert_gpu_equals_cpu(&mut detector, &[diagonal, stairs]);
 }
 
-/// Strips of 1 to 3 anti-aliased tags at random poses and sizes, some on
-/// chunk borders and frame edges, touching each other or not.
+/// Strips of 1 to 3 tags of 8 to 40 px, some on chunk borders and frame
+/// edges, on thin margins with the floor or the robot's top beyond (a
+/// striped floor would cover the other strips).
 fn rendered_strips(width: u32, height: u32, strips: usize, seed: u64) -> OwnedYuvFrame {
-    use nadir_pipeline::detect::fixtures::{render_strips, Surround, TagStrip};
-    use nadir_stitching::rig::Colour;
-    let mut state = seed | 1;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let strips: Vec<TagStrip> = (0..strips)
-        .map(|_| {
-            let side_px = 8.0 + 32.0 * uniform();
-            let tags = 1 + (uniform() * 3.0) as usize;
-            let first = (uniform() * 6.0) as usize;
-            TagStrip {
-                centre_px: (uniform() * f64::from(width), uniform() * f64::from(height)),
-                angle_rad: uniform() * std::f64::consts::TAU,
-                side_px,
-                margin_px: side_px / 8.0 + 4.0 * uniform(),
-                colours: (0..tags).map(|k| Colour::ALL[(first + 2 * k) % 6]).collect(),
-                // Thin margins with the robot's top beyond some (a
-                // striped floor would cover the other strips).
-                surround: if uniform() < 0.5 {
-                    Surround::Floor
-                } else {
-                    Surround::RobotTop { width_px: 6.0 }
-                },
-            }
-        })
-        .collect();
-    render_strips(width, height, &strips, 1.5, seed)
+    use nadir_pipeline::detect::fixtures::{random_strips, RandomStrips};
+    let style = RandomStrips { side_px: (8.0, 40.0), extra_margin_px: 4.0, textured: false };
+    random_strips(width, height, strips, seed, style)
 }
 
 #[test]

@@ -721,40 +721,12 @@ mod tests {
         assert_eq!(first, second);
     }
 
-    /// Strips of 1 to 3 anti-aliased tags at random poses and sizes, on
-    /// margins thick and thin, the floor, the robot's top or stripes
-    /// beyond, some on the frame's edges.
+    /// Strips of 1 to 3 tags of 4 to 44 px on margins thick and thin,
+    /// the floor, the robot's top or stripes beyond.
     fn rendered_strips(width: u32, height: u32, strips: usize, seed: u64) -> OwnedYuvFrame {
-        use crate::detect::fixtures::{render_strips, Surround, TagStrip};
-        use nadir_stitching::rig::Colour;
-        let mut state = seed | 1;
-        let mut uniform = move || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
-        let strips: Vec<TagStrip> = (0..strips)
-            .map(|_| {
-                let side_px = 4.0 + 40.0 * uniform();
-                let tags = 1 + (uniform() * 3.0) as usize;
-                let first = (uniform() * 6.0) as usize;
-                let surround = match (uniform() * 3.0) as u32 {
-                    0 => Surround::Floor,
-                    1 => Surround::RobotTop { width_px: 6.0 },
-                    _ => Surround::Texture { period_px: 3.0 },
-                };
-                TagStrip {
-                    centre_px: (uniform() * f64::from(width), uniform() * f64::from(height)),
-                    angle_rad: uniform() * std::f64::consts::TAU,
-                    side_px,
-                    margin_px: side_px / 8.0 + 5.0 * uniform(),
-                    colours: (0..tags).map(|k| Colour::ALL[(first + 2 * k) % 6]).collect(),
-                    surround,
-                }
-            })
-            .collect();
-        render_strips(width, height, &strips, 1.5, seed)
+        use crate::detect::fixtures::{random_strips, RandomStrips};
+        let style = RandomStrips { side_px: (4.0, 44.0), extra_margin_px: 5.0, textured: true };
+        random_strips(width, height, strips, seed, style)
     }
 
     /// The backend's blobs, sub-cell moments included, against the oracle's.

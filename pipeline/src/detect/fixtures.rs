@@ -191,6 +191,63 @@ impl TagStrip {
     }
 }
 
+/// How [`random_strips`] draws its strips.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RandomStrips {
+    /// Least and greatest tag side, pixels.
+    pub side_px: (f64, f64),
+    /// The margin is side / 8 plus up to this, pixels.
+    pub extra_margin_px: f64,
+    /// Whether some strips have a striped floor beyond their margin (on a
+    /// full frame it covers the other strips).
+    pub textured: bool,
+}
+
+/// `count` strips of 1 to 3 anti-aliased tags at random poses (some on
+/// the frame's edges and chunk borders, touching each other or not) and
+/// sizes, their colours two hues apart, on margins thick and thin with
+/// the floor, the robot's top or (`textured`) stripes beyond, rendered by
+/// [`render_strips`] (the same `seed` draws the same frame).
+pub fn random_strips(
+    width: u32,
+    height: u32,
+    count: usize,
+    seed: u64,
+    style: RandomStrips,
+) -> OwnedYuvFrame {
+    let mut state = seed | 1;
+    // xorshift64: uniform in [0, 1).
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (low, high) = style.side_px;
+    let strips: Vec<TagStrip> = (0..count)
+        .map(|_| {
+            let side_px = low + (high - low) * uniform();
+            let tags = 1 + (uniform() * 3.0) as usize;
+            let first = (uniform() * 6.0) as usize;
+            let kinds = if style.textured { 3.0 } else { 2.0 };
+            let surround = match (uniform() * kinds) as u32 {
+                0 => Surround::Floor,
+                1 => Surround::RobotTop { width_px: 6.0 },
+                _ => Surround::Texture { period_px: 3.0 },
+            };
+            TagStrip {
+                centre_px: (uniform() * f64::from(width), uniform() * f64::from(height)),
+                angle_rad: uniform() * std::f64::consts::TAU,
+                side_px,
+                margin_px: side_px / 8.0 + style.extra_margin_px * uniform(),
+                colours: (0..tags).map(|k| Colour::ALL[(first + 2 * k) % 6]).collect(),
+                surround,
+            }
+        })
+        .collect();
+    render_strips(width, height, &strips, 1.5, seed)
+}
+
 /// Renders `strips` on a grey floor, anti-aliased (8 x 8 samples per
 /// pixel, mixed in Y'CbCr as a camera's box filter mixes its R'G'B'), with
 /// Gaussian-like luma noise of `noise_sigma` levels; chroma is each 2 x 2
