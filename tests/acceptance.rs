@@ -164,7 +164,7 @@ fn f_a_robot_parked_half_outside_an_image_turning_in_place() {
                 1 => assert!(error <= 0.04, "one tag seen: {error} m off, {line:?}"),
                 _ => {
                     assert!(error <= 0.02, "{tags} tags seen: {error} m off, {line:?}");
-                    // The issue asks 3 degrees; measured (seed 7) 5.6 at
+                    // The issue asks 3 degrees; measured (seed 7) 5.5 at
                     // worst, 11 of the 115 lines with two or more tags
                     // seen above 3, with one tag whole and two cut (or
                     // touching the outermost cell row). On synthetic
@@ -237,21 +237,23 @@ fn against_twin(name: &str, scene: &Path, twin: &Path) -> (Score, Score) {
     (result, synchronised)
 }
 
+/// Issue 12: position and heading p95 within 10 % of the twin's.
+fn assert_within_10_percent(result: &Score, twin: &Score) {
+    assert!(result.p95_error_m <= 1.1 * twin.p95_error_m, "{result}\n{twin}");
+    assert!(result.p95_heading_error_rad <= 1.1 * twin.p95_heading_error_rad, "{result}\n{twin}");
+}
+
 #[test]
 fn h_two_cameras_half_a_frame_period_apart() {
     let twin = scene_variant("offset", "time_offset_s = 0.033333", "");
     let (result, synchronised) = against_twin("offset", &scene_file("offset.toml"), &twin);
     assert!(result.recall() >= 0.99, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
-    // Measured (seed 7): p95 0.83 cm against 0.85 (-2 %), heading p95 1.59
-    // against 1.49 degrees (+6 %). Moving the late camera's observations
+    // Measured (seed 7): p95 0.78 cm against 0.82 (-5 %), heading p95 1.19
+    // against 1.26 degrees (-5 %). Moving the late camera's observations
     // by the filter's velocity alone gave +14 %, all of it where the
     // robots stop dead at the path's ends (-3 % elsewhere).
-    assert!(result.p95_error_m <= 1.1 * synchronised.p95_error_m, "{result}\n{synchronised}");
-    assert!(
-        result.p95_heading_error_rad <= 1.1 * synchronised.p95_heading_error_rad,
-        "{result}\n{synchronised}"
-    );
+    assert_within_10_percent(&result, &synchronised);
 }
 
 #[test]
@@ -260,9 +262,5 @@ fn i_a_25_fps_and_a_30_fps_camera_in_one_rig() {
     let (result, synchronised) = against_twin("rates", &scene_file("rates.toml"), &twin);
     assert!(result.recall() >= 0.99, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
-    assert!(result.p95_error_m <= 1.1 * synchronised.p95_error_m, "{result}\n{synchronised}");
-    assert!(
-        result.p95_heading_error_rad <= 1.1 * synchronised.p95_heading_error_rad,
-        "{result}\n{synchronised}"
-    );
+    assert_within_10_percent(&result, &synchronised);
 }

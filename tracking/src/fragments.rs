@@ -159,7 +159,7 @@ fn line_heading(tags: &[(f64, Vector2<f64>, f64)]) -> Option<(f64, f64)> {
 /// for one that is not a ceiling camera) and how far the robot moved
 /// between that camera's capture and the set's time, metres.
 pub(crate) struct FixCameras<'a> {
-    pub models: Vec<Option<&'a CeilingCamera>>,
+    pub models: &'a [Option<&'a CeilingCamera>],
     pub moved_m: Vec<Vector2<f64>>,
 }
 
@@ -339,7 +339,7 @@ mod tests {
             Layout { centre: FloorPoint::new(1.03, 0.0), heading_rad: 0.6, ..truth.clone() };
         let matched = associate(&loose, std::slice::from_ref(&predicted));
         assert_eq!(matched[0].len(), 3);
-        let cameras = FixCameras { models: vec![None, None], moved_m: vec![Vector2::zeros(); 2] };
+        let cameras = FixCameras { models: &[None, None], moved_m: vec![Vector2::zeros(); 2] };
         let fix = fragment_fix(&predicted, &loose, &matched[0], &cameras).unwrap();
         let (heading, _) = fix.heading.unwrap();
         assert!((heading - 0.5).abs() < 1e-9);

@@ -865,15 +865,17 @@ impl Tracker {
             if members.is_empty() || !at_border {
                 continue;
             }
-            let (mut m00, mut m10, mut m01) = (0u64, 0u64, 0u64);
-            for &b in &members {
-                let blob = &table.blobs[b];
-                (m00, m10, m01) = (m00 + blob.m00, m10 + blob.m10, m01 + blob.m01);
-            }
-            let (n, cf) = (m00 as f64, f64::from(c));
-            let offset = (cf - 1.0) / 2.0;
-            let centroid_px =
-                PixelPoint::new(cf * m10 as f64 / n + offset, cf * m01 as f64 / n + offset);
+            // Their joint centroid and area, from each blob's own (at
+            // sub-pixel precision where the detection measured it).
+            let area_px2: f64 = members.iter().map(|&b| table.blobs[b].area_px2(c)).sum();
+            let centroid_px = PixelPoint(
+                (members
+                    .iter()
+                    .map(|&b| table.blobs[b].centroid_px(c).0.coords * table.blobs[b].area_px2(c))
+                    .sum::<nalgebra::Vector2<f64>>()
+                    / area_px2)
+                    .into(),
+            );
             let part = Part {
                 camera,
                 outline: clipped::disc(*radius_m),
@@ -892,7 +894,7 @@ impl Tracker {
                 &part,
                 MarkerPose { centre: fix.centre, heading_rad: 0.0 },
             );
-            let ratio = m00 as f64 * cf * cf / expected_px2;
+            let ratio = area_px2 / expected_px2;
             if !(CUT_RINGS_AREA_RATIO.0..=CUT_RINGS_AREA_RATIO.1).contains(&ratio) {
                 continue;
             }
@@ -955,6 +957,15 @@ impl Tracker {
             layout_track.push(index);
         }
         let matched = associate(loose, &layouts);
+        // Each camera's model, for fits of tags cut by its image border.
+        let models: Vec<Option<&CeilingCamera>> = self
+            .cameras
+            .iter()
+            .map(|camera| match &camera.mount {
+                CameraMount::Ceiling(model) => Some(model),
+                CameraMount::Carried { .. } => None,
+            })
+            .collect();
         for ((layout, matches), &index) in layouts.iter().zip(&matched).zip(&layout_track) {
             if matches.is_empty() {
                 continue;
@@ -978,14 +989,7 @@ impl Tracker {
             };
             let filter = &self.tracks[index].filter;
             let fix_cameras = FixCameras {
-                models: self
-                    .cameras
-                    .iter()
-                    .map(|camera| match &camera.mount {
-                        CameraMount::Ceiling(model) => Some(model),
-                        CameraMount::Carried { .. } => None,
-                    })
-                    .collect(),
+                models: &models,
                 moved_m: leads_s.iter().map(|&lead_s| filter.velocity_mps() * lead_s).collect(),
             };
             let Some(fix) = fragment_fix(layout, blobs, matches, &fix_cameras) else { continue };
