@@ -55,11 +55,13 @@ features:
 	cargo check --locked -p nadir-pipeline --no-default-features --features video
 	cargo check --locked -p nadir-pipeline --no-default-features --features zenoh
 	cargo check --locked -p nadir-pipeline --no-default-features --features web
+	cargo check --locked -p nadir-pipeline --no-default-features --features tags
 	cargo check --locked -p nadir --no-default-features
 	cargo check --locked -p nadir --no-default-features --features gpu
 	cargo check --locked -p nadir --no-default-features --features video
 	cargo check --locked -p nadir --no-default-features --features sim
 	cargo check --locked -p nadir --no-default-features --features web
+	cargo check --locked -p nadir --no-default-features --features tags
 
 fmt-check:
 	cargo fmt --all --check

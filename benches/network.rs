@@ -154,7 +154,7 @@ fn tiled_rig(dir: &Path, palettes: &[[Colour; 6]]) -> PathBuf {
         for robot in &base.fleet {
             let mut robot = robot.clone();
             robot.id = format!("{}-{k}", robot.id);
-            robot.code = recolour(&robot.code, palette);
+            robot.code = robot.code.map(|code| recolour(&code, palette));
             rig.fleet.push(robot);
         }
     }
@@ -238,7 +238,7 @@ fn fuse(c: &mut Criterion, dir: &Path, sets: &[Vec<Observation>]) {
         .expect("rig")
         .fleet
         .into_iter()
-        .map(|r| r.code)
+        .filter_map(|r| r.code)
         .collect();
     for copies in [1usize, 2, 4] {
         let palettes = copy_palettes(&fleet, copies);

@@ -91,6 +91,8 @@ struct PoseRecord {
     frame: u64,
     track: u64,
     id: Option<String>,
+    #[serde(default)]
+    code: Option<String>,
     x: f64,
     y: f64,
     heading: Option<f64>,
@@ -140,7 +142,7 @@ pub fn read_poses(path: &Path) -> Result<Vec<PoseLine>> {
                 t_s: r.t,
                 frame: r.frame,
                 track: r.track,
-                code: None,
+                code: r.code,
                 id: r.id,
                 x_m: r.x,
                 y_m: r.y,

@@ -155,6 +155,7 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
         height_cells: 120,
         blobs: vec![],
         capture_t_s: Some(0.0),
+        tags: Vec::new(),
     };
     let mut other_version = Observation::of_table(&table, "cam0", (320, 240), 0, 0, 0.0);
     other_version.version = 99;

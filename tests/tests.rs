@@ -15,5 +15,6 @@ mod network;
 mod rtsp;
 mod sim;
 mod site;
+mod tags;
 #[cfg(feature = "web")]
 mod web;

@@ -45,6 +45,9 @@ pub struct PipelineOptions {
     /// waited for (1: each set's poses are ready when its last frame is
     /// pushed; more: poses come later, the device kept busier).
     pub sets_in_flight: usize,
+    /// How printed tags are looked for (a fleet that wears some).
+    #[cfg(feature = "tags")]
+    pub tags: crate::detect::tags::TagSettings,
 }
 
 impl Default for PipelineOptions {
@@ -57,6 +60,8 @@ impl Default for PipelineOptions {
             backend: BackendChoice::Cpu,
             gpu_device: None,
             sets_in_flight: 1,
+            #[cfg(feature = "tags")]
+            tags: Default::default(),
         }
     }
 }
@@ -113,6 +118,9 @@ pub struct Pipeline {
     frame_rates_hz: Vec<f32>,
     /// Whether tables are tracked; an edge node only detects and sends them.
     tracking: bool,
+    /// The fleet's printed tags, if it wears any.
+    #[cfg(feature = "tags")]
+    tag_config: Option<crate::detect::tags::TagConfig>,
 }
 
 /// The detection backend, or its opening still under way.
@@ -203,6 +211,15 @@ impl Pipeline {
     ) -> Result<Self, Error> {
         let view = RigView::from_rig(rig, &ceiling_cameras(rig, calibration))?;
         let tracker = Tracker::new(view, options.tracker)?;
+        #[cfg(feature = "tags")]
+        let tag_config = crate::detect::tags::TagConfig::for_fleet(&rig.fleet, options.tags);
+        #[cfg(not(feature = "tags"))]
+        if let Some(robot) = rig.fleet.iter().find(|r| r.marker.tag().is_some()) {
+            return Err(Error::NoTagsFeature {
+                robot: robot.id.clone(),
+                family: robot.marker.family().name(),
+            });
+        }
         let camera_names: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
         let cameras = camera_names.len();
         let image_sizes = rig
@@ -246,6 +263,8 @@ impl Pipeline {
             tracking: true,
             next_frame: 0,
             tracked: VecDeque::new(),
+            #[cfg(feature = "tags")]
+            tag_config,
         })
     }
 
@@ -363,12 +382,23 @@ impl Pipeline {
                 None => unreachable!("an opening is finished once"),
             };
             tracing::info!("detection backend: {reason}");
+            let mut backend = backend;
+            *backend.tags() = self.tag_stage();
             self.backend = Backend::Open(backend);
         }
         match &mut self.backend {
             Backend::Open(backend) => Ok(backend.as_mut()),
             Backend::Opening(_) => unreachable!("opened above"),
         }
+    }
+
+    /// A printed-tag stage for this rig's fleet (one per detecting thread:
+    /// the runner's cameras); it finds nothing if the fleet wears no tag.
+    pub fn tag_stage(&self) -> crate::detect::backend::TagStage {
+        #[cfg(feature = "tags")]
+        return crate::detect::backend::TagStage::new(self.tag_config.clone());
+        #[cfg(not(feature = "tags"))]
+        crate::detect::backend::TagStage::default()
     }
 
     /// Whether frames are detected one by one as they come (the CPU

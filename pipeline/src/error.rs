@@ -185,6 +185,17 @@ pub enum Error {
         /// wgpu's own explanation.
         reason: String,
     },
+    /// The fleet wears printed tags and this build cannot read them.
+    #[error(
+        "robot {robot:?} wears a printed tag ({family}), and this nadir was built without \
+         printed-tag detection (cargo feature `tags`)"
+    )]
+    NoTagsFeature {
+        /// The first such robot.
+        robot: String,
+        /// Its family.
+        family: &'static str,
+    },
     /// This build has no GPU backend (the `gpu` feature is off).
     #[error(
         "{what} needs the GPU backend, and this nadir was built without it (cargo feature `gpu`)"

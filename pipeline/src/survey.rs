@@ -258,6 +258,8 @@ fn marker_parts(
                 .map(|(&colour, (points, radius))| (colour, points, radius))
                 .collect()
         }
+        // Black and white: no colour to survey.
+        Marker::Tag { .. } => Vec::new(),
     }
 }
 
@@ -269,9 +271,7 @@ fn sample_marker(
     centre: FloorPoint,
     heading_rad: Option<f64>,
 ) -> Vec<(Colour, Vec<Hsv>)> {
-    let height_m = match marker {
-        Marker::Strip { height_m, .. } | Marker::Rings { height_m, .. } => *height_m,
-    };
+    let height_m = marker.height_m();
     let planes = frame.as_yuv();
     let (width, height) = (planes.width as f64, planes.height as f64);
     let mut out = Vec::new();

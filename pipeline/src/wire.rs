@@ -24,14 +24,15 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use nadir_tracking::{Blob, BlobTable};
+use nadir_tracking::{Blob, BlobTable, TagSighting};
 use serde::{Deserialize, Serialize};
 
 use crate::error::Error;
 
 /// The format's version: the first field of every message.
 /// 3: blobs carry sub-cell moments (`Blob::fine`).
-pub const WIRE_VERSION: u16 = 3;
+/// 4: the frame's printed tags (`tags`).
+pub const WIRE_VERSION: u16 = 4;
 
 /// A record file's first bytes, then the version (u16, little-endian).
 pub const RECORD_MAGIC: &[u8; 8] = b"NADIROBS";
@@ -70,6 +71,8 @@ pub struct Observation {
     pub grid_cells: (u32, u32),
     /// The blobs.
     pub blobs: Vec<Blob>,
+    /// The printed tags decoded in the frame.
+    pub tags: Vec<TagSighting>,
 }
 
 impl Observation {
@@ -97,6 +100,7 @@ impl Observation {
             cell_size_px: table.cell_size_px,
             grid_cells: (table.width_cells, table.height_cells),
             blobs: table.blobs.clone(),
+            tags: table.tags.clone(),
         }
     }
 
@@ -109,6 +113,7 @@ impl Observation {
             height_cells: self.grid_cells.1,
             blobs: self.blobs.clone(),
             capture_t_s: Some(self.capture_t_s),
+            tags: self.tags.clone(),
         }
     }
 }
@@ -324,6 +329,7 @@ mod tests {
             height_cells: 360,
             blobs: vec![blob; 3],
             capture_t_s: Some(1.25),
+            tags: Vec::new(),
         };
         Observation::of_table(&table, "cam2", (1280, 720), sequence, 37, 1.2667)
     }

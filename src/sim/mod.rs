@@ -30,6 +30,7 @@ pub mod model;
 pub mod motion;
 mod noise;
 mod output;
+pub mod print;
 pub mod render;
 pub mod robot;
 pub mod scene;

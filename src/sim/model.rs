@@ -121,6 +121,13 @@ impl SimRobot {
                 }
                 points
             }
+            // The outer black square (a QR symbol without its quiet zone).
+            MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => {
+                let half = marker.size_m() / 2.0;
+                [(-half, -half), (half, -half), (half, half), (-half, half)]
+                    .map(|(x, y)| to_world(x, y))
+                    .to_vec()
+            }
             MarkerFamily::Rings => {
                 let r = marker.radius_m();
                 (0..16)
@@ -153,6 +160,7 @@ impl SimRobot {
                     .map(|(i, c)| (at(((n as f64 - 1.0) / 2.0 - i as f64) * p), *c))
                     .collect()
             }
+            MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => Vec::new(),
             MarkerFamily::Rings => {
                 let r = marker.radius_m();
                 colours

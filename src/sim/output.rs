@@ -152,14 +152,25 @@ pub fn rig_file(model: &SimModel, options: &SimOptions) -> RigFile {
         .map(|robot| {
             let marker = &robot.spec.marker;
             let strip = marker.family == crate::stitching::rig::MarkerFamily::Strip;
+            let entry = FleetEntry::new(&robot.spec.id, marker.family);
+            if marker.is_printed() {
+                return FleetEntry {
+                    tag_family: marker.tag_family.clone(),
+                    tag_id: marker.tag_id,
+                    dictionary: marker.dictionary.clone(),
+                    text: marker.text.clone(),
+                    size: Some(marker.size_m()),
+                    h: Some(marker.height_m()),
+                    ..entry
+                };
+            }
             FleetEntry {
-                id: robot.spec.id.clone(),
-                family: marker.family,
-                code: marker.code.clone(),
+                code: Some(marker.code.clone()),
                 s: strip.then(|| marker.side_m()),
                 p: strip.then(|| marker.pitch_m()),
                 h: Some(marker.height_m()),
                 r: (!strip).then(|| marker.radius_m()),
+                ..entry
             }
         })
         .collect();

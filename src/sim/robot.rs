@@ -38,9 +38,28 @@ enum Body {
 
 #[derive(Debug, Clone)]
 enum Pattern {
-    Strip { tag_x: Vec<f32>, half_side: f32, margin: [f32; 2], colours: Vec<[f32; 3]> },
-    Rings { radii_sq: [f32; 4], colours: [[f32; 3]; 3] },
+    Strip {
+        tag_x: Vec<f32>,
+        half_side: f32,
+        margin: [f32; 2],
+        colours: Vec<[f32; 3]>,
+    },
+    Rings {
+        radii_sq: [f32; 4],
+        colours: [[f32; 3]; 3],
+    },
+    /// A printed code: `cells` per side over `2 half` metres, white or
+    /// black per cell from the print's top-left (its top towards +x, its
+    /// left towards +y).
+    Printed {
+        half: f32,
+        cells: usize,
+        white: Vec<bool>,
+    },
 }
+
+/// The printed white of codes.
+const PRINT_WHITE: [f32; 3] = [235.0, 235.0, 235.0];
 
 /// One robot's geometry and colours, ready to trace.
 #[derive(Debug, Clone)]
@@ -73,6 +92,18 @@ impl RobotLook {
         let colours: Vec<[f32; 3]> =
             marker.colours().unwrap_or_default().into_iter().map(palette).collect();
         let pattern = match marker.family {
+            MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => {
+                // Validated scenes always have a look.
+                let look =
+                    marker.tag_code().ok().flatten().and_then(|c| crate::sim::print::look_of(&c));
+                let [half, _] = marker.half_extent_with_margin_m();
+                match look {
+                    Some(look) => {
+                        Pattern::Printed { half: half as f32, cells: look.cells, white: look.white }
+                    }
+                    None => Pattern::Printed { half: half as f32, cells: 1, white: vec![false] },
+                }
+            }
             MarkerFamily::Strip => {
                 let n = colours.len();
                 let pitch = marker.pitch_m() as f32;
@@ -231,6 +262,19 @@ impl RobotLook {
                 }
                 (MARGIN_BLACK, region::MARGIN)
             }
+            Pattern::Printed { half, cells, white } => {
+                if x.abs() > *half || y.abs() > *half {
+                    return (self.colour, region::TOP);
+                }
+                let cell = 2.0 * half / *cells as f32;
+                let row = (((half - x) / cell) as usize).min(cells - 1);
+                let column = (((half - y) / cell) as usize).min(cells - 1);
+                if white[row * cells + column] {
+                    (PRINT_WHITE, region::TAG)
+                } else {
+                    (MARGIN_BLACK, region::MARGIN)
+                }
+            }
             Pattern::Rings { radii_sq, colours } => {
                 let r2 = x * x + y * y;
                 if r2 > radii_sq[0] {
@@ -264,6 +308,11 @@ mod tests {
                 p: None,
                 h: None,
                 r: None,
+                tag_family: None,
+                tag_id: None,
+                dictionary: None,
+                text: None,
+                size: None,
             },
             body,
             path: PathSpec::Still { at_m: [0.0, 0.0], heading_deg: 0.0 },

@@ -13,7 +13,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::stitching::rig::{
-    Colour, ColourMatrix, ColourRange, MarkerFamily, DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M,
+    AprilFamily, ArucoDictionary, Colour, ColourMatrix, ColourRange, MarkerFamily, TagCode,
+    DEFAULT_MARKER_HEIGHT_M, DEFAULT_TAG_SIDE_M,
 };
 use crate::Error;
 
@@ -274,10 +275,26 @@ pub struct RobotSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MarkerSpec {
-    /// `strip` or `rings`.
+    /// `strip`, `rings`, `apriltag`, `aruco` or `qr`.
     pub family: MarkerFamily,
-    /// Colour letters: strip front to back, rings outside in.
+    /// Colour letters: strip front to back, rings outside in (colour families).
+    #[serde(default)]
     pub code: String,
+    /// AprilTag family (`36h11`, `25h9`, `16h5`), as in rig files.
+    #[serde(default)]
+    pub tag_family: Option<String>,
+    /// Tag number (`apriltag`, `aruco`).
+    #[serde(default)]
+    pub tag_id: Option<u32>,
+    /// OpenCV dictionary name (`aruco`).
+    #[serde(default)]
+    pub dictionary: Option<String>,
+    /// QR content (`qr`).
+    #[serde(default)]
+    pub text: Option<String>,
+    /// Printed code's outer black square, metres (default 0.10).
+    #[serde(default)]
+    pub size: Option<f64>,
     /// Strip tag side, metres.
     #[serde(default)]
     pub s: Option<f64>,
@@ -313,6 +330,49 @@ impl MarkerSpec {
         self.r.unwrap_or(crate::stitching::rig::DEFAULT_RING_RADIUS_M)
     }
 
+    /// Printed code size, metres.
+    pub fn size_m(&self) -> f64 {
+        self.size.unwrap_or(crate::stitching::rig::DEFAULT_PRINTED_TAG_SIZE_M)
+    }
+
+    /// Whether it is a printed code (AprilTag, ArUco, QR).
+    pub fn is_printed(&self) -> bool {
+        matches!(self.family, MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr)
+    }
+
+    /// The printed code, or why its fields do not make one; `Ok(None)`
+    /// for a colour marker.
+    pub fn tag_code(&self) -> Result<Option<TagCode>, String> {
+        let id = || self.tag_id.ok_or_else(|| "tag_id missing".to_string());
+        Ok(Some(match self.family {
+            MarkerFamily::Strip | MarkerFamily::Rings => return Ok(None),
+            MarkerFamily::Apriltag => {
+                let name = self.tag_family.as_deref().unwrap_or("");
+                let family = AprilFamily::from_name(name)
+                    .ok_or_else(|| format!("tag_family {name:?}: need 36h11, 25h9 or 16h5"))?;
+                let id = id()?;
+                if id >= family.codes() {
+                    return Err(format!("tag_id {id}: family {name} has {}", family.codes()));
+                }
+                TagCode::AprilTag { family, id }
+            }
+            MarkerFamily::Aruco => {
+                let name = self.dictionary.as_deref().unwrap_or("");
+                let dictionary = ArucoDictionary::from_name(name)
+                    .ok_or_else(|| format!("dictionary {name:?}: need e.g. DICT_4X4_50"))?;
+                let id = id()?;
+                if id >= dictionary.count {
+                    return Err(format!("tag_id {id}: {name} has {}", dictionary.count));
+                }
+                TagCode::Aruco { dictionary, id }
+            }
+            MarkerFamily::Qr => match &self.text {
+                Some(text) if !text.is_empty() => TagCode::Qr { text: text.clone() },
+                _ => return Err("text missing".into()),
+            },
+        }))
+    }
+
     /// The code's colours; `None` when a letter is not in the palette.
     pub fn colours(&self) -> Option<Vec<Colour>> {
         self.code.chars().map(Colour::from_letter).collect()
@@ -328,6 +388,13 @@ impl MarkerSpec {
                 [((n - 1.0) * p + s) / 2.0 + s / 4.0, s / 2.0 + s / 4.0]
             }
             MarkerFamily::Rings => [self.radius_m() * 1.25; 2],
+            // The print with its white margin (a QR code's quiet zone).
+            MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => {
+                let look =
+                    self.tag_code().ok().flatten().and_then(|c| crate::sim::print::look_of(&c));
+                let ratio = look.map_or(1.5, |l| l.cells as f64 / l.black_cells as f64);
+                [self.size_m() * ratio / 2.0; 2]
+            }
         }
     }
 }
@@ -635,8 +702,12 @@ impl Scene {
                 return Err(bad(field("id"), "used by another robot".into()));
             }
             check_marker(&robot.marker).map_err(|reason| bad(field("marker"), reason))?;
-            let code = robot.marker.code.clone();
-            let reverse: String = code.chars().rev().collect();
+            let code = match robot.marker.tag_code() {
+                Ok(Some(tag)) => format!("printed {}", tag.code_string()),
+                _ => robot.marker.code.clone(),
+            };
+            let reverse: String =
+                if robot.marker.is_printed() { code.clone() } else { code.chars().rev().collect() };
             if codes.contains(&code) || codes.contains(&reverse) {
                 return Err(bad(
                     field("marker.code"),
@@ -758,6 +829,17 @@ impl Scene {
 
 /// The markers.md rules for one marker.
 fn check_marker(marker: &MarkerSpec) -> Result<(), String> {
+    if marker.is_printed() {
+        let code = marker.tag_code()?.ok_or("a printed family without a code")?;
+        if crate::sim::print::look_of(&code).is_none() {
+            return Err(format!("{}: cannot be drawn (QR text too long?)", code.code_string()));
+        }
+        let size = marker.size_m();
+        if !(size.is_finite() && size > 0.0 && size < 2.0) {
+            return Err(format!("size = {size}: need (0, 2) m"));
+        }
+        return Ok(());
+    }
     let code = &marker.code;
     let colours = marker
         .colours()
@@ -792,6 +874,7 @@ fn check_marker(marker: &MarkerSpec) -> Result<(), String> {
                 ));
             }
         }
+        MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => {}
         MarkerFamily::Rings => {
             if colours.len() != 3 {
                 return Err(format!("rings code {code:?}: need 3 rings"));
@@ -815,7 +898,7 @@ fn check_body(robot: &RobotSpec) -> Result<(), String> {
             match robot.marker.family {
                 // A rings marker with its margin is a disc, a strip a rectangle.
                 MarkerFamily::Rings => hx <= radius_m,
-                MarkerFamily::Strip => hx.hypot(hy) <= radius_m,
+                _ => hx.hypot(hy) <= radius_m,
             }
         }
         BodySpec::Box { length_m, width_m, .. } => {

@@ -11,7 +11,10 @@
 //! - `x`, `y`: the marker centre (strip midpoint; the robot's reference
 //!   point) at `t` projected to the floor, metres, 5 decimals;
 //!   `heading`: from the last tag to the first, in (-pi, pi], 5 decimals,
-//!   empty for rings (no heading).
+//!   empty for rings (no heading); a printed tag's from its centre to the
+//!   middle of its top edge.
+//! - `code`: the colour letters, or a printed tag's code as pose lines
+//!   write it (`36h11:7`, `DICT_4X4_50:7`, the QR text).
 //! - `visible_cams`: the cameras whose image fully contains every tag
 //!   corner (rings: the outer circle) through the true camera model, in
 //!   that camera's frame nearest `t` (at its own capture time), counted
@@ -142,10 +145,10 @@ pub fn truth_rows(model: &SimModel) -> Vec<TruthRow> {
                 frame,
                 t_s,
                 id: robot.spec.id.clone(),
-                code: robot.spec.marker.code.clone(),
+                code: truth_code(&robot.spec.marker),
                 x_m: pose.position_m.x,
                 y_m: pose.position_m.y,
-                heading_rad: (robot.spec.marker.family == MarkerFamily::Strip)
+                heading_rad: (robot.spec.marker.family != MarkerFamily::Rings)
                     .then_some(pose.heading_rad),
                 visible_cams,
             });
@@ -192,10 +195,10 @@ mod tests {
                     frame,
                     t_s,
                     id: robot.spec.id.clone(),
-                    code: robot.spec.marker.code.clone(),
+                    code: truth_code(&robot.spec.marker),
                     x_m: pose.position_m.x,
                     y_m: pose.position_m.y,
-                    heading_rad: (robot.spec.marker.family == MarkerFamily::Strip)
+                    heading_rad: (robot.spec.marker.family != MarkerFamily::Rings)
                         .then_some(pose.heading_rad),
                     visible_cams,
                 });
@@ -227,5 +230,13 @@ mod tests {
             row.csv_line(),
             r#"1,0.066667,"amr,01","say ""RGB""",0.00000,0.71247,,cam0;cam1"#
         );
+    }
+}
+
+/// The truth's `code` of a marker: as pose lines write it.
+fn truth_code(marker: &crate::sim::scene::MarkerSpec) -> String {
+    match marker.tag_code() {
+        Ok(Some(tag)) => tag.code_string(),
+        _ => marker.code.clone(),
     }
 }

@@ -379,6 +379,19 @@ pub enum Error {
         /// `strip` or `rings`.
         family: &'static str,
     },
+    /// A fleet entry's field is missing for its family or has a value its
+    /// family cannot take (a printed tag's family, dictionary, id or text).
+    #[error("{}: robot {robot:?}: field {field:?}: {reason}", .rig.display())]
+    RobotField {
+        /// The rig file.
+        rig: PathBuf,
+        /// The robot.
+        robot: String,
+        /// The field.
+        field: &'static str,
+        /// What is wrong, with what would do.
+        reason: String,
+    },
     // --- geometry fitting errors (homography.rs, calibration.rs) ---
     /// A camera's floor points cannot determine a homography: fewer than
     /// four, a non-finite coordinate, a repeated point, all collinear, or a

@@ -188,10 +188,27 @@ pub struct MountEntry {
 pub struct FleetEntry {
     /// Robot id.
     pub id: String,
-    /// `strip` or `rings`.
+    /// `strip`, `rings`, `apriltag`, `aruco` or `qr`.
     pub family: MarkerFamily,
-    /// Colour letters: strip front to back, rings outside in.
-    pub code: String,
+    /// Colour letters: strip front to back, rings outside in (colour
+    /// families only, where it is required).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub code: Option<String>,
+    /// AprilTag family: `36h11`, `25h9` or `16h5` (`apriltag`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tag_family: Option<String>,
+    /// Tag number in its family or dictionary (`apriltag`, `aruco`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tag_id: Option<u32>,
+    /// OpenCV dictionary name, e.g. `DICT_4X4_50` (`aruco`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dictionary: Option<String>,
+    /// The symbol's content (`qr`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub text: Option<String>,
+    /// Edge of a printed code's outer black square, metres (default 0.10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub size: Option<f64>,
     /// Strip tag side, metres (default 0.08).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub s: Option<f64>,
@@ -204,6 +221,26 @@ pub struct FleetEntry {
     /// Rings outer radius, metres.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub r: Option<f64>,
+}
+
+impl FleetEntry {
+    /// An entry of `family` with only its id set (the family's fields to fill in).
+    pub fn new(id: &str, family: MarkerFamily) -> Self {
+        Self {
+            id: id.to_string(),
+            family,
+            code: None,
+            s: None,
+            p: None,
+            h: None,
+            r: None,
+            tag_family: None,
+            tag_id: None,
+            dictionary: None,
+            text: None,
+            size: None,
+        }
+    }
 }
 
 /// One `beacons[]` entry: a fixed rings beacon.
@@ -230,6 +267,146 @@ pub enum MarkerFamily {
     Strip,
     /// Three concentric discs (concentric beacon).
     Rings,
+    /// A printed AprilTag.
+    Apriltag,
+    /// A printed ArUco marker.
+    Aruco,
+    /// A printed QR code.
+    Qr,
+}
+
+impl MarkerFamily {
+    /// The name in rig files.
+    pub fn name(self) -> &'static str {
+        match self {
+            MarkerFamily::Strip => "strip",
+            MarkerFamily::Rings => "rings",
+            MarkerFamily::Apriltag => "apriltag",
+            MarkerFamily::Aruco => "aruco",
+            MarkerFamily::Qr => "qr",
+        }
+    }
+}
+
+/// The AprilTag families nadir reads (the AprilRobotics library's names).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum AprilFamily {
+    /// tag36h11: 587 codes, Hamming distance 11.
+    Tag36h11,
+    /// tag25h9: 35 codes.
+    Tag25h9,
+    /// tag16h5: 30 codes.
+    Tag16h5,
+}
+
+impl AprilFamily {
+    /// All of them.
+    pub const ALL: [AprilFamily; 3] =
+        [AprilFamily::Tag36h11, AprilFamily::Tag25h9, AprilFamily::Tag16h5];
+
+    /// The name in rig files and pose lines: `36h11`.
+    pub fn name(self) -> &'static str {
+        match self {
+            AprilFamily::Tag36h11 => "36h11",
+            AprilFamily::Tag25h9 => "25h9",
+            AprilFamily::Tag16h5 => "16h5",
+        }
+    }
+
+    /// The family of that name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|family| family.name() == name)
+    }
+
+    /// How many codes the family has (ids 0 to this - 1).
+    pub fn codes(self) -> u32 {
+        match self {
+            AprilFamily::Tag36h11 => 587,
+            AprilFamily::Tag25h9 => 35,
+            AprilFamily::Tag16h5 => 30,
+        }
+    }
+
+    /// Edge of the outer black square in bits (data bits and border).
+    pub fn black_width_bits(self) -> u32 {
+        match self {
+            AprilFamily::Tag36h11 => 8,
+            AprilFamily::Tag25h9 => 7,
+            AprilFamily::Tag16h5 => 6,
+        }
+    }
+}
+
+/// One of OpenCV's predefined ArUco dictionaries, `DICT_{n}X{n}_{count}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct ArucoDictionary {
+    /// Data bits per side (4, 5 or 6).
+    pub bits: u32,
+    /// Markers in the dictionary (50, 100, 250 or 1000).
+    pub count: u32,
+}
+
+impl ArucoDictionary {
+    /// The dictionary of an OpenCV name, `None` for a name nadir does not
+    /// carry (`DICT_ARUCO_ORIGINAL`, the 7x7 and AprilTag ones).
+    pub fn from_name(name: &str) -> Option<Self> {
+        let rest = name.strip_prefix("DICT_")?;
+        let (size, count) = rest.split_once('_')?;
+        let (a, b) = size.split_once('X')?;
+        let bits: u32 = a.parse().ok()?;
+        let count: u32 = count.parse().ok()?;
+        let known = (4..=6).contains(&bits) && [50, 100, 250, 1000].contains(&count);
+        (a == b && known && name == Self { bits, count }.name()).then_some(Self { bits, count })
+    }
+
+    /// The OpenCV name: `DICT_4X4_50`.
+    pub fn name(self) -> String {
+        format!("DICT_{0}X{0}_{1}", self.bits, self.count)
+    }
+}
+
+/// What a printed tag encodes (markers.md, Printed tags).
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum TagCode {
+    /// An AprilTag of a family.
+    AprilTag {
+        /// Its family.
+        family: AprilFamily,
+        /// Its number in the family.
+        id: u32,
+    },
+    /// An ArUco marker of an OpenCV dictionary.
+    Aruco {
+        /// Its dictionary.
+        dictionary: ArucoDictionary,
+        /// Its number in the dictionary.
+        id: u32,
+    },
+    /// A QR code.
+    Qr {
+        /// The symbol's content.
+        text: String,
+    },
+}
+
+impl TagCode {
+    /// The pose lines' `code`: `36h11:7`, `DICT_4X4_50:7` or the QR text.
+    pub fn code_string(&self) -> String {
+        match self {
+            TagCode::AprilTag { family, id } => format!("{}:{id}", family.name()),
+            TagCode::Aruco { dictionary, id } => format!("{}:{id}", dictionary.name()),
+            TagCode::Qr { text } => text.clone(),
+        }
+    }
+
+    /// Its family.
+    pub fn family(&self) -> MarkerFamily {
+        match self {
+            TagCode::AprilTag { .. } => MarkerFamily::Apriltag,
+            TagCode::Aruco { .. } => MarkerFamily::Aruco,
+            TagCode::Qr { .. } => MarkerFamily::Qr,
+        }
+    }
 }
 
 /// The six palette colours of markers.md, in hue order.
@@ -295,6 +472,8 @@ pub const DEFAULT_TAG_SIDE_M: f64 = 0.08;
 pub const DEFAULT_MARKER_HEIGHT_M: f64 = 0.20;
 /// Default rings outer radius, metres (rig.md is silent; nadir's choice).
 pub const DEFAULT_RING_RADIUS_M: f64 = 0.10;
+/// Default printed tag size (outer black square), metres (markers.md).
+pub const DEFAULT_PRINTED_TAG_SIZE_M: f64 = 0.10;
 
 /// Whether a camera's `video` is a live source: a URL (`://`) or a device
 /// (`/dev/`). Such a video is taken as written, not against the rig's
@@ -342,25 +521,50 @@ pub enum Marker {
         /// Height above the floor, metres.
         height_m: f64,
     },
+    /// A printed black-and-white code (AprilTag, ArUco, QR).
+    Tag {
+        /// What it encodes.
+        code: TagCode,
+        /// Edge of the outer black square (QR: the symbol without its
+        /// quiet zone), metres.
+        size_m: f64,
+        /// Height of the printed plane above the floor, metres.
+        height_m: f64,
+    },
 }
 
 impl Marker {
-    /// The code as letters (`"RGB"`).
+    /// The code as pose lines write it: letters (`"RGB"`) for colour
+    /// markers, [`TagCode::code_string`] for printed tags.
     pub fn code_string(&self) -> String {
-        self.code().iter().map(|c| c.letter()).collect()
+        match self {
+            Marker::Tag { code, .. } => code.code_string(),
+            _ => self.code().iter().map(|c| c.letter()).collect(),
+        }
     }
 
-    /// The colours of the code.
+    /// The colours of the code (none for a printed tag).
     pub fn code(&self) -> &[Colour] {
         match self {
             Marker::Strip { code, .. } | Marker::Rings { code, .. } => code,
+            Marker::Tag { .. } => &[],
+        }
+    }
+
+    /// The printed tag's code, if it is one.
+    pub fn tag(&self) -> Option<&TagCode> {
+        match self {
+            Marker::Tag { code, .. } => Some(code),
+            _ => None,
         }
     }
 
     /// Height of the marker plane above the floor, metres.
     pub fn height_m(&self) -> f64 {
         match self {
-            Marker::Strip { height_m, .. } | Marker::Rings { height_m, .. } => *height_m,
+            Marker::Strip { height_m, .. }
+            | Marker::Rings { height_m, .. }
+            | Marker::Tag { height_m, .. } => *height_m,
         }
     }
 
@@ -369,6 +573,7 @@ impl Marker {
         match self {
             Marker::Strip { .. } => MarkerFamily::Strip,
             Marker::Rings { .. } => MarkerFamily::Rings,
+            Marker::Tag { code, .. } => code.family(),
         }
     }
 }
@@ -488,7 +693,10 @@ impl Rig {
     /// was seen from its rear end). Rings match only outside in. Validation
     /// guarantees at most one match.
     pub fn robot_by_code(&self, code: &[Colour]) -> Option<(&Robot, bool)> {
-        let forward = self.fleet.iter().find(|robot| robot.marker.code() == code);
+        let forward = self
+            .fleet
+            .iter()
+            .find(|robot| robot.marker.tag().is_none() && robot.marker.code() == code);
         forward.map(|robot| (robot, false)).or_else(|| {
             self.fleet
                 .iter()
@@ -608,13 +816,8 @@ mod tests {
     fn rings_match_only_outside_in() {
         let mut file = RigFile::load(&example_folder().join("rig.json")).unwrap();
         file.fleet.push(FleetEntry {
-            id: "amr-09".into(),
-            family: MarkerFamily::Rings,
-            code: "YMB".into(),
-            s: None,
-            p: None,
-            h: None,
-            r: None,
+            code: Some("YMB".into()),
+            ..FleetEntry::new("amr-09", MarkerFamily::Rings)
         });
         let rig = Rig::from_file(file, &example_folder().join("rig.json")).unwrap();
         let [y, m, b] = [Colour::Yellow, Colour::Magenta, Colour::Blue];

@@ -140,6 +140,9 @@ pub struct BlobTable {
     /// time. An observation is moved to the set's time by its track's
     /// motion before it is fused.
     pub capture_t_s: Option<f64>,
+    /// The printed tags decoded in the same frame (empty where the fleet
+    /// has none, or the stage does not look for them).
+    pub tags: Vec<crate::TagSighting>,
 }
 
 impl Blob {
@@ -403,6 +406,7 @@ mod tests {
             height_cells: 10,
             blobs: vec![good],
             capture_t_s: None,
+            tags: Vec::new(),
         };
         assert_eq!(table.check(), Ok(()));
         table.blobs[0].area_px = 5;
@@ -430,6 +434,7 @@ mod tests {
             height_cells: grid,
             blobs: vec![good],
             capture_t_s: None,
+            tags: Vec::new(),
         };
         let whole_grid = CellBox { min_i: 0, min_j: 0, max_i: grid - 1, max_j: grid - 1 };
         // m00 * cell_size_px^2 overflows u64.

@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use nadir_stitching::rig::{Colour, Marker, Robot};
+use nadir_stitching::rig::{Colour, Marker, Robot, TagCode};
 
 use crate::Error;
 
@@ -67,6 +67,8 @@ pub(crate) struct FleetIndex {
     pub robots: Vec<Robot>,
     pub strips: Vec<StripGroup>,
     pub rings: Vec<RingsGroup>,
+    /// Printed tags -> robot index.
+    pub tags: HashMap<TagCode, usize>,
     /// Robots that wear no marker, named only by the cameras they carry
     /// (rig.md `mount`): robot index `robots.len() + i` is `markerless[i]`.
     pub markerless: Vec<String>,
@@ -77,6 +79,7 @@ impl FleetIndex {
     pub fn new(robots: &[Robot]) -> Result<Self, Error> {
         let mut strips: Vec<StripGroup> = Vec::new();
         let mut rings: Vec<RingsGroup> = Vec::new();
+        let mut tags: HashMap<TagCode, usize> = HashMap::new();
         let mut ids: HashMap<&str, usize> = HashMap::new();
         // Every strip code and its reverse, fleet-wide (markers.md: a fleet
         // never registers both).
@@ -151,6 +154,21 @@ impl FleetIndex {
                         group.lengths.sort_unstable();
                     }
                 }
+                Marker::Tag { code, size_m, height_m } => {
+                    if !(size_m.is_finite() && *size_m > 0.0 && height_m.is_finite()) {
+                        return Err(fail(format!(
+                            "printed tag size = {size_m}, h = {height_m}: need size > 0"
+                        )));
+                    }
+                    if let Some(&other) = tags.get(code) {
+                        return Err(fail(format!(
+                            "tag {} is also robot {:?}'s",
+                            code.code_string(),
+                            robots[other].id
+                        )));
+                    }
+                    tags.insert(code.clone(), index);
+                }
                 Marker::Rings { code, radius_m, height_m } => {
                     if code.len() != 3 {
                         return Err(fail(format!("rings code has {} colours, need 3", code.len())));
@@ -187,7 +205,7 @@ impl FleetIndex {
                 }
             }
         }
-        Ok(Self { robots: robots.to_vec(), strips, rings, markerless: Vec::new() })
+        Ok(Self { robots: robots.to_vec(), strips, rings, tags, markerless: Vec::new() })
     }
 
     /// Index of the robot with this id.

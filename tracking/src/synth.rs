@@ -27,6 +27,8 @@ pub struct CellCanvas {
     height_cells: u32,
     cell_size_px: u32,
     cells: Vec<Option<Colour>>,
+    /// Printed tags painted whole into the image, decoded as a detector would.
+    tags: Vec<crate::TagSighting>,
 }
 
 impl CellCanvas {
@@ -41,6 +43,7 @@ impl CellCanvas {
             height_cells,
             cell_size_px,
             cells: vec![None; width_cells as usize * height_cells as usize],
+            tags: Vec::new(),
         }
     }
 
@@ -150,6 +153,7 @@ impl CellCanvas {
             height_cells: h,
             blobs,
             capture_t_s: None,
+            tags: self.tags.clone(),
         }
     }
 }
@@ -263,7 +267,44 @@ pub fn paint_marker(
         Marker::Rings { code, radius_m, height_m } => {
             paint_rings(canvas, camera, centre.at_height(*height_m), *radius_m, code, true);
         }
+        // Black and white: no colour cells; decoded where it is whole.
+        Marker::Tag { code, size_m, height_m } => {
+            let square = rectangle(centre, heading_rad, *size_m, *size_m);
+            paint_plane_polygon(canvas, camera, &square, *height_m, None);
+            if let Some(sighting) =
+                tag_sighting(camera, code, (centre, heading_rad), (*size_m, *height_m))
+            {
+                canvas.tags.push(sighting);
+            }
+        }
     }
+}
+
+/// What a detector reports of a printed tag of edge `size_m` at `height_m`
+/// centred at `centre`, its top edge towards `heading_rad`: its corners
+/// through the lens, `None` unless all four are inside the image.
+pub fn tag_sighting(
+    camera: &Camera,
+    code: &nadir_stitching::rig::TagCode,
+    (centre, heading_rad): (FloorPoint, f64),
+    (size_m, height_m): (f64, f64),
+) -> Option<crate::TagSighting> {
+    let forward = nalgebra::Vector2::new(heading_rad.cos(), heading_rad.sin());
+    let left = nalgebra::Vector2::new(-forward.y, forward.x);
+    let half = size_m / 2.0;
+    // Top-left, top-right, bottom-right, bottom-left of the print seen
+    // from above: top is forward, the print's left is the robot's left.
+    let offsets = [(half, half), (half, -half), (-half, -half), (-half, half)];
+    let mut corners_px = [[0.0; 2]; 4];
+    for (corner, (f, l)) in corners_px.iter_mut().zip(offsets) {
+        let p = centre.0 + forward * f + left * l;
+        let pixel = camera.world_to_pixel(WorldPoint::new(p.x, p.y, height_m))?;
+        if !camera.intrinsics.contains(pixel) {
+            return None;
+        }
+        *corner = [pixel.0.x, pixel.0.y];
+    }
+    Some(crate::TagSighting { code: code.clone(), corners_px })
 }
 
 /// Paints a fixed ceiling beacon (for a camera looking up at it).

@@ -534,6 +534,8 @@ impl Tracker {
             Marker::Rings { radius_m, height_m, .. } => {
                 (if whole { *radius_m } else { -radius_m / 3.0 }, *height_m)
             }
+            // Only a whole print decodes.
+            Marker::Tag { size_m, height_m, .. } => (size_m / std::f64::consts::SQRT_2, *height_m),
         })
     }
 
@@ -701,6 +703,20 @@ impl Tracker {
         observations: &mut Vec<Observation>,
         loose: &mut Vec<LooseBlob>,
     ) {
+        for sighting in &table.tags {
+            let Some(&robot) = self.fleet.tags.get(&sighting.code) else { continue };
+            let Marker::Tag { size_m, height_m, .. } = self.fleet.robots[robot].marker else {
+                continue;
+            };
+            observations.extend(crate::printed::observe(
+                sighting,
+                robot,
+                table.camera,
+                camera,
+                (size_m, height_m),
+                &self.precision,
+            ));
+        }
         let mut taken = vec![false; table.blobs.len()];
         if !self.fleet.rings.is_empty() {
             for sighting in find_rings(table, &taken) {

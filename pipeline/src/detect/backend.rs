@@ -76,6 +76,60 @@ pub struct CameraFrame<'a> {
     pub colour: ColourStandard,
 }
 
+/// The printed-tag half of detection: one [`TagScanner`] per camera, run on
+/// the CPU beside either backend's colour detection (the luma plane as it
+/// is). Empty (finds nothing) where the fleet wears no printed tag or the
+/// build has no `tags` feature.
+///
+/// [`TagScanner`]: crate::detect::tags::TagScanner
+#[derive(Debug, Default)]
+pub struct TagStage {
+    #[cfg(feature = "tags")]
+    config: Option<crate::detect::tags::TagConfig>,
+    #[cfg(feature = "tags")]
+    scanners: Vec<Option<crate::detect::tags::TagScanner>>,
+}
+
+impl TagStage {
+    /// A stage looking for the tags of `config`.
+    #[cfg(feature = "tags")]
+    pub fn new(config: Option<crate::detect::tags::TagConfig>) -> Self {
+        Self { config, scanners: Vec::new() }
+    }
+
+    /// Camera `camera`'s tags in `frame`.
+    pub fn scan(
+        &mut self,
+        camera: usize,
+        frame: &YuvFrame<'_>,
+    ) -> Vec<nadir_tracking::TagSighting> {
+        #[cfg(feature = "tags")]
+        if let Some(config) = &self.config {
+            if self.scanners.len() <= camera {
+                self.scanners.resize_with(camera + 1, || None);
+            }
+            let scanner = self.scanners[camera]
+                .get_or_insert_with(|| crate::detect::tags::TagScanner::new(config));
+            return scanner.scan(frame);
+        }
+        let _ = (camera, frame);
+        Vec::new()
+    }
+
+    /// The scanners' counts summed over cameras.
+    #[cfg(feature = "tags")]
+    pub fn stats(&self) -> crate::detect::tags::TagStats {
+        let mut sum = crate::detect::tags::TagStats::default();
+        for stats in self.scanners.iter().flatten().map(|s| s.stats()) {
+            sum.full_scans += stats.full_scans;
+            sum.windowed_scans += stats.windowed_scans;
+            sum.skipped += stats.skipped;
+            sum.weak_decodes += stats.weak_decodes;
+        }
+        sum
+    }
+}
+
 /// A detection backend: frame sets in, blob tables out, in order.
 pub trait DetectionBackend: Send + std::fmt::Debug {
     /// What it runs on, for the log: "cpu", "gpu: llvmpipe (...)".
@@ -106,6 +160,9 @@ pub trait DetectionBackend: Send + std::fmt::Debug {
     fn device(&self) -> Option<HostDevice> {
         None
     }
+
+    /// Its printed-tag stage, to set up or to read the counts of.
+    fn tags(&mut self) -> &mut TagStage;
 }
 
 /// Converts one frame's raw blobs, on a grid of `(width, height)` cells
@@ -122,6 +179,7 @@ pub fn to_blob_table(
         height_cells,
         blobs: blobs.iter().filter_map(Blob::to_tracking).collect(),
         capture_t_s: None,
+        tags: Vec::new(),
     }
 }
 
@@ -166,6 +224,10 @@ impl DetectionBackend for CpuBackend {
         self.done.len()
     }
 
+    fn tags(&mut self) -> &mut TagStage {
+        &mut self.tags
+    }
+
     fn submit(&mut self, frames: &[CameraFrame<'_>]) -> Result<(), Error> {
         let views: Vec<_> = frames.iter().map(|f| Some(f.frame)).collect();
         let standards: Vec<_> = frames.iter().map(|f| f.colour).collect();
@@ -176,6 +238,7 @@ impl DetectionBackend for CpuBackend {
             .zip(&raw)
             .map(|(f, blobs)| BlobTable {
                 capture_t_s: f.capture_t_s,
+                tags: self.tags.scan(f.camera, &f.frame),
                 ..to_blob_table(f.camera, f.frame.cell_grid(), blobs)
             })
             .collect();
@@ -195,16 +258,26 @@ impl DetectionBackend for CpuBackend {
 #[derive(Debug)]
 pub struct GpuBackend {
     detector: GpuDetector,
-    /// Each set's ticket and, per frame: camera, cell grid, capture time.
-    in_flight: VecDeque<(Ticket, Vec<(usize, (u32, u32), Option<f64>)>)>,
+    /// Each set's ticket and, per frame: camera, cell grid, capture time,
+    /// its printed tags (found on the CPU while the device works).
+    in_flight: VecDeque<(Ticket, Vec<GpuFrameInFlight>)>,
+    tags: TagStage,
 }
+
+/// What a GPU set's frame leaves for its table besides the blobs.
+#[cfg(feature = "gpu")]
+type GpuFrameInFlight = (usize, (u32, u32), Option<f64>, Vec<nadir_tracking::TagSighting>);
 
 #[cfg(feature = "gpu")]
 impl GpuBackend {
     /// The GPU backend on `context` (a host's device, or one opened with
     /// [`GpuContext::new`]), classifying through `table`.
     pub fn new(context: GpuContext, table: &ColourTable) -> Result<Self, Error> {
-        Ok(Self { detector: GpuDetector::new(context, table)?, in_flight: VecDeque::new() })
+        Ok(Self {
+            detector: GpuDetector::new(context, table)?,
+            in_flight: VecDeque::new(),
+            tags: TagStage::default(),
+        })
     }
 
     /// The device it runs on.
@@ -223,6 +296,10 @@ impl DetectionBackend for GpuBackend {
         Some(self.detector.context().clone())
     }
 
+    fn tags(&mut self) -> &mut TagStage {
+        &mut self.tags
+    }
+
     fn detects_singly(&self) -> bool {
         false
     }
@@ -239,7 +316,13 @@ impl DetectionBackend for GpuBackend {
         let views: Vec<_> = frames.iter().map(|f| f.frame).collect();
         let standards: Vec<_> = frames.iter().map(|f| f.colour).collect();
         let ticket = self.detector.submit_in(&views, &standards)?;
-        let grids = frames.iter().map(|f| (f.camera, f.frame.cell_grid(), f.capture_t_s)).collect();
+        let grids = frames
+            .iter()
+            .map(|f| {
+                let tags = self.tags.scan(f.camera, &f.frame);
+                (f.camera, f.frame.cell_grid(), f.capture_t_s, tags)
+            })
+            .collect();
         self.in_flight.push_back((ticket, grids));
         Ok(())
     }
@@ -258,10 +341,11 @@ impl DetectionBackend for GpuBackend {
             }
         };
         let tables = grids
-            .iter()
+            .into_iter()
             .zip(&blobs)
-            .map(|(&(camera, grid, capture_t_s), blobs)| BlobTable {
+            .map(|((camera, grid, capture_t_s, tags), blobs)| BlobTable {
                 capture_t_s,
+                tags,
                 ..to_blob_table(camera, grid, blobs)
             })
             .collect();

@@ -493,6 +493,8 @@ pub struct CpuBackend {
     pub(super) done: std::collections::VecDeque<Vec<nadir_tracking::BlobTable>>,
     /// Raw blob tables, reused from set to set.
     pub(super) scratch: Vec<Vec<Blob>>,
+    /// Printed tags, found after the colours.
+    pub(super) tags: super::backend::TagStage,
 }
 
 impl CpuBackend {
@@ -511,7 +513,14 @@ impl CpuBackend {
             threads,
             done: Default::default(),
             scratch: Vec::new(),
+            tags: Default::default(),
         }
+    }
+
+    /// The same, also looking for the printed tags of `tags`.
+    pub fn with_tags(mut self, tags: super::backend::TagStage) -> Self {
+        self.tags = tags;
+        self
     }
 
     /// Camera `camera`'s blob table of one frame read in `colour`, on the
@@ -533,7 +542,8 @@ impl CpuBackend {
             &*self.other_standards[colour.index()].get_or_insert_with(|| base.for_standard(colour))
         };
         self.labellers[0].label(table, frame, &mut blobs);
-        let table = super::backend::to_blob_table(camera, frame.cell_grid(), &blobs);
+        let mut table = super::backend::to_blob_table(camera, frame.cell_grid(), &blobs);
+        table.tags = self.tags.scan(camera, frame);
         self.scratch.push(blobs);
         table
     }

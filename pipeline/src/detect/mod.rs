@@ -28,6 +28,8 @@ pub mod lut;
 #[cfg(any(test, feature = "testkit"))]
 pub mod oracle;
 pub mod subcell;
+#[cfg(feature = "tags")]
+pub mod tags;
 
 #[cfg(feature = "gpu")]
 pub use backend::GpuBackend;

@@ -306,6 +306,9 @@ pub fn run(
         source_options: &source_options,
         options,
         detect_with: detect_in_cameras.then(|| Arc::new(pipeline.colours().clone())),
+        tag_stages: std::cell::RefCell::new(
+            (0..sources.len()).map(|_| detect_in_cameras.then(|| pipeline.tag_stage())).collect(),
+        ),
         expected_sizes: (0..sources.len()).map(|c| pipeline.image_size(c)).collect(),
         queue_depth: live_queue_depth(options, period_s),
         stop: &stop,
@@ -630,6 +633,8 @@ struct CameraPlan<'a> {
     /// Detect in the camera threads with this table (a backend that
     /// detects frames singly), or hand frames on.
     detect_with: Option<Arc<ColourTable>>,
+    /// Per camera, its printed-tag stage where the camera thread detects.
+    tag_stages: std::cell::RefCell<Vec<Option<crate::detect::backend::TagStage>>>,
     expected_sizes: Vec<Option<(u32, u32)>>,
     queue_depth: usize,
     stop: &'a Arc<AtomicBool>,
@@ -697,7 +702,10 @@ impl CameraPlan<'_> {
                 camera,
                 name: name.clone(),
                 colour_override: self.colour_overrides[camera],
-                detect: self.detect_with.as_deref().map(|table| CpuBackend::new(table.clone(), 1)),
+                detect: self.detect_with.as_deref().map(|table| {
+                    let tags = self.tag_stages.borrow_mut()[camera].take().unwrap_or_default();
+                    CpuBackend::new(table.clone(), 1).with_tags(tags)
+                }),
                 expected_size: self.expected_sizes[camera],
                 live,
                 pacing: (self.options.realtime && !live).then(|| Pacing {

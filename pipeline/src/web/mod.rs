@@ -119,6 +119,12 @@ pub enum MarkerOutline {
         /// Its radius.
         radius_m: f64,
     },
+    /// A printed code (AprilTag, ArUco, QR): one black square, drawn as a
+    /// strip's tag is.
+    Printed {
+        /// The square: offset 0, its size, letter `K` (black).
+        tags: Vec<(f64, f64, char)>,
+    },
 }
 
 impl MarkerOutline {
@@ -138,6 +144,7 @@ impl MarkerOutline {
                 Self::Strip { tags }
             }
             Marker::Rings { radius_m, .. } => Self::Rings { radius_m: *radius_m },
+            Marker::Tag { size_m, .. } => Self::Printed { tags: vec![(0.0, *size_m, 'K')] },
         }
     }
 }

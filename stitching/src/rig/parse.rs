@@ -183,11 +183,17 @@ const MOUNT_FIELDS: &[Field] = &[("robot", Kind::Text, true), ("height", Kind::N
 const FLEET_FIELDS: &[Field] = &[
     ("id", Kind::Text, true),
     ("family", Kind::Family, true),
-    ("code", Kind::Text, true),
+    // Required for the colour families; checked with the family.
+    ("code", Kind::Text, false),
     ("s", Kind::Number, false),
     ("p", Kind::Number, false),
     ("h", Kind::Number, false),
     ("r", Kind::Number, false),
+    ("tag_family", Kind::Text, false),
+    ("tag_id", Kind::Number, false),
+    ("dictionary", Kind::Text, false),
+    ("text", Kind::Text, false),
+    ("size", Kind::Number, false),
 ];
 const BEACON_FIELDS: &[Field] = &[
     ("code", Kind::Text, true),
@@ -469,8 +475,8 @@ mod tests {
             => Error::UnknownRigKey { .. }, ["camera \"up\" mount", "\"hieght\""];
         unknown_fleet_key: "rig.json",
             r#"{"cameras": [{"name": "c", "video": "v"}],
-                "fleet": [{"id": "amr-01", "family": "strip", "code": "RG", "size": 0.1}]}"#
-            => Error::UnknownRigKey { .. }, ["robot \"amr-01\"", "\"size\""];
+                "fleet": [{"id": "amr-01", "family": "strip", "code": "RG", "radius": 0.1}]}"#
+            => Error::UnknownRigKey { .. }, ["robot \"amr-01\"", "\"radius\""];
         unknown_beacon_key: "rig.toml",
             "[[cameras]]\nname = \"c\"\nvideo = \"v\"\n\
              [[beacons]]\ncode = \"RGB\"\nx = 0\ny = 0\nz = 3\nr = 0.1\nradius = 0.1\n"

@@ -5,9 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use super::{
-    Beacon, BeaconEntry, CameraEntry, Colour, FleetEntry, FloorReference, Marker, MarkerFamily,
-    Mount, Rig, RigCamera, RigFile, Robot, DEFAULT_MARKER_HEIGHT_M, DEFAULT_RING_RADIUS_M,
-    DEFAULT_TAG_SIDE_M,
+    AprilFamily, ArucoDictionary, Beacon, BeaconEntry, CameraEntry, Colour, FleetEntry,
+    FloorReference, Marker, MarkerFamily, Mount, Rig, RigCamera, RigFile, Robot, TagCode,
+    DEFAULT_MARKER_HEIGHT_M, DEFAULT_PRINTED_TAG_SIZE_M, DEFAULT_RING_RADIUS_M, DEFAULT_TAG_SIDE_M,
 };
 use crate::camera::Intrinsics;
 use crate::points::{FloorPoint, PixelPoint, WorldPoint};
@@ -84,24 +84,69 @@ impl Check<'_> {
 
     fn marker(&self, entry: &FleetEntry) -> Result<Marker, Error> {
         let label = format!("robot {:?}", entry.id);
-        let code = self.code(&entry.code, entry.family, &label)?;
-        let not_for = |field: &'static str, family: &'static str| Error::FieldNotForFamily {
+        let family_name = entry.family.name();
+        let not_for = |field: &'static str| Error::FieldNotForFamily {
             rig: self.rig(),
             robot: entry.id.clone(),
             field,
-            family,
+            family: family_name,
         };
         let height_m = self.size(entry.h.unwrap_or(DEFAULT_MARKER_HEIGHT_M), &label, "h")?;
+        let printed =
+            matches!(entry.family, MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr);
+        // Fields of the other kind of marker are likely mistakes.
+        let foreign: [(&'static str, bool); 9] = if printed {
+            [
+                ("code", entry.code.is_some()),
+                ("s", entry.s.is_some()),
+                ("p", entry.p.is_some()),
+                ("r", entry.r.is_some()),
+                (
+                    "tag_family",
+                    entry.tag_family.is_some() && entry.family != MarkerFamily::Apriltag,
+                ),
+                ("tag_id", entry.tag_id.is_some() && entry.family == MarkerFamily::Qr),
+                ("dictionary", entry.dictionary.is_some() && entry.family != MarkerFamily::Aruco),
+                ("text", entry.text.is_some() && entry.family != MarkerFamily::Qr),
+                ("", false),
+            ]
+        } else {
+            [
+                ("tag_family", entry.tag_family.is_some()),
+                ("tag_id", entry.tag_id.is_some()),
+                ("dictionary", entry.dictionary.is_some()),
+                ("text", entry.text.is_some()),
+                ("size", entry.size.is_some()),
+                ("r", entry.r.is_some() && entry.family == MarkerFamily::Strip),
+                ("s", entry.s.is_some() && entry.family == MarkerFamily::Rings),
+                ("p", entry.p.is_some() && entry.family == MarkerFamily::Rings),
+                ("", false),
+            ]
+        };
+        if let Some((field, _)) = foreign.iter().find(|(_, present)| *present) {
+            return Err(not_for(field));
+        }
+        if printed {
+            let tag = self.tag_code(entry)?;
+            let size_m =
+                self.size(entry.size.unwrap_or(DEFAULT_PRINTED_TAG_SIZE_M), &label, "size")?;
+            return Ok(Marker::Tag { code: tag, size_m, height_m });
+        }
+        let Some(code_text) = &entry.code else {
+            return Err(self.robot_field(
+                entry,
+                "code",
+                format!("missing: a {family_name} marker needs its colour letters"),
+            ));
+        };
+        let code = self.code(code_text, entry.family, &label)?;
         match entry.family {
             MarkerFamily::Strip => {
-                if entry.r.is_some() {
-                    return Err(not_for("r", "strip"));
-                }
                 if code.iter().eq(code.iter().rev()) {
                     return Err(Error::PalindromeCode {
                         rig: self.rig(),
                         robot: entry.id.clone(),
-                        code: entry.code.clone(),
+                        code: code_text.clone(),
                     });
                 }
                 let side_m = self.size(entry.s.unwrap_or(DEFAULT_TAG_SIDE_M), &label, "s")?;
@@ -117,15 +162,75 @@ impl Check<'_> {
                 Ok(Marker::Strip { code, side_m, pitch_m, height_m })
             }
             MarkerFamily::Rings => {
-                if entry.s.is_some() {
-                    return Err(not_for("s", "rings"));
-                }
-                if entry.p.is_some() {
-                    return Err(not_for("p", "rings"));
-                }
                 let radius_m = self.size(entry.r.unwrap_or(DEFAULT_RING_RADIUS_M), &label, "r")?;
                 Ok(Marker::Rings { code, radius_m, height_m })
             }
+            MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => {
+                unreachable!("printed tags returned above")
+            }
+        }
+    }
+
+    fn robot_field(&self, entry: &FleetEntry, field: &'static str, reason: String) -> Error {
+        Error::RobotField { rig: self.rig(), robot: entry.id.clone(), field, reason }
+    }
+
+    /// A printed tag's code from its family's fields (markers.md, Printed tags).
+    fn tag_code(&self, entry: &FleetEntry) -> Result<TagCode, Error> {
+        let id_in = |count: u32, of: &str| -> Result<u32, Error> {
+            let id = entry.tag_id.ok_or_else(|| {
+                self.robot_field(entry, "tag_id", format!("missing: the tag's number in {of}"))
+            })?;
+            if id >= count {
+                return Err(self.robot_field(
+                    entry,
+                    "tag_id",
+                    format!(
+                        "{id} is not in {of}, which numbers its {count} codes 0 to {}",
+                        count - 1
+                    ),
+                ));
+            }
+            Ok(id)
+        };
+        match entry.family {
+            MarkerFamily::Apriltag => {
+                let names = AprilFamily::ALL.map(AprilFamily::name).join(", ");
+                let name = entry.tag_family.as_deref().ok_or_else(|| {
+                    self.robot_field(entry, "tag_family", format!("missing: one of {names}"))
+                })?;
+                let family = AprilFamily::from_name(name).ok_or_else(|| {
+                    self.robot_field(entry, "tag_family", format!("{name:?} is not one of {names}"))
+                })?;
+                let id = id_in(family.codes(), &format!("family {name}"))?;
+                Ok(TagCode::AprilTag { family, id })
+            }
+            MarkerFamily::Aruco => {
+                let name = entry.dictionary.as_deref().ok_or_else(|| {
+                    self.robot_field(entry, "dictionary", "missing: e.g. DICT_4X4_50".into())
+                })?;
+                let dictionary = ArucoDictionary::from_name(name).ok_or_else(|| {
+                    self.robot_field(
+                        entry,
+                        "dictionary",
+                        format!(
+                            "{name:?} is not one nadir carries: DICT_{{4,5,6}}X{{4,5,6}}_{{50,100,250,1000}} \
+                             (OpenCV's predefined names, e.g. DICT_4X4_50, DICT_6X6_250)"
+                        ),
+                    )
+                })?;
+                let id = id_in(dictionary.count, &format!("dictionary {name}"))?;
+                Ok(TagCode::Aruco { dictionary, id })
+            }
+            MarkerFamily::Qr => match entry.text.as_deref() {
+                None | Some("") => Err(self.robot_field(
+                    entry,
+                    "text",
+                    "missing: the QR symbol's content, which is the robot's code".into(),
+                )),
+                Some(text) => Ok(TagCode::Qr { text: text.to_string() }),
+            },
+            MarkerFamily::Strip | MarkerFamily::Rings => unreachable!("printed families only"),
         }
     }
 
@@ -134,8 +239,19 @@ impl Check<'_> {
     /// other's reverse. Two rings codes may be each other's reverse (rings
     /// read outside in, so they never flip).
     fn code_is_unique(&self, robot: &Robot, earlier: &[Robot]) -> Result<(), Error> {
+        if let Some(tag) = robot.marker.tag() {
+            if let Some(other) = earlier.iter().find(|other| other.marker.tag() == Some(tag)) {
+                return Err(Error::DuplicateCode {
+                    rig: self.rig(),
+                    robot: robot.id.clone(),
+                    code: robot.marker.code_string(),
+                    other: other.id.clone(),
+                });
+            }
+            return Ok(());
+        }
         let code = robot.marker.code();
-        for other in earlier {
+        for other in earlier.iter().filter(|other| other.marker.tag().is_none()) {
             let other_code = other.marker.code();
             if other_code == code {
                 return Err(Error::DuplicateCode {
@@ -176,6 +292,9 @@ impl Check<'_> {
         let (family_name, lengths, need) = match family {
             MarkerFamily::Strip => ("strip", 2..=4, "2 to 4"),
             MarkerFamily::Rings => ("rings", 3..=3, "3"),
+            MarkerFamily::Apriltag | MarkerFamily::Aruco | MarkerFamily::Qr => {
+                unreachable!("printed tags have no colour code")
+            }
         };
         if !lengths.contains(&code.len()) {
             return Err(Error::BadCodeLength {
@@ -430,15 +549,7 @@ mod tests {
     }
 
     fn strip(id: &str, code: &str) -> FleetEntry {
-        FleetEntry {
-            id: id.into(),
-            family: MarkerFamily::Strip,
-            code: code.into(),
-            s: None,
-            p: None,
-            h: None,
-            r: None,
-        }
+        FleetEntry { code: Some(code.into()), ..FleetEntry::new(id, MarkerFamily::Strip) }
     }
 
     fn rings(id: &str, code: &str) -> FleetEntry {
@@ -559,13 +670,117 @@ mod tests {
         file.fleet.push(rings("amr-04", "RGB"));
         assert!(matches!(validate(file.clone(), Path::new(RIG)), Err(Error::DuplicateCode { .. })));
         // Rings BGR is amr-01's strip RGB read from its rear.
-        file.fleet[3].code = "BGR".into();
+        file.fleet[3].code = Some("BGR".into());
         assert!(matches!(validate(file.clone(), Path::new(RIG)), Err(Error::ReversedCode { .. })));
         // Two rings BGR and RGB never flip, so both may be registered.
-        file.fleet[0].code = "RGY".into();
+        file.fleet[0].code = Some("RGY".into());
         file.fleet.push(rings("amr-05", "RGB"));
         let rig = validate(file, Path::new(RIG)).unwrap();
         assert_eq!(rig.fleet.len(), 5);
+    }
+
+    fn april(id: &str, family: &str, tag_id: u32) -> FleetEntry {
+        FleetEntry {
+            tag_family: Some(family.into()),
+            tag_id: Some(tag_id),
+            ..FleetEntry::new(id, MarkerFamily::Apriltag)
+        }
+    }
+
+    #[test]
+    fn printed_tags_mix_with_colour_markers() {
+        let mut file = base();
+        file.fleet.push(FleetEntry { size: Some(0.12), ..april("amr-09", "36h11", 9) });
+        file.fleet.push(FleetEntry {
+            dictionary: Some("DICT_4X4_50".into()),
+            tag_id: Some(7),
+            h: Some(0.3),
+            ..FleetEntry::new("amr-10", MarkerFamily::Aruco)
+        });
+        file.fleet.push(FleetEntry {
+            text: Some("forklift 2".into()),
+            ..FleetEntry::new("amr-11", MarkerFamily::Qr)
+        });
+        let rig = validate(file, Path::new(RIG)).unwrap();
+        let tag = |i: usize| (rig.fleet[i].marker.code_string(), rig.fleet[i].marker.family());
+        assert_eq!(
+            rig.fleet[3].marker,
+            Marker::Tag {
+                code: TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 9 },
+                size_m: 0.12,
+                height_m: DEFAULT_MARKER_HEIGHT_M,
+            }
+        );
+        assert_eq!(tag(3), ("36h11:9".to_string(), MarkerFamily::Apriltag));
+        assert_eq!(tag(4), ("DICT_4X4_50:7".to_string(), MarkerFamily::Aruco));
+        assert_eq!(tag(5), ("forklift 2".to_string(), MarkerFamily::Qr));
+        assert!(matches!(rig.fleet[5].marker, Marker::Tag { size_m: 0.1, .. }));
+        assert_eq!(rig.fleet[4].marker.height_m(), 0.3);
+        // A colour code never matches a printed tag.
+        assert_eq!(rig.robot_by_code(&[]), None);
+    }
+
+    #[test]
+    fn printed_tag_fields_are_checked_naming_the_field() {
+        let error = |entry: FleetEntry| {
+            let mut file = base();
+            file.fleet.push(entry);
+            validate(file, Path::new(RIG)).unwrap_err().to_string()
+        };
+        let says = |message: String, words: &[&str]| {
+            for word in words {
+                assert!(message.contains(word), "{message:?} lacks {word:?}");
+            }
+        };
+        says(
+            error(april("amr-09", "36h12", 1)),
+            &["amr-09", "\"tag_family\"", "36h11, 25h9, 16h5"],
+        );
+        says(
+            error(april("amr-09", "16h5", 30)),
+            &["\"tag_id\"", "30 is not in family 16h5", "0 to 29"],
+        );
+        says(
+            error(FleetEntry { tag_id: None, ..april("amr-09", "36h11", 0) }),
+            &["\"tag_id\"", "missing"],
+        );
+        says(
+            error(FleetEntry { code: Some("RG".into()), ..april("amr-09", "36h11", 0) }),
+            &["\"code\"", "apriltag"],
+        );
+        says(
+            error(FleetEntry {
+                dictionary: Some("DICT_ARUCO_ORIGINAL".into()),
+                tag_id: Some(1),
+                ..FleetEntry::new("amr-09", MarkerFamily::Aruco)
+            }),
+            &["\"dictionary\"", "DICT_ARUCO_ORIGINAL", "DICT_4X4_50"],
+        );
+        says(
+            error(FleetEntry {
+                dictionary: Some("DICT_4X4_50".into()),
+                tag_id: Some(50),
+                ..FleetEntry::new("amr-09", MarkerFamily::Aruco)
+            }),
+            &["50 is not in dictionary DICT_4X4_50"],
+        );
+        says(error(FleetEntry::new("amr-09", MarkerFamily::Qr)), &["\"text\"", "missing"]);
+        says(
+            error(FleetEntry { size: Some(-0.1), ..april("amr-09", "36h11", 0) }),
+            &["amr-09", "size"],
+        );
+        says(
+            error(FleetEntry { size: Some(0.1), ..strip("amr-09", "CY") }),
+            &["\"size\"", "strip"],
+        );
+        says(error(FleetEntry::new("amr-09", MarkerFamily::Strip)), &["\"code\"", "missing"]);
+        let mut file = base();
+        file.fleet.push(april("amr-09", "36h11", 4));
+        file.fleet.push(april("amr-10", "36h11", 4));
+        says(
+            validate(file, Path::new(RIG)).unwrap_err().to_string(),
+            &["amr-10", "36h11:4", "amr-09"],
+        );
     }
 
     fn write_temp(name: &str, text: &str) -> PathBuf {
@@ -646,26 +861,26 @@ mod tests {
             => Error::EmptyRigField { field: "id", .. }, ["fleet[1]", "\"id\""];
         duplicate_robot_ids: |file| file.fleet[1].id = "amr-01".into()
             => Error::DuplicateRobot { .. }, ["robot \"amr-01\"", "twice"];
-        duplicate_codes: |file| file.fleet[1].code = "RGB".into()
+        duplicate_codes: |file| file.fleet[1].code = Some("RGB".into())
             => Error::DuplicateCode { .. }, ["robot \"amr-02\"", "\"RGB\"", "\"amr-01\""];
-        reversed_code: |file| file.fleet[1].code = "BGR".into()
+        reversed_code: |file| file.fleet[1].code = Some("BGR".into())
             => Error::ReversedCode { .. }, ["robot \"amr-02\"", "\"BGR\"", "\"amr-01\"", "backwards"];
-        palindrome_code: |file| file.fleet[1].code = "CMC".into()
+        palindrome_code: |file| file.fleet[1].code = Some("CMC".into())
             => Error::PalindromeCode { .. }, ["robot \"amr-02\"", "\"CMC\"", "palindrome"];
-        letter_outside_palette: |file| file.fleet[1].code = "CW".into()
+        letter_outside_palette: |file| file.fleet[1].code = Some("CW".into())
             => Error::BadCodeLetter { letter: 'W', position: 1, .. }, ["robot \"amr-02\"", "'W'"];
-        lowercase_letter: |file| file.fleet[1].code = "cm".into()
+        lowercase_letter: |file| file.fleet[1].code = Some("cm".into())
             => Error::BadCodeLetter { letter: 'c', position: 0, .. }, ["robot \"amr-02\"", "'c'"];
-        strip_code_too_short: |file| file.fleet[1].code = "C".into()
+        strip_code_too_short: |file| file.fleet[1].code = Some("C".into())
             => Error::BadCodeLength { got: 1, .. }, ["robot \"amr-02\"", "strip", "2 to 4"];
-        strip_code_too_long: |file| file.fleet[1].code = "CMCMC".into()
+        strip_code_too_long: |file| file.fleet[1].code = Some("CMCMC".into())
             => Error::BadCodeLength { got: 5, .. }, ["robot \"amr-02\"", "5 colours"];
-        rings_code_not_three: |file| file.fleet[2].code = "RGBY".into()
+        rings_code_not_three: |file| file.fleet[2].code = Some("RGBY".into())
             => Error::BadCodeLength { got: 4, .. }, ["robot \"amr-03\"", "rings", "need 3"];
-        adjacent_tags_same_colour: |file| file.fleet[1].code = "CMMR".into()
+        adjacent_tags_same_colour: |file| file.fleet[1].code = Some("CMMR".into())
             => Error::AdjacentSameColour { position: 1, letter: 'M', .. },
             ["robot \"amr-02\"", "\"CMMR\"", "colours 1 and 2"];
-        adjacent_rings_same_colour: |file| file.fleet[2].code = "RRG".into()
+        adjacent_rings_same_colour: |file| file.fleet[2].code = Some("RRG".into())
             => Error::AdjacentSameColour { position: 0, .. }, ["robot \"amr-03\"", "colours 0 and 1"];
         negative_side: |file| file.fleet[0].s = Some(-0.08)
             => Error::NonPositiveSize { field: "s", .. }, ["robot \"amr-01\"", "s = -0.08"];
