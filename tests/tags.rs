@@ -158,3 +158,22 @@ fn d_a_minute_of_floor_clutter_gives_no_printed_tag_track() {
         ghosts.first()
     );
 }
+
+#[test]
+fn e_qr_codes_across_an_uncovered_gap() {
+    // Measured (seed 7): recall 95.98 % of 323, mean 0.41 cm, heading p95
+    // 2.58 degrees, 2 lines more than 10 cm off, no switch; 18 of 37 gap
+    // frames have a line. Short of the AprilTag bounds (issue 16 stays
+    // open on it): modules are 2 px here, the most a calibratable 720p
+    // camera gives a 0.12 m code (floor points at 3 mm are 2 px RMS at
+    // this scale), and quirc finds a symbol in only about half the frames
+    // the AprilTag library would.
+    let (result, lines) = render_run("tags-qr", &scene_file("tags_gap.toml"), |_| ());
+    assert!(result.gap_robot_frames > 0, "{result}");
+    assert!(result.recall() >= 0.95, "{result}");
+    assert!(result.mean_error_m <= 0.006, "{result}");
+    assert!(result.p95_heading_error_rad.to_degrees() <= 3.5, "{result}");
+    assert!(result.wrong_ids <= 4, "{result}");
+    assert_eq!(result.id_switches, 0, "{result}");
+    assert_codes(&lines, &[("amr-01", "amr-01"), ("amr-03", "forklift 3")]);
+}

@@ -121,6 +121,15 @@ pub struct Pipeline {
     /// The fleet's printed tags, if it wears any.
     #[cfg(feature = "tags")]
     tag_config: Option<crate::detect::tags::TagConfig>,
+    /// Where the tracks of printed tags are expected next, for the scanners.
+    #[cfg(feature = "tags")]
+    tag_hints: std::sync::Arc<crate::detect::backend::TagHints>,
+    /// Per robot id wearing a printed tag: its size and height, metres.
+    #[cfg(feature = "tags")]
+    tag_robots: std::collections::HashMap<String, (f64, f64)>,
+    /// Per camera, its model where it is a calibrated ceiling camera.
+    #[cfg(feature = "tags")]
+    tag_models: Vec<Option<CeilingCamera>>,
 }
 
 /// The detection backend, or its opening still under way.
@@ -265,6 +274,31 @@ impl Pipeline {
             tracked: VecDeque::new(),
             #[cfg(feature = "tags")]
             tag_config,
+            #[cfg(feature = "tags")]
+            tag_hints: Default::default(),
+            #[cfg(feature = "tags")]
+            tag_robots: rig
+                .fleet
+                .iter()
+                .filter_map(|r| match r.marker {
+                    nadir_stitching::rig::Marker::Tag { size_m, height_m, .. } => {
+                        Some((r.id.clone(), (size_m, height_m)))
+                    }
+                    _ => None,
+                })
+                .collect(),
+            #[cfg(feature = "tags")]
+            tag_models: {
+                let mut models = vec![None; rig.cameras.len()];
+                for (index, model) in
+                    ceiling_cameras(rig, calibration).into_iter().filter_map(|(name, model)| {
+                        Some((rig.cameras.iter().position(|c| c.name == name)?, model))
+                    })
+                {
+                    models[index] = Some(model);
+                }
+                models
+            },
         })
     }
 
@@ -396,7 +430,10 @@ impl Pipeline {
     /// the runner's cameras); it finds nothing if the fleet wears no tag.
     pub fn tag_stage(&self) -> crate::detect::backend::TagStage {
         #[cfg(feature = "tags")]
-        return crate::detect::backend::TagStage::new(self.tag_config.clone());
+        return crate::detect::backend::TagStage::new(
+            self.tag_config.clone(),
+            Some(self.tag_hints.clone()),
+        );
         #[cfg(not(feature = "tags"))]
         crate::detect::backend::TagStage::default()
     }
@@ -633,6 +670,8 @@ impl Pipeline {
         } else {
             Vec::new()
         };
+        #[cfg(feature = "tags")]
+        self.hint_tags(&lines);
         self.tracked.push_back(TrackedSet {
             frame: self.next_frame,
             t_s: set.t_s,
@@ -642,6 +681,37 @@ impl Pipeline {
         });
         self.next_frame += 1;
         Ok(())
+    }
+
+    /// Where each camera's scanner should look for printed tags next: a
+    /// box around every tag track's position (a coasting track's is its
+    /// prediction) at its print's height, grown by the print's half
+    /// diagonal, 5 cm of motion and twice the line's sigma.
+    #[cfg(feature = "tags")]
+    fn hint_tags(&self, lines: &[PoseLine]) {
+        if self.tag_robots.is_empty() {
+            return;
+        }
+        let mut windows = vec![Vec::new(); self.tag_models.len()];
+        for line in lines {
+            let Some(&(size_m, height_m)) = line.id.as_ref().and_then(|id| self.tag_robots.get(id))
+            else {
+                continue;
+            };
+            let at = nadir_stitching::FloorPoint::new(line.x_m, line.y_m);
+            let reach_m = size_m * std::f64::consts::FRAC_1_SQRT_2 + 0.05 + 2.0 * line.sigma_m;
+            for (camera, model) in self.tag_models.iter().enumerate() {
+                let Some(model) = model else { continue };
+                let Some(pixel) = model.plane_to_pixel(at, height_m) else { continue };
+                let Some(metres_per_px) = model.metres_per_pixel_at(pixel, height_m) else {
+                    continue;
+                };
+                let reach = reach_m / metres_per_px;
+                let (u, v) = (pixel.0.x, pixel.0.y);
+                windows[camera].push([u - reach, v - reach, u + reach, v + reach]);
+            }
+        }
+        self.tag_hints.set(windows);
     }
 
     /// The oldest tracked set not yet taken; with `wait`, waits for the

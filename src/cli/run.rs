@@ -84,6 +84,17 @@ pub struct Args {
     /// 5 to 16 times faster).
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
+    /// Printed tags (AprilTag, ArUco, QR in the fleet): scan each camera's
+    /// whole frame every N frames; in between only around the tags it saw
+    /// in the frame before. 1 scans every frame whole (slower; a new tag
+    /// is found at once instead of within N frames).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub tag_full_scan_every: u32,
+    /// Printed tags: find quads on a frame this many times smaller (1: full
+    /// resolution; 2 is about 3 times faster and loses tags under ~20 px;
+    /// corners are refined at full resolution either way).
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    pub tag_decimate: f32,
     /// GPU backend, files: frame sets on the device at once while the next
     /// is assembled (1 to 8; live and --realtime runs always take 1).
     #[arg(long, default_value_t = 3, value_name = "N")]
@@ -305,9 +316,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
+    if args.tag_full_scan_every == 0 || !(args.tag_decimate >= 1.0 && args.tag_decimate <= 8.0) {
+        anyhow::bail!(
+            "--tag-full-scan-every must be at least 1 and --tag-decimate 1 to 8 (got {} and {})",
+            args.tag_full_scan_every,
+            args.tag_decimate
+        );
+    }
     let mut options = PipelineOptions {
         accept_flagged_calibration: args.accept_flagged,
         backend: args.backend.into(),
+        tags: nadir::pipeline::detect::tags::TagSettings {
+            full_scan_every: args.tag_full_scan_every,
+            decimate: args.tag_decimate,
+            ..Default::default()
+        },
         ..Default::default()
     };
     site_options(&args.rig, args.max_sigma, &mut options)?;

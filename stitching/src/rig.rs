@@ -44,6 +44,15 @@
 //!   finite; `p >= s`. Defaults: `s` = [`DEFAULT_TAG_SIDE_M`], `p` = `s`,
 //!   `h` = [`DEFAULT_MARKER_HEIGHT_M`] for both families, `r` =
 //!   [`DEFAULT_RING_RADIUS_M`].
+//! - Printed tags (`apriltag`, `aruco`, `qr`; markers.md, Printed tags):
+//!   `apriltag` needs `tag_family` (36h11, 25h9, 16h5) and a `tag_id` in
+//!   it, `aruco` a `dictionary` nadir carries (OpenCV's
+//!   `DICT_{4,5,6}X{4,5,6}_{50,100,250,1000}`) and a `tag_id` in it, `qr` a
+//!   non-empty `text`; `size` (default [`DEFAULT_PRINTED_TAG_SIZE_M`]) and
+//!   `h` positive and finite; a colour field (`code`, `s`, `p`, `r`) on a
+//!   printed tag, a tag field on a colour marker, or another family's tag
+//!   field is an error naming it ([`Error::FieldNotForFamily`],
+//!   [`Error::RobotField`]); no two robots wear the same printed code.
 //! - Codes across the fleet: no two robots share a code, whatever their
 //!   families; where either robot wears a strip, neither code is the other
 //!   read backwards (one physical strip seen from its other end). Two rings

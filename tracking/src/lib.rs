@@ -3,7 +3,9 @@
 //! Feed a [`Tracker`] one [`FrameSet`] per timestamp (per camera a
 //! [`BlobTable`], the contract with the detection stage: see [`blob`]) and
 //! get one [`PoseLine`] per track (markers.md, "Pose output"). It decodes
-//! colour-code strips and rings markers (strip.rs, rings.rs), carries them
+//! colour-code strips and rings markers (strip.rs, rings.rs), takes the
+//! printed tags the detection stage decoded ([`TagSighting`], printed.rs),
+//! carries them
 //! onto the plane of each marker through the calibrated camera model
 //! (observe.rs), fuses the cameras that see one robot (fusion.rs), follows
 //! each robot with a constant-velocity Kalman filter (kalman.rs), keeps

@@ -88,13 +88,41 @@ pub struct TagStage {
     config: Option<crate::detect::tags::TagConfig>,
     #[cfg(feature = "tags")]
     scanners: Vec<Option<crate::detect::tags::TagScanner>>,
+    /// Where the tracker expects tags, per camera.
+    #[cfg(feature = "tags")]
+    hints: Option<std::sync::Arc<TagHints>>,
+}
+
+/// Where the tracker expects printed tags in each camera's next frame:
+/// pixel boxes (x0, y0, x1, y1), written after each tracked set and read
+/// by every camera's scanner (in its own thread in `nadir run`).
+#[derive(Debug, Default)]
+pub struct TagHints {
+    windows: std::sync::Mutex<Vec<Vec<[f64; 4]>>>,
+}
+
+impl TagHints {
+    /// Replaces the boxes: `windows[camera]`.
+    pub fn set(&self, windows: Vec<Vec<[f64; 4]>>) {
+        if let Ok(mut slot) = self.windows.lock() {
+            *slot = windows;
+        }
+    }
+
+    /// Camera `camera`'s boxes.
+    pub fn of(&self, camera: usize) -> Vec<[f64; 4]> {
+        self.windows.lock().ok().and_then(|w| w.get(camera).cloned()).unwrap_or_default()
+    }
 }
 
 impl TagStage {
-    /// A stage looking for the tags of `config`.
+    /// A stage looking for the tags of `config`, also where `hints` say.
     #[cfg(feature = "tags")]
-    pub fn new(config: Option<crate::detect::tags::TagConfig>) -> Self {
-        Self { config, scanners: Vec::new() }
+    pub fn new(
+        config: Option<crate::detect::tags::TagConfig>,
+        hints: Option<std::sync::Arc<TagHints>>,
+    ) -> Self {
+        Self { config, scanners: Vec::new(), hints }
     }
 
     /// Camera `camera`'s tags in `frame`.
@@ -110,7 +138,8 @@ impl TagStage {
             }
             let scanner = self.scanners[camera]
                 .get_or_insert_with(|| crate::detect::tags::TagScanner::new(config));
-            return scanner.scan(frame);
+            let hints = self.hints.as_ref().map(|h| h.of(camera)).unwrap_or_default();
+            return scanner.scan_with_hints(frame, &hints);
         }
         let _ = (camera, frame);
         Vec::new()

@@ -1,5 +1,6 @@
 //! Printed tags (markers.md, Printed tags): AprilTag and ArUco through the
-//! AprilRobotics library, QR codes through `rqrr`, found on the luma plane
+//! AprilRobotics library, QR codes through `quircs` (a port of quirc) with
+//! its geometry measured again, found on the luma plane
 //! as the decoder gives it.
 //!
 //! A [`TagScanner`] serves one camera. It scans the whole frame every
@@ -148,6 +149,8 @@ pub struct TagScanner {
     /// since the frame before that (pixels per frame).
     last: Vec<(TagSighting, [f64; 2])>,
     buffer: Vec<u8>,
+    /// The QR decoder and its working buffers, once a QR code is looked for.
+    qr: Option<quircs::Quirc>,
     stats: TagStats,
 }
 
@@ -164,6 +167,7 @@ impl TagScanner {
             frames: 0,
             last: Vec::new(),
             buffer: Vec::new(),
+            qr: None,
             stats: TagStats::default(),
         }
     }
@@ -175,25 +179,55 @@ impl TagScanner {
 
     /// The fleet's tags in `frame` (its luma plane), corners in raw pixels.
     pub fn scan(&mut self, frame: &YuvFrame<'_>) -> Vec<TagSighting> {
+        self.scan_with_hints(frame, &[])
+    }
+
+    /// As [`TagScanner::scan`], also looking in `hints` between full
+    /// scans: pixel boxes (x0, y0, x1, y1) where the tracker expects a
+    /// tag (a track coasting out of another camera's view or a gap).
+    pub fn scan_with_hints(
+        &mut self,
+        frame: &YuvFrame<'_>,
+        hints: &[[f64; 4]],
+    ) -> Vec<TagSighting> {
         let (width, height) = (frame.width as usize, frame.height as usize);
         let every = u64::from(self.config.settings.full_scan_every.max(1));
         let full = self.frames % every == 0;
         self.frames += 1;
-        let windows = if full {
-            self.stats.full_scans += 1;
-            vec![Window { x0: 0, y0: 0, x1: width, y1: height }]
-        } else if self.last.is_empty() {
-            self.stats.skipped += 1;
-            return Vec::new();
-        } else {
-            self.stats.windowed_scans += 1;
-            merge(
-                self.last.iter().filter_map(|(s, v)| window_ahead(s, *v, width, height)).collect(),
-            )
-        };
+        let whole = Window { x0: 0, y0: 0, x1: width, y1: height };
         let mut found: Vec<(TagSighting, f32)> = Vec::new();
-        for window in windows {
-            self.scan_window(frame, window, &mut found);
+        if full {
+            self.stats.full_scans += 1;
+            self.scan_window(frame, whole, (true, true), &mut found);
+        } else {
+            // quirc finds symbols again in a window far less often than in
+            // the whole frame (its threshold is the window's Otsu): QR codes
+            // are read in the whole frame every frame.
+            if self.config.qr {
+                self.scan_window(frame, whole, (false, true), &mut found);
+            }
+            let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
+            let hinted = hints.iter().map(|&[x0, y0, x1, y1]| Window {
+                x0: clamp(x0.floor(), width),
+                y0: clamp(y0.floor(), height),
+                x1: clamp(x1.ceil(), width),
+                y1: clamp(y1.ceil(), height),
+            });
+            let windows: Vec<Window> = self
+                .last
+                .iter()
+                .filter(|(s, _)| !matches!(s.code, TagCode::Qr { .. }))
+                .filter_map(|(s, v)| window_ahead(s, *v, width, height))
+                .chain(hinted.filter(|w| w.x1 > w.x0 && w.y1 > w.y0))
+                .collect();
+            if windows.is_empty() && !self.config.qr {
+                self.stats.skipped += 1;
+            } else {
+                self.stats.windowed_scans += 1;
+            }
+            for window in merge(windows) {
+                self.scan_window(frame, window, (true, false), &mut found);
+            }
         }
         // One sighting per code: two windows may both hold a tag.
         found.sort_by(|a, b| b.1.total_cmp(&a.1));
@@ -222,6 +256,7 @@ impl TagScanner {
         &mut self,
         frame: &YuvFrame<'_>,
         window: Window,
+        families: (bool, bool),
         found: &mut Vec<(TagSighting, f32)>,
     ) {
         let (w, h) = (window.x1 - window.x0, window.y1 - window.y0);
@@ -236,7 +271,8 @@ impl TagScanner {
         }
         let offset = [window.x0 as f64, window.y0 as f64];
         let shift = |p: [f64; 2]| [p[0] + offset[0], p[1] + offset[1]];
-        if let Some(detector) = &mut self.april {
+        let (april, qr) = families;
+        if let (true, Some(detector)) = (april, &mut self.april) {
             for decoded in detector.detect(&mut self.buffer, w, h, w) {
                 if !self.config.codes.contains(&decoded.code) {
                     continue;
@@ -250,24 +286,184 @@ impl TagScanner {
                 found.push((sighting, decoded.decision_margin));
             }
         }
-        if self.config.qr {
-            let buffer = &self.buffer;
-            let mut image =
-                rqrr::PreparedImage::prepare_from_greyscale(w, h, |x, y| buffer[y * w + x]);
-            for grid in image.detect_grids() {
-                let Ok((_, text)) = grid.decode() else { continue };
-                let code = TagCode::Qr { text };
-                if !self.config.codes.contains(&code) {
+        if qr && self.config.qr {
+            let qr = self.qr.get_or_insert_with(quircs::Quirc::default);
+            let codes: Vec<quircs::Code> = qr.identify(w, h, &self.buffer).flatten().collect();
+            for mut code in codes {
+                // quirc's corners (top-left, then clockwise) are whole
+                // pixels and often a module off, and it samples the grid
+                // through them: the finder patterns' measured centres
+                // place the symbol, and its modules are read again there
+                // when quirc's own reading does not decode.
+                let rough = code.corners.map(|p| [f64::from(p.x), f64::from(p.y)]);
+                let modules = code.size.max(21);
+                let geometry = QrGeometry::measure(&self.buffer, (w, h), rough, f64::from(modules));
+                let data = match (code.decode(), &geometry) {
+                    (Err(_), Some(geometry)) => {
+                        geometry.sample(&self.buffer, (w, h), modules, &mut code.cell_bitmap);
+                        code.decode()
+                    }
+                    (own, _) => own,
+                };
+                let Ok(data) = data else { continue };
+                let Ok(text) = String::from_utf8(data.payload) else { continue };
+                let code_of = TagCode::Qr { text };
+                if !self.config.codes.contains(&code_of) {
                     continue;
                 }
-                // rqrr's bounds: top-left, top-right, bottom-right, bottom-left.
-                let corners_px = grid.bounds.map(|p| shift([f64::from(p.x), f64::from(p.y)]));
+                let corners = geometry.map_or(rough, |g| g.corners(f64::from(modules)));
                 // No decision margin: below any AprilTag's, so that a code
                 // seen twice keeps its better sighting.
-                found.push((TagSighting { code, corners_px }, 0.0));
+                found.push((TagSighting { code: code_of, corners_px: corners.map(shift) }, 0.0));
             }
         }
     }
+}
+
+/// Where a QR symbol lies: its top-left finder pattern's centre and one
+/// module along its columns (`across`) and rows (`down`), pixels.
+#[derive(Debug, Clone, Copy)]
+struct QrGeometry {
+    origin: [f64; 2],
+    across: [f64; 2],
+    down: [f64; 2],
+}
+
+impl QrGeometry {
+    /// The finder patterns' centres (modules 3.5 in from the top-left,
+    /// top-right and bottom-left corners): each the centroid of the
+    /// darkness (below the mid grey of its window) in a window of 8 x 8
+    /// modules along the symbol's axes, from `rough` and moved three
+    /// times. A finder's rings are symmetric about its centre, so the
+    /// centroid is the centre to a small part of a pixel; the symbol is the
+    /// parallelogram they span (a code a few centimetres across has no
+    /// perspective to speak of). `None` where a window leaves the image.
+    fn measure(
+        grey: &[u8],
+        size: (usize, usize),
+        rough: [[f64; 2]; 4],
+        modules: f64,
+    ) -> Option<Self> {
+        let at = |(a, b): (f64, f64)| {
+            // Bilinear in the symbol's unit square, (a, b) = (column, row) / modules.
+            let [tl, tr, br, bl] = rough;
+            let top = [tl[0] + a * (tr[0] - tl[0]), tl[1] + a * (tr[1] - tl[1])];
+            let bottom = [bl[0] + a * (br[0] - bl[0]), bl[1] + a * (br[1] - bl[1])];
+            [top[0] + b * (bottom[0] - top[0]), top[1] + b * (bottom[1] - top[1])]
+        };
+        let f = 3.5 / modules;
+        let mut centres = [(f, f), (1.0 - f, f), (f, 1.0 - f)].map(at);
+        let span = modules - 7.0;
+        let step =
+            |from: [f64; 2], to: [f64; 2]| [(to[0] - from[0]) / span, (to[1] - from[1]) / span];
+        for _ in 0..3 {
+            let (across, down) = (step(centres[0], centres[1]), step(centres[0], centres[2]));
+            for centre in &mut centres {
+                *centre = dark_centroid(grey, size, *centre, across, down)?;
+            }
+        }
+        Some(Self {
+            origin: centres[0],
+            across: step(centres[0], centres[1]),
+            down: step(centres[0], centres[2]),
+        })
+    }
+
+    /// The pixel at module coordinates (column, row) from the symbol's corner.
+    fn pixel(&self, column: f64, row: f64) -> [f64; 2] {
+        let (a, d) = (column - 3.5, row - 3.5);
+        [
+            self.origin[0] + a * self.across[0] + d * self.down[0],
+            self.origin[1] + a * self.across[1] + d * self.down[1],
+        ]
+    }
+
+    /// The symbol's corners: top-left, top-right, bottom-right, bottom-left.
+    fn corners(&self, modules: f64) -> [[f64; 2]; 4] {
+        let m = modules;
+        [self.pixel(0.0, 0.0), self.pixel(m, 0.0), self.pixel(m, m), self.pixel(0.0, m)]
+    }
+
+    /// Reads every module at its centre (bilinear), dark below the middle
+    /// of the 5th and 95th percentiles, into quirc's cell bitmap.
+    fn sample(&self, grey: &[u8], (w, h): (usize, usize), modules: i32, bitmap: &mut [u8]) {
+        let n = modules as usize;
+        let mut values = Vec::with_capacity(n * n);
+        for row in 0..n {
+            for column in 0..n {
+                let [x, y] = self.pixel(column as f64 + 0.5, row as f64 + 0.5);
+                let x0 = x.floor().clamp(0.0, (w - 2) as f64);
+                let y0 = y.floor().clamp(0.0, (h - 2) as f64);
+                let (fx, fy) = ((x - x0).clamp(0.0, 1.0), (y - y0).clamp(0.0, 1.0));
+                let (i, j) = (x0 as usize, y0 as usize);
+                let v = |i: usize, j: usize| f64::from(grey[j * w + i]);
+                let top = v(i, j) * (1.0 - fx) + v(i + 1, j) * fx;
+                let bottom = v(i, j + 1) * (1.0 - fx) + v(i + 1, j + 1) * fx;
+                values.push(top * (1.0 - fy) + bottom * fy);
+            }
+        }
+        let mut sorted = values.clone();
+        sorted.sort_by(f64::total_cmp);
+        let threshold = (sorted[sorted.len() / 20] + sorted[sorted.len() * 19 / 20]) / 2.0;
+        bitmap.iter_mut().for_each(|b| *b = 0);
+        for (i, value) in values.into_iter().enumerate() {
+            if value < threshold && (i >> 3) < bitmap.len() {
+                bitmap[i >> 3] |= 1 << (i & 7);
+            }
+        }
+    }
+}
+
+/// The centroid of darkness in the window of +-4 modules (`across`,
+/// `down`: one module each) around `centre`; `None` if the window leaves
+/// the image or holds no contrast.
+fn dark_centroid(
+    grey: &[u8],
+    (w, h): (usize, usize),
+    centre: [f64; 2],
+    across: [f64; 2],
+    down: [f64; 2],
+) -> Option<[f64; 2]> {
+    let half = 4.0;
+    let reach = half * (across[0].abs() + across[1].abs() + down[0].abs() + down[1].abs());
+    let (x0, x1) = ((centre[0] - reach).floor(), (centre[0] + reach).ceil());
+    let (y0, y1) = ((centre[1] - reach).floor(), (centre[1] + reach).ceil());
+    if x0 < 0.0 || y0 < 0.0 || x1 >= w as f64 || y1 >= h as f64 {
+        return None;
+    }
+    // Pixel -> module coordinates about the centre: invert [across down].
+    let det = across[0] * down[1] - across[1] * down[0];
+    if det.abs() < 1e-9 {
+        return None;
+    }
+    let to_modules = |dx: f64, dy: f64| {
+        ((dx * down[1] - dy * down[0]) / det, (across[0] * dy - across[1] * dx) / det)
+    };
+    let mut inside = Vec::new();
+    let (mut lo, mut hi) = (255u8, 0u8);
+    for y in y0 as usize..=y1 as usize {
+        for x in x0 as usize..=x1 as usize {
+            let (a, d) = to_modules(x as f64 - centre[0], y as f64 - centre[1]);
+            if a.abs() <= half && d.abs() <= half {
+                let v = grey[y * w + x];
+                lo = lo.min(v);
+                hi = hi.max(v);
+                inside.push((x, y, v));
+            }
+        }
+    }
+    if hi < lo.saturating_add(40) {
+        return None;
+    }
+    let mid = (f64::from(lo) + f64::from(hi)) / 2.0;
+    let (mut sum, mut sx, mut sy) = (0.0, 0.0, 0.0);
+    for (x, y, v) in inside {
+        let weight = (mid - f64::from(v)).max(0.0);
+        sum += weight;
+        sx += weight * x as f64;
+        sy += weight * y as f64;
+    }
+    (sum > 0.0).then(|| [sx / sum, sy / sum])
 }
 
 /// The mean of a sighting's corners, pixels.
@@ -293,8 +489,8 @@ fn window_ahead(
     if !(x0.is_finite() && x1.is_finite() && y0.is_finite() && y1.is_finite()) {
         return None;
     }
-    let margin =
-        (x1 - x0).max(y1 - y0).max(MIN_WINDOW_MARGIN_PX) + f64::hypot(motion[0], motion[1]);
+    let size = (x1 - x0).max(y1 - y0).max(MIN_WINDOW_MARGIN_PX);
+    let margin = size + f64::hypot(motion[0], motion[1]);
     let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
     let window = Window {
         x0: clamp((x0 - margin).floor(), width),
@@ -514,5 +710,67 @@ mod tests {
             assert_eq!(codes_sorted, expected, "frame {k}");
         }
         assert_eq!((scanner.stats().full_scans, scanner.stats().windowed_scans), (2, 6));
+    }
+
+    /// A QR symbol of `text` as a pattern with its quiet zone.
+    fn qr_pattern(text: &str) -> PrintedPattern {
+        let qr = qrcode::QrCode::with_error_correction_level(text, qrcode::EcLevel::M).unwrap();
+        let modules = qr.width();
+        let cells = modules + 8;
+        let mut white = vec![true; cells * cells];
+        for y in 0..modules {
+            for x in 0..modules {
+                white[(y + 4) * cells + x + 4] = qr[(x, y)] == qrcode::Color::Light;
+            }
+        }
+        PrintedPattern { cells, black_cells: modules, white }
+    }
+
+    #[test]
+    fn qr_codes_decode_with_their_corners_in_order() {
+        let code = TagCode::Qr { text: "amr-01".into() };
+        let pattern = qr_pattern("amr-01");
+        for module_px in [2.0, 3.0, 4.0, 5.0, 6.0] {
+            let mut found = 0;
+            let mut worst: f64 = 0.0;
+            for (k, angle) in [0.0f64, 0.4, 1.7, 3.0, -2.2, -0.9].into_iter().enumerate() {
+                let centre = [240.3 + 7.1 * k as f64, 200.6 - 3.3 * k as f64];
+                let edge = module_px * pattern.black_cells as f64;
+                let (frame, truth) = render(&pattern, (480, 400), centre, edge, angle);
+                let seen = scan_once(&code, &frame);
+                if let Some(seen) = seen.first() {
+                    found += 1;
+                    for (corner, truth) in seen.corners_px.iter().zip(truth) {
+                        worst = worst.max(f64::hypot(corner[0] - truth[0], corner[1] - truth[1]));
+                    }
+                }
+            }
+            println!("QR at {module_px} px per module: {found} of 6, worst corner {worst:.2} px");
+            // quirc alone: 2 to 3 of 6 below 5 px a module, corners up to 8.6 px off.
+            assert_eq!(found, 6, "{module_px} px per module");
+            assert!(worst < 0.25, "{module_px} px per module: {worst} px");
+        }
+    }
+
+    #[test]
+    fn between_full_scans_a_tag_is_found_where_the_tracker_hints() {
+        let code = TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 9 };
+        let settings = TagSettings { full_scan_every: 100, ..TagSettings::default() };
+        let config = TagConfig::for_codes([&code], settings).unwrap();
+        let (blank, _) =
+            render(&PrintedPattern::of(&code).unwrap(), (400, 240), [-500.0, 0.0], 40.0, 0.0);
+        let (tagged, _) =
+            render(&PrintedPattern::of(&code).unwrap(), (400, 240), [300.0, 120.0], 40.0, 0.5);
+        for (hints, expected) in [
+            (vec![], 0),
+            (vec![[240.0, 60.0, 360.0, 180.0]], 1),
+            (vec![[20.0, 20.0, 120.0, 120.0]], 0),
+        ] {
+            let mut scanner = TagScanner::new(&config);
+            // The full scan sees nothing; the tag appears after it.
+            assert!(scanner.scan(&blank.as_frame()).is_empty());
+            let seen = scanner.scan_with_hints(&tagged.as_frame(), &hints);
+            assert_eq!(seen.len(), expected, "hints {hints:?}");
+        }
     }
 }
