@@ -13,7 +13,7 @@
 //! use nadir_tracking::BlobTable;
 //! let table = BlobTable {
 //!     camera: 1, cell_size_px: 2, width_cells: 640, height_cells: 360,
-//!     blobs: vec![], capture_t_s: Some(0.5),
+//!     blobs: vec![], capture_t_s: Some(0.5), tags: vec![],
 //! };
 //! let message = Observation::of_table(&table, "cam1", (1280, 720), 15, 7, 0.5);
 //! let bytes = encode(&message);
