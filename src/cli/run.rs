@@ -91,8 +91,9 @@ pub struct Args {
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub tag_full_scan_every: u32,
     /// Printed tags: find quads on a frame this many times smaller (1: full
-    /// resolution; 2 is about 3 times faster and loses tags under ~20 px;
-    /// corners are refined at full resolution either way).
+    /// resolution; 1.5 or a whole number; 2 is about 3 times faster and
+    /// loses tags under ~20 px; corners are refined at full resolution
+    /// either way).
     #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
     pub tag_decimate: f32,
     /// GPU backend, files: frame sets on the device at once while the next
@@ -316,9 +317,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
-    if args.tag_full_scan_every == 0 || !(args.tag_decimate >= 1.0 && args.tag_decimate <= 8.0) {
+    let whole_or_one_and_a_half = args.tag_decimate == 1.5 || args.tag_decimate.fract() == 0.0;
+    if args.tag_full_scan_every == 0
+        || !(args.tag_decimate >= 1.0 && args.tag_decimate <= 8.0 && whole_or_one_and_a_half)
+    {
         anyhow::bail!(
-            "--tag-full-scan-every must be at least 1 and --tag-decimate 1 to 8 (got {} and {})",
+            "--tag-full-scan-every must be at least 1 and --tag-decimate 1.5 or a whole number \
+             from 1 to 8 (got {} and {})",
             args.tag_full_scan_every,
             args.tag_decimate
         );

@@ -10,7 +10,8 @@
 //! the bottom edge to the top edge, averaged with the left-to-right edges
 //! turned a quarter (markers.md: the top edge is towards the robot's
 //! front). A sighting whose square on the plane is not the fleet's size
-//! (within [`SIZE_TOLERANCE`]), is mirrored, or is far from square is
+//! (within [`SIZE_TOLERANCE`]), is mirrored, or is far from square (its
+//! sides' ratio beyond the same tolerance, its diagonals' beyond 1.3) is
 //! dropped: a code printed at another size or height is another robot's.
 
 use nadir_stitching::rig::TagCode;
@@ -70,6 +71,11 @@ pub(crate) fn observe(
     }
     let edge_m = 0.25 * (up.norm() + right.norm());
     if ((edge_m - size_m) / size_m).abs() > SIZE_TOLERANCE {
+        return None;
+    }
+    // A rectangle or trapezoid has equal diagonals: its sides tell it.
+    let (tall, wide) = (up.norm(), right.norm());
+    if (tall / wide - 1.0).abs() > SIZE_TOLERANCE {
         return None;
     }
     let diagonals = ((bottom_right - top_left).norm(), (bottom_left - top_right).norm());
@@ -175,6 +181,17 @@ mod tests {
             o.centre.distance_m(FloorPoint::new(1.2, 0.9)) > 0.005
         }));
         assert!(observe(corners_of(&camera, pose, (0.1, -1.2))).is_none());
+        // A 0.125 x 0.08 m rectangle: its mean edge is 0.1 m and its
+        // diagonals are equal; its sides are not.
+        let (forward, left) =
+            (Vector2::new(0.7f64.cos(), 0.7f64.sin()), Vector2::new(-0.7f64.sin(), 0.7f64.cos()));
+        let rectangle =
+            [(0.0625, 0.04), (0.0625, -0.04), (-0.0625, -0.04), (-0.0625, 0.04)].map(|(f, l)| {
+                let p = Vector2::new(1.2, 0.9) + forward * f + left * l;
+                let pixel = camera.world_to_pixel(WorldPoint::new(p.x, p.y, 0.2)).unwrap();
+                [pixel.0.x, pixel.0.y]
+            });
+        assert!(observe(rectangle).is_none());
         let mut mirrored = corners_of(&camera, pose, (0.1, 0.2));
         mirrored.swap(0, 1);
         mirrored.swap(2, 3);

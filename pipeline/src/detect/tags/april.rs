@@ -85,8 +85,8 @@ impl Families {
                     AprilFamily::Tag16h5 => sys::tag16h5_create(),
                 };
                 assert!(!raw.is_null(), "apriltag family create: out of memory");
-                // 16h5 has a Hamming distance of 5: two corrected bits would
-                // let noise decode; one is what its authors advise.
+                // 16h5 has a Hamming distance of 5: corrected bits would let
+                // noise decode, so none are.
                 let bits = if family == AprilFamily::Tag16h5 { 0 } else { MAX_BITS_CORRECTED };
                 families.push(Family {
                     raw,
@@ -159,6 +159,8 @@ pub(crate) struct Decoded {
 pub(crate) struct QuadDetector {
     raw: *mut sys::apriltag_detector_t,
     families: Arc<Families>,
+    /// The factor the library shrinks images by (1, 1.5 or a whole number).
+    decimate: f32,
 }
 
 // Used by one thread at a time (it is owned by one camera's backend);
@@ -174,21 +176,24 @@ impl std::fmt::Debug for QuadDetector {
 impl QuadDetector {
     /// A detector of `families`, finding quads on an image decimated by
     /// `decimate` (1: full resolution; corners are refined at full
-    /// resolution either way).
+    /// resolution either way). The library shrinks by 1.5 or by a whole
+    /// factor and scales corners back by the factor as given, so another
+    /// factor is rounded to a whole one.
     pub fn new(families: Arc<Families>, decimate: f32) -> Self {
+        let decimate = if (decimate - 1.5).abs() < 1e-6 { 1.5 } else { decimate.round().max(1.0) };
         // SAFETY: the families outlive the detector (it holds the Arc) and
         // their decode tables exist, so adding them builds nothing.
         unsafe {
             let raw = sys::apriltag_detector_create();
             assert!(!raw.is_null(), "apriltag_detector_create: out of memory");
             (*raw).nthreads = 1;
-            (*raw).quad_decimate = decimate.max(1.0);
+            (*raw).quad_decimate = decimate;
             (*raw).quad_sigma = 0.0;
             (*raw).refine_edges = true;
             for family in &families.families {
                 sys::apriltag_detector_add_family_bits(raw, family.raw, family.bits_corrected);
             }
-            Self { raw, families }
+            Self { raw, families, decimate }
         }
     }
 
@@ -202,7 +207,16 @@ impl QuadDetector {
         stride: usize,
     ) -> Vec<Decoded> {
         let needed = stride * height.saturating_sub(1) + width;
-        if width < 8 || height < 8 || grey.len() < needed || stride < width {
+        // The library's thresholding tiles need a decimated image of at
+        // least 4 x 4 pixels (fewer reads outside its tile arrays).
+        let shrunk = |n: usize| match self.decimate {
+            d if d == 1.5 => n * 2 / 3,
+            d => 1 + n.saturating_sub(1) / d as usize,
+        };
+        if width < 8 || height < 8 || shrunk(width) < 8 || shrunk(height) < 8 {
+            return Vec::new();
+        }
+        if grey.len() < needed || stride < width {
             return Vec::new();
         }
         let (Ok(w), Ok(h), Ok(s)) =

@@ -773,4 +773,24 @@ mod tests {
             assert_eq!(seen.len(), expected, "hints {hints:?}");
         }
     }
+
+    #[test]
+    fn thin_windows_and_odd_decimation_are_safe() {
+        let code = TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 9 };
+        let (tagged, _) =
+            render(&PrintedPattern::of(&code).unwrap(), (400, 240), [200.0, 120.0], 60.0, 0.2);
+        for decimate in [1.0, 1.5, 2.5, 3.0, 8.0] {
+            let settings = TagSettings { full_scan_every: 100, decimate, ..TagSettings::default() };
+            let config = TagConfig::for_codes([&code], settings).unwrap();
+            let mut scanner = TagScanner::new(&config);
+            let found = scanner.scan(&tagged.as_frame()).len();
+            // Slivers at the border and inside: too small to scan, never read past.
+            let hints =
+                [[0.0, 0.0, 9.0, 240.0], [391.0, 0.0, 400.0, 240.0], [100.0, 100.0, 112.0, 110.0]];
+            scanner.scan_with_hints(&tagged.as_frame(), &hints);
+            if decimate <= 2.5 {
+                assert_eq!(found, 1, "decimate {decimate}");
+            }
+        }
+    }
 }
