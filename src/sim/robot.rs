@@ -96,12 +96,18 @@ impl RobotLook {
                 // Validated scenes always have a look.
                 let look =
                     marker.tag_code().ok().flatten().and_then(|c| crate::sim::print::look_of(&c));
-                let [half, _] = marker.half_extent_with_margin_m();
                 match look {
                     Some(look) => {
-                        Pattern::Printed { half: half as f32, cells: look.cells, white: look.white }
+                        // The print with its margin, from the look at hand
+                        // (half_extent_with_margin_m would encode it again).
+                        let cell_m = marker.size_m() / look.black_cells as f64;
+                        let half = (cell_m * look.cells as f64 / 2.0) as f32;
+                        Pattern::Printed { half, cells: look.cells, white: look.white }
                     }
-                    None => Pattern::Printed { half: half as f32, cells: 1, white: vec![false] },
+                    None => {
+                        let half = marker.size_m() as f32 / 2.0;
+                        Pattern::Printed { half, cells: 1, white: vec![false] }
+                    }
                 }
             }
             MarkerFamily::Strip => {
