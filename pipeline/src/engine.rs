@@ -124,12 +124,15 @@ pub struct Pipeline {
     /// Where the tracks of printed tags are expected next, for the scanners.
     #[cfg(feature = "tags")]
     tag_hints: std::sync::Arc<crate::detect::backend::TagHints>,
-    /// Per robot id wearing a printed tag: its size and height, metres.
+    /// Per robot id wearing a printed tag: its code, size and height, metres.
     #[cfg(feature = "tags")]
-    tag_robots: std::collections::HashMap<String, (f64, f64)>,
+    tag_robots: std::collections::HashMap<String, (nadir_stitching::rig::TagCode, f64, f64)>,
     /// Per camera, its model where it is a calibrated ceiling camera.
     #[cfg(feature = "tags")]
     tag_models: Vec<Option<CeilingCamera>>,
+    /// Per tag robot, its last line's frame set and position, for its motion.
+    #[cfg(feature = "tags")]
+    tag_last: std::collections::HashMap<String, (u64, f64, f64)>,
 }
 
 /// The detection backend, or its opening still under way.
@@ -280,13 +283,15 @@ impl Pipeline {
             tag_robots: rig
                 .fleet
                 .iter()
-                .filter_map(|r| match r.marker {
-                    nadir_stitching::rig::Marker::Tag { size_m, height_m, .. } => {
-                        Some((r.id.clone(), (size_m, height_m)))
+                .filter_map(|r| match &r.marker {
+                    nadir_stitching::rig::Marker::Tag { code, size_m, height_m } => {
+                        Some((r.id.clone(), (code.clone(), *size_m, *height_m)))
                     }
                     _ => None,
                 })
                 .collect(),
+            #[cfg(feature = "tags")]
+            tag_last: Default::default(),
             #[cfg(feature = "tags")]
             tag_models: {
                 let mut models = vec![None; rig.cameras.len()];
@@ -671,7 +676,10 @@ impl Pipeline {
             Vec::new()
         };
         #[cfg(feature = "tags")]
-        self.hint_tags(&lines);
+        {
+            let withheld = self.tracker.withheld().to_vec();
+            self.hint_tags(lines.iter().chain(&withheld));
+        }
         self.tracked.push_back(TrackedSet {
             frame: self.next_frame,
             t_s: set.t_s,
@@ -686,19 +694,34 @@ impl Pipeline {
     /// Where each camera's scanner should look for printed tags next: a
     /// box around every tag track's position (a coasting track's is its
     /// prediction) at its print's height, grown by the print's half
-    /// diagonal, 5 cm of motion and twice the line's sigma.
+    /// diagonal, 5 cm of motion and twice the line's sigma; the print's
+    /// corners there, turned to the line's heading; and its motion since
+    /// the robot's line before.
     #[cfg(feature = "tags")]
-    fn hint_tags(&self, lines: &[PoseLine]) {
+    fn hint_tags<'a>(&mut self, lines: impl Iterator<Item = &'a PoseLine>) {
+        use crate::detect::backend::TagHint;
         if self.tag_robots.is_empty() {
             return;
         }
-        let mut windows = vec![Vec::new(); self.tag_models.len()];
+        let mut hints: Vec<Vec<TagHint>> = vec![Vec::new(); self.tag_models.len()];
         for line in lines {
-            let Some(&(size_m, height_m)) = line.id.as_ref().and_then(|id| self.tag_robots.get(id))
+            let Some((code, size_m, height_m)) =
+                line.id.as_ref().and_then(|id| self.tag_robots.get(id))
             else {
                 continue;
             };
+            let (size_m, height_m) = (*size_m, *height_m);
             let at = nadir_stitching::FloorPoint::new(line.x_m, line.y_m);
+            let id = line.id.clone().unwrap_or_default();
+            let velocity = match self.tag_last.insert(id, (line.frame, line.x_m, line.y_m)) {
+                Some((frame, x, y)) if frame < line.frame => {
+                    let sets = (line.frame - frame) as f64;
+                    [(line.x_m - x) / sets, (line.y_m - y) / sets]
+                }
+                _ => [0.0; 2],
+            };
+            let next =
+                nadir_stitching::FloorPoint::new(line.x_m + velocity[0], line.y_m + velocity[1]);
             let reach_m = size_m * std::f64::consts::FRAC_1_SQRT_2 + 0.05 + 2.0 * line.sigma_m;
             for (camera, model) in self.tag_models.iter().enumerate() {
                 let Some(model) = model else { continue };
@@ -708,10 +731,40 @@ impl Pipeline {
                 };
                 let reach = reach_m / metres_per_px;
                 let (u, v) = (pixel.0.x, pixel.0.y);
-                windows[camera].push([u - reach, v - reach, u + reach, v + reach]);
+                let motion_px = model
+                    .plane_to_pixel(next, height_m)
+                    .map_or([0.0; 2], |p| [p.0.x - u, p.0.y - v]);
+                // Top-left, top-right, bottom-right, bottom-left seen from
+                // above: top is forward, the print's left the robot's left.
+                let corners_px = line.heading_rad.and_then(|heading| {
+                    let (forward, left) =
+                        ([heading.cos(), heading.sin()], [-heading.sin(), heading.cos()]);
+                    let half = size_m / 2.0;
+                    let mut corners = [[0.0; 2]; 4];
+                    for (corner, (f, l)) in corners.iter_mut().zip([
+                        (half, half),
+                        (half, -half),
+                        (-half, -half),
+                        (-half, half),
+                    ]) {
+                        let floor = nadir_stitching::FloorPoint::new(
+                            line.x_m + forward[0] * f + left[0] * l,
+                            line.y_m + forward[1] * f + left[1] * l,
+                        );
+                        let p = model.plane_to_pixel(floor, height_m)?;
+                        *corner = [p.0.x, p.0.y];
+                    }
+                    Some(corners)
+                });
+                hints[camera].push(TagHint {
+                    code: code.clone(),
+                    window_px: [u - reach, v - reach, u + reach, v + reach],
+                    corners_px,
+                    motion_px,
+                });
             }
         }
-        self.tag_hints.set(windows);
+        self.tag_hints.set(hints);
     }
 
     /// The oldest tracked set not yet taken; with `wait`, waits for the

@@ -248,6 +248,8 @@ pub struct Tracker {
     last_t_s: Option<f64>,
     /// Lines not written for a `sigma` above `max_sigma_m`.
     withheld_lines: u64,
+    /// The last set's lines withheld so.
+    withheld: Vec<PoseLine>,
 }
 
 impl Tracker {
@@ -288,6 +290,7 @@ impl Tracker {
             tracks: Vec::new(),
             next_track: 0,
             withheld_lines: 0,
+            withheld: Vec::new(),
             last_t_s: None,
         })
     }
@@ -296,6 +299,13 @@ impl Tracker {
     /// [`TrackerConfig::max_sigma_m`].
     pub fn withheld_lines(&self) -> u64 {
         self.withheld_lines
+    }
+
+    /// The last processed set's lines of tracks kept but not written, their
+    /// `sigma` above [`TrackerConfig::max_sigma_m`]: where the tracker
+    /// still expects those robots (to look for them there).
+    pub fn withheld(&self) -> &[PoseLine] {
+        &self.withheld
     }
 
     /// Processes one frame set: one line per live track whose `sigma` is
@@ -470,6 +480,7 @@ impl Tracker {
         }
 
         let coast_s = self.config.coast_s;
+        self.withheld.clear();
         let mut lines = Vec::with_capacity(self.tracks.len());
         let mut kept = Vec::with_capacity(self.tracks.len());
         for (track, mut cameras) in std::mem::take(&mut self.tracks).into_iter().zip(seen_by) {
@@ -484,12 +495,7 @@ impl Tracker {
             let marker = self.fleet.robots.get(track.robot).map(|robot| &robot.marker);
             let position = track.filter.position();
             let sigma_m = track.filter.position_sigma_m();
-            if sigma_m > self.config.max_sigma_m {
-                self.withheld_lines += 1;
-                kept.push(track);
-                continue;
-            }
-            lines.push(PoseLine {
+            let line = PoseLine {
                 t_s,
                 frame: frame_set.frame,
                 track: track.number,
@@ -501,7 +507,13 @@ impl Tracker {
                 coasting: cameras.is_empty(),
                 cameras: cameras.iter().map(|&c| self.cameras[c].name.clone()).collect(),
                 sigma_m,
-            });
+            };
+            if sigma_m > self.config.max_sigma_m {
+                self.withheld_lines += 1;
+                self.withheld.push(line);
+            } else {
+                lines.push(line);
+            }
             kept.push(track);
         }
         for track in &mut kept {

@@ -445,6 +445,12 @@ fn sigma_grows_while_a_track_coasts_and_unsure_lines_are_withheld() {
             assert!(line.sigma_m <= 0.25);
             last = line.sigma_m;
             written += 1;
+            assert!(tracker.withheld().is_empty());
+        } else {
+            // Withheld, but still where the tracker expects the robot.
+            let withheld = tracker.withheld();
+            assert_eq!(withheld.len(), 1, "frame {k}");
+            assert!(withheld[0].coasting && withheld[0].sigma_m > 0.25, "{:?}", withheld[0]);
         }
     }
     let withheld = tracker.withheld_lines();

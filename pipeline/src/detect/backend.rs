@@ -93,25 +93,48 @@ pub struct TagStage {
     hints: Option<std::sync::Arc<TagHints>>,
 }
 
-/// Where the tracker expects printed tags in each camera's next frame:
-/// pixel boxes (x0, y0, x1, y1), written after each tracked set and read
-/// by every camera's scanner (in its own thread in `nadir run`).
+/// Where the tracker expects printed tags in each camera's next frame,
+/// written after each tracked set and read by every camera's scanner (in
+/// its own thread in `nadir run`).
 #[derive(Debug, Default)]
 pub struct TagHints {
-    windows: std::sync::Mutex<Vec<Vec<[f64; 4]>>>,
+    hints: std::sync::Mutex<Vec<Vec<TagHint>>>,
+}
+
+/// One tag track's expected place in one camera's next frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TagHint {
+    /// Its code.
+    pub code: nadir_stitching::rig::TagCode,
+    /// The box to look in, pixels (x0, y0, x1, y1): the print grown by
+    /// the track's uncertainty and some motion.
+    pub window_px: [f64; 4],
+    /// The print's corners where the track's pose puts them (top-left,
+    /// top-right, bottom-right, bottom-left, raw pixels), if it has a
+    /// heading: a QR code is read there without finding its symbol again.
+    pub corners_px: Option<[[f64; 2]; 4]>,
+    /// The track's motion in this camera, pixels per frame set: the tracker
+    /// runs a few sets behind the scanners, so the tag may be up to
+    /// [`TagHint::LEAD_SETS`] of it further on.
+    pub motion_px: [f64; 2],
+}
+
+impl TagHint {
+    /// The most frame sets a hint is taken to lag the frame it is used on.
+    pub const LEAD_SETS: usize = 8;
 }
 
 impl TagHints {
-    /// Replaces the boxes: `windows[camera]`.
-    pub fn set(&self, windows: Vec<Vec<[f64; 4]>>) {
-        if let Ok(mut slot) = self.windows.lock() {
-            *slot = windows;
+    /// Replaces the hints: `hints[camera]`.
+    pub fn set(&self, hints: Vec<Vec<TagHint>>) {
+        if let Ok(mut slot) = self.hints.lock() {
+            *slot = hints;
         }
     }
 
-    /// Camera `camera`'s boxes.
-    pub fn of(&self, camera: usize) -> Vec<[f64; 4]> {
-        self.windows.lock().ok().and_then(|w| w.get(camera).cloned()).unwrap_or_default()
+    /// Camera `camera`'s hints.
+    pub fn of(&self, camera: usize) -> Vec<TagHint> {
+        self.hints.lock().ok().and_then(|w| w.get(camera).cloned()).unwrap_or_default()
     }
 }
 
@@ -154,6 +177,8 @@ impl TagStage {
             sum.windowed_scans += stats.windowed_scans;
             sum.skipped += stats.skipped;
             sum.weak_decodes += stats.weak_decodes;
+            sum.followed_qr += stats.followed_qr;
+            sum.magnified_qr += stats.magnified_qr;
         }
         sum
     }

@@ -8,8 +8,18 @@
 //! around the tags it found in the frame before: each tag's box moved on
 //! by its motion since the frame before that, grown by the tag's own size
 //! and by that motion again (a robot may speed up, stop or turn in place).
-//! So a frame costs a full scan only when something new may have appeared. A window is copied out of the plane (the library takes a
-//! mutable image) into a pooled buffer. [`TagSettings::decimate`] makes the
+//! So a frame costs a full scan only when something new may have appeared.
+//! A window is copied out of the plane (the library takes a mutable image)
+//! into a pooled buffer.
+//!
+//! QR codes are read by quirc in the whole frame every frame, and where
+//! quirc misses one (it does in about half the frames at 2 px a module),
+//! it is followed: from its corners in the frame before (moved by their
+//! motion) or where the tracker's hint puts it, its finder patterns'
+//! centroids are settled again and its modules read there. They must
+//! decode to its text, or agree with its modules as last decoded (by any
+//! camera) on [`QR_TEMPLATE_AGREEMENT`] of the modules away from the
+//! finder patterns: a wrong place or another code agrees on about half. [`TagSettings::decimate`] makes the
 //! library find quads on a decimated image; corners are refined at full
 //! resolution either way.
 //!
@@ -41,6 +51,7 @@ use std::sync::Arc;
 use nadir_stitching::rig::{Robot, TagCode};
 use nadir_tracking::TagSighting;
 
+use crate::detect::backend::TagHint;
 use crate::frame::YuvFrame;
 
 /// How printed tags are looked for.
@@ -71,6 +82,8 @@ pub struct TagConfig {
     qr: bool,
     codes: Arc<Vec<TagCode>>,
     settings: TagSettings,
+    /// QR codes' modules as decoded by any camera's scanner.
+    qr_templates: Arc<std::sync::Mutex<Vec<QrTemplate>>>,
 }
 
 impl TagConfig {
@@ -90,7 +103,7 @@ impl TagConfig {
         }
         let families = april::Families::of_codes(&codes);
         let qr = codes.iter().any(|c| matches!(c, TagCode::Qr { .. }));
-        Some(Self { families, qr, codes: Arc::new(codes), settings })
+        Some(Self { families, qr, codes: Arc::new(codes), settings, qr_templates: Arc::default() })
     }
 
     /// Its settings.
@@ -110,6 +123,10 @@ pub struct TagStats {
     pub skipped: u64,
     /// Decodes of a fleet code dropped for a low decision margin.
     pub weak_decodes: u64,
+    /// QR codes read where they were expected, quirc not finding them.
+    pub followed_qr: u64,
+    /// Hinted boxes magnified for quirc.
+    pub magnified_qr: u64,
 }
 
 /// A pixel box, half-open: x0..x1, y0..y1.
@@ -151,6 +168,10 @@ pub struct TagScanner {
     buffer: Vec<u8>,
     /// The QR decoder and its working buffers, once a QR code is looked for.
     qr: Option<quircs::Quirc>,
+    /// Each QR code's modules as last decoded here.
+    qr_templates: Vec<QrTemplate>,
+    /// How many frame sets the hints lagged when one last placed a QR code.
+    qr_hint_lead: usize,
     stats: TagStats,
 }
 
@@ -168,6 +189,8 @@ impl TagScanner {
             last: Vec::new(),
             buffer: Vec::new(),
             qr: None,
+            qr_templates: Vec::new(),
+            qr_hint_lead: 2,
             stats: TagStats::default(),
         }
     }
@@ -182,14 +205,11 @@ impl TagScanner {
         self.scan_with_hints(frame, &[])
     }
 
-    /// As [`TagScanner::scan`], also looking in `hints` between full
-    /// scans: pixel boxes (x0, y0, x1, y1) where the tracker expects a
-    /// tag (a track coasting out of another camera's view or a gap).
-    pub fn scan_with_hints(
-        &mut self,
-        frame: &YuvFrame<'_>,
-        hints: &[[f64; 4]],
-    ) -> Vec<TagSighting> {
+    /// As [`TagScanner::scan`], also looking where `hints` say the tracker
+    /// expects a tag (a track coasting out of another camera's view or a
+    /// gap): in their boxes between full scans, and a QR code quirc does
+    /// not find is read at its hinted corners.
+    pub fn scan_with_hints(&mut self, frame: &YuvFrame<'_>, hints: &[TagHint]) -> Vec<TagSighting> {
         let (width, height) = (frame.width as usize, frame.height as usize);
         let every = u64::from(self.config.settings.full_scan_every.max(1));
         let full = self.frames % every == 0;
@@ -207,11 +227,17 @@ impl TagScanner {
                 self.scan_window(frame, whole, (false, true), &mut found);
             }
             let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
-            let hinted = hints.iter().map(|&[x0, y0, x1, y1]| Window {
-                x0: clamp(x0.floor(), width),
-                y0: clamp(y0.floor(), height),
-                x1: clamp(x1.ceil(), width),
-                y1: clamp(y1.ceil(), height),
+            // A hint's box, and on along its motion as far as it may lag.
+            let lead = TagHint::LEAD_SETS as f64;
+            let hinted = hints.iter().map(|hint| {
+                let [x0, y0, x1, y1] = hint.window_px;
+                let [dx, dy] = hint.motion_px.map(|m| m * lead);
+                Window {
+                    x0: clamp((x0 + dx.min(0.0)).floor(), width),
+                    y0: clamp((y0 + dy.min(0.0)).floor(), height),
+                    x1: clamp((x1 + dx.max(0.0)).ceil(), width),
+                    y1: clamp((y1 + dy.max(0.0)).ceil(), height),
+                }
             });
             let windows: Vec<Window> = self
                 .last
@@ -228,6 +254,10 @@ impl TagScanner {
             for window in merge(windows) {
                 self.scan_window(frame, window, (true, false), &mut found);
             }
+        }
+        if self.config.qr {
+            self.follow_qr(frame, hints, &mut found);
+            self.magnify_hinted_qr(frame, hints, &mut found);
         }
         // One sighting per code: two windows may both hold a tag.
         found.sort_by(|a, b| b.1.total_cmp(&a.1));
@@ -250,6 +280,137 @@ impl TagScanner {
             })
             .collect();
         sightings
+    }
+
+    /// Reads each QR code of the frame before (moved by its motion, or
+    /// where it was) and each hinted one that quirc did not find this
+    /// frame at its expected corners: quirc finds a symbol at 2 to 3 px a
+    /// module in only about half the frames, but the finder patterns'
+    /// centroids settle from a start a module or so off and the modules
+    /// read there decode (the code's own error correction is the check
+    /// that it is the code).
+    fn follow_qr(
+        &mut self,
+        frame: &YuvFrame<'_>,
+        hints: &[TagHint],
+        found: &mut Vec<(TagSighting, f32)>,
+    ) {
+        // Codes decoded in other cameras first: a code crossing into this
+        // camera's view at 2 px a module may never decode here.
+        if let Ok(shared) = self.config.qr_templates.lock() {
+            for template in shared.iter() {
+                if !self.qr_templates.iter().any(|t| t.text == template.text) {
+                    self.qr_templates.push(template.clone());
+                }
+            }
+        }
+        let moved =
+            |c: [[f64; 2]; 4], m: [f64; 2], k: f64| c.map(|p| [p[0] + k * m[0], p[1] + k * m[1]]);
+        // The frame before's sightings, moved by their motion or not; the
+        // hints at each set they may lag by.
+        let (width, height) = (f64::from(frame.width), f64::from(frame.height));
+        let inside = |c: &[[f64; 2]; 4]| {
+            c.iter().all(|p| (0.0..width).contains(&p[0]) && (0.0..height).contains(&p[1]))
+        };
+        let lead = self.qr_hint_lead;
+        let predictions: Vec<QrPrediction> = self
+            .last
+            .iter()
+            .filter(|(s, _)| matches!(s.code, TagCode::Qr { .. }))
+            .flat_map(|(s, m)| {
+                [1.0, 0.0].map(|k| (s.code.clone(), moved(s.corners_px, *m, k), 0, None))
+            })
+            .chain(hints.iter().filter(|h| matches!(h.code, TagCode::Qr { .. })).flat_map(|h| {
+                // The lag that placed the last hinted code first, searched
+                // around; the others as they are.
+                std::iter::once(lead)
+                    .chain((0..=TagHint::LEAD_SETS).filter(move |&k| k != lead))
+                    .filter_map(move |k| {
+                        let search = if k == lead { QR_HINT_SEARCH_MODULES } else { 0 };
+                        h.corners_px.map(|c| {
+                            (h.code.clone(), moved(c, h.motion_px, k as f64), search, Some(k))
+                        })
+                    })
+            }))
+            .filter(|(code, corners, ..)| inside(corners) && self.config.codes.contains(code))
+            .collect();
+        let grey = Luma {
+            data: frame.y,
+            width: frame.width as usize,
+            height: frame.height as usize,
+            stride: frame.y_stride,
+        };
+        for (code, corners, reach, lead) in predictions {
+            let TagCode::Qr { text } = &code else { continue };
+            if found.iter().any(|(s, _)| s.code == code) {
+                continue;
+            }
+            let template = self.qr_templates.iter().position(|t| t.text == *text);
+            let known = template.map(|k| [self.qr_templates[k].modules]);
+            let sizes: &[i32] = match &known {
+                Some(one) => one,
+                None => &QR_SIZES,
+            };
+            'sizes: for &modules in sizes {
+                // A hint (a coasting track's prediction, a few centimetres
+                // off) is tried on a grid of whole modules around it,
+                // nearest first: the centroids settle from about a module.
+                let module = [
+                    (corners[1][0] - corners[0][0]) / f64::from(modules),
+                    (corners[1][1] - corners[0][1]) / f64::from(modules),
+                    (corners[3][0] - corners[0][0]) / f64::from(modules),
+                    (corners[3][1] - corners[0][1]) / f64::from(modules),
+                ];
+                let mut offsets: Vec<(i32, i32)> =
+                    (-reach..=reach).flat_map(|a| (-reach..=reach).map(move |d| (a, d))).collect();
+                offsets.sort_by_key(|&(a, d)| a * a + d * d);
+                for (a, d) in offsets {
+                    let (a, d) = (f64::from(a), f64::from(d));
+                    let shift = [a * module[0] + d * module[2], a * module[1] + d * module[3]];
+                    let start = corners.map(|p| [p[0] + shift[0], p[1] + shift[1]]);
+                    let Some(geometry) = QrGeometry::measure(grey, start, f64::from(modules))
+                    else {
+                        continue;
+                    };
+                    let mut symbol = quircs::Code { size: modules, ..Default::default() };
+                    geometry.sample(grey, modules, &mut symbol.cell_bitmap);
+                    let decoded = symbol.decode().is_ok_and(|data| data.payload == text.as_bytes());
+                    // Where the modules do not decode (2 px modules blurred
+                    // by the codec), they are compared with the code's own
+                    // modules as decoded before: away from the finder
+                    // patterns, a wrong place or another code agrees with
+                    // about half of them.
+                    let matched = decoded
+                        || template.is_some_and(|k| {
+                            self.qr_templates[k].agreement(&symbol.cell_bitmap)
+                                >= QR_TEMPLATE_AGREEMENT
+                        });
+                    if !matched {
+                        continue;
+                    }
+                    if decoded {
+                        self.keep_template(&code, modules, &symbol.cell_bitmap);
+                    }
+                    self.stats.followed_qr += 1;
+                    if let Some(lead) = lead {
+                        self.qr_hint_lead = lead;
+                    }
+                    let corners = geometry.corners(f64::from(modules));
+                    found.push((TagSighting { code: code.clone(), corners_px: corners }, 0.0));
+                    break 'sizes;
+                }
+            }
+        }
+    }
+
+    /// Keeps `bitmap` as the modules of `code` (a QR code), here and for
+    /// the other cameras.
+    fn keep_template(&mut self, code: &TagCode, modules: i32, bitmap: &[u8]) {
+        let TagCode::Qr { text } = code else { return };
+        QrTemplate::keep(&mut self.qr_templates, text, modules, bitmap);
+        if let Ok(mut shared) = self.config.qr_templates.lock() {
+            QrTemplate::keep(&mut shared, text, modules, bitmap);
+        }
     }
 
     fn scan_window(
@@ -290,33 +451,219 @@ impl TagScanner {
             let qr = self.qr.get_or_insert_with(quircs::Quirc::default);
             let codes: Vec<quircs::Code> = qr.identify(w, h, &self.buffer).flatten().collect();
             for mut code in codes {
-                // quirc's corners (top-left, then clockwise) are whole
-                // pixels and often a module off, and it samples the grid
-                // through them: the finder patterns' measured centres
-                // place the symbol, and its modules are read again there
-                // when quirc's own reading does not decode.
                 let rough = code.corners.map(|p| [f64::from(p.x), f64::from(p.y)]);
-                let modules = code.size.max(21);
-                let geometry = QrGeometry::measure(&self.buffer, (w, h), rough, f64::from(modules));
-                let data = match (code.decode(), &geometry) {
-                    (Err(_), Some(geometry)) => {
-                        geometry.sample(&self.buffer, (w, h), modules, &mut code.cell_bitmap);
-                        code.decode()
-                    }
-                    (own, _) => own,
-                };
-                let Ok(data) = data else { continue };
-                let Ok(text) = String::from_utf8(data.payload) else { continue };
-                let code_of = TagCode::Qr { text };
-                if !self.config.codes.contains(&code_of) {
-                    continue;
+                let grey = Luma { data: &self.buffer, width: w, height: h, stride: w };
+                if let Some(sighting) = read_qr(grey, rough, &mut code, &self.config.codes) {
+                    self.keep_template(&sighting.code, code.size.max(21), &code.cell_bitmap);
+                    // No decision margin: below any AprilTag's, so that a
+                    // code seen twice keeps its better sighting.
+                    let corners_px = sighting.corners_px.map(shift);
+                    found.push((TagSighting { corners_px, ..sighting }, 0.0));
                 }
-                let corners = geometry.map_or(rough, |g| g.corners(f64::from(modules)));
-                // No decision margin: below any AprilTag's, so that a code
-                // seen twice keeps its better sighting.
-                found.push((TagSighting { code: code_of, corners_px: corners.map(shift) }, 0.0));
             }
         }
+    }
+
+    /// Looks with quirc, on an image of twice the resolution, in the box
+    /// of each hinted QR code not found this frame (a track coasting in
+    /// from a gap or another camera's view): quirc's finder search runs in
+    /// whole pixels, which at 2 px a module loses symbols that magnified
+    /// it keeps. Only hinted boxes are magnified: the whole frame was
+    /// tried too and cost a fifth of the QR scene's rate for no recall.
+    fn magnify_hinted_qr(
+        &mut self,
+        frame: &YuvFrame<'_>,
+        hints: &[TagHint],
+        found: &mut Vec<(TagSighting, f32)>,
+    ) {
+        let (width, height) = (frame.width as usize, frame.height as usize);
+        let lead = TagHint::LEAD_SETS as f64;
+        for hint in hints {
+            if !matches!(hint.code, TagCode::Qr { .. })
+                || !self.config.codes.contains(&hint.code)
+                || found.iter().any(|(s, _)| s.code == hint.code)
+            {
+                continue;
+            }
+            let [x0, y0, x1, y1] = hint.window_px;
+            let [dx, dy] = hint.motion_px.map(|m| m * lead);
+            let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
+            let window = Window {
+                x0: clamp((x0 + dx.min(0.0)).floor(), width),
+                y0: clamp((y0 + dy.min(0.0)).floor(), height),
+                x1: clamp((x1 + dx.max(0.0)).ceil(), width),
+                y1: clamp((y1 + dy.max(0.0)).ceil(), height),
+            };
+            let (w, h) = (window.x1 - window.x0, window.y1 - window.y0);
+            if w < 16 || h < 16 || w > QR_MAGNIFIED_MAX_PX || h > QR_MAGNIFIED_MAX_PX {
+                continue;
+            }
+            self.magnify_qr(frame, window, found);
+        }
+    }
+
+    /// Runs quirc on `window` of `frame` magnified twice.
+    fn magnify_qr(
+        &mut self,
+        frame: &YuvFrame<'_>,
+        window: Window,
+        found: &mut Vec<(TagSighting, f32)>,
+    ) {
+        let (width, height) = (frame.width as usize, frame.height as usize);
+        let grey = Luma { data: frame.y, width, height, stride: frame.y_stride };
+        let (w, h) = (window.x1 - window.x0, window.y1 - window.y0);
+        self.stats.magnified_qr += 1;
+        magnify(grey, window, &mut self.buffer);
+        let qr = self.qr.get_or_insert_with(quircs::Quirc::default);
+        let codes: Vec<quircs::Code> = qr.identify(2 * w, 2 * h, &self.buffer).flatten().collect();
+        for mut code in codes {
+            // Magnified pixel centre (2x + 0.5) is the plane's x / 2 + 0.25.
+            let rough = code.corners.map(|p| {
+                [
+                    window.x0 as f64 + (f64::from(p.x) + 0.5) / 2.0 - 0.5,
+                    window.y0 as f64 + (f64::from(p.y) + 0.5) / 2.0 - 0.5,
+                ]
+            });
+            if let Some(sighting) = read_qr(grey, rough, &mut code, &self.config.codes) {
+                self.keep_template(&sighting.code, code.size.max(21), &code.cell_bitmap);
+                if !found.iter().any(|(s, _)| s.code == sighting.code) {
+                    found.push((sighting, 0.0));
+                }
+            }
+        }
+    }
+}
+
+/// A symbol quirc found at `rough` (its corners in `grey`'s pixels), read
+/// (markers.md's corners): quirc's corners are whole pixels and often a
+/// module off, and it samples the grid through them, so the finder
+/// patterns' measured centres place the symbol, and its modules are read
+/// again there when quirc's own reading does not decode (`code`'s cell
+/// bitmap is then that reading). `None` unless it decodes to one of `codes`.
+fn read_qr(
+    grey: Luma<'_>,
+    rough: [[f64; 2]; 4],
+    code: &mut quircs::Code,
+    codes: &[TagCode],
+) -> Option<TagSighting> {
+    let modules = code.size.max(21);
+    let geometry = QrGeometry::measure(grey, rough, f64::from(modules));
+    let data = match (code.decode(), &geometry) {
+        (Err(_), Some(geometry)) => {
+            geometry.sample(grey, modules, &mut code.cell_bitmap);
+            code.decode()
+        }
+        (own, _) => own,
+    };
+    let text = String::from_utf8(data.ok()?.payload).ok()?;
+    let code_of = TagCode::Qr { text };
+    if !codes.contains(&code_of) {
+        return None;
+    }
+    let corners_px = geometry.map_or(rough, |g| g.corners(f64::from(modules)));
+    Some(TagSighting { code: code_of, corners_px })
+}
+
+/// Writes `window` of `grey` at twice its resolution into `out`
+/// (bilinear; `2 * w` by `2 * h`, row after row).
+fn magnify(grey: Luma<'_>, window: Window, out: &mut Vec<u8>) {
+    let (w, h) = (window.x1 - window.x0, window.y1 - window.y0);
+    out.clear();
+    out.reserve(4 * w * h);
+    for row in 0..2 * h {
+        // Source position of the magnified pixel's centre.
+        let y = (window.y0 as f64 + (row as f64 + 0.5) / 2.0 - 0.5)
+            .clamp(0.0, (grey.height - 1) as f64);
+        let (j, fy) = (y.floor() as usize, y - y.floor());
+        let j1 = (j + 1).min(grey.height - 1);
+        for column in 0..2 * w {
+            let x = (window.x0 as f64 + (column as f64 + 0.5) / 2.0 - 0.5)
+                .clamp(0.0, (grey.width - 1) as f64);
+            let (i, fx) = (x.floor() as usize, x - x.floor());
+            let i1 = (i + 1).min(grey.width - 1);
+            let v = |i: usize, j: usize| f64::from(grey.at(i, j));
+            let top = v(i, j) * (1.0 - fx) + v(i1, j) * fx;
+            let bottom = v(i, j1) * (1.0 - fx) + v(i1, j1) * fx;
+            out.push((top * (1.0 - fy) + bottom * fy).round() as u8);
+        }
+    }
+}
+
+/// Largest box, pixels a side, magnified for quirc around a hint.
+const QR_MAGNIFIED_MAX_PX: usize = 400;
+
+/// How far around a hinted QR code's corners it is looked for, modules
+/// along each axis.
+const QR_HINT_SEARCH_MODULES: i32 = 2;
+
+/// Where a QR code may be: its code, its corners, how many modules around
+/// them to search, and the lag of the hint it came from (if one).
+type QrPrediction = (TagCode, [[f64; 2]; 4], i32, Option<usize>);
+
+/// Symbol sizes tried for a QR code not yet decoded in this camera:
+/// versions 1 to 4.
+const QR_SIZES: [i32; 4] = [21, 25, 29, 33];
+
+/// Least share of a followed QR code's modules outside its finder
+/// patterns that must agree with its last decoded modules. Chance gives
+/// about half; at 2 px a module in H.264 the right place gives over 0.9.
+const QR_TEMPLATE_AGREEMENT: f64 = 0.8;
+
+/// A QR code's modules as decoded in a camera: what it is followed by.
+#[derive(Debug, Clone)]
+struct QrTemplate {
+    text: String,
+    modules: i32,
+    /// quirc's cell bitmap: bit `row * modules + column` set where dark.
+    bitmap: Vec<u8>,
+}
+
+impl QrTemplate {
+    /// Keeps `bitmap` as `text`'s modules.
+    fn keep(templates: &mut Vec<QrTemplate>, text: &str, modules: i32, bitmap: &[u8]) {
+        let bytes = ((modules * modules) as usize).div_ceil(8);
+        let template =
+            QrTemplate { text: text.to_owned(), modules, bitmap: bitmap[..bytes].to_vec() };
+        match templates.iter_mut().find(|t| t.text == text) {
+            Some(slot) => *slot = template,
+            None => templates.push(template),
+        }
+    }
+
+    /// The share of modules outside the finder patterns and their
+    /// separators (8 x 8 at three corners) on which `bitmap` agrees.
+    fn agreement(&self, bitmap: &[u8]) -> f64 {
+        let n = self.modules as usize;
+        let bit = |b: &[u8], i: usize| b[i >> 3] >> (i & 7) & 1;
+        let (mut same, mut total) = (0u32, 0u32);
+        for row in 0..n {
+            for column in 0..n {
+                let finder =
+                    (row < 8 && (column < 8 || column >= n - 8)) || (row >= n - 8 && column < 8);
+                if finder {
+                    continue;
+                }
+                let i = row * n + column;
+                total += 1;
+                same += u32::from(bit(&self.bitmap, i) == bit(bitmap, i));
+            }
+        }
+        f64::from(same) / f64::from(total.max(1))
+    }
+}
+
+/// A luma plane, or a window copied out of one.
+#[derive(Debug, Clone, Copy)]
+struct Luma<'a> {
+    data: &'a [u8],
+    width: usize,
+    height: usize,
+    stride: usize,
+}
+
+impl Luma<'_> {
+    fn at(&self, x: usize, y: usize) -> u8 {
+        self.data[y * self.stride + x]
     }
 }
 
@@ -338,12 +685,7 @@ impl QrGeometry {
     /// centroid is the centre to a small part of a pixel; the symbol is the
     /// parallelogram they span (a code a few centimetres across has no
     /// perspective to speak of). `None` where a window leaves the image.
-    fn measure(
-        grey: &[u8],
-        size: (usize, usize),
-        rough: [[f64; 2]; 4],
-        modules: f64,
-    ) -> Option<Self> {
+    fn measure(grey: Luma<'_>, rough: [[f64; 2]; 4], modules: f64) -> Option<Self> {
         let at = |(a, b): (f64, f64)| {
             // Bilinear in the symbol's unit square, (a, b) = (column, row) / modules.
             let [tl, tr, br, bl] = rough;
@@ -359,7 +701,7 @@ impl QrGeometry {
         for _ in 0..3 {
             let (across, down) = (step(centres[0], centres[1]), step(centres[0], centres[2]));
             for centre in &mut centres {
-                *centre = dark_centroid(grey, size, *centre, across, down)?;
+                *centre = dark_centroid(grey, *centre, across, down)?;
             }
         }
         Some(Self {
@@ -386,7 +728,8 @@ impl QrGeometry {
 
     /// Reads every module at its centre (bilinear), dark below the middle
     /// of the 5th and 95th percentiles, into quirc's cell bitmap.
-    fn sample(&self, grey: &[u8], (w, h): (usize, usize), modules: i32, bitmap: &mut [u8]) {
+    fn sample(&self, grey: Luma<'_>, modules: i32, bitmap: &mut [u8]) {
+        let (w, h) = (grey.width, grey.height);
         let n = modules as usize;
         let mut values = Vec::with_capacity(n * n);
         for row in 0..n {
@@ -396,7 +739,7 @@ impl QrGeometry {
                 let y0 = y.floor().clamp(0.0, (h - 2) as f64);
                 let (fx, fy) = ((x - x0).clamp(0.0, 1.0), (y - y0).clamp(0.0, 1.0));
                 let (i, j) = (x0 as usize, y0 as usize);
-                let v = |i: usize, j: usize| f64::from(grey[j * w + i]);
+                let v = |i: usize, j: usize| f64::from(grey.at(i, j));
                 let top = v(i, j) * (1.0 - fx) + v(i + 1, j) * fx;
                 let bottom = v(i, j + 1) * (1.0 - fx) + v(i + 1, j + 1) * fx;
                 values.push(top * (1.0 - fy) + bottom * fy);
@@ -418,19 +761,32 @@ impl QrGeometry {
 /// `down`: one module each) around `centre`; `None` if the window leaves
 /// the image or holds no contrast.
 fn dark_centroid(
-    grey: &[u8],
-    (w, h): (usize, usize),
+    grey: Luma<'_>,
     centre: [f64; 2],
     across: [f64; 2],
     down: [f64; 2],
 ) -> Option<[f64; 2]> {
+    let (w, h) = (grey.width, grey.height);
     let half = 4.0;
-    let reach = half * (across[0].abs() + across[1].abs() + down[0].abs() + down[1].abs());
-    let (x0, x1) = ((centre[0] - reach).floor(), (centre[0] + reach).ceil());
-    let (y0, y1) = ((centre[1] - reach).floor(), (centre[1] + reach).ceil());
-    if x0 < 0.0 || y0 < 0.0 || x1 >= w as f64 || y1 >= h as f64 {
+    // Half the box of a square `half` modules out, along x and along y.
+    let span = |half: f64| {
+        (half * (across[0].abs() + down[0].abs()), half * (across[1].abs() + down[1].abs()))
+    };
+    // The finder itself (3.5 modules out) must be in the image; the white
+    // separator around it, which weighs nothing, may be cut by the border.
+    let finder = span(3.5);
+    if centre[0] - finder.0 < -0.5
+        || centre[1] - finder.1 < -0.5
+        || centre[0] + finder.0 > w as f64 - 0.5
+        || centre[1] + finder.1 > h as f64 - 0.5
+    {
         return None;
     }
+    let reach = span(half);
+    let x0 = (centre[0] - reach.0).floor().max(0.0);
+    let y0 = (centre[1] - reach.1).floor().max(0.0);
+    let x1 = (centre[0] + reach.0).ceil().min((w - 1) as f64);
+    let y1 = (centre[1] + reach.1).ceil().min((h - 1) as f64);
     // Pixel -> module coordinates about the centre: invert [across down].
     let det = across[0] * down[1] - across[1] * down[0];
     if det.abs() < 1e-9 {
@@ -445,7 +801,7 @@ fn dark_centroid(
         for x in x0 as usize..=x1 as usize {
             let (a, d) = to_modules(x as f64 - centre[0], y as f64 - centre[1]);
             if a.abs() <= half && d.abs() <= half {
-                let v = grey[y * w + x];
+                let v = grey.at(x, y);
                 lo = lo.min(v);
                 hi = hi.max(v);
                 inside.push((x, y, v));
@@ -752,6 +1108,61 @@ mod tests {
         }
     }
 
+    /// `pattern` with a dark smudge over 6 x 6 of its data modules: more
+    /// than level M corrects.
+    fn smudged(mut pattern: PrintedPattern) -> PrintedPattern {
+        for row in 10..16 {
+            for column in 10..16 {
+                pattern.white[(row + 4) * pattern.cells + column + 4] = false;
+            }
+        }
+        pattern
+    }
+
+    #[test]
+    fn a_qr_code_that_no_longer_decodes_is_followed_by_its_modules_where_hinted() {
+        let (ours, other) =
+            (TagCode::Qr { text: "amr-01".into() }, TagCode::Qr { text: "amr-02".into() });
+        let config = TagConfig::for_codes([&ours, &other], TagSettings::default()).unwrap();
+        let pattern = qr_pattern("amr-01");
+        let modules = pattern.black_cells as f64;
+        // One camera decodes it whole: its modules are kept for every camera.
+        let (clear, _) = render(&pattern, (480, 400), [200.0, 180.0], 4.0 * modules, 0.3);
+        assert_eq!(TagScanner::new(&config).scan(&clear.as_frame()).len(), 1);
+        // Another sees it smudged at 2.5 px a module: it never decodes.
+        let (centre, angle) = ([250.4, 190.7], 0.7);
+        let (smudge, truth) = render(&smudged(pattern), (480, 400), centre, 2.5 * modules, angle);
+        let mut scanner = TagScanner::new(&config);
+        assert!(scanner.scan(&smudge.as_frame()).is_empty());
+        // Hinted a module and a half off, it is found by its modules.
+        let step = [(truth[1][0] - truth[0][0]) / modules, (truth[1][1] - truth[0][1]) / modules];
+        let off =
+            truth.map(|p| [p[0] + 1.5 * step[0] - 1.0 * step[1], p[1] + 1.5 * step[1] + step[0]]);
+        let hint = |code: &TagCode, corners_px| TagHint {
+            code: code.clone(),
+            window_px: [150.0, 90.0, 350.0, 290.0],
+            corners_px: Some(corners_px),
+            motion_px: [0.0; 2],
+        };
+        let seen = scanner.scan_with_hints(&smudge.as_frame(), &[hint(&ours, off)]);
+        assert_eq!(seen.len(), 1, "{seen:?}");
+        assert_eq!(seen[0].code, ours);
+        for (corner, truth) in seen[0].corners_px.iter().zip(truth) {
+            assert!(
+                f64::hypot(corner[0] - truth[0], corner[1] - truth[1]) < 0.3,
+                "{seen:?} {truth:?}"
+            );
+        }
+        // Another code there is not taken for it, nor is empty floor.
+        let (another, corners) =
+            render(&smudged(qr_pattern("amr-02")), (480, 400), centre, 2.5 * modules, angle);
+        let mut scanner = TagScanner::new(&config);
+        scanner.scan(&another.as_frame());
+        assert!(scanner.scan_with_hints(&another.as_frame(), &[hint(&ours, corners)]).is_empty());
+        let blank = OwnedYuvFrame::filled(480, 400, [60, 128, 128]);
+        assert!(scanner.scan_with_hints(&blank.as_frame(), &[hint(&ours, truth)]).is_empty());
+    }
+
     #[test]
     fn between_full_scans_a_tag_is_found_where_the_tracker_hints() {
         let code = TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 9 };
@@ -761,17 +1172,31 @@ mod tests {
             render(&PrintedPattern::of(&code).unwrap(), (400, 240), [-500.0, 0.0], 40.0, 0.0);
         let (tagged, _) =
             render(&PrintedPattern::of(&code).unwrap(), (400, 240), [300.0, 120.0], 40.0, 0.5);
-        for (hints, expected) in [
+        for (windows, expected) in [
             (vec![], 0),
             (vec![[240.0, 60.0, 360.0, 180.0]], 1),
             (vec![[20.0, 20.0, 120.0, 120.0]], 0),
         ] {
+            let hints = boxes(&code, &windows);
             let mut scanner = TagScanner::new(&config);
             // The full scan sees nothing; the tag appears after it.
             assert!(scanner.scan(&blank.as_frame()).is_empty());
             let seen = scanner.scan_with_hints(&tagged.as_frame(), &hints);
             assert_eq!(seen.len(), expected, "hints {hints:?}");
         }
+    }
+
+    /// Hints of boxes only, for `code`.
+    fn boxes(code: &TagCode, windows: &[[f64; 4]]) -> Vec<TagHint> {
+        windows
+            .iter()
+            .map(|&window_px| TagHint {
+                code: code.clone(),
+                window_px,
+                corners_px: None,
+                motion_px: [0.0; 2],
+            })
+            .collect()
     }
 
     #[test]
@@ -785,8 +1210,10 @@ mod tests {
             let mut scanner = TagScanner::new(&config);
             let found = scanner.scan(&tagged.as_frame()).len();
             // Slivers at the border and inside: too small to scan, never read past.
-            let hints =
-                [[0.0, 0.0, 9.0, 240.0], [391.0, 0.0, 400.0, 240.0], [100.0, 100.0, 112.0, 110.0]];
+            let hints = boxes(
+                &code,
+                &[[0.0, 0.0, 9.0, 240.0], [391.0, 0.0, 400.0, 240.0], [100.0, 100.0, 112.0, 110.0]],
+            );
             scanner.scan_with_hints(&tagged.as_frame(), &hints);
             if decimate <= 2.5 {
                 assert_eq!(found, 1, "decimate {decimate}");
