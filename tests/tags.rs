@@ -161,7 +161,7 @@ fn d_a_minute_of_floor_clutter_gives_no_printed_tag_track() {
 
 #[test]
 fn e_qr_codes_across_an_uncovered_gap() {
-    // Measured (seed 7, 6 runs): recall 98.14 to 98.45 % of 323, mean
+    // Measured (seed 7, 9 runs): recall 97.83 to 98.45 % of 323, mean
     // 0.37 cm, heading p95 1.02 to 1.03 degrees, 2 lines more than 10 cm
     // off (a robot driving off the moment it ends a turn in place), no
     // switch; 32 of 37 gap frames have a line. Before QR codes were

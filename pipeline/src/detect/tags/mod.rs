@@ -227,16 +227,17 @@ impl TagScanner {
                 self.scan_window(frame, whole, (false, true), &mut found);
             }
             let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
-            // A hint's box, and on along its motion as far as it may lag.
-            let lead = TagHint::LEAD_SETS as f64;
+            // A hint's box as it is: it is grown by 5 cm of motion and
+            // twice the track's sigma already, and the tag's own sighting
+            // takes over once found (its motion lead would cost windows
+            // far larger than the tags).
             let hinted = hints.iter().map(|hint| {
                 let [x0, y0, x1, y1] = hint.window_px;
-                let [dx, dy] = hint.motion_px.map(|m| m * lead);
                 Window {
-                    x0: clamp((x0 + dx.min(0.0)).floor(), width),
-                    y0: clamp((y0 + dy.min(0.0)).floor(), height),
-                    x1: clamp((x1 + dx.max(0.0)).ceil(), width),
-                    y1: clamp((y1 + dy.max(0.0)).ceil(), height),
+                    x0: clamp(x0.floor(), width),
+                    y0: clamp(y0.floor(), height),
+                    x1: clamp(x1.ceil(), width),
+                    y1: clamp(y1.ceil(), height),
                 }
             });
             let windows: Vec<Window> = self
