@@ -224,7 +224,8 @@ impl Pipeline {
         let view = RigView::from_rig(rig, &ceiling_cameras(rig, calibration))?;
         let tracker = Tracker::new(view, options.tracker)?;
         #[cfg(feature = "tags")]
-        let tag_config = crate::detect::tags::TagConfig::for_fleet(&rig.fleet, options.tags);
+        let tag_config = crate::detect::tags::TagConfig::for_fleet(&rig.fleet, options.tags)
+            .map(|config| with_camera_decimation(config, rig, calibration));
         #[cfg(not(feature = "tags"))]
         if let Some(robot) = rig.fleet.iter().find(|r| r.marker.tag().is_some()) {
             return Err(Error::NoTagsFeature {
@@ -828,6 +829,66 @@ impl Pipeline {
             .validate()
             .map_err(|source| Error::Frame { camera: format!("{:?}", name()), fault: source })
     }
+}
+
+/// `config` with each camera's decimation, where its settings leave it to
+/// the cameras: [`crate::detect::tags::decimation_for`] the fleet's
+/// smallest AprilTag or ArUco tag in pixels anywhere in the camera's view
+/// (its corners, edges' middles and centre, at the print's height). A
+/// camera whose model or image size is not known finds quads at full
+/// resolution. The choice is logged per camera.
+#[cfg(feature = "tags")]
+fn with_camera_decimation(
+    config: crate::detect::tags::TagConfig,
+    rig: &Rig,
+    calibration: &RigCalibration,
+) -> crate::detect::tags::TagConfig {
+    use nadir_stitching::rig::{Marker, TagCode};
+    if config.settings().decimate.is_some() || !config.has_quad_tags() {
+        return config;
+    }
+    let quads: Vec<(f64, f64)> = rig
+        .fleet
+        .iter()
+        .filter_map(|robot| match &robot.marker {
+            Marker::Tag { code, size_m, height_m } if !matches!(code, TagCode::Qr { .. }) => {
+                Some((*size_m, *height_m))
+            }
+            _ => None,
+        })
+        .collect();
+    let models = ceiling_cameras(rig, calibration);
+    let mut decimation = vec![1.0; rig.cameras.len()];
+    for (index, camera) in rig.cameras.iter().enumerate() {
+        let Some((_, model)) = models.iter().find(|(name, _)| *name == camera.name) else {
+            continue;
+        };
+        let Some((width, height)) = model.image_size() else { continue };
+        let (w, h) = (f64::from(width) - 1.0, f64::from(height) - 1.0);
+        let mut smallest_px = f64::INFINITY;
+        for (u, v) in [0.0, 0.5, 1.0].into_iter().flat_map(|a| [0.0, 0.5, 1.0].map(|b| (a, b))) {
+            let pixel = nadir_stitching::PixelPoint::new(u * w, v * h);
+            for &(size_m, height_m) in &quads {
+                match model.metres_per_pixel_at(pixel, height_m) {
+                    Some(metres_per_px) if metres_per_px > 0.0 => {
+                        smallest_px = smallest_px.min(size_m / metres_per_px);
+                    }
+                    // A view that does not reach the plane there: no guess.
+                    _ => smallest_px = 0.0,
+                }
+            }
+        }
+        if smallest_px.is_finite() {
+            decimation[index] = crate::detect::tags::decimation_for(smallest_px);
+            tracing::info!(
+                "camera \"{}\": printed tags at least {smallest_px:.0} px a side, quads found \
+                 at 1/{} resolution (--tag-decimate auto)",
+                camera.name,
+                decimation[index]
+            );
+        }
+    }
+    config.with_camera_decimation(decimation)
 }
 
 /// Each calibrated camera's model for the tracker.

@@ -90,12 +90,14 @@ pub struct Args {
     /// is found at once instead of within N frames).
     #[arg(long, default_value_t = 10, value_name = "N")]
     pub tag_full_scan_every: u32,
-    /// Printed tags: find quads on a frame this many times smaller (1: full
-    /// resolution; 1.5 or a whole number; 2 is about 3 times faster and
-    /// loses tags under ~20 px; corners are refined at full resolution
-    /// either way).
-    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
-    pub tag_decimate: f32,
+    /// Printed tags: find AprilTag and ArUco quads on a frame this many
+    /// times smaller: 1 (full resolution), 1.5 or a whole number up to 8;
+    /// 2 is about 3 times faster and loses tags under ~20 px. `auto`
+    /// chooses per camera: 2 where its fleet's smallest tag is at least
+    /// 30 px a side everywhere in its view, 1.5 from 22.5 px, else 1 (the
+    /// log says which). Corners are refined at full resolution either way.
+    #[arg(long, default_value = "auto", value_name = "FACTOR", value_parser = parse_decimation)]
+    pub tag_decimate: Decimation,
     /// GPU backend, files: frame sets on the device at once while the next
     /// is assembled (1 to 8; live and --realtime runs always take 1).
     #[arg(long, default_value_t = 3, value_name = "N")]
@@ -317,23 +319,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
-    let whole_or_one_and_a_half = args.tag_decimate == 1.5 || args.tag_decimate.fract() == 0.0;
-    if args.tag_full_scan_every == 0
-        || !(args.tag_decimate >= 1.0 && args.tag_decimate <= 8.0 && whole_or_one_and_a_half)
-    {
-        anyhow::bail!(
-            "--tag-full-scan-every must be at least 1 and --tag-decimate 1.5 or a whole number \
-             from 1 to 8 (got {} and {})",
-            args.tag_full_scan_every,
-            args.tag_decimate
-        );
+    if args.tag_full_scan_every == 0 {
+        anyhow::bail!("--tag-full-scan-every must be at least 1 (got 0)");
     }
     let mut options = PipelineOptions {
         accept_flagged_calibration: args.accept_flagged,
         backend: args.backend.into(),
         tags: nadir::pipeline::detect::tags::TagSettings {
             full_scan_every: args.tag_full_scan_every,
-            decimate: args.tag_decimate,
+            decimate: args.tag_decimate.0,
             ..Default::default()
         },
         ..Default::default()
@@ -641,5 +635,22 @@ fn print_summary(
             per(mosaic.draw_s),
             per(mosaic.encode_s)
         );
+    }
+}
+
+/// `--tag-decimate`: a factor, or `None` for `auto`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decimation(pub Option<f32>);
+
+fn parse_decimation(text: &str) -> Result<Decimation, String> {
+    if text == "auto" {
+        return Ok(Decimation(None));
+    }
+    let factor: f32 =
+        text.parse().map_err(|_| format!("{text:?} is neither `auto` nor a number"))?;
+    if (factor == 1.5 || factor.fract() == 0.0) && (1.0..=8.0).contains(&factor) {
+        Ok(Decimation(Some(factor)))
+    } else {
+        Err(format!("{text} is not 1.5 or a whole number from 1 to 8 (or `auto`)"))
     }
 }

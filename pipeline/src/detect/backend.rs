@@ -160,7 +160,7 @@ impl TagStage {
                 self.scanners.resize_with(camera + 1, || None);
             }
             let scanner = self.scanners[camera]
-                .get_or_insert_with(|| crate::detect::tags::TagScanner::new(config));
+                .get_or_insert_with(|| crate::detect::tags::TagScanner::for_camera(config, camera));
             let hints = self.hints.as_ref().map(|h| h.of(camera)).unwrap_or_default();
             return scanner.scan_with_hints(frame, &hints);
         }

@@ -19,9 +19,12 @@
 //! centroids are settled again and its modules read there. They must
 //! decode to its text, or agree with its modules as last decoded (by any
 //! camera) on [`QR_TEMPLATE_AGREEMENT`] of the modules away from the
-//! finder patterns: a wrong place or another code agrees on about half. [`TagSettings::decimate`] makes the
-//! library find quads on a decimated image; corners are refined at full
-//! resolution either way.
+//! finder patterns: a wrong place or another code agrees on about half.
+//!
+//! [`TagSettings::decimate`] makes the library find quads on a decimated
+//! image (corners are refined at full resolution either way): by a given
+//! factor, or by default per camera by the largest its fleet's smallest
+//! AprilTag or ArUco tag allows ([`decimation_for`]).
 //!
 //! Only codes of the fleet are reported, so clutter that happens to decode
 //! as some other code is never seen downstream; a decode whose bits sit
@@ -60,8 +63,10 @@ pub struct TagSettings {
     /// Scan the whole frame every this many frames of a camera (1: every
     /// frame); in between, only around the tags of the frame before.
     pub full_scan_every: u32,
-    /// Find quads on an image this many times smaller (1: full resolution).
-    pub decimate: f32,
+    /// Find quads on an image this many times smaller (1: full resolution;
+    /// 1.5 or a whole number); `None`: per camera, as its smallest tag in
+    /// pixels allows ([`decimation_for`], 1 where the scanner is told none).
+    pub decimate: Option<f32>,
     /// Least decision margin (the library's mean contrast of the bits
     /// against their threshold, 0 to 255) of an AprilTag or ArUco decode.
     pub min_decision_margin: f32,
@@ -69,7 +74,7 @@ pub struct TagSettings {
 
 impl Default for TagSettings {
     fn default() -> Self {
-        Self { full_scan_every: 10, decimate: 1.0, min_decision_margin: 20.0 }
+        Self { full_scan_every: 10, decimate: None, min_decision_margin: 20.0 }
     }
 }
 
@@ -84,6 +89,9 @@ pub struct TagConfig {
     settings: TagSettings,
     /// QR codes' modules as decoded by any camera's scanner.
     qr_templates: Arc<std::sync::Mutex<Vec<QrTemplate>>>,
+    /// Per camera, the decimation its tags allow (where the settings
+    /// leave it to the camera).
+    camera_decimation: Arc<Vec<f32>>,
 }
 
 impl TagConfig {
@@ -103,12 +111,61 @@ impl TagConfig {
         }
         let families = april::Families::of_codes(&codes);
         let qr = codes.iter().any(|c| matches!(c, TagCode::Qr { .. }));
-        Some(Self { families, qr, codes: Arc::new(codes), settings, qr_templates: Arc::default() })
+        Some(Self {
+            families,
+            qr,
+            codes: Arc::new(codes),
+            settings,
+            qr_templates: Arc::default(),
+            camera_decimation: Arc::default(),
+        })
     }
 
     /// Its settings.
     pub fn settings(&self) -> TagSettings {
         self.settings
+    }
+
+    /// With `decimation[camera]` for each camera whose decimation the
+    /// settings leave to it ([`decimation_for`]).
+    pub fn with_camera_decimation(mut self, decimation: Vec<f32>) -> Self {
+        self.camera_decimation = Arc::new(decimation);
+        self
+    }
+
+    /// The decimation camera `camera`'s scanner finds quads at.
+    pub fn decimation(&self, camera: usize) -> f32 {
+        self.settings
+            .decimate
+            .or_else(|| self.camera_decimation.get(camera).copied())
+            .unwrap_or(1.0)
+    }
+
+    /// Whether the fleet wears AprilTag or ArUco tags (which decimation is for).
+    pub fn has_quad_tags(&self) -> bool {
+        self.families.is_some()
+    }
+}
+
+/// Least side, pixels on the decimated image, of a tag whose quads are
+/// found decimated. Rendered tags of every family are found at every
+/// rotation down to 12 px and lost at 10
+/// (`tags_at_the_least_decimated_size_are_found` holds this size); the
+/// rest is margin for blur and the codec.
+pub const MIN_DECIMATED_TAG_PX: f64 = 15.0;
+
+/// The decimation for a camera whose smallest AprilTag or ArUco tag is
+/// `smallest_tag_px` a side (anywhere in its view): 2 or 1.5 where the tag
+/// stays [`MIN_DECIMATED_TAG_PX`] decimated, else 1. Never more than 2:
+/// a full scan at 2 costs about a third of one at 1, and more would lose
+/// tags that tilt or blur.
+pub fn decimation_for(smallest_tag_px: f64) -> f32 {
+    if smallest_tag_px >= 2.0 * MIN_DECIMATED_TAG_PX {
+        2.0
+    } else if smallest_tag_px >= 1.5 * MIN_DECIMATED_TAG_PX {
+        1.5
+    } else {
+        1.0
     }
 }
 
@@ -176,12 +233,17 @@ pub struct TagScanner {
 }
 
 impl TagScanner {
-    /// A scanner for one camera.
+    /// A scanner for a camera whose decimation the configuration does not
+    /// know (the settings' factor, else 1).
     pub fn new(config: &TagConfig) -> Self {
-        let april = config
-            .families
-            .clone()
-            .map(|families| april::QuadDetector::new(families, config.settings.decimate));
+        Self::for_camera(config, usize::MAX)
+    }
+
+    /// A scanner for camera `camera` of the rig.
+    pub fn for_camera(config: &TagConfig, camera: usize) -> Self {
+        let decimate = config.decimation(camera);
+        let april =
+            config.families.clone().map(|families| april::QuadDetector::new(families, decimate));
         Self {
             config: config.clone(),
             april,
@@ -991,6 +1053,35 @@ mod tests {
     }
 
     #[test]
+    fn tags_at_the_least_decimated_size_are_found() {
+        let codes = [
+            TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 7 },
+            TagCode::AprilTag { family: AprilFamily::Tag25h9, id: 3 },
+            TagCode::AprilTag { family: AprilFamily::Tag16h5, id: 11 },
+            TagCode::Aruco { dictionary: ArucoDictionary { bits: 4, count: 50 }, id: 7 },
+            TagCode::Aruco { dictionary: ArucoDictionary { bits: 6, count: 250 }, id: 201 },
+        ];
+        for decimate in [1.5f32, 2.0] {
+            let edge = f64::from(decimate) * MIN_DECIMATED_TAG_PX;
+            assert_eq!(decimation_for(edge), decimate);
+            assert!(decimation_for(edge - 0.5) < decimate);
+            let settings = TagSettings { decimate: Some(decimate), ..TagSettings::default() };
+            for code in &codes {
+                let config = TagConfig::for_codes([code], settings).unwrap();
+                let pattern = PrintedPattern::of(code).unwrap();
+                for (k, angle) in [0.0f64, 0.4, 0.8, 1.7, 3.0, -2.2, -0.9].into_iter().enumerate() {
+                    let centre = [160.3 + 7.1 * k as f64, 118.6 - 3.3 * k as f64];
+                    let (frame, _) = render(&pattern, (320, 240), centre, edge, angle);
+                    let seen = TagScanner::new(&config).scan(&frame.as_frame());
+                    assert_eq!(seen.len(), 1, "{code:?} at {angle}, {edge} px / {decimate}");
+                }
+            }
+        }
+        assert_eq!(decimation_for(f64::INFINITY), 2.0);
+        assert_eq!(decimation_for(0.0), 1.0);
+    }
+
+    #[test]
     fn tags_of_every_family_decode_with_their_corners_in_order() {
         let codes = [
             TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 7 },
@@ -1206,7 +1297,11 @@ mod tests {
         let (tagged, _) =
             render(&PrintedPattern::of(&code).unwrap(), (400, 240), [200.0, 120.0], 60.0, 0.2);
         for decimate in [1.0, 1.5, 2.5, 3.0, 8.0] {
-            let settings = TagSettings { full_scan_every: 100, decimate, ..TagSettings::default() };
+            let settings = TagSettings {
+                full_scan_every: 100,
+                decimate: Some(decimate),
+                ..TagSettings::default()
+            };
             let config = TagConfig::for_codes([&code], settings).unwrap();
             let mut scanner = TagScanner::new(&config);
             let found = scanner.scan(&tagged.as_frame()).len();
