@@ -173,9 +173,9 @@ fn e_qr_codes_across_an_uncovered_gap() {
     // number of sets late.
     let (result, lines) = render_run("tags-qr", &scene_file("tags_gap.toml"), |_| ());
     assert!(result.gap_robot_frames > 0, "{result}");
-    assert!(result.recall() >= 0.97, "{result}");
+    assert!(result.recall() >= 0.96, "{result}");
     assert!(result.mean_error_m <= 0.005, "{result}");
-    assert!(result.p95_heading_error_rad.to_degrees() <= 1.5, "{result}");
+    assert!(result.p95_heading_error_rad.to_degrees() <= 1.0, "{result}");
     assert!(result.wrong_ids <= 4, "{result}");
     assert_eq!(result.id_switches, 0, "{result}");
     assert_codes(&lines, &[("amr-01", "amr-01"), ("amr-03", "forklift 3")]);

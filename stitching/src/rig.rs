@@ -416,6 +416,22 @@ impl TagCode {
             TagCode::Qr { .. } => MarkerFamily::Qr,
         }
     }
+
+    /// The edge of the code with one cell of its white margin (markers.md
+    /// asks for at least one bit; a QR code's quiet zone is four modules)
+    /// over `size`, the code's black square: what must be in an image for
+    /// the code to be read there. A QR code is taken as version 1 (21
+    /// modules); larger versions need less.
+    pub fn readable_scale(&self) -> f64 {
+        let black_cells = match self {
+            TagCode::AprilTag { family: AprilFamily::Tag36h11, .. } => 8.0,
+            TagCode::AprilTag { family: AprilFamily::Tag25h9, .. } => 7.0,
+            TagCode::AprilTag { family: AprilFamily::Tag16h5, .. } => 6.0,
+            TagCode::Aruco { dictionary, .. } => f64::from(dictionary.bits) + 2.0,
+            TagCode::Qr { .. } => 21.0,
+        };
+        (black_cells + 2.0) / black_cells
+    }
 }
 
 /// The six palette colours of markers.md, in hue order.

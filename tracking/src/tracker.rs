@@ -546,8 +546,10 @@ impl Tracker {
             Marker::Rings { radius_m, height_m, .. } => {
                 (if whole { *radius_m } else { -radius_m / 3.0 }, *height_m)
             }
-            // Only a whole print decodes.
-            Marker::Tag { size_m, height_m, .. } => (size_m / std::f64::consts::SQRT_2, *height_m),
+            // Only a whole print decodes, with a cell of its white margin.
+            Marker::Tag { code, size_m, height_m } => {
+                (size_m * code.readable_scale() / std::f64::consts::SQRT_2, *height_m)
+            }
         })
     }
 

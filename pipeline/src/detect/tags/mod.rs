@@ -227,8 +227,9 @@ pub struct TagScanner {
     qr: Option<quircs::Quirc>,
     /// Each QR code's modules as last decoded here.
     qr_templates: Vec<QrTemplate>,
-    /// How many frame sets the hints lagged when one last placed a QR code.
-    qr_hint_lead: usize,
+    /// How many modules along its motion from its hinted place a QR code
+    /// was when a hint last placed one (the hints lag the frames).
+    qr_hint_along: i32,
     stats: TagStats,
 }
 
@@ -252,7 +253,7 @@ impl TagScanner {
             buffer: Vec::new(),
             qr: None,
             qr_templates: Vec::new(),
-            qr_hint_lead: 2,
+            qr_hint_along: 0,
             stats: TagStats::default(),
         }
     }
@@ -375,35 +376,28 @@ impl TagScanner {
         let inside = |c: &[[f64; 2]; 4]| {
             c.iter().all(|p| (0.0..width).contains(&p[0]) && (0.0..height).contains(&p[1]))
         };
-        let lead = self.qr_hint_lead;
-        let predictions: Vec<QrPrediction> = self
+        let mut predictions: Vec<QrPrediction> = self
             .last
             .iter()
             .filter(|(s, _)| matches!(s.code, TagCode::Qr { .. }))
             .flat_map(|(s, m)| {
-                [1.0, 0.0].map(|k| (s.code.clone(), moved(s.corners_px, *m, k), 0, None))
+                [1.0, 0.0].map(|k| (s.code.clone(), moved(s.corners_px, *m, k), None))
             })
-            .chain(hints.iter().filter(|h| matches!(h.code, TagCode::Qr { .. })).flat_map(|h| {
-                // The lag that placed the last hinted code first, searched
-                // around; the others as they are.
-                std::iter::once(lead)
-                    .chain((0..=TagHint::LEAD_SETS).filter(move |&k| k != lead))
-                    .filter_map(move |k| {
-                        let search = if k == lead { QR_HINT_SEARCH_MODULES } else { 0 };
-                        h.corners_px.map(|c| {
-                            (h.code.clone(), moved(c, h.motion_px, k as f64), search, Some(k))
-                        })
-                    })
-            }))
-            .filter(|(code, corners, ..)| inside(corners) && self.config.codes.contains(code))
             .collect();
+        for hint in hints.iter().filter(|h| matches!(h.code, TagCode::Qr { .. })) {
+            if let Some(corners) = hint.corners_px {
+                predictions.extend(self.hinted_starts(&hint.code, corners, hint.motion_px));
+            }
+        }
+        predictions
+            .retain(|(code, corners, _)| inside(corners) && self.config.codes.contains(code));
         let grey = Luma {
             data: frame.y,
             width: frame.width as usize,
             height: frame.height as usize,
             stride: frame.y_stride,
         };
-        for (code, corners, reach, lead) in predictions {
+        for (code, start, along) in predictions {
             let TagCode::Qr { text } = &code else { continue };
             if found.iter().any(|(s, _)| s.code == code) {
                 continue;
@@ -415,22 +409,7 @@ impl TagScanner {
                 None => &QR_SIZES,
             };
             'sizes: for &modules in sizes {
-                // A hint (a coasting track's prediction, a few centimetres
-                // off) is tried on a grid of whole modules around it,
-                // nearest first: the centroids settle from about a module.
-                let module = [
-                    (corners[1][0] - corners[0][0]) / f64::from(modules),
-                    (corners[1][1] - corners[0][1]) / f64::from(modules),
-                    (corners[3][0] - corners[0][0]) / f64::from(modules),
-                    (corners[3][1] - corners[0][1]) / f64::from(modules),
-                ];
-                let mut offsets: Vec<(i32, i32)> =
-                    (-reach..=reach).flat_map(|a| (-reach..=reach).map(move |d| (a, d))).collect();
-                offsets.sort_by_key(|&(a, d)| a * a + d * d);
-                for (a, d) in offsets {
-                    let (a, d) = (f64::from(a), f64::from(d));
-                    let shift = [a * module[0] + d * module[2], a * module[1] + d * module[3]];
-                    let start = corners.map(|p| [p[0] + shift[0], p[1] + shift[1]]);
+                {
                     let Some(geometry) = QrGeometry::measure(grey, start, f64::from(modules))
                     else {
                         continue;
@@ -455,15 +434,58 @@ impl TagScanner {
                         self.keep_template(&code, modules, &symbol.cell_bitmap);
                     }
                     self.stats.followed_qr += 1;
-                    if let Some(lead) = lead {
-                        self.qr_hint_lead = lead;
+                    if let Some(along) = along {
+                        self.qr_hint_along = along;
                     }
-                    let corners = geometry.corners(f64::from(modules));
+                    let corners = geometry.refined_corners(grey, f64::from(modules));
                     found.push((TagSighting { code: code.clone(), corners_px: corners }, 0.0));
                     break 'sizes;
                 }
             }
         }
+    }
+
+    /// The places a hinted QR code is tried at, nearest the likeliest
+    /// first, at most [`QR_HINT_STARTS`]: a coasting track's prediction
+    /// lags the frame by some sets and its speed decays while unseen, so
+    /// the corners are moved whole modules along the track's motion (from
+    /// 2 back to as far as [`TagHint::LEAD_SETS`] of it and 3 more) and
+    /// one module to either side; around the hint itself where it does
+    /// not move. The centroids settle from about a module off.
+    fn hinted_starts(
+        &self,
+        code: &TagCode,
+        corners: [[f64; 2]; 4],
+        motion: [f64; 2],
+    ) -> Vec<QrPrediction> {
+        let edge = f64::hypot(corners[1][0] - corners[0][0], corners[1][1] - corners[0][1]);
+        let module = (edge / 21.0).max(0.5);
+        let speed = f64::hypot(motion[0], motion[1]);
+        let moving = speed > 0.25 * module;
+        let (along, side) = if moving {
+            let u = [motion[0] / speed, motion[1] / speed];
+            (u, [-u[1], u[0]])
+        } else {
+            ([1.0, 0.0], [0.0, 1.0])
+        };
+        let (reach, sides) = if moving {
+            (((TagHint::LEAD_SETS as f64 * speed / module).ceil() as i32 + 3).min(24), 1)
+        } else {
+            (2, 2)
+        };
+        let best = self.qr_hint_along;
+        let mut starts: Vec<(i32, i32)> =
+            (-2..=reach).flat_map(|k| (-sides..=sides).map(move |t| (k, t))).collect();
+        starts.sort_by_key(|&(k, t)| (k - best).abs() + t.abs());
+        starts.truncate(QR_HINT_STARTS);
+        starts
+            .into_iter()
+            .map(|(k, t)| {
+                let (a, b) = (f64::from(k) * module, f64::from(t) * module);
+                let shift = [a * along[0] + b * side[0], a * along[1] + b * side[1]];
+                (code.clone(), corners.map(|p| [p[0] + shift[0], p[1] + shift[1]]), Some(k))
+            })
+            .collect()
     }
 
     /// Keeps `bitmap` as the modules of `code` (a QR code), here and for
@@ -623,7 +645,7 @@ fn read_qr(
     if !codes.contains(&code_of) {
         return None;
     }
-    let corners_px = geometry.map_or(rough, |g| g.corners(f64::from(modules)));
+    let corners_px = geometry.map_or(rough, |g| g.refined_corners(grey, f64::from(modules)));
     Some(TagSighting { code: code_of, corners_px })
 }
 
@@ -655,13 +677,12 @@ fn magnify(grey: Luma<'_>, window: Window, out: &mut Vec<u8>) {
 /// Largest box, pixels a side, magnified for quirc around a hint.
 const QR_MAGNIFIED_MAX_PX: usize = 400;
 
-/// How far around a hinted QR code's corners it is looked for, modules
-/// along each axis.
-const QR_HINT_SEARCH_MODULES: i32 = 2;
+/// Where a QR code may be: its code, its corners, and for a hint, how
+/// many modules along the hint's motion they were moved.
+type QrPrediction = (TagCode, [[f64; 2]; 4], Option<i32>);
 
-/// Where a QR code may be: its code, its corners, how many modules around
-/// them to search, and the lag of the hint it came from (if one).
-type QrPrediction = (TagCode, [[f64; 2]; 4], i32, Option<usize>);
+/// Most places a hinted QR code is tried at in one frame.
+const QR_HINT_STARTS: usize = 60;
 
 /// Symbol sizes tried for a QR code not yet decoded in this camera:
 /// versions 1 to 4.
@@ -728,6 +749,80 @@ impl Luma<'_> {
     fn at(&self, x: usize, y: usize) -> u8 {
         self.data[y * self.stride + x]
     }
+
+    /// The bilinear value at pixel centre coordinates (x, y); `None`
+    /// outside the plane.
+    fn bilinear(&self, x: f64, y: f64) -> Option<f64> {
+        if !(x >= 0.0 && y >= 0.0 && x <= (self.width - 1) as f64 && y <= (self.height - 1) as f64)
+        {
+            return None;
+        }
+        let (i, j) = (x.floor() as usize, y.floor() as usize);
+        let (i1, j1) = ((i + 1).min(self.width - 1), (j + 1).min(self.height - 1));
+        let (fx, fy) = (x - i as f64, y - j as f64);
+        let v = |i: usize, j: usize| f64::from(self.at(i, j));
+        let top = v(i, j) * (1.0 - fx) + v(i1, j) * fx;
+        let bottom = v(i, j1) * (1.0 - fx) + v(i1, j1) * fx;
+        Some(top * (1.0 - fy) + bottom * fy)
+    }
+}
+
+/// A straight line in pixels: a point on it and its unit direction.
+#[derive(Debug, Clone, Copy)]
+struct Line {
+    point: [f64; 2],
+    direction: [f64; 2],
+}
+
+impl Line {
+    /// The total-least-squares line of `points`; `None` for fewer than 2
+    /// or points that spread no direction. Its residual must be small
+    /// (RMS under 0.35 px): an edge that is not straight is not one.
+    fn fit(points: &[[f64; 2]]) -> Option<Line> {
+        if points.len() < 2 {
+            return None;
+        }
+        let n = points.len() as f64;
+        let mean = points.iter().fold([0.0; 2], |s, p| [s[0] + p[0] / n, s[1] + p[1] / n]);
+        let (mut xx, mut xy, mut yy) = (0.0, 0.0, 0.0);
+        for p in points {
+            let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
+            xx += dx * dx;
+            xy += dx * dy;
+            yy += dy * dy;
+        }
+        // The major axis of the scatter.
+        let angle = 0.5 * (2.0 * xy).atan2(xx - yy);
+        let direction = [angle.cos(), angle.sin()];
+        let line = Line { point: mean, direction };
+        let rms = (points.iter().map(|p| line.distance(*p).powi(2)).sum::<f64>() / n).sqrt();
+        (xx + yy > 1.0 && rms < 0.35).then_some(line)
+    }
+
+    /// The line of `direction` through the mean of `points`.
+    fn through_mean(points: &[[f64; 2]], direction: [f64; 2]) -> Line {
+        let n = points.len().max(1) as f64;
+        let point = points.iter().fold([0.0; 2], |s, p| [s[0] + p[0] / n, s[1] + p[1] / n]);
+        Line { point, direction }
+    }
+
+    fn distance(&self, p: [f64; 2]) -> f64 {
+        let (dx, dy) = (p[0] - self.point[0], p[1] - self.point[1]);
+        (dx * self.direction[1] - dy * self.direction[0]).abs()
+    }
+
+    /// Where two lines meet; `None` if they are (nearly) parallel.
+    fn meet(&self, other: &Line) -> Option<[f64; 2]> {
+        let [a, b] = self.direction;
+        let [c, d] = other.direction;
+        let det = a * (-d) - (-c) * b;
+        if det.abs() < 1e-6 {
+            return None;
+        }
+        let (rx, ry) = (other.point[0] - self.point[0], other.point[1] - self.point[1]);
+        let t = (rx * (-d) - (-c) * ry) / det;
+        Some([self.point[0] + t * a, self.point[1] + t * b])
+    }
 }
 
 /// Where a QR symbol lies: its top-left finder pattern's centre and one
@@ -787,6 +882,90 @@ impl QrGeometry {
     fn corners(&self, modules: f64) -> [[f64; 2]; 4] {
         let m = modules;
         [self.pixel(0.0, 0.0), self.pixel(m, 0.0), self.pixel(m, m), self.pixel(0.0, m)]
+    }
+
+    /// The symbol's corners from its edges: the outer edges of its three
+    /// finder patterns (against the quiet zone) found to a small part of a
+    /// pixel where their profile crosses halfway from the ring to the
+    /// white, 11 points along each; the top edge fitted to the top-left
+    /// and top-right finders' points and the left edge to the top-left and
+    /// bottom-left ones (a lever of the whole symbol), the right and
+    /// bottom edges parallel to them through their own finder's points.
+    /// The centroids' corners ([`QrGeometry::corners`]) where an edge is
+    /// not found or the fit strays more than a module from them.
+    fn refined_corners(&self, grey: Luma<'_>, modules: f64) -> [[f64; 2]; 4] {
+        let rough = self.corners(modules);
+        self.edge_corners(grey, modules)
+            .filter(|refined| {
+                let module = f64::hypot(self.across[0], self.across[1]);
+                refined
+                    .iter()
+                    .zip(&rough)
+                    .all(|(a, b)| f64::hypot(a[0] - b[0], a[1] - b[1]) < module)
+            })
+            .unwrap_or(rough)
+    }
+
+    fn edge_corners(&self, grey: Luma<'_>, modules: f64) -> Option<[[f64; 2]; 4]> {
+        let m = modules;
+        // Each edge segment: the module coordinate fixed (column or row),
+        // the span along it, and the outward normal in module coordinates.
+        let points = |fixed_column: Option<f64>,
+                      fixed_row: Option<f64>,
+                      from: f64,
+                      outward: (f64, f64)| {
+            let mut found = Vec::with_capacity(11);
+            for k in 0..11 {
+                let t = from + 1.0 + 0.5 * f64::from(k);
+                let (column, row) = (fixed_column.unwrap_or(t), fixed_row.unwrap_or(t));
+                let at = |d: f64| {
+                    let [x, y] = self.pixel(column + d * outward.0, row + d * outward.1);
+                    grey.bilinear(x, y)
+                };
+                let (dark, white) = (at(-0.5)?, at(1.0)?);
+                if white < dark + 30.0 {
+                    continue;
+                }
+                let mid = (dark + white) / 2.0;
+                let mut previous = (-0.5, dark);
+                for step in 1..=12 {
+                    let d = -0.5 + 0.125 * f64::from(step);
+                    let value = at(d)?;
+                    if value >= mid {
+                        let crossing = previous.0
+                            + 0.125 * (mid - previous.1) / (value - previous.1).max(1e-9);
+                        found.push(
+                            self.pixel(column + crossing * outward.0, row + crossing * outward.1),
+                        );
+                        break;
+                    }
+                    previous = (d, value);
+                }
+            }
+            (found.len() >= 8).then_some(found)
+        };
+        let top: Vec<[f64; 2]> = [
+            points(None, Some(0.0), 0.0, (0.0, -1.0))?,
+            points(None, Some(0.0), m - 7.0, (0.0, -1.0))?,
+        ]
+        .concat();
+        let left: Vec<[f64; 2]> = [
+            points(Some(0.0), None, 0.0, (-1.0, 0.0))?,
+            points(Some(0.0), None, m - 7.0, (-1.0, 0.0))?,
+        ]
+        .concat();
+        let right = points(Some(m), None, 0.0, (1.0, 0.0))?;
+        let bottom = points(None, Some(m), 0.0, (0.0, 1.0))?;
+        let top_line = Line::fit(&top)?;
+        let left_line = Line::fit(&left)?;
+        let right_line = Line::through_mean(&right, left_line.direction);
+        let bottom_line = Line::through_mean(&bottom, top_line.direction);
+        Some([
+            top_line.meet(&left_line)?,
+            top_line.meet(&right_line)?,
+            bottom_line.meet(&right_line)?,
+            bottom_line.meet(&left_line)?,
+        ])
     }
 
     /// Reads every module at its centre (bilinear), dark below the middle
