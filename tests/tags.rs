@@ -161,16 +161,16 @@ fn d_a_minute_of_floor_clutter_gives_no_printed_tag_track() {
 
 #[test]
 fn e_qr_codes_across_an_uncovered_gap() {
-    // Measured (seed 7, 9 runs): recall 97.83 to 98.45 % of 323, mean
-    // 0.37 cm, heading p95 1.02 to 1.03 degrees, 2 lines more than 10 cm
-    // off (a robot driving off the moment it ends a turn in place), no
-    // switch; 32 of 37 gap frames have a line. Before QR codes were
-    // followed where quirc misses them: 95.98 %, 0.41 cm, 2.58 degrees.
-    // Short of the AprilTag bounds (issue 16 stays open on it): modules
-    // are 2 px here, the most a calibratable 720p camera gives a 0.12 m
-    // code (floor points at 3 mm are 2 px RMS at this scale). The runs
-    // differ: the tracker's hints reach the cameras' threads a varying
-    // number of sets late.
+    // Measured (seed 7, 6 runs): recall 98.45 % of 323 in 5 (96.59 % in
+    // one), mean 0.35 cm, heading p95 0.74 to 0.84 degrees, 2 lines more
+    // than 10 cm off (a robot driving off the moment it ends a turn in
+    // place), no switch; 32 of 37 gap frames have a line. Before QR codes
+    // were followed where quirc misses them and cornered from their
+    // edges: 95.98 %, 0.41 cm, 2.58 degrees. Short of the AprilTag bounds
+    // (issue 16 stays open on it): modules are 2 px here, the most a
+    // calibratable 720p camera gives a 0.12 m code (floor points at 3 mm
+    // are 2 px RMS at this scale). The runs differ: the tracker's hints
+    // reach the cameras' threads a varying number of sets late.
     let (result, lines) = render_run("tags-qr", &scene_file("tags_gap.toml"), |_| ());
     assert!(result.gap_robot_frames > 0, "{result}");
     assert!(result.recall() >= 0.96, "{result}");

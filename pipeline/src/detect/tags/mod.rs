@@ -1391,6 +1391,57 @@ mod tests {
     }
 
     #[test]
+    fn qr_corners_from_the_finders_edges_turn_truer_than_from_their_centroids() {
+        let pattern = qr_pattern("amr-01");
+        let modules = pattern.black_cells as f64;
+        let angle_of = |c: &[[f64; 2]; 4]| {
+            // The top and left edges' directions, as one angle.
+            let top = (c[1][1] - c[0][1]).atan2(c[1][0] - c[0][0]);
+            let left = (c[0][0] - c[3][0]).atan2(-(c[0][1] - c[3][1]));
+            (top, left)
+        };
+        let (mut centroid_worst, mut edge_worst): (f64, f64) = (0.0, 0.0);
+        for k in 0..12 {
+            let angle = -3.0 + 0.5 * f64::from(k);
+            let centre = [240.3 + 1.37 * f64::from(k), 200.6 - 0.71 * f64::from(k)];
+            let (mut frame, truth) = render(&pattern, (480, 400), centre, 2.2 * modules, angle);
+            // A 3 x 3 box blur, as optics and the codec soften 2 px modules.
+            let (w, h) = (480usize, 400usize);
+            let sharp = frame.y.clone();
+            for y in 1..h - 1 {
+                for x in 1..w - 1 {
+                    let mut sum = 0u32;
+                    for (dx, dy) in (0..3).flat_map(|a| (0..3).map(move |b| (a, b))) {
+                        sum += u32::from(sharp[(y + dy - 1) * w + x + dx - 1]);
+                    }
+                    frame.y[y * w + x] = (sum / 9) as u8;
+                }
+            }
+            let grey = Luma { data: &frame.y, width: w, height: h, stride: w };
+            let step =
+                [(truth[1][0] - truth[0][0]) / modules, (truth[1][1] - truth[0][1]) / modules];
+            let rough = truth.map(|p| [p[0] + 0.6 * step[0], p[1] + 0.6 * step[1]]);
+            let geometry = QrGeometry::measure(grey, rough, modules).expect("finders found");
+            let (true_top, true_left) = angle_of(&truth);
+            let error = |c: &[[f64; 2]; 4]| {
+                let (top, left) = angle_of(c);
+                let wrap = |a: f64| {
+                    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI
+                };
+                wrap(top - true_top).abs().max(wrap(left - true_left).abs()).to_degrees()
+            };
+            centroid_worst = centroid_worst.max(error(&geometry.corners(modules)));
+            let refined = geometry.refined_corners(grey, modules);
+            assert!(geometry.edge_corners(grey, modules).is_some(), "edges found at {angle}");
+            edge_worst = edge_worst.max(error(&refined));
+        }
+        println!("QR edge directions at 2.2 px a module, blurred: worst {centroid_worst:.3} deg from centroids, {edge_worst:.3} deg from edges");
+        assert!(edge_worst < 0.1, "{edge_worst} degrees");
+        assert!(edge_worst < centroid_worst, "{edge_worst} against {centroid_worst} degrees");
+    }
+
+    #[test]
     fn a_qr_code_that_no_longer_decodes_is_followed_by_its_modules_where_hinted() {
         let (ours, other) =
             (TagCode::Qr { text: "amr-01".into() }, TagCode::Qr { text: "amr-02".into() });
