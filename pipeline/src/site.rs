@@ -9,6 +9,8 @@
 //! pitch_tolerance = 0.3
 //! [site.calibration]        # refinement, pixel_noise_px, focal_prior_sigma_ratio, k1_prior_sigma
 //! pixel_noise_px = 2.0
+//! [site.tags]               # printed tags: full_scan_every, decimate ("auto" or a factor), min_decision_margin
+//! full_scan_every = 5
 //! ```
 //!
 //! (In a JSON rig: `"site": {"colours": {"red": {...}}, "tracker": {...}}`.)
@@ -48,6 +50,17 @@ pub struct SiteConfig {
     tracker: Option<TrackerConfig>,
     decoder: Option<DecoderTolerances>,
     fit: Option<FitOptions>,
+    tags: TagsEntry,
+}
+
+/// The `site.tags` entry: how printed tags are looked for (each field
+/// `None` where the section does not set it; `decimate: Some(None)` is
+/// `"auto"`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct TagsEntry {
+    full_scan_every: Option<u32>,
+    decimate: Option<Option<f32>>,
+    min_decision_margin: Option<f32>,
 }
 
 /// One colour's entry: any of its range's fields.
@@ -148,11 +161,12 @@ impl SiteConfig {
                 "tracker" => config.tracker = Some(tracker(value, &fail)?),
                 "calibration" => config.fit = Some(calibration(value, &fail)?),
                 "decoder" => config.decoder = Some(decoder(value, &fail)?),
+                "tags" => config.tags = tags(value, &fail)?,
                 other => {
                     return Err(fail(
                         "site",
                         format!(
-                            "unknown key {other:?} (known keys: colours, tracker, decoder, calibration)"
+                            "unknown key {other:?} (known keys: colours, tracker, decoder, calibration, tags)"
                         ),
                     ))
                 }
@@ -174,6 +188,14 @@ impl SiteConfig {
         }
         if let Some(fit) = self.fit {
             options.fit = fit;
+        }
+        #[cfg(feature = "tags")]
+        {
+            let tags = &mut options.tags;
+            tags.full_scan_every = self.tags.full_scan_every.unwrap_or(tags.full_scan_every);
+            tags.decimate = self.tags.decimate.unwrap_or(tags.decimate);
+            tags.min_decision_margin =
+                self.tags.min_decision_margin.unwrap_or(tags.min_decision_margin);
         }
     }
 
@@ -269,6 +291,58 @@ fn tracker(value: &Value, fail: Fail<'_>) -> Result<TrackerConfig, Error> {
     })?;
     config.check().map_err(|e| fail("site.tracker", e.to_string()))?;
     Ok(config)
+}
+
+fn tags(value: &Value, fail: Fail<'_>) -> Result<TagsEntry, Error> {
+    let Value::Object(entries) = value else {
+        return Err(fail("site.tags", "must be a table of settings".into()));
+    };
+    let mut entry = TagsEntry::default();
+    for (name, value) in entries {
+        let at = format!("site.tags.{name}");
+        match name.as_str() {
+            "full_scan_every" => {
+                let every = value.as_u64().filter(|&n| (1..=u64::from(u32::MAX)).contains(&n));
+                let Some(every) = every else {
+                    return Err(fail(&at, format!("{value} is not a whole number of frames from 1")));
+                };
+                entry.full_scan_every = Some(every as u32);
+            }
+            "decimate" => {
+                entry.decimate = Some(match value {
+                    Value::String(text) if text == "auto" => None,
+                    _ => {
+                        let factor = value.as_f64().filter(|&f| {
+                            (f == 1.5 || f.fract() == 0.0) && (1.0..=8.0).contains(&f)
+                        });
+                        let Some(factor) = factor else {
+                            return Err(fail(
+                                &at,
+                                format!("{value} is not \"auto\", 1.5 or a whole number from 1 to 8"),
+                            ));
+                        };
+                        Some(factor as f32)
+                    }
+                });
+            }
+            "min_decision_margin" => {
+                let margin = value.as_f64().filter(|m| (0.0..=255.0).contains(m));
+                let Some(margin) = margin else {
+                    return Err(fail(&at, format!("{value} is not a number from 0 to 255")));
+                };
+                entry.min_decision_margin = Some(margin as f32);
+            }
+            _ => {
+                return Err(fail(
+                    "site.tags",
+                    format!(
+                        "unknown key {name:?} (known keys: full_scan_every, decimate, min_decision_margin)"
+                    ),
+                ))
+            }
+        }
+    }
+    Ok(entry)
 }
 
 fn decoder(value: &Value, fail: Fail<'_>) -> Result<DecoderTolerances, Error> {
@@ -367,6 +441,13 @@ pub fn defaults_toml() -> String {
         fit.focal_prior_sigma_ratio,
         fit.k1_prior_sigma
     ));
+    out.push_str(
+        "\n# Printed tags (AprilTag, ArUco, QR): a whole-frame scan every this many frames,\n\
+         # windows around the tracked tags in between; quads found on a frame decimated by\n\
+         # \"auto\" (per camera, by its smallest tag in pixels) or a factor (1, 1.5, 2..8);\n\
+         # the least decision margin (0 to 255) of an AprilTag or ArUco decode.\n\
+         [site.tags]\nfull_scan_every = 10\ndecimate = \"auto\"\nmin_decision_margin = 20.0\n",
+    );
     out
 }
 
@@ -398,6 +479,44 @@ mod tests {
         assert_eq!(options.fit.pixel_noise_px, 2.0);
         assert_eq!(site(Value::Null).unwrap_err(), "rig.json: site: must be a table of sections");
         assert_eq!(SiteConfig::from_value(None, "rig.json").unwrap(), SiteConfig::default());
+    }
+
+    #[cfg(feature = "tags")]
+    #[test]
+    fn the_tags_entry_sets_the_scanners_and_its_defaults_are_theirs() {
+        let config =
+            site(serde_json::json!({"tags": {"full_scan_every": 4, "decimate": 1.5}})).unwrap();
+        let mut options = PipelineOptions::default();
+        config.apply(&mut options);
+        let expected = crate::detect::tags::TagSettings {
+            full_scan_every: 4,
+            decimate: Some(1.5),
+            ..Default::default()
+        };
+        assert_eq!(options.tags, expected);
+        let auto = site(serde_json::json!({"tags": {"decimate": "auto"}})).unwrap();
+        auto.apply(&mut options);
+        assert_eq!(options.tags.decimate, None);
+        // The printed defaults are the scanners' own.
+        let text = defaults_toml();
+        let table: toml::Table = toml::from_str(&text).unwrap();
+        let printed = serde_json::to_value(&table["site"]["tags"]).unwrap();
+        let mut options = PipelineOptions::default();
+        site(serde_json::json!({ "tags": printed })).unwrap().apply(&mut options);
+        assert_eq!(options.tags, crate::detect::tags::TagSettings::default());
+        for (json, named) in [
+            (serde_json::json!({"tags": {"full_scan_every": 0}}), "site.tags.full_scan_every"),
+            (serde_json::json!({"tags": {"decimate": 2.5}}), "site.tags.decimate"),
+            (serde_json::json!({"tags": {"decimate": "half"}}), "site.tags.decimate"),
+            (
+                serde_json::json!({"tags": {"min_decision_margin": 300}}),
+                "site.tags.min_decision_margin",
+            ),
+            (serde_json::json!({"tags": {"every": 3}}), "full_scan_every, decimate"),
+        ] {
+            let error = site(json.clone()).unwrap_err();
+            assert!(error.contains(named), "{json}: {error}");
+        }
     }
 
     #[test]

@@ -87,17 +87,19 @@ pub struct Args {
     /// Printed tags (AprilTag, ArUco, QR in the fleet): scan each camera's
     /// whole frame every N frames; in between only around the tags it saw
     /// in the frame before. 1 scans every frame whole (slower; a new tag
-    /// is found at once instead of within N frames).
-    #[arg(long, default_value_t = 10, value_name = "N")]
-    pub tag_full_scan_every: u32,
+    /// is found at once instead of within N frames). Default: the rig's
+    /// site.tags.full_scan_every, else 10.
+    #[arg(long, value_name = "N")]
+    pub tag_full_scan_every: Option<u32>,
     /// Printed tags: find AprilTag and ArUco quads on a frame this many
     /// times smaller: 1 (full resolution), 1.5 or a whole number up to 8;
     /// 2 is about 3 times faster and loses tags under ~20 px. `auto`
     /// chooses per camera: 2 where its fleet's smallest tag is at least
     /// 30 px a side everywhere in its view, 1.5 from 22.5 px, else 1 (the
     /// log says which). Corners are refined at full resolution either way.
-    #[arg(long, default_value = "auto", value_name = "FACTOR", value_parser = parse_decimation)]
-    pub tag_decimate: Decimation,
+    /// Default: the rig's site.tags.decimate, else auto.
+    #[arg(long, value_name = "FACTOR", value_parser = parse_decimation)]
+    pub tag_decimate: Option<Decimation>,
     /// GPU backend, files: frame sets on the device at once while the next
     /// is assembled (1 to 8; live and --realtime runs always take 1).
     #[arg(long, default_value_t = 3, value_name = "N")]
@@ -319,20 +321,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Runs a rig as `nadir run` does; returns the stats, the output path and
 /// the signal (SIGINT, SIGTERM) that stopped it, if one did.
 pub fn run_rig(args: &Args) -> anyhow::Result<(RunStats, Option<PathBuf>, Option<i32>)> {
-    if args.tag_full_scan_every == 0 {
+    if args.tag_full_scan_every == Some(0) {
         anyhow::bail!("--tag-full-scan-every must be at least 1 (got 0)");
     }
     let mut options = PipelineOptions {
         accept_flagged_calibration: args.accept_flagged,
         backend: args.backend.into(),
-        tags: nadir::pipeline::detect::tags::TagSettings {
-            full_scan_every: args.tag_full_scan_every,
-            decimate: args.tag_decimate.0,
-            ..Default::default()
-        },
         ..Default::default()
     };
     site_options(&args.rig, args.max_sigma, &mut options)?;
+    // The flags over the site section over the defaults.
+    if let Some(every) = args.tag_full_scan_every {
+        options.tags.full_scan_every = every;
+    }
+    if let Some(Decimation(decimate)) = args.tag_decimate {
+        options.tags.decimate = decimate;
+    }
     let mut pipeline = Pipeline::open(&args.rig, options)?;
     if let Some(path) = &args.record {
         pipeline.record_to(nadir::pipeline::wire::RecordWriter::create(path)?);
