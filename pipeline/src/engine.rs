@@ -695,7 +695,8 @@ impl Pipeline {
     /// Where each camera's scanner should look for printed tags next: a
     /// box around every tag track's position (a coasting track's is its
     /// prediction) at its print's height, grown by the print's half
-    /// diagonal, 5 cm of motion and twice the line's sigma; the print's
+    /// diagonal, 5 cm of motion and twice the line's sigma (at most
+    /// 0.15 m); the print's
     /// corners there, turned to the line's heading; and its motion since
     /// the robot's line before.
     #[cfg(feature = "tags")]
@@ -723,7 +724,10 @@ impl Pipeline {
             };
             let next =
                 nadir_stitching::FloorPoint::new(line.x_m + velocity[0], line.y_m + velocity[1]);
-            let reach_m = size_m * std::f64::consts::FRAC_1_SQRT_2 + 0.05 + 2.0 * line.sigma_m;
+            // Twice the sigma, at most 0.15 m: a withheld or long-coasting
+            // track's box would otherwise grow to whole frames.
+            let reach_m =
+                size_m * std::f64::consts::FRAC_1_SQRT_2 + 0.05 + (2.0 * line.sigma_m).min(0.15);
             for (camera, model) in self.tag_models.iter().enumerate() {
                 let Some(model) = model else { continue };
                 let Some(pixel) = model.plane_to_pixel(at, height_m) else { continue };

@@ -17,9 +17,11 @@
 //! it is followed: from its corners in the frame before (moved by their
 //! motion) or where the tracker's hint puts it, its finder patterns'
 //! centroids are settled again and its modules read there. They must
-//! decode to its text, or agree with its modules as last decoded (by any
-//! camera) on [`QR_TEMPLATE_AGREEMENT`] of the modules away from the
-//! finder patterns: a wrong place or another code agrees on about half.
+//! decode to its text, or (not decoding to another) agree with its modules
+//! as decoded before (by this camera or, until it has its own, another) on
+//! [`QR_TEMPLATE_AGREEMENT`] of the modules away from the finder patterns
+//! and by [`QR_TEMPLATE_MARGIN`] better than with any other fleet code's;
+//! and no other code may have been read there this frame.
 //!
 //! [`TagSettings::decimate`] makes the library find quads on a decimated
 //! image (corners are refined at full resolution either way): by a given
@@ -351,8 +353,7 @@ impl TagScanner {
     /// frame at its expected corners: quirc finds a symbol at 2 to 3 px a
     /// module in only about half the frames, but the finder patterns'
     /// centroids settle from a start a module or so off and the modules
-    /// read there decode (the code's own error correction is the check
-    /// that it is the code).
+    /// read there decode or match the code's own (module doc).
     fn follow_qr(
         &mut self,
         frame: &YuvFrame<'_>,
@@ -402,6 +403,17 @@ impl TagScanner {
             if found.iter().any(|(s, _)| s.code == code) {
                 continue;
             }
+            // Where another code was read this frame, this one is not.
+            let taken = |corners: &[[f64; 2]; 4], found: &[(TagSighting, f32)]| {
+                let (centre, edge) = (centre_of_corners(corners), edge_of(corners));
+                found.iter().any(|(s, _)| {
+                    let other = centre_of_corners(&s.corners_px);
+                    f64::hypot(other[0] - centre[0], other[1] - centre[1]) < edge
+                })
+            };
+            if taken(&start, found) {
+                continue;
+            }
             let template = self.qr_templates.iter().position(|t| t.text == *text);
             let known = template.map(|k| [self.qr_templates[k].modules]);
             let sizes: &[i32] = match &known {
@@ -414,18 +426,36 @@ impl TagScanner {
                     else {
                         continue;
                     };
+                    if taken(&geometry.corners(f64::from(modules)), found) {
+                        continue;
+                    }
                     let mut symbol = quircs::Code { size: modules, ..Default::default() };
                     geometry.sample(grey, modules, &mut symbol.cell_bitmap);
-                    let decoded = symbol.decode().is_ok_and(|data| data.payload == text.as_bytes());
+                    let payload = symbol.decode().ok().map(|data| data.payload);
+                    if payload.as_ref().is_some_and(|p| p != text.as_bytes()) {
+                        // Another code's place: its modules say so.
+                        continue;
+                    }
+                    let decoded = payload.is_some();
                     // Where the modules do not decode (2 px modules blurred
                     // by the codec), they are compared with the code's own
-                    // modules as decoded before: away from the finder
-                    // patterns, a wrong place or another code agrees with
-                    // about half of them.
+                    // modules as decoded before, and must agree with them
+                    // clearly better than with any other fleet code's
+                    // known modules: codes of similar text and the same
+                    // mask agree on up to about 0.87 of them, a wrong place
+                    // on about half.
                     let matched = decoded
                         || template.is_some_and(|k| {
-                            self.qr_templates[k].agreement(&symbol.cell_bitmap)
-                                >= QR_TEMPLATE_AGREEMENT
+                            let agreement = self.qr_templates[k].agreement(&symbol.cell_bitmap);
+                            let rival = self
+                                .qr_templates
+                                .iter()
+                                .enumerate()
+                                .filter(|&(j, t)| j != k && t.modules == modules)
+                                .map(|(_, t)| t.agreement(&symbol.cell_bitmap))
+                                .fold(0.0, f64::max);
+                            agreement >= QR_TEMPLATE_AGREEMENT
+                                && agreement >= rival + QR_TEMPLATE_MARGIN
                         });
                     if !matched {
                         continue;
@@ -469,7 +499,7 @@ impl TagScanner {
             ([1.0, 0.0], [0.0, 1.0])
         };
         let (reach, sides) = if moving {
-            (((TagHint::LEAD_SETS as f64 * speed / module).ceil() as i32 + 3).min(24), 1)
+            ((TagHint::LEAD_SETS as f64 * speed / module).ceil().min(21.0) as i32 + 3, 1)
         } else {
             (2, 2)
         };
@@ -689,9 +719,14 @@ const QR_HINT_STARTS: usize = 60;
 const QR_SIZES: [i32; 4] = [21, 25, 29, 33];
 
 /// Least share of a followed QR code's modules outside its finder
-/// patterns that must agree with its last decoded modules. Chance gives
-/// about half; at 2 px a module in H.264 the right place gives over 0.9.
+/// patterns that must agree with its last decoded modules. A wrong place
+/// gives about half; another code of similar text and the same mask up to
+/// about 0.87 (hence also [`QR_TEMPLATE_MARGIN`]).
 const QR_TEMPLATE_AGREEMENT: f64 = 0.8;
+
+/// How much better a followed QR code's modules must agree with its own
+/// than with any other fleet code's known modules.
+const QR_TEMPLATE_MARGIN: f64 = 0.1;
 
 /// A QR code's modules as decoded in a camera: what it is followed by.
 #[derive(Debug, Clone)]
@@ -1062,6 +1097,23 @@ fn dark_centroid(
         sy += weight * y as f64;
     }
     (sum > 0.0).then(|| [sx / sum, sy / sum])
+}
+
+/// The mean of four corners, pixels.
+fn centre_of_corners(corners: &[[f64; 2]; 4]) -> [f64; 2] {
+    let sum = corners.iter().fold([0.0; 2], |s, c| [s[0] + c[0], s[1] + c[1]]);
+    [sum[0] / 4.0, sum[1] / 4.0]
+}
+
+/// The mean edge of four corners, pixels.
+fn edge_of(corners: &[[f64; 2]; 4]) -> f64 {
+    (0..4)
+        .map(|k| {
+            let (a, b) = (corners[k], corners[(k + 1) % 4]);
+            f64::hypot(b[0] - a[0], b[1] - a[1])
+        })
+        .sum::<f64>()
+        / 4.0
 }
 
 /// The mean of a sighting's corners, pixels.
@@ -1483,6 +1535,13 @@ mod tests {
         assert!(scanner.scan_with_hints(&another.as_frame(), &[hint(&ours, corners)]).is_empty());
         let blank = OwnedYuvFrame::filled(480, 400, [60, 128, 128]);
         assert!(scanner.scan_with_hints(&blank.as_frame(), &[hint(&ours, truth)]).is_empty());
+        // Nor is another code that reads whole where ours is hinted.
+        let (whole, corners) =
+            render(&qr_pattern("amr-02"), (480, 400), centre, 2.5 * modules, angle);
+        let mut scanner = TagScanner::new(&config);
+        scanner.scan(&blank.as_frame());
+        let seen = scanner.scan_with_hints(&whole.as_frame(), &[hint(&ours, corners)]);
+        assert!(seen.iter().all(|s| s.code == other), "{seen:?}");
     }
 
     #[test]
