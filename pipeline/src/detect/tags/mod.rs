@@ -600,14 +600,17 @@ impl TagScanner {
             {
                 continue;
             }
+            // The box holds the code's centre; grown by its edge, it
+            // holds all of the code (quirc needs its finders whole).
+            let grow = hint.corners_px.map_or(0.0, |c| edge_of(&c));
             let [x0, y0, x1, y1] = hint.window_px;
             let [dx, dy] = hint.motion_px.map(|m| m * lead);
             let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
             let window = Window {
-                x0: clamp((x0 + dx.min(0.0)).floor(), width),
-                y0: clamp((y0 + dy.min(0.0)).floor(), height),
-                x1: clamp((x1 + dx.max(0.0)).ceil(), width),
-                y1: clamp((y1 + dy.max(0.0)).ceil(), height),
+                x0: clamp((x0 + dx.min(0.0) - grow).floor(), width),
+                y0: clamp((y0 + dy.min(0.0) - grow).floor(), height),
+                x1: clamp((x1 + dx.max(0.0) + grow).ceil(), width),
+                y1: clamp((y1 + dy.max(0.0) + grow).ceil(), height),
             };
             let (w, h) = (window.x1 - window.x0, window.y1 - window.y0);
             if w < 16 || h < 16 || w > QR_MAGNIFIED_MAX_PX || h > QR_MAGNIFIED_MAX_PX {
@@ -1278,6 +1281,18 @@ mod tests {
         (frame, [to_image(-h, -h), to_image(h, -h), to_image(h, h), to_image(-h, h)])
     }
 
+    /// A code of each AprilTag family and of three ArUco dictionaries.
+    fn family_codes() -> [TagCode; 6] {
+        [
+            TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 7 },
+            TagCode::AprilTag { family: AprilFamily::Tag25h9, id: 3 },
+            TagCode::AprilTag { family: AprilFamily::Tag16h5, id: 11 },
+            TagCode::Aruco { dictionary: ArucoDictionary { bits: 4, count: 50 }, id: 7 },
+            TagCode::Aruco { dictionary: ArucoDictionary { bits: 6, count: 250 }, id: 201 },
+            TagCode::Aruco { dictionary: ArucoDictionary { bits: 5, count: 100 }, id: 42 },
+        ]
+    }
+
     fn scan_once(code: &TagCode, frame: &OwnedYuvFrame) -> Vec<TagSighting> {
         let config = TagConfig::for_codes([code], TagSettings::default()).unwrap();
         TagScanner::new(&config).scan(&frame.as_frame())
@@ -1285,19 +1300,13 @@ mod tests {
 
     #[test]
     fn tags_at_the_least_decimated_size_are_found() {
-        let codes = [
-            TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 7 },
-            TagCode::AprilTag { family: AprilFamily::Tag25h9, id: 3 },
-            TagCode::AprilTag { family: AprilFamily::Tag16h5, id: 11 },
-            TagCode::Aruco { dictionary: ArucoDictionary { bits: 4, count: 50 }, id: 7 },
-            TagCode::Aruco { dictionary: ArucoDictionary { bits: 6, count: 250 }, id: 201 },
-        ];
+        let codes = &family_codes()[..5];
         for decimate in [1.5f32, 2.0] {
             let edge = f64::from(decimate) * MIN_DECIMATED_TAG_PX;
             assert_eq!(decimation_for(edge), decimate);
             assert!(decimation_for(edge - 0.5) < decimate);
             let settings = TagSettings { decimate: Some(decimate), ..TagSettings::default() };
-            for code in &codes {
+            for code in codes {
                 let config = TagConfig::for_codes([code], settings).unwrap();
                 let pattern = PrintedPattern::of(code).unwrap();
                 for (k, angle) in [0.0f64, 0.4, 0.8, 1.7, 3.0, -2.2, -0.9].into_iter().enumerate() {
@@ -1314,14 +1323,7 @@ mod tests {
 
     #[test]
     fn tags_of_every_family_decode_with_their_corners_in_order() {
-        let codes = [
-            TagCode::AprilTag { family: AprilFamily::Tag36h11, id: 7 },
-            TagCode::AprilTag { family: AprilFamily::Tag25h9, id: 3 },
-            TagCode::AprilTag { family: AprilFamily::Tag16h5, id: 11 },
-            TagCode::Aruco { dictionary: ArucoDictionary { bits: 4, count: 50 }, id: 7 },
-            TagCode::Aruco { dictionary: ArucoDictionary { bits: 6, count: 250 }, id: 201 },
-            TagCode::Aruco { dictionary: ArucoDictionary { bits: 5, count: 100 }, id: 42 },
-        ];
+        let codes = family_codes();
         let mut worst_px: f64 = 0.0;
         for code in &codes {
             let pattern = PrintedPattern::of(code).unwrap();
