@@ -18,7 +18,7 @@
 //! motion) or where the tracker's hint puts it, its finder patterns'
 //! centroids are settled again and its modules read there. They must
 //! decode to its text, or (not decoding to another) agree with its modules
-//! as decoded before (by this camera or, until it has its own, another) on
+//! as last decoded (by any camera) on
 //! [`QR_TEMPLATE_AGREEMENT`] of the modules away from the finder patterns
 //! and by [`QR_TEMPLATE_MARGIN`] better than with any other fleet code's;
 //! and no other code may have been read there this frame.
@@ -227,7 +227,8 @@ pub struct TagScanner {
     buffer: Vec<u8>,
     /// The QR decoder and its working buffers, once a QR code is looked for.
     qr: Option<quircs::Quirc>,
-    /// Each QR code's modules as last decoded here.
+    /// Each QR code's modules as last decoded by any camera (copied from
+    /// the shared ones each frame).
     qr_templates: Vec<QrTemplate>,
     /// How many modules along its motion from its hinted place a QR code
     /// was when a hint last placed one (the hints lag the frames).
@@ -360,14 +361,11 @@ impl TagScanner {
         hints: &[TagHint],
         found: &mut Vec<(TagSighting, f32)>,
     ) {
-        // Codes decoded in other cameras first: a code crossing into this
-        // camera's view at 2 px a module may never decode here.
+        // Each code's modules as last decoded by any camera: a code
+        // crossing into this camera's view at 2 px a module may never
+        // decode here.
         if let Ok(shared) = self.config.qr_templates.lock() {
-            for template in shared.iter() {
-                if !self.qr_templates.iter().any(|t| t.text == template.text) {
-                    self.qr_templates.push(template.clone());
-                }
-            }
+            self.qr_templates.clone_from(&shared);
         }
         let moved =
             |c: [[f64; 2]; 4], m: [f64; 2], k: f64| c.map(|p| [p[0] + k * m[0], p[1] + k * m[1]]);
