@@ -189,6 +189,62 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn printed_tags_travel_from_edge_nodes_to_the_fuse_node() {
+    // Two seconds of issue 16's AprilTag seam scene, each camera on an edge
+    // node: the tags' corners cross the wire and the fuse node tracks them.
+    let dir = temp_dir("net-tags");
+    let scene_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes/tags_seam.toml");
+    let scene = std::fs::read_to_string(&scene_path).unwrap();
+    assert!(scene.contains("duration_s = 6.0"));
+    let short = dir.join("scene.toml");
+    std::fs::write(&short, scene.replace("duration_s = 6.0", "duration_s = 2.0")).unwrap();
+    let render = dir.join("render");
+    nadir(&[
+        "sim",
+        short.to_str().unwrap(),
+        render.to_str().unwrap(),
+        "--calib-noise",
+        "--seed",
+        "7",
+    ]);
+    let rig = render.join("rig.json");
+    let FuseNode { child: fuse, port, edge_config, poses } =
+        FuseNode::start(&dir, &rig, &["--stall-timeout-ms", "2000"]);
+    // The edge nodes start once the fuse node listens, so that it has
+    // every frame.
+    let test = session(port);
+    let west = test.declare_publisher("nadir/test/obs/west").wait().unwrap();
+    let until = Instant::now() + Duration::from_secs(20);
+    while !west.matching_status().wait().unwrap().matching() {
+        assert!(Instant::now() < until, "the fuse node never subscribed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let edges = ["west", "east"].map(|camera| spawn_edge(&rig, camera, &edge_config, &[]));
+    for (edge, name) in edges.into_iter().zip(["west", "east"]) {
+        let stderr = finish(edge, name);
+        assert!(stderr.contains("published 30 observations"), "{stderr}");
+    }
+    finish(fuse, "fuse");
+    let truth = nadir::score::read_truth(&render.join("truth.csv")).unwrap();
+    // The fuse node numbers its own frame sets: the truth's frame is the
+    // line's time at the scene's 15 fps.
+    let mut fused = nadir::score::read_poses(&poses).unwrap();
+    for line in &mut fused {
+        line.frame = (line.t_s * 15.0).round() as u64;
+    }
+    let result = nadir::score::score(&truth, &fused);
+    eprintln!("tags through edge nodes: {result}");
+    assert!(result.visible_robot_frames > 100, "{result}");
+    assert!(result.recall() >= 0.99, "{result}");
+    assert!(result.mean_error_m <= 0.006, "{result}");
+    assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
+    assert!(fused.iter().any(|l| l.code.as_deref() == Some("36h11:0")), "no line of 36h11:0");
+    drop(west);
+    drop(test);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// The status messages and pose lines a session receives, with when.
 fn listen(
     session: &zenoh::Session,
