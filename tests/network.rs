@@ -78,6 +78,21 @@ fn session(port: u16) -> zenoh::Session {
     open_session(&options).unwrap()
 }
 
+/// A publisher on `camera`'s observation key of site "test", once the
+/// fuse node has subscribed to it (within 20 s).
+fn subscribed_publisher<'a>(
+    session: &'a zenoh::Session,
+    camera: &str,
+) -> zenoh::pubsub::Publisher<'a> {
+    let publisher = session.declare_publisher(format!("nadir/test/obs/{camera}")).wait().unwrap();
+    let until = Instant::now() + Duration::from_secs(20);
+    while !publisher.matching_status().wait().unwrap().matching() {
+        assert!(Instant::now() < until, "the fuse node never subscribed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    publisher
+}
+
 /// A `nadir fuse` of site "test" listening on a free port, with the
 /// configuration its edge nodes connect with.
 struct FuseNode {
@@ -142,12 +157,7 @@ fn two_edge_nodes_and_a_fuse_node_give_the_single_process_poses() {
     // camera on cam0's key, a grid that does not cover the image. Each is
     // counted and dropped; none stops the fuse node.
     let test = session(port);
-    let cam0 = test.declare_publisher("nadir/test/obs/cam0").wait().unwrap();
-    let until = Instant::now() + Duration::from_secs(20);
-    while !cam0.matching_status().wait().unwrap().matching() {
-        assert!(Instant::now() < until, "the fuse node never subscribed");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let cam0 = subscribed_publisher(&test, "cam0");
     let table = BlobTable {
         camera: 0,
         cell_size_px: 2,
@@ -214,12 +224,7 @@ fn printed_tags_travel_from_edge_nodes_to_the_fuse_node() {
     // The edge nodes start once the fuse node listens, so that it has
     // every frame.
     let test = session(port);
-    let west = test.declare_publisher("nadir/test/obs/west").wait().unwrap();
-    let until = Instant::now() + Duration::from_secs(20);
-    while !west.matching_status().wait().unwrap().matching() {
-        assert!(Instant::now() < until, "the fuse node never subscribed");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let west = subscribed_publisher(&test, "west");
     let edges = ["west", "east"].map(|camera| spawn_edge(&rig, camera, &edge_config, &[]));
     for (edge, name) in edges.into_iter().zip(["west", "east"]) {
         let stderr = finish(edge, name);
