@@ -221,11 +221,23 @@ impl Pipeline {
         options: PipelineOptions,
         opening: BackendOpening,
     ) -> Result<Self, Error> {
-        let view = RigView::from_rig(rig, &ceiling_cameras(rig, calibration))?;
+        // Built once: each model's making logs what the camera lacks.
+        let models = ceiling_cameras(rig, calibration);
+        let view = RigView::from_rig(rig, &models)?;
         let tracker = Tracker::new(view, options.tracker)?;
         #[cfg(feature = "tags")]
+        let tag_models = {
+            let mut by_index = vec![None; rig.cameras.len()];
+            for (name, model) in models {
+                if let Some(index) = rig.cameras.iter().position(|c| c.name == name) {
+                    by_index[index] = Some(model);
+                }
+            }
+            by_index
+        };
+        #[cfg(feature = "tags")]
         let tag_config = crate::detect::tags::TagConfig::for_fleet(&rig.fleet, options.tags)
-            .map(|config| with_camera_decimation(config, rig, calibration));
+            .map(|config| with_camera_decimation(config, rig, &tag_models));
         #[cfg(not(feature = "tags"))]
         if let Some(robot) = rig.fleet.iter().find(|r| r.marker.tag().is_some()) {
             return Err(Error::NoTagsFeature {
@@ -294,17 +306,7 @@ impl Pipeline {
             #[cfg(feature = "tags")]
             tag_last: Default::default(),
             #[cfg(feature = "tags")]
-            tag_models: {
-                let mut models = vec![None; rig.cameras.len()];
-                for (index, model) in
-                    ceiling_cameras(rig, calibration).into_iter().filter_map(|(name, model)| {
-                        Some((rig.cameras.iter().position(|c| c.name == name)?, model))
-                    })
-                {
-                    models[index] = Some(model);
-                }
-                models
-            },
+            tag_models,
         })
     }
 
@@ -739,23 +741,11 @@ impl Pipeline {
                 let motion_px = model
                     .plane_to_pixel(next, height_m)
                     .map_or([0.0; 2], |p| [p.0.x - u, p.0.y - v]);
-                // Top-left, top-right, bottom-right, bottom-left seen from
-                // above: top is forward, the print's left the robot's left.
                 let corners_px = line.heading_rad.and_then(|heading| {
-                    let (forward, left) =
-                        ([heading.cos(), heading.sin()], [-heading.sin(), heading.cos()]);
-                    let half = size_m / 2.0;
                     let mut corners = [[0.0; 2]; 4];
-                    for (corner, (f, l)) in corners.iter_mut().zip([
-                        (half, half),
-                        (half, -half),
-                        (-half, -half),
-                        (-half, half),
-                    ]) {
-                        let floor = nadir_stitching::FloorPoint::new(
-                            line.x_m + forward[0] * f + left[0] * l,
-                            line.y_m + forward[1] * f + left[1] * l,
-                        );
+                    for (corner, floor) in
+                        corners.iter_mut().zip(nadir_tracking::print_corners(at, heading, size_m))
+                    {
                         let p = model.plane_to_pixel(floor, height_m)?;
                         *corner = [p.0.x, p.0.y];
                     }
@@ -845,7 +835,7 @@ impl Pipeline {
 fn with_camera_decimation(
     config: crate::detect::tags::TagConfig,
     rig: &Rig,
-    calibration: &RigCalibration,
+    models: &[Option<CeilingCamera>],
 ) -> crate::detect::tags::TagConfig {
     use nadir_stitching::rig::{Marker, TagCode};
     if config.settings().decimate.is_some() || !config.has_quad_tags() {
@@ -861,12 +851,9 @@ fn with_camera_decimation(
             _ => None,
         })
         .collect();
-    let models = ceiling_cameras(rig, calibration);
     let mut decimation = vec![1.0; rig.cameras.len()];
     for (index, camera) in rig.cameras.iter().enumerate() {
-        let Some((_, model)) = models.iter().find(|(name, _)| *name == camera.name) else {
-            continue;
-        };
+        let Some(Some(model)) = models.get(index) else { continue };
         let Some((width, height)) = model.image_size() else { continue };
         let (w, h) = (f64::from(width) - 1.0, f64::from(height) - 1.0);
         let mut smallest_px = f64::INFINITY;

@@ -312,9 +312,9 @@ fn tags(value: &Value, fail: Fail<'_>) -> Result<TagsEntry, Error> {
                 entry.decimate = Some(match value {
                     Value::String(text) if text == "auto" => None,
                     _ => {
-                        let factor = value.as_f64().filter(|&f| {
-                            (f == 1.5 || f.fract() == 0.0) && (1.0..=8.0).contains(&f)
-                        });
+                        let factor = value
+                            .as_f64()
+                            .filter(|&f| crate::detect::is_tag_decimation(f));
                         let Some(factor) = factor else {
                             return Err(fail(
                                 &at,

@@ -652,7 +652,7 @@ fn parse_decimation(text: &str) -> Result<Decimation, String> {
     }
     let factor: f32 =
         text.parse().map_err(|_| format!("{text:?} is neither `auto` nor a number"))?;
-    if (factor == 1.5 || factor.fract() == 0.0) && (1.0..=8.0).contains(&factor) {
+    if nadir::pipeline::detect::is_tag_decimation(f64::from(factor)) {
         Ok(Decimation(Some(factor)))
     } else {
         Err(format!("{text} is not 1.5 or a whole number from 1 to 8 (or `auto`)"))

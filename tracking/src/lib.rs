@@ -83,7 +83,7 @@ pub use ceiling::CeilingCamera;
 pub use error::Error;
 pub use kalman::wrap_angle;
 pub use pose::PoseLine;
-pub use printed::{TagSighting, SIZE_TOLERANCE as TAG_SIZE_TOLERANCE};
+pub use printed::{print_corners, TagSighting, SIZE_TOLERANCE as TAG_SIZE_TOLERANCE};
 pub use rig_view::{CameraMount, CameraView, RigView};
 pub use strip::DecoderTolerances;
 pub use tracker::{FrameSet, Tracker, TrackerConfig, MAX_CAPTURE_LEAD_S};

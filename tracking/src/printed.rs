@@ -22,6 +22,20 @@ use crate::fusion::Observation;
 use crate::observe::Precision;
 use crate::CeilingCamera;
 
+/// The corners of a print of edge `size_m` centred at `centre` and turned
+/// to `heading_rad`, on its own plane: top-left, top-right, bottom-right,
+/// bottom-left seen from above (the sightings' order), the top forward and
+/// the print's left the robot's left.
+pub fn print_corners(centre: FloorPoint, heading_rad: f64, size_m: f64) -> [FloorPoint; 4] {
+    let forward = Vector2::new(heading_rad.cos(), heading_rad.sin());
+    let left = Vector2::new(-forward.y, forward.x);
+    let half = size_m / 2.0;
+    [(half, half), (half, -half), (-half, -half), (-half, half)].map(|(f, l)| {
+        let p = centre.0 + forward * f + left * l;
+        FloorPoint::new(p.x, p.y)
+    })
+}
+
 /// A printed code the detection stage decoded in one frame.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TagSighting {

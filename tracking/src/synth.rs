@@ -289,16 +289,10 @@ pub fn tag_sighting(
     (centre, heading_rad): (FloorPoint, f64),
     (size_m, height_m): (f64, f64),
 ) -> Option<crate::TagSighting> {
-    let forward = nalgebra::Vector2::new(heading_rad.cos(), heading_rad.sin());
-    let left = nalgebra::Vector2::new(-forward.y, forward.x);
-    let half = size_m / 2.0;
-    // Top-left, top-right, bottom-right, bottom-left of the print seen
-    // from above: top is forward, the print's left is the robot's left.
-    let offsets = [(half, half), (half, -half), (-half, -half), (-half, half)];
     let mut corners_px = [[0.0; 2]; 4];
-    for (corner, (f, l)) in corners_px.iter_mut().zip(offsets) {
-        let p = centre.0 + forward * f + left * l;
-        let pixel = camera.world_to_pixel(WorldPoint::new(p.x, p.y, height_m))?;
+    for (corner, p) in corners_px.iter_mut().zip(crate::print_corners(centre, heading_rad, size_m))
+    {
+        let pixel = camera.world_to_pixel(WorldPoint::new(p.0.x, p.0.y, height_m))?;
         if !camera.intrinsics.contains(pixel) {
             return None;
         }

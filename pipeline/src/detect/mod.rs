@@ -95,3 +95,10 @@ impl Blob {
 pub fn normalize(blobs: &mut [Blob]) {
     blobs.sort_unstable();
 }
+
+/// Whether printed-tag quads can be found on a frame decimated by
+/// `factor` (the AprilTag library's rule, for the flag and the site
+/// section alike): 1.5 or a whole number from 1 to 8.
+pub fn is_tag_decimation(factor: f64) -> bool {
+    (factor == 1.5 || factor.fract() == 0.0) && (1.0..=8.0).contains(&factor)
+}

@@ -198,6 +198,18 @@ struct Window {
 }
 
 impl Window {
+    /// The whole pixels of the box (x0, y0, x1, y1) inside an image of
+    /// `size`; empty where none are.
+    fn within([x0, y0, x1, y1]: [f64; 4], (width, height): (usize, usize)) -> Window {
+        let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
+        Window {
+            x0: clamp(x0.floor(), width),
+            y0: clamp(y0.floor(), height),
+            x1: clamp(x1.ceil(), width),
+            y1: clamp(y1.ceil(), height),
+        }
+    }
+
     fn overlaps(&self, other: &Window) -> bool {
         self.x0 < other.x1 && other.x0 < self.x1 && self.y0 < other.y1 && other.y0 < self.y1
     }
@@ -292,20 +304,11 @@ impl TagScanner {
             if self.config.qr {
                 self.scan_window(frame, whole, (false, true), &mut found);
             }
-            let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
             // A hint's box as it is: it is grown by 5 cm of motion and
             // twice the track's sigma already, and the tag's own sighting
             // takes over once found (its motion lead would cost windows
             // far larger than the tags).
-            let hinted = hints.iter().map(|hint| {
-                let [x0, y0, x1, y1] = hint.window_px;
-                Window {
-                    x0: clamp(x0.floor(), width),
-                    y0: clamp(y0.floor(), height),
-                    x1: clamp(x1.ceil(), width),
-                    y1: clamp(y1.ceil(), height),
-                }
-            });
+            let hinted = hints.iter().map(|hint| Window::within(hint.window_px, (width, height)));
             let windows: Vec<Window> = self
                 .last
                 .iter()
@@ -340,7 +343,8 @@ impl TagScanner {
             .map(|s| {
                 let before = last.iter().find(|(b, _)| b.code == s.code);
                 let motion = before.map_or([0.0; 2], |(b, _)| {
-                    let (now, then) = (centre_of(s), centre_of(b));
+                    let (now, then) =
+                        (centre_of_corners(&s.corners_px), centre_of_corners(&b.corners_px));
                     [now[0] - then[0], now[1] - then[1]]
                 });
                 (s.clone(), motion)
@@ -603,13 +607,15 @@ impl TagScanner {
             let grow = hint.corners_px.map_or(0.0, |c| edge_of(&c));
             let [x0, y0, x1, y1] = hint.window_px;
             let [dx, dy] = hint.motion_px.map(|m| m * lead);
-            let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
-            let window = Window {
-                x0: clamp((x0 + dx.min(0.0) - grow).floor(), width),
-                y0: clamp((y0 + dy.min(0.0) - grow).floor(), height),
-                x1: clamp((x1 + dx.max(0.0) + grow).ceil(), width),
-                y1: clamp((y1 + dy.max(0.0) + grow).ceil(), height),
-            };
+            let window = Window::within(
+                [
+                    x0 + dx.min(0.0) - grow,
+                    y0 + dy.min(0.0) - grow,
+                    x1 + dx.max(0.0) + grow,
+                    y1 + dy.max(0.0) + grow,
+                ],
+                (width, height),
+            );
             let (w, h) = (window.x1 - window.x0, window.y1 - window.y0);
             if w < 16 || h < 16 || w > QR_MAGNIFIED_MAX_PX || h > QR_MAGNIFIED_MAX_PX {
                 continue;
@@ -688,19 +694,10 @@ fn magnify(grey: Luma<'_>, window: Window, out: &mut Vec<u8>) {
     out.reserve(4 * w * h);
     for row in 0..2 * h {
         // Source position of the magnified pixel's centre.
-        let y = (window.y0 as f64 + (row as f64 + 0.5) / 2.0 - 0.5)
-            .clamp(0.0, (grey.height - 1) as f64);
-        let (j, fy) = (y.floor() as usize, y - y.floor());
-        let j1 = (j + 1).min(grey.height - 1);
+        let y = window.y0 as f64 + (row as f64 + 0.5) / 2.0 - 0.5;
         for column in 0..2 * w {
-            let x = (window.x0 as f64 + (column as f64 + 0.5) / 2.0 - 0.5)
-                .clamp(0.0, (grey.width - 1) as f64);
-            let (i, fx) = (x.floor() as usize, x - x.floor());
-            let i1 = (i + 1).min(grey.width - 1);
-            let v = |i: usize, j: usize| f64::from(grey.at(i, j));
-            let top = v(i, j) * (1.0 - fx) + v(i1, j) * fx;
-            let bottom = v(i, j1) * (1.0 - fx) + v(i1, j1) * fx;
-            out.push((top * (1.0 - fy) + bottom * fy).round() as u8);
+            let x = window.x0 as f64 + (column as f64 + 0.5) / 2.0 - 0.5;
+            out.push(grey.clamped_bilinear(x, y).round() as u8);
         }
     }
 }
@@ -784,6 +781,14 @@ struct Luma<'a> {
 impl Luma<'_> {
     fn at(&self, x: usize, y: usize) -> u8 {
         self.data[y * self.stride + x]
+    }
+
+    /// The bilinear value at (x, y) moved onto the plane (its border
+    /// pixels continue outwards).
+    fn clamped_bilinear(&self, x: f64, y: f64) -> f64 {
+        let x = x.clamp(0.0, (self.width.max(1) - 1) as f64);
+        let y = y.clamp(0.0, (self.height.max(1) - 1) as f64);
+        self.bilinear(x, y).unwrap_or(0.0)
     }
 
     /// The bilinear value at pixel centre coordinates (x, y); `None`
@@ -1007,20 +1012,12 @@ impl QrGeometry {
     /// Reads every module at its centre (bilinear), dark below the middle
     /// of the 5th and 95th percentiles, into quirc's cell bitmap.
     fn sample(&self, grey: Luma<'_>, modules: i32, bitmap: &mut [u8]) {
-        let (w, h) = (grey.width, grey.height);
         let n = modules as usize;
         let mut values = Vec::with_capacity(n * n);
         for row in 0..n {
             for column in 0..n {
                 let [x, y] = self.pixel(column as f64 + 0.5, row as f64 + 0.5);
-                let x0 = x.floor().clamp(0.0, (w - 2) as f64);
-                let y0 = y.floor().clamp(0.0, (h - 2) as f64);
-                let (fx, fy) = ((x - x0).clamp(0.0, 1.0), (y - y0).clamp(0.0, 1.0));
-                let (i, j) = (x0 as usize, y0 as usize);
-                let v = |i: usize, j: usize| f64::from(grey.at(i, j));
-                let top = v(i, j) * (1.0 - fx) + v(i + 1, j) * fx;
-                let bottom = v(i, j + 1) * (1.0 - fx) + v(i + 1, j + 1) * fx;
-                values.push(top * (1.0 - fy) + bottom * fy);
+                values.push(grey.clamped_bilinear(x, y));
             }
         }
         let mut sorted = values.clone();
@@ -1117,12 +1114,6 @@ fn edge_of(corners: &[[f64; 2]; 4]) -> f64 {
         / 4.0
 }
 
-/// The mean of a sighting's corners, pixels.
-fn centre_of(sighting: &TagSighting) -> [f64; 2] {
-    let sum = sighting.corners_px.iter().fold([0.0; 2], |s, c| [s[0] + c[0], s[1] + c[1]]);
-    [sum[0] / 4.0, sum[1] / 4.0]
-}
-
 /// The window in which a tag seen in one frame is looked for in the next:
 /// its box moved on by its last motion, grown by its own size and by that
 /// motion again (it may speed up, stop or turn).
@@ -1142,13 +1133,8 @@ fn window_ahead(
     }
     let size = (x1 - x0).max(y1 - y0).max(MIN_WINDOW_MARGIN_PX);
     let margin = size + f64::hypot(motion[0], motion[1]);
-    let clamp = |v: f64, limit: usize| v.clamp(0.0, limit as f64) as usize;
-    let window = Window {
-        x0: clamp((x0 - margin).floor(), width),
-        y0: clamp((y0 - margin).floor(), height),
-        x1: clamp((x1 + margin).ceil(), width),
-        y1: clamp((y1 + margin).ceil(), height),
-    };
+    let window =
+        Window::within([x0 - margin, y0 - margin, x1 + margin, y1 + margin], (width, height));
     (window.x1 > window.x0 && window.y1 > window.y0).then_some(window)
 }
 
