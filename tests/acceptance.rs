@@ -8,12 +8,12 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use nadir::score::{read_poses, read_truth, score, Score, TruthRow};
+use nadir::score::{Score, TruthRow};
 use nadir::sim::scene::Scene;
 use nadir::sim::SimModel;
 use nadir::tracking::{wrap_angle, PoseLine};
 
-use crate::util::{nadir, temp_dir};
+use crate::util::{render_and_score, temp_dir};
 
 fn scene_file(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes").join(name)
@@ -36,20 +36,7 @@ fn scene_variant(name: &str, from: &str, to: &str) -> PathBuf {
 
 /// As [`render_run_score`], also returning the pose lines.
 fn render_run(name: &str, sim_args: &[&str]) -> (Score, Vec<PoseLine>, Vec<TruthRow>) {
-    let dir = temp_dir(name);
-    let dir_arg = dir.to_str().unwrap();
-    let mut args = vec!["sim"];
-    args.extend_from_slice(sim_args);
-    args.extend_from_slice(&[dir_arg, "--calib-noise", "--seed", "7"]);
-    nadir(&args);
-    let rig = dir.join("rig.json");
-    let poses = dir.join("poses.jsonl");
-    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
-    let (truth, lines) = (read_truth(&dir.join("truth.csv")).unwrap(), read_poses(&poses).unwrap());
-    let result = score(&truth, &lines);
-    eprintln!("{name}: {result}");
-    std::fs::remove_dir_all(&dir).ok();
-    (result, lines, truth)
+    render_and_score(name, sim_args, |_| ())
 }
 
 fn assert_accepted(name: &str, result: &Score, expect_gap: bool) {

@@ -4,10 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use nadir::score::{read_poses, read_truth, score, Score};
+use nadir::score::Score;
 use nadir::tracking::PoseLine;
 
-use crate::util::{nadir, temp_dir};
+use crate::util::{render_and_score, temp_dir};
 
 fn scene_file(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/scenes").join(name)
@@ -27,17 +27,7 @@ fn variant(scene: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
 
 /// Renders `scene`, lets `edit` change the rig, runs and scores it.
 fn render_run(name: &str, scene: &Path, edit: impl FnOnce(&Path)) -> (Score, Vec<PoseLine>) {
-    let dir = temp_dir(name);
-    let dir_arg = dir.to_str().unwrap();
-    nadir(&["sim", scene.to_str().unwrap(), dir_arg, "--calib-noise", "--seed", "7"]);
-    let rig = dir.join("rig.json");
-    edit(&rig);
-    let poses = dir.join("poses.jsonl");
-    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
-    let (truth, lines) = (read_truth(&dir.join("truth.csv")).unwrap(), read_poses(&poses).unwrap());
-    let result = score(&truth, &lines);
-    eprintln!("{name}: {result}");
-    std::fs::remove_dir_all(&dir).ok();
+    let (result, lines, _) = render_and_score(name, &[scene.to_str().unwrap()], edit);
     (result, lines)
 }
 

@@ -63,3 +63,29 @@ pub fn nadir_command(args: &[&str]) -> Command {
     }
     command
 }
+
+/// Renders a scene with `nadir sim SIM_ARGS DIR --calib-noise --seed 7`,
+/// lets `edit` change its rig, runs it with `nadir run` and scores the
+/// poses against its truth (printed with `name`).
+pub fn render_and_score(
+    name: &str,
+    sim_args: &[&str],
+    edit: impl FnOnce(&Path),
+) -> (nadir::score::Score, Vec<nadir::tracking::PoseLine>, Vec<nadir::score::TruthRow>) {
+    use nadir::score::{read_poses, read_truth, score};
+    let dir = temp_dir(name);
+    let dir_arg = dir.to_str().unwrap();
+    let mut args = vec!["sim"];
+    args.extend_from_slice(sim_args);
+    args.extend_from_slice(&[dir_arg, "--calib-noise", "--seed", "7"]);
+    nadir(&args);
+    let rig = dir.join("rig.json");
+    edit(&rig);
+    let poses = dir.join("poses.jsonl");
+    nadir(&["run", rig.to_str().unwrap(), "--out", poses.to_str().unwrap(), "--quiet"]);
+    let (truth, lines) = (read_truth(&dir.join("truth.csv")).unwrap(), read_poses(&poses).unwrap());
+    let result = score(&truth, &lines);
+    eprintln!("{name}: {result}");
+    std::fs::remove_dir_all(&dir).ok();
+    (result, lines, truth)
+}
