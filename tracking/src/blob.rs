@@ -238,10 +238,17 @@ impl Blob {
     /// Whether the blob reaches the first or last row or column of the grid
     /// (it may continue outside the image).
     pub fn touches_border(&self, width_cells: u32, height_cells: u32) -> bool {
-        self.bbox.min_i == 0
-            || self.bbox.min_j == 0
-            || self.bbox.max_i + 1 >= width_cells
-            || self.bbox.max_j + 1 >= height_cells
+        let (sides, ends) = self.borders_touched(width_cells, height_cells);
+        sides || ends
+    }
+
+    /// Which borders of the grid the blob reaches: (the first or last
+    /// column, the first or last row).
+    pub fn borders_touched(&self, width_cells: u32, height_cells: u32) -> (bool, bool) {
+        (
+            self.bbox.min_i == 0 || self.bbox.max_i + 1 >= width_cells,
+            self.bbox.min_j == 0 || self.bbox.max_j + 1 >= height_cells,
+        )
     }
 
     /// Checks that the moments can come from a set of cells inside the box.

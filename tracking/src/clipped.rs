@@ -42,8 +42,9 @@ pub(crate) struct Part<'a> {
     pub height_m: f64,
     /// Where its blob's centroid was seen, raw pixels.
     pub centroid_px: PixelPoint,
-    /// Expected error of that centroid, pixels.
-    pub sigma_px: f64,
+    /// Expected error of that centroid along the image's u and v axes,
+    /// pixels (a cut part's is larger along the border that cuts it).
+    pub sigma_px: Vector2<f64>,
     /// How far the marker moved from this camera's capture to the time
     /// the pose is fitted for, metres (cameras not in sync): it was seen
     /// this much behind the pose.
@@ -104,7 +105,7 @@ pub(crate) fn fit(parts: &[Part], start: MarkerPose, fit_heading: bool) -> Optio
         let mut r = DVector::zeros(2 * parts.len());
         for (k, part) in parts.iter().enumerate() {
             let seen = visible_centroid(part, pose)?;
-            let off = (seen - part.centroid_px.0.coords) / part.sigma_px;
+            let off = (seen - part.centroid_px.0.coords).component_div(&part.sigma_px);
             r[2 * k] = off.x;
             r[2 * k + 1] = off.y;
         }
@@ -172,7 +173,7 @@ fn numeric_jacobian(
 /// The centroid, raw pixels, of the part of `part`'s outline (posed at
 /// `pose`) that lies inside its image; `None` if none of it does or the
 /// camera cannot see it.
-fn visible_centroid(part: &Part, pose: MarkerPose) -> Option<Vector2<f64>> {
+pub(crate) fn visible_centroid(part: &Part, pose: MarkerPose) -> Option<Vector2<f64>> {
     visible_part(part, pose).map(|(centroid, _)| centroid)
 }
 
@@ -182,8 +183,24 @@ pub(crate) fn visible_area_px2(part: &Part, pose: MarkerPose) -> f64 {
     visible_part(part, pose).map_or(0.0, |(_, area)| area)
 }
 
+/// The area, pixels, of `part`'s whole outline (posed at `pose`) in its
+/// image's plane, clipped or not (0 where the camera cannot see it).
+pub(crate) fn outline_area_px2(part: &Part, pose: MarkerPose) -> f64 {
+    visible_part_clipped(part, pose, false).map_or(0.0, |(_, area)| area)
+}
+
 /// Centroid and area of what of `part` lies inside its image.
 fn visible_part(part: &Part, pose: MarkerPose) -> Option<(Vector2<f64>, f64)> {
+    visible_part_clipped(part, pose, true)
+}
+
+/// Centroid and area of `part`'s outline in its image, clipped to the
+/// image rectangle when `clipped`.
+fn visible_part_clipped(
+    part: &Part,
+    pose: MarkerPose,
+    clipped: bool,
+) -> Option<(Vector2<f64>, f64)> {
     let (width, height) = part.camera.image_size()?;
     let (sin, cos) = pose.heading_rad.sin_cos();
     let n = part.outline.len();
@@ -202,7 +219,7 @@ fn visible_part(part: &Part, pose: MarkerPose) -> Option<(Vector2<f64>, f64)> {
     // Pixel centres are at integers: the image spans -0.5 to size - 0.5.
     let (low, high) =
         (Vector2::new(-0.5, -0.5), Vector2::new(f64::from(width) - 0.5, f64::from(height) - 0.5));
-    for axis in 0..2 {
+    for axis in (0..2).filter(|_| clipped) {
         polygon = clip(&polygon, axis, low[axis], 1.0);
         polygon = clip(&polygon, axis, high[axis], -1.0);
     }
@@ -280,7 +297,7 @@ mod tests {
                     outline,
                     height_m: 0.2,
                     centroid_px: PixelPoint::new(0.0, 0.0),
-                    sigma_px: 0.3,
+                    sigma_px: Vector2::repeat(0.3),
                     behind_m: Vector2::zeros(),
                 };
                 let seen = visible_centroid(&probe, truth)?;

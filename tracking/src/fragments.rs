@@ -26,6 +26,12 @@ use crate::CeilingCamera;
 /// share of the cut heading's.
 const WEAK_HEADING_GATE: f64 = 0.5;
 
+/// A cut tag that shows less than this share of its area (by its blob's
+/// area against the tag's in its image) is left out of a border fit: a
+/// sliver of a cell or two, or a speck of its colour, says little and
+/// may be wrong.
+const MIN_CUT_SHARE: f64 = 0.05;
+
 /// Cost standing for "not allowed" in the assignment.
 const FORBIDDEN: f64 = 1e9;
 
@@ -42,10 +48,14 @@ pub(crate) struct LooseBlob {
     pub whole: bool,
     /// Reaches the image border: what of a tag lies inside the image.
     pub at_border: bool,
+    /// Which borders it reaches: (left or right, top or bottom).
+    pub borders: (bool, bool),
     /// Centroid in its image, raw pixels (at its camera's capture time).
     pub centroid_px: PixelPoint,
     /// Expected error of that centroid, pixels.
     pub sigma_px: f64,
+    /// Its area in its image, pixels.
+    pub area_px2: f64,
 }
 
 /// A track's tag layout.
@@ -176,26 +186,39 @@ fn border_fix(
     if !matches.iter().any(|&(b, _)| loose[b].at_border) {
         return None;
     }
-    let parts: Vec<Part> = matches
-        .iter()
-        .filter(|&&(b, _)| loose[b].whole || loose[b].at_border)
-        .map(|&(b, tag)| {
-            let blob = &loose[b];
-            let camera = (*cameras.models.get(blob.camera)?)?;
-            Some(Part {
-                camera,
-                outline: clipped::square(layout.offset_m(tag), layout.side_m),
-                height_m: layout.height_m,
-                centroid_px: blob.centroid_px,
-                sigma_px: blob.sigma_px,
-                behind_m: cameras.moved_m.get(blob.camera).copied().unwrap_or_default(),
-            })
-        })
-        .collect::<Option<_>>()?;
-    let mut tags: Vec<usize> = matches.iter().map(|m| m.1).collect();
+    let start = MarkerPose { centre: layout.centre, heading_rad: layout.heading_rad };
+    let mut parts = Vec::with_capacity(matches.len());
+    let mut tags = Vec::with_capacity(matches.len());
+    for &(b, tag) in matches.iter().filter(|&&(b, _)| loose[b].whole || loose[b].at_border) {
+        let blob = &loose[b];
+        let camera = (*cameras.models.get(blob.camera)?)?;
+        let mut part = Part {
+            camera,
+            outline: clipped::square(layout.offset_m(tag), layout.side_m),
+            height_m: layout.height_m,
+            centroid_px: blob.centroid_px,
+            sigma_px: Vector2::repeat(blob.sigma_px),
+            behind_m: cameras.moved_m.get(blob.camera).copied().unwrap_or_default(),
+        };
+        if !blob.whole {
+            // A thin cut part is often seen only in part along the border
+            // that cuts it (its cells mix with the margin's, and the codec
+            // blurs colour at the image's edge): along that border its
+            // centroid is trusted the less, the less of the tag it shows.
+            let share = blob.area_px2 / clipped::outline_area_px2(&part, start);
+            if !(share >= MIN_CUT_SHARE) {
+                continue;
+            }
+            let (sides, ends) = blob.borders;
+            let scale = 1.0 / share.min(1.0);
+            part.sigma_px.x *= if ends { scale } else { 1.0 };
+            part.sigma_px.y *= if sides { scale } else { 1.0 };
+        }
+        parts.push(part);
+        tags.push(tag);
+    }
     tags.sort_unstable();
     tags.dedup();
-    let start = MarkerPose { centre: layout.centre, heading_rad: layout.heading_rad };
     let fix = clipped::fit(&parts, start, tags.len() >= 2)?;
     Some(FragmentFix { centre: fix.centre, sigma_m: fix.sigma_m, heading: fix.heading })
 }
@@ -307,8 +330,10 @@ mod tests {
             sigma_m: 0.002,
             whole,
             at_border: false,
+            borders: (false, false),
             centroid_px: PixelPoint::new(0.0, 0.0),
             sigma_px: 0.5,
+            area_px2: 144.0,
         }
     }
 
@@ -345,5 +370,101 @@ mod tests {
         assert!((heading - 0.5).abs() < 1e-9);
         // The cut tag is left out: whole ones were matched.
         assert!(fix.centre.distance_m(truth.centre) < 0.002, "{:?}", fix.centre);
+    }
+
+    /// A strip's end cut by the image's top border to a sliver that the
+    /// detection saw short (its blob 2 px off along the border, with 60 %
+    /// of the visible area), beside two whole tags.
+    #[test]
+    fn a_sliver_seen_short_along_the_border_does_not_turn_the_heading() {
+        use nadir_stitching::{Camera, CameraPose, PlumbBob, WorldPoint};
+        let camera: CeilingCamera = Camera {
+            intrinsics: crate::synth::test_intrinsics(PlumbBob {
+                k1: -0.05,
+                k2: 0.0,
+                p1: 0.0,
+                p2: 0.0,
+                k3: 0.0,
+            }),
+            pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.8), 0.1),
+        }
+        .into();
+        let strip = layout(0.0, 0.0);
+        let part = |tag: usize| Part {
+            camera: &camera,
+            outline: clipped::square(strip.offset_m(tag), strip.side_m),
+            height_m: strip.height_m,
+            centroid_px: PixelPoint::new(0.0, 0.0),
+            sigma_px: Vector2::repeat(0.7),
+            behind_m: Vector2::zeros(),
+        };
+        let share = |pose: MarkerPose, tag: usize| {
+            let p = part(tag);
+            clipped::visible_area_px2(&p, pose) / clipped::outline_area_px2(&p, pose)
+        };
+        // The heading that points the front tag (0) up the image (turned
+        // a little off it), then the centre row at which that tag shows
+        // about a fifth of itself.
+        let (low, high) = (
+            camera.pixel_to_plane(PixelPoint::new(320.0, 40.0), 0.2).unwrap(),
+            camera.pixel_to_plane(PixelPoint::new(320.0, 30.0), 0.2).unwrap(),
+        );
+        let up = high.0 - low.0;
+        let heading_rad = up.y.atan2(up.x) + 0.12;
+        let truth = (0..200)
+            .map(|k| {
+                let centre = camera
+                    .pixel_to_plane(PixelPoint::new(320.0, f64::from(k) * 0.25), 0.2)
+                    .unwrap();
+                MarkerPose { centre, heading_rad }
+            })
+            .find(|&pose| {
+                (0.15..0.3).contains(&share(pose, 0))
+                    && share(pose, 1) > 0.999
+                    && share(pose, 2) > 0.999
+            })
+            .expect("a pose with the front tag cut to a sliver");
+        let mut loose = Vec::new();
+        for tag in 0..3 {
+            let p = part(tag);
+            let visible = clipped::visible_area_px2(&p, truth);
+            let mut centroid = clipped::visible_centroid(&p, truth).unwrap();
+            let cut = tag == 0;
+            if cut {
+                centroid.x += 2.0;
+            }
+            loose.push(LooseBlob {
+                at_border: cut,
+                borders: (false, cut),
+                centroid_px: PixelPoint(centroid.into()),
+                sigma_px: if cut { 1.05 } else { 0.7 },
+                area_px2: if cut { 0.6 * visible } else { visible },
+                ..blob(0, strip.code[tag], 0.0, 0.0, !cut)
+            });
+        }
+        let predicted = Layout {
+            centre: FloorPoint::new(truth.centre.0.x + 0.01, truth.centre.0.y - 0.005),
+            heading_rad: truth.heading_rad + 0.05,
+            ..strip.clone()
+        };
+        let matches = [(0, 0), (1, 1), (2, 2)];
+        let cameras = FixCameras { models: &[Some(&camera)], moved_m: vec![Vector2::zeros()] };
+        let fix = fragment_fix(&predicted, &loose, &matches, &cameras).unwrap();
+        let error_deg = |h: f64| wrap_angle(h - truth.heading_rad).abs().to_degrees();
+        let (heading, _) = fix.heading.unwrap();
+        assert!(error_deg(heading) < 0.5, "{} deg", error_deg(heading));
+        assert!(fix.centre.distance_m(truth.centre) < 0.002, "{fix:?}");
+        // Trusted as much along the border as across it, the sliver turns
+        // the heading by degrees.
+        let even: Vec<Part> = (0..3)
+            .map(|tag| Part {
+                centroid_px: loose[tag].centroid_px,
+                sigma_px: Vector2::repeat(loose[tag].sigma_px),
+                ..part(tag)
+            })
+            .collect();
+        let start = MarkerPose { centre: predicted.centre, heading_rad: predicted.heading_rad };
+        let (even_heading, _) = clipped::fit(&even, start, true).unwrap().heading.unwrap();
+        assert!(error_deg(even_heading) > 1.5, "{} deg", error_deg(even_heading));
     }
 }

@@ -821,7 +821,8 @@ impl Tracker {
                     && extent <= LOOSE_MAX_EXTENT
                 {
                     let centroid_px = blob.centroid_px(table.cell_size_px);
-                    let at_border = blob.touches_border(table.width_cells, table.height_cells);
+                    let borders = blob.borders_touched(table.width_cells, table.height_cells);
+                    let at_border = borders.0 || borders.1;
                     // A cut part's centroid also carries the model's
                     // error (the lens bends its edges, colour bleeds).
                     let model_factor = if at_border { CUT_PART_SIGMA_FACTOR } else { 1.0 };
@@ -833,8 +834,10 @@ impl Tracker {
                         sigma_m: seen.sigma_m,
                         whole: is_tag(table, index, seen, group, &self.config.decoder),
                         at_border,
+                        borders,
                         centroid_px,
                         sigma_px: self.precision.sigma_m(camera, centroid_px, 1.0) * model_factor,
+                        area_px2: blob.area_px2(table.cell_size_px),
                     });
                 }
             }
@@ -911,7 +914,9 @@ impl Tracker {
                 outline: clipped::disc(*radius_m),
                 height_m: *height_m,
                 centroid_px,
-                sigma_px: self.precision.sigma_m(camera, centroid_px, 1.0) * CUT_PART_SIGMA_FACTOR,
+                sigma_px: nalgebra::Vector2::repeat(
+                    self.precision.sigma_m(camera, centroid_px, 1.0) * CUT_PART_SIGMA_FACTOR,
+                ),
                 behind_m: nalgebra::Vector2::zeros(),
             };
             let start = MarkerPose { centre: predicted, heading_rad: 0.0 };
