@@ -80,7 +80,9 @@ fn tags(c: &mut Criterion) {
 
     let mut colour = CpuBackend::new(ColourTable::default(), 1);
     group.bench_function("colour_cpu", |b| {
-        b.iter(|| colour.detect_frame(0, &frame, ColourTable::default().standard()).blobs.len())
+        b.iter(|| {
+            colour.detect_frame(0, &frame, ColourTable::default().standard(), 0.0).blobs.len()
+        })
     });
     group.finish();
 }

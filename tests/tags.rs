@@ -151,22 +151,23 @@ fn d_a_minute_of_floor_clutter_gives_no_printed_tag_track() {
 
 #[test]
 fn e_qr_codes_across_an_uncovered_gap() {
-    // Measured (seed 7, 10 runs): recall 98.45 % of 323 in each (96.59 %
-    // in one of 6 runs of an earlier build), mean 0.35 cm, heading p95 0.74 to 0.84 degrees, 2 lines more
-    // than 10 cm off (a robot driving off the moment it ends a turn in
-    // place), no switch; 32 of 37 gap frames have a line. Before QR codes
+    // Measured (seed 7, 7 runs): recall 99.69 % of 323 in each (the one
+    // miss: a code quirc cannot read in its camera's first frame, even
+    // magnified), mean 0.28 cm, heading p95 0.70 to 0.73 degrees, no wrong
+    // id or switch; 32 of 37 gap frames have a line. Before the hints
+    // were moved to each frame's time, still codes were looked for along
+    // their heading and first frames read magnified: 98.45 %, 0.35 cm,
+    // 0.74 to 0.84 degrees, 2 lines more than 10 cm off; before QR codes
     // were followed where quirc misses them and cornered from their
-    // edges: 95.98 %, 0.41 cm, 2.58 degrees. Short of the AprilTag bounds
-    // (issue 16 stays open on it): modules are 2 px here, the most a
-    // calibratable 720p camera gives a 0.12 m code (floor points at 3 mm
-    // are 2 px RMS at this scale). The runs differ: the tracker's hints
-    // reach the cameras' threads a varying number of sets late.
+    // edges: 95.98 %, 0.41 cm, 2.58 degrees. Modules are 2 px here, the
+    // most a calibratable 720p camera gives a 0.12 m code.
     let (result, lines) = render_run("tags-qr", &scene_file("tags_gap.toml"), |_| ());
     assert!(result.gap_robot_frames > 0, "{result}");
-    assert!(result.recall() >= 0.96, "{result}");
-    assert!(result.mean_error_m <= 0.005, "{result}");
-    assert!(result.p95_heading_error_rad.to_degrees() <= 1.0, "{result}");
-    assert!(result.wrong_ids <= 4, "{result}");
+    // Issue 16's bounds, as for AprilTags.
+    assert!(result.recall() >= 0.99, "{result}");
+    assert!(result.mean_error_m <= 0.006, "{result}");
+    assert!(result.p95_heading_error_rad.to_degrees() <= 0.8, "{result}");
+    assert_eq!(result.wrong_ids, 0, "{result}");
     assert_eq!(result.id_switches, 0, "{result}");
     assert_codes(&lines, &[("amr-01", "amr-01"), ("amr-03", "forklift 3")]);
 }

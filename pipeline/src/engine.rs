@@ -130,9 +130,10 @@ pub struct Pipeline {
     /// Per camera, its model where it is a calibrated ceiling camera.
     #[cfg(feature = "tags")]
     tag_models: Vec<Option<CeilingCamera>>,
-    /// Per tag robot, its last line's frame set and position, for its motion.
+    /// Per tag robot, its last line's frame set, time and position, for its
+    /// motion.
     #[cfg(feature = "tags")]
-    tag_last: std::collections::HashMap<String, (u64, f64, f64)>,
+    tag_last: std::collections::HashMap<String, (u64, f64, f64, f64)>,
 }
 
 /// The detection backend, or its opening still under way.
@@ -717,13 +718,16 @@ impl Pipeline {
             let (size_m, height_m) = (*size_m, *height_m);
             let at = nadir_stitching::FloorPoint::new(line.x_m, line.y_m);
             let id = line.id.clone().unwrap_or_default();
-            let velocity = match self.tag_last.insert(id, (line.frame, line.x_m, line.y_m)) {
-                Some((frame, x, y)) if frame < line.frame => {
-                    let sets = (line.frame - frame) as f64;
-                    [(line.x_m - x) / sets, (line.y_m - y) / sets]
-                }
-                _ => [0.0; 2],
-            };
+            // Metres per set since the robot's line before, and the sets'
+            // period there.
+            let (velocity, period_s) =
+                match self.tag_last.insert(id, (line.frame, line.t_s, line.x_m, line.y_m)) {
+                    Some((frame, t_s, x, y)) if frame < line.frame && t_s < line.t_s => {
+                        let sets = (line.frame - frame) as f64;
+                        ([(line.x_m - x) / sets, (line.y_m - y) / sets], (line.t_s - t_s) / sets)
+                    }
+                    _ => ([0.0; 2], f64::INFINITY),
+                };
             let next =
                 nadir_stitching::FloorPoint::new(line.x_m + velocity[0], line.y_m + velocity[1]);
             // Twice the sigma, at most 0.15 m: a withheld or long-coasting
@@ -741,6 +745,7 @@ impl Pipeline {
                 let motion_px = model
                     .plane_to_pixel(next, height_m)
                     .map_or([0.0; 2], |p| [p.0.x - u, p.0.y - v]);
+                let velocity_px_per_s = motion_px.map(|m| m / period_s);
                 let corners_px = line.heading_rad.and_then(|heading| {
                     let mut corners = [[0.0; 2]; 4];
                     for (corner, floor) in
@@ -756,6 +761,8 @@ impl Pipeline {
                     window_px: [u - reach, v - reach, u + reach, v + reach],
                     corners_px,
                     motion_px,
+                    velocity_px_per_s,
+                    t_s: Some(line.t_s),
                 });
             }
         }

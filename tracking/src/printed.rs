@@ -56,6 +56,14 @@ const DIAGONAL_RATIO: f64 = 1.3;
 /// are fitted along whole edges and their own noise is small (0.1 px on
 /// rendered tags); what is left is mostly calibration, as for a blob.
 const CENTRE_SIGMA_FACTOR: f64 = 1.0;
+/// The heading's error against what the centre's sigma over the edge
+/// would give, as a factor: the corners' own errors are small, and what
+/// calibration adds moves both edges of the square alike. Measured
+/// (`--calib-noise`, seed 7), heading p95 at 1 / 0.7 / 0.5 / 0.35: QR codes
+/// across a gap 0.84 / 0.72 / 0.70 / 0.73 degrees, AprilTags across a seam
+/// 0.38 / 0.36 / 0.36 degrees; where it is too small the filter follows
+/// each sighting's noise.
+const HEADING_SIGMA_FACTOR: f64 = 0.5;
 
 /// The observation of `robot` from one sighting of its tag of edge
 /// `size_m` printed at `height_m`; `None` when the camera cannot see that
@@ -106,7 +114,7 @@ pub(crate) fn observe(
     let metres_per_px = camera.metres_per_pixel_at(centre_px, height_m)?;
     let sigma_m = CENTRE_SIGMA_FACTOR * precision.sigma_m(camera, centre_px, metres_per_px);
     // The heading's lever is the edge: two edges of two corners each.
-    let heading_sigma_rad = sigma_m / edge_m;
+    let heading_sigma_rad = HEADING_SIGMA_FACTOR * sigma_m / edge_m;
     Some(Observation {
         robot,
         camera: camera_index,

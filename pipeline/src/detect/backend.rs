@@ -114,14 +114,43 @@ pub struct TagHint {
     /// heading: a QR code is read there without finding its symbol again.
     pub corners_px: Option<[[f64; 2]; 4]>,
     /// The track's motion in this camera, pixels per frame set: the tracker
-    /// runs a few sets behind the scanners, so the tag may be up to
-    /// [`TagHint::LEAD_SETS`] of it further on.
+    /// runs a few sets behind the scanners, so where a frame's time is not
+    /// known the tag may be up to [`TagHint::LEAD_SETS`] of it further on.
     pub motion_px: [f64; 2],
+    /// The same per second.
+    pub velocity_px_per_s: [f64; 2],
+    /// The time the box and corners are for (the track's line's), on the
+    /// frame sets' clock; `None` once moved to a frame's own time.
+    pub t_s: Option<f64>,
 }
 
 impl TagHint {
-    /// The most frame sets a hint is taken to lag the frame it is used on.
+    /// The most frame sets a hint is taken to lag the frame it is used on
+    /// where the frame's time is not known.
     pub const LEAD_SETS: usize = 8;
+
+    /// The hint moved on by its velocity to `frame_t_s`, a frame's capture
+    /// time (where the hint has a time, and the frame is not earlier).
+    pub fn at(&self, frame_t_s: Option<f64>) -> TagHint {
+        let (Some(frame_t_s), Some(t_s)) = (frame_t_s, self.t_s) else { return self.clone() };
+        let lead_s = frame_t_s - t_s;
+        if !(lead_s >= 0.0) {
+            return self.clone();
+        }
+        let [dx, dy] = self.velocity_px_per_s.map(|v| v * lead_s);
+        let [x0, y0, x1, y1] = self.window_px;
+        TagHint {
+            window_px: [x0 + dx, y0 + dy, x1 + dx, y1 + dy],
+            corners_px: self.corners_px.map(|c| c.map(|p| [p[0] + dx, p[1] + dy])),
+            t_s: None,
+            ..self.clone()
+        }
+    }
+
+    /// Whether the hint is for the frame it is used on (moved to its time).
+    pub fn is_current(&self) -> bool {
+        self.t_s.is_none()
+    }
 }
 
 impl TagHints {
@@ -148,11 +177,13 @@ impl TagStage {
         Self { config, scanners: Vec::new(), hints }
     }
 
-    /// Camera `camera`'s tags in `frame`.
+    /// Camera `camera`'s tags in `frame`, taken at `t_s` on the frame
+    /// sets' clock where that is known (the hints are then moved to it).
     pub fn scan(
         &mut self,
         camera: usize,
         frame: &YuvFrame<'_>,
+        t_s: Option<f64>,
     ) -> Vec<nadir_tracking::TagSighting> {
         #[cfg(feature = "tags")]
         if let Some(config) = &self.config {
@@ -162,9 +193,10 @@ impl TagStage {
             let scanner = self.scanners[camera]
                 .get_or_insert_with(|| crate::detect::tags::TagScanner::for_camera(config, camera));
             let hints = self.hints.as_ref().map(|h| h.of(camera)).unwrap_or_default();
+            let hints: Vec<_> = hints.iter().map(|hint| hint.at(t_s)).collect();
             return scanner.scan_with_hints(frame, &hints);
         }
-        let _ = (camera, frame);
+        let _ = (camera, frame, t_s);
         Vec::new()
     }
 
@@ -292,7 +324,7 @@ impl DetectionBackend for CpuBackend {
             .zip(&raw)
             .map(|(f, blobs)| BlobTable {
                 capture_t_s: f.capture_t_s,
-                tags: self.tags.scan(f.camera, &f.frame),
+                tags: self.tags.scan(f.camera, &f.frame, f.capture_t_s),
                 ..to_blob_table(f.camera, f.frame.cell_grid(), blobs)
             })
             .collect();
@@ -373,7 +405,7 @@ impl DetectionBackend for GpuBackend {
         let grids = frames
             .iter()
             .map(|f| {
-                let tags = self.tags.scan(f.camera, &f.frame);
+                let tags = self.tags.scan(f.camera, &f.frame, f.capture_t_s);
                 (f.camera, f.frame.cell_grid(), f.capture_t_s, tags)
             })
             .collect();
@@ -516,6 +548,28 @@ impl BackendOpening {
 mod tests {
     use super::*;
     use crate::frame::OwnedYuvFrame;
+
+    #[test]
+    fn a_hint_is_moved_on_to_the_frames_time_by_its_velocity() {
+        let hint = TagHint {
+            code: nadir_stitching::rig::TagCode::Qr { text: "amr-01".into() },
+            window_px: [100.0, 50.0, 140.0, 90.0],
+            corners_px: Some([[110.0, 60.0], [130.0, 60.0], [130.0, 80.0], [110.0, 80.0]]),
+            motion_px: [-1.0, 0.5],
+            velocity_px_per_s: [-15.0, 7.5],
+            t_s: Some(2.0),
+        };
+        // Frames 6 sets (0.4 s) after the hint's line: 6 px left, 3 down.
+        let moved = hint.at(Some(2.4));
+        assert!(moved.is_current() && !hint.is_current());
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+        assert!(moved.window_px.iter().zip([94.0, 53.0, 134.0, 93.0]).all(|(a, b)| close(*a, b)));
+        let corners = moved.corners_px.unwrap();
+        assert!(close(corners[2][0], 124.0) && close(corners[2][1], 83.0), "{corners:?}");
+        // Without the frame's time, or for an earlier frame, it stays.
+        assert_eq!(hint.at(None), hint);
+        assert_eq!(hint.at(Some(1.9)), hint);
+    }
 
     #[test]
     fn the_cpu_backend_hands_back_sets_in_order_with_their_cameras() {

@@ -523,13 +523,15 @@ impl CpuBackend {
         self
     }
 
-    /// Camera `camera`'s blob table of one frame read in `colour`, on the
-    /// caller's thread (the runner's camera threads detect this way).
+    /// Camera `camera`'s blob table of one frame read in `colour`, taken
+    /// at `t_s` on the frame sets' clock, on the caller's thread (the
+    /// runner's camera threads detect this way).
     pub fn detect_frame(
         &mut self,
         camera: usize,
         frame: &YuvFrame<'_>,
         colour: ColourStandard,
+        t_s: f64,
     ) -> nadir_tracking::BlobTable {
         if self.labellers.is_empty() {
             self.labellers.push(CpuLabeller::new());
@@ -543,7 +545,7 @@ impl CpuBackend {
         };
         self.labellers[0].label(table, frame, &mut blobs);
         let mut table = super::backend::to_blob_table(camera, frame.cell_grid(), &blobs);
-        table.tags = self.tags.scan(camera, frame);
+        table.tags = self.tags.scan(camera, frame, Some(t_s));
         self.scratch.push(blobs);
         table
     }

@@ -485,7 +485,8 @@ impl CameraWorker {
         let _span = tracing::info_span!("detect", camera, frame = frame.index).entered();
         Ok(match &mut self.setup.detect {
             Some(detector) => {
-                let mut table = detector.detect_frame(camera, &frame.as_yuv(), frame.colour);
+                let mut table =
+                    detector.detect_frame(camera, &frame.as_yuv(), frame.colour, frame.t_s);
                 table.capture_t_s = Some(frame.t_s);
                 Payload::Table(table, for_view.then_some(frame))
             }

@@ -328,6 +328,12 @@ impl TagScanner {
         if self.config.qr {
             self.follow_qr(frame, hints, &mut found);
             self.magnify_hinted_qr(frame, hints, &mut found);
+            // A camera's first frame has nothing to follow yet: quirc also
+            // reads it magnified, once (it finds a symbol at 2 px a module
+            // in about half the frames, far more often at 4).
+            if self.frames == 1 {
+                self.magnify_qr(frame, whole, &mut found);
+            }
         }
         // One sighting per code: two windows may both hold a tag.
         found.sort_by(|a, b| b.1.total_cmp(&a.1));
@@ -387,6 +393,18 @@ impl TagScanner {
                 [1.0, 0.0].map(|k| (s.code.clone(), moved(s.corners_px, *m, k), None))
             })
             .collect();
+        // A code that stood still (a robot parked, or turning in place)
+        // and is not where it was has driven off along its heading.
+        let driven_off: Vec<QrPrediction> = self
+            .last
+            .iter()
+            .filter(|(s, m)| {
+                matches!(s.code, TagCode::Qr { .. })
+                    && f64::hypot(m[0], m[1]) < 0.25 * module_of(&s.corners_px)
+            })
+            .flat_map(|(s, _)| along_heading(&s.code, s.corners_px))
+            .collect();
+        predictions.extend(driven_off);
         for hint in hints.iter().filter(|h| matches!(h.code, TagCode::Qr { .. })) {
             if let Some(corners) = hint.corners_px {
                 predictions.extend(self.hinted_starts(&hint.code, corners, hint.motion_px));
@@ -594,8 +612,8 @@ impl TagScanner {
         found: &mut Vec<(TagSighting, f32)>,
     ) {
         let (width, height) = (frame.width as usize, frame.height as usize);
-        let lead = TagHint::LEAD_SETS as f64;
         for hint in hints {
+            let lead = if hint.is_current() { 1.0 } else { TagHint::LEAD_SETS as f64 };
             if !matches!(hint.code, TagCode::Qr { .. })
                 || !self.config.codes.contains(&hint.code)
                 || found.iter().any(|(s, _)| s.code == hint.code)
@@ -711,6 +729,11 @@ type QrPrediction = (TagCode, [[f64; 2]; 4], Option<i32>);
 
 /// Most places a hinted QR code is tried at in one frame.
 const QR_HINT_STARTS: usize = 60;
+
+/// How far along its heading a still QR code is looked for, modules: a
+/// robot that drives off at up to 1.5 m/s, seen at 15 frames a second,
+/// moves about 17 modules of a 0.12 m code by the next frame.
+const QR_DRIVE_OFF_MODULES: i32 = 18;
 
 /// Symbol sizes tried for a QR code not yet decoded in this camera:
 /// versions 1 to 4.
@@ -1098,6 +1121,36 @@ fn dark_centroid(
 }
 
 /// The mean of four corners, pixels.
+/// A QR code's module, pixels, from its corners (a version-1 code of 21
+/// modules; larger versions only make it smaller, and the places tried
+/// closer).
+fn module_of(corners: &[[f64; 2]; 4]) -> f64 {
+    (edge_of(corners) / 21.0).max(0.5)
+}
+
+/// Places a still code may have driven to by the next frame: whole
+/// modules forward and back along its heading (its top edge is the
+/// robot's front), nearest first, forward before back, up to
+/// [`QR_DRIVE_OFF_MODULES`].
+fn along_heading(code: &TagCode, corners: [[f64; 2]; 4]) -> Vec<QrPrediction> {
+    let mid = |a: [f64; 2], b: [f64; 2]| [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+    let (top, bottom) = (mid(corners[0], corners[1]), mid(corners[3], corners[2]));
+    let (dx, dy) = (top[0] - bottom[0], top[1] - bottom[1]);
+    let length = f64::hypot(dx, dy);
+    if length <= 0.0 {
+        return Vec::new();
+    }
+    let module = module_of(&corners);
+    let step = [dx / length * module, dy / length * module];
+    (1..=QR_DRIVE_OFF_MODULES)
+        .flat_map(|k| [k, -k])
+        .map(|k| {
+            let k = f64::from(k);
+            (code.clone(), corners.map(|p| [p[0] + k * step[0], p[1] + k * step[1]]), None)
+        })
+        .collect()
+}
+
 fn centre_of_corners(corners: &[[f64; 2]; 4]) -> [f64; 2] {
     let sum = corners.iter().fold([0.0; 2], |s, c| [s[0] + c[0], s[1] + c[1]]);
     [sum[0] / 4.0, sum[1] / 4.0]
@@ -1503,6 +1556,8 @@ mod tests {
             window_px: [150.0, 90.0, 350.0, 290.0],
             corners_px: Some(corners_px),
             motion_px: [0.0; 2],
+            velocity_px_per_s: [0.0; 2],
+            t_s: None,
         };
         let seen = scanner.scan_with_hints(&smudge.as_frame(), &[hint(&ours, off)]);
         assert_eq!(seen.len(), 1, "{seen:?}");
@@ -1528,6 +1583,39 @@ mod tests {
         scanner.scan(&blank.as_frame());
         let seen = scanner.scan_with_hints(&whole.as_frame(), &[hint(&ours, corners)]);
         assert!(seen.iter().all(|s| s.code == other), "{seen:?}");
+    }
+
+    #[test]
+    fn a_still_qr_code_that_drives_off_along_its_heading_is_followed() {
+        let ours = TagCode::Qr { text: "amr-01".into() };
+        let config = TagConfig::for_codes([&ours], TagSettings::default()).unwrap();
+        let pattern = qr_pattern("amr-01");
+        let modules = pattern.black_cells as f64;
+        let (centre, angle, px) = ([200.4, 180.7], 0.4, 3.0);
+        // Read whole twice where it stands (a robot turning in place).
+        let (clear, corners) = render(&pattern, (480, 400), centre, px * modules, angle);
+        let mut scanner = TagScanner::new(&config);
+        for _ in 0..2 {
+            assert_eq!(scanner.scan(&clear.as_frame()).len(), 1);
+        }
+        // Then 8 modules on along its heading (from the bottom edge to the
+        // top), smudged so that quirc cannot read it: followed there.
+        let mid = |a: [f64; 2], b: [f64; 2]| [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+        let (top, bottom) = (mid(corners[0], corners[1]), mid(corners[3], corners[2]));
+        let length = f64::hypot(top[0] - bottom[0], top[1] - bottom[1]);
+        let ahead = 8.0 * px / length;
+        let moved =
+            [centre[0] + ahead * (top[0] - bottom[0]), centre[1] + ahead * (top[1] - bottom[1])];
+        let (smudge, truth) = render(&smudged(pattern), (480, 400), moved, px * modules, angle);
+        assert!(TagScanner::new(&config).scan(&smudge.as_frame()).is_empty());
+        let seen = scanner.scan(&smudge.as_frame());
+        assert_eq!(seen.len(), 1, "{seen:?}");
+        for (corner, truth) in seen[0].corners_px.iter().zip(truth) {
+            assert!(
+                f64::hypot(corner[0] - truth[0], corner[1] - truth[1]) < 0.5,
+                "{seen:?} {truth:?}"
+            );
+        }
     }
 
     #[test]
@@ -1562,6 +1650,8 @@ mod tests {
                 window_px,
                 corners_px: None,
                 motion_px: [0.0; 2],
+                velocity_px_per_s: [0.0; 2],
+                t_s: None,
             })
             .collect()
     }
