@@ -205,8 +205,9 @@ fn border_fix(
             // that cuts it (its cells mix with the margin's, and the codec
             // blurs colour at the image's edge): along that border its
             // centroid is trusted the less, the less of the tag it shows.
-            let share = blob.area_px2 / clipped::outline_area_px2(&part, start);
-            if !(share >= MIN_CUT_SHARE) {
+            let outline_px2 = clipped::outline_area_px2(&part, start);
+            let share = blob.area_px2 / outline_px2;
+            if !(outline_px2 > 0.0 && share >= MIN_CUT_SHARE) {
                 continue;
             }
             let (sides, ends) = blob.borders;
@@ -372,11 +373,16 @@ mod tests {
         assert!(fix.centre.distance_m(truth.centre) < 0.002, "{:?}", fix.centre);
     }
 
-    /// A strip's end cut by the image's top border to a sliver that the
-    /// detection saw short (its blob 2 px off along the border, with 60 %
-    /// of the visible area), beside two whole tags.
+    /// A strip's end cut by the image's top (or left) border to a sliver
+    /// that the detection saw short (its blob 2 px off along the border,
+    /// with 60 % of the visible area), beside two whole tags.
     #[test]
     fn a_sliver_seen_short_along_the_border_does_not_turn_the_heading() {
+        sliver_at_the_border(false);
+        sliver_at_the_border(true);
+    }
+
+    fn sliver_at_the_border(left: bool) {
         use nadir_stitching::{Camera, CameraPose, PlumbBob, WorldPoint};
         let camera: CeilingCamera = Camera {
             intrinsics: crate::synth::test_intrinsics(PlumbBob {
@@ -389,6 +395,14 @@ mod tests {
             pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.8), 0.1),
         }
         .into();
+        // The pixel `k` in from the border, at the middle of it.
+        let inward = |k: f64| {
+            if left {
+                PixelPoint::new(k, 240.0)
+            } else {
+                PixelPoint::new(320.0, k)
+            }
+        };
         let strip = layout(0.0, 0.0);
         let part = |tag: usize| Part {
             camera: &camera,
@@ -406,16 +420,14 @@ mod tests {
         // a little off it), then the centre row at which that tag shows
         // about a fifth of itself.
         let (low, high) = (
-            camera.pixel_to_plane(PixelPoint::new(320.0, 40.0), 0.2).unwrap(),
-            camera.pixel_to_plane(PixelPoint::new(320.0, 30.0), 0.2).unwrap(),
+            camera.pixel_to_plane(inward(40.0), 0.2).unwrap(),
+            camera.pixel_to_plane(inward(30.0), 0.2).unwrap(),
         );
         let up = high.0 - low.0;
         let heading_rad = up.y.atan2(up.x) + 0.12;
         let truth = (0..200)
             .map(|k| {
-                let centre = camera
-                    .pixel_to_plane(PixelPoint::new(320.0, f64::from(k) * 0.25), 0.2)
-                    .unwrap();
+                let centre = camera.pixel_to_plane(inward(f64::from(k) * 0.25), 0.2).unwrap();
                 MarkerPose { centre, heading_rad }
             })
             .find(|&pose| {
@@ -430,12 +442,14 @@ mod tests {
             let visible = clipped::visible_area_px2(&p, truth);
             let mut centroid = clipped::visible_centroid(&p, truth).unwrap();
             let cut = tag == 0;
-            if cut {
+            if cut && left {
+                centroid.y += 2.0;
+            } else if cut {
                 centroid.x += 2.0;
             }
             loose.push(LooseBlob {
                 at_border: cut,
-                borders: (false, cut),
+                borders: (cut && left, cut && !left),
                 centroid_px: PixelPoint(centroid.into()),
                 sigma_px: if cut { 1.05 } else { 0.7 },
                 area_px2: if cut { 0.6 * visible } else { visible },
@@ -452,7 +466,7 @@ mod tests {
         let fix = fragment_fix(&predicted, &loose, &matches, &cameras).unwrap();
         let error_deg = |h: f64| wrap_angle(h - truth.heading_rad).abs().to_degrees();
         let (heading, _) = fix.heading.unwrap();
-        assert!(error_deg(heading) < 0.5, "{} deg", error_deg(heading));
+        assert!(error_deg(heading) < 0.5, "left {left}: {} deg", error_deg(heading));
         assert!(fix.centre.distance_m(truth.centre) < 0.002, "{fix:?}");
         // Trusted as much along the border as across it, the sliver turns
         // the heading by degrees.
@@ -465,6 +479,6 @@ mod tests {
             .collect();
         let start = MarkerPose { centre: predicted.centre, heading_rad: predicted.heading_rad };
         let (even_heading, _) = clipped::fit(&even, start, true).unwrap().heading.unwrap();
-        assert!(error_deg(even_heading) > 1.5, "{} deg", error_deg(even_heading));
+        assert!(error_deg(even_heading) > 1.5, "left {left}: {} deg", error_deg(even_heading));
     }
 }

@@ -59,10 +59,10 @@ const CENTRE_SIGMA_FACTOR: f64 = 1.0;
 /// The heading's error against what the centre's sigma over the edge
 /// would give, as a factor: the corners' own errors are small, and what
 /// calibration adds moves both edges of the square alike. Measured
-/// (`--calib-noise`, seed 7), heading p95 at 1 / 0.7 / 0.5 / 0.35: QR codes
-/// across a gap 0.84 / 0.72 / 0.70 / 0.73 degrees, AprilTags across a seam
-/// 0.38 / 0.36 / 0.36 degrees; where it is too small the filter follows
-/// each sighting's noise.
+/// (`--calib-noise`, seed 7, one build), heading p95 at factors 1 / 0.7 /
+/// 0.5 / 0.35: QR codes across a gap 0.84 / 0.72 / 0.70 / 0.73 degrees;
+/// at 1 / 0.7 / 0.5, AprilTags across a seam 0.38 / 0.36 / 0.36 degrees.
+/// Where it is too small the filter follows each sighting's noise.
 const HEADING_SIGMA_FACTOR: f64 = 0.5;
 
 /// The observation of `robot` from one sighting of its tag of edge

@@ -151,6 +151,17 @@ impl TagHint {
     pub fn is_current(&self) -> bool {
         self.t_s.is_none()
     }
+
+    /// How many sets of its motion the tag may be further on than the
+    /// hint says: one where the hint is current (a coasting track's speed
+    /// decays while the robot's does not), else [`TagHint::LEAD_SETS`].
+    pub fn lead_sets(&self) -> f64 {
+        if self.is_current() {
+            1.0
+        } else {
+            Self::LEAD_SETS as f64
+        }
+    }
 }
 
 impl TagHints {

@@ -331,8 +331,16 @@ impl TagScanner {
             // A camera's first frame has nothing to follow yet: quirc also
             // reads it magnified, once (it finds a symbol at 2 px a module
             // in about half the frames, far more often at 4).
-            if self.frames == 1 {
+            let unread = |found: &[(TagSighting, f32)]| {
+                self.config.codes.iter().any(|code| {
+                    matches!(code, TagCode::Qr { .. })
+                        && !found.iter().any(|(s, _)| s.code == *code)
+                })
+            };
+            if self.frames == 1 && unread(&found) {
                 self.magnify_qr(frame, whole, &mut found);
+                // Four times the frame: not kept for the windows after.
+                self.buffer = Vec::new();
             }
         }
         // One sighting per code: two windows may both hold a tag.
@@ -407,7 +415,7 @@ impl TagScanner {
         predictions.extend(driven_off);
         for hint in hints.iter().filter(|h| matches!(h.code, TagCode::Qr { .. })) {
             if let Some(corners) = hint.corners_px {
-                predictions.extend(self.hinted_starts(&hint.code, corners, hint.motion_px));
+                predictions.extend(self.hinted_starts(hint, corners));
             }
         }
         predictions
@@ -502,14 +510,9 @@ impl TagScanner {
     /// 2 back to as far as [`TagHint::LEAD_SETS`] of it and 3 more) and
     /// one module to either side; around the hint itself where it does
     /// not move. The centroids settle from about a module off.
-    fn hinted_starts(
-        &self,
-        code: &TagCode,
-        corners: [[f64; 2]; 4],
-        motion: [f64; 2],
-    ) -> Vec<QrPrediction> {
-        let edge = f64::hypot(corners[1][0] - corners[0][0], corners[1][1] - corners[0][1]);
-        let module = (edge / 21.0).max(0.5);
+    fn hinted_starts(&self, hint: &TagHint, corners: [[f64; 2]; 4]) -> Vec<QrPrediction> {
+        let (code, motion) = (&hint.code, hint.motion_px);
+        let module = module_of(&corners);
         let speed = f64::hypot(motion[0], motion[1]);
         let moving = speed > 0.25 * module;
         let (along, side) = if moving {
@@ -519,7 +522,7 @@ impl TagScanner {
             ([1.0, 0.0], [0.0, 1.0])
         };
         let (reach, sides) = if moving {
-            ((TagHint::LEAD_SETS as f64 * speed / module).ceil().min(21.0) as i32 + 3, 1)
+            ((hint.lead_sets() * speed / module).ceil().min(21.0) as i32 + 3, 1)
         } else {
             (2, 2)
         };
@@ -613,7 +616,7 @@ impl TagScanner {
     ) {
         let (width, height) = (frame.width as usize, frame.height as usize);
         for hint in hints {
-            let lead = if hint.is_current() { 1.0 } else { TagHint::LEAD_SETS as f64 };
+            let lead = hint.lead_sets();
             if !matches!(hint.code, TagCode::Qr { .. })
                 || !self.config.codes.contains(&hint.code)
                 || found.iter().any(|(s, _)| s.code == hint.code)
@@ -1120,7 +1123,6 @@ fn dark_centroid(
     (sum > 0.0).then(|| [sx / sum, sy / sum])
 }
 
-/// The mean of four corners, pixels.
 /// A QR code's module, pixels, from its corners (a version-1 code of 21
 /// modules; larger versions only make it smaller, and the places tried
 /// closer).
@@ -1151,6 +1153,7 @@ fn along_heading(code: &TagCode, corners: [[f64; 2]; 4]) -> Vec<QrPrediction> {
         .collect()
 }
 
+/// The mean of four corners, pixels.
 fn centre_of_corners(corners: &[[f64; 2]; 4]) -> [f64; 2] {
     let sum = corners.iter().fold([0.0; 2], |s, c| [s[0] + c[0], s[1] + c[1]]);
     [sum[0] / 4.0, sum[1] / 4.0]
