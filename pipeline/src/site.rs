@@ -101,7 +101,7 @@ pub fn colour_name(colour: Colour) -> &'static str {
 /// The tracker's settings by name, with what each means (for the
 /// defaults file) and how to reach it.
 type TrackerField = (&'static str, &'static str, fn(&mut TrackerConfig) -> &mut f64);
-const TRACKER_FIELDS: [TrackerField; 14] = [
+const TRACKER_FIELDS: [TrackerField; 15] = [
     ("coast_s", "seconds a track is kept unseen", |c| &mut c.coast_s),
     ("centroid_sigma_px", "a tag centroid's error, pixels", |c| &mut c.centroid_sigma_px),
     ("edge_sigma_gain", "growth of that error towards the image corners", |c| {
@@ -123,6 +123,9 @@ const TRACKER_FIELDS: [TrackerField; 14] = [
         &mut c.reacquire_jump_m
     }),
     ("max_sigma_m", "lines less sure than this are not written, m", |c| &mut c.max_sigma_m),
+    ("calibration_sigma_m", "the calibration's error on the floor, added to each sigma, m", |c| {
+        &mut c.calibration_sigma_m
+    }),
     ("coast_speed_hold_s", "a coasting track keeps its speed this long, s", |c| {
         &mut c.coast_speed_hold_s
     }),

@@ -81,6 +81,11 @@ pub struct TrackerConfig {
     /// A line whose `sigma` is above this is not written (its track goes
     /// on), metres: a robot's controller must not act on a guess.
     pub max_sigma_m: f64,
+    /// The calibration's own error on the floor, metres, added (in
+    /// quadrature) to every line's `sigma`: it is the same in every frame,
+    /// so the filter cannot average it away as it does the centroids'
+    /// noise. Floor points measured to a few millimetres leave about that.
+    pub calibration_sigma_m: f64,
     /// A coasting track keeps its speed this long, seconds: long enough
     /// to cross an uncovered strip between cameras at pace (0.4 s for
     /// 0.6 m at 1.5 m/s) or to bridge missed frames.
@@ -115,6 +120,7 @@ impl Default for TrackerConfig {
             association_gate_m: 0.1,
             reacquire_jump_m: 0.5,
             max_sigma_m: 0.25,
+            calibration_sigma_m: 0.003,
             coast_speed_hold_s: 0.5,
             coast_speed_decay_s: 1.0,
             coast_turn_decay_s: 0.5,
@@ -139,6 +145,7 @@ impl TrackerConfig {
             ("association_gate_m", self.association_gate_m, true),
             ("reacquire_jump_m", self.reacquire_jump_m, false),
             ("max_sigma_m", self.max_sigma_m, false),
+            ("calibration_sigma_m", self.calibration_sigma_m, true),
             ("coast_speed_hold_s", self.coast_speed_hold_s, true),
             ("coast_speed_decay_s", self.coast_speed_decay_s, false),
             ("coast_turn_decay_s", self.coast_turn_decay_s, false),
@@ -494,7 +501,7 @@ impl Tracker {
             cameras.dedup();
             let marker = self.fleet.robots.get(track.robot).map(|robot| &robot.marker);
             let position = track.filter.position();
-            let sigma_m = track.filter.position_sigma_m();
+            let sigma_m = track.filter.position_sigma_m().hypot(self.config.calibration_sigma_m);
             let line = PoseLine {
                 t_s,
                 frame: frame_set.frame,

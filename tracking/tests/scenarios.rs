@@ -1154,3 +1154,26 @@ fn a_robot_parked_half_outside_the_image_turning_in_place_is_placed_by_the_tags_
         }
     }
 }
+
+#[test]
+fn every_line_s_sigma_carries_the_calibration_s_error() {
+    // A robot seen for a second: the filter's own sigma falls to about a
+    // millimetre, the calibration's error (the same in every frame) stays.
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "GMC")]);
+    let truth = [Truth { robot: 0, x: 0.3, y: -0.2, heading: 0.7 }];
+    let last_sigma = |calibration_sigma_m: f64| {
+        let config = TrackerConfig { calibration_sigma_m, ..TrackerConfig::default() };
+        let mut tracker = Tracker::new(scene.rig(), config).unwrap();
+        let mut sigma = f64::NAN;
+        for k in 0..FPS as u64 {
+            let lines = tracker.process(&scene.frame_set(k, &truth)).unwrap();
+            sigma = lines[0].sigma_m;
+        }
+        sigma
+    };
+    let (alone, with) = (last_sigma(0.0), last_sigma(0.004));
+    assert!(alone > 0.0 && alone < 0.002, "{alone}");
+    assert!((with - alone.hypot(0.004)).abs() < 1e-9, "{with} against {alone}");
+    let defaults = TrackerConfig::default().calibration_sigma_m;
+    assert!((last_sigma(defaults) - alone.hypot(defaults)).abs() < 1e-9);
+}
