@@ -153,8 +153,8 @@ fn f_a_robot_parked_half_outside_an_image_turning_in_place() {
                     assert!(error <= 0.02, "{tags} tags seen: {error} m off, {line:?}");
                     // Measured (seed 7) 2.25 degrees at worst; seeds 1
                     // to 4 give 2.5 to 4.2, with 0 to 3 of the 115 lines
-                    // above 3 (a robot that turns with one tag whole, its
-                    // heading carried into the next lines).
+                    // above 3 (the robot turning at 120 deg/s after the
+                    // park, where the border fits are 3 to 4 degrees off).
                     assert!(
                         heading_error <= 3.0,
                         "{tags} tags seen: {heading_error} deg, {line:?}"
