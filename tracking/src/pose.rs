@@ -38,7 +38,9 @@ pub struct PoseLine {
     /// empty while the track coasts.
     pub cameras: Vec<String>,
     /// The line's 1-sigma position uncertainty, metres: the track filter's
-    /// along its least certain direction, after this set's measurements.
+    /// along its least certain direction, after this set's measurements,
+    /// with the calibration's error on the floor added in quadrature
+    /// (`TrackerConfig::calibration_sigma_m`).
     #[serde(rename = "sigma", serialize_with = "tenth_mm")]
     pub sigma_m: f64,
     /// True while no camera measures the track (then `cameras` is empty).
