@@ -258,12 +258,13 @@ fn polygon_centroid(polygon: &[Vector2<f64>]) -> Option<(Vector2<f64>, f64)> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::synth::test_intrinsics;
     use nadir_stitching::{Camera, CameraPose, PlumbBob, WorldPoint};
 
-    fn camera() -> CeilingCamera {
+    /// A 640x480 camera 2.8 m up, turned 0.1 rad, with some barrel.
+    pub(crate) fn camera() -> CeilingCamera {
         let distortion = PlumbBob { k1: -0.05, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 };
         Camera {
             intrinsics: test_intrinsics(distortion),

@@ -383,18 +383,7 @@ mod tests {
     }
 
     fn sliver_at_the_border(left: bool) {
-        use nadir_stitching::{Camera, CameraPose, PlumbBob, WorldPoint};
-        let camera: CeilingCamera = Camera {
-            intrinsics: crate::synth::test_intrinsics(PlumbBob {
-                k1: -0.05,
-                k2: 0.0,
-                p1: 0.0,
-                p2: 0.0,
-                k3: 0.0,
-            }),
-            pose: CameraPose::looking_down(WorldPoint::new(0.0, 0.0, 2.8), 0.1),
-        }
-        .into();
+        let camera = crate::clipped::tests::camera();
         // The pixel `k` in from the border, at the middle of it.
         let inward = |k: f64| {
             if left {

@@ -393,10 +393,14 @@ impl TagScanner {
         let inside = |c: &[[f64; 2]; 4]| {
             c.iter().all(|p| (0.0..width).contains(&p[0]) && (0.0..height).contains(&p[1]))
         };
+        // Codes quirc read this frame need no places: none are made for them.
+        let unread = |code: &TagCode| {
+            matches!(code, TagCode::Qr { .. }) && !found.iter().any(|(s, _)| s.code == *code)
+        };
         let mut predictions: Vec<QrPrediction> = self
             .last
             .iter()
-            .filter(|(s, _)| matches!(s.code, TagCode::Qr { .. }))
+            .filter(|(s, _)| unread(&s.code))
             .flat_map(|(s, m)| {
                 [1.0, 0.0].map(|k| (s.code.clone(), moved(s.corners_px, *m, k), None))
             })
@@ -407,13 +411,12 @@ impl TagScanner {
             .last
             .iter()
             .filter(|(s, m)| {
-                matches!(s.code, TagCode::Qr { .. })
-                    && f64::hypot(m[0], m[1]) < 0.25 * module_of(&s.corners_px)
+                unread(&s.code) && f64::hypot(m[0], m[1]) < 0.25 * module_of(&s.corners_px)
             })
             .flat_map(|(s, _)| along_heading(&s.code, s.corners_px))
             .collect();
         predictions.extend(driven_off);
-        for hint in hints.iter().filter(|h| matches!(h.code, TagCode::Qr { .. })) {
+        for hint in hints.iter().filter(|h| unread(&h.code)) {
             if let Some(corners) = hint.corners_px {
                 predictions.extend(self.hinted_starts(hint, corners));
             }
