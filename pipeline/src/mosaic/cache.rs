@@ -164,7 +164,7 @@ fn read_table(path: &Path, key: &str) -> Result<Option<WarpTable>, String> {
     if reader.at != bytes.len() {
         return Err("it has trailing bytes".into());
     }
-    let table = WarpTable { width, height, cameras, luma, chroma };
+    let table = WarpTable::from_taps(width, height, cameras, luma, chroma);
     check_taps(&table)?;
     Ok(Some(table))
 }

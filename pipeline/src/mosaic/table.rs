@@ -151,6 +151,77 @@ pub struct WarpTable {
     /// Chroma: one entry per chroma sample (width / 2 x height / 2), for
     /// both chroma planes.
     pub chroma: Vec<SampleTaps>,
+    /// The CPU warp's reading of `luma` and `chroma`, derived from them.
+    plans: [Plan; 2],
+}
+
+/// The CPU warp's view of one plane's taps, derived once per table: each
+/// row cut into segments of samples alike (same cameras, each tap whole
+/// or not), and the taps' fields apart, so that a segment of one camera
+/// streams only tap A's positions (4 bytes a sample, not 12) and no
+/// sample decides its own path: on the default scene the warp takes
+/// about half the time it took sample by sample over the 12-byte taps.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct Plan {
+    segments: Vec<Segment>,
+    /// `segments[rows[r]..rows[r + 1]]` are row r's.
+    rows: Vec<u32>,
+    /// Tap A's position of every sample.
+    a: Vec<u32>,
+    /// Tap B's position and A's weight, of the samples of two-camera
+    /// segments only (from each such segment's `pair`).
+    b: Vec<u32>,
+    weight_a: Vec<u16>,
+}
+
+/// Samples `start..end` of one row, alike.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Segment {
+    start: u32,
+    end: u32,
+    /// Their cameras, as [`SampleTaps::cameras`].
+    cameras: [u8; 2],
+    /// Whether every tap A, and every tap B, is at a whole sample.
+    whole: [bool; 2],
+    /// Where the segment's B positions and weights start (two cameras).
+    pair: u32,
+}
+
+impl Plan {
+    fn new(taps: &[SampleTaps], width: usize) -> Self {
+        let mut plan = Plan { rows: vec![0], ..Plan::default() };
+        plan.a = taps.iter().map(|t| t.a).collect();
+        for row in taps.chunks_exact(width.max(1)) {
+            let mut col = 0;
+            while col < row.len() {
+                let key =
+                    |t: &SampleTaps| (t.mix & 0xffff, t.a & FRACTIONS == 0, t.b & FRACTIONS == 0);
+                let first = key(&row[col]);
+                let end = col
+                    + row[col..].iter().position(|t| key(t) != first).unwrap_or(row.len() - col);
+                let cameras = row[col].cameras();
+                let pair = plan.b.len() as u32;
+                if cameras[1] != NO_CAMERA {
+                    plan.b.extend(row[col..end].iter().map(|t| t.b));
+                    plan.weight_a.extend(row[col..end].iter().map(|t| t.weight_a() as u16));
+                }
+                plan.segments.push(Segment {
+                    start: col as u32,
+                    end: end as u32,
+                    cameras,
+                    whole: [first.1, first.2],
+                    pair,
+                });
+                col = end;
+            }
+            plan.rows.push(plan.segments.len() as u32);
+        }
+        plan
+    }
+
+    fn row(&self, row: usize) -> &[Segment] {
+        &self.segments[self.rows[row] as usize..self.rows[row + 1] as usize]
+    }
 }
 
 /// A camera of a [`WarpTable`]: its name (for errors) and image size.
@@ -219,46 +290,29 @@ impl<'a> Source<'a> {
 /// A position's fraction bits: zero at a whole sample.
 const FRACTIONS: u32 = 0x000f_000f;
 
-/// The end of the run from `start` on of samples with `taps[start]`'s
-/// cameras, each `alike` (whole positions where the run's fast path
-/// reads them).
-#[inline(always)]
-fn run_end(taps: &[SampleTaps], start: usize, alike: impl Fn(&SampleTaps) -> bool) -> usize {
-    let cameras = taps[start].mix & 0xffff;
-    let rest = &taps[start..];
-    start + rest.iter().position(|t| t.mix & 0xffff != cameras || !alike(t)).unwrap_or(rest.len())
-}
-
-/// How the warp handles a run of samples.
-enum Run<'s, 'a> {
-    /// Tap A's camera alone has a frame, at whole positions.
-    Alone(&'s Source<'a>),
+/// How the warp handles a segment, given which cameras have frames.
+enum Kind<'s, 'a> {
+    /// One camera alone has a frame (tap 0: A, 1: B), at whole positions.
+    Alone(&'s Source<'a>, usize),
     /// Both cameras have frames, at whole positions.
     Both(&'s Source<'a>, &'s Source<'a>),
     /// Neither camera has a frame: the background.
     Background,
-    /// Anything else: one sample through the general path.
+    /// Anything else: sample by sample through the general path.
     General,
 }
 
-/// The run starting at `taps[start]` and where it ends.
-#[inline(always)]
-fn run<'s, 'a>(
-    taps: &[SampleTaps],
-    start: usize,
-    source: impl Fn(u8) -> Option<&'s Source<'a>>,
-) -> (Run<'s, 'a>, usize) {
-    let first = &taps[start];
-    let [ca, cb] = first.cameras();
-    let whole_a = |t: &SampleTaps| t.a & FRACTIONS == 0;
-    let whole_both = |t: &SampleTaps| (t.a | t.b) & FRACTIONS == 0;
-    match (source(ca), source(cb)) {
-        (Some(a), None) if whole_a(first) => (Run::Alone(a), run_end(taps, start, whole_a)),
-        (Some(a), Some(b)) if whole_both(first) => {
-            (Run::Both(a, b), run_end(taps, start, whole_both))
+impl Segment {
+    #[inline(always)]
+    fn kind<'s, 'a>(&self, source: impl Fn(u8) -> Option<&'s Source<'a>>) -> Kind<'s, 'a> {
+        let [ca, cb] = self.cameras;
+        match (source(ca), source(cb)) {
+            (Some(a), None) if self.whole[0] => Kind::Alone(a, 0),
+            (None, Some(b)) if self.whole[1] => Kind::Alone(b, 1),
+            (Some(a), Some(b)) if self.whole[0] && self.whole[1] => Kind::Both(a, b),
+            (None, None) => Kind::Background,
+            _ => Kind::General,
         }
-        (None, None) => (Run::Background, run_end(taps, start, |_| true)),
-        _ => (Run::General, start + 1),
     }
 }
 
@@ -313,7 +367,20 @@ impl WarpTable {
                 height: c.height_px(),
             })
             .collect();
-        Ok(Self { width, height, cameras, luma, chroma })
+        Ok(Self::from_taps(width, height, cameras, luma, chroma))
+    }
+
+    /// A table from its parts (`luma` of `width x height` samples, `chroma`
+    /// of a quarter of that).
+    pub(crate) fn from_taps(
+        width: u32,
+        height: u32,
+        cameras: Vec<TableCamera>,
+        luma: Vec<SampleTaps>,
+        chroma: Vec<SampleTaps>,
+    ) -> Self {
+        let plans = [Plan::new(&luma, width as usize), Plan::new(&chroma, width as usize / 2)];
+        Self { width, height, cameras, luma, chroma, plans }
     }
 
     /// Warps one frame set (`frames[c]` for the table's camera `c`, `None`
@@ -338,104 +405,113 @@ impl WarpTable {
         out.y.resize(w * h, 0);
         out.u.resize(w * h / 4, 0);
         out.v.resize(w * h / 4, 0);
-        for (row, (taps, out)) in
-            self.luma.chunks_exact(w).zip(out.y.chunks_exact_mut(w)).enumerate()
-        {
-            let mut col = 0;
-            while col < w {
-                let (kind, end) = run(taps, col, source);
-                let (taps, out) = (&taps[col..end], &mut out[col..end]);
-                // Loops the compiler keeps tight, one per kind of run.
-                match kind {
-                    Run::Alone(s) => {
+        let plan = &self.plans[0];
+        for (row, out) in out.y.chunks_exact_mut(w).enumerate() {
+            let base = row * w;
+            for segment in plan.row(row) {
+                let (start, end) = (segment.start as usize, segment.end as usize);
+                let out = &mut out[start..end];
+                let a = &plan.a[base + start..base + end];
+                let pair = segment.pair as usize..segment.pair as usize + (end - start);
+                // Loops the compiler keeps tight, one per kind of segment.
+                match segment.kind(source) {
+                    Kind::Alone(s, tap) => {
                         let (plane, stride, lut) = (s.frame.y, s.frame.y_stride, &s.alone[0]);
-                        for (t, y) in taps.iter().zip(out) {
-                            *y = lut[plane[whole_index(stride, t.a)] as usize];
+                        let at = if tap == 0 { a } else { &plan.b[pair] };
+                        for (&at, y) in at.iter().zip(out) {
+                            *y = lut[plane[whole_index(stride, at)] as usize];
                         }
                     }
-                    Run::Both(a, b) => {
-                        let (pa, sa, la) = (a.frame.y, a.frame.y_stride, &a.gained[0]);
-                        let (pb, sb, lb) = (b.frame.y, b.frame.y_stride, &b.gained[0]);
-                        for (t, y) in taps.iter().zip(out) {
-                            let va = la[pa[whole_index(sa, t.a)] as usize];
-                            let vb = lb[pb[whole_index(sb, t.b)] as usize];
-                            *y = mix_two(va, vb, t.weight_a());
+                    Kind::Both(sa, sb) => {
+                        let (pa, stride_a, la) = (sa.frame.y, sa.frame.y_stride, &sa.gained[0]);
+                        let (pb, stride_b, lb) = (sb.frame.y, sb.frame.y_stride, &sb.gained[0]);
+                        let taps = a.iter().zip(&plan.b[pair.clone()]).zip(&plan.weight_a[pair]);
+                        for (((&at_a, &at_b), &weight_a), y) in taps.zip(out) {
+                            let va = la[pa[whole_index(stride_a, at_a)] as usize];
+                            let vb = lb[pb[whole_index(stride_b, at_b)] as usize];
+                            *y = mix_two(va, vb, u32::from(weight_a));
                         }
                     }
-                    Run::Background => {
-                        for (c, y) in (col..end).zip(out) {
-                            *y = background(c as u32, row as u32);
+                    Kind::Background => {
+                        for (col, y) in (start..end).zip(out) {
+                            *y = background(col as u32, row as u32);
                         }
                     }
-                    Run::General => {
-                        let t = &taps[0];
-                        let [ca, cb] = t.cameras();
-                        let luma = |s: &Source<'_>, at: u32| {
-                            luma_gain(s.gains, sample_q8(s.frame.y, s.frame.y_stride, at))
-                        };
-                        let a = source(ca).map(|s| luma(s, t.a));
-                        let b = source(cb).map(|s| luma(s, t.b));
-                        out[0] = blend(a, b, t.weight_a())
-                            .unwrap_or_else(|| background(col as u32, row as u32));
+                    Kind::General => {
+                        let taps = &self.luma[base + start..base + end];
+                        for ((col, t), y) in (start..end).zip(taps).zip(out) {
+                            let [ca, cb] = t.cameras();
+                            let luma = |s: &Source<'_>, at: u32| {
+                                luma_gain(s.gains, sample_q8(s.frame.y, s.frame.y_stride, at))
+                            };
+                            let a = source(ca).map(|s| luma(s, t.a));
+                            let b = source(cb).map(|s| luma(s, t.b));
+                            *y = blend(a, b, t.weight_a())
+                                .unwrap_or_else(|| background(col as u32, row as u32));
+                        }
                     }
                 }
-                col = end;
             }
         }
-        let cw = w / 2;
-        let rows = self.chroma.chunks_exact(cw).zip(out.u.chunks_exact_mut(cw));
-        for ((taps, out_u), out_v) in rows.zip(out.v.chunks_exact_mut(cw)) {
-            let mut col = 0;
-            while col < cw {
-                let (kind, end) = run(taps, col, source);
-                let taps = &taps[col..end];
-                let outs = out_u[col..end].iter_mut().zip(&mut out_v[col..end]);
-                match kind {
-                    Run::Alone(s) => {
+        let (cw, plan) = (w / 2, &self.plans[1]);
+        let rows = out.u.chunks_exact_mut(cw).zip(out.v.chunks_exact_mut(cw));
+        for (row, (out_u, out_v)) in rows.enumerate() {
+            let base = row * cw;
+            for segment in plan.row(row) {
+                let (start, end) = (segment.start as usize, segment.end as usize);
+                let outs = out_u[start..end].iter_mut().zip(&mut out_v[start..end]);
+                let a = &plan.a[base + start..base + end];
+                let pair = segment.pair as usize..segment.pair as usize + (end - start);
+                match segment.kind(source) {
+                    Kind::Alone(s, tap) => {
                         let (u_plane, v_plane, stride) = (s.frame.u, s.frame.v, s.frame.uv_stride);
                         let (u_lut, v_lut) = (&s.alone[1], &s.alone[2]);
-                        for (t, (u, v)) in taps.iter().zip(outs) {
-                            let i = whole_index(stride, t.a);
+                        let at = if tap == 0 { a } else { &plan.b[pair] };
+                        for (&at, (u, v)) in at.iter().zip(outs) {
+                            let i = whole_index(stride, at);
                             *u = u_lut[u_plane[i] as usize];
                             *v = v_lut[v_plane[i] as usize];
                         }
                     }
-                    Run::Both(a, b) => {
-                        let (sa, sb) = (a.frame.uv_stride, b.frame.uv_stride);
-                        for (t, (u, v)) in taps.iter().zip(outs) {
-                            let (ia, ib, wa) =
-                                (whole_index(sa, t.a), whole_index(sb, t.b), t.weight_a());
-                            let ua = a.gained[1][a.frame.u[ia] as usize];
-                            let ub = b.gained[1][b.frame.u[ib] as usize];
-                            let va = a.gained[2][a.frame.v[ia] as usize];
-                            let vb = b.gained[2][b.frame.v[ib] as usize];
+                    Kind::Both(sa, sb) => {
+                        let (stride_a, stride_b) = (sa.frame.uv_stride, sb.frame.uv_stride);
+                        let taps = a.iter().zip(&plan.b[pair.clone()]).zip(&plan.weight_a[pair]);
+                        for (((&at_a, &at_b), &weight_a), (u, v)) in taps.zip(outs) {
+                            let (ia, ib) =
+                                (whole_index(stride_a, at_a), whole_index(stride_b, at_b));
+                            let wa = u32::from(weight_a);
+                            let ua = sa.gained[1][sa.frame.u[ia] as usize];
+                            let ub = sb.gained[1][sb.frame.u[ib] as usize];
+                            let va = sa.gained[2][sa.frame.v[ia] as usize];
+                            let vb = sb.gained[2][sb.frame.v[ib] as usize];
                             *u = mix_two(ua, ub, wa);
                             *v = mix_two(va, vb, wa);
                         }
                     }
-                    Run::Background => {
+                    Kind::Background => {
                         for (u, v) in outs {
                             (*u, *v) = (128, 128);
                         }
                     }
-                    Run::General => {
-                        let t = &taps[0];
-                        let [ca, cb] = t.cameras();
-                        let chroma = |s: &Source<'_>, at: u32| {
-                            let stride = s.frame.uv_stride;
-                            (
-                                chroma_offset(s.gains.cb, sample_q8(s.frame.u, stride, at)),
-                                chroma_offset(s.gains.cr, sample_q8(s.frame.v, stride, at)),
-                            )
-                        };
-                        let a = source(ca).map(|s| chroma(s, t.a));
-                        let b = source(cb).map(|s| chroma(s, t.b));
-                        let wa = t.weight_a();
-                        out_u[col] = blend(a.map(|a| a.0), b.map(|b| b.0), wa).unwrap_or(128);
-                        out_v[col] = blend(a.map(|a| a.1), b.map(|b| b.1), wa).unwrap_or(128);
+                    Kind::General => {
+                        let taps = &self.chroma[base + start..base + end];
+                        for (t, (u, v)) in taps.iter().zip(outs) {
+                            let [ca, cb] = t.cameras();
+                            let chroma = |s: &Source<'_>, at: u32| {
+                                let stride = s.frame.uv_stride;
+                                (
+                                    chroma_offset(s.gains.cb, sample_q8(s.frame.u, stride, at)),
+                                    chroma_offset(s.gains.cr, sample_q8(s.frame.v, stride, at)),
+                                )
+                            };
+                            let a = source(ca).map(|s| chroma(s, t.a));
+                            let b = source(cb).map(|s| chroma(s, t.b));
+                            let wa = t.weight_a();
+                            *u = blend(a.map(|a| a.0), b.map(|b| b.0), wa).unwrap_or(128);
+                            *v = blend(a.map(|a| a.1), b.map(|b| b.1), wa).unwrap_or(128);
+                        }
                     }
                 }
-                col = end;
             }
         }
         Ok(())
@@ -776,6 +852,115 @@ mod tests {
             camera([1.0, 0.75, 2.0], 0.02, [0.01, 0.0], [640, 360], 420.0, barrel()),
             camera([2.4, 0.75, 2.0], -0.03, [0.0, -0.01], [640, 360], 420.0, PlumbBob::NONE),
         ]
+    }
+
+    /// The warp's plain statement: every sample through the general path
+    /// (bilinear at any position, one camera or two, else the background),
+    /// which the segment loops of [`WarpTable::warp`] are held equal to.
+    fn warp_per_sample(
+        table: &WarpTable,
+        frames: &[Option<YuvFrame<'_>>],
+        gains: &[CameraGains],
+    ) -> OwnedYuvFrame {
+        let gain = |c: u8| gains.get(c as usize).copied().unwrap_or_default();
+        let frame = |c: u8| frames.get(c as usize).and_then(Option::as_ref);
+        let (w, h) = (table.width as usize, table.height as usize);
+        let mut out = OwnedYuvFrame::filled(w as u32, h as u32, [0; 3]);
+        for (index, t) in table.luma.iter().enumerate() {
+            let [ca, cb] = t.cameras();
+            let luma = |c: u8, at: u32| {
+                frame(c).map(|f| luma_gain(gain(c), sample_q8(f.y, f.y_stride, at)))
+            };
+            let (col, row) = ((index % w) as u32, (index / w) as u32);
+            out.y[index] = blend(luma(ca, t.a), luma(cb, t.b), t.weight_a())
+                .unwrap_or_else(|| background(col, row));
+        }
+        for (index, t) in table.chroma.iter().enumerate() {
+            let [ca, cb] = t.cameras();
+            let plane = |c: u8, at: u32, v_plane: bool| {
+                frame(c).map(|f| {
+                    let (plane, offset) =
+                        if v_plane { (f.v, gain(c).cr) } else { (f.u, gain(c).cb) };
+                    chroma_offset(offset, sample_q8(plane, f.uv_stride, at))
+                })
+            };
+            let wa = t.weight_a();
+            out.u[index] = blend(plane(ca, t.a, false), plane(cb, t.b, false), wa).unwrap_or(128);
+            out.v[index] = blend(plane(ca, t.a, true), plane(cb, t.b, true), wa).unwrap_or(128);
+        }
+        out
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+        /// Rigs whose cameras are denser than the mosaic (whole taps: the
+        /// segment loops) or sparser (bilinear), overlapping or not, with
+        /// gains and missing frames.
+        #[test]
+        fn the_segment_warp_equals_the_per_sample_warp(
+            poses in proptest::collection::vec(
+                (0.0f64..2.5, 0.0f64..2.0, 1.5f64..3.0, -3.1f64..3.1), 1..=3,
+            ),
+            sizes in proptest::collection::vec((40u32..200, 30u32..150), 3),
+            focal in proptest::collection::vec(0.6f64..1.4, 3),
+            gains in proptest::collection::vec((128u16..=512, -40i8..=40, -40i8..=40), 3),
+            present in proptest::collection::vec(proptest::bool::weighted(0.75), 3),
+            metres_per_px in 0.004f64..0.03,
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let cameras: Vec<Camera> = poses
+                .iter()
+                .enumerate()
+                .map(|(i, &(x, y, z, yaw))| {
+                    let size = [sizes[i].0 * 2, sizes[i].1 * 2];
+                    let f = focal[i] * size[0] as f64;
+                    camera([x, y, z], yaw, [0.01, -0.01], size, f, barrel())
+                })
+                .collect();
+            let mosaic = mosaic_cameras(&cameras);
+            let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05).unwrap();
+            let table = WarpTable::new(&layout, &mosaic).unwrap();
+            let owned: Vec<OwnedYuvFrame> = cameras
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    let (w, h) = (c.intrinsics.width, c.intrinsics.height);
+                    crate::mosaic::testkit::noise_frame(w, h, seed.wrapping_add(i as u64))
+                })
+                .collect();
+            let frames: Vec<Option<YuvFrame<'_>>> =
+                owned.iter().zip(&present).map(|(f, &p)| p.then(|| f.as_frame())).collect();
+            let gains: Vec<CameraGains> = gains
+                .iter()
+                .map(|&(luma_q8, cb, cr)| CameraGains { luma_q8, cb, cr })
+                .collect();
+            let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
+            table.warp(&frames, &gains, &mut out).unwrap();
+            let expected = warp_per_sample(&table, &frames, &gains);
+            proptest::prop_assert!(out == expected, "the segment warp differs");
+        }
+    }
+
+    #[test]
+    fn the_segment_warp_takes_its_fast_paths_on_a_dense_rig() {
+        // The proptest's cases must reach the segment loops, not only the
+        // general path: at 1 cm a mosaic pixel, two 640 x 360 cameras 2 m
+        // up (about 0.5 cm a camera pixel) give whole taps.
+        let table = WarpTable::new(
+            &MosaicLayout::around_cameras(&mosaic_cameras(&two_cameras()), 0.01, 0.05).unwrap(),
+            &mosaic_cameras(&two_cameras()),
+        )
+        .unwrap();
+        let plan = &table.plans[0];
+        let whole: u32 = plan
+            .segments
+            .iter()
+            .filter(|s| s.cameras[0] != NO_CAMERA && s.whole[0])
+            .map(|s| s.end - s.start)
+            .sum();
+        assert!(whole as usize > table.luma.len() / 2, "{whole} of {}", table.luma.len());
+        let pairs = plan.segments.iter().filter(|s| s.cameras[1] != NO_CAMERA).count();
+        assert!(pairs > 0, "no two-camera segment");
     }
 
     fn warp(table: &WarpTable, frames: &[OwnedYuvFrame], gains: &[CameraGains]) -> OwnedYuvFrame {
