@@ -447,6 +447,22 @@ impl Pipeline {
         crate::detect::backend::TagStage::default()
     }
 
+    /// Files at full speed, scanned in the cameras' threads (sets
+    /// `period_s` apart): each frame takes the printed-tag hints of the set
+    /// its camera's frame before joined, waiting for the tracker to get
+    /// there (until `stop`), so that the pose lines do not depend on the
+    /// threads' schedule ([`crate::detect::backend::TagHints`]).
+    pub fn lockstep_tag_hints(
+        &self,
+        period_s: f64,
+        stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) {
+        #[cfg(feature = "tags")]
+        self.tag_hints.lockstep(period_s, stop);
+        #[cfg(not(feature = "tags"))]
+        let _ = (period_s, stop);
+    }
+
     /// Whether frames are detected one by one as they come (the CPU
     /// backend), rather than a set at a time.
     pub fn detects_singly(&mut self) -> Result<bool, Error> {
@@ -682,7 +698,7 @@ impl Pipeline {
         #[cfg(feature = "tags")]
         {
             let withheld = self.tracker.withheld().to_vec();
-            self.hint_tags(lines.iter().chain(&withheld));
+            self.hint_tags(set.t_s, lines.iter().chain(&withheld));
         }
         self.tracked.push_back(TrackedSet {
             frame: self.next_frame,
@@ -703,7 +719,7 @@ impl Pipeline {
     /// corners there, turned to the line's heading; and its motion since
     /// the robot's line before.
     #[cfg(feature = "tags")]
-    fn hint_tags<'a>(&mut self, lines: impl Iterator<Item = &'a PoseLine>) {
+    fn hint_tags<'a>(&mut self, set_t_s: f64, lines: impl Iterator<Item = &'a PoseLine>) {
         use crate::detect::backend::TagHint;
         if self.tag_robots.is_empty() {
             return;
@@ -766,7 +782,7 @@ impl Pipeline {
                 });
             }
         }
-        self.tag_hints.set(hints);
+        self.tag_hints.set(set_t_s, hints);
     }
 
     /// The oldest tracked set not yet taken; with `wait`, waits for the

@@ -91,15 +91,42 @@ pub struct TagStage {
     /// Where the tracker expects tags, per camera.
     #[cfg(feature = "tags")]
     hints: Option<std::sync::Arc<TagHints>>,
+    /// Per camera, the capture time of the frame scanned before.
+    #[cfg(feature = "tags")]
+    scanned_t_s: Vec<Option<f64>>,
 }
 
 /// Where the tracker expects printed tags in each camera's next frame,
 /// written after each tracked set and read by every camera's scanner (in
 /// its own thread in `nadir run`).
+///
+/// By default a scanner takes the newest hints there are. Files run at
+/// full speed [`TagHints::lockstep`] instead: a frame takes the hints of
+/// the set its camera's frame before joined, waiting for the tracker
+/// where it is not there yet, so that which hints a frame gets does not
+/// depend on how the threads were scheduled (with the newest, a busy
+/// machine gave other pose lines: a QR code's recall 99.38 % and a line
+/// 10 cm off in 2 of 4 runs under load, against 99.69 % in each run on
+/// idle cores).
 #[derive(Debug, Default)]
 pub struct TagHints {
-    hints: std::sync::Mutex<Vec<Vec<TagHint>>>,
+    state: std::sync::Mutex<HintState>,
+    published: std::sync::Condvar,
 }
+
+#[derive(Debug, Default)]
+struct HintState {
+    /// The newest sets' hints, oldest first: (set time, hints per camera).
+    history: std::collections::VecDeque<(f64, Vec<Vec<TagHint>>)>,
+    /// In lockstep: the sets' period, seconds, and the run's stop request.
+    lockstep: Option<(f64, std::sync::Arc<std::sync::atomic::AtomicBool>)>,
+}
+
+/// Sets of hints kept for scanners that lag behind the tracker.
+const HINT_HISTORY_SETS: usize = 64;
+/// The longest a lockstep scanner waits for the tracker (a safety net:
+/// the set it waits for needs only frames already delivered).
+const HINT_WAIT_LIMIT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// One tag track's expected place in one camera's next frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,16 +192,64 @@ impl TagHint {
 }
 
 impl TagHints {
-    /// Replaces the hints: `hints[camera]`.
-    pub fn set(&self, hints: Vec<Vec<TagHint>>) {
-        if let Ok(mut slot) = self.hints.lock() {
-            *slot = hints;
+    /// The hints after the set of time `t_s`: `hints[camera]`.
+    pub fn set(&self, t_s: f64, hints: Vec<Vec<TagHint>>) {
+        if let Ok(mut state) = self.state.lock() {
+            state.history.push_back((t_s, hints));
+            while state.history.len() > HINT_HISTORY_SETS {
+                state.history.pop_front();
+            }
+        }
+        self.published.notify_all();
+    }
+
+    /// Hands each frame the hints of the set its camera's frame before
+    /// joined (waiting for it), the sets `period_s` apart, until `stop` is
+    /// set.
+    pub fn lockstep(&self, period_s: f64, stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+        if let Ok(mut state) = self.state.lock() {
+            state.lockstep = Some((period_s, stop));
         }
     }
 
-    /// Camera `camera`'s hints.
-    pub fn of(&self, camera: usize) -> Vec<TagHint> {
-        self.hints.lock().ok().and_then(|w| w.get(camera).cloned()).unwrap_or_default()
+    /// Camera `camera`'s hints for its frame taken at `frame_t_s`, whose
+    /// frame before was taken at `before_t_s`: the newest; in lockstep,
+    /// those of the set the frame before joined (the first set less than
+    /// half a period before it, or later), waited for. That set is decided
+    /// without this frame, so the wait ends; a camera's first frame gets
+    /// none.
+    pub fn of(
+        &self,
+        camera: usize,
+        frame_t_s: Option<f64>,
+        before_t_s: Option<f64>,
+    ) -> Vec<TagHint> {
+        let Ok(mut state) = self.state.lock() else { return Vec::new() };
+        let of_set = |hints: &Vec<Vec<TagHint>>| hints.get(camera).cloned().unwrap_or_default();
+        let (Some((period_s, stop)), Some(_)) = (state.lockstep.clone(), frame_t_s) else {
+            return state.history.back().map(|(_, hints)| of_set(hints)).unwrap_or_default();
+        };
+        let Some(before_t_s) = before_t_s else { return Vec::new() };
+        // A set takes frames up to half a period after its time; a tenth
+        // more for rounding.
+        let from_s = before_t_s - 0.6 * period_s;
+        let deadline = std::time::Instant::now() + HINT_WAIT_LIMIT;
+        let step = std::time::Duration::from_millis(50);
+        while state.history.back().is_none_or(|(t_s, _)| *t_s < from_s)
+            && !stop.load(std::sync::atomic::Ordering::Relaxed)
+        {
+            let now = std::time::Instant::now();
+            if now >= deadline {
+                tracing::debug!(camera, before_t_s, "printed-tag hints: gave up waiting");
+                break;
+            }
+            match self.published.wait_timeout(state, step.min(deadline - now)) {
+                Ok((next, _)) => state = next,
+                Err(_) => return Vec::new(),
+            }
+        }
+        let joined = state.history.iter().find(|(t_s, _)| *t_s >= from_s);
+        joined.or(state.history.back()).map(|(_, hints)| of_set(hints)).unwrap_or_default()
     }
 }
 
@@ -185,7 +260,7 @@ impl TagStage {
         config: Option<crate::detect::tags::TagConfig>,
         hints: Option<std::sync::Arc<TagHints>>,
     ) -> Self {
-        Self { config, scanners: Vec::new(), hints }
+        Self { config, scanners: Vec::new(), hints, scanned_t_s: Vec::new() }
     }
 
     /// Camera `camera`'s tags in `frame`, taken at `t_s` on the frame
@@ -203,7 +278,12 @@ impl TagStage {
             }
             let scanner = self.scanners[camera]
                 .get_or_insert_with(|| crate::detect::tags::TagScanner::for_camera(config, camera));
-            let hints = self.hints.as_ref().map(|h| h.of(camera)).unwrap_or_default();
+            if self.scanned_t_s.len() <= camera {
+                self.scanned_t_s.resize(camera + 1, None);
+            }
+            let before_t_s = std::mem::replace(&mut self.scanned_t_s[camera], t_s);
+            let hints =
+                self.hints.as_ref().map(|h| h.of(camera, t_s, before_t_s)).unwrap_or_default();
             let hints: Vec<_> = hints.iter().map(|hint| hint.at(t_s)).collect();
             return scanner.scan_with_hints(frame, &hints);
         }
@@ -580,6 +660,66 @@ mod tests {
         // Without the frame's time, or for an earlier frame, it stays.
         assert_eq!(hint.at(None), hint);
         assert_eq!(hint.at(Some(1.9)), hint);
+    }
+
+    /// One hint per set, its window's x0 the set's time in tenths (to
+    /// tell the sets apart).
+    fn publish(hints: &TagHints, t_s: f64) {
+        let hint = TagHint {
+            code: nadir_stitching::rig::TagCode::Qr { text: "amr-01".into() },
+            window_px: [t_s * 10.0, 0.0, 10.0, 10.0],
+            corners_px: None,
+            motion_px: [0.0; 2],
+            velocity_px_per_s: [0.0; 2],
+            t_s: Some(t_s),
+        };
+        hints.set(t_s, vec![vec![hint]]);
+    }
+
+    fn set_of(hints: &[TagHint]) -> Option<f64> {
+        hints.first().map(|h| h.window_px[0] / 10.0)
+    }
+
+    #[test]
+    fn lockstep_hints_are_the_set_the_frame_before_joined_whatever_else_is_done() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        use std::sync::Arc;
+        let hints = Arc::new(TagHints::default());
+        for t in [0.0, 0.1, 0.2, 0.3] {
+            publish(&hints, t);
+        }
+        // Not in lockstep: the newest.
+        assert_eq!(set_of(&hints.of(0, Some(0.2), Some(0.1))), Some(0.3));
+        let stop = Arc::new(AtomicBool::new(false));
+        hints.lockstep(0.1, stop.clone());
+        // The frame before (0.1) joined set 0.1: its hints, though sets up
+        // to 0.3 are done. A frame half a period off (0.15) joined it too.
+        assert_eq!(set_of(&hints.of(0, Some(0.2), Some(0.1))), Some(0.1));
+        assert_eq!(set_of(&hints.of(0, Some(0.25), Some(0.15))), Some(0.1));
+        // A camera's first frame gets none.
+        assert!(hints.of(0, Some(0.0), None).is_empty());
+        // Without the frame's time (a set pushed whole): the newest.
+        assert_eq!(set_of(&hints.of(0, None, None)), Some(0.3));
+        // The frame before (0.4) is in a set not tracked yet: it waits.
+        let waiter = {
+            let hints = hints.clone();
+            std::thread::spawn(move || set_of(&hints.of(0, Some(0.5), Some(0.4))))
+        };
+        std::thread::sleep(std::time::Duration::from_millis(150));
+        assert!(!waiter.is_finished(), "it did not wait for set 0.4");
+        publish(&hints, 0.4);
+        publish(&hints, 0.5);
+        assert_eq!(waiter.join().unwrap(), Some(0.4));
+        // A stop ends a wait at once.
+        let waiter = {
+            let hints = hints.clone();
+            std::thread::spawn(move || hints.of(0, Some(0.9), Some(0.8)))
+        };
+        std::thread::sleep(std::time::Duration::from_millis(100));
+        let stopped = std::time::Instant::now();
+        stop.store(true, Ordering::Relaxed);
+        waiter.join().unwrap();
+        assert!(stopped.elapsed() < std::time::Duration::from_secs(1));
     }
 
     #[test]

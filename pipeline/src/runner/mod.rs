@@ -300,6 +300,12 @@ pub fn run(
         }
     }
     let period_s = 1.0 / file_fps.unwrap_or(30.0);
+    // Files at full speed: printed-tag hints by the data, not the threads'
+    // schedule (a frame's are those of the set its camera's frame before
+    // joined).
+    if detect_in_cameras && !options.realtime && !live.contains(&true) {
+        pipeline.lockstep_tag_hints(period_s, stop.clone());
+    }
     let plan = CameraPlan {
         sources,
         live: &live,
