@@ -452,13 +452,16 @@ impl Pipeline {
     /// its camera's frame before joined, waiting for the tracker to get
     /// there (until `stop`), so that the pose lines do not depend on the
     /// threads' schedule ([`crate::detect::backend::TagHints`]).
+    /// A pipeline that only detects (an edge node) hints nothing: no wait.
     pub fn lockstep_tag_hints(
         &self,
         period_s: f64,
         stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     ) {
         #[cfg(feature = "tags")]
-        self.tag_hints.lockstep(period_s, stop);
+        if self.tracking {
+            self.tag_hints.lockstep(period_s, stop);
+        }
         #[cfg(not(feature = "tags"))]
         let _ = (period_s, stop);
     }

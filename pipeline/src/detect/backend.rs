@@ -124,9 +124,13 @@ struct HintState {
 
 /// Sets of hints kept for scanners that lag behind the tracker.
 const HINT_HISTORY_SETS: usize = 64;
-/// The longest a lockstep scanner waits for the tracker (a safety net:
-/// the set it waits for needs only frames already delivered).
-const HINT_WAIT_LIMIT: std::time::Duration = std::time::Duration::from_secs(2);
+/// The longest a lockstep scanner waits for the tracker: a safety net
+/// only (the set it waits for needs only frames already delivered), far
+/// beyond a stalled camera's timeout or the mosaic view's start.
+const HINT_WAIT_LIMIT: std::time::Duration = std::time::Duration::from_secs(30);
+/// A frame joins a set less than half a period after the set's time and
+/// this much more (the assembler's tie slack).
+const SET_WINDOW_SLACK_S: f64 = 1e-6;
 
 /// One tag track's expected place in one camera's next frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -230,9 +234,8 @@ impl TagHints {
             return state.history.back().map(|(_, hints)| of_set(hints)).unwrap_or_default();
         };
         let Some(before_t_s) = before_t_s else { return Vec::new() };
-        // A set takes frames up to half a period after its time; a tenth
-        // more for rounding.
-        let from_s = before_t_s - 0.6 * period_s;
+        // A set takes frames up to half a period after its time.
+        let from_s = before_t_s - 0.5 * period_s - SET_WINDOW_SLACK_S;
         let deadline = std::time::Instant::now() + HINT_WAIT_LIMIT;
         let step = std::time::Duration::from_millis(50);
         while state.history.back().is_none_or(|(t_s, _)| *t_s < from_s)
@@ -240,13 +243,26 @@ impl TagHints {
         {
             let now = std::time::Instant::now();
             if now >= deadline {
-                tracing::debug!(camera, before_t_s, "printed-tag hints: gave up waiting");
+                tracing::warn!(
+                    camera,
+                    before_t_s,
+                    "printed-tag hints: the tracker did not get to this camera's frame before \
+                     in {} s; scanning with the newest hints",
+                    HINT_WAIT_LIMIT.as_secs()
+                );
                 break;
             }
             match self.published.wait_timeout(state, step.min(deadline - now)) {
                 Ok((next, _)) => state = next,
                 Err(_) => return Vec::new(),
             }
+        }
+        // The set may have left the history (a camera far behind the
+        // tracker): then none, rather than whichever set is oldest now.
+        let trimmed = state.history.len() == HINT_HISTORY_SETS
+            && state.history.front().is_some_and(|(t_s, _)| *t_s > from_s + period_s);
+        if trimmed {
+            return Vec::new();
         }
         let joined = state.history.iter().find(|(t_s, _)| *t_s >= from_s);
         joined.or(state.history.back()).map(|(_, hints)| of_set(hints)).unwrap_or_default()

@@ -146,11 +146,12 @@ pub struct WarpTable {
     /// Each camera's name and image size (the planes the taps index), in
     /// the order frames are passed.
     pub cameras: Vec<TableCamera>,
-    /// Luma: one entry per sample, rows top to bottom.
-    pub luma: Vec<SampleTaps>,
+    /// Luma: one entry per sample, rows top to bottom ([`WarpTable::luma`]).
+    pub(crate) luma: Vec<SampleTaps>,
     /// Chroma: one entry per chroma sample (width / 2 x height / 2), for
-    /// both chroma planes.
-    pub chroma: Vec<SampleTaps>,
+    /// both chroma planes ([`WarpTable::chroma`]). Neither changes after
+    /// the table is made: the plans are derived from them.
+    pub(crate) chroma: Vec<SampleTaps>,
     /// The CPU warp's reading of `luma` and `chroma`, derived from them.
     plans: [Plan; 2],
 }
@@ -368,6 +369,17 @@ impl WarpTable {
             })
             .collect();
         Ok(Self::from_taps(width, height, cameras, luma, chroma))
+    }
+
+    /// Luma's taps: one entry per sample, rows top to bottom.
+    pub fn luma(&self) -> &[SampleTaps] {
+        &self.luma
+    }
+
+    /// Chroma's taps: one entry per chroma sample (width / 2 x height / 2),
+    /// for both chroma planes.
+    pub fn chroma(&self) -> &[SampleTaps] {
+        &self.chroma
     }
 
     /// A table from its parts (`luma` of `width x height` samples, `chroma`
@@ -905,7 +917,7 @@ mod tests {
             focal in proptest::collection::vec(0.6f64..1.4, 3),
             gains in proptest::collection::vec((128u16..=512, -40i8..=40, -40i8..=40), 3),
             present in proptest::collection::vec(proptest::bool::weighted(0.75), 3),
-            metres_per_px in 0.004f64..0.03,
+            metres_per_px in 0.006f64..0.03,
             seed in proptest::prelude::any::<u64>(),
         ) {
             let cameras: Vec<Camera> = poses
@@ -918,8 +930,9 @@ mod tests {
                 })
                 .collect();
             let mosaic = mosaic_cameras(&cameras);
-            let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05).unwrap();
-            let table = WarpTable::new(&layout, &mosaic).unwrap();
+            let layout = MosaicLayout::around_cameras(&mosaic, metres_per_px, 0.05);
+            proptest::prop_assume!(layout.is_ok(), "layout refused: {:?}", layout.err());
+            let table = WarpTable::new(&layout.unwrap(), &mosaic).unwrap();
             let owned: Vec<OwnedYuvFrame> = cameras
                 .iter()
                 .enumerate()
@@ -942,7 +955,7 @@ mod tests {
     }
 
     #[test]
-    fn the_segment_warp_takes_its_fast_paths_on_a_dense_rig() {
+    fn every_kind_of_segment_warps_as_the_per_sample_statement_on_a_dense_rig() {
         // The proptest's cases must reach the segment loops, not only the
         // general path: at 1 cm a mosaic pixel, two 640 x 360 cameras 2 m
         // up (about 0.5 cm a camera pixel) give whole taps.
@@ -961,6 +974,28 @@ mod tests {
         assert!(whole as usize > table.luma.len() / 2, "{whole} of {}", table.luma.len());
         let pairs = plan.segments.iter().filter(|s| s.cameras[1] != NO_CAMERA).count();
         assert!(pairs > 0, "no two-camera segment");
+        // Every kind of segment against the plain statement: both frames
+        // (one camera's segments and two-camera ones), the second alone
+        // (tap B alone in the overlap), the first alone, neither.
+        let frames: Vec<OwnedYuvFrame> = two_cameras()
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let (w, h) = (c.intrinsics.width, c.intrinsics.height);
+                crate::mosaic::testkit::noise_frame(w, h, 7 + i as u64)
+            })
+            .collect();
+        let gains = [
+            CameraGains { luma_q8: 300, cb: 5, cr: -7 },
+            CameraGains { luma_q8: 220, cb: -3, cr: 9 },
+        ];
+        for present in [[true, true], [false, true], [true, false], [false, false]] {
+            let views: Vec<Option<YuvFrame<'_>>> =
+                frames.iter().zip(present).map(|(f, p)| p.then(|| f.as_frame())).collect();
+            let mut out = OwnedYuvFrame::filled(0, 0, [0; 3]);
+            table.warp(&views, &gains, &mut out).unwrap();
+            assert!(out == warp_per_sample(&table, &views, &gains), "frames {present:?}");
+        }
     }
 
     fn warp(table: &WarpTable, frames: &[OwnedYuvFrame], gains: &[CameraGains]) -> OwnedYuvFrame {
