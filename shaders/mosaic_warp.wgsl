@@ -19,28 +19,22 @@ struct Params {
     _pad: u32,
 }
 
-// One camera: its planes in the packed buffer (bytes, tight rows), row
-// lengths, gains, and whether it has a frame in this set.
-struct Camera {
-    y_offset: u32,
-    u_offset: u32,
-    v_offset: u32,
-    y_stride: u32,
-    c_stride: u32,
-    luma_gain: u32,
-    cb: i32,
-    cr: i32,
-    present: u32,
-    _pad: array<u32, 3>,
-}
-
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> cameras: array<Camera>;
+// Per camera (the table's index; 255 is no camera): luma's plane offset
+// in the packed buffer (bytes), row length, gain about black (1/256), and
+// whether it has a frame in this set. Uniform, one vec4 a tap: lavapipe
+// pays for every storage load the tap's camera indexes (its fields read
+// one by one from storage took 43 ms a default-scene mosaic, these 28).
+@group(0) @binding(1) var<uniform> luma_cams: array<vec4<u32>, 256>;
 // Three words per sample (tap A's position, tap B's, the mix), luma
 // samples first, then chroma.
 @group(0) @binding(2) var<storage, read> taps: array<u32>;
 @group(0) @binding(3) var<storage, read> planes: array<u32>;
 @group(0) @binding(4) var<storage, read_write> output: array<u32>;
+// Per camera: the U and V planes' offsets, their row length, and whether
+// it has a frame with its Cb and Cr offsets (bits 8 to 15 and 16 to 23,
+// each + 128).
+@group(0) @binding(5) var<uniform> chroma_cams: array<vec4<u32>, 256>;
 
 const NO_CAMERA: u32 = 255u;
 // No value: the camera is absent.
@@ -78,10 +72,6 @@ fn chroma_offset(offset: i32, v: u32) -> u32 {
     return u32(clamp(i32(v) + offset * 256, 0, 65280));
 }
 
-fn has_frame(camera: u32) -> bool {
-    return camera != NO_CAMERA && cameras[camera].present != 0u;
-}
-
 fn blend(a: u32, b: u32, weight_a: u32) -> u32 {
     if a != NONE && b != NONE {
         return (a * weight_a + b * (256u - weight_a) + 32768u) >> 16u;
@@ -102,14 +92,17 @@ fn luma_value(s: u32) -> u32 {
     let cb = (mix >> 8u) & 0xffu;
     var a = NONE;
     var b = NONE;
-    // Fields read one by one: a whole Camera would be twelve loads.
-    if has_frame(ca) {
-        let v = sample_q8(cameras[ca].y_offset, cameras[ca].y_stride, taps[t]);
-        a = luma_gain(cameras[ca].luma_gain, v);
+    if ca != NO_CAMERA {
+        let cam = luma_cams[ca];
+        if cam.w != 0u {
+            a = luma_gain(cam.z, sample_q8(cam.x, cam.y, taps[t]));
+        }
     }
-    if has_frame(cb) {
-        let v = sample_q8(cameras[cb].y_offset, cameras[cb].y_stride, taps[t + 1u]);
-        b = luma_gain(cameras[cb].luma_gain, v);
+    if cb != NO_CAMERA {
+        let cam = luma_cams[cb];
+        if cam.w != 0u {
+            b = luma_gain(cam.z, sample_q8(cam.x, cam.y, taps[t + 1u]));
+        }
     }
     let v = blend(a, b, mix >> 16u);
     if v != NONE {
@@ -121,12 +114,14 @@ fn luma_value(s: u32) -> u32 {
     return select(48u, 40u, ((col / 8u) + (row / 8u)) % 2u == 0u);
 }
 
-// Camera c's corrected (Cb, Cr) at a chroma position.
-fn chroma_pair(c: u32, at: u32) -> vec2<u32> {
-    let stride = cameras[c].c_stride;
+// A camera's corrected (Cb, Cr) at a chroma position, from its
+// chroma_cams entry.
+fn chroma_pair(cam: vec4<u32>, at: u32) -> vec2<u32> {
+    let cb = i32((cam.w >> 8u) & 0xffu) - 128;
+    let cr = i32((cam.w >> 16u) & 0xffu) - 128;
     return vec2<u32>(
-        chroma_offset(cameras[c].cb, sample_q8(cameras[c].u_offset, stride, at)),
-        chroma_offset(cameras[c].cr, sample_q8(cameras[c].v_offset, stride, at)),
+        chroma_offset(cb, sample_q8(cam.x, cam.z, at)),
+        chroma_offset(cr, sample_q8(cam.y, cam.z, at)),
     );
 }
 
@@ -138,11 +133,17 @@ fn chroma_value(s: u32) -> vec2<u32> {
     let cb = (mix >> 8u) & 0xffu;
     var a = vec2<u32>(NONE, NONE);
     var b = vec2<u32>(NONE, NONE);
-    if has_frame(ca) {
-        a = chroma_pair(ca, taps[t]);
+    if ca != NO_CAMERA {
+        let cam = chroma_cams[ca];
+        if (cam.w & 0xffu) != 0u {
+            a = chroma_pair(cam, taps[t]);
+        }
     }
-    if has_frame(cb) {
-        b = chroma_pair(cb, taps[t + 1u]);
+    if cb != NO_CAMERA {
+        let cam = chroma_cams[cb];
+        if (cam.w & 0xffu) != 0u {
+            b = chroma_pair(cam, taps[t + 1u]);
+        }
     }
     let wa = mix >> 16u;
     let u = blend(a.x, b.x, wa);

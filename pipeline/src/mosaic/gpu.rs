@@ -45,21 +45,16 @@ struct GpuWarpParams {
     _pad: u32,
 }
 
-/// The shader's `Camera`: where its planes lie in the packed buffer
-/// (bytes), their row lengths, its gains and whether it has a frame.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuWarpCamera {
-    y_offset: u32,
-    u_offset: u32,
-    v_offset: u32,
-    y_stride: u32,
-    c_stride: u32,
-    luma_gain: u32,
-    cb: i32,
-    cr: i32,
-    present: u32,
-    _pad: [u32; 3],
+/// Slots of the shader's per-camera tables (`luma_cams`, `chroma_cams`):
+/// every camera index a tap can name.
+const CAMERA_SLOTS: usize = 256;
+
+/// One camera's entries in the shader's `luma_cams` and `chroma_cams`.
+fn camera_entries(offsets: PlaneOffsets, width: usize, gain: CameraGains) -> ([u32; 4], [u32; 4]) {
+    let luma = [offsets.y as u32, width as u32, u32::from(gain.luma_q8), 1];
+    let present_and_offsets =
+        1 | ((i32::from(gain.cb) + 128) as u32) << 8 | ((i32::from(gain.cr) + 128) as u32) << 16;
+    (luma, [offsets.u as u32, offsets.v as u32, (width / 2) as u32, present_and_offsets])
 }
 
 /// Where one camera's planes lie in the packed frame buffer, bytes. Planes
@@ -101,7 +96,12 @@ pub struct TableWarpKernel {
     groups: u32,
     pipeline: wgpu::ComputePipeline,
     bind_group: wgpu::BindGroup,
-    cameras_buffer: wgpu::Buffer,
+    /// The shader's `luma_cams` and `chroma_cams`, and their contents
+    /// (rewritten each warp: gains and which cameras have frames change).
+    luma_cams_buffer: wgpu::Buffer,
+    chroma_cams_buffer: wgpu::Buffer,
+    luma_cams: Vec<[u32; 4]>,
+    chroma_cams: Vec<[u32; 4]>,
     planes_buffer: wgpu::Buffer,
     output_buffer: wgpu::Buffer,
     readback_buffer: wgpu::Buffer,
@@ -111,7 +111,6 @@ pub struct TableWarpKernel {
     u_start: usize,
     v_start: usize,
     planes_staging: Vec<u8>,
-    camera_uniforms: Vec<GpuWarpCamera>,
 }
 
 impl TableWarpKernel {
@@ -171,12 +170,15 @@ impl TableWarpKernel {
             usage: wgpu::BufferUsages::STORAGE,
         });
         drop(taps);
-        let camera_uniforms = vec![GpuWarpCamera::default(); table.cameras.len()];
-        let cameras_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mosaic warp cameras"),
-            contents: bytemuck::cast_slice(&camera_uniforms),
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-        });
+        let camera_table = |label: &str| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytemuck::cast_slice(&[[0u32; 4]; CAMERA_SLOTS]),
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            })
+        };
+        let luma_cams_buffer = camera_table("mosaic warp luma cameras");
+        let chroma_cams_buffer = camera_table("mosaic warp chroma cameras");
         let buffer = |label: &str, size: u64, usage: wgpu::BufferUsages| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
@@ -202,10 +204,11 @@ impl TableWarpKernel {
             label: Some("mosaic warp bind group layout"),
             entries: &[
                 entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, read_only),
+                entry(1, wgpu::BufferBindingType::Uniform),
                 entry(2, read_only),
                 entry(3, read_only),
                 entry(4, wgpu::BufferBindingType::Storage { read_only: false }),
+                entry(5, wgpu::BufferBindingType::Uniform),
             ],
         });
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -213,10 +216,14 @@ impl TableWarpKernel {
             layout: &bind_group_layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: params_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: cameras_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: luma_cams_buffer.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 2, resource: taps_buffer.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: planes_buffer.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: output_buffer.as_entire_binding() },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: chroma_cams_buffer.as_entire_binding(),
+                },
             ],
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -245,7 +252,10 @@ impl TableWarpKernel {
             groups,
             pipeline,
             bind_group,
-            cameras_buffer,
+            luma_cams_buffer,
+            chroma_cams_buffer,
+            luma_cams: vec![[0; 4]; CAMERA_SLOTS],
+            chroma_cams: vec![[0; 4]; CAMERA_SLOTS],
             planes_buffer,
             output_buffer,
             readback_buffer,
@@ -254,7 +264,6 @@ impl TableWarpKernel {
             u_start: luma_words as usize * 4,
             v_start: (luma_words + chroma_words) as usize * 4,
             planes_staging: vec![0; planes_len],
-            camera_uniforms,
         })
     }
 
@@ -276,7 +285,8 @@ impl TableWarpKernel {
         for (camera, (frame, offsets)) in frames.iter().zip(&self.plane_offsets).enumerate() {
             let gain = gains.get(camera).copied().unwrap_or_default();
             let Some(frame) = frame else {
-                self.camera_uniforms[camera].present = 0;
+                // No frame: not present (a tap falls to the other camera).
+                (self.luma_cams[camera], self.chroma_cams[camera]) = ([0; 4], [0; 4]);
                 continue;
             };
             let (w, h) = (frame.width as usize, frame.height as usize);
@@ -298,20 +308,10 @@ impl TableWarpKernel {
             let end = offsets.v + (w / 2 * h / 2).next_multiple_of(4);
             let packed = &self.planes_staging[offsets.y..end];
             queue.write_buffer(&self.planes_buffer, offsets.y as u64, packed);
-            self.camera_uniforms[camera] = GpuWarpCamera {
-                y_offset: offsets.y as u32,
-                u_offset: offsets.u as u32,
-                v_offset: offsets.v as u32,
-                y_stride: w as u32,
-                c_stride: (w / 2) as u32,
-                luma_gain: gain.luma_q8 as u32,
-                cb: gain.cb as i32,
-                cr: gain.cr as i32,
-                present: 1,
-                _pad: [0; 3],
-            };
+            (self.luma_cams[camera], self.chroma_cams[camera]) = camera_entries(*offsets, w, gain);
         }
-        queue.write_buffer(&self.cameras_buffer, 0, bytemuck::cast_slice(&self.camera_uniforms));
+        queue.write_buffer(&self.luma_cams_buffer, 0, bytemuck::cast_slice(&self.luma_cams));
+        queue.write_buffer(&self.chroma_cams_buffer, 0, bytemuck::cast_slice(&self.chroma_cams));
 
         let device = self.context.device();
         let mut encoder = device
@@ -418,6 +418,21 @@ mod tests {
         .expect("mosaic_warp.wgsl validates");
         let entry = module.entry_points.iter().find(|e| e.name == "main").expect("entry main");
         assert_eq!(entry.workgroup_size, [WORKGROUP_SIZE, 1, 1]);
+        // The per-camera tables hold a slot for every camera index.
+        for name in ["luma_cams", "chroma_cams"] {
+            let global = module
+                .global_variables
+                .iter()
+                .find(|(_, g)| g.name.as_deref() == Some(name))
+                .map(|(_, g)| g)
+                .expect("table in the shader");
+            match &module.types[global.ty].inner {
+                naga::TypeInner::Array { size: naga::ArraySize::Constant(n), .. } => {
+                    assert_eq!(n.get() as usize, CAMERA_SLOTS, "{name}")
+                }
+                other => panic!("{name}: {other:?}"),
+            }
+        }
         // Every member at the offset of the Rust field of its name.
         let rust_params = [
             ("luma_words", offset_of!(GpuWarpParams, luma_words)),
@@ -429,22 +444,8 @@ mod tests {
             ("invocations", offset_of!(GpuWarpParams, invocations)),
             ("_pad", offset_of!(GpuWarpParams, _pad)),
         ];
-        let rust_camera = [
-            ("y_offset", offset_of!(GpuWarpCamera, y_offset)),
-            ("u_offset", offset_of!(GpuWarpCamera, u_offset)),
-            ("v_offset", offset_of!(GpuWarpCamera, v_offset)),
-            ("y_stride", offset_of!(GpuWarpCamera, y_stride)),
-            ("c_stride", offset_of!(GpuWarpCamera, c_stride)),
-            ("luma_gain", offset_of!(GpuWarpCamera, luma_gain)),
-            ("cb", offset_of!(GpuWarpCamera, cb)),
-            ("cr", offset_of!(GpuWarpCamera, cr)),
-            ("present", offset_of!(GpuWarpCamera, present)),
-            ("_pad", offset_of!(GpuWarpCamera, _pad)),
-        ];
-        let structs: [(&str, usize, &[(&str, usize)]); 2] = [
-            ("Params", size_of::<GpuWarpParams>(), &rust_params),
-            ("Camera", size_of::<GpuWarpCamera>(), &rust_camera),
-        ];
+        let structs: [(&str, usize, &[(&str, usize)]); 1] =
+            [("Params", size_of::<GpuWarpParams>(), &rust_params)];
         for (name, size, fields) in structs {
             let (span, members) = module
                 .types
