@@ -24,7 +24,8 @@ struct Params {
 // in the packed buffer (bytes), row length, gain about black (1/256), and
 // whether it has a frame in this set. Uniform, one vec4 a tap: lavapipe
 // pays for every storage load the tap's camera indexes (its fields read
-// one by one from storage took 43 ms a default-scene mosaic, these 28).
+// one by one from storage took 39 to 40 ms a default-scene mosaic, these
+// 26 to 28).
 @group(0) @binding(1) var<uniform> luma_cams: array<vec4<u32>, 256>;
 // Three words per sample (tap A's position, tap B's, the mix), luma
 // samples first, then chroma.

@@ -407,6 +407,22 @@ mod tests {
     }
 
     #[test]
+    fn camera_entries_carry_the_extreme_gains_as_the_shader_reads_them() {
+        let offsets = PlaneOffsets { y: 4, u: 1000, v: 2000 };
+        for (luma_q8, cb, cr) in [(65535, -128, 127), (0, 127, -128), (256, 0, -1)] {
+            let gain = CameraGains { luma_q8, cb, cr };
+            let (luma, chroma) = camera_entries(offsets, 640, gain);
+            assert_eq!(luma, [4, 640, u32::from(luma_q8), 1]);
+            assert_eq!(chroma[..3], [1000, 2000, 320]);
+            // As chroma_pair and chroma_value decode the last word.
+            let w = chroma[3];
+            assert_eq!(w & 0xff, 1, "present");
+            assert_eq!(((w >> 8) & 0xff) as i32 - 128, i32::from(cb));
+            assert_eq!(((w >> 16) & 0xff) as i32 - 128, i32::from(cr));
+        }
+    }
+
+    #[test]
     fn wgsl_validates_with_naga() {
         let module =
             naga::front::wgsl::parse_str(MOSAIC_WARP_WGSL).expect("mosaic_warp.wgsl parses");
