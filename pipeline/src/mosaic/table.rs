@@ -192,11 +192,11 @@ impl Plan {
     fn new(taps: &[SampleTaps], width: usize) -> Self {
         let mut plan = Plan { rows: vec![0], ..Plan::default() };
         plan.a = taps.iter().map(|t| t.a).collect();
+        // Samples alike: the same cameras, each tap whole or not.
+        let key = |t: &SampleTaps| (t.mix & 0xffff, t.a & FRACTIONS == 0, t.b & FRACTIONS == 0);
         for row in taps.chunks_exact(width.max(1)) {
             let mut col = 0;
             while col < row.len() {
-                let key =
-                    |t: &SampleTaps| (t.mix & 0xffff, t.a & FRACTIONS == 0, t.b & FRACTIONS == 0);
                 let first = key(&row[col]);
                 let end = col
                     + row[col..].iter().position(|t| key(t) != first).unwrap_or(row.len() - col);
