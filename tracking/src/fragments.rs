@@ -46,9 +46,7 @@ pub(crate) struct LooseBlob {
     pub sigma_m: f64,
     /// Passes the whole-tag tests.
     pub whole: bool,
-    /// Reaches the image border: what of a tag lies inside the image.
-    pub at_border: bool,
-    /// Which borders it reaches: (left or right, top or bottom).
+    /// Which image borders it reaches: (left or right, top or bottom).
     pub borders: (bool, bool),
     /// Centroid in its image, raw pixels (at its camera's capture time).
     pub centroid_px: PixelPoint,
@@ -56,6 +54,13 @@ pub(crate) struct LooseBlob {
     pub sigma_px: f64,
     /// Its area in its image, pixels.
     pub area_px2: f64,
+}
+
+impl LooseBlob {
+    /// Whether it reaches an image border: what of a tag lies inside the image.
+    pub fn at_border(&self) -> bool {
+        self.borders.0 || self.borders.1
+    }
 }
 
 /// A track's tag layout.
@@ -183,13 +188,13 @@ fn border_fix(
     matches: &[(usize, usize)],
     cameras: &FixCameras,
 ) -> Option<FragmentFix> {
-    if !matches.iter().any(|&(b, _)| loose[b].at_border) {
+    if !matches.iter().any(|&(b, _)| loose[b].at_border()) {
         return None;
     }
     let start = MarkerPose { centre: layout.centre, heading_rad: layout.heading_rad };
     let mut parts = Vec::with_capacity(matches.len());
     let mut tags = Vec::with_capacity(matches.len());
-    for &(b, tag) in matches.iter().filter(|&&(b, _)| loose[b].whole || loose[b].at_border) {
+    for &(b, tag) in matches.iter().filter(|&&(b, _)| loose[b].whole || loose[b].at_border()) {
         let blob = &loose[b];
         let camera = (*cameras.models.get(blob.camera)?)?;
         let mut part = Part {
@@ -330,7 +335,6 @@ mod tests {
             centre: FloorPoint::new(x, y),
             sigma_m: 0.002,
             whole,
-            at_border: false,
             borders: (false, false),
             centroid_px: PixelPoint::new(0.0, 0.0),
             sigma_px: 0.5,
@@ -437,7 +441,6 @@ mod tests {
                 centroid.x += 2.0;
             }
             loose.push(LooseBlob {
-                at_border: cut,
                 borders: (cut && left, cut && !left),
                 centroid_px: PixelPoint(centroid.into()),
                 sigma_px: if cut { 1.05 } else { 0.7 },

@@ -840,7 +840,6 @@ impl Tracker {
                         centre: seen.centre,
                         sigma_m: seen.sigma_m,
                         whole: is_tag(table, index, seen, group, &self.config.decoder),
-                        at_border,
                         borders,
                         centroid_px,
                         sigma_px: self.precision.sigma_m(camera, centroid_px, 1.0) * model_factor,
