@@ -101,7 +101,7 @@ pub fn colour_name(colour: Colour) -> &'static str {
 /// The tracker's settings by name, with what each means (for the
 /// defaults file) and how to reach it.
 type TrackerField = (&'static str, &'static str, fn(&mut TrackerConfig) -> &mut f64);
-const TRACKER_FIELDS: [TrackerField; 15] = [
+const TRACKER_FIELDS: [TrackerField; 18] = [
     ("coast_s", "seconds a track is kept unseen", |c| &mut c.coast_s),
     ("centroid_sigma_px", "a tag centroid's error, pixels", |c| &mut c.centroid_sigma_px),
     ("edge_sigma_gain", "growth of that error towards the image corners", |c| {
@@ -113,6 +113,13 @@ const TRACKER_FIELDS: [TrackerField; 15] = [
     ("angular_acceleration_sigma_radps2", "its angular acceleration noise, rad/s^2", |c| {
         &mut c.angular_acceleration_sigma_radps2
     }),
+    ("turn_change_sigma_radps2", "that noise added where a heading shows a turn change", |c| {
+        &mut c.turn_change_sigma_radps2
+    }),
+    ("turn_change_gate_sigmas", "a heading this many sigmas off shows a turn change", |c| {
+        &mut c.turn_change_gate_sigmas
+    }),
+    ("turn_change_gate_rad", "so does one this far off, rad", |c| &mut c.turn_change_gate_rad),
     ("fusion_gate_m", "observations of one robot farther apart are not fused, m", |c| {
         &mut c.fusion_gate_m
     }),

@@ -26,6 +26,10 @@ pub(crate) struct Observation {
     pub heading: Option<(f64, f64)>,
     /// Whether it came from the robot's own marker (not a carried camera).
     pub from_marker: bool,
+    /// How long before the filter's time the heading was measured,
+    /// seconds: it was moved on by the track's turn rate over that time,
+    /// so it also measures that rate (`PoseFilter::update_heading_or_turn`).
+    pub heading_lead_s: f64,
 }
 
 /// The fused measurement of one robot.
@@ -34,6 +38,8 @@ pub(crate) struct Fused {
     pub centre: FloorPoint,
     pub sigma_m: f64,
     pub heading: Option<(f64, f64)>,
+    /// The headings' lead, weighted as they are (`Observation::heading_lead_s`).
+    pub heading_lead_s: f64,
     /// Rig indices of the cameras that contributed, ascending.
     pub cameras: Vec<usize>,
     pub from_marker: bool,
@@ -57,6 +63,7 @@ pub(crate) fn fuse(
     let mut weight_sum = 0.0;
     let mut position = Vector2::zeros();
     let (mut heading_weight, mut heading_vector) = (0.0, Vector2::zeros());
+    let mut weighted_lead_s = 0.0;
     let mut cameras: Vec<usize> = Vec::new();
     for o in &kept {
         let w = 1.0 / (o.sigma_m * o.sigma_m);
@@ -66,6 +73,7 @@ pub(crate) fn fuse(
             let w = 1.0 / (sigma_rad * sigma_rad);
             heading_weight += w;
             heading_vector += Vector2::new(heading_rad.cos(), heading_rad.sin()) * w;
+            weighted_lead_s += o.heading_lead_s * w;
         }
         cameras.push(o.camera);
     }
@@ -77,6 +85,7 @@ pub(crate) fn fuse(
         centre: FloorPoint((position / weight_sum).into()),
         sigma_m: 1.0 / weight_sum.sqrt(),
         heading,
+        heading_lead_s: if heading_weight > 0.0 { weighted_lead_s / heading_weight } else { 0.0 },
         cameras,
         from_marker: kept.iter().any(|o| o.from_marker),
     })
@@ -94,6 +103,7 @@ mod tests {
             sigma_m,
             heading: Some((heading_rad, sigma_m * 10.0)),
             from_marker: true,
+            heading_lead_s: 0.0,
         }
     }
 

@@ -51,6 +51,23 @@ impl CoastDecay {
     pub const NONE: Self = Self { speed_s: 0.0, turn_s: 0.0 };
 }
 
+/// The motion model's allowance for a robot that starts, stops or
+/// changes a turn: the quiet model's angular acceleration noise lets a
+/// steady heading be averaged over many frames, but would lag a turn
+/// that starts dead. A heading measurement more than `gate_sigmas` from
+/// the prediction (in sigmas of their joint error), or more than
+/// `gate_rad` (a noisy camera's sigmas would let the lag grow large), is
+/// taken for such a change: the angular acceleration noise `sigma_radps2`
+/// over the frame's `dt_s` is added before it is applied, so the filter
+/// follows at once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct TurnChange {
+    pub sigma_radps2: f64,
+    pub gate_sigmas: f64,
+    pub gate_rad: f64,
+    pub dt_s: f64,
+}
+
 /// The filter of one track.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct PoseFilter {
@@ -141,9 +158,56 @@ impl PoseFilter {
         self.update_scalar(1, centre.0.y, sigma_m * sigma_m);
     }
 
-    /// Applies a heading measurement.
+    /// Applies a heading measurement of the filter's time, whatever its
+    /// innovation.
+    #[cfg(test)]
     pub fn update_heading(&mut self, heading_rad: f64, sigma_rad: f64) {
-        self.update_scalar(HEADING, heading_rad, sigma_rad * sigma_rad);
+        let never = TurnChange { sigma_radps2: 0.0, gate_sigmas: 0.0, gate_rad: 0.0, dt_s: 0.0 };
+        self.update_heading_or_turn(heading_rad, sigma_rad, 0.0, never);
+    }
+
+    /// Applies a heading measurement, first widening the heading and turn
+    /// rate's uncertainty where it shows a change of turn ([`TurnChange`]).
+    ///
+    /// A heading measured `lead_s` before the filter's time and moved on
+    /// by its turn rate is off by the rate's error times the lead: it is
+    /// applied as a measurement of heading - lead * rate, so that it
+    /// corrects the rate too (a camera half a period late sees a turn
+    /// start or stop before the rate knows it).
+    pub fn update_heading_or_turn(
+        &mut self,
+        heading_rad: f64,
+        sigma_rad: f64,
+        lead_s: f64,
+        turn: TurnChange,
+    ) {
+        let mut row = SVector::<f64, 6>::zeros();
+        row[HEADING] = 1.0;
+        row[HEADING + 3] = -lead_s;
+        let innovation = wrap_angle(heading_rad - self.state[HEADING]);
+        let joint_variance =
+            (row.transpose() * self.covariance * row)[(0, 0)] + sigma_rad * sigma_rad;
+        let gate = turn.gate_sigmas;
+        let changed = innovation * innovation > gate * gate * joint_variance
+            || innovation.abs() > turn.gate_rad;
+        if changed && turn.dt_s > 0.0 {
+            let q = turn.sigma_radps2 * turn.sigma_radps2;
+            let dt = turn.dt_s;
+            self.covariance[(HEADING, HEADING)] += q * dt.powi(3) / 3.0;
+            self.covariance[(HEADING, HEADING + 3)] += q * dt.powi(2) / 2.0;
+            self.covariance[(HEADING + 3, HEADING)] += q * dt.powi(2) / 2.0;
+            self.covariance[(HEADING + 3, HEADING + 3)] += q * dt;
+        }
+        let s = (row.transpose() * self.covariance * row)[(0, 0)] + sigma_rad * sigma_rad;
+        if !(s > 0.0 && s.is_finite() && innovation.is_finite()) {
+            return;
+        }
+        let p_row: State = self.covariance * row;
+        let gain: State = p_row / s;
+        self.state += gain * innovation;
+        self.state[HEADING] = wrap_angle(self.state[HEADING]);
+        self.covariance -= gain * p_row.transpose();
+        self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
     }
 
     fn update_scalar(&mut self, index: usize, measured: f64, variance: f64) {
@@ -244,11 +308,12 @@ impl PoseFilter {
             observation.centre.0.y + vy * lead_s,
         );
         let sigma_m = (observation.sigma_m.powi(2) + speed_var * lead2).sqrt();
-        let heading = observation.heading.map(|(heading_rad, sigma_rad)| {
-            let sigma = (sigma_rad * sigma_rad + self.covariance[(5, 5)] * lead2).sqrt();
-            (wrap_angle(heading_rad + omega * lead_s), sigma)
-        });
-        Observation { centre, sigma_m, heading, ..observation.clone() }
+        // The heading keeps its error: the turn rate's is the filter's
+        // own, which the update takes in through the lead.
+        let heading = observation
+            .heading
+            .map(|(heading_rad, sigma_rad)| (wrap_angle(heading_rad + omega * lead_s), sigma_rad));
+        Observation { centre, sigma_m, heading, heading_lead_s: lead_s, ..observation.clone() }
     }
 
     /// A loose blob seen `lead_s` before the filter's time, moved to it by
@@ -319,6 +384,7 @@ mod tests {
             sigma_m: 0.002,
             heading: Some((0.0, 0.01)),
             from_marker: true,
+            heading_lead_s: 0.0,
         };
         let lead_s = -1.0 / 30.0;
         // By the filter's velocity: 5 cm back, where the robot never was.

@@ -73,6 +73,7 @@ mod pose;
 mod printed;
 mod rig_view;
 mod rings;
+mod scatter;
 mod strip;
 #[cfg(any(test, feature = "testkit"))]
 pub mod synth;

@@ -122,6 +122,7 @@ pub(crate) fn observe(
         sigma_m,
         heading: Some((heading_rad, heading_sigma_rad)),
         from_marker: true,
+        heading_lead_s: 0.0,
     })
 }
 

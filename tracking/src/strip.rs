@@ -139,8 +139,11 @@ pub(crate) struct StripObservation {
     pub heading_rad: f64,
     /// Expected error of `centre`, metres.
     pub sigma_m: f64,
-    /// Expected error of `heading_rad`.
+    /// Expected error of `heading_rad` by the precision model (the
+    /// tracker scales it by the camera's measured scatter).
     pub sigma_heading_rad: f64,
+    /// How far its tags lie from the fitted pose.
+    pub scatter: Scatter,
     /// Blob indices of its tags, front first.
     pub blobs: Vec<usize>,
 }
@@ -352,6 +355,7 @@ fn judge_chain(
         heading_rad: fit.heading_rad,
         sigma_m: fit.sigma_m,
         sigma_heading_rad: fit.sigma_heading_rad,
+        scatter: fit.scatter,
         blobs: ordered.iter().map(|c| c.blob).collect(),
     })
 }
@@ -362,6 +366,17 @@ struct StripFit {
     heading_rad: f64,
     sigma_m: f64,
     sigma_heading_rad: f64,
+    scatter: Scatter,
+}
+
+/// How far a strip's tags lie from its fitted pose: the sum of their
+/// squared offsets over their model variances, and its degrees of
+/// freedom (2 per tag less the pose's 3). Were the precision model right,
+/// `chi2 / dof` would average 1.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Scatter {
+    pub chi2: f64,
+    pub dof: u32,
 }
 
 /// Position and heading fitted jointly to the tags (front first) at their
@@ -384,11 +399,19 @@ fn fit_strip(tags: &[&Candidate], pitch_m: f64) -> StripFit {
     }
     let heading_rad = direction.y.atan2(direction.x);
     let forward = Vector2::new(heading_rad.cos(), heading_rad.sin());
+    let centre = mean_centre - forward * mean_offset;
+    let chi2 = tags
+        .iter()
+        .zip(&weights)
+        .zip(&offsets)
+        .map(|((c, w), o)| w * (c.centre - (centre + forward * *o)).norm_squared())
+        .sum();
     StripFit {
-        centre: FloorPoint((mean_centre - forward * mean_offset).into()),
+        centre: FloorPoint(centre.into()),
         heading_rad,
         sigma_m: 1.0 / total.sqrt(),
         sigma_heading_rad: 1.0 / spread.sqrt(),
+        scatter: Scatter { chi2, dof: (2 * n).saturating_sub(3) as u32 },
     }
 }
 
@@ -454,6 +477,36 @@ mod tests {
         .into_iter()
         .map(|o| (o.robot, o.centre, o.heading_rad))
         .collect()
+    }
+
+    #[test]
+    fn a_fit_s_scatter_is_its_tags_offsets_over_their_model_errors() {
+        let sigma = 0.002;
+        let tag = |x: f64, y: f64| Candidate {
+            blob: 0,
+            class: Colour::Red,
+            centre: Vector2::new(x, y),
+            sigma_m: sigma,
+            area_m2: 0.0064,
+        };
+        let p = 0.08;
+        let on_line = [tag(p, 0.0), tag(0.0, 0.0), tag(-p, 0.0)];
+        let fit = fit_strip(&on_line.iter().collect::<Vec<_>>(), p);
+        assert_eq!(fit.scatter.dof, 3);
+        assert!(fit.scatter.chi2 < 1e-12, "{:?}", fit.scatter);
+        // The middle tag one sigma off, across or along: the fit takes a
+        // third of it, the tags keep 2/3, -1/3, -1/3 of it: chi2 = 2/3.
+        for (dx, dy) in [(0.0, sigma), (sigma, 0.0)] {
+            let moved = [tag(p, 0.0), tag(dx, dy), tag(-p, 0.0)];
+            let fit = fit_strip(&moved.iter().collect::<Vec<_>>(), p);
+            assert!((fit.scatter.chi2 - 2.0 / 3.0).abs() < 1e-6, "{:?}", fit.scatter);
+            assert!(fit.heading_rad.abs() < 1e-9);
+        }
+        // Two tags: one degree of freedom, their distance against the pitch.
+        let apart = [tag(p / 2.0 + sigma, 0.0), tag(-p / 2.0, 0.0)];
+        let fit = fit_strip(&apart.iter().collect::<Vec<_>>(), p);
+        assert_eq!(fit.scatter.dof, 1);
+        assert!((fit.scatter.chi2 - 0.5).abs() < 1e-6, "{:?}", fit.scatter);
     }
 
     #[test]

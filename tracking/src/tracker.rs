@@ -20,12 +20,13 @@ use crate::fleet::FleetIndex;
 use crate::fragments::{associate, fragment_fix, FixCameras, Layout, LooseBlob};
 use crate::fusion::{fuse, Observation};
 use crate::inside_out::BeaconIndex;
-use crate::kalman::{CoastDecay, PoseFilter};
+use crate::kalman::{CoastDecay, PoseFilter, TurnChange};
 use crate::observe::{eigenvalues, floor_blob, FloorBlob, Precision};
 use crate::pose::PoseLine;
 use crate::rig_view::{CameraMount, CameraView, RigView};
 use crate::rings::find_rings;
-use crate::strip::{decode_strips, is_tag, DecoderTolerances};
+use crate::scatter::StripScatter;
+use crate::strip::{decode_strips, is_tag, DecoderTolerances, Scatter};
 use crate::{CeilingCamera, Error};
 
 /// Error of a border-cut part's centroid against a whole tag's, as a factor.
@@ -39,6 +40,11 @@ const RINGS_SIZE_RATIO: (f64, f64) = (0.6, 1.5);
 const LOOSE_AREA_RATIO: (f64, f64) = (0.05, 1.7);
 /// Loose blobs: largest sqrt(eigenvalue) relative to s (a whole tag has 0.29).
 const LOOSE_MAX_EXTENT: f64 = 0.45;
+
+/// What one camera's table gives: observations, loose blobs, and the
+/// scatter of each strip fit (camera, strip group, scatter).
+type ObservedInTable<'a> =
+    (&'a mut Vec<Observation>, &'a mut Vec<LooseBlob>, &'a mut Vec<(usize, usize, Scatter)>);
 
 /// One timestamp's blob tables, one per camera that delivered a frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -69,8 +75,19 @@ pub struct TrackerConfig {
     pub edge_sigma_gain: f64,
     /// White-noise acceleration of the motion model, m/s^2.
     pub acceleration_sigma_mps2: f64,
-    /// White-noise angular acceleration, rad/s^2.
+    /// White-noise angular acceleration, rad/s^2, of a robot that keeps
+    /// its turn (straight, standing or turning steadily).
     pub angular_acceleration_sigma_radps2: f64,
+    /// The angular acceleration noise added, rad/s^2, for a frame whose
+    /// heading measurement shows a change of turn (a robot starting or
+    /// ending a turn).
+    pub turn_change_sigma_radps2: f64,
+    /// A heading measurement this many sigmas from the prediction shows
+    /// such a change.
+    pub turn_change_gate_sigmas: f64,
+    /// So does one this far from it, radians, whatever its sigma (a noisy
+    /// camera's sigmas would let a turn's start lag further).
+    pub turn_change_gate_rad: f64,
     /// Observations of one robot farther apart than this are not fused, metres.
     pub fusion_gate_m: f64,
     /// Largest distance between a loose blob and a track's tag slot,
@@ -115,7 +132,10 @@ impl Default for TrackerConfig {
             centroid_sigma_px: 0.5,
             edge_sigma_gain: 1.0,
             acceleration_sigma_mps2: 0.5,
-            angular_acceleration_sigma_radps2: 3.0,
+            angular_acceleration_sigma_radps2: 0.1,
+            turn_change_sigma_radps2: 10.0,
+            turn_change_gate_sigmas: 2.5,
+            turn_change_gate_rad: 0.05,
             fusion_gate_m: 0.25,
             association_gate_m: 0.1,
             reacquire_jump_m: 0.5,
@@ -141,6 +161,9 @@ impl TrackerConfig {
             ("edge_sigma_gain", self.edge_sigma_gain, true),
             ("acceleration_sigma_mps2", self.acceleration_sigma_mps2, false),
             ("angular_acceleration_sigma_radps2", self.angular_acceleration_sigma_radps2, false),
+            ("turn_change_sigma_radps2", self.turn_change_sigma_radps2, true),
+            ("turn_change_gate_sigmas", self.turn_change_gate_sigmas, false),
+            ("turn_change_gate_rad", self.turn_change_gate_rad, false),
             ("fusion_gate_m", self.fusion_gate_m, false),
             ("association_gate_m", self.association_gate_m, true),
             ("reacquire_jump_m", self.reacquire_jump_m, false),
@@ -257,6 +280,8 @@ pub struct Tracker {
     withheld_lines: u64,
     /// The last set's lines withheld so.
     withheld: Vec<PoseLine>,
+    /// Each camera's measured scatter of strip tags (scatter.rs).
+    strip_scatter: StripScatter,
 }
 
 impl Tracker {
@@ -287,7 +312,9 @@ impl Tracker {
             centroid_sigma_px: config.centroid_sigma_px,
             edge_sigma_gain: config.edge_sigma_gain,
         };
+        let strip_scatter = StripScatter::new(rig.cameras.len(), fleet.strips.len());
         Ok(Self {
+            strip_scatter,
             cameras: rig.cameras,
             carried_by,
             fleet,
@@ -367,10 +394,12 @@ impl Tracker {
 
         let mut observations = Vec::new();
         let mut loose = Vec::new();
+        let mut scatters = Vec::new();
         for table in &frame_set.tables {
             match &self.cameras[table.camera].mount {
                 CameraMount::Ceiling(camera) => {
-                    self.observe_ceiling(table, camera, &mut observations, &mut loose);
+                    let seen = (&mut observations, &mut loose, &mut scatters);
+                    self.observe_ceiling(table, camera, seen);
                 }
                 CameraMount::Carried { height_m, intrinsics, .. } => {
                     let robot = self.carried_by[table.camera].expect("checked in new");
@@ -387,9 +416,15 @@ impl Tracker {
                         sigma_m: fix.sigma_m,
                         heading: fix.heading,
                         from_marker: false,
+                        heading_lead_s: 0.0,
                     }));
                 }
             }
+        }
+        // Measured after the set's own strips were weighed: a camera's
+        // first strip is weighed by the model.
+        for (camera, group, scatter) in scatters {
+            self.strip_scatter.add(camera, group, scatter);
         }
 
         // How long before the set each camera took its frame (cameras not
@@ -408,6 +443,12 @@ impl Tracker {
         }
         let mut seen_by: Vec<Vec<usize>> = vec![Vec::new(); self.tracks.len()];
         let mut decoded = vec![false; self.tracks.len()];
+        let turn = TurnChange {
+            sigma_radps2: self.config.turn_change_sigma_radps2,
+            gate_sigmas: self.config.turn_change_gate_sigmas,
+            gate_rad: self.config.turn_change_gate_rad,
+            dt_s,
+        };
         for (robot, robot_observations) in by_robot {
             let index = self.tracks.iter().position(|t| t.robot == robot);
             let moved: Vec<Observation>;
@@ -441,7 +482,13 @@ impl Tracker {
                     } else {
                         track.filter.update_position(fused.centre, fused.sigma_m);
                         if let Some((heading_rad, sigma_rad)) = fused.heading {
-                            track.filter.update_heading(heading_rad, sigma_rad);
+                            let lead_s = fused.heading_lead_s;
+                            track.filter.update_heading_or_turn(
+                                heading_rad,
+                                sigma_rad,
+                                lead_s,
+                                turn,
+                            );
                         }
                     }
                     if fused.heading.is_some() {
@@ -478,7 +525,7 @@ impl Tracker {
             decoded[index] = true;
         }
 
-        self.associate_loose(&loose, &leads_s, t_s, &decoded, &mut seen_by);
+        self.associate_loose(&loose, &leads_s, (t_s, turn), &decoded, &mut seen_by);
         for (index, cameras) in seen_by.iter().enumerate() {
             let seen_now = self.tracks[index].last_seen_t_s == t_s;
             if cameras.is_empty() && !seen_now {
@@ -721,8 +768,7 @@ impl Tracker {
         &self,
         table: &BlobTable,
         camera: &CeilingCamera,
-        observations: &mut Vec<Observation>,
-        loose: &mut Vec<LooseBlob>,
+        (observations, loose, scatters): ObservedInTable<'_>,
     ) {
         for sighting in &table.tags {
             let Some(&robot) = self.fleet.tags.get(&sighting.code) else { continue };
@@ -763,6 +809,7 @@ impl Tracker {
                             / 3f64.sqrt(),
                         heading: None,
                         from_marker: true,
+                        heading_lead_s: 0.0,
                     });
                     for blob in sighting.blobs {
                         taken[blob] = true;
@@ -775,7 +822,7 @@ impl Tracker {
         // Blobs on each group's plane; groups of one height share them.
         let mut planes: Vec<(f64, Vec<Option<FloorBlob>>)> = Vec::new();
         let mut plane_of_group = Vec::with_capacity(self.fleet.strips.len());
-        for group in &self.fleet.strips {
+        for (g, group) in self.fleet.strips.iter().enumerate() {
             let plane = match planes.iter().position(|(h, _)| *h == group.height_m) {
                 Some(plane) => plane,
                 None => {
@@ -798,6 +845,7 @@ impl Tracker {
             };
             plane_of_group.push(plane);
             let tolerances = self.config.decoder;
+            let heading_factor = self.strip_scatter.heading_factor(table.camera, g);
             for strip in decode_strips(table, camera, group, &planes[plane].1, &taken, &tolerances)
             {
                 for &blob in &strip.blobs {
@@ -808,9 +856,11 @@ impl Tracker {
                     camera: table.camera,
                     centre: strip.centre,
                     sigma_m: strip.sigma_m,
-                    heading: Some((strip.heading_rad, strip.sigma_heading_rad)),
+                    heading: Some((strip.heading_rad, strip.sigma_heading_rad * heading_factor)),
                     from_marker: true,
+                    heading_lead_s: 0.0,
                 });
+                scatters.push((table.camera, g, strip.scatter));
             }
         }
         for (g, group) in self.fleet.strips.iter().enumerate() {
@@ -949,6 +999,7 @@ impl Tracker {
                 sigma_m: fix.sigma_m,
                 heading: None,
                 from_marker: false,
+                heading_lead_s: 0.0,
             });
         }
     }
@@ -959,7 +1010,7 @@ impl Tracker {
         &mut self,
         loose: &[LooseBlob],
         leads_s: &[f64],
-        t_s: f64,
+        (t_s, turn): (f64, TurnChange),
         decoded: &[bool],
         seen_by: &mut [Vec<usize>],
     ) {
@@ -1037,7 +1088,7 @@ impl Tracker {
             let track = &mut self.tracks[index];
             track.filter.update_position(fix.centre, fix.sigma_m);
             if let Some((heading_rad, sigma_rad)) = fix.heading {
-                track.filter.update_heading(heading_rad, sigma_rad);
+                track.filter.update_heading_or_turn(heading_rad, sigma_rad, 0.0, turn);
                 track.measured_heading_rad = Some(track.filter.heading_rad());
             }
             track.last_seen_t_s = t_s;

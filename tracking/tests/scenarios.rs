@@ -1177,3 +1177,57 @@ fn every_line_s_sigma_carries_the_calibration_s_error() {
     let defaults = TrackerConfig::default().calibration_sigma_m;
     assert!((last_sigma(defaults) - alone.hypot(defaults)).abs() < 1e-9);
 }
+
+/// Mean and standard deviation.
+fn spread(errors: &[f64]) -> (f64, f64) {
+    let n = errors.len() as f64;
+    let mean = errors.iter().sum::<f64>() / n;
+    (mean, (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt())
+}
+
+#[test]
+fn a_heading_is_steadier_than_one_frame_s_yet_follows_a_turn_that_starts_dead() {
+    // Driving straight for 2 s on a slant (the cells cut each frame's tags
+    // differently), then turning in place at 2.5 rad/s, the issue's
+    // fastest turn, for a second.
+    let scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let (heading, speed, drive_s) = (0.3f64, 0.4, 2.0);
+    let at = |t: f64| {
+        let driven = speed * t.min(drive_s);
+        Truth {
+            robot: 0,
+            x: -0.8 + driven * heading.cos(),
+            y: -0.3 + driven * heading.sin(),
+            heading: wrap(heading + 2.5 * (t - drive_s).max(0.0)),
+        }
+    };
+    let mut tracker = scene.tracker();
+    let (mut filtered, mut one_frame, mut turning) = (Vec::new(), Vec::new(), Vec::new());
+    for k in 0..(3.0 * FPS) as u64 {
+        let t = k as f64 / FPS;
+        let truth = at(t);
+        let set = scene.frame_set(k, &[truth]);
+        let lines = tracker.process(&set).unwrap();
+        let error = wrap(line_for(&lines, "amr-01").unwrap().heading_rad.unwrap() - truth.heading);
+        if (0.5..drive_s).contains(&t) {
+            filtered.push(error);
+            // A fresh tracker's first line is that frame's measurement.
+            let first = scene.tracker().process(&set).unwrap();
+            one_frame.push(wrap(first[0].heading_rad.unwrap() - truth.heading));
+        } else if t >= drive_s {
+            turning.push(error.abs());
+        }
+    }
+    let ((bias, steady), (single_bias, single)) = (spread(&filtered), spread(&one_frame));
+    let lag = turning.iter().copied().fold(0.0, f64::max).to_degrees();
+    eprintln!(
+        "heading driving straight, mean / sd: filtered {:.2} / {:.2} deg, one frame {:.2} / {:.2} deg; worst while turning {lag:.2} deg",
+        bias.to_degrees(), steady.to_degrees(), single_bias.to_degrees(), single.to_degrees()
+    );
+    assert!(single.to_degrees() > 0.2, "the cells must leave noise to filter: {single}");
+    // Measured: 0.24 against 0.34 deg, 0.65 deg while turning; before the
+    // measured scatter and the turn-change gate (one angular noise of 3
+    // rad/s^2): 0.28 deg and 1.56 deg.
+    assert!(steady < 0.8 * single, "{steady} against {single}");
+    assert!(lag < 1.0, "{lag}");
+}
