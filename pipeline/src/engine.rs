@@ -351,6 +351,12 @@ impl Pipeline {
         self.image_sizes.get(camera).copied().flatten()
     }
 
+    /// The measured scatter of strip tags about their strips in camera
+    /// `camera`, pixels ([`Tracker::tag_scatter_px`]).
+    pub fn tag_scatter_px(&self, camera: usize) -> Option<f64> {
+        self.tracker.tag_scatter_px(camera)
+    }
+
     /// Lines the tracker did not write so far because their `sigma` was
     /// above [`TrackerConfig::max_sigma_m`].
     pub fn withheld_lines(&self) -> u64 {

@@ -578,21 +578,23 @@ fn print_summary(
         if stats.tracks == 1 { "" } else { "s" },
     );
     eprintln!(
-        "  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  ended"
+        "  camera      frames  dropped  missed sets  decode ms/frame  detect ms/frame  tag scatter px  ended"
     );
     for (index, camera) in stats.cameras.iter().enumerate() {
         if only_cameras.is_some_and(|here| !here.contains(&index)) {
             continue;
         }
         let per = |s: f64| 1e3 * s / camera.frames.max(1) as f64;
+        let scatter = camera.tag_scatter_px.map_or("-".to_string(), |px| format!("{px:.3}"));
         eprintln!(
-            "  {:<10} {:>7} {:>8} {:>12} {:>16.3} {:>16.3}  {}",
+            "  {:<10} {:>7} {:>8} {:>12} {:>16.3} {:>16.3} {:>15}  {}",
             camera.name,
             camera.frames,
             camera.dropped,
             camera.missed_sets,
             per(camera.decode_s),
             per(camera.detect_s),
+            scatter,
             match &camera.end {
                 CameraEnd::EndOfStream => "at end of stream",
                 CameraEnd::Failed(why) => why,

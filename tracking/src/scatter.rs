@@ -36,10 +36,12 @@ const FACTOR_RANGE: (f64, f64) = (0.1, 3.0);
 struct RunningScatter {
     chi2: f64,
     dof: f64,
+    /// Fits taken in.
+    fits: u64,
 }
 
 impl RunningScatter {
-    const PRIOR: Self = Self { chi2: PRIOR_DOF, dof: PRIOR_DOF };
+    const PRIOR: Self = Self { chi2: PRIOR_DOF, dof: PRIOR_DOF, fits: 0 };
 
     fn mean(&self) -> f64 {
         self.chi2 / self.dof
@@ -54,6 +56,7 @@ impl RunningScatter {
         let kept = (-dof / MEMORY_DOF).exp();
         self.chi2 = self.chi2 * kept + chi2;
         self.dof = self.dof * kept + dof;
+        self.fits += 1;
     }
 }
 
@@ -74,6 +77,15 @@ impl StripScatter {
     pub fn heading_factor(&self, camera: usize, group: usize) -> f64 {
         let mean = self.running[camera * self.groups + group].mean();
         mean.sqrt().clamp(FACTOR_RANGE.0, FACTOR_RANGE.1)
+    }
+
+    /// The heading factor of the strip group with the most fits in
+    /// `camera`; `None` before its first fit with a degree of freedom.
+    pub fn measured_factor(&self, camera: usize) -> Option<f64> {
+        let groups = 0..self.groups;
+        let busiest = groups.max_by_key(|&g| self.running[camera * self.groups + g].fits)?;
+        (self.running[camera * self.groups + busiest].fits > 0)
+            .then(|| self.heading_factor(camera, busiest))
     }
 
     /// Takes in the scatter of one fit of `group`'s strip in `camera`.
@@ -108,6 +120,18 @@ mod tests {
         let factor = scatter.heading_factor(0, 0);
         assert!((factor - 0.25).abs() < 0.02, "{factor}");
         assert!((scatter.heading_factor(1, 0) - 1.0).abs() < 0.05);
+        assert_eq!(scatter.measured_factor(0), Some(factor));
+    }
+
+    #[test]
+    fn a_camera_without_fits_has_no_measured_factor() {
+        let mut scatter = StripScatter::new(2, 2);
+        assert_eq!(scatter.measured_factor(0), None);
+        scatter.add(1, 1, Scatter { chi2: 5.0, dof: 0 });
+        assert_eq!(scatter.measured_factor(1), None);
+        scatter.add(1, 1, Scatter { chi2: 0.3, dof: 3 });
+        assert_eq!(scatter.measured_factor(1), Some(scatter.heading_factor(1, 1)));
+        assert_eq!(StripScatter::new(1, 0).measured_factor(0), None);
     }
 
     #[test]

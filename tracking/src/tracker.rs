@@ -329,6 +329,18 @@ impl Tracker {
         })
     }
 
+    /// The measured scatter of strip tags' centroids about their fitted
+    /// strips in camera `camera`, in the precision model's pixels
+    /// (`centroid_sigma_px` scaled by the measured factor: Poses,
+    /// headings, in the README); `None` before its first strip of two or
+    /// more tags, or for an index past the rig's cameras.
+    pub fn tag_scatter_px(&self, camera: usize) -> Option<f64> {
+        (camera < self.cameras.len())
+            .then(|| self.strip_scatter.measured_factor(camera))
+            .flatten()
+            .map(|factor| factor * self.config.centroid_sigma_px)
+    }
+
     /// Lines not written so far because their `sigma` was above
     /// [`TrackerConfig::max_sigma_m`].
     pub fn withheld_lines(&self) -> u64 {

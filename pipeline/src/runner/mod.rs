@@ -125,6 +125,9 @@ pub struct CameraStats {
     pub decode_s: f64,
     /// Seconds spent detecting.
     pub detect_s: f64,
+    /// The tracker's measured scatter of strip tags in its frames, pixels
+    /// (`None`: no strip of two or more tags seen).
+    pub tag_scatter_px: Option<f64>,
     /// How it ended.
     pub end: CameraEnd,
 }
@@ -821,6 +824,9 @@ impl<P: FnMut(Progress<'_>)> Coordinator<'_, P> {
         }
         self.stats.out_of_order = self.assembler.late();
         self.stats.withheld_lines = pipeline.withheld_lines();
+        for (index, camera) in self.stats.cameras.iter_mut().enumerate() {
+            camera.tag_scatter_px = pipeline.tag_scatter_px(index);
+        }
         Ok(())
     }
 

@@ -341,6 +341,7 @@ mod tests {
             missed_sets: 0,
             decode_s: 0.5,
             detect_s: 0.25,
+            tag_scatter_px: None,
             end,
         }
     }
