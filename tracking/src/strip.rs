@@ -348,7 +348,7 @@ fn judge_chain(
     if found.reversed {
         ordered.reverse();
     }
-    let fit = fit_strip(&ordered, p);
+    let fit = fit_strip(&ordered, p, group.side_m);
     Some(StripObservation {
         robot: found.robot,
         centre: fit.centre,
@@ -359,6 +359,17 @@ fn judge_chain(
         blobs: ordered.iter().map(|c| c.blob).collect(),
     })
 }
+
+/// A tag whose area on its plane is off its square's by more than this
+/// fraction has lost or gained part of itself (a badly coded block, a
+/// neighbour's edge), and its centroid may be off by about the excess
+/// times its side: in a strip of three or more tags that is added to its
+/// expected error, so the others carry the fit (the seam scene's 5
+/// degree heading at frame 24 came from a front tag at 0.58 of its area,
+/// its centroid 2 px off). With two tags the heading is their line
+/// whatever their weights, and widening its sigma was measured worse
+/// (the barrel scene's thin margins vary the areas of good tags).
+const AREA_DEAD_ZONE: f64 = 0.05;
 
 /// A strip's pose fitted to its tags.
 struct StripFit {
@@ -382,10 +393,22 @@ pub(crate) struct Scatter {
 /// Position and heading fitted jointly to the tags (front first) at their
 /// known pitch: the least-squares pose of tags k at offsets o_k p along
 /// the heading, each weighted by its centroid's expected precision (tags
-/// of one strip can sit where the lens is sharper or not).
-fn fit_strip(tags: &[&Candidate], pitch_m: f64) -> StripFit {
+/// of one strip can sit where the lens is sharper or not; a tag of the
+/// wrong area is trusted less: [`AREA_DEAD_ZONE`]).
+fn fit_strip(tags: &[&Candidate], pitch_m: f64, side_m: f64) -> StripFit {
     let n = tags.len();
-    let weights: Vec<f64> = tags.iter().map(|c| 1.0 / (c.sigma_m * c.sigma_m)).collect();
+    let weights: Vec<f64> = tags
+        .iter()
+        .map(|c| {
+            let excess = if n < 3 {
+                0.0
+            } else {
+                ((c.area_m2 / (side_m * side_m) - 1.0).abs() - AREA_DEAD_ZONE).max(0.0)
+            };
+            let area_sigma_m = excess * side_m;
+            1.0 / (c.sigma_m * c.sigma_m + area_sigma_m * area_sigma_m)
+        })
+        .collect();
     let offsets: Vec<f64> = (0..n).map(|k| ((n as f64 - 1.0) / 2.0 - k as f64) * pitch_m).collect();
     let total: f64 = weights.iter().sum();
     let mean_centre: Vector2<f64> =
@@ -491,20 +514,29 @@ mod tests {
         };
         let p = 0.08;
         let on_line = [tag(p, 0.0), tag(0.0, 0.0), tag(-p, 0.0)];
-        let fit = fit_strip(&on_line.iter().collect::<Vec<_>>(), p);
+        let fit = fit_strip(&on_line.iter().collect::<Vec<_>>(), p, 0.08);
         assert_eq!(fit.scatter.dof, 3);
         assert!(fit.scatter.chi2 < 1e-12, "{:?}", fit.scatter);
         // The middle tag one sigma off, across or along: the fit takes a
         // third of it, the tags keep 2/3, -1/3, -1/3 of it: chi2 = 2/3.
         for (dx, dy) in [(0.0, sigma), (sigma, 0.0)] {
             let moved = [tag(p, 0.0), tag(dx, dy), tag(-p, 0.0)];
-            let fit = fit_strip(&moved.iter().collect::<Vec<_>>(), p);
+            let fit = fit_strip(&moved.iter().collect::<Vec<_>>(), p, 0.08);
             assert!((fit.scatter.chi2 - 2.0 / 3.0).abs() < 1e-6, "{:?}", fit.scatter);
             assert!(fit.heading_rad.abs() < 1e-9);
         }
+        // A front tag at 0.6 of its area, 2 mm off the line: weighed down,
+        // it turns the heading by a tenth of what it would at full weight.
+        let side = 0.08;
+        let shrunk = Candidate { area_m2: 0.6 * side * side, ..tag(p, 0.002) };
+        let fit = fit_strip(&[&shrunk, &on_line[1], &on_line[2]], p, side);
+        let whole = Candidate { area_m2: side * side, ..tag(p, 0.002) };
+        let trusted = fit_strip(&[&whole, &on_line[1], &on_line[2]], p, side);
+        assert!(trusted.heading_rad > 0.008, "{}", trusted.heading_rad);
+        assert!(fit.heading_rad.abs() < 0.1 * trusted.heading_rad, "{}", fit.heading_rad);
         // Two tags: one degree of freedom, their distance against the pitch.
         let apart = [tag(p / 2.0 + sigma, 0.0), tag(-p / 2.0, 0.0)];
-        let fit = fit_strip(&apart.iter().collect::<Vec<_>>(), p);
+        let fit = fit_strip(&apart.iter().collect::<Vec<_>>(), p, 0.08);
         assert_eq!(fit.scatter.dof, 1);
         assert!((fit.scatter.chi2 - 0.5).abs() < 1e-6, "{:?}", fit.scatter);
     }
