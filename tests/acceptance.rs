@@ -61,6 +61,17 @@ fn a_two_overlapping_cameras_with_robots_crossing_the_seam() {
     let scene = scene_file("seam.toml");
     let result = render_run_score("seam", &[scene.to_str().unwrap()]);
     assert_accepted("seam", &result, false);
+    assert_half_the_cells_heading("seam", &result, 1.47);
+}
+
+/// Issue 13 on the scenes as the tests encode them, where it is met:
+/// heading p95 at most half of the cells-only build's (6b28609) on the
+/// same video, `cells_deg` as measured. Elsewhere the codec sets a floor
+/// above that (`j_headings_at_a_camera_s_bitrate_...`).
+fn assert_half_the_cells_heading(name: &str, result: &Score, cells_deg: f64) {
+    let heading_deg = result.p95_heading_error_rad.to_degrees();
+    eprintln!("{name}: heading p95 {heading_deg:.2} deg against the cells' {cells_deg}");
+    assert!(heading_deg <= 0.5 * cells_deg, "{name}: {result}");
 }
 
 #[test]
@@ -83,6 +94,8 @@ fn d_the_default_four_camera_scene() {
     // at 1.5 m/s at t ~ 1.7 s; seams are crossed throughout.
     let result = render_run_score("default", &["--default", "--duration", "5"]);
     assert_accepted("default", &result, true);
+    // Measured 0.46 degrees, the cells 1.01 (these 5 s, seed 7).
+    assert_half_the_cells_heading("default", &result, 1.01);
 }
 
 #[test]
@@ -95,6 +108,7 @@ fn e_a_150_degree_fisheye_with_robots_near_the_image_edges() {
     let scene = scene_file("fisheye.toml");
     let result = render_run_score("fisheye", &[scene.to_str().unwrap()]);
     assert_accepted("fisheye", &result, false);
+    assert_half_the_cells_heading("fisheye", &result, 1.27);
 }
 
 /// How many of `id`'s tags some camera of the scene's true model sees
@@ -233,8 +247,10 @@ fn h_two_cameras_half_a_frame_period_apart() {
     let (result, synchronised) = against_twin("offset", &scene_file("offset.toml"), &twin);
     assert!(result.recall() >= 0.99, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
-    // Measured (seed 7): p95 0.78 cm against 0.82 (-5 %), heading p95 1.19
-    // against 1.26 degrees (-5 %). Moving the late camera's observations
+    // Measured (seed 7): p95 0.78 cm against 0.82 (-5 %), heading p95 0.99
+    // against 0.92 degrees (+8 %; 1.42 against 1.04 before a late heading
+    // also measured the turn rate, 1.19 against 1.26 with the loose turn
+    // model of before issue 13's item 3). Moving the late camera's observations
     // by the filter's velocity alone gave +14 %, all of it where the
     // robots stop dead at the path's ends (-3 % elsewhere).
     assert_within_10_percent(&result, &synchronised);
@@ -247,4 +263,27 @@ fn i_a_25_fps_and_a_30_fps_camera_in_one_rig() {
     assert!(result.recall() >= 0.99, "{result}");
     assert_eq!((result.wrong_ids, result.id_switches), (0, 0), "{result}");
     assert_within_10_percent(&result, &synchronised);
+}
+
+#[test]
+fn j_headings_at_a_camera_s_bitrate_are_half_the_cell_quantised_build_s() {
+    // Issue 13: heading p95 at most half of the cells-only build's
+    // (6b28609, before sub-cell moments), on the scenes as a camera of
+    // their size streams them (x264 crf 18, 0.9 to 4 Mbit/s; as the tests
+    // encode them, crf 27 and 20 to 91 kbit/s, the codec sets a floor
+    // above that: README, Detection backends). The cells' p95 on the same
+    // videos, degrees, measured: seam 1.64, gap 1.41, barrel 1.80, fisheye
+    // 1.27, park_edge 1.34. Measured now: 0.41, 0.44, 0.64, 0.42, 0.63.
+    for (name, cells_deg) in
+        [("seam", 1.64), ("gap", 1.41), ("barrel", 1.80), ("fisheye", 1.27), ("park_edge", 1.34)]
+    {
+        let scene = scene_variant(name, "\n[floor]", "\n[video]\ncrf = 18.0\n\n[floor]");
+        let result = render_run_score(&format!("{name}-crf18"), &[scene.to_str().unwrap()]);
+        let heading_deg = result.p95_heading_error_rad.to_degrees();
+        eprintln!(
+            "{name} at crf 18: heading p95 {heading_deg:.2} deg against the cells' {cells_deg}"
+        );
+        assert!(result.recall() >= 0.99, "{name}: {result}");
+        assert!(heading_deg <= 0.5 * cells_deg, "{name}: {result}");
+    }
 }
