@@ -271,6 +271,11 @@ impl PoseFilter {
         self.covariance[(HEADING, HEADING)].max(0.0).sqrt()
     }
 
+    /// Estimated turn rate, radians per second.
+    pub fn turn_rate_radps(&self) -> f64 {
+        self.state[HEADING + 3]
+    }
+
     /// Estimated heading in (-pi, pi].
     pub fn heading_rad(&self) -> f64 {
         wrap_angle(self.state[HEADING])
@@ -401,6 +406,35 @@ mod tests {
         let by_velocity = filter.carry_forward(&moving, lead_s, None);
         assert!((between.centre.0.x - 1.1).abs() < 1e-9, "{between:?}");
         assert!((by_velocity.centre.0.x - 1.1).abs() < 1e-9, "{by_velocity:?}");
+    }
+
+    #[test]
+    fn a_late_heading_that_sees_a_turn_start_corrects_the_turn_rate() {
+        // A robot at rest starts turning at 2 rad/s at t = 0.5 s; each
+        // frame's heading is taken half a period before the filter's
+        // time and moved on by the filter's turn rate, as the tracker does.
+        let (dt, lead) = (1.0 / 15.0, 1.0 / 30.0);
+        let truth = |t: f64| 2.0 * (t - 0.5).max(0.0);
+        let turn = TurnChange { sigma_radps2: 10.0, gate_sigmas: 2.5, gate_rad: 0.05, dt_s: dt };
+        let worst_after_start = |lead_in_update: f64| {
+            let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((0.0, 0.01)));
+            let mut worst = 0.0f64;
+            for k in 1..=30 {
+                let t = k as f64 * dt;
+                filter.predict(dt, 0.5, 0.1, CoastDecay::NONE);
+                let measured = truth(t - lead) + filter.turn_rate_radps() * lead;
+                filter.update_heading_or_turn(measured, 0.01, lead_in_update, turn);
+                if t > 0.5 + 3.0 * dt {
+                    worst = worst.max(wrap_angle(filter.heading_rad() - truth(t)).abs());
+                }
+            }
+            worst
+        };
+        let (told, untold) = (worst_after_start(lead), worst_after_start(0.0));
+        // As a measurement of heading - lead * rate it corrects the rate;
+        // taken for the filter's time it leaves a lag of rate * lead.
+        assert!(told < 0.5 * untold, "{told} against {untold}");
+        assert!(worst_after_start(-lead) > untold, "the lead's sign matters");
     }
 
     #[test]

@@ -11,6 +11,12 @@
 //! there), the tracker keeps a running mean of the fits' chi2 / dof and
 //! scales the model's heading error by its square root.
 //!
+//! The residuals along the strip count too: with two tags they are the
+//! only ones, though they also see the cell-quantised edges between
+//! touching tags, which move tags along a strip, not its heading. So the
+//! factor errs high (the seam scene: 0.20 px with them, 0.13 px across
+//! the strip alone).
+//!
 //! Positions keep the model's error: theirs is dominated by calibration
 //! and lens errors that the tags of one strip share, which the scatter
 //! cannot see and which cancel in a heading.
@@ -52,7 +58,10 @@ impl RunningScatter {
             return;
         }
         let dof = f64::from(scatter.dof);
-        let chi2 = scatter.chi2.min(OUTLIER_CHI2_FACTOR * self.mean() * dof);
+        // The floor keeps a long run of near-zero fits from capping every
+        // later one at zero.
+        let floor = FACTOR_RANGE.0 * FACTOR_RANGE.0;
+        let chi2 = scatter.chi2.min(OUTLIER_CHI2_FACTOR * self.mean().max(floor) * dof);
         let kept = (-dof / MEMORY_DOF).exp();
         self.chi2 = self.chi2 * kept + chi2;
         self.dof = self.dof * kept + dof;

@@ -423,6 +423,11 @@ fn fit_strip(tags: &[&Candidate], pitch_m: f64, side_m: f64) -> StripFit {
     let heading_rad = direction.y.atan2(direction.x);
     let forward = Vector2::new(heading_rad.cos(), heading_rad.sin());
     let centre = mean_centre - forward * mean_offset;
+    // Each tag's residual at its fit weight: a tag weighed down for its
+    // area adds little (its freedom still counts), so the scatter errs low
+    // there, while the residuals along the strip make it err high
+    // (scatter.rs). Counting only the trusted tags, or only the residuals
+    // across the strip, was measured worse on the offset scene.
     let chi2 = tags
         .iter()
         .zip(&weights)

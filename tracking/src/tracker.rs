@@ -20,7 +20,7 @@ use crate::fleet::FleetIndex;
 use crate::fragments::{associate, fragment_fix, FixCameras, Layout, LooseBlob};
 use crate::fusion::{fuse, Observation};
 use crate::inside_out::BeaconIndex;
-use crate::kalman::{CoastDecay, PoseFilter, TurnChange};
+use crate::kalman::{wrap_angle, CoastDecay, PoseFilter, TurnChange};
 use crate::observe::{eigenvalues, floor_blob, FloorBlob, Precision};
 use crate::pose::PoseLine;
 use crate::rig_view::{CameraMount, CameraView, RigView};
@@ -1097,10 +1097,17 @@ impl Tracker {
                 moved_m: leads_s.iter().map(|&lead_s| filter.velocity_mps() * lead_s).collect(),
             };
             let Some(fix) = fragment_fix(layout, blobs, matches, &fix_cameras) else { continue };
+            // Its blobs were moved, not turned: the heading is of their
+            // frames' time, moved on here by the turn rate as a decoded
+            // one is (the mean lead of its blobs' cameras).
+            let lead_s = matches.iter().map(|&(b, _)| leads_s[loose[b].camera]).sum::<f64>()
+                / matches.len() as f64;
+            let turn_rate = self.tracks[index].filter.turn_rate_radps();
             let track = &mut self.tracks[index];
             track.filter.update_position(fix.centre, fix.sigma_m);
             if let Some((heading_rad, sigma_rad)) = fix.heading {
-                track.filter.update_heading_or_turn(heading_rad, sigma_rad, 0.0, turn);
+                let heading_rad = wrap_angle(heading_rad + turn_rate * lead_s);
+                track.filter.update_heading_or_turn(heading_rad, sigma_rad, lead_s, turn);
                 track.measured_heading_rad = Some(track.filter.heading_rad());
             }
             track.last_seen_t_s = t_s;
