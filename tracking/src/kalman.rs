@@ -154,8 +154,10 @@ impl PoseFilter {
 
     /// Applies a position measurement.
     pub fn update_position(&mut self, centre: FloorPoint, sigma_m: f64) {
-        self.update_scalar(0, centre.0.x, sigma_m * sigma_m);
-        self.update_scalar(1, centre.0.y, sigma_m * sigma_m);
+        for (axis, measured) in [(0, centre.0.x), (1, centre.0.y)] {
+            let innovation = measured - self.state[axis];
+            self.update_row(&State::ith(axis, 1.0), innovation, sigma_m * sigma_m);
+        }
     }
 
     /// Applies a heading measurement of the filter's time, whatever its
@@ -198,32 +200,21 @@ impl PoseFilter {
             self.covariance[(HEADING + 3, HEADING)] += q * dt.powi(2) / 2.0;
             self.covariance[(HEADING + 3, HEADING + 3)] += q * dt;
         }
-        let s = (row.transpose() * self.covariance * row)[(0, 0)] + sigma_rad * sigma_rad;
-        if !(s > 0.0 && s.is_finite() && innovation.is_finite()) {
-            return;
-        }
-        let p_row: State = self.covariance * row;
-        let gain: State = p_row / s;
-        self.state += gain * innovation;
-        self.state[HEADING] = wrap_angle(self.state[HEADING]);
-        self.covariance -= gain * p_row.transpose();
-        self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
+        self.update_row(&row, innovation, sigma_rad * sigma_rad);
     }
 
-    fn update_scalar(&mut self, index: usize, measured: f64, variance: f64) {
-        let mut innovation = measured - self.state[index];
-        if index == HEADING {
-            innovation = wrap_angle(innovation);
-        }
-        let s = self.covariance[(index, index)] + variance;
+    /// Applies a measurement of the state along `row` (`row . state`),
+    /// `innovation` off the prediction, of error variance `variance`.
+    fn update_row(&mut self, row: &State, innovation: f64, variance: f64) {
+        let row_covariance = row.transpose() * self.covariance;
+        let s = (row_covariance * row)[(0, 0)] + variance;
         if !(s > 0.0 && s.is_finite() && innovation.is_finite()) {
             return;
         }
-        let gain: State = self.covariance.column(index) / s;
+        let gain: State = self.covariance * row / s;
         self.state += gain * innovation;
         self.state[HEADING] = wrap_angle(self.state[HEADING]);
-        let row = self.covariance.row(index).into_owned();
-        self.covariance -= gain * row;
+        self.covariance -= gain * row_covariance;
         // Keep it symmetric against rounding.
         self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
     }
@@ -271,9 +262,11 @@ impl PoseFilter {
         self.covariance[(HEADING, HEADING)].max(0.0).sqrt()
     }
 
-    /// Estimated turn rate, radians per second.
-    pub fn turn_rate_radps(&self) -> f64 {
-        self.state[HEADING + 3]
+    /// A heading seen `lead_s` before the filter's time, moved on to it by
+    /// the estimated turn rate (apply it with that lead:
+    /// [`Self::update_heading_or_turn`]).
+    pub fn heading_moved_on(&self, heading_rad: f64, lead_s: f64) -> f64 {
+        wrap_angle(heading_rad + self.state[HEADING + 3] * lead_s)
     }
 
     /// Estimated heading in (-pi, pi].
@@ -305,7 +298,7 @@ impl PoseFilter {
             let moved = self.carry_forward(observation, lead_s, None);
             return Observation { centre, sigma_m, ..moved };
         }
-        let (vx, vy, omega) = (self.state[3], self.state[4], self.state[5]);
+        let (vx, vy) = (self.state[3], self.state[4]);
         let speed_var = self.covariance[(3, 3)].max(self.covariance[(4, 4)]);
         let lead2 = lead_s * lead_s;
         let centre = FloorPoint::new(
@@ -315,9 +308,9 @@ impl PoseFilter {
         let sigma_m = (observation.sigma_m.powi(2) + speed_var * lead2).sqrt();
         // The heading keeps its error: the turn rate's is the filter's
         // own, which the update takes in through the lead.
-        let heading = observation
-            .heading
-            .map(|(heading_rad, sigma_rad)| (wrap_angle(heading_rad + omega * lead_s), sigma_rad));
+        let heading = observation.heading.map(|(heading_rad, sigma_rad)| {
+            (self.heading_moved_on(heading_rad, lead_s), sigma_rad)
+        });
         Observation { centre, sigma_m, heading, heading_lead_s: lead_s, ..observation.clone() }
     }
 
@@ -422,7 +415,7 @@ mod tests {
             for k in 1..=30 {
                 let t = k as f64 * dt;
                 filter.predict(dt, 0.5, 0.1, CoastDecay::NONE);
-                let measured = truth(t - lead) + filter.turn_rate_radps() * lead;
+                let measured = filter.heading_moved_on(truth(t - lead), lead);
                 filter.update_heading_or_turn(measured, 0.01, lead_in_update, turn);
                 if t > 0.5 + 3.0 * dt {
                     worst = worst.max(wrap_angle(filter.heading_rad() - truth(t)).abs());

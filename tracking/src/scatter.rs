@@ -84,22 +84,25 @@ impl StripScatter {
     /// What the model's heading error of `group`'s strips in `camera` is
     /// multiplied by: the square root of the measured chi2 / dof.
     pub fn heading_factor(&self, camera: usize, group: usize) -> f64 {
-        let mean = self.running[camera * self.groups + group].mean();
+        let mean = self.of(camera, group).mean();
         mean.sqrt().clamp(FACTOR_RANGE.0, FACTOR_RANGE.1)
     }
 
     /// The heading factor of the strip group with the most fits in
     /// `camera`; `None` before its first fit with a degree of freedom.
     pub fn measured_factor(&self, camera: usize) -> Option<f64> {
-        let groups = 0..self.groups;
-        let busiest = groups.max_by_key(|&g| self.running[camera * self.groups + g].fits)?;
-        (self.running[camera * self.groups + busiest].fits > 0)
-            .then(|| self.heading_factor(camera, busiest))
+        let busiest = (0..self.groups).max_by_key(|&g| self.of(camera, g).fits)?;
+        (self.of(camera, busiest).fits > 0).then(|| self.heading_factor(camera, busiest))
     }
 
     /// Takes in the scatter of one fit of `group`'s strip in `camera`.
     pub fn add(&mut self, camera: usize, group: usize, scatter: Scatter) {
-        self.running[camera * self.groups + group].add(scatter);
+        let slot = camera * self.groups + group;
+        self.running[slot].add(scatter);
+    }
+
+    fn of(&self, camera: usize, group: usize) -> &RunningScatter {
+        &self.running[camera * self.groups + group]
     }
 }
 

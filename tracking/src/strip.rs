@@ -381,7 +381,7 @@ struct StripFit {
 }
 
 /// How far a strip's tags lie from its fitted pose: the sum of their
-/// squared offsets over their model variances, and its degrees of
+/// squared offsets over their variances in the fit, and its degrees of
 /// freedom (2 per tag less the pose's 3). Were the precision model right,
 /// `chi2 / dof` would average 1.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -20,7 +20,7 @@ use crate::fleet::FleetIndex;
 use crate::fragments::{associate, fragment_fix, FixCameras, Layout, LooseBlob};
 use crate::fusion::{fuse, Observation};
 use crate::inside_out::BeaconIndex;
-use crate::kalman::{wrap_angle, CoastDecay, PoseFilter, TurnChange};
+use crate::kalman::{CoastDecay, PoseFilter, TurnChange};
 use crate::observe::{eigenvalues, floor_blob, FloorBlob, Precision};
 use crate::pose::PoseLine;
 use crate::rig_view::{CameraMount, CameraView, RigView};
@@ -40,11 +40,6 @@ const RINGS_SIZE_RATIO: (f64, f64) = (0.6, 1.5);
 const LOOSE_AREA_RATIO: (f64, f64) = (0.05, 1.7);
 /// Loose blobs: largest sqrt(eigenvalue) relative to s (a whole tag has 0.29).
 const LOOSE_MAX_EXTENT: f64 = 0.45;
-
-/// What one camera's table gives: observations, loose blobs, and the
-/// scatter of each strip fit (camera, strip group, scatter).
-type ObservedInTable<'a> =
-    (&'a mut Vec<Observation>, &'a mut Vec<LooseBlob>, &'a mut Vec<(usize, usize, Scatter)>);
 
 /// One timestamp's blob tables, one per camera that delivered a frame.
 #[derive(Debug, Clone, PartialEq)]
@@ -410,8 +405,13 @@ impl Tracker {
         for table in &frame_set.tables {
             match &self.cameras[table.camera].mount {
                 CameraMount::Ceiling(camera) => {
-                    let seen = (&mut observations, &mut loose, &mut scatters);
-                    self.observe_ceiling(table, camera, seen);
+                    self.observe_ceiling(
+                        table,
+                        camera,
+                        &mut observations,
+                        &mut loose,
+                        &mut scatters,
+                    );
                 }
                 CameraMount::Carried { height_m, intrinsics, .. } => {
                     let robot = self.carried_by[table.camera].expect("checked in new");
@@ -537,7 +537,7 @@ impl Tracker {
             decoded[index] = true;
         }
 
-        self.associate_loose(&loose, &leads_s, (t_s, turn), &decoded, &mut seen_by);
+        self.associate_loose(&loose, &leads_s, t_s, turn, &decoded, &mut seen_by);
         for (index, cameras) in seen_by.iter().enumerate() {
             let seen_now = self.tracks[index].last_seen_t_s == t_s;
             if cameras.is_empty() && !seen_now {
@@ -780,7 +780,9 @@ impl Tracker {
         &self,
         table: &BlobTable,
         camera: &CeilingCamera,
-        (observations, loose, scatters): ObservedInTable<'_>,
+        observations: &mut Vec<Observation>,
+        loose: &mut Vec<LooseBlob>,
+        scatters: &mut Vec<(usize, usize, Scatter)>,
     ) {
         for sighting in &table.tags {
             let Some(&robot) = self.fleet.tags.get(&sighting.code) else { continue };
@@ -1022,7 +1024,8 @@ impl Tracker {
         &mut self,
         loose: &[LooseBlob],
         leads_s: &[f64],
-        (t_s, turn): (f64, TurnChange),
+        t_s: f64,
+        turn: TurnChange,
         decoded: &[bool],
         seen_by: &mut [Vec<usize>],
     ) {
@@ -1102,11 +1105,10 @@ impl Tracker {
             // one is (the mean lead of its blobs' cameras).
             let lead_s = matches.iter().map(|&(b, _)| leads_s[loose[b].camera]).sum::<f64>()
                 / matches.len() as f64;
-            let turn_rate = self.tracks[index].filter.turn_rate_radps();
             let track = &mut self.tracks[index];
             track.filter.update_position(fix.centre, fix.sigma_m);
             if let Some((heading_rad, sigma_rad)) = fix.heading {
-                let heading_rad = wrap_angle(heading_rad + turn_rate * lead_s);
+                let heading_rad = track.filter.heading_moved_on(heading_rad, lead_s);
                 track.filter.update_heading_or_turn(heading_rad, sigma_rad, lead_s, turn);
                 track.measured_heading_rad = Some(track.filter.heading_rad());
             }
