@@ -72,9 +72,11 @@ const RUN_X_MASK: u32 = 0xFFFFu;
 // first slot, class, x_min, x_max, y_min, y_max, then m00, m10, m01, m20,
 // m11, m02 as (low, high) word pairs; then the sub-cell level sums (fg
 // sum, fg count, darkest and brightest margin sample: subcell.rs,
-// LevelSums) and the six sub-cell corrections as
-// (low, high) pairs (detect_subcell.wgsl).
-const RECORD_WORDS: u32 = 34u;
+// LevelSums), the six sub-cell corrections as (low, high) pairs
+// (detect_subcell.wgsl), the chroma sums (interior U, V; margin U, V
+// and sample count) and a word of padding (readback offsets are multiples
+// of 8 bytes).
+const RECORD_WORDS: u32 = 40u;
 const RECORD_FIRST_SLOT: u32 = 0u;
 const RECORD_CLASS: u32 = 1u;
 const RECORD_X_MIN: u32 = 2u;
@@ -84,6 +86,7 @@ const RECORD_Y_MAX: u32 = 5u;
 const RECORD_MOMENTS: u32 = 6u;
 const RECORD_LEVELS: u32 = 18u;
 const RECORD_FINE: u32 = 22u;
+const RECORD_CHROMA: u32 = 34u;
 
 fn run_x_first(run: vec2<u32>) -> u32 {
     return run.x & RUN_X_MASK;

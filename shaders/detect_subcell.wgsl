@@ -1,12 +1,13 @@
 // Kernels 5 and 6 of 6: sub-cell blob geometry (detect/subcell.rs states
 // the contract; the CPU backend is its plain-Rust reference). Kernel 5
-// (`levels`) adds each blob's interior and margin luma samples to its
-// record; kernel 6 (`fringe`) weighs the pixels of each blob's edge cells
-// by their luma between those levels and adds the per-pixel corrections
-// to the closed-form cell moments (which the host derives).
+// (`levels`) adds each blob's interior and margin luma and chroma samples
+// to its record; kernel 6 (`fringe`) weighs the pixels of each blob's edge
+// cells by their luma between those levels (or each cell by its chroma,
+// where the blob's chroma contrast is the larger) and adds the per-pixel
+// corrections to the closed-form cell moments (which the host derives).
 //
 // Every cell is visited by the invocation of its own chunk, which holds its
-// luma: the host uploads every chunk within two rows and one chunk of a
+// luma and chroma: the host uploads every chunk within two rows and one chunk of a
 // chunk that may be coloured, so the margin cells of every blob are there.
 // Each invocation first paints a window of labels, rows row - 2 ..= row + 2
 // and cells first_cell - 2 ..= first_cell + 17, from the runs of the chunks
@@ -82,6 +83,14 @@ fn luma_of(base: u32, cell: u32, du: u32, dv: u32) -> u32 {
     return (row[(byte % 16u) / 4u] >> (8u * (byte % 4u))) & 0xFFu;
 }
 
+// Chroma (U, V) of the chunk's cell `cell`.
+fn chroma_of(base: u32, cell: u32) -> vec2<u32> {
+    let shift = 8u * (cell % 4u);
+    let u = (planes[base + 1u][cell / 4u] >> shift) & 0xFFu;
+    let v = (planes[base + 2u][cell / 4u] >> shift) & 0xFFu;
+    return vec2<u32>(u, v);
+}
+
 fn sum4(base: u32, cell: u32) -> u32 {
     return luma_of(base, cell, 0u, 0u) + luma_of(base, cell, 1u, 0u)
         + luma_of(base, cell, 0u, 1u) + luma_of(base, cell, 1u, 1u);
@@ -123,6 +132,7 @@ fn levels(
             // a sample counted twice does no harm).
             let axes = array<vec2<i32>, 4>(vec2(1, 0), vec2(-1, 0), vec2(0, 1), vec2(0, -1));
             let sum = sum4(base, cell);
+            let chroma = chroma_of(base, cell);
             for (var a = 0u; a < 4u; a += 1u) {
                 let d = axes[a];
                 var blob = at(&window, dx - d.x, -d.y);
@@ -133,6 +143,9 @@ fn levels(
                     let record = (blob - 1u) * RECORD_WORDS;
                     atomicMax(&blobs[record + RECORD_LEVELS + 2u], DARKEST_BASE - sum);
                     atomicMax(&blobs[record + RECORD_LEVELS + 3u], sum + 1u);
+                    atomicAdd(&blobs[record + RECORD_CHROMA + 2u], chroma.x);
+                    atomicAdd(&blobs[record + RECORD_CHROMA + 3u], chroma.y);
+                    atomicAdd(&blobs[record + RECORD_CHROMA + 4u], 1u);
                 }
             }
         } else if valid_record(label) {
@@ -143,13 +156,71 @@ fn levels(
                 let record = (label - 1u) * RECORD_WORDS;
                 atomicAdd(&blobs[record + RECORD_LEVELS], sum4(base, cell));
                 atomicAdd(&blobs[record + RECORD_LEVELS + 1u], 4u);
+                let chroma = chroma_of(base, cell);
+                atomicAdd(&blobs[record + RECORD_CHROMA], chroma.x);
+                atomicAdd(&blobs[record + RECORD_CHROMA + 1u], chroma.y);
             }
         }
     }
 }
 
-// A blob's levels (subcell.rs: LevelSums::levels): (bg4, contrast4), or
-// contrast 0 when it has none or is not refined.
+// How a blob's edge is weighed (subcell.rs: LevelSums::membership):
+// kind 0 not at all, 1 by luma (levels: bg4, contrast4), 2 by chroma
+// (margin: bg_u4, bg_v4; d: d_u4, d_v4; contrast2).
+struct Membership {
+    kind: u32,
+    levels: vec2<i32>,
+    margin: vec2<i32>,
+    d: vec2<i32>,
+    contrast2: i32,
+}
+
+fn quarter_mean(sum: u32, count: u32) -> i32 {
+    return i32((sum * 4u + count / 2u) / count);
+}
+
+fn membership_of(record: u32) -> Membership {
+    let width = atomicLoad(&blobs[record + RECORD_X_MAX]) - atomicLoad(&blobs[record + RECORD_X_MIN]);
+    let height = atomicLoad(&blobs[record + RECORD_Y_MAX]) - atomicLoad(&blobs[record + RECORD_Y_MIN]);
+    var none: Membership;
+    if width >= MAX_REFINED_CELLS || height >= MAX_REFINED_CELLS {
+        return none;
+    }
+    let levels = levels_of(record);
+    let fg_count = atomicLoad(&blobs[record + RECORD_LEVELS + 1u]);
+    let margin_count = atomicLoad(&blobs[record + RECORD_CHROMA + 4u]);
+    if fg_count >= 4u && margin_count > 0u {
+        let cells = fg_count / 4u;
+        let bg_u4 = quarter_mean(atomicLoad(&blobs[record + RECORD_CHROMA + 2u]), margin_count);
+        let bg_v4 = quarter_mean(atomicLoad(&blobs[record + RECORD_CHROMA + 3u]), margin_count);
+        let d_u4 = quarter_mean(atomicLoad(&blobs[record + RECORD_CHROMA]), cells) - bg_u4;
+        let d_v4 = quarter_mean(atomicLoad(&blobs[record + RECORD_CHROMA + 1u]), cells) - bg_v4;
+        let contrast2 = d_u4 * d_u4 + d_v4 * d_v4;
+        if contrast2 >= (4 * MIN_CONTRAST) * (4 * MIN_CONTRAST) && contrast2 > levels.y * levels.y {
+            return Membership(2u, levels, vec2<i32>(bg_u4, bg_v4), vec2<i32>(d_u4, d_v4), contrast2);
+        }
+    }
+    if levels.y != 0 {
+        return Membership(1u, levels, vec2<i32>(0, 0), vec2<i32>(0, 0), 0);
+    }
+    return none;
+}
+
+// subcell.rs: ChromaLevels::weight.
+fn chroma_weight(m: Membership, chroma: vec2<u32>) -> i32 {
+    let n = (4 * i32(chroma.x) - m.margin.x) * m.d.x + (4 * i32(chroma.y) - m.margin.y) * m.d.y;
+    let num = 2 * WEIGHT_ONE * n + m.contrast2;
+    let den = 2 * m.contrast2;
+    // Floor division (num may be negative), then clamped.
+    var q = num / den;
+    if num % den != 0 && num < 0 {
+        q -= 1;
+    }
+    return clamp(q, 0, WEIGHT_ONE);
+}
+
+// A blob's luma levels (subcell.rs: LevelSums::levels): (bg4, contrast4),
+// or contrast 0 when it has none or is not refined.
 fn levels_of(record: u32) -> vec2<i32> {
     let width = atomicLoad(&blobs[record + RECORD_X_MAX]) - atomicLoad(&blobs[record + RECORD_X_MIN]);
     let height = atomicLoad(&blobs[record + RECORD_Y_MAX]) - atomicLoad(&blobs[record + RECORD_Y_MIN]);
@@ -223,12 +294,14 @@ fn add_cell(
     chunk: Chunk,
     cell: u32,
     label: u32,
-    levels: vec2<i32>,
+    membership: Membership,
     offset: i32,
 ) {
     let record = (label - 1u) * RECORD_WORDS;
     var sums = array<vec2<u32>, 6>();
     var any = false;
+    let by_chroma = membership.kind == 2u;
+    let cell_weight = select(0, chroma_weight(membership, chroma_of(base, cell)), by_chroma);
     for (var p = 0u; p < 4u; p += 1u) {
         let du = p & 1u;
         let dv = p >> 1u;
@@ -236,12 +309,14 @@ fn add_cell(
         let sy = 2 * i32(dv) - 1;
         let touches = at(window, sx, 0) == label || at(window, i32(cell), sy) == label
             || at(window, sx, sy) == label;
-        if offset == 0 && !touches {
+        // By luma a margin pixel counts only where it touches the blob.
+        if offset == 0 && !touches && !by_chroma {
             continue;
         }
         let u = 2u * (chunk.first_cell + cell) + du;
         let v = 2u * chunk.row + dv;
-        let w = weight(levels, luma_of(base, cell, du, dv)) + offset;
+        let q = select(weight(membership.levels, luma_of(base, cell, du, dv)), cell_weight, by_chroma);
+        let w = q + offset;
         any = any || w != 0;
         sums[0] = add_64(sums[0], mul_signed(w, vec2<u32>(1u, 0u)));
         sums[1] = add_64(sums[1], mul_signed(w, vec2<u32>(u, 0u)));
@@ -287,9 +362,9 @@ fn fringe(
                 }
                 if first {
                     let record = (blob - 1u) * RECORD_WORDS;
-                    let levels = levels_of(record);
-                    if levels.y != 0 {
-                        add_cell(&window, base, chunk, cell, blob, levels, 0);
+                    let membership = membership_of(record);
+                    if membership.kind != 0u {
+                        add_cell(&window, base, chunk, cell, blob, membership, 0);
                     }
                 }
             }
@@ -303,9 +378,9 @@ fn fringe(
             }
             if zero && !other {
                 let record = (label - 1u) * RECORD_WORDS;
-                let levels = levels_of(record);
-                if levels.y != 0 {
-                    add_cell(&window, base, chunk, cell, label, levels, -WEIGHT_ONE);
+                let membership = membership_of(record);
+                if membership.kind != 0u {
+                    add_cell(&window, base, chunk, cell, label, membership, -WEIGHT_ONE);
                 }
             }
         }

@@ -61,13 +61,16 @@ fn a_two_overlapping_cameras_with_robots_crossing_the_seam() {
     let scene = scene_file("seam.toml");
     let result = render_run_score("seam", &[scene.to_str().unwrap()]);
     assert_accepted("seam", &result, false);
+    // Measured 0.60 degrees (0.71 with luma-only sub-cell edges).
     assert_half_the_cells_heading("seam", &result, 1.47);
 }
 
 /// Issue 13 on the scenes as the tests encode them, where it is met:
 /// heading p95 at most half of the cells-only build's (6b28609) on the
-/// same video, `cells_deg` as measured. Elsewhere the codec sets a floor
-/// above that (`j_headings_at_a_camera_s_bitrate_...`).
+/// same video, `cells_deg` as measured. On the gap scene it is not met
+/// (0.98 degrees against the cells' 1.57): a strip turning in place is
+/// measured a few milliseconds late at this bitrate
+/// (`j_headings_at_a_camera_s_bitrate_...`: met at crf 18).
 fn assert_half_the_cells_heading(name: &str, result: &Score, cells_deg: f64) {
     let heading_deg = result.p95_heading_error_rad.to_degrees();
     eprintln!("{name}: heading p95 {heading_deg:.2} deg against the cells' {cells_deg}");
@@ -86,6 +89,9 @@ fn c_strong_barrel_distortion_and_two_tag_strips_of_separate_patches() {
     let scene = scene_file("barrel.toml");
     let result = render_run_score("barrel", &[scene.to_str().unwrap()]);
     assert_accepted("barrel", &result, false);
+    // Measured 0.86 degrees (1.26 before blue and red tags' edges were
+    // weighed by chroma).
+    assert_half_the_cells_heading("barrel", &result, 1.81);
 }
 
 #[test]
@@ -94,7 +100,7 @@ fn d_the_default_four_camera_scene() {
     // at 1.5 m/s at t ~ 1.7 s; seams are crossed throughout.
     let result = render_run_score("default", &["--default", "--duration", "5"]);
     assert_accepted("default", &result, true);
-    // Measured 0.46 degrees, the cells 1.01 (these 5 s, seed 7).
+    // Measured 0.49 degrees, the cells 1.01 (these 5 s, seed 7).
     assert_half_the_cells_heading("default", &result, 1.01);
 }
 
@@ -144,6 +150,8 @@ fn f_a_robot_parked_half_outside_an_image_turning_in_place() {
     let scene = scene_file("park_edge.toml");
     let (result, lines, truth) = render_run("park_edge", &[scene.to_str().unwrap()]);
     assert_accepted("park_edge", &result, true);
+    // Measured 0.64 degrees (0.85 with luma-only sub-cell edges).
+    assert_half_the_cells_heading("park_edge", &result, 1.33);
     // Issue 12: every line within 2 cm while two or more tags are seen,
     // within 4 cm with one, heading within 3 degrees while two are seen.
     let mut worst = [(0usize, 0.0f64, 0.0f64); 4];
@@ -165,10 +173,13 @@ fn f_a_robot_parked_half_outside_an_image_turning_in_place() {
                 1 => assert!(error <= 0.04, "one tag seen: {error} m off, {line:?}"),
                 _ => {
                     assert!(error <= 0.02, "{tags} tags seen: {error} m off, {line:?}");
-                    // Measured (seed 7) 2.25 degrees at worst; seeds 1
-                    // to 4 give 2.5 to 4.2, with 0 to 3 of the 115 lines
-                    // above 3 (the robot turning at 120 deg/s after the
-                    // park, where the border fits are 3 to 4 degrees off).
+                    // Measured (seed 7) 2.91 degrees at worst (frame 104,
+                    // a border fit 3.9 degrees off; frame 88, where amr-03
+                    // reverses its turn from -1 to +2 rad/s, 2.82); seeds
+                    // 1 to 4 gave 2.5 to 4.2, with 0 to 3 of the 115
+                    // lines above 3 (the robot turning at 120 deg/s after
+                    // the park, where the border fits are 3 to 4 degrees
+                    // off).
                     assert!(
                         heading_error <= 3.0,
                         "{tags} tags seen: {heading_error} deg, {line:?}"
@@ -273,7 +284,7 @@ fn j_headings_at_a_camera_s_bitrate_are_half_the_cell_quantised_build_s() {
     // encode them, crf 27 and 20 to 91 kbit/s, the codec sets a floor
     // above that: README, Detection backends). The cells' p95 on the same
     // videos, degrees, measured: seam 1.64, gap 1.41, barrel 1.80, fisheye
-    // 1.27, park_edge 1.34. Measured now: 0.41, 0.44, 0.64, 0.42, 0.63.
+    // 1.27, park_edge 1.34. Measured now: 0.40, 0.50, 0.46, 0.55, 0.55.
     for (name, cells_deg) in
         [("seam", 1.64), ("gap", 1.41), ("barrel", 1.80), ("fisheye", 1.27), ("park_edge", 1.34)]
     {

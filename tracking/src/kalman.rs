@@ -191,7 +191,7 @@ impl PoseFilter {
             (row.transpose() * self.covariance * row)[(0, 0)] + sigma_rad * sigma_rad;
         let gate = turn.gate_sigmas;
         let changed = innovation * innovation > gate * gate * joint_variance
-            || innovation.abs() > turn.gate_rad;
+            || innovation.abs() > turn.gate_rad.max(0.5 * sigma_rad);
         if changed && turn.dt_s > 0.0 {
             let q = turn.sigma_radps2 * turn.sigma_radps2;
             let dt = turn.dt_s;
@@ -428,6 +428,32 @@ mod tests {
         // taken for the filter's time it leaves a lag of rate * lead.
         assert!(told < 0.5 * untold, "{told} against {untold}");
         assert!(worst_after_start(-lead) > untold, "the lead's sign matters");
+    }
+
+    #[test]
+    fn a_weak_heading_off_by_more_than_the_gate_does_not_start_a_turn() {
+        // A robot driving straight, measured to 1 degree; then one heading
+        // of two cut tags (sigma 20 degrees) 4 degrees off: more than the
+        // 0.05 rad gate, well within its own sigma.
+        let dt = 1.0 / 15.0;
+        let turn = TurnChange { sigma_radps2: 10.0, gate_sigmas: 2.5, gate_rad: 0.05, dt_s: dt };
+        let mut filter = PoseFilter::new(FloorPoint::new(0.0, 0.0), 0.002, Some((0.0, 0.02)));
+        for _ in 0..30 {
+            filter.predict(dt, 0.5, 0.03, CoastDecay::NONE);
+            filter.update_heading_or_turn(0.0, 1f64.to_radians(), 0.0, turn);
+        }
+        filter.predict(dt, 0.5, 0.03, CoastDecay::NONE);
+        filter.update_heading_or_turn(-4f64.to_radians(), 20f64.to_radians(), 0.0, turn);
+        // Before its sigma bounded the gate it opened the turn rate to
+        // -0.12 rad/s, which a coasting track then kept turning by.
+        let rate = filter.state[HEADING + 3];
+        assert!(rate.abs() < 0.01, "turn rate {rate} rad/s");
+        assert!(filter.heading_rad().abs() < 0.2f64.to_radians(), "{}", filter.heading_rad());
+        // A sharp heading as far off still shows a turn starting.
+        let mut sharp = filter.clone();
+        sharp.predict(dt, 0.5, 0.03, CoastDecay::NONE);
+        sharp.update_heading_or_turn(-4f64.to_radians(), 1f64.to_radians(), 0.0, turn);
+        assert!(sharp.state[HEADING + 3] < -0.2, "{}", sharp.state[HEADING + 3]);
     }
 
     #[test]

@@ -128,7 +128,7 @@ impl Default for TrackerConfig {
             edge_sigma_gain: 1.0,
             acceleration_sigma_mps2: 0.5,
             angular_acceleration_sigma_radps2: 0.1,
-            turn_change_sigma_radps2: 10.0,
+            turn_change_sigma_radps2: 13.0,
             turn_change_gate_sigmas: 2.5,
             turn_change_gate_rad: 0.05,
             fusion_gate_m: 0.25,

@@ -15,7 +15,10 @@
 use super::lut::ColourTable;
 use nadir_tracking::PixelMoments;
 
-use super::subcell::{self, add_moments, add_pixel, full_cell_moments, LevelSums, WEIGHT_ONE};
+use super::subcell::{
+    self, add_moments, add_pixel, full_cell_moments, ChromaLevels, LevelSums, Membership,
+    WEIGHT_ONE,
+};
 use super::Blob;
 use crate::frame::YuvFrame;
 use crate::video::yuv::ColourStandard;
@@ -86,6 +89,9 @@ struct Window<'a> {
     y0: i64,
     luma: &'a [u8],
     stride: usize,
+    u: &'a [u8],
+    v: &'a [u8],
+    uv_stride: usize,
 }
 
 impl Window<'_> {
@@ -114,22 +120,24 @@ impl Window<'_> {
                 let at = |offset: isize| roles[cell.wrapping_add_signed(offset)];
                 let neighbours = around.iter().fold(0, |all, &(_, _, offset)| all | at(offset));
                 if neighbours == MEMBER {
-                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(wx, wy));
-                    sums.fg_count += 4;
+                    let (u, v) = self.chroma(wx, wy);
+                    sums.add_interior_cell(self.sum4(wx, wy), u, v);
                     continue;
                 }
                 if axes.iter().all(|&(_, _, offset)| at(offset) == MEMBER) {
-                    sums.fg_sum = sums.fg_sum.wrapping_add(self.sum4(wx, wy));
-                    sums.fg_count += 4;
+                    let (u, v) = self.chroma(wx, wy);
+                    sums.add_interior_cell(self.sum4(wx, wy), u, v);
                 } else {
                     // Margin samples one or two cells out across class 0.
                     for (dx, dy, offset) in axes {
                         if at(offset) & ZERO != 0 {
                             let (x, y) = (wx.wrapping_add_signed(dx), wy.wrapping_add_signed(dy));
-                            sums.add_margin_sample(self.sum4(x, y));
+                            let (u, v) = self.chroma(x, y);
+                            sums.add_margin_sample(self.sum4(x, y), u, v);
                             if at(2 * offset) & ZERO != 0 {
                                 let (x, y) = (x.wrapping_add_signed(dx), y.wrapping_add_signed(dy));
-                                sums.add_margin_sample(self.sum4(x, y));
+                                let (u, v) = self.chroma(x, y);
+                                sums.add_margin_sample(self.sum4(x, y), u, v);
                             }
                         }
                     }
@@ -150,8 +158,12 @@ impl Window<'_> {
                 }
             }
         }
-        let Some(levels) = sums.levels() else {
-            return PixelMoments::default();
+        let levels = match sums.membership() {
+            None => return PixelMoments::default(),
+            Some(Membership::Chroma(chroma)) => {
+                return self.refine_by_chroma(blob, chroma, edges, ring)
+            }
+            Some(Membership::Luma(levels)) => levels,
         };
         // Each luma level's weight, computed once (u8::MAX: not yet).
         let mut weights = [u8::MAX; 256];
@@ -188,6 +200,42 @@ impl Window<'_> {
             }
         }
         add_moments(full_cell_moments(blob), correction)
+    }
+
+    /// [`Self::refine`]'s weighted cells weighed by chroma: each cell's
+    /// four pixels take its weight, margin cells whole.
+    fn refine_by_chroma(
+        &self,
+        blob: &Blob,
+        chroma: ChromaLevels,
+        edges: &[(u32, u32)],
+        ring: &[(u32, u32)],
+    ) -> PixelMoments {
+        let mut correction = PixelMoments::default();
+        let one = WEIGHT_ONE as i64;
+        for (cells, offset) in [(edges, -one), (ring, 0)] {
+            for &(wx, wy) in cells {
+                let (u, v) = self.chroma(wx as usize, wy as usize);
+                let q = i64::from(chroma.weight(u, v)) + offset;
+                if q == 0 {
+                    continue;
+                }
+                let (u0, v0, _) = self.pixel(wx as usize, wy as usize);
+                for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                    add_pixel(&mut correction, u0 + du, v0 + dv, q);
+                }
+            }
+        }
+        add_moments(full_cell_moments(blob), correction)
+    }
+
+    /// The chroma (U, V) of window cell (`wx`, `wy`) (a cell in the grid).
+    #[inline]
+    fn chroma(&self, wx: usize, wy: usize) -> (u8, u8) {
+        let x = (self.x0 + wx as i64) as usize;
+        let y = (self.y0 + wy as i64) as usize;
+        let index = y * self.uv_stride + x;
+        (self.u[index], self.v[index])
     }
 
     /// The pixel coordinates of window cell (`wx`, `wy`)'s top-left pixel
@@ -295,7 +343,16 @@ impl CpuLabeller {
                 let last = (i64::from(run.x_last) - x0) as usize;
                 self.window[row + first..=row + last].fill(MEMBER);
             }
-            let window = Window { width, x0, y0, luma: frame.y, stride: frame.y_stride };
+            let window = Window {
+                width,
+                x0,
+                y0,
+                luma: frame.y,
+                stride: frame.y_stride,
+                u: frame.u,
+                v: frame.v,
+                uv_stride: frame.uv_stride,
+            };
             let runs = self.runs_by_blob[runs].iter().map(|&run| self.runs[run as usize]);
             blob.fine =
                 window.refine(blob, runs, &mut self.window, &mut self.edges, &mut self.ring);

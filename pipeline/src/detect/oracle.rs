@@ -41,7 +41,11 @@ pub fn flood_fill_frame(
             }
         };
         let luma = |u: u32, v: u32| frame.y[v as usize * frame.y_stride + u as usize];
-        blob.fine = subcell::refine_blob(blob, role, luma);
+        let chroma = |x: u32, y: u32| {
+            let i = y as usize * frame.uv_stride + x as usize;
+            (frame.u[i], frame.v[i])
+        };
+        blob.fine = subcell::refine_blob(blob, role, luma, chroma);
     }
     blobs
 }

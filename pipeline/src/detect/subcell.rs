@@ -19,6 +19,18 @@
 //!   top, the floor), which a mean would average in ([`LevelSums`],
 //!   [`Levels`]). They are valid when both are measured and differ by at
 //!   least [`MIN_CONTRAST`] levels (either sign).
+//! - Chroma levels: the mean U and V of the same interior cells, and of
+//!   the margin samples (each counted once for each axis direction it is
+//!   a sample along; a mean, not an extreme: beyond a thin black margin
+//!   lie the robot's top and the floor, grey like the margin), in quarter
+//!   levels rounded half up; `d` = interior - margin, `c2 = |d|^2`.
+//!   Where `c2 >= (4 MIN_CONTRAST)^2` and `c2` exceeds the luma
+//!   contrast's square (quarter levels; 0 without luma levels), the blob's
+//!   edge is weighed by chroma ([`Membership::Chroma`]): a blue tag is
+//!   only some 25 levels of luma above a black margin but over 100 of
+//!   chroma from it, and at a camera's bitrate its luma edge is noise
+//!   (issue 13's barrel scene: blue tags 1.17 of their area, 0.15 sd).
+//!   Otherwise by luma ([`Membership::Luma`]) if its levels are valid.
 //! - Pixel weight ([`Levels::weight`]), with `c4 = fg4 - bg4`, `n = 4Y -
 //!   bg4` (both negated when `c4 < 0`): `q = clamp(round(64 (n - c4 / 16)
 //!   / (c4 - c4 / 16)), 0, 64)`: 64 = wholly inside the blob, 0 = outside
@@ -28,6 +40,11 @@
 //!   `bg`) is no mix of the blob and its margin, rather something beyond
 //!   a thin margin: its weight falls by `256 / |c4|` per quarter level
 //!   past that, to 0 at `3 |c4| / 8`.
+//! - Chroma weight ([`ChromaLevels::weight`]) of a cell of chroma (U, V):
+//!   `n = (4U - bg_u4, 4V - bg_v4) . d`, `q = clamp(floor((128 n + c2)
+//!   / (2 c2)), 0, 64)`: the share of the cell the blob covers, as 4:2:0
+//!   chroma is the mean over the cell; all four pixels of a weighted cell
+//!   take it.
 //! - Weighted cells: M cells with a non-M neighbour whose non-M neighbours
 //!   are all Z (the blob's edge against the margin) weigh each pixel by q;
 //!   Z cells with an M neighbour (the margin side of the edge) weigh by q
@@ -35,7 +52,9 @@
 //!   the cell's side, or across its corner, is M) and 0 the others, which
 //!   lie a pixel or more past the edge, where a thin margin ends; every
 //!   other M cell weighs its pixels 64 (interior, and edges against
-//!   another colour, which luma alone cannot split).
+//!   another colour, which luma alone cannot split). By chroma, a Z
+//!   cell's four pixels all take its weight (chroma does not say which
+//!   pixels of a cell are covered).
 //! - [`PixelMoments`]: sums of q, q u, q v, q u^2, q u v, q v^2 over those
 //!   pixels at pixel coordinates (u, v). They are the closed-form moments
 //!   of A's cells at weight 64 ([`full_cell_moments`]) plus the
@@ -62,7 +81,8 @@ pub const MIN_CONTRAST: i32 = 16;
 pub const WEIGHT_ONE: u32 = PixelMoments::WEIGHT_ONE as u32;
 
 /// What the levels are measured from, per blob: the interior cells' luma
-/// sum and pixel count, and the margin samples' extremes.
+/// sum and pixel count, and the margin samples' extremes; the chroma
+/// sums of both.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct LevelSums {
     /// Sum of the interior cells' luma pixels.
@@ -74,6 +94,65 @@ pub struct LevelSums {
     pub darkest: u32,
     /// `1 + sum4` of the brightest margin sample; 0: none.
     pub brightest: u32,
+    /// Sum of the interior cells' U (`fg_count / 4` cells).
+    pub fg_u: u32,
+    /// Sum of their V.
+    pub fg_v: u32,
+    /// Sum of the margin samples' U.
+    pub margin_u: u32,
+    /// Sum of their V.
+    pub margin_v: u32,
+    /// Their count.
+    pub margin_count: u32,
+}
+
+/// How a blob's edge cells are weighed: by luma or by chroma (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Membership {
+    /// Each pixel by its luma.
+    Luma(Levels),
+    /// Each cell by its chroma.
+    Chroma(ChromaLevels),
+}
+
+/// A blob's chroma levels, quarter levels: the margin's and the
+/// difference to the blob's, and its square.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChromaLevels {
+    bg_u4: i32,
+    bg_v4: i32,
+    d_u4: i32,
+    d_v4: i32,
+    contrast2: i32,
+}
+
+impl ChromaLevels {
+    /// The fixed-point membership of a cell of chroma (`u`, `v`): its
+    /// projection from the margin's chroma towards the blob's, 0 to 64.
+    #[inline]
+    pub fn weight(&self, u: u8, v: u8) -> i32 {
+        let n = (4 * i32::from(u) - self.bg_u4) * self.d_u4
+            + (4 * i32::from(v) - self.bg_v4) * self.d_v4;
+        let den = 2 * self.contrast2;
+        (2 * WEIGHT_ONE as i32 * n + self.contrast2).div_euclid(den).clamp(WEIGHT_MIN, WEIGHT_MAX)
+    }
+}
+
+impl Membership {
+    /// The weight of pixel (`y`) of a cell of chroma (`u`, `v`).
+    #[inline]
+    pub fn weight(&self, y: u8, u: u8, v: u8) -> i32 {
+        match self {
+            Membership::Luma(levels) => levels.weight(y),
+            Membership::Chroma(chroma) => chroma.weight(u, v),
+        }
+    }
+
+    /// Whether every pixel of a margin cell takes its weight (chroma), not
+    /// only those that touch the blob.
+    pub fn whole_cells(&self) -> bool {
+        matches!(self, Membership::Chroma(_))
+    }
 }
 
 /// [`LevelSums::darkest`] of a sample whose `sum4` is 0: one more than
@@ -87,11 +166,55 @@ pub struct Levels {
     contrast4: i32,
 }
 
+/// Quarter levels of `sum / count`, rounded half up (`count` > 0).
+fn quarter_mean(sum: u32, count: u32) -> i32 {
+    (sum.wrapping_mul(4).wrapping_add(count / 2) / count) as i32
+}
+
 impl LevelSums {
-    /// Adds a margin sample whose four pixels sum to `sum4`.
-    pub fn add_margin_sample(&mut self, sum4: u32) {
+    /// Adds a margin sample whose four pixels sum to `sum4`, of chroma
+    /// (`u`, `v`).
+    pub fn add_margin_sample(&mut self, sum4: u32, u: u8, v: u8) {
         self.darkest = self.darkest.max(DARKEST_BASE - sum4);
         self.brightest = self.brightest.max(sum4 + 1);
+        self.margin_u = self.margin_u.wrapping_add(u32::from(u));
+        self.margin_v = self.margin_v.wrapping_add(u32::from(v));
+        self.margin_count += 1;
+    }
+
+    /// Adds an interior cell whose four pixels sum to `sum4`, of chroma
+    /// (`u`, `v`).
+    pub fn add_interior_cell(&mut self, sum4: u32, u: u8, v: u8) {
+        self.fg_sum = self.fg_sum.wrapping_add(sum4);
+        self.fg_count += 4;
+        self.fg_u = self.fg_u.wrapping_add(u32::from(u));
+        self.fg_v = self.fg_v.wrapping_add(u32::from(v));
+    }
+
+    /// How the blob's edge is weighed, if at all (module doc).
+    pub fn membership(&self) -> Option<Membership> {
+        let luma = self.levels();
+        let luma_contrast4 = luma.map_or(0, |l| l.contrast4);
+        if self.fg_count >= 4 && self.margin_count > 0 {
+            let cells = self.fg_count / 4;
+            let bg_u4 = quarter_mean(self.margin_u, self.margin_count);
+            let bg_v4 = quarter_mean(self.margin_v, self.margin_count);
+            let d_u4 = quarter_mean(self.fg_u, cells) - bg_u4;
+            let d_v4 = quarter_mean(self.fg_v, cells) - bg_v4;
+            let contrast2 = d_u4 * d_u4 + d_v4 * d_v4;
+            if contrast2 >= (4 * MIN_CONTRAST) * (4 * MIN_CONTRAST)
+                && contrast2 > luma_contrast4 * luma_contrast4
+            {
+                return Some(Membership::Chroma(ChromaLevels {
+                    bg_u4,
+                    bg_v4,
+                    d_u4,
+                    d_v4,
+                    contrast2,
+                }));
+            }
+        }
+        luma.map(Membership::Luma)
     }
 
     /// The levels, if both were measured and differ enough.
@@ -211,6 +334,7 @@ pub fn refine_blob(
     blob: &Blob,
     role: impl Fn(i64, i64) -> CellRole,
     luma: impl Fn(u32, u32) -> u8,
+    chroma: impl Fn(u32, u32) -> (u8, u8),
 ) -> PixelMoments {
     if !refinable(blob) {
         return PixelMoments::default();
@@ -236,25 +360,27 @@ pub fn refine_blob(
             match role(x, y) {
                 CellRole::Member => {
                     if AXES.iter().all(|&(dx, dy)| role(x + dx, y + dy) == CellRole::Member) {
-                        sums.fg_sum = sums.fg_sum.wrapping_add(sum4(x, y));
-                        sums.fg_count += 4;
+                        let (u, v) = chroma(x as u32, y as u32);
+                        sums.add_interior_cell(sum4(x, y), u, v);
                     }
                 }
                 CellRole::Zero => {
-                    let sample = AXES.iter().any(|&(dx, dy)| match role(x - dx, y - dy) {
+                    // A sample once for each axis direction it lies along.
+                    let along = AXES.iter().filter(|&&(dx, dy)| match role(x - dx, y - dy) {
                         CellRole::Member => true,
                         CellRole::Zero => role(x - 2 * dx, y - 2 * dy) == CellRole::Member,
                         CellRole::Other => false,
                     });
-                    if sample {
-                        sums.add_margin_sample(sum4(x, y));
+                    for _ in along {
+                        let (u, v) = chroma(x as u32, y as u32);
+                        sums.add_margin_sample(sum4(x, y), u, v);
                     }
                 }
                 CellRole::Other => {}
             }
         }
     }
-    let Some(levels) = sums.levels() else {
+    let Some(membership) = sums.membership() else {
         return PixelMoments::default();
     };
     let mut correction = PixelMoments::default();
@@ -271,10 +397,12 @@ pub fn refine_blob(
                 _ => continue,
             };
             let (u0, v0) = (2 * x as u32, 2 * y as u32);
+            let (cu, cv) = chroma(x as u32, y as u32);
             for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                // A margin pixel counts only where it touches the blob.
+                // By luma a margin pixel counts only where it touches the blob.
                 let (sx, sy) = (x + 2 * du - 1, y + 2 * dv - 1);
                 if offset == 0
+                    && !membership.whole_cells()
                     && ![(sx, y), (x, sy), (sx, sy)]
                         .iter()
                         .any(|&(cx, cy)| role(cx, cy) == CellRole::Member)
@@ -282,7 +410,7 @@ pub fn refine_blob(
                     continue;
                 }
                 let (u, v) = (u0 + du as u32, v0 + dv as u32);
-                let q = i64::from(levels.weight(luma(u, v)));
+                let q = i64::from(membership.weight(luma(u, v), cu, cv));
                 add_pixel(&mut correction, u, v, q + offset);
             }
         }
@@ -506,7 +634,7 @@ mod tests {
     fn sums(fg: u32, margin: &[u32]) -> LevelSums {
         let mut sums = LevelSums { fg_sum: 4 * fg, fg_count: 4, ..Default::default() };
         for &sample in margin {
-            sums.add_margin_sample(4 * sample);
+            sums.add_margin_sample(4 * sample, 128, 128);
         }
         sums
     }
@@ -537,6 +665,47 @@ mod tests {
         assert_eq!(sums(30, &[16]).levels(), None);
         assert_eq!(sums(116, &[]).levels(), None);
         assert_eq!(LevelSums { fg_count: 0, ..sums(116, &[16]) }.levels(), None);
+    }
+
+    /// Level sums of `cells` interior cells of luma `fg` and chroma
+    /// `fg_uv`, and margin samples of luma `bg` and chroma `bg_uv`.
+    fn colour_sums(fg: u32, fg_uv: (u8, u8), bg: u32, bg_uv: (u8, u8)) -> LevelSums {
+        let mut sums = LevelSums::default();
+        for _ in 0..9 {
+            sums.add_interior_cell(4 * fg, fg_uv.0, fg_uv.1);
+        }
+        for _ in 0..12 {
+            sums.add_margin_sample(4 * bg, bg_uv.0, bg_uv.1);
+        }
+        sums
+    }
+
+    #[test]
+    fn a_blue_tag_is_weighed_by_chroma_and_a_yellow_one_by_luma() {
+        // BT.601 limited range: blue (41, 240, 110), yellow (210, 16, 146),
+        // a black margin (16, 128, 128).
+        let black = (16, (128, 128));
+        let blue = colour_sums(41, (240, 110), black.0, black.1);
+        let Some(Membership::Chroma(chroma)) = blue.membership() else {
+            panic!("{:?}", blue.membership());
+        };
+        assert_eq!(chroma.weight(240, 110), 64);
+        assert_eq!(chroma.weight(128, 128), 0);
+        // A cell half covered has half the blob's chroma over the margin's.
+        assert_eq!(chroma.weight(184, 119), 32);
+        // Past either level: clamped.
+        assert_eq!(chroma.weight(255, 100), 64);
+        assert_eq!(chroma.weight(100, 140), 0);
+        // Half a pixel of the cell per pixel: all four take the cell's share.
+        assert!(Membership::Chroma(chroma).whole_cells());
+        let yellow = colour_sums(210, (16, 146), black.0, black.1);
+        assert!(matches!(yellow.membership(), Some(Membership::Luma(_))), "{yellow:?}");
+        // Grey on grey: neither.
+        assert_eq!(colour_sums(40, (128, 128), 30, (130, 126)).membership(), None);
+        // No margin sample: nothing to weigh against.
+        let mut lone = LevelSums::default();
+        lone.add_interior_cell(4 * 41, 240, 110);
+        assert_eq!(lone.membership(), None);
     }
 
     #[test]

@@ -373,6 +373,7 @@ mod tests {
         assert_eq!(u32_constant(&module, "DARKEST_BASE"), subcell::DARKEST_BASE);
         assert_eq!(u32_constant(&module, "RECORD_LEVELS"), layout::RECORD_LEVELS as u32);
         assert_eq!(u32_constant(&module, "RECORD_FINE"), layout::RECORD_FINE as u32);
+        assert_eq!(u32_constant(&module, "RECORD_CHROMA"), layout::RECORD_CHROMA as u32);
         let i32_constant = |name: &str| {
             let (_, constant) =
                 module.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name)).expect(name);

@@ -27,8 +27,9 @@ pub(crate) const ENTRY_VEC4S: usize = 7;
 const ENTRY_BYTES: usize = ENTRY_VEC4S * CHUNK_BYTES;
 /// Bytes before the first chunk: the chunk count, padded to a `vec4`.
 const HEADER_BYTES: usize = 16;
-/// u32 words per blob record; `RECORD_WORDS` in detect_common.wgsl.
-pub(crate) const RECORD_WORDS: usize = 34;
+/// u32 words per blob record; `RECORD_WORDS` in detect_common.wgsl (even:
+/// a readback's offsets are multiples of 8 bytes).
+pub(crate) const RECORD_WORDS: usize = 40;
 /// First word of a record's sub-cell level sums (fg sum, fg count, the
 /// darkest and the brightest margin sample, `subcell::LevelSums`);
 /// `RECORD_LEVELS`.
@@ -36,6 +37,9 @@ pub(crate) const RECORD_LEVELS: usize = 18;
 /// First word of a record's sub-cell corrections, six (low, high) pairs;
 /// `RECORD_FINE`.
 pub(crate) const RECORD_FINE: usize = 22;
+/// First word of a record's chroma sums (interior U, V; margin U, V and
+/// sample count, `subcell::LevelSums`); `RECORD_CHROMA`.
+pub(crate) const RECORD_CHROMA: usize = 34;
 /// Chunk rows and chunk columns around a chunk that may be coloured that
 /// are uploaded too: the sub-cell kernels read the luma of a blob's margin
 /// cells, up to two cells from it.
@@ -337,8 +341,13 @@ impl FrameSetLayout {
                 fg_count: record[RECORD_LEVELS + 1],
                 darkest: record[RECORD_LEVELS + 2],
                 brightest: record[RECORD_LEVELS + 3],
+                fg_u: record[RECORD_CHROMA],
+                fg_v: record[RECORD_CHROMA + 1],
+                margin_u: record[RECORD_CHROMA + 2],
+                margin_v: record[RECORD_CHROMA + 3],
+                margin_count: record[RECORD_CHROMA + 4],
             };
-            if subcell::refinable(&blob) && sums.levels().is_some() {
+            if subcell::refinable(&blob) && sums.membership().is_some() {
                 let fine = |index: usize| pair(RECORD_FINE + 2 * index);
                 let correction = nadir_tracking::PixelMoments {
                     m00: fine(0),
@@ -572,6 +581,7 @@ mod tests {
             // No levels measured: no sub-cell moments, whatever the rest says.
             words.extend([0, 0, 0, 0]);
             words.extend([7; 12]);
+            words.extend([0; 6]);
             words
         };
         // Camera 0 owns slots 0..8, camera 1 slots 8..12.
