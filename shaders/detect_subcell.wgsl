@@ -128,8 +128,8 @@ fn levels(
         let label = at(&window, dx, 0);
         if label == 0u {
             // A margin sample for each blob one cell away along an axis,
-            // or two across a class-0 cell (subcell.rs: the extremes, so
-            // a sample counted twice does no harm).
+            // or two across a class-0 cell, once per such axis direction
+            // (subcell.rs: the chroma means count each).
             let axes = array<vec2<i32>, 4>(vec2(1, 0), vec2(-1, 0), vec2(0, 1), vec2(0, -1));
             let sum = sum4(base, cell);
             let chroma = chroma_of(base, cell);
@@ -286,8 +286,9 @@ fn atomic_add_64(word: u32, value: vec2<u32>) {
 
 // Per-pixel corrections of one cell for one blob: `offset` is -64 for a
 // member cell (its pixels are already counted at 64), 0 for a margin cell,
-// whose pixels count only where they touch the blob (`label`): the cell
-// beside the pixel across the cell's side or corner is a member.
+// whose pixels count (by luma) only where they touch the blob (`label`):
+// the cell beside the pixel across the cell's side or corner is a member.
+// By chroma every pixel of the cell takes the cell's weight.
 fn add_cell(
     window: ptr<function, array<u32, WINDOW_CELLS>>,
     base: u32,
@@ -301,7 +302,12 @@ fn add_cell(
     var sums = array<vec2<u32>, 6>();
     var any = false;
     let by_chroma = membership.kind == 2u;
-    let cell_weight = select(0, chroma_weight(membership, chroma_of(base, cell)), by_chroma);
+    // Only the arm in use is evaluated (`select` would evaluate both,
+    // dividing by a zero contrast).
+    var cell_weight = 0;
+    if by_chroma {
+        cell_weight = chroma_weight(membership, chroma_of(base, cell));
+    }
     for (var p = 0u; p < 4u; p += 1u) {
         let du = p & 1u;
         let dv = p >> 1u;
@@ -315,7 +321,10 @@ fn add_cell(
         }
         let u = 2u * (chunk.first_cell + cell) + du;
         let v = 2u * chunk.row + dv;
-        let q = select(weight(membership.levels, luma_of(base, cell, du, dv)), cell_weight, by_chroma);
+        var q = cell_weight;
+        if !by_chroma {
+            q = weight(membership.levels, luma_of(base, cell, du, dv));
+        }
         let w = q + offset;
         any = any || w != 0;
         sums[0] = add_64(sums[0], mul_signed(w, vec2<u32>(1u, 0u)));

@@ -119,7 +119,9 @@ const TRACKER_FIELDS: [TrackerField; 18] = [
     ("turn_change_gate_sigmas", "a heading this many sigmas off shows a turn change", |c| {
         &mut c.turn_change_gate_sigmas
     }),
-    ("turn_change_gate_rad", "so does one this far off, rad", |c| &mut c.turn_change_gate_rad),
+    ("turn_change_gate_rad", "so does one this far off (and half its sigma), rad", |c| {
+        &mut c.turn_change_gate_rad
+    }),
     ("fusion_gate_m", "observations of one robot farther apart are not fused, m", |c| {
         &mut c.fusion_gate_m
     }),

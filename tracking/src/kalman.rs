@@ -56,7 +56,9 @@ impl CoastDecay {
 /// steady heading be averaged over many frames, but would lag a turn
 /// that starts dead. A heading measurement more than `gate_sigmas` from
 /// the prediction (in sigmas of their joint error), or more than
-/// `gate_rad` (a noisy camera's sigmas would let the lag grow large), is
+/// `gate_rad` and half the measurement's own sigma (a noisy camera's
+/// sigmas would let the lag grow large; a weak heading, sigma 20 degrees,
+/// 4 off, is no turn), is
 /// taken for such a change: the angular acceleration noise `sigma_radps2`
 /// over the frame's `dt_s` is added before it is applied, so the filter
 /// follows at once.

@@ -80,8 +80,10 @@ pub struct TrackerConfig {
     /// A heading measurement this many sigmas from the prediction shows
     /// such a change.
     pub turn_change_gate_sigmas: f64,
-    /// So does one this far from it, radians, whatever its sigma (a noisy
-    /// camera's sigmas would let a turn's start lag further).
+    /// So does one this far from it, radians, and more than half its own
+    /// sigma (a noisy camera's sigmas would let a turn's start lag
+    /// further; a weak heading, two cut tags at a border, is no sign of
+    /// one).
     pub turn_change_gate_rad: f64,
     /// Observations of one robot farther apart than this are not fused, metres.
     pub fusion_gate_m: f64,

@@ -80,7 +80,7 @@ fn may_have_interior(blob: &Blob) -> bool {
 
 /// One blob's refinement window: the cells of its box and
 /// [`WINDOW_MARGIN`] around it, row by row from cell (`x0`, `y0`), and the
-/// frame's luma (the roles apart). The contract of [`subcell`] ([`subcell::refine_blob`]
+/// frame's luma and chroma (the roles apart). The contract of [`subcell`] ([`subcell::refine_blob`]
 /// states it plainly) in one pass over the blob's cells and one over its
 /// weighted cells.
 struct Window<'a> {

@@ -17,7 +17,7 @@ pub fn flood_fill_blobs(classes: &[u8], width: usize, height: usize) -> Vec<Blob
 }
 
 /// [`flood_fill_blobs`] with each blob's sub-cell moments from `frame`'s
-/// luma (its cell grid `width` x `height`, classes `classes`), through a
+/// luma and chroma (its cell grid `width` x `height`, classes `classes`), through a
 /// whole-frame label image: what the backends compute.
 pub fn flood_fill_frame(
     frame: &YuvFrame<'_>,

@@ -1,5 +1,6 @@
 //! Sub-cell blob geometry: fractional membership of a blob's edge pixels
-//! from full-resolution luma, accumulated in fixed point, so that centroid
+//! from full-resolution luma (or, where chroma has the contrast, each edge
+//! cell's chroma), accumulated in fixed point, so that centroid
 //! and covariance are measured at pixel precision though classification
 //! stays per cell.
 //!
@@ -63,8 +64,9 @@
 //!   non-negative terms and exact.
 //! - Only blobs whose bounding box is at most [`MAX_REFINED_CELLS`] on each
 //!   side are refined (tags, not lanes), so the sums fit 64 bits; the
-//!   others, and blobs without valid levels, have all-zero moments (the
-//!   tracker then uses the cell moments).
+//!   others, and blobs without a membership (neither luma nor chroma
+//!   levels), have all-zero moments (the tracker then uses the cell
+//!   moments).
 
 use nadir_tracking::PixelMoments;
 
@@ -74,7 +76,8 @@ use super::Blob;
 pub const MAX_REFINED_CELLS: u32 = 256;
 
 /// Least luma difference between a blob's level and its margin's for its
-/// edge to be weighed: below it noise would dominate the weights.
+/// edge to be weighed by luma, and least chroma distance for it to be
+/// weighed by chroma: below it noise would dominate the weights.
 pub const MIN_CONTRAST: i32 = 16;
 
 /// Weight of a pixel wholly inside a blob.
@@ -326,7 +329,8 @@ pub enum CellRole {
 
 /// One blob's refinement from a window around it: `role(x, y)` says what
 /// cell (x, y) is to the blob (any coordinates; outside the grid is
-/// `Other`), `luma(u, v)` reads a luma pixel of a cell inside the grid.
+/// `Other`), `luma(u, v)` reads a luma pixel of a cell inside the grid,
+/// `chroma(x, y)` the (U, V) of cell (x, y) inside the grid.
 /// Scans the cells within 2 of the box: the plain statement of the
 /// contract, which the oracle uses (the CPU backend has a faster
 /// equivalent, held equal to it by the CPU tests).
@@ -667,8 +671,8 @@ mod tests {
         assert_eq!(LevelSums { fg_count: 0, ..sums(116, &[16]) }.levels(), None);
     }
 
-    /// Level sums of `cells` interior cells of luma `fg` and chroma
-    /// `fg_uv`, and margin samples of luma `bg` and chroma `bg_uv`.
+    /// Level sums of 9 interior cells of luma `fg` and chroma `fg_uv`,
+    /// and 12 margin samples of luma `bg` and chroma `bg_uv`.
     fn colour_sums(fg: u32, fg_uv: (u8, u8), bg: u32, bg_uv: (u8, u8)) -> LevelSums {
         let mut sums = LevelSums::default();
         for _ in 0..9 {
