@@ -459,9 +459,10 @@ mod tests {
     /// at random sub-pixel offsets and rotations, through the CPU backend.
     /// Measured (40 tags per size, the six colours in turn; README,
     /// Detection backends): the cell centroid errs p95 0.21 to 0.39 px,
-    /// max 0.27 to 0.63 px; the sub-cell centroid p95 0.012 to 0.032 px,
-    /// max 0.017 to 0.042 px from 12 px up. The one exception is the 8 px
-    /// tags (blue's luma is only 31 levels above black): up to 0.094 px.
+    /// max 0.27 to 0.63 px; the sub-cell centroid p95 0.007 to 0.022 px,
+    /// max 0.012 to 0.030 px from 12 px up (luma only: p95 0.012 to
+    /// 0.032, max 0.017 to 0.042). The one exception is the 8 px tags: up
+    /// to 0.076 px (0.094 by luma alone, blue being 31 levels above black).
     /// Luma noise of the rendered tags, levels: the simulator's sensor
     /// noise (2 levels on each of R, G, B) in BT.601 luma.
     const NOISE: f64 = 1.2;
@@ -515,8 +516,9 @@ mod tests {
     /// the strip decoder takes it), on rendered 3-tag strips: adjacent tags
     /// touch, so only their outer edges are refined. Measured (30 strips
     /// per size): heading p95 1.87 / 1.00 / 0.80 / 0.24 / 0.16 / 0.12 deg
-    /// from cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.82 / 0.48 /
-    /// 0.29 / 0.13 / 0.09 / 0.05 deg sub-cell; bound 7 deg px / side.
+    /// from cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.95 / 0.55 /
+    /// 0.27 / 0.13 / 0.07 / 0.05 deg sub-cell (luma only 0.82 / 0.48 /
+    /// 0.29 / 0.13 / 0.09 / 0.05); bound 7 deg px / side.
     #[test]
     fn rendered_strips_have_their_heading_from_sub_cell_centroids() {
         let table = ColourTable::default();
