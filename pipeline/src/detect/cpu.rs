@@ -87,11 +87,7 @@ struct Window<'a> {
     width: usize,
     x0: i64,
     y0: i64,
-    luma: &'a [u8],
-    stride: usize,
-    u: &'a [u8],
-    v: &'a [u8],
-    uv_stride: usize,
+    frame: &'a YuvFrame<'a>,
 }
 
 impl Window<'_> {
@@ -179,7 +175,8 @@ impl Window<'_> {
         for &(wx, wy) in edges.iter() {
             let (u0, v0, base) = self.pixel(wx as usize, wy as usize);
             for (du, dv) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                let q = weight(self.luma[base + dv as usize * self.stride + du as usize]);
+                let q =
+                    weight(self.frame.y[base + dv as usize * self.frame.y_stride + du as usize]);
                 add_pixel(&mut correction, u0 + du, v0 + dv, q - one);
             }
         }
@@ -195,7 +192,8 @@ impl Window<'_> {
                 if touching & MEMBER == 0 {
                     continue;
                 }
-                let q = weight(self.luma[base + dv as usize * self.stride + du as usize]);
+                let q =
+                    weight(self.frame.y[base + dv as usize * self.frame.y_stride + du as usize]);
                 add_pixel(&mut correction, u0 + du, v0 + dv, q);
             }
         }
@@ -234,8 +232,8 @@ impl Window<'_> {
     fn chroma(&self, wx: usize, wy: usize) -> (u8, u8) {
         let x = (self.x0 + wx as i64) as usize;
         let y = (self.y0 + wy as i64) as usize;
-        let index = y * self.uv_stride + x;
-        (self.u[index], self.v[index])
+        let index = y * self.frame.uv_stride + x;
+        (self.frame.u[index], self.frame.v[index])
     }
 
     /// The pixel coordinates of window cell (`wx`, `wy`)'s top-left pixel
@@ -244,7 +242,7 @@ impl Window<'_> {
     fn pixel(&self, wx: usize, wy: usize) -> (u32, u32, usize) {
         let u = 2 * (self.x0 + wx as i64) as u32;
         let v = 2 * (self.y0 + wy as i64) as u32;
-        (u, v, v as usize * self.stride + u as usize)
+        (u, v, v as usize * self.frame.y_stride + u as usize)
     }
 
     /// The sum of window cell (`wx`, `wy`)'s four luma pixels (a cell in
@@ -252,7 +250,8 @@ impl Window<'_> {
     #[inline]
     fn sum4(&self, wx: usize, wy: usize) -> u32 {
         let (_, _, base) = self.pixel(wx, wy);
-        let (top, bottom) = (&self.luma[base..base + 2], &self.luma[base + self.stride..][..2]);
+        let luma = self.frame.y;
+        let (top, bottom) = (&luma[base..base + 2], &luma[base + self.frame.y_stride..][..2]);
         u32::from(top[0]) + u32::from(top[1]) + u32::from(bottom[0]) + u32::from(bottom[1])
     }
 }
@@ -343,16 +342,7 @@ impl CpuLabeller {
                 let last = (i64::from(run.x_last) - x0) as usize;
                 self.window[row + first..=row + last].fill(MEMBER);
             }
-            let window = Window {
-                width,
-                x0,
-                y0,
-                luma: frame.y,
-                stride: frame.y_stride,
-                u: frame.u,
-                v: frame.v,
-                uv_stride: frame.uv_stride,
-            };
+            let window = Window { width, x0, y0, frame };
             let runs = self.runs_by_blob[runs].iter().map(|&run| self.runs[run as usize]);
             blob.fine =
                 window.refine(blob, runs, &mut self.window, &mut self.edges, &mut self.ring);

@@ -228,8 +228,7 @@ impl LevelSums {
         // Quarter levels, rounded half up. 4 * sum fits u32 for refined
         // blobs: at most 4 samples of 255 per cell of a 256-cell square
         // box, times 4, is below 2^30.
-        let fg4 =
-            (self.fg_sum.wrapping_mul(4).wrapping_add(self.fg_count / 2) / self.fg_count) as i32;
+        let fg4 = quarter_mean(self.fg_sum, self.fg_count);
         let dark4 = (DARKEST_BASE - self.darkest) as i32;
         let bright4 = self.brightest as i32 - 1;
         let bg4 = if (fg4 - dark4).abs() >= (fg4 - bright4).abs() { dark4 } else { bright4 };
@@ -370,14 +369,19 @@ pub fn refine_blob(
                 }
                 CellRole::Zero => {
                     // A sample once for each axis direction it lies along.
-                    let along = AXES.iter().filter(|&&(dx, dy)| match role(x - dx, y - dy) {
-                        CellRole::Member => true,
-                        CellRole::Zero => role(x - 2 * dx, y - 2 * dy) == CellRole::Member,
-                        CellRole::Other => false,
-                    });
-                    for _ in along {
-                        let (u, v) = chroma(x as u32, y as u32);
-                        sums.add_margin_sample(sum4(x, y), u, v);
+                    let along = AXES
+                        .iter()
+                        .filter(|&&(dx, dy)| match role(x - dx, y - dy) {
+                            CellRole::Member => true,
+                            CellRole::Zero => role(x - 2 * dx, y - 2 * dy) == CellRole::Member,
+                            CellRole::Other => false,
+                        })
+                        .count();
+                    if along > 0 {
+                        let ((u, v), sample) = (chroma(x as u32, y as u32), sum4(x, y));
+                        for _ in 0..along {
+                            sums.add_margin_sample(sample, u, v);
+                        }
                     }
                 }
                 CellRole::Other => {}
