@@ -9,6 +9,13 @@
 //! colour table pass alone; `cpu_one_core` adds labelling and statistics
 //! (the whole CPU stage); `gpu` is the whole GPU stage with upload and
 //! read-back.
+//!
+//! `detect_720p_decoded` times the CPU stage on the same frames as
+//! `nadir run` sees them: encoded as `nadir sim` encodes the scene (crf
+//! 27, a keyframe every 60 frames; frames 120 to 150, so frame 150 is 30
+//! frames into its group, as in the scene's video) and decoded as
+//! `nadir run` decodes. The codec's noise makes ragged blob edges, which
+//! cost the sub-cell refinement more than clean renders do.
 
 use std::path::Path;
 
@@ -18,22 +25,77 @@ use nadir::pipeline::detect::gpu::GpuDetector;
 use nadir::pipeline::detect::{Blob, ColourTable, CpuBackend, CpuLabeller};
 use nadir::pipeline::frame::YuvFrame;
 use nadir::pipeline::gpu::GpuContext;
-use nadir::pipeline::video::{RgbImage, Yuv420Image};
+use nadir::pipeline::ingest::{DecodedFrame, SourceOptions, VideoSource};
+use nadir::pipeline::video::yuv::ColourStandard;
+use nadir::pipeline::video::{H264Settings, H264Writer, RgbImage, Yuv420Image};
 use nadir::sim::{CameraRenderer, Scene, SimModel};
+
+/// The frame of the default scene both groups detect in.
+const FRAME: u64 = 150;
+
+fn default_model() -> SimModel {
+    let scene = Scene::default_scene();
+    SimModel::new(&scene, 1, Path::new("<default>")).expect("the default scene is valid")
+}
 
 /// Frame 150 (t = 5 s) of each default-scene camera, as yuv420p.
 fn rendered_frames() -> Vec<Yuv420Image> {
-    let scene = Scene::default_scene();
-    let model =
-        SimModel::new(&scene, 1, Path::new("<default>")).expect("the default scene is valid");
-    (0..scene.cameras.len())
+    let model = default_model();
+    (0..model.cameras.len())
         .map(|camera| {
             let mut renderer = CameraRenderer::new(&model, camera);
             let mut rgb = RgbImage::new(1, 1);
-            renderer.render_frame(150, &mut rgb);
+            renderer.render_frame(FRAME, &mut rgb);
             Yuv420Image::from_rgb_bt601(&rgb).expect("even frame size")
         })
         .collect()
+}
+
+/// Frame 150 of each default-scene camera through the scene's encoder
+/// and `nadir run`'s decoder (module doc).
+fn decoded_frames() -> Vec<DecodedFrame> {
+    let model = default_model();
+    let video = &model.scene.video;
+    let first = FRAME - FRAME % u64::from(video.gop);
+    let dir = std::env::temp_dir().join(format!("nadir-bench-detect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temporary directory");
+    let frames = (0..model.cameras.len())
+        .map(|camera| {
+            let settings = H264Settings {
+                fps: model.scene.camera_fps(camera),
+                crf: video.crf,
+                preset: video.preset.clone(),
+                threads: 1,
+                gop: video.gop,
+                colour: ColourStandard { matrix: video.colour_matrix, range: video.colour_range },
+                timescale: 0,
+                first_pts: 0,
+            };
+            let mut renderer = CameraRenderer::new(&model, camera);
+            let (width, height) = renderer.size();
+            let path = dir.join(format!("{camera}.mp4"));
+            let mut writer = H264Writer::create(&path, width, height, &settings).expect("encoder");
+            let (mut rgb, mut yuv) =
+                (RgbImage::new(width, height), Yuv420Image::new(width, height));
+            for frame in first..=FRAME {
+                renderer.render_frame(frame, &mut rgb);
+                yuv.set_from_rgb(&rgb, settings.colour);
+                writer.write(&yuv).expect("encoding");
+            }
+            writer.finish().expect("encoding");
+            let path = path.to_str().expect("a UTF-8 path");
+            let mut source =
+                VideoSource::open("bench", path, &SourceOptions::default()).expect("decoder");
+            let mut last = None;
+            while let Some(frame) = source.next_frame().expect("decoding") {
+                last = Some(frame);
+            }
+            last.expect("frames")
+        })
+        .collect();
+    // Best effort: the files are a few hundred kB.
+    let _ = std::fs::remove_dir_all(&dir);
+    frames
 }
 
 fn detect(c: &mut Criterion) {
@@ -89,6 +151,25 @@ fn detect(c: &mut Criterion) {
                 b.iter(|| gpu.detect(frames).expect("GPU detection"))
             });
         }
+    }
+    group.finish();
+
+    let decoded = decoded_frames();
+    let mut group = c.benchmark_group("detect_720p_decoded");
+    group.sample_size(20);
+    for cameras in [1usize, 4] {
+        let frames: Vec<YuvFrame<'_>> =
+            (0..cameras).map(|i| decoded[i % decoded.len()].as_yuv()).collect();
+        group.throughput(Throughput::Elements(pixels_per_frame * cameras as u64));
+        let mut labeller = CpuLabeller::new();
+        let mut blobs: Vec<Blob> = Vec::new();
+        group.bench_with_input(BenchmarkId::new("cpu_one_core", cameras), &frames, |b, frames| {
+            b.iter(|| {
+                for frame in frames {
+                    labeller.label(&table, frame, &mut blobs);
+                }
+            })
+        });
     }
     group.finish();
 }

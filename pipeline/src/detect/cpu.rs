@@ -52,6 +52,9 @@ pub struct CpuLabeller {
     /// (window columns and rows), while refining.
     edges: Vec<(u32, u32)>,
     ring: Vec<(u32, u32)>,
+    /// The spans of the current class row that classifying did not find
+    /// all floor (whole grey chunks are skipped when finding runs).
+    spans: Vec<std::ops::Range<usize>>,
 }
 
 /// Cells of margin around a blob's box in its refinement window: the
@@ -274,9 +277,11 @@ impl CpuLabeller {
         let mut previous_row = 0..0;
         for row in 0..frame.cell_height() {
             let classes = &mut self.classes[row * cell_width..][..cell_width];
-            classify_row(table, frame, row, classes);
+            classify_row(table, frame, row, classes, &mut self.spans);
             let current_start = self.runs.len();
-            push_runs(classes, row as u32, &mut self.runs);
+            for span in &self.spans {
+                push_runs(&classes[span.clone()], span.start, row as u32, &mut self.runs);
+            }
             for index in current_start..self.runs.len() {
                 self.parent.push(index as u32);
             }
@@ -399,12 +404,23 @@ impl CpuLabeller {
 pub fn classify_frame(table: &ColourTable, frame: &YuvFrame<'_>, classes: &mut Vec<u8>) {
     let width = frame.cell_width();
     classes.resize(width * frame.cell_height(), 0);
+    let mut spans = Vec::new();
     for (row, out) in classes.chunks_exact_mut(width.max(1)).enumerate().take(frame.cell_height()) {
-        classify_row(table, frame, row, out);
+        classify_row(table, frame, row, out, &mut spans);
     }
 }
 
-fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut [u8]) {
+/// Classifies one row of cells into `out`; `spans` gets the parts of the
+/// row that are not known to be class 0 (chunks of grey floor are).
+fn classify_row(
+    table: &ColourTable,
+    frame: &YuvFrame<'_>,
+    row: usize,
+    out: &mut [u8],
+    spans: &mut Vec<std::ops::Range<usize>>,
+) {
+    spans.clear();
+    let mut open: Option<usize> = None;
     let luma_top = &frame.y[2 * row * frame.y_stride..][..frame.width as usize];
     let luma_bottom = &frame.y[(2 * row + 1) * frame.y_stride..][..frame.width as usize];
     let u = &frame.u[row * frame.uv_stride..][..out.len()];
@@ -435,13 +451,21 @@ fn classify_row(table: &ColourTable, frame: &YuvFrame<'_>, row: usize, out: &mut
             }
             if outside != 0 {
                 classify_cells(done..done + GREY_CHUNK, out);
+                open.get_or_insert(done);
             } else {
                 out[done..done + GREY_CHUNK].fill(0);
+                if let Some(start) = open.take() {
+                    spans.push(start..done);
+                }
             }
             done += GREY_CHUNK;
         }
     }
     classify_cells(done..out.len(), out);
+    let start = open.unwrap_or(done);
+    if start < out.len() {
+        spans.push(start..out.len());
+    }
 }
 
 /// Cells whose chroma is tested against the grey box at once.
@@ -458,7 +482,9 @@ pub fn cell_luma(luma_top: &[u8], luma_bottom: &[u8], cell: usize) -> u8 {
     ((sum + 2) >> 2) as u8
 }
 
-fn push_runs(classes: &[u8], row: u32, runs: &mut Vec<Run>) {
+/// Appends the runs of `classes`, the cells of row `row` from column
+/// `first` on.
+fn push_runs(classes: &[u8], first: usize, row: u32, runs: &mut Vec<Run>) {
     let mut x = 0;
     while x < classes.len() {
         // Most cells are floor: skip zeros eight at a time.
@@ -478,7 +504,12 @@ fn push_runs(classes: &[u8], row: u32, runs: &mut Vec<Run>) {
         while x < classes.len() && classes[x] == class {
             x += 1;
         }
-        runs.push(Run { x_first: start as u32, x_last: x as u32 - 1, row, class });
+        runs.push(Run {
+            x_first: (first + start) as u32,
+            x_last: (first + x) as u32 - 1,
+            row,
+            class,
+        });
     }
 }
 
