@@ -111,21 +111,46 @@ impl Window<'_> {
         let mut sums = LevelSums::default();
         edges.clear();
         ring.clear();
+        let (stride, uv_stride) = (self.frame.y_stride, self.frame.uv_stride);
         for run in runs {
             let wy = (i64::from(run.row) - self.y0) as usize;
             let first = (i64::from(run.x_first) - self.x0) as usize;
-            for wx in first..=first + (run.x_last - run.x_first) as usize {
-                let cell = wy * self.width + wx;
+            let last = first + (run.x_last - run.x_first) as usize;
+            // The run's rows of luma (two) and chroma, from its first cell.
+            let (row, x_first) = (run.row as usize, run.x_first as usize);
+            let top = &self.frame.y[2 * row * stride + 2 * x_first..];
+            let bottom = &self.frame.y[(2 * row + 1) * stride + 2 * x_first..];
+            let u_row = &self.frame.u[row * uv_stride + x_first..];
+            let v_row = &self.frame.v[row * uv_stride + x_first..];
+            let interior = |k: usize, sums: &mut LevelSums| {
+                let sum4 = u32::from(top[2 * k])
+                    + u32::from(top[2 * k + 1])
+                    + u32::from(bottom[2 * k])
+                    + u32::from(bottom[2 * k + 1]);
+                sums.add_interior_cell(sum4, u_row[k], v_row[k]);
+            };
+            // A cell's 3 x 3 roles ORed, as three columns sliding along
+            // the run (its own MEMBER bit changes none of the tests, nor do
+            // the LISTED bits set meanwhile).
+            let at_row = wy * self.width;
+            let column = |roles: &[u8], wx: usize| {
+                roles[at_row - self.width + wx]
+                    | roles[at_row + wx]
+                    | roles[at_row + self.width + wx]
+            };
+            let (mut left, mut centre) = (column(roles, first - 1), column(roles, first));
+            for wx in first..=last {
+                let right = column(roles, wx + 1);
+                let neighbours = left | centre | right;
+                (left, centre) = (centre, right);
+                let cell = at_row + wx;
                 let at = |offset: isize| roles[cell.wrapping_add_signed(offset)];
-                let neighbours = around.iter().fold(0, |all, &(_, _, offset)| all | at(offset));
                 if neighbours == MEMBER {
-                    let (u, v) = self.chroma(wx, wy);
-                    sums.add_interior_cell(self.sum4(wx, wy), u, v);
+                    interior(wx - first, &mut sums);
                     continue;
                 }
                 if axes.iter().all(|&(_, _, offset)| at(offset) == MEMBER) {
-                    let (u, v) = self.chroma(wx, wy);
-                    sums.add_interior_cell(self.sum4(wx, wy), u, v);
+                    interior(wx - first, &mut sums);
                 } else {
                     // Margin samples one or two cells out across class 0.
                     for (dx, dy, offset) in axes {
