@@ -10,12 +10,13 @@
 //! (the whole CPU stage); `gpu` is the whole GPU stage with upload and
 //! read-back.
 //!
-//! `detect_720p_decoded` times the CPU stage on the same frames as
-//! `nadir run` sees them: encoded as `nadir sim` encodes the scene (crf
-//! 27, a keyframe every 60 frames; frames 120 to 150, so frame 150 is 30
-//! frames into its group, as in the scene's video) and decoded as
-//! `nadir run` decodes. The codec's noise makes ragged blob edges, which
-//! cost the sub-cell refinement more than clean renders do.
+//! `detect_720p_decoded` times the CPU stage, for 1 and 4 cameras, on the
+//! same frames as `nadir run` sees them: encoded as `nadir sim` encodes
+//! the scene (crf 27, a keyframe every 60 frames; frames 120 to 158, so
+//! that frame 150 is 30 frames into its group and not the last one the
+//! encoder sees, as in the scene's video) and decoded as `nadir run`
+//! decodes. The codec's noise makes ragged blob edges, which cost the
+//! sub-cell refinement more than clean renders do.
 
 use std::path::Path;
 
@@ -32,6 +33,9 @@ use nadir::sim::{CameraRenderer, Scene, SimModel};
 
 /// The frame of the default scene both groups detect in.
 const FRAME: u64 = 150;
+/// Frames encoded after it, so that the encoder's lookahead treats it as
+/// a frame in the middle of the video.
+const FRAMES_AFTER: u64 = 8;
 
 fn default_model() -> SimModel {
     let scene = Scene::default_scene();
@@ -77,7 +81,7 @@ fn decoded_frames() -> Vec<DecodedFrame> {
             let mut writer = H264Writer::create(&path, width, height, &settings).expect("encoder");
             let (mut rgb, mut yuv) =
                 (RgbImage::new(width, height), Yuv420Image::new(width, height));
-            for frame in first..=FRAME {
+            for frame in first..=FRAME + FRAMES_AFTER {
                 renderer.render_frame(frame, &mut rgb);
                 yuv.set_from_rgb(&rgb, settings.colour);
                 writer.write(&yuv).expect("encoding");
@@ -86,11 +90,13 @@ fn decoded_frames() -> Vec<DecodedFrame> {
             let path = path.to_str().expect("a UTF-8 path");
             let mut source =
                 VideoSource::open("bench", path, &SourceOptions::default()).expect("decoder");
-            let mut last = None;
+            let mut wanted = None;
             while let Some(frame) = source.next_frame().expect("decoding") {
-                last = Some(frame);
+                if frame.index == FRAME - first {
+                    wanted = Some(frame);
+                }
             }
-            last.expect("frames")
+            wanted.expect("frame 150 decoded")
         })
         .collect();
     // Best effort: the files are a few hundred kB.

@@ -869,15 +869,37 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
-        /// CPU == oracle, sub-cell moments included, on rendered tags.
+        /// CPU == oracle, sub-cell moments included, on rendered tags, in
+        /// planes with padded rows as decoders give them.
         #[test]
         fn random_rendered_tags_match_the_oracle(
             width in 8u32..160,
             height in 8u32..100,
             strips in 1usize..10,
             seed in any::<u64>(),
+            luma_padding in 0usize..9,
+            chroma_padding in 0usize..5,
         ) {
-            assert_frame_matches_the_oracle(&rendered_strips(2 * width, 2 * height, strips, seed).as_frame());
+            let frame = rendered_strips(2 * width, 2 * height, strips, seed);
+            let pad = |plane: &[u8], row: usize, padding: usize| -> Vec<u8> {
+                plane.chunks_exact(row).flat_map(|r| r.iter().copied().chain(std::iter::repeat_n(77, padding))).collect()
+            };
+            let (luma_row, chroma_row) = (frame.width as usize, frame.width as usize / 2);
+            let (y, u, v) = (
+                pad(&frame.y, luma_row, luma_padding),
+                pad(&frame.u, chroma_row, chroma_padding),
+                pad(&frame.v, chroma_row, chroma_padding),
+            );
+            let padded = YuvFrame {
+                width: frame.width,
+                height: frame.height,
+                y: &y,
+                y_stride: luma_row + luma_padding,
+                u: &u,
+                v: &v,
+                uv_stride: chroma_row + chroma_padding,
+            };
+            assert_frame_matches_the_oracle(&padded);
         }
     }
 
