@@ -20,16 +20,18 @@
 
 use std::path::Path;
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use criterion::measurement::WallTime;
+use criterion::{
+    criterion_group, criterion_main, BenchmarkGroup, BenchmarkId, Criterion, Throughput,
+};
 use nadir::pipeline::detect::cpu::classify_frame;
 use nadir::pipeline::detect::gpu::GpuDetector;
 use nadir::pipeline::detect::{Blob, ColourTable, CpuBackend, CpuLabeller};
 use nadir::pipeline::frame::YuvFrame;
 use nadir::pipeline::gpu::GpuContext;
 use nadir::pipeline::ingest::{DecodedFrame, SourceOptions, VideoSource};
-use nadir::pipeline::video::yuv::ColourStandard;
-use nadir::pipeline::video::{H264Settings, H264Writer, RgbImage, Yuv420Image};
-use nadir::sim::{CameraRenderer, Scene, SimModel};
+use nadir::pipeline::video::{H264Writer, RgbImage, Yuv420Image};
+use nadir::sim::{h264_settings, CameraRenderer, Scene, SimModel};
 
 /// The frame of the default scene both groups detect in.
 const FRAME: u64 = 150;
@@ -59,22 +61,12 @@ fn rendered_frames() -> Vec<Yuv420Image> {
 /// and `nadir run`'s decoder (module doc).
 fn decoded_frames() -> Vec<DecodedFrame> {
     let model = default_model();
-    let video = &model.scene.video;
-    let first = FRAME - FRAME % u64::from(video.gop);
+    let first = FRAME - FRAME % u64::from(model.scene.video.gop);
     let dir = std::env::temp_dir().join(format!("nadir-bench-detect-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("a temporary directory");
     let frames = (0..model.cameras.len())
         .map(|camera| {
-            let settings = H264Settings {
-                fps: model.scene.camera_fps(camera),
-                crf: video.crf,
-                preset: video.preset.clone(),
-                threads: 1,
-                gop: video.gop,
-                colour: ColourStandard { matrix: video.colour_matrix, range: video.colour_range },
-                timescale: 0,
-                first_pts: 0,
-            };
+            let settings = h264_settings(&model, camera);
             let mut renderer = CameraRenderer::new(&model, camera);
             let (width, height) = renderer.size();
             let path = dir.join(format!("{camera}.mp4"));
@@ -102,6 +94,23 @@ fn decoded_frames() -> Vec<DecodedFrame> {
     // Best effort: the files are a few hundred kB.
     let _ = std::fs::remove_dir_all(&dir);
     frames
+}
+
+/// `cpu_one_core`: the whole CPU stage on this thread, frame after frame.
+fn bench_cpu_one_core(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    table: &ColourTable,
+    frames: &[YuvFrame<'_>],
+) {
+    let mut labeller = CpuLabeller::new();
+    let mut blobs: Vec<Blob> = Vec::new();
+    group.bench_with_input(BenchmarkId::new("cpu_one_core", frames.len()), frames, |b, frames| {
+        b.iter(|| {
+            for frame in frames {
+                labeller.label(table, frame, &mut blobs);
+            }
+        })
+    });
 }
 
 fn detect(c: &mut Criterion) {
@@ -136,15 +145,7 @@ fn detect(c: &mut Criterion) {
                 })
             },
         );
-        let mut labeller = CpuLabeller::new();
-        let mut blobs: Vec<Blob> = Vec::new();
-        group.bench_with_input(BenchmarkId::new("cpu_one_core", cameras), &frames, |b, frames| {
-            b.iter(|| {
-                for frame in frames {
-                    labeller.label(&table, frame, &mut blobs);
-                }
-            })
-        });
+        bench_cpu_one_core(&mut group, &table, &frames);
         let mut backend = CpuBackend::new(table.clone(), 0);
         let mut tables = Vec::new();
         group.bench_with_input(
@@ -167,15 +168,7 @@ fn detect(c: &mut Criterion) {
         let frames: Vec<YuvFrame<'_>> =
             (0..cameras).map(|i| decoded[i % decoded.len()].as_yuv()).collect();
         group.throughput(Throughput::Elements(pixels_per_frame * cameras as u64));
-        let mut labeller = CpuLabeller::new();
-        let mut blobs: Vec<Blob> = Vec::new();
-        group.bench_with_input(BenchmarkId::new("cpu_one_core", cameras), &frames, |b, frames| {
-            b.iter(|| {
-                for frame in frames {
-                    labeller.label(&table, frame, &mut blobs);
-                }
-            })
-        });
+        bench_cpu_one_core(&mut group, &table, &frames);
     }
     group.finish();
 }

@@ -40,7 +40,8 @@ pub mod truth;
 pub use default_scene::DEFAULT_SCENE_TOML;
 pub use model::{SimCamera, SimModel, SimRobot};
 pub use output::{
-    rig_file, simulate, write_metadata, write_videos, written_intrinsics, SimOptions, SimSummary,
+    h264_settings, rig_file, simulate, write_metadata, write_videos, written_intrinsics,
+    SimOptions, SimSummary,
 };
 pub use render::CameraRenderer;
 pub use scene::Scene;

@@ -243,18 +243,13 @@ pub fn write_videos(
     results.into_iter().collect()
 }
 
-fn write_video(
-    model: &SimModel,
-    camera: usize,
-    out_dir: &Path,
-    progress: &(dyn Fn(u64) + Sync),
-    failed: &AtomicBool,
-) -> Result<(), Error> {
-    let name = &model.cameras[camera].name;
+/// The encoder settings of `camera`'s video: the scene's `[video]`, the
+/// camera's rate, one thread, and PTS that say its capture times on the
+/// rig's shared clock.
+pub fn h264_settings(model: &SimModel, camera: usize) -> H264Settings {
     let video = &model.scene.video;
-    // The PTS say this camera's capture times on the rig's shared clock.
     let pts = model.scene.pts_plan(camera);
-    let settings = H264Settings {
+    H264Settings {
         fps: model.scene.camera_fps(camera),
         crf: video.crf,
         preset: video.preset.clone(),
@@ -263,7 +258,18 @@ fn write_video(
         colour: ColourStandard { matrix: video.colour_matrix, range: video.colour_range },
         timescale: pts.timescale,
         first_pts: pts.first_pts,
-    };
+    }
+}
+
+fn write_video(
+    model: &SimModel,
+    camera: usize,
+    out_dir: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+    failed: &AtomicBool,
+) -> Result<(), Error> {
+    let name = &model.cameras[camera].name;
+    let settings = h264_settings(model, camera);
     let mut renderer = CameraRenderer::new(model, camera);
     let (width, height) = renderer.size();
     let video_err = |video_error| Error::Video { camera: name.clone(), video_error };
