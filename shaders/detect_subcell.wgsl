@@ -378,14 +378,16 @@ fn fringe(
                 }
             }
         } else if valid_record(label) {
-            // An edge cell against class 0 only.
+            // An edge cell against class 0 only, or with class 0 along an
+            // axis (into the corner where two tags meet).
             var zero = false;
             var other = false;
             for (var n = 0u; n < 8u; n += 1u) {
                 zero = zero || around[n] == 0u;
                 other = other || (around[n] != 0u && around[n] != label);
             }
-            if zero && !other {
+            let axis_zero = around[1] == 0u || around[3] == 0u || around[4] == 0u || around[6] == 0u;
+            if (zero && !other) || axis_zero {
                 let record = (label - 1u) * RECORD_WORDS;
                 let membership = membership_of(record);
                 if membership.kind != 0u {

@@ -108,8 +108,9 @@ pub struct TrackerConfig {
     /// (robots stop: a lost robot is not extrapolated on at its last
     /// speed for ever).
     pub coast_speed_decay_s: f64,
-    /// While a track coasts, its turn rate decays with this time
-    /// constant, seconds (robots stop and turn in place).
+    /// While a track coasts, or is seen only through blobs that give no
+    /// heading, its turn rate decays with this time constant, seconds
+    /// (robots stop and turn in place).
     pub coast_turn_decay_s: f64,
     /// While a track coasts, its heading stays within this angle of its
     /// last measured heading, radians.
@@ -198,6 +199,8 @@ struct Track {
     has_heading: bool,
     /// The heading right after its last measurement.
     measured_heading_rad: Option<f64>,
+    /// When its heading was last measured (a frame set's time).
+    heading_seen_t_s: f64,
     /// Where its last measurement put it.
     last_seen_at: FloorPoint,
     /// Held in the unseen floor: coasting on, it would have come into a
@@ -393,6 +396,13 @@ impl Tracker {
                 let at_speed_s = (hold_until_s - (t_s - dt_s)).clamp(0.0, dt_s);
                 track.filter.predict(at_speed_s, acceleration, angular, turning);
                 track.filter.predict(dt_s - at_speed_s, acceleration, angular, stopping);
+            } else if previous_t_s.is_some_and(|previous| track.heading_seen_t_s < previous) {
+                // Seen, but through blobs that give no heading (a cut or
+                // undecoded strip): its turn dies down as a coasting
+                // track's does, or a turn rate read from two noisy
+                // headings would turn it on unseen.
+                let turning = CoastDecay { speed_s: 0.0, turn_s: self.config.coast_turn_decay_s };
+                track.filter.predict(dt_s, acceleration, angular, turning);
             } else {
                 track.filter.predict(dt_s, acceleration, angular, CoastDecay::NONE);
             }
@@ -507,6 +517,7 @@ impl Tracker {
                     }
                     if fused.heading.is_some() {
                         track.measured_heading_rad = Some(track.filter.heading_rad());
+                        track.heading_seen_t_s = t_s;
                     }
                     i
                 }
@@ -519,6 +530,7 @@ impl Tracker {
                         marker_decoded: false,
                         has_heading: false,
                         measured_heading_rad: fused.heading.map(|(heading_rad, _)| heading_rad),
+                        heading_seen_t_s: t_s,
                         last_seen_at: fused.centre,
                         held: false,
                         measured_estimate: None,
@@ -1113,6 +1125,7 @@ impl Tracker {
                 let heading_rad = track.filter.heading_moved_on(heading_rad, lead_s);
                 track.filter.update_heading_or_turn(heading_rad, sigma_rad, lead_s, turn);
                 track.measured_heading_rad = Some(track.filter.heading_rad());
+                track.heading_seen_t_s = t_s;
             }
             track.last_seen_t_s = t_s;
             track.last_seen_at = track.filter.position();

@@ -1069,6 +1069,37 @@ fn a_coasting_track_stops_turning_within_a_bounded_angle_of_its_last_heading() {
     assert!(largest > 0.1, "it does go on turning a little first: {largest}");
 }
 
+#[test]
+fn a_track_seen_without_its_heading_stops_turning_as_a_coasting_one_does() {
+    let mut scene = Scene::new(vec![ceiling(0.0, 0.0, 0.0)], vec![strip("amr-01", "RGB")]);
+    let mut tracker = scene.tracker();
+    let (x, y, turn) = (0.3, 0.1, 2.0);
+    // Turning in place at 2 rad/s for a second, seen whole.
+    let mut last = 0.0;
+    for k in 0..30u64 {
+        last = wrap(turn * k as f64 / FPS);
+        let robots = [Truth { robot: 0, x, y, heading: last }];
+        tracker.process(&scene.frame_set(k, &robots)).unwrap();
+    }
+    // Then it stops, two of its tags under a cover: the one left gives
+    // its position, not its heading.
+    let at = FloorPoint::new(x + 0.04 * last.cos(), y + 0.04 * last.sin());
+    scene.occluders = vec![rectangle(at, last, 0.17, 0.12).to_vec()];
+    let robots = [Truth { robot: 0, x, y, heading: last }];
+    let mut largest: f64 = 0.0;
+    let mut seen = 0;
+    for k in 30..60u64 {
+        let lines = tracker.process(&scene.frame_set(k, &robots)).unwrap();
+        let line = lines.first().expect("a line in every frame");
+        seen += usize::from(!line.cameras.is_empty());
+        largest = largest.max(wrap(line.heading_rad.unwrap() - last).abs());
+    }
+    assert!(seen >= 25, "seen through its one tag in {seen} of 30 frames");
+    // Its turn dies down with `coast_turn_decay_s` (0.5 s): at most 2 rad/s
+    // x 0.5 s = 1 rad more; at the measured rate it would turn 2 rad.
+    assert!(largest <= 1.0, "turned on {largest} rad after its heading was last seen");
+}
+
 /// Whole tags of `marker` at `centre`/`heading` inside `camera`'s image.
 fn whole_tags_in_view(camera: &Camera, marker: &Marker, centre: FloorPoint, heading: f64) -> usize {
     let Marker::Strip { code, side_m, pitch_m, height_m } = marker else { return 0 };

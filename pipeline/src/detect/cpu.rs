@@ -169,7 +169,11 @@ impl Window<'_> {
                 if neighbours & ZERO == 0 {
                     continue;
                 }
-                if neighbours & OTHER == 0 {
+                // Against the margin only, or along an axis (into the
+                // corner where two tags meet): the contract's edge cells.
+                if neighbours & OTHER == 0
+                    || axes.iter().any(|&(_, _, offset)| at(offset) & ZERO != 0)
+                {
                     edges.push((wx as u32, wy as u32));
                 }
                 for (dx, dy, offset) in around {

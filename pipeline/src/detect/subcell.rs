@@ -47,7 +47,11 @@
 //!   chroma is the mean over the cell; all four pixels of a weighted cell
 //!   take it.
 //! - Weighted cells: M cells with a non-M neighbour whose non-M neighbours
-//!   are all Z (the blob's edge against the margin) weigh each pixel by q;
+//!   are all Z (the blob's edge against the margin), and M cells with a Z
+//!   axis neighbour whatever their other neighbours (where two tags of a
+//!   strip meet, the edge against the margin runs on into the corner;
+//!   left whole, a strip's long sides were cell-quantised at every
+//!   junction), weigh each pixel by q;
 //!   Z cells with an M neighbour (the margin side of the edge) weigh by q
 //!   the pixels that touch an M cell (the cell beside the pixel across
 //!   the cell's side, or across its corner, is M) and 0 the others, which
@@ -395,9 +399,12 @@ pub fn refine_blob(
     for y in y0 + 1..=y1 - 1 {
         for x in x0 + 1..=x1 - 1 {
             let around = neighbours(x, y);
+            let axis_zero = AXES.iter().any(|&(dx, dy)| role(x + dx, y + dy) == CellRole::Zero);
             let offset = match role(x, y) {
                 CellRole::Member
-                    if around.contains(&CellRole::Zero) && !around.contains(&CellRole::Other) =>
+                    if axis_zero
+                        || around.contains(&CellRole::Zero)
+                            && !around.contains(&CellRole::Other) =>
                 {
                     -(WEIGHT_ONE as i64)
                 }
@@ -518,11 +525,13 @@ mod tests {
 
     /// The strip's heading from its first and last tags' centroids (as
     /// the strip decoder takes it), on rendered 3-tag strips: adjacent tags
-    /// touch, so only their outer edges are refined. Measured (30 strips
-    /// per size): heading p95 1.87 / 1.00 / 0.80 / 0.24 / 0.16 / 0.12 deg
-    /// from cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.95 / 0.55 /
-    /// 0.27 / 0.13 / 0.07 / 0.05 deg sub-cell (luma only 0.82 / 0.48 /
-    /// 0.29 / 0.13 / 0.09 / 0.05); bound 7 deg px / side.
+    /// touch, so the edges between them stay whole, but the strip's long
+    /// sides are refined up to the junctions. Measured (30 strips per
+    /// size): heading p95 1.87 / 1.00 / 0.80 / 0.24 / 0.16 / 0.12 deg from
+    /// cells at 8 / 12 / 16 / 24 / 32 / 40 px tags, 0.45 / 0.29 / 0.16 /
+    /// 0.07 / 0.06 / 0.05 deg sub-cell (0.95 / 0.55 / 0.27 / 0.13 / 0.07 /
+    /// 0.05 with the junction cells left whole; luma only 0.82 / 0.48 /
+    /// 0.29 / 0.13 / 0.09 / 0.05).
     #[test]
     fn rendered_strips_have_their_heading_from_sub_cell_centroids() {
         let table = ColourTable::default();
@@ -567,6 +576,10 @@ mod tests {
                  sub-cell mean {:.3} p95 {:.3} max {:.3} deg",
                 cell.0, cell.1, cell.2, fine.0, fine.1, fine.2
             );
+            // Half the cells' p95, and 4.5 deg px / side (with the junction
+            // cells left whole the 8 and 12 px strips failed both).
+            assert!(fine.1 <= 0.5 * cell.1, "{side_px} px: {fine:?} against cells' {cell:?}");
+            assert!(fine.1 <= 4.5 / side_px, "{side_px} px: sub-cell p95 {:.3} deg", fine.1);
         }
     }
 
