@@ -184,10 +184,11 @@ fn f_a_robot_parked_half_outside_an_image_turning_in_place() {
                 1 => assert!(error <= 0.04, "one tag seen: {error} m off, {line:?}"),
                 _ => {
                     assert!(error <= 0.02, "{tags} tags seen: {error} m off, {line:?}");
-                    // Measured (seed 7) 2.91 degrees at worst (frame 104,
-                    // a border fit 3.9 degrees off; frame 88, where amr-03
-                    // reverses its turn from -1 to +2 rad/s, 2.82); seeds
-                    // 1 to 4 gave 2.5 to 4.2, with 0 to 3 of the 115
+                    // Measured (seed 7) 2.89 degrees at worst (2.91 before
+                    // junction cells were weighed: frame 104, a border fit
+                    // 3.9 degrees off; frame 88, where amr-03 reverses its
+                    // turn from -1 to +2 rad/s, 2.82); seeds 1 to 4 gave
+                    // 2.5 to 4.2 before chroma edges, with 0 to 3 of the 115
                     // lines above 3 (the robot turning at 120 deg/s after
                     // the park, where the border fits are 3 to 4 degrees
                     // off).
