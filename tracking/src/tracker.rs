@@ -108,9 +108,9 @@ pub struct TrackerConfig {
     /// (robots stop: a lost robot is not extrapolated on at its last
     /// speed for ever).
     pub coast_speed_decay_s: f64,
-    /// While a track coasts, or is seen only through blobs that give no
-    /// heading, its turn rate decays with this time constant, seconds
-    /// (robots stop and turn in place).
+    /// While a track coasts, or is seen only through observations that
+    /// give no heading, its turn rate decays with this time constant,
+    /// seconds (robots stop and turn in place).
     pub coast_turn_decay_s: f64,
     /// While a track coasts, its heading stays within this angle of its
     /// last measured heading, radians.
@@ -397,10 +397,10 @@ impl Tracker {
                 track.filter.predict(at_speed_s, acceleration, angular, turning);
                 track.filter.predict(dt_s - at_speed_s, acceleration, angular, stopping);
             } else if previous_t_s.is_some_and(|previous| track.heading_seen_t_s < previous) {
-                // Seen, but through blobs that give no heading (a cut or
-                // undecoded strip): its turn dies down as a coasting
-                // track's does, or a turn rate read from two noisy
-                // headings would turn it on unseen.
+                // Seen, but through observations that give no heading (a
+                // cut or undecoded strip): its turn dies down as a
+                // coasting track's does, or a turn rate read from two
+                // noisy headings would turn it on unseen.
                 let turning = CoastDecay { speed_s: 0.0, turn_s: self.config.coast_turn_decay_s };
                 track.filter.predict(dt_s, acceleration, angular, turning);
             } else {
@@ -530,7 +530,7 @@ impl Tracker {
                         marker_decoded: false,
                         has_heading: false,
                         measured_heading_rad: fused.heading.map(|(heading_rad, _)| heading_rad),
-                        heading_seen_t_s: t_s,
+                        heading_seen_t_s: fused.heading.map_or(f64::NEG_INFINITY, |_| t_s),
                         last_seen_at: fused.centre,
                         held: false,
                         measured_estimate: None,

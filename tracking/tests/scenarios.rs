@@ -1081,8 +1081,8 @@ fn a_track_seen_without_its_heading_stops_turning_as_a_coasting_one_does() {
         let robots = [Truth { robot: 0, x, y, heading: last }];
         tracker.process(&scene.frame_set(k, &robots)).unwrap();
     }
-    // Then it stops, two of its tags under a cover: the one left gives
-    // its position, not its heading.
+    // Then it stops, two of its tags under a cover (which also cuts a few
+    // mm off the third): the one left gives its position, not its heading.
     let at = FloorPoint::new(x + 0.04 * last.cos(), y + 0.04 * last.sin());
     scene.occluders = vec![rectangle(at, last, 0.17, 0.12).to_vec()];
     let robots = [Truth { robot: 0, x, y, heading: last }];
@@ -1094,9 +1094,12 @@ fn a_track_seen_without_its_heading_stops_turning_as_a_coasting_one_does() {
         seen += usize::from(!line.cameras.is_empty());
         largest = largest.max(wrap(line.heading_rad.unwrap() - last).abs());
     }
+    eprintln!("seen through one tag in {seen} of 30 frames, turned on {largest:.2} rad");
     assert!(seen >= 25, "seen through its one tag in {seen} of 30 frames");
-    // Its turn dies down with `coast_turn_decay_s` (0.5 s): at most 2 rad/s
-    // x 0.5 s = 1 rad more; at the measured rate it would turn 2 rad.
+    // Its turn dies down with `coast_turn_decay_s` (0.5 s) from the second
+    // frame without a heading: about 0.07 + 0.86 rad more (measured 0.92);
+    // at the measured rate it would turn 2 rad (measured 2.0 before the
+    // decay).
     assert!(largest <= 1.0, "turned on {largest} rad after its heading was last seen");
 }
 

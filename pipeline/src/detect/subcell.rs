@@ -56,8 +56,9 @@
 //!   the pixels that touch an M cell (the cell beside the pixel across
 //!   the cell's side, or across its corner, is M) and 0 the others, which
 //!   lie a pixel or more past the edge, where a thin margin ends; every
-//!   other M cell weighs its pixels 64 (interior, and edges against
-//!   another colour, which luma alone cannot split). By chroma, a Z
+//!   other M cell weighs its pixels 64 (interior, edges against another
+//!   colour, which luma alone cannot split, and cells beside another
+//!   colour that touch class 0 only across a corner). By chroma, a Z
 //!   cell's four pixels all take its weight (chroma does not say which
 //!   pixels of a cell are covered).
 //! - [`PixelMoments`]: sums of q, q u, q v, q u^2, q u v, q v^2 over those
@@ -399,12 +400,12 @@ pub fn refine_blob(
     for y in y0 + 1..=y1 - 1 {
         for x in x0 + 1..=x1 - 1 {
             let around = neighbours(x, y);
-            let axis_zero = AXES.iter().any(|&(dx, dy)| role(x + dx, y + dy) == CellRole::Zero);
+            let axis_zero = || AXES.iter().any(|&(dx, dy)| role(x + dx, y + dy) == CellRole::Zero);
             let offset = match role(x, y) {
                 CellRole::Member
-                    if axis_zero
-                        || around.contains(&CellRole::Zero)
-                            && !around.contains(&CellRole::Other) =>
+                    if axis_zero()
+                        || (around.contains(&CellRole::Zero)
+                            && !around.contains(&CellRole::Other)) =>
                 {
                     -(WEIGHT_ONE as i64)
                 }
