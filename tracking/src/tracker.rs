@@ -197,10 +197,9 @@ struct Track {
     last_seen_t_s: f64,
     marker_decoded: bool,
     has_heading: bool,
-    /// The heading right after its last measurement.
-    measured_heading_rad: Option<f64>,
-    /// When its heading was last measured (a frame set's time).
-    heading_seen_t_s: f64,
+    /// The heading right after its last measurement, and that
+    /// measurement's frame-set time.
+    measured_heading: Option<(f64, f64)>,
     /// Where its last measurement put it.
     last_seen_at: FloorPoint,
     /// Held in the unseen floor: coasting on, it would have come into a
@@ -396,7 +395,9 @@ impl Tracker {
                 let at_speed_s = (hold_until_s - (t_s - dt_s)).clamp(0.0, dt_s);
                 track.filter.predict(at_speed_s, acceleration, angular, turning);
                 track.filter.predict(dt_s - at_speed_s, acceleration, angular, stopping);
-            } else if previous_t_s.is_some_and(|previous| track.heading_seen_t_s < previous) {
+            } else if previous_t_s.is_some_and(|previous| {
+                track.measured_heading.is_none_or(|(_, at_s)| at_s < previous)
+            }) {
                 // Seen, but through observations that give no heading (a
                 // cut or undecoded strip): its turn dies down as a
                 // coasting track's does, or a turn rate read from two
@@ -406,7 +407,7 @@ impl Tracker {
             } else {
                 track.filter.predict(dt_s, acceleration, angular, CoastDecay::NONE);
             }
-            if let (true, Some(measured)) = (coasting, track.measured_heading_rad) {
+            if let (true, Some((measured, _))) = (coasting, track.measured_heading) {
                 track.filter.hold_heading_within(measured, self.config.coast_max_turn_rad);
             }
         }
@@ -516,8 +517,7 @@ impl Tracker {
                         }
                     }
                     if fused.heading.is_some() {
-                        track.measured_heading_rad = Some(track.filter.heading_rad());
-                        track.heading_seen_t_s = t_s;
+                        track.measured_heading = Some((track.filter.heading_rad(), t_s));
                     }
                     i
                 }
@@ -529,8 +529,7 @@ impl Tracker {
                         last_seen_t_s: t_s,
                         marker_decoded: false,
                         has_heading: false,
-                        measured_heading_rad: fused.heading.map(|(heading_rad, _)| heading_rad),
-                        heading_seen_t_s: fused.heading.map_or(f64::NEG_INFINITY, |_| t_s),
+                        measured_heading: fused.heading.map(|(heading_rad, _)| (heading_rad, t_s)),
                         last_seen_at: fused.centre,
                         held: false,
                         measured_estimate: None,
@@ -1124,8 +1123,7 @@ impl Tracker {
             if let Some((heading_rad, sigma_rad)) = fix.heading {
                 let heading_rad = track.filter.heading_moved_on(heading_rad, lead_s);
                 track.filter.update_heading_or_turn(heading_rad, sigma_rad, lead_s, turn);
-                track.measured_heading_rad = Some(track.filter.heading_rad());
-                track.heading_seen_t_s = t_s;
+                track.measured_heading = Some((track.filter.heading_rad(), t_s));
             }
             track.last_seen_t_s = t_s;
             track.last_seen_at = track.filter.position();

@@ -123,11 +123,7 @@ impl Window<'_> {
             let u_row = &self.frame.u[row * uv_stride + x_first..];
             let v_row = &self.frame.v[row * uv_stride + x_first..];
             let interior = |k: usize, sums: &mut LevelSums| {
-                let sum4 = u32::from(top[2 * k])
-                    + u32::from(top[2 * k + 1])
-                    + u32::from(bottom[2 * k])
-                    + u32::from(bottom[2 * k + 1]);
-                sums.add_interior_cell(sum4, u_row[k], v_row[k]);
+                sums.add_interior_cell(cell_sum(top, bottom, k), u_row[k], v_row[k]);
             };
             // A cell's 3 x 3 roles ORed, as three columns sliding along
             // the run (its own MEMBER bit changes none of the tests, nor do
@@ -149,12 +145,15 @@ impl Window<'_> {
                     interior(wx - first, &mut sums);
                     continue;
                 }
+                // Whether class 0 lies beside it along an axis.
+                let mut axis_zero = false;
                 if axes.iter().all(|&(_, _, offset)| at(offset) == MEMBER) {
                     interior(wx - first, &mut sums);
                 } else {
                     // Margin samples one or two cells out across class 0.
                     for (dx, dy, offset) in axes {
                         if at(offset) & ZERO != 0 {
+                            axis_zero = true;
                             let (x, y) = (wx.wrapping_add_signed(dx), wy.wrapping_add_signed(dy));
                             let (u, v) = self.chroma(x, y);
                             sums.add_margin_sample(self.sum4(x, y), u, v);
@@ -171,9 +170,7 @@ impl Window<'_> {
                 }
                 // Against the margin only, or along an axis (into the
                 // corner where two tags meet): the contract's edge cells.
-                if neighbours & OTHER == 0
-                    || axes.iter().any(|&(_, _, offset)| at(offset) & ZERO != 0)
-                {
+                if neighbours & OTHER == 0 || axis_zero {
                     edges.push((wx as u32, wy as u32));
                 }
                 for (dx, dy, offset) in around {
@@ -283,8 +280,7 @@ impl Window<'_> {
     fn sum4(&self, wx: usize, wy: usize) -> u32 {
         let (_, _, base) = self.pixel(wx, wy);
         let luma = self.frame.y;
-        let (top, bottom) = (&luma[base..base + 2], &luma[base + self.frame.y_stride..][..2]);
-        u32::from(top[0]) + u32::from(top[1]) + u32::from(bottom[0]) + u32::from(bottom[1])
+        cell_sum(&luma[base..], &luma[base + self.frame.y_stride..], 0)
     }
 }
 
@@ -504,11 +500,16 @@ const GREY_CHUNK: usize = 16;
 /// backend uses.
 #[inline]
 pub fn cell_luma(luma_top: &[u8], luma_bottom: &[u8], cell: usize) -> u8 {
-    let sum = luma_top[2 * cell] as u32
-        + luma_top[2 * cell + 1] as u32
-        + luma_bottom[2 * cell] as u32
-        + luma_bottom[2 * cell + 1] as u32;
-    ((sum + 2) >> 2) as u8
+    ((cell_sum(luma_top, luma_bottom, cell) + 2) >> 2) as u8
+}
+
+/// The sum of a cell's four luma pixels, from the rows of luma it spans.
+#[inline]
+fn cell_sum(luma_top: &[u8], luma_bottom: &[u8], cell: usize) -> u32 {
+    u32::from(luma_top[2 * cell])
+        + u32::from(luma_top[2 * cell + 1])
+        + u32::from(luma_bottom[2 * cell])
+        + u32::from(luma_bottom[2 * cell + 1])
 }
 
 /// Appends the runs of `classes`, the cells of row `row` from column
